@@ -1,0 +1,3 @@
+"""Planning, sequencing, logging, analysis and the `cts` command line."""
+
+__version__ = "0.1.0"

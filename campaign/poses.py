@@ -1,0 +1,87 @@
+"""One pose or one set of movers, solved against a rig, as a report for `cts ik` / `cts fk`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from cts_core.kinematics import Movers, Pose, nodes
+from cts_core.rig import Rig, solve_movers, solve_pose
+from cts_core.steps import StepTargets, achieved_pose, rounding_bound, to_steps
+
+
+@dataclass(frozen=True)
+class PoseSolution:
+    """A pose, its movers, the whole-step targets and what rounding to steps costs."""
+
+    rig: str
+    theta_deg: float
+    pose: Pose
+    movers: Movers
+    steps: StepTargets
+    achieved: Pose
+    bound: tuple[float, float, float]
+    mobile_rail_mm: float
+
+    def as_json(self) -> dict[str, object]:
+        p, m, s, a = self.pose, self.movers, self.steps, self.achieved
+        return {
+            "rig": self.rig,
+            "x_mm": float(p.x_mm),
+            "y_mm": float(p.y_mm),
+            "alpha_deg": float(p.alpha_deg),
+            "theta_deg": self.theta_deg,
+            "beta_deg": float(p.beta_deg),
+            "dx_mm": float(m.dx_mm),
+            "dyf_mm": float(m.dyf_mm),
+            "dym_mm": float(m.dym_mm),
+            "dx_steps": int(s.dx_steps),
+            "dyf_steps": int(s.dyf_steps),
+            "dym_steps": int(s.dym_steps),
+            "mobile_rail_mm": self.mobile_rail_mm,
+            "achieved": {
+                "x_mm": float(a.x_mm),
+                "y_mm": float(a.y_mm),
+                "alpha_deg": float(a.alpha_deg),
+            },
+            "rounding_error": {
+                "x_mm": float(a.x_mm - p.x_mm),
+                "y_mm": float(a.y_mm - p.y_mm),
+                "alpha_deg": float(a.alpha_deg - p.alpha_deg),
+            },
+            "rounding_bound": dict(zip(("x_mm", "y_mm", "alpha_deg"), self.bound, strict=True)),
+        }
+
+
+def _solution(rig: Rig, pose: Pose, movers: Movers, theta_deg: float) -> PoseSolution:
+    steps = to_steps(movers, rig.steps_per_mm)
+    achieved = achieved_pose(steps, rig.steps_per_mm, theta_deg, rig.geometry)
+    bound = rounding_bound(movers, rig.steps_per_mm, theta_deg, rig.geometry)
+    chain = nodes(movers.dx_mm, movers.dyf_mm, movers.dym_mm, theta_deg, rig.geometry)
+    return PoseSolution(
+        rig=rig.name,
+        theta_deg=theta_deg,
+        pose=pose,
+        movers=movers,
+        steps=steps,
+        achieved=achieved,
+        bound=(bound.x_mm, bound.y_mm, bound.alpha_deg),
+        mobile_rail_mm=float(chain.mobile_rail_mm),
+    )
+
+
+def solve_ik(
+    rig: Rig, x_mm: float, y_mm: float, alpha_deg: float, theta_deg: float
+) -> PoseSolution:
+    """Movers for a pose; raises cts_core.LimitError naming the limit."""
+    movers, _ = solve_pose(rig, x_mm, y_mm, alpha_deg, theta_deg)
+    pose = Pose(x_mm=x_mm, y_mm=y_mm, alpha_deg=alpha_deg, beta_deg=float(movers.beta_deg))
+    return _solution(rig, pose, movers, theta_deg)
+
+
+def solve_fk(
+    rig: Rig, dx_mm: float, dyf_mm: float, dym_mm: float, theta_deg: float
+) -> PoseSolution:
+    """Pose for a set of movers; raises cts_core.LimitError naming the limit."""
+    pose = solve_movers(rig, dx_mm, dyf_mm, dym_mm, theta_deg)
+    movers = Movers(dx_mm=dx_mm, dyf_mm=dyf_mm, dym_mm=dym_mm, beta_deg=pose.beta_deg)
+    return _solution(rig, pose, movers, theta_deg)

@@ -1,0 +1,102 @@
+"""A rig: geometry, movers, limits and tunnel ranges as one immutable value.
+
+Files are read by `schemas.rig`; this module knows nothing of YAML.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .errors import KinematicsError, LimitError
+from .geometry import CtsGeometry
+from .kinematics import Movers, Pose, forward, inverse
+from .limits import Range, Workspace, check_movers_one
+from .steps import StepsPerMm, StepTargets, to_steps
+
+AXIS_NAMES = ("dx", "dyf", "dym")
+
+
+@dataclass(frozen=True)
+class PotCalibration:
+    """Potentiometer reading as a linear function of the mover's displacement."""
+
+    counts_at_zero: float
+    counts_per_mm: float
+    adc_bits: int
+
+    def counts_to_mm(self, counts: float) -> float:
+        return (counts - self.counts_at_zero) / self.counts_per_mm
+
+    def mm_to_counts(self, mm: float) -> float:
+        return self.counts_at_zero + mm * self.counts_per_mm
+
+    @property
+    def resolution_mm(self) -> float:
+        return 1.0 / abs(self.counts_per_mm)
+
+
+@dataclass(frozen=True)
+class AxisConfig:
+    """One mover: stroke, step scale and motion limits."""
+
+    stroke_mm: Range
+    steps_per_mm: float
+    max_speed_mm_s: float
+    max_accel_mm_s2: float
+    backlash_mm: float
+    pot: PotCalibration
+
+
+@dataclass(frozen=True)
+class Axes:
+    dx: AxisConfig
+    dyf: AxisConfig
+    dym: AxisConfig
+
+    def __iter__(self):
+        return iter((self.dx, self.dyf, self.dym))
+
+
+@dataclass(frozen=True)
+class Rig:
+    name: str
+    geometry: CtsGeometry
+    axes: Axes
+    theta_deg: Range
+    mobile_rail_travel_mm: float
+    mach: Range
+    pressure_bar: Range
+    description: str = ""
+
+    @property
+    def workspace(self) -> Workspace:
+        return Workspace(
+            dx_mm=self.axes.dx.stroke_mm,
+            dyf_mm=self.axes.dyf.stroke_mm,
+            dym_mm=self.axes.dym.stroke_mm,
+            theta_deg=self.theta_deg,
+            mobile_rail_travel_mm=self.mobile_rail_travel_mm,
+            support_length_mm=self.geometry.support_length_mm,
+        )
+
+    @property
+    def steps_per_mm(self) -> StepsPerMm:
+        return StepsPerMm(*(axis.steps_per_mm for axis in self.axes))
+
+
+def solve_pose(
+    rig: Rig, x_mm: float, y_mm: float, alpha_deg: float, theta_deg: float
+) -> tuple[Movers, StepTargets]:
+    """Inverse kinematics for one pose with every workspace limit; raises LimitError."""
+    try:
+        movers = inverse(x_mm, y_mm, alpha_deg, theta_deg, rig.geometry)
+    except KinematicsError as exc:
+        raise LimitError("support_reach", exc.reason) from None
+    check_movers_one(rig.workspace, movers.dx_mm, movers.dyf_mm, movers.dym_mm, theta_deg)
+    return movers, to_steps(movers, rig.steps_per_mm)
+
+
+def solve_movers(rig: Rig, dx_mm: float, dyf_mm: float, dym_mm: float, theta_deg: float) -> Pose:
+    """Forward kinematics for one set of movers with every workspace limit; raises LimitError."""
+    check_movers_one(rig.workspace, dx_mm, dyf_mm, dym_mm, theta_deg)
+    return forward(dx_mm, dyf_mm, dym_mm, theta_deg, rig.geometry)

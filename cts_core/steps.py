@@ -1,0 +1,91 @@
+"""Millimetres to whole motor steps and back, and the pose error that rounding costs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import CtsGeometry
+from .kinematics import Movers, Number, Pose, forward, jacobian
+
+
+@dataclass(frozen=True)
+class StepTargets:
+    """Whole-step targets per mover (int for scalar input, int64 arrays otherwise)."""
+
+    dx_steps: int | np.ndarray
+    dyf_steps: int | np.ndarray
+    dym_steps: int | np.ndarray
+
+
+@dataclass(frozen=True)
+class StepsPerMm:
+    dx: float
+    dyf: float
+    dym: float
+
+    def __post_init__(self) -> None:
+        for name in ("dx", "dyf", "dym"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"steps_per_mm of {name} must be positive, got {value!r}")
+
+
+def mm_to_steps(mm: Number, steps_per_mm: float) -> int | np.ndarray:
+    """The nearest whole step (ties to even, as np.rint)."""
+    steps = np.rint(np.asarray(mm, dtype=np.float64) * steps_per_mm).astype(np.int64)
+    return int(steps) if steps.ndim == 0 else steps
+
+
+def steps_to_mm(steps: int | np.ndarray, steps_per_mm: float) -> Number:
+    mm = np.asarray(steps, dtype=np.float64) / steps_per_mm
+    return float(mm) if mm.ndim == 0 else mm
+
+
+def to_steps(movers: Movers, scale: StepsPerMm) -> StepTargets:
+    return StepTargets(
+        dx_steps=mm_to_steps(movers.dx_mm, scale.dx),
+        dyf_steps=mm_to_steps(movers.dyf_mm, scale.dyf),
+        dym_steps=mm_to_steps(movers.dym_mm, scale.dym),
+    )
+
+
+def achieved_movers(steps: StepTargets, scale: StepsPerMm) -> tuple[Number, Number, Number]:
+    """Where the movers really go: the whole-step targets back in millimetres."""
+    return (
+        steps_to_mm(steps.dx_steps, scale.dx),
+        steps_to_mm(steps.dyf_steps, scale.dyf),
+        steps_to_mm(steps.dym_steps, scale.dym),
+    )
+
+
+def achieved_pose(
+    steps: StepTargets, scale: StepsPerMm, theta_deg: Number, geometry: CtsGeometry
+) -> Pose:
+    """The pose the rounded steps actually produce (forward kinematics of the achieved movers)."""
+    dx, dyf, dym = achieved_movers(steps, scale)
+    return forward(dx, dyf, dym, theta_deg, geometry)
+
+
+@dataclass(frozen=True)
+class Resolution:
+    """Worst-case pose error from rounding each mover to its nearest step."""
+
+    x_mm: float
+    y_mm: float
+    alpha_deg: float
+
+
+def rounding_bound(
+    movers: Movers, scale: StepsPerMm, theta_deg: float, geometry: CtsGeometry
+) -> Resolution:
+    """First-order worst case over every rounding pattern: sum |J_ij| * half a step.
+
+    Exact to first order (the steps are micrometres, the curvature of the
+    chain over such a span is negligible).
+    """
+    jac = jacobian(movers.dx_mm, movers.dyf_mm, movers.dym_mm, theta_deg, geometry)
+    half_step = 0.5 / np.array([scale.dx, scale.dyf, scale.dym])
+    bound = np.abs(jac) @ half_step
+    return Resolution(x_mm=float(bound[0]), y_mm=float(bound[1]), alpha_deg=float(bound[2]))

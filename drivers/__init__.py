@@ -1,0 +1,1 @@
+"""The hardware boundary: one driver interface, a simulated CTS, serial and CAN backends."""

@@ -1,0 +1,1 @@
+"""The YAML file formats (rig files, run matrices) as validated models."""

@@ -1,0 +1,143 @@
+"""The rig file: a CTS's geometry, movers, limits and tunnel ranges (docs/rig-file.md)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from pydantic import Field, PositiveFloat, PositiveInt, field_validator
+
+from cts_core.geometry import CtsGeometry
+from cts_core.limits import Range
+from cts_core.rig import Axes, AxisConfig, PotCalibration, Rig
+
+from .common import RangeSpec, Strict
+from .source import Problem, SourceError, load_yaml
+from .validation import validate_doc
+
+BUILTIN_DIR = Path(__file__).parent / "rigs"
+_NAME = re.compile(r"^[A-Za-z0-9._-]+$")
+
+
+class GeometrySpec(Strict):
+    support_length_mm: PositiveFloat
+    p02_offset_x_mm: float
+    p02_offset_y_mm: float
+    sting_sx_mm: float
+    sting_sy_mm: float
+    sting_tip_mm: PositiveFloat
+
+
+class PotSpec(Strict):
+    counts_at_zero: float
+    counts_per_mm: float = Field(
+        description="Nonzero; negative when the counts fall as the mover advances"
+    )
+    adc_bits: PositiveInt = Field(le=32)
+
+    @field_validator("counts_per_mm")
+    @classmethod
+    def _nonzero(cls, value: float) -> float:
+        if value == 0:
+            raise ValueError("must not be zero")
+        return value
+
+
+class AxisSpec(Strict):
+    stroke_mm: RangeSpec
+    steps_per_mm: PositiveFloat
+    max_speed_mm_s: PositiveFloat
+    max_accel_mm_s2: PositiveFloat
+    backlash_mm: float = Field(ge=0)
+    pot: PotSpec
+
+
+class AxesSpec(Strict):
+    dx: AxisSpec
+    dyf: AxisSpec
+    dym: AxisSpec
+
+
+class TunnelSpec(Strict):
+    mach: RangeSpec
+    pressure_bar: RangeSpec
+
+
+class RigFile(Strict):
+    """A rig file as written on disk."""
+
+    name: str = Field(pattern=_NAME.pattern)
+    description: str = ""
+    geometry: GeometrySpec
+    theta_deg: RangeSpec
+    mobile_rail_travel_mm: PositiveFloat
+    axes: AxesSpec
+    tunnel: TunnelSpec
+
+    def to_rig(self) -> Rig:
+        def axis(spec: AxisSpec) -> AxisConfig:
+            return AxisConfig(
+                stroke_mm=Range(spec.stroke_mm.min, spec.stroke_mm.max),
+                steps_per_mm=spec.steps_per_mm,
+                max_speed_mm_s=spec.max_speed_mm_s,
+                max_accel_mm_s2=spec.max_accel_mm_s2,
+                backlash_mm=spec.backlash_mm,
+                pot=PotCalibration(**spec.pot.model_dump()),
+            )
+
+        return Rig(
+            name=self.name,
+            description=self.description,
+            geometry=CtsGeometry(**self.geometry.model_dump()),
+            axes=Axes(dx=axis(self.axes.dx), dyf=axis(self.axes.dyf), dym=axis(self.axes.dym)),
+            theta_deg=Range(self.theta_deg.min, self.theta_deg.max),
+            mobile_rail_travel_mm=self.mobile_rail_travel_mm,
+            mach=Range(self.tunnel.mach.min, self.tunnel.mach.max),
+            pressure_bar=Range(self.tunnel.pressure_bar.min, self.tunnel.pressure_bar.max),
+        )
+
+
+def builtin_rigs() -> list[str]:
+    return sorted(p.stem for p in BUILTIN_DIR.glob("*.yaml"))
+
+
+def resolve_rig_path(name_or_path: str, base_dir: Path | None = None) -> Path:
+    """A built-in name (`ttp`) or a path, relative to `base_dir` when given."""
+    if _NAME.match(name_or_path) and not name_or_path.endswith((".yaml", ".yml")):
+        builtin = BUILTIN_DIR / f"{name_or_path}.yaml"
+        if builtin.exists():
+            return builtin
+    path = Path(name_or_path)
+    if base_dir is not None and not path.is_absolute():
+        path = base_dir / path
+    return path
+
+
+def load_rig_file(name_or_path: str, base_dir: Path | None = None) -> tuple[RigFile, Path, str]:
+    """The validated rig file, where it was read from, and its exact text.
+
+    Raises SourceError (with FILE:LINE:COLUMN problems) for anything wrong.
+    """
+    path = resolve_rig_path(name_or_path, base_dir)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        known = ", ".join(builtin_rigs())
+        raise SourceError(
+            [Problem(str(path), 0, 0, f"no such rig file (built-in rigs: {known})")]
+        ) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SourceError([Problem(str(path), 0, 0, f"cannot read rig file: {exc}")]) from None
+    doc = load_yaml(text, str(path))
+    spec = validate_doc(RigFile, doc)
+    try:
+        spec.to_rig()
+    except ValueError as exc:
+        raise SourceError([Problem(str(path), 0, 0, f"inconsistent rig: {exc}")]) from None
+    return spec, path, text
+
+
+def load_rig(name_or_path: str, base_dir: Path | None = None) -> Rig:
+    """The rig named by `--rig NAME|PATH`."""
+    spec, _, _ = load_rig_file(name_or_path, base_dir)
+    return spec.to_rig()

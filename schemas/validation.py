@@ -1,0 +1,111 @@
+"""Turn pydantic's validation errors into FILE:LINE:COLUMN problems a person can fix."""
+
+from __future__ import annotations
+
+import difflib
+from typing import Any, TypeVar
+
+from pydantic import BaseModel, ValidationError
+
+from .source import Path, Problem, SourceDoc, SourceError, join_path
+
+M = TypeVar("M", bound=BaseModel)
+
+
+def known_fields(model: type[BaseModel]) -> set[str]:
+    """Every field name reachable from `model`, for 'did you mean' suggestions."""
+    names: set[str] = set()
+    seen: set[type] = set()
+
+    def walk(cls: type[BaseModel]) -> None:
+        if cls in seen:
+            return
+        seen.add(cls)
+        for name, info in cls.model_fields.items():
+            names.add(info.alias or name)
+            for sub in _models_in(info.annotation):
+                walk(sub)
+
+    walk(model)
+    return names
+
+
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    found = []
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        found.append(annotation)
+    for arg in getattr(annotation, "__args__", ()) or ():
+        found.extend(_models_in(arg))
+    return found
+
+
+def _clean_loc(loc: tuple[Any, ...]) -> Path:
+    # pydantic puts union member and validator names into loc; keep only data keys.
+    return tuple(p for p in loc if isinstance(p, int) or not _is_internal(p))
+
+
+def _is_internal(part: str) -> bool:
+    return (
+        part.startswith(("function-", "tagged-union", "list[", "dict[", "union["))
+        or part
+        in (
+            "float",
+            "int",
+            "str",
+            "bool",
+            "list",
+            "dict",
+            "constrained-float",
+        )
+        or part[:1].isupper()
+    )
+
+
+def problem_for(doc: SourceDoc, error: dict[str, Any], fields: set[str]) -> Problem:
+    path = _clean_loc(error["loc"])
+    kind = error["type"]
+    where = join_path(path)
+    value = error.get("input")
+    if kind == "extra_forbidden":
+        key = str(path[-1]) if path else "?"
+        hint = difflib.get_close_matches(key, sorted(fields), n=1)
+        suggestion = f"; did you mean '{hint[0]}'?" if hint else ""
+        mark = doc.mark_for(path, key=True)
+        message = f"{where}: unknown key '{key}'{suggestion}"
+    elif kind == "missing":
+        mark = doc.mark_for(path[:-1])
+        message = f"{where}: required field is missing"
+    elif kind == "finite_number":
+        mark = doc.mark_for(path)
+        message = f"{where}: must be a finite number, got {value!r}"
+    elif kind in ("float_type", "float_parsing", "int_type", "int_parsing", "int_from_float"):
+        mark = doc.mark_for(path)
+        expected = "a whole number" if kind.startswith("int") else "a number"
+        message = f"{where}: expected {expected}, got {value!r}"
+    else:
+        mark = doc.mark_for(path)
+        text = error["msg"]
+        if text.startswith("Value error, "):
+            text = text.removeprefix("Value error, ")
+        message = f"{where}: {text}"
+    return Problem(doc.file, mark.line, mark.column, message)
+
+
+def validate_doc(model: type[M], doc: SourceDoc, context: dict[str, Any] | None = None) -> M:
+    """Validate plain data against `model`; raises SourceError with every problem."""
+    try:
+        return model.model_validate(doc.data, context=context)
+    except ValidationError as exc:
+        fields = known_fields(model)
+        problems = [problem_for(doc, err, fields) for err in exc.errors()]
+        raise SourceError(_unique(problems)) from None
+
+
+def _unique(problems: list[Problem]) -> list[Problem]:
+    seen: set[str] = set()
+    result = []
+    for p in sorted(problems, key=lambda p: (p.line, p.column)):
+        if str(p) not in seen:
+            seen.add(str(p))
+            result.append(p)
+    return result
