@@ -1,119 +1,16 @@
-"""The `cts` command line. Commands stay thin: they parse, call a module, print."""
+"""The `cts` command line. Commands stay thin: they parse, call a module, print.
+
+Each group of commands lives in its own `cli_*` module and registers itself on
+`campaign.app.app` when imported here.
+"""
 
 from __future__ import annotations
 
 import sys
-from typing import Annotated
 
-import typer
-
-from cts_core.errors import CtsCoreError
-from cts_core.rig import Rig
-from schemas.rig import load_rig
-from schemas.source import SourceError
-
-from . import __version__, output
-from .errors import EXIT_FAILED, CliFailure, InvalidInput
-from .poses import PoseSolution, solve_fk, solve_ik
-
-app = typer.Typer(
-    name="cts",
-    help="Control and data logging for wind-tunnel Captive Trajectory Systems.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,
-)
-
-RigOption = Annotated[
-    str, typer.Option("--rig", help="Built-in rig name or path to a rig YAML file.")
-]
-JsonOption = Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")]
-
-
-def open_rig(name_or_path: str) -> Rig:
-    try:
-        return load_rig(name_or_path)
-    except SourceError as exc:
-        raise InvalidInput(str(exc)) from None
-
-
-@app.callback()
-def _root(
-    version: Annotated[bool, typer.Option("--version", help="Print the version and exit.")] = False,
-) -> None:
-    if version:
-        output.stdout.print(f"cts {__version__}")
-        raise typer.Exit(0)
-
-
-def _print_solution(title: str, sol: PoseSolution, as_json: bool) -> None:
-    if as_json:
-        output.print_json(sol.as_json())
-        return
-    d = sol.as_json()
-    f = output.fmt
-    rows = [
-        ("x", f(d["x_mm"]), "mm"),
-        ("y", f(d["y_mm"]), "mm"),
-        ("alpha", f(d["alpha_deg"]), "deg"),
-        ("theta (sting tip)", f(d["theta_deg"]), "deg"),
-        ("beta (support)", f(d["beta_deg"]), "deg"),
-        ("dx  (X mover)", f(d["dx_mm"]), "mm"),
-        ("dyf (fixed Y mover)", f(d["dyf_mm"]), "mm"),
-        ("dym (mobile Y mover)", f(d["dym_mm"]), "mm"),
-        ("dx steps", str(d["dx_steps"]), "steps"),
-        ("dyf steps", str(d["dyf_steps"]), "steps"),
-        ("dym steps", str(d["dym_steps"]), "steps"),
-        ("mobile Y rail position", f(d["mobile_rail_mm"]), "mm"),
-    ]
-    err, bound = d["rounding_error"], d["rounding_bound"]
-    rows += [
-        ("step rounding error x", f"{err['x_mm']:+.5f}", f"mm (worst {bound['x_mm']:.5f})"),
-        ("step rounding error y", f"{err['y_mm']:+.5f}", f"mm (worst {bound['y_mm']:.5f})"),
-        (
-            "step rounding error alpha",
-            f"{err['alpha_deg']:+.6f}",
-            f"deg (worst {bound['alpha_deg']:.6f})",
-        ),
-    ]
-    output.stdout.print(output.key_value_table(f"{title} on rig '{sol.rig}'", rows))
-
-
-@app.command()
-def ik(
-    x: Annotated[float, typer.Option("--x", help="P_M x in the model frame, mm.")],
-    y: Annotated[float, typer.Option("--y", help="P_M y in the model frame, mm.")],
-    alpha: Annotated[float, typer.Option("--alpha", help="Angle of attack, deg.")],
-    theta: Annotated[float, typer.Option("--theta", help="Sting tip angle, deg.")] = 0.0,
-    rig: RigOption = "ttp",
-    as_json: JsonOption = False,
-) -> None:
-    """Inverse kinematics: mover displacements and steps for a model pose."""
-    the_rig = open_rig(rig)
-    try:
-        sol = solve_ik(the_rig, x, y, alpha, theta)
-    except CtsCoreError as exc:
-        raise InvalidInput(f"refused: {exc}") from None
-    _print_solution("Inverse kinematics", sol, as_json)
-
-
-@app.command()
-def fk(
-    dx: Annotated[float, typer.Option("--dx", help="X mover displacement, mm.")],
-    dyf: Annotated[float, typer.Option("--dyf", help="Fixed Y mover displacement, mm.")],
-    dym: Annotated[float, typer.Option("--dym", help="Mobile Y mover displacement, mm.")],
-    theta: Annotated[float, typer.Option("--theta", help="Sting tip angle, deg.")] = 0.0,
-    rig: RigOption = "ttp",
-    as_json: JsonOption = False,
-) -> None:
-    """Forward kinematics: model pose for mover displacements."""
-    the_rig = open_rig(rig)
-    try:
-        sol = solve_fk(the_rig, dx, dyf, dym, theta)
-    except CtsCoreError as exc:
-        raise InvalidInput(f"refused: {exc}") from None
-    _print_solution("Forward kinematics", sol, as_json)
+from . import cli_kinematics, output  # noqa: F401  (registers its commands)
+from .app import app
+from .errors import EXIT_FAILED, CliFailure
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -1,0 +1,83 @@
+"""`cts ik` and `cts fk`: one pose or one set of movers against a rig."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from cts_core.errors import CtsCoreError
+
+from . import output
+from .app import JsonOption, RigOption, app, open_rig
+from .errors import InvalidInput
+from .poses import PoseSolution, solve_fk, solve_ik
+
+
+def _print_solution(title: str, sol: PoseSolution, as_json: bool) -> None:
+    if as_json:
+        output.print_json(sol.as_json())
+        return
+    d = sol.as_json()
+    f = output.fmt
+    rows = [
+        ("x", f(d["x_mm"]), "mm"),
+        ("y", f(d["y_mm"]), "mm"),
+        ("alpha", f(d["alpha_deg"]), "deg"),
+        ("theta (sting tip)", f(d["theta_deg"]), "deg"),
+        ("beta (support)", f(d["beta_deg"]), "deg"),
+        ("dx  (X mover)", f(d["dx_mm"]), "mm"),
+        ("dyf (fixed Y mover)", f(d["dyf_mm"]), "mm"),
+        ("dym (mobile Y mover)", f(d["dym_mm"]), "mm"),
+        ("dx steps", str(d["dx_steps"]), "steps"),
+        ("dyf steps", str(d["dyf_steps"]), "steps"),
+        ("dym steps", str(d["dym_steps"]), "steps"),
+        ("mobile Y rail position", f(d["mobile_rail_mm"]), "mm"),
+    ]
+    err, bound = d["rounding_error"], d["rounding_bound"]
+    rows += [
+        ("step rounding error x", f"{err['x_mm']:+.5f}", f"mm (worst {bound['x_mm']:.5f})"),
+        ("step rounding error y", f"{err['y_mm']:+.5f}", f"mm (worst {bound['y_mm']:.5f})"),
+        (
+            "step rounding error alpha",
+            f"{err['alpha_deg']:+.6f}",
+            f"deg (worst {bound['alpha_deg']:.6f})",
+        ),
+    ]
+    output.stdout.print(output.key_value_table(f"{title} on rig '{sol.rig}'", rows))
+
+
+@app.command()
+def ik(
+    x: Annotated[float, typer.Option("--x", help="P_M x in the model frame, mm.")],
+    y: Annotated[float, typer.Option("--y", help="P_M y in the model frame, mm.")],
+    alpha: Annotated[float, typer.Option("--alpha", help="Angle of attack, deg.")],
+    theta: Annotated[float, typer.Option("--theta", help="Sting tip angle, deg.")] = 0.0,
+    rig: RigOption = "ttp",
+    as_json: JsonOption = False,
+) -> None:
+    """Inverse kinematics: mover displacements and steps for a model pose."""
+    the_rig = open_rig(rig)
+    try:
+        sol = solve_ik(the_rig, x, y, alpha, theta)
+    except CtsCoreError as exc:
+        raise InvalidInput(f"refused: {exc}") from None
+    _print_solution("Inverse kinematics", sol, as_json)
+
+
+@app.command()
+def fk(
+    dx: Annotated[float, typer.Option("--dx", help="X mover displacement, mm.")],
+    dyf: Annotated[float, typer.Option("--dyf", help="Fixed Y mover displacement, mm.")],
+    dym: Annotated[float, typer.Option("--dym", help="Mobile Y mover displacement, mm.")],
+    theta: Annotated[float, typer.Option("--theta", help="Sting tip angle, deg.")] = 0.0,
+    rig: RigOption = "ttp",
+    as_json: JsonOption = False,
+) -> None:
+    """Forward kinematics: model pose for mover displacements."""
+    the_rig = open_rig(rig)
+    try:
+        sol = solve_fk(the_rig, dx, dyf, dym, theta)
+    except CtsCoreError as exc:
+        raise InvalidInput(f"refused: {exc}") from None
+    _print_solution("Forward kinematics", sol, as_json)
