@@ -187,6 +187,8 @@ def load_yaml(text: str, file: str) -> SourceDoc:
         mark = exc.problem_mark or exc.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (1, 1)
         what = exc.problem or exc.context or "invalid YAML"
+        if exc.problem and exc.context and exc.context_mark is not None:
+            what += f" ({exc.context} started at line {exc.context_mark.line + 1})"
         raise SourceError([Problem(file, line, col, f"YAML syntax error: {what}")]) from None
     except yaml.YAMLError as exc:
         raise SourceError([Problem(file, 1, 1, f"YAML error: {exc}")]) from None

@@ -27,8 +27,8 @@ def test_inside_the_workspace_is_accepted():
 @pytest.mark.parametrize(
     ("movers", "limit", "text"),
     [
-        ((300.01, 0, 0, 0), "dx_stroke", "X mover stroke [0, 300]"),
-        ((-0.01, 0, 0, 0), "dx_stroke", "dx_mm=-0.010"),
+        ((300.01, 0, 0, 0), "dx_stroke", "X mover stroke [-50, 300]"),
+        ((-50.01, 0, 0, 0), "dx_stroke", "dx_mm=-50.010"),
         ((0, 100.5, 100.5, 0), "dyf_stroke", "fixed Y mover stroke [-100, 100]"),
         ((0, 0, -100.5, 0), "dym_stroke", "mobile Y mover stroke"),
         ((0, -70, 70, 0), "rail_travel", "would slide"),

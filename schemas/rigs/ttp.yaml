@@ -19,7 +19,7 @@ mobile_rail_travel_mm: 25       # ASSUMED: mobile Y torpedo's slide towards the 
 
 axes:
   dx:
-    stroke_mm: {min: 0, max: 300}   # ASSUMED; D_XT = 0 is the X torpedo's initial position (eq. 5)
+    stroke_mm: {min: -50, max: 300} # ASSUMED; D_XT = 0, the initial position (eq. 5), 50 mm from the upstream end
     steps_per_mm: 200               # ASSUMED: 200 full steps/rev on a 1 mm lead screw (0.005 mm a step)
     max_speed_mm_s: 5               # ASSUMED
     max_accel_mm_s2: 20             # ASSUMED

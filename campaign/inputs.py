@@ -1,0 +1,53 @@
+"""Opening a run matrix and its rig the same way for every command."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from cts_core.rig import Rig
+from schemas.expand import ExpandedMatrix, check_conditions, load_matrix
+from schemas.rig import RigFile, load_rig_file
+from schemas.source import Problem, SourceError
+
+DEFAULT_RIG = "ttp"
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """A matrix with the rig it runs on, both exactly as read from disk."""
+
+    matrix: ExpandedMatrix
+    rig: Rig
+    rig_spec: RigFile
+    rig_path: Path
+    rig_text: str
+
+
+def open_inputs(matrix_path: Path, rig_option: str | None) -> Inputs:
+    """The matrix, expanded, and its rig: `--rig` if given, else the matrix's own, else ttp.
+
+    Raises SourceError listing every problem, including Mach, pressure or theta
+    outside the rig's ranges.
+    """
+    matrix = load_matrix(matrix_path)
+    if rig_option is not None:
+        spec, path, text = load_rig_file(rig_option)
+    elif matrix.rig is not None:
+        spec, path, text = _rig_from_matrix(matrix)
+    else:
+        spec, path, text = load_rig_file(DEFAULT_RIG)
+    rig = spec.to_rig()
+    problems = check_conditions(matrix, rig)
+    if problems:
+        raise SourceError(problems)
+    return Inputs(matrix=matrix, rig=rig, rig_spec=spec, rig_path=path, rig_text=text)
+
+
+def _rig_from_matrix(matrix: ExpandedMatrix) -> tuple[RigFile, Path, str]:
+    try:
+        return load_rig_file(matrix.rig, base_dir=matrix.file.parent)
+    except SourceError as exc:
+        # Point at the matrix's `rig:` line too, so the user knows who asked for it.
+        where = Problem(str(matrix.file), 0, 0, f"rig '{matrix.rig}' named by this matrix")
+        raise SourceError([where, *exc.problems]) from None

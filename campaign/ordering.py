@@ -1,0 +1,96 @@
+"""Reordering the points of a run to shorten the total move time.
+
+The cost of a move is the synchronised move time (cts_core.motion), which is
+symmetric and obeys the triangle inequality (each mover's trapezoid time is
+subadditive in distance, and so is their maximum). The route starts where the
+rig is and may end anywhere: nearest neighbour to start, then 2-opt until no
+reversal helps or the time budget runs out.
+"""
+
+from __future__ import annotations
+
+import time
+from itertools import pairwise
+
+import numpy as np
+
+from cts_core.motion import move_time_s
+
+
+def cost_matrix(
+    nodes_mm: np.ndarray, max_speed_mm_s: np.ndarray, max_accel_mm_s2: np.ndarray
+) -> np.ndarray:
+    """Move time between every pair of mover positions, (K, 3) -> (K, K)."""
+    delta = nodes_mm[:, None, :] - nodes_mm[None, :, :]
+    return move_time_s(delta.reshape(-1, 3), max_speed_mm_s, max_accel_mm_s2).reshape(
+        len(nodes_mm), -1
+    )
+
+
+def route_cost(cost: np.ndarray, route: list[int]) -> float:
+    """Cost of visiting `route` (indices into the targets) from node 0, the start."""
+    path = [0, *(r + 1 for r in route)]
+    return float(sum(cost[a, b] for a, b in pairwise(path)))
+
+
+def _nearest_neighbour(cost: np.ndarray) -> list[int]:
+    n = len(cost)
+    unvisited = np.ones(n, dtype=bool)
+    unvisited[0] = False
+    path, here = [0], 0
+    for _ in range(n - 1):
+        row = np.where(unvisited, cost[here], np.inf)
+        here = int(np.argmin(row))
+        unvisited[here] = False
+        path.append(here)
+    return path
+
+
+def _two_opt(cost: np.ndarray, path: list[int], deadline: float) -> list[int]:
+    p = np.array(path)
+    n = len(p)
+    improved = True
+    while improved and time.perf_counter() < deadline:
+        improved = False
+        for i in range(1, n - 1):
+            # Reverse p[i..j]: edges (i-1, i) and (j, j+1) become (i-1, j) and (i, j+1).
+            j = np.arange(i + 1, n)
+            a, b = p[i - 1], p[i]
+            c = p[j]
+            after = np.where(j + 1 < n, p[np.minimum(j + 1, n - 1)], -1)
+            has_next = after >= 0
+            old = cost[a, b] + np.where(has_next, cost[c, np.maximum(after, 0)], 0.0)
+            new = cost[a, c] + np.where(has_next, cost[b, np.maximum(after, 0)], 0.0)
+            delta = new - old
+            k = int(np.argmin(delta))
+            if delta[k] < -1e-9:
+                jj = int(j[k])
+                p[i : jj + 1] = p[i : jj + 1][::-1]
+                improved = True
+        if time.perf_counter() >= deadline:
+            break
+    return p.tolist()
+
+
+def shortest_order(
+    start_mm: np.ndarray,
+    targets_mm: np.ndarray,
+    max_speed_mm_s: np.ndarray,
+    max_accel_mm_s2: np.ndarray,
+    budget_s: float = 4.0,
+) -> list[int]:
+    """A visiting order of `targets_mm` (K, 3) from `start_mm` with a short total move time.
+
+    Never worse than the order given: if the search does not beat it, the
+    given order is returned.
+    """
+    k = len(targets_mm)
+    if k < 3:
+        return list(range(k))
+    nodes = np.vstack([np.asarray(start_mm, dtype=float)[None, :], targets_mm])
+    cost = cost_matrix(nodes, max_speed_mm_s, max_accel_mm_s2)
+    deadline = time.perf_counter() + budget_s
+    path = _two_opt(cost, _nearest_neighbour(cost), deadline)
+    route = [i - 1 for i in path[1:]]
+    written = list(range(k))
+    return route if route_cost(cost, route) < route_cost(cost, written) else written

@@ -1,0 +1,82 @@
+"""A plan as people (rich table) and tools (CSV, JSON) read it."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+from rich.markup import escape
+from rich.table import Table
+
+from .plan import Plan
+
+CSV_COLUMNS = (
+    "run", "index", "repeat", "mach", "pressure_bar", "theta_deg", "x_mm", "y_mm", "alpha_deg",
+    "dx_mm", "dyf_mm", "dym_mm", "dx_steps", "dyf_steps", "dym_steps", "move_s", "settle_s",
+    "status", "reason", "source",
+)  # fmt: skip
+
+
+def duration(seconds: float) -> str:
+    """1 h 02 min 05 s, for estimates a person plans a shift with."""
+    total = round(seconds)
+    hours, rest = divmod(total, 3600)
+    minutes, secs = divmod(rest, 60)
+    if hours:
+        return f"{hours} h {minutes:02d} min {secs:02d} s"
+    if minutes:
+        return f"{minutes} min {secs:02d} s"
+    return f"{seconds:.1f} s"
+
+
+def plan_csv(plan: Plan) -> str:
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=CSV_COLUMNS, extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    for point in plan.points:
+        writer.writerow(point.as_json())
+    return out.getvalue()
+
+
+def plan_tables(plan: Plan) -> list[Table]:
+    """One table per run (its tunnel condition in the title), points in visiting order."""
+    tables: list[Table] = []
+    current: str | None = None
+    for p in plan.points:
+        m = p.point
+        if m.run != current:
+            current = m.run
+            count = sum(1 for q in plan.points if q.point.run == m.run)
+            table = Table(
+                title=f"Run {m.run}: Mach {m.mach:g}, {m.pressure_bar:g} bar, "
+                f"theta {m.theta_deg:g} deg, {count} points",
+                title_justify="left",
+                header_style="bold",
+            )
+            for name in ("#", "x mm", "y mm", "α deg", "dx mm", "dyf mm", "dym mm", "move s"):
+                table.add_column(name, justify="right", no_wrap=True)
+            table.add_column("status", ratio=1)
+            tables.append(table)
+        movers = [f"{v:.3f}" for v in p.movers_mm] if p.ok else ["-", "-", "-"]
+        status = "ok" if p.ok else f"[red]refused[/red]: {escape(p.reason)}"
+        tables[-1].add_row(
+            str(m.index), f"{m.x_mm:g}", f"{m.y_mm:g}", f"{m.alpha_deg:g}", *movers,
+            f"{p.move_s:.1f}", status,
+        )  # fmt: skip
+    return tables
+
+
+def plan_summary(plan: Plan) -> list[str]:
+    ok = len(plan.points) - plan.refused
+    lines = [
+        f"{len(plan.points)} points: {ok} ok, {plan.refused} refused",
+        f"moving {duration(plan.total_move_s)} (including {duration(plan.return_move_s)} back "
+        f"home), total with settling {duration(plan.total_s)}",
+    ]
+    if plan.order == "shortest":
+        saved = plan.written_order_move_s - plan.total_move_s
+        lines.append(
+            f"shortest order saves {duration(saved)} of moving against the written order "
+            f"({duration(plan.written_order_move_s)})"
+        )
+    return lines

@@ -1,0 +1,354 @@
+"""Reading a run matrix and expanding it into the points the CTS will visit.
+
+Expansion order is the order written: runs in order; a run with lists of Mach
+and pressure becomes one run per (mach, pressure) pair, Mach outermost; within
+a run, its point items in order, a grid like nested loops (last axis written
+fastest), a CSV row by row; then the whole pass again for each `repeat`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cts_core.rig import Rig
+
+from .matrix import AxisRange, CsvPoints, GridPoints, Overrides, PosePoint, RunMatrix
+from .source import Problem, SourceDoc, SourceError, load_yaml
+from .trajectory_csv import CsvPose, read_trajectory
+from .validation import validate_doc
+
+MAX_POINTS = 100_000  # a whole entry is hundreds to a few thousand points
+DEFAULT_SETTLE_S = 1.0
+DEFAULT_TOLERANCE_POSITION_MM = 0.05
+DEFAULT_TOLERANCE_ALPHA_DEG = 0.01
+
+
+@dataclass(frozen=True)
+class Origin:
+    """Where a point was written: FILE:LINE:COLUMN, and which grid value or CSV row."""
+
+    file: str
+    line: int
+    column: int
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.column}"
+
+    def problem(self, message: str) -> Problem:
+        return Problem(self.file, self.line, self.column, message)
+
+
+@dataclass(frozen=True)
+class MatrixPoint:
+    run: str
+    index: int  # 1-based within the run, across repeats
+    repeat: int  # 1-based pass number
+    point: int  # 1-based position within one pass
+    mach: float
+    pressure_bar: float
+    theta_deg: float
+    x_mm: float
+    y_mm: float
+    alpha_deg: float
+    settle_s: float
+    tolerance_position_mm: float
+    tolerance_alpha_deg: float
+    origin: Origin
+
+
+@dataclass(frozen=True)
+class MatrixRun:
+    id: str
+    written_id: str
+    mach: float
+    pressure_bar: float
+    theta_deg: float
+    repeat: int
+    points: tuple[MatrixPoint, ...]
+    origins: dict[str, Origin]  # of the run's id, mach, pressure_bar, theta_deg
+
+
+@dataclass(frozen=True)
+class ExpandedMatrix:
+    campaign: str
+    rig: str | None  # as written in the file
+    file: Path
+    text: str  # the exact file, for hashes and log attachments
+    runs: tuple[MatrixRun, ...]
+    csv_files: tuple[Path, ...]
+
+    @property
+    def points(self) -> list[MatrixPoint]:
+        return [p for run in self.runs for p in run.points]
+
+
+def load_matrix(path: Path) -> ExpandedMatrix:
+    """Read, validate and expand a matrix file; raises SourceError with every problem."""
+    shown = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SourceError([Problem(shown, 0, 0, "no such file")]) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SourceError([Problem(shown, 0, 0, f"cannot read: {exc}")]) from None
+    doc = load_yaml(text, shown)
+    matrix = validate_doc(RunMatrix, doc)
+    return expand(matrix, doc, path, text)
+
+
+def _origin(doc: SourceDoc, path: tuple[Any, ...], key: bool = False) -> Origin:
+    mark = doc.mark_for(path, key=key)
+    return Origin(doc.file, mark.line, mark.column)
+
+
+def _axis_values(value: Any) -> list[float]:
+    if isinstance(value, AxisRange):
+        return value.values()
+    if isinstance(value, list):
+        return [float(v) for v in value]
+    return [float(value)]
+
+
+def _axis_count(value: Any) -> int:
+    if isinstance(value, AxisRange):
+        return value.count()
+    return len(value) if isinstance(value, list) else 1
+
+
+def _as_list(value: float | list[float]) -> list[float]:
+    return [float(v) for v in value] if isinstance(value, list) else [float(value)]
+
+
+class _Expander:
+    def __init__(self, matrix: RunMatrix, doc: SourceDoc, file: Path) -> None:
+        self.matrix = matrix
+        self.doc = doc
+        self.base_dir = file.parent
+        self.problems: list[Problem] = []
+        self.csv_cache: dict[Path, list[CsvPose]] = {}
+
+    def settings(self, *layers: Overrides) -> tuple[float, float, float]:
+        """settle_s and tolerances: the innermost layer that sets a value wins."""
+        settle, position, alpha = (
+            DEFAULT_SETTLE_S,
+            DEFAULT_TOLERANCE_POSITION_MM,
+            DEFAULT_TOLERANCE_ALPHA_DEG,
+        )
+        for layer in layers:  # outermost first
+            if layer.settle_s is not None:
+                settle = float(layer.settle_s)
+            if layer.tolerance is not None:
+                if layer.tolerance.position_mm is not None:
+                    position = float(layer.tolerance.position_mm)
+                if layer.tolerance.alpha_deg is not None:
+                    alpha = float(layer.tolerance.alpha_deg)
+        return settle, position, alpha
+
+    def csv_poses(self, item: CsvPoints, path: tuple[Any, ...]) -> tuple[Path, list[CsvPose]]:
+        csv_path = (self.base_dir / item.csv).resolve()
+        if csv_path not in self.csv_cache:
+            shown = str(self.base_dir / item.csv)
+            poses, problems = read_trajectory(csv_path, shown, MAX_POINTS)
+            if problems:
+                at = _origin(self.doc, (*path, "csv"))
+                for p in problems:
+                    where = "" if p.line > 0 else f" (referenced at {at})"
+                    self.problems.append(Problem(p.file, p.line, p.column, p.message + where))
+            self.csv_cache[csv_path] = poses
+        return csv_path, self.csv_cache[csv_path]
+
+    def item_count(self, item: Any, path: tuple[Any, ...]) -> int:
+        if isinstance(item, PosePoint):
+            return 1
+        if isinstance(item, GridPoints):
+            count = 1
+            for axis in item.grid.order:
+                count *= _axis_count(getattr(item.grid, axis))
+            return count
+        return len(self.csv_poses(item, path)[1])
+
+    def one_pass(self, run_index: int) -> list[tuple[float, float, float, tuple, Origin]]:
+        """The poses of one pass of a run, each with its settings and origin."""
+        run = self.matrix.runs[run_index]
+        poses = []
+        for i, item in enumerate(run.points):
+            path = ("runs", run_index, "points", i)
+            settings = self.settings(self.matrix.defaults, run, item)
+            if isinstance(item, PosePoint):
+                origin = _origin(self.doc, path)
+                poses.append(
+                    (float(item.x_mm), float(item.y_mm), float(item.alpha_deg), settings, origin)
+                )
+            elif isinstance(item, GridPoints):
+                origin = _origin(self.doc, (*path, "grid"))
+                for pose in _grid_poses(item):
+                    poses.append((*pose, settings, origin))
+            else:
+                _, rows = self.csv_poses(item, path)
+                shown = str(self.base_dir / item.csv)
+                for row in rows:
+                    poses.append(
+                        (row.x_mm, row.y_mm, row.alpha_deg, settings, Origin(shown, row.line, 1))
+                    )
+        return poses
+
+    def total_count(self) -> int:
+        total = 0
+        for r, run in enumerate(self.matrix.runs):
+            per_pass = sum(
+                self.item_count(item, ("runs", r, "points", i)) for i, item in enumerate(run.points)
+            )
+            total += (
+                per_pass * run.repeat * len(_as_list(run.mach)) * len(_as_list(run.pressure_bar))
+            )
+        return total
+
+    def run_ids(self) -> None:
+        seen: dict[str, Origin] = {}
+        for r, run in enumerate(self.matrix.runs):
+            origin = _origin(self.doc, ("runs", r, "id"))
+            if run.id in seen:
+                self.problems.append(
+                    origin.problem(
+                        f"runs[{r}].id: duplicate run id '{run.id}' "
+                        f"(first at line {seen[run.id].line})"
+                    )
+                )
+            else:
+                seen[run.id] = origin
+
+    def expand(self) -> list[MatrixRun]:
+        self.run_ids()
+        total = self.total_count()
+        if self.problems:
+            return []
+        if total > MAX_POINTS:
+            self.problems.append(
+                _origin(self.doc, ("runs",)).problem(
+                    f"runs: the matrix would expand to {total:,} points, more than the limit of "
+                    f"{MAX_POINTS:,}; check the grid steps and repeats"
+                )
+            )
+            return []
+        runs: list[MatrixRun] = []
+        seen_ids: dict[str, str] = {}
+        for r, run in enumerate(self.matrix.runs):
+            poses = self.one_pass(r)
+            machs, pressures = _as_list(run.mach), _as_list(run.pressure_bar)
+            origins = {
+                key: _origin(self.doc, ("runs", r, key))
+                for key in ("id", "mach", "pressure_bar", "theta_deg")
+            }
+            for mach in machs:
+                for pressure in pressures:
+                    run_id = (
+                        run.id
+                        if len(machs) * len(pressures) == 1
+                        else f"{run.id}-M{mach:g}-P{pressure:g}"
+                    )
+                    if run_id in seen_ids:
+                        self.problems.append(
+                            origins["id"].problem(
+                                f"runs[{r}].id: expanded run id '{run_id}' clashes with "
+                                f"run '{seen_ids[run_id]}'"
+                            )
+                        )
+                        continue
+                    seen_ids[run_id] = run.id
+                    runs.append(
+                        _make_run(
+                            run_id,
+                            run.id,
+                            mach,
+                            pressure,
+                            float(run.theta_deg),
+                            run.repeat,
+                            poses,
+                            origins,
+                        )
+                    )
+        return runs
+
+
+def _grid_poses(item: GridPoints) -> list[tuple[float, float, float]]:
+    grid = item.grid
+    values = {axis: _axis_values(getattr(grid, axis)) for axis in grid.order}
+    combos: list[dict[str, float]] = [{}]
+    for axis in grid.order:  # later axes nest inside earlier ones: the last varies fastest
+        combos = [{**c, axis: v} for c in combos for v in values[axis]]
+    return [(c["x_mm"], c["y_mm"], c["alpha_deg"]) for c in combos]
+
+
+def _make_run(run_id, written_id, mach, pressure, theta, repeat, poses, origins) -> MatrixRun:
+    points = []
+    n = len(poses)
+    for rep in range(1, repeat + 1):
+        for k, (x, y, alpha, (settle, tol_pos, tol_alpha), origin) in enumerate(poses, start=1):
+            points.append(
+                MatrixPoint(
+                    run=run_id,
+                    index=(rep - 1) * n + k,
+                    repeat=rep,
+                    point=k,
+                    mach=mach,
+                    pressure_bar=pressure,
+                    theta_deg=theta,
+                    x_mm=x,
+                    y_mm=y,
+                    alpha_deg=alpha,
+                    settle_s=settle,
+                    tolerance_position_mm=tol_pos,
+                    tolerance_alpha_deg=tol_alpha,
+                    origin=origin,
+                )
+            )
+    return MatrixRun(
+        id=run_id,
+        written_id=written_id,
+        mach=mach,
+        pressure_bar=pressure,
+        theta_deg=theta,
+        repeat=repeat,
+        points=tuple(points),
+        origins=origins,
+    )
+
+
+def expand(matrix: RunMatrix, doc: SourceDoc, file: Path, text: str) -> ExpandedMatrix:
+    """Every point of the matrix, in the order written; raises SourceError with every problem."""
+    expander = _Expander(matrix, doc, file)
+    runs = expander.expand()
+    if expander.problems:
+        raise SourceError(expander.problems)
+    return ExpandedMatrix(
+        campaign=matrix.campaign,
+        rig=matrix.rig,
+        file=file,
+        text=text,
+        runs=tuple(runs),
+        csv_files=tuple(expander.csv_cache),
+    )
+
+
+def check_conditions(matrix: ExpandedMatrix, rig: Rig) -> list[Problem]:
+    """Mach, pressure and theta of every run against the rig's ranges."""
+    problems: list[Problem] = []
+    reported: set[tuple[str, str]] = set()
+    for run in matrix.runs:
+        for key, value, allowed, unit in (
+            ("mach", run.mach, rig.mach, ""),
+            ("pressure_bar", run.pressure_bar, rig.pressure_bar, " bar"),
+            ("theta_deg", run.theta_deg, rig.theta_deg, " deg"),
+        ):
+            if allowed.contains(value) or (run.written_id, f"{key}={value}") in reported:
+                continue
+            reported.add((run.written_id, f"{key}={value}"))
+            problems.append(
+                run.origins[key].problem(
+                    f"run {run.written_id}: {key} {value:g} is outside rig '{rig.name}' range "
+                    f"{allowed}{unit}"
+                )
+            )
+    return problems

@@ -1,0 +1,107 @@
+"""CSV trajectories referenced from a run matrix: columns x_mm, y_mm, alpha_deg."""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from .source import Problem
+
+COLUMNS = ("x_mm", "y_mm", "alpha_deg")
+
+
+@dataclass(frozen=True)
+class CsvPose:
+    x_mm: float
+    y_mm: float
+    alpha_deg: float
+    line: int
+
+
+def _fields(line: str) -> list[tuple[str, int]]:
+    """Fields of a comma-separated line with their 1-based columns (no quoting in this format)."""
+    fields, column = [], 1
+    for raw in line.split(","):
+        fields.append((raw.strip(), column + len(raw) - len(raw.lstrip())))
+        column += len(raw) + 1
+    return fields
+
+
+def read_trajectory(path: Path, shown: str, max_rows: int) -> tuple[list[CsvPose], list[Problem]]:
+    """Poses of a trajectory file and every problem in it.
+
+    Blank lines and lines starting with '#' are skipped. Reading stops after
+    `max_rows` + 1 poses, so a huge file cannot fill memory.
+    """
+    problems: list[Problem] = []
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return [], [Problem(shown, 0, 0, "CSV file not found")]
+    except (OSError, UnicodeDecodeError) as exc:
+        return [], [Problem(shown, 0, 0, f"cannot read CSV file: {exc}")]
+
+    header: list[tuple[str, int]] | None = None
+    index: dict[str, int] = {}
+    poses: list[CsvPose] = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        fields = _fields(line)
+        if header is None:
+            header = fields
+            names = [name for name, _ in fields]
+            for name, column in fields:
+                if name not in COLUMNS:
+                    hint = difflib.get_close_matches(name, COLUMNS, n=1)
+                    extra = f"; did you mean '{hint[0]}'?" if hint else ""
+                    problems.append(
+                        Problem(shown, number, column, f"unknown column '{name}'{extra}")
+                    )
+            for name in COLUMNS:
+                if names.count(name) > 1:
+                    problems.append(Problem(shown, number, 1, f"column '{name}' appears twice"))
+                elif name not in names:
+                    problems.append(
+                        Problem(
+                            shown, number, 1, f"missing column '{name}' (need x_mm,y_mm,alpha_deg)"
+                        )
+                    )
+            if problems:
+                return [], problems
+            index = {name: names.index(name) for name in COLUMNS}
+            continue
+        if len(fields) != len(header):
+            problems.append(
+                Problem(shown, number, 1, f"expected {len(header)} fields, found {len(fields)}")
+            )
+            continue
+        values: dict[str, float] = {}
+        for name in COLUMNS:
+            raw, column = fields[index[name]]
+            try:
+                value = float(raw)
+            except ValueError:
+                problems.append(
+                    Problem(shown, number, column, f"{name}: expected a number, got {raw!r}")
+                )
+                continue
+            if not math.isfinite(value):
+                problems.append(
+                    Problem(shown, number, column, f"{name}: must be a finite number, got {raw}")
+                )
+                continue
+            values[name] = value
+        if len(values) == len(COLUMNS):
+            poses.append(CsvPose(line=number, **values))
+        if len(poses) > max_rows:
+            break
+    if header is None:
+        problems.append(
+            Problem(shown, 0, 0, "CSV file is empty (need a header x_mm,y_mm,alpha_deg)")
+        )
+    elif not poses and not problems:
+        problems.append(Problem(shown, 0, 0, "CSV file has a header but no poses"))
+    return poses, problems

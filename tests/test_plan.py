@@ -1,0 +1,227 @@
+"""`cts plan`: mover targets, move times, ordering, formats and exit codes."""
+
+import csv
+import io
+import itertools
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from campaign.cli import main
+from campaign.inputs import open_inputs
+from campaign.plan import plan_matrix
+from cts_core import inverse
+from cts_core.motion import sync_profile
+from schemas.expand import load_matrix
+from schemas.matrix_schema import SCHEMA_PATH, run_matrix_schema
+from schemas.rig import load_rig
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+RIG = load_rig("ttp")
+
+MATRIX = """\
+campaign: plan-test
+runs:
+  - id: A
+    mach: [0.6, 0.8]
+    pressure_bar: 1.0
+    theta_deg: 2
+    settle_s: 0.5
+    repeat: 2
+    points:
+      - {x_mm: 10, y_mm: -5, alpha_deg: 1}
+      - grid: {y_mm: [0, -10], x_mm: {start: 0, stop: 25, step: 10}, alpha_deg: 2}
+  - id: B
+    mach: 0.9
+    pressure_bar: 1.1
+    theta_deg: 0
+    points:
+      - {x_mm: 0, y_mm: 0, alpha_deg: 0}
+      - {x_mm: 400, y_mm: 0, alpha_deg: 0}
+      - {x_mm: 30, y_mm: -20, alpha_deg: 0}
+"""
+
+
+def write(tmp_path, text=MATRIX):
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    return path
+
+
+def run_cli(capsys, *args):
+    with pytest.raises(SystemExit) as info:
+        main(list(args))
+    out, err = capsys.readouterr()
+    return info.value.code or 0, out, err
+
+
+def test_expansion_order_ids_and_repeats(tmp_path):
+    m = load_matrix(write(tmp_path))
+    assert [r.id for r in m.runs] == ["A-M0.6-P1", "A-M0.8-P1", "B"]
+    a = m.runs[0].points
+    # One pass: the pose, then the grid with y outer (written first) and x inner.
+    one_pass = [(p.x_mm, p.y_mm) for p in a[:7]]
+    assert one_pass == [(10, -5), (0, 0), (10, 0), (20, 0), (0, -10), (10, -10), (20, -10)]
+    assert len(a) == 14 and [p.index for p in a] == list(range(1, 15))
+    assert [p.repeat for p in a] == [1] * 7 + [2] * 7
+    assert [p.point for p in a[7:]] == list(range(1, 8))
+    assert all(p.settle_s == 0.5 and p.theta_deg == 2 for p in a)
+    assert m.runs[2].points[0].settle_s == 1.0  # the built-in default
+
+
+def test_plan_json_has_every_promised_key_and_true_values(tmp_path, capsys):
+    code, out, _ = run_cli(capsys, "plan", str(write(tmp_path)), "--format", "json")
+    assert code == 3  # one point is out of the X stroke
+    plan = json.loads(out)
+    assert {"campaign", "points", "total_move_s", "total_s", "refused"} <= plan.keys()
+    assert plan["campaign"] == "plan-test" and plan["refused"] == 1
+    keys = {"run", "index", "mach", "pressure_bar", "theta_deg", "x_mm", "y_mm", "alpha_deg",
+            "dx_mm", "dyf_mm", "dym_mm", "dx_steps", "dyf_steps", "dym_steps", "move_s", "status",
+            "reason"}  # fmt: skip
+    assert all(keys <= p.keys() for p in plan["points"])
+    refused = [p for p in plan["points"] if p["status"] == "refused"]
+    assert len(refused) == 1 and "X mover stroke" in refused[0]["reason"]
+    assert refused[0]["run"] == "B" and refused[0]["index"] == 2 and refused[0]["move_s"] == 0
+
+    ok = [p for p in plan["points"] if p["status"] == "ok"]
+    for p in ok:
+        m = inverse(p["x_mm"], p["y_mm"], p["alpha_deg"], p["theta_deg"])
+        assert p["dx_mm"] == pytest.approx(m.dx_mm, abs=1e-9)
+        assert p["dym_steps"] == round(m.dym_mm * 200)
+    # Move times, recomputed independently from home through every ok point and back.
+    v = [a.max_speed_mm_s for a in RIG.axes]
+    acc = [a.max_accel_mm_s2 for a in RIG.axes]
+    path = [np.zeros(3)] + [np.array([p["dx_mm"], p["dyf_mm"], p["dym_mm"]]) for p in ok]
+    path.append(np.zeros(3))
+    times = [sync_profile(b - a, v, acc).duration_s for a, b in itertools.pairwise(path)]
+    assert [p["move_s"] for p in ok] == pytest.approx(times[:-1])
+    assert plan["total_move_s"] == pytest.approx(sum(times))
+    settle = sum(p["settle_s"] for p in ok)
+    assert plan["total_s"] == pytest.approx(sum(times) + settle)
+
+
+def test_csv_has_the_same_columns(tmp_path, capsys):
+    code, out, _ = run_cli(capsys, "plan", str(write(tmp_path)), "--format", "csv")
+    rows = list(csv.DictReader(io.StringIO(out)))
+    assert code == 3 and len(rows) == 14 * 2 + 3
+    assert rows[0]["run"] == "A-M0.6-P1" and rows[0]["status"] == "ok"
+    assert float(rows[0]["dx_mm"]) == pytest.approx(inverse(10.0, -5.0, 1.0, 2.0).dx_mm)
+
+
+def test_table_exit_0_when_all_ok(tmp_path, capsys):
+    text = MATRIX.replace("      - {x_mm: 400, y_mm: 0, alpha_deg: 0}\n", "")
+    code, out, err = run_cli(capsys, "plan", str(write(tmp_path, text)))
+    assert code == 0, err
+    assert "Run B: Mach 0.9, 1.1 bar, theta 0 deg, 2 points" in out
+    assert "30 points: 30 ok, 0 refused" in out
+
+
+def test_shortest_order_saves_time_and_never_crosses_runs(tmp_path):
+    text = """\
+campaign: zigzag
+runs:
+  - id: Z
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    repeat: 2
+    points:
+      - {x_mm: 0, y_mm: 0, alpha_deg: 0}
+      - {x_mm: 150, y_mm: -40, alpha_deg: 0}
+      - {x_mm: 10, y_mm: 0, alpha_deg: 0}
+      - {x_mm: 140, y_mm: -40, alpha_deg: 0}
+      - {x_mm: 20, y_mm: 0, alpha_deg: 0}
+      - {x_mm: 130, y_mm: -40, alpha_deg: 0}
+  - id: Y
+    mach: 0.9
+    pressure_bar: 1.0
+    theta_deg: 0
+    points:
+      - {x_mm: 5, y_mm: 0, alpha_deg: 0}
+      - {x_mm: 145, y_mm: -40, alpha_deg: 0}
+"""
+    inputs = open_inputs(write(tmp_path, text), None)
+    written = plan_matrix(inputs.matrix, inputs.rig, "as-written")
+    short = plan_matrix(inputs.matrix, inputs.rig, "shortest")
+    assert short.total_move_s < 0.6 * written.total_move_s
+    assert short.written_order_move_s == pytest.approx(written.total_move_s)
+    # Same points, each run kept together and in run order; both passes in the same order.
+    assert [p.point.run for p in short.points] == [p.point.run for p in written.points]
+    order = [p.point.point for p in short.points if p.point.run == "Z"]
+    assert sorted(order[:6]) == list(range(1, 7)) and order[:6] == order[6:]
+    # The optimal zigzag removal: the near points together, then the far ones.
+    assert [p.point.x_mm for p in short.points[:6]] in (
+        [0, 10, 20, 130, 140, 150],
+        [0, 10, 20, 150, 140, 130],
+    )
+
+
+def test_examples_are_valid(capsys):
+    for name in ("quick-demo.yaml", "store-separation.yaml"):
+        code, out, err = run_cli(capsys, "validate", str(EXAMPLES / name))
+        assert code == 0, err
+        assert "valid" in out
+
+
+def test_published_schema_is_current():
+    assert json.loads(SCHEMA_PATH.read_text()) == run_matrix_schema()
+
+
+def test_schema_refuses_unknown_keys_for_editors():
+    schema = run_matrix_schema()
+    assert schema["additionalProperties"] is False
+    pose = schema["$defs"]["PosePoint"]
+    assert pose["additionalProperties"] is False
+    assert set(pose["required"]) == {"x_mm", "y_mm", "alpha_deg"}
+
+
+def test_rig_from_the_matrix_is_relative_to_it(tmp_path, capsys):
+    rig_text = (Path(__file__).parent.parent / "schemas/rigs/ttp.yaml").read_text()
+    (tmp_path / "rigs").mkdir()
+    (tmp_path / "rigs/narrow.yaml").write_text(
+        rig_text.replace("name: ttp", "name: narrow").replace(
+            "{min: -50, max: 300}", "{min: 0, max: 20}"
+        )
+    )
+    text = MATRIX.replace("campaign: plan-test\n", "campaign: plan-test\nrig: rigs/narrow.yaml\n")
+    code, out, _ = run_cli(capsys, "plan", str(write(tmp_path, text)), "--format", "json")
+    plan = json.loads(out)
+    assert plan["rig"] == "narrow"
+    assert code == 3 and plan["refused"] > 1
+    # --rig overrides the matrix's own rig.
+    code, out, _ = run_cli(
+        capsys, "plan", str(write(tmp_path, text)), "--rig", "ttp", "--format", "json"
+    )
+    assert json.loads(out)["rig"] == "ttp" and json.loads(out)["refused"] == 1
+
+
+def test_missing_rig_named_by_the_matrix(tmp_path, capsys):
+    text = MATRIX.replace("campaign: plan-test\n", "campaign: plan-test\nrig: nowhere.yaml\n")
+    code, _, err = run_cli(capsys, "plan", str(write(tmp_path, text)))
+    assert code == 2
+    assert "rig 'nowhere.yaml' named by this matrix" in err
+    assert "no such rig file" in err
+
+
+def test_move_time_of_a_single_long_x_move(tmp_path):
+    text = (
+        MATRIX.split("  - id: B")[0]
+        .replace("mach: [0.6, 0.8]", "mach: 0.6")
+        .replace("repeat: 2", "repeat: 1")
+    )
+    text = text.replace(
+        "      - grid: {y_mm: [0, -10], x_mm: {start: 0, stop: 25, step: 10}, alpha_deg: 2}\n", ""
+    )
+    text = text.replace(
+        "{x_mm: 10, y_mm: -5, alpha_deg: 1}", "{x_mm: 100, y_mm: 0, alpha_deg: 0}"
+    ).replace("theta_deg: 2", "theta_deg: 0")
+    inputs = open_inputs(write(tmp_path, text), None)
+    plan = plan_matrix(inputs.matrix, inputs.rig)
+    # 100 mm at 5 mm/s with 20 mm/s^2 ramps: 100/5 + 5/20, there and back.
+    assert plan.points[0].move_s == pytest.approx(20.25)
+    assert plan.total_move_s == pytest.approx(40.5)
+    assert plan.total_s == pytest.approx(40.5 + 0.5)
+    assert math.isclose(plan.return_move_s, 20.25)
