@@ -173,10 +173,17 @@ def join_path(path: Path) -> str:
     return text or "(document)"
 
 
+def _first_line(exc: Exception) -> str:
+    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+
+
 def load_yaml(text: str, file: str) -> SourceDoc:
     """Parse one YAML document; raises SourceError with every problem found."""
     doc = SourceDoc(file=file, data=None)
-    loader = _Loader(text)
+    try:
+        loader = _Loader(text)
+    except yaml.YAMLError as exc:  # e.g. control characters, caught while reading the stream
+        raise SourceError([Problem(file, 1, 1, f"YAML error: {_first_line(exc)}")]) from None
     try:
         root = loader.get_single_node()
         if root is None:
@@ -191,7 +198,7 @@ def load_yaml(text: str, file: str) -> SourceDoc:
             what += f" ({exc.context} started at line {exc.context_mark.line + 1})"
         raise SourceError([Problem(file, line, col, f"YAML syntax error: {what}")]) from None
     except yaml.YAMLError as exc:
-        raise SourceError([Problem(file, 1, 1, f"YAML error: {exc}")]) from None
+        raise SourceError([Problem(file, 1, 1, f"YAML error: {_first_line(exc)}")]) from None
     finally:
         loader.dispose()
     if builder.problems:

@@ -12,7 +12,7 @@ from cts_core.motion import move_time_s, sync_profile
 
 def single_axis_time(d, v, a):
     d = abs(d)
-    if d == 0:
+    if d <= 1e-6:  # below a nanometre a mover counts as still
         return 0.0
     return 2 * math.sqrt(d / a) if d <= v * v / a else d / v + v / a
 
