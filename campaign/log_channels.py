@@ -1,0 +1,183 @@
+"""The channels of a campaign log and the JSON Schema of each (docs/log-format.md).
+
+Every channel is JSON-encoded with a JSON Schema, so Foxglove shows the log as
+it is; `/foxglove/log` and `/cts/pose` use Foxglove's well-known schemas
+(foxglove.Log, foxglove.FrameTransform) for its Log and 3D panels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+_NUMBER = {"type": "number"}
+_INT = {"type": "integer"}
+_TEXT = {"type": "string"}
+_POSE_MOVERS = {
+    "type": "object",
+    "properties": {k: _NUMBER for k in ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")},
+    "required": ["x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm"],
+}
+_NULLABLE_POSE = {"anyOf": [_POSE_MOVERS, {"type": "null"}]}
+_TIME = {
+    "type": "object",
+    "properties": {"sec": _INT, "nsec": _INT},
+    "required": ["sec", "nsec"],
+}
+
+
+@dataclass(frozen=True)
+class Channel:
+    topic: str
+    schema_name: str
+    schema: dict[str, Any]
+
+
+def _object(title: str, properties: dict[str, Any], required: list[str]) -> dict[str, Any]:
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": title,
+        "type": "object",
+        "properties": properties,
+        "required": required,
+    }
+
+
+POINT = Channel(
+    "/cts/point",
+    "cts.PointDecision",
+    _object(
+        "One operator decision at one point",
+        {
+            "run": _TEXT,
+            "index": _INT,
+            "repeat": _INT,
+            "point": _INT,
+            "attempt": _INT,
+            "decision": {"enum": ["accepted", "repeated", "skipped", "aborted"]},
+            "mach": _NUMBER,
+            "pressure_bar": _NUMBER,
+            "theta_deg": _NUMBER,
+            "commanded": _POSE_MOVERS,
+            "measured": _NULLABLE_POSE,
+            "error": _NULLABLE_POSE,
+            "in_tolerance": {"type": ["boolean", "null"]},
+            "note": _TEXT,
+            "operator": _TEXT,
+            "reason": _TEXT,
+            "move_s": _NUMBER,
+            "settle_s": _NUMBER,
+        },
+        ["run", "index", "attempt", "decision", "mach", "pressure_bar", "theta_deg",
+         "commanded", "measured", "in_tolerance", "note"],
+    ),
+)  # fmt: skip
+
+SAMPLE = Channel(
+    "/cts/samples",
+    "cts.PotSample",
+    _object(
+        "Potentiometer sample of the three movers",
+        {
+            "run": _TEXT,
+            "index": _INT,
+            "attempt": _INT,
+            "phase": {"enum": ["move", "settle", "idle"]},
+            **{f"{a}_counts": _NUMBER for a in ("dx", "dyf", "dym")},
+            **{f"{a}_mm": _NUMBER for a in ("dx", "dyf", "dym")},
+        },
+        ["run", "index", "attempt", "phase", "dx_counts", "dyf_counts", "dym_counts",
+         "dx_mm", "dyf_mm", "dym_mm"],
+    ),
+)  # fmt: skip
+
+COMMAND = Channel(
+    "/cts/command",
+    "cts.Command",
+    _object(
+        "A command sent to the CTS driver",
+        {
+            "kind": _TEXT,
+            "run": _TEXT,
+            "index": _INT,
+            "attempt": _INT,
+            **{f"{a}_steps": _INT for a in ("dx", "dyf", "dym")},
+            **{f"{a}_mm": _NUMBER for a in ("dx", "dyf", "dym")},
+        },
+        ["kind"],
+    ),
+)
+
+CONDITIONS = Channel(
+    "/cts/conditions",
+    "cts.TunnelConditions",
+    _object(
+        "Tunnel conditions acknowledged by the operator for a run",
+        {
+            "run": _TEXT,
+            "mach": _NUMBER,
+            "pressure_bar": _NUMBER,
+            "theta_deg": _NUMBER,
+            "operator": _TEXT,
+        },
+        ["run", "mach", "pressure_bar", "theta_deg"],
+    ),
+)
+
+EVENT = Channel(
+    "/cts/event",
+    "cts.Event",
+    _object(
+        "A campaign event: start, stop, fault, operator action",
+        {"kind": _TEXT, "message": _TEXT, "level": {"enum": ["info", "warning", "error"]}},
+        ["kind", "message", "level"],
+    ),
+)
+
+FOXGLOVE_LOG = Channel(
+    "/foxglove/log",
+    "foxglove.Log",
+    _object(
+        "foxglove.Log",
+        {
+            "timestamp": _TIME,
+            "level": {"type": "integer", "enum": [0, 1, 2, 3, 4, 5]},
+            "message": _TEXT,
+            "name": _TEXT,
+            "file": _TEXT,
+            "line": _INT,
+        },
+        ["timestamp", "level", "message", "name", "file", "line"],
+    ),
+)
+
+_VECTOR3 = {
+    "type": "object",
+    "properties": {"x": _NUMBER, "y": _NUMBER, "z": _NUMBER},
+    "required": ["x", "y", "z"],
+}
+_QUATERNION = {
+    "type": "object",
+    "properties": {"x": _NUMBER, "y": _NUMBER, "z": _NUMBER, "w": _NUMBER},
+    "required": ["x", "y", "z", "w"],
+}
+
+POSE_TRANSFORM = Channel(
+    "/cts/pose",
+    "foxglove.FrameTransform",
+    _object(
+        "foxglove.FrameTransform",
+        {
+            "timestamp": _TIME,
+            "parent_frame_id": _TEXT,
+            "child_frame_id": _TEXT,
+            "translation": _VECTOR3,
+            "rotation": _QUATERNION,
+        },
+        ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"],
+    ),
+)
+
+ALL_CHANNELS = (POINT, SAMPLE, COMMAND, CONDITIONS, EVENT, FOXGLOVE_LOG, POSE_TRANSFORM)
+
+FOXGLOVE_LEVEL = {"info": 2, "warning": 3, "error": 4}

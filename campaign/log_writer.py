@@ -1,0 +1,143 @@
+"""A crash-safe MCAP campaign log.
+
+Durability, the reason this is more than `mcap.writer.Writer`:
+- `write_durable` (operator decisions, campaign events) closes the chunk in
+  progress, writes it, flushes and fsyncs before returning, so a decision is
+  on disk before the next move begins.
+- Everything else is buffered and reaches the disk within `flush_interval_s`
+  (1 s): every write checks the clock, and the runner calls `flush()` before
+  it blocks (waiting for the operator).
+- After a crash (even kill -9) the file has no summary or footer, which the
+  standard MCAP readers refuse; `campaign.log_reader` reads it record by record
+  up to the last complete chunk. At most the samples of the last second are lost.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any, BinaryIO
+
+from mcap.writer import CompressionType, Writer
+
+from . import __version__
+from .log_channels import ALL_CHANNELS, EVENT, FOXGLOVE_LEVEL, FOXGLOVE_LOG, Channel
+
+PROFILE = "cts"
+_ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+
+
+def sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def now_ns() -> int:
+    return time.time_ns()
+
+
+class LogWriter:
+    """Writes one campaign log. Use as a context manager: the log is finished on every exit."""
+
+    def __init__(self, path: Path, flush_interval_s: float = 1.0) -> None:
+        self.path = path
+        self.flush_interval_s = flush_interval_s
+        self._file: BinaryIO = open(path, "xb")  # never overwrite an earlier log
+        self._writer = Writer(self._file, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
+        self._writer.start(profile=PROFILE, library=f"cts {__version__}")
+        self._channel_ids: dict[str, int] = {}
+        self._sequence = 0
+        self._last_flush = time.monotonic()
+        self._closed = False
+        for channel in ALL_CHANNELS:
+            self._register(channel)
+        self.flush(durable=True)
+
+    def _register(self, channel: Channel) -> None:
+        schema_id = self._writer.register_schema(
+            name=channel.schema_name,
+            encoding="jsonschema",
+            data=json.dumps(channel.schema).encode(),
+        )
+        self._channel_ids[channel.topic] = self._writer.register_channel(
+            topic=channel.topic, message_encoding="json", schema_id=schema_id
+        )
+
+    def metadata(self, name: str, values: dict[str, str]) -> None:
+        self._writer.add_metadata(name, values)
+
+    def attach(self, name: str, data: bytes, media_type: str = "application/yaml") -> None:
+        t = now_ns()
+        self._writer.add_attachment(
+            create_time=t, log_time=t, name=name, media_type=media_type, data=data
+        )
+
+    def write(
+        self, channel: Channel, payload: dict[str, Any], log_time_ns: int | None = None
+    ) -> None:
+        """Buffer one message; it reaches the disk within flush_interval_s."""
+        t = now_ns() if log_time_ns is None else log_time_ns
+        self._sequence += 1
+        self._writer.add_message(
+            channel_id=self._channel_ids[channel.topic],
+            log_time=t,
+            data=_ENCODE(payload).encode(),
+            publish_time=t,
+            sequence=self._sequence,
+        )
+        if time.monotonic() - self._last_flush >= self.flush_interval_s:
+            self.flush()
+
+    def write_durable(self, channel: Channel, payload: dict[str, Any]) -> None:
+        """Write one message and return only once it is on disk (flushed and fsynced)."""
+        self.write(channel, payload)
+        self.flush(durable=True)
+
+    def event(self, kind: str, message: str, level: str = "info") -> None:
+        """A campaign event, durable, also as a foxglove.Log line for Foxglove's Log panel."""
+        t = now_ns()
+        self.write(EVENT, {"kind": kind, "message": message, "level": level}, t)
+        self.write(
+            FOXGLOVE_LOG,
+            {
+                "timestamp": {"sec": t // 1_000_000_000, "nsec": t % 1_000_000_000},
+                "level": FOXGLOVE_LEVEL[level],
+                "message": message,
+                "name": kind,
+                "file": "",
+                "line": 0,
+            },
+            t,
+        )
+        self.flush(durable=True)
+
+    def flush(self, durable: bool = False) -> None:
+        """Write the chunk in progress; with durable, also fsync."""
+        self._writer.flush()
+        if durable:
+            os.fsync(self._file.fileno())
+        self._last_flush = time.monotonic()
+
+    def close(self) -> None:
+        """Finish the file (summary, footer) so that every MCAP reader opens it."""
+        if self._closed:
+            return
+        self._closed = True
+        self._writer.finish()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+
+    def __enter__(self) -> LogWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def finite_or_none(value: float) -> float | None:
+    """JSON has no NaN: a value that could not be measured is null."""
+    return value if math.isfinite(value) else None

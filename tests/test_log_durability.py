@@ -1,0 +1,108 @@
+"""The campaign log: a normal MCAP file when finished, readable up to the last record when not."""
+
+import json
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mcap.reader import make_reader
+
+from campaign.log_channels import POINT, SAMPLE
+from campaign.log_reader import read_log
+from campaign.log_writer import LogWriter
+
+
+def sample(i):
+    return {"run": "R", "index": 1, "attempt": 1, "phase": "move", "dx_counts": 2000 + i,
+            "dyf_counts": 32768, "dym_counts": 32768, "dx_mm": i * 0.005, "dyf_mm": 0.0,
+            "dym_mm": 0.0}  # fmt: skip
+
+
+def decision(k):
+    pose = {"x_mm": k, "y_mm": 0.0, "alpha_deg": 0.0, "dx_mm": k, "dyf_mm": 0.0, "dym_mm": 0.0}
+    return {"run": "R", "index": k, "attempt": 1, "decision": "accepted", "mach": 0.8,
+            "pressure_bar": 1.0, "theta_deg": 0.0, "commanded": pose, "measured": pose,
+            "in_tolerance": True, "note": f"n{k}"}  # fmt: skip
+
+
+def write_campaign(path, decisions=12, samples_per_point=40):
+    """A log as the runner writes it; returns the file size after each durable decision."""
+    sizes = []
+    with LogWriter(path) as log:
+        log.metadata("cts", {"campaign": "c"})
+        log.attach("matrix.yaml", b"campaign: c\n")
+        for k in range(1, decisions + 1):
+            for i in range(samples_per_point):
+                log.write(SAMPLE, sample(i))
+            log.write_durable(POINT, decision(k))
+            sizes.append(path.stat().st_size)
+    return sizes
+
+
+def test_finished_log_is_standard_mcap(tmp_path):
+    path = tmp_path / "a.mcap"
+    write_campaign(path)
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        topics = [ch.topic for _, ch, _ in reader.iter_messages()]
+        summary = reader.get_summary()
+    assert topics.count("/cts/point") == 12 and topics.count("/cts/samples") == 480
+    assert {s.name for s in summary.schemas.values()} >= {"cts.PointDecision", "foxglove.Log"}
+    raw = read_log(path)
+    assert raw.complete and raw.recovery_note == "finished cleanly"
+    assert [d["note"] for d in raw.decode("/cts/point")] == [f"n{k}" for k in range(1, 13)]
+    assert len(raw.decode("/cts/samples")) == 480
+    assert raw.metadata["cts"] == {"campaign": "c"}
+    assert raw.attachments["matrix.yaml"] == b"campaign: c\n"
+
+
+def test_never_overwrites_an_earlier_log(tmp_path):
+    path = tmp_path / "a.mcap"
+    write_campaign(path, decisions=1)
+    with pytest.raises(FileExistsError):
+        LogWriter(path)
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory):
+    path = tmp_path_factory.mktemp("log") / "full.mcap"
+    sizes = write_campaign(path)
+    return path.read_bytes(), sizes
+
+
+@settings(max_examples=200)
+@given(cut=st.integers(min_value=0, max_value=10**9))
+def test_cut_anywhere_keeps_every_decision_written_before(written, tmp_path_factory, cut):
+    data, sizes = written
+    cut = 8 + cut % (len(data) - 8)
+    path = tmp_path_factory.mktemp("cut") / "cut.mcap"
+    path.write_bytes(data[:cut])
+    raw = read_log(path)  # never raises
+    notes = [d["note"] for d in raw.decode("/cts/point")]
+    durable = sum(1 for s in sizes if s <= cut)
+    assert notes == [f"n{k}" for k in range(1, len(notes) + 1)]  # a prefix, in order
+    assert len(notes) >= durable  # nothing made durable before the cut is lost
+    assert not raw.complete or cut == len(data)
+    assert raw.bytes_read <= cut
+
+
+def test_corrupt_chunk_stops_reading_there(written, tmp_path):
+    data, sizes = written
+    damaged = bytearray(data)
+    middle = sizes[5] + 40  # inside the chunk written for decision 7
+    damaged[middle] ^= 0xFF
+    path = tmp_path / "bad.mcap"
+    path.write_bytes(bytes(damaged))
+    raw = read_log(path)
+    notes = [d["note"] for d in raw.decode("/cts/point")]
+    assert notes == [f"n{k}" for k in range(1, 7)]
+    assert "damaged record" in raw.recovery_note or "cut off" in raw.recovery_note
+
+
+def test_samples_reach_the_disk_within_the_flush_interval(tmp_path):
+    path = tmp_path / "s.mcap"
+    log = LogWriter(path, flush_interval_s=0.0)  # every write flushes
+    log.write(SAMPLE, sample(1))
+    raw = read_log(path)  # the writer is still open: as after a crash
+    assert [json.loads(d)["dx_counts"] for _, d in raw.messages["/cts/samples"]] == [2001]
+    log.close()
