@@ -11,6 +11,7 @@ from .errors import KinematicsError, LimitError
 from .geometry import CtsGeometry
 from .kinematics import Movers, Pose, forward, inverse
 from .limits import Range, Workspace, check_movers_one
+from .scene import CollisionModel
 from .steps import StepsPerMm, StepTargets, to_steps
 
 AXIS_NAMES = ("dx", "dyf", "dym")
@@ -67,6 +68,9 @@ class Rig:
     mach: Range
     pressure_bar: Range
     description: str = ""
+    # The software collision envelope; None only for a rig file without a
+    # `collision:` section, on which `cts_core.scene.scene_for` refuses to plan.
+    collision: CollisionModel | None = None
 
     @property
     def workspace(self) -> Workspace:

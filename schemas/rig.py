@@ -5,11 +5,13 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from pydantic import Field, PositiveFloat, PositiveInt, field_validator
+from pydantic import Field, PositiveFloat, PositiveInt, field_validator, model_validator
 
 from cts_core.geometry import CtsGeometry
 from cts_core.limits import Range
 from cts_core.rig import Axes, AxisConfig, PotCalibration, Rig
+from cts_core.scene import AccessHole, CollisionModel, FixedBody, SectionWalls, StingShape
+from cts_core.shapes import BodyOfRevolution, PolygonOutline, Shape
 
 from .common import RangeSpec, Strict
 from .source import Problem, SourceError, load_yaml
@@ -63,6 +65,79 @@ class TunnelSpec(Strict):
     pressure_bar: RangeSpec
 
 
+class SectionSpec(Strict):
+    floor_y_mm: float = Field(description="Lower wall's surface, model frame")
+    height_mm: PositiveFloat
+    upstream_x_mm: float = Field(description="Where the section starts (drawing only)")
+    length_mm: PositiveFloat
+    upper_wall_thickness_mm: PositiveFloat
+
+
+class AccessHoleSpec(Strict):
+    x_min_mm: float
+    x_max_mm: float
+
+    @model_validator(mode="after")
+    def _ordered(self) -> AccessHoleSpec:
+        if not self.x_min_mm < self.x_max_mm:
+            raise ValueError("x_min_mm must be below x_max_mm")
+        return self
+
+
+class StingSpec(Strict):
+    diameter_mm: PositiveFloat
+    tip_diameter_mm: PositiveFloat
+
+
+class RevolutionSpec(Strict):
+    nose_x_mm: float
+    axis_y_mm: float = 0.0
+    length_mm: PositiveFloat
+    nose_length_mm: float = Field(ge=0)
+    diameter_mm: PositiveFloat
+
+
+class OutlineSpec(Strict):
+    """Exactly one of a body of revolution or a polygon."""
+
+    body_of_revolution: RevolutionSpec | None = None
+    polygon_mm: list[tuple[float, float]] | None = Field(default=None, min_length=3)
+
+    @model_validator(mode="after")
+    def _one_shape(self) -> OutlineSpec:
+        if (self.body_of_revolution is None) == (self.polygon_mm is None):
+            raise ValueError("give exactly one of body_of_revolution or polygon_mm")
+        return self
+
+    def to_shape(self) -> Shape:
+        if self.polygon_mm is not None:
+            return PolygonOutline(tuple(tuple(p) for p in self.polygon_mm))
+        return BodyOfRevolution(**self.body_of_revolution.model_dump())
+
+
+class ParentPartSpec(OutlineSpec):
+    name: str = Field(min_length=1)
+
+
+class CollisionSpec(Strict):
+    margin_mm: PositiveFloat
+    section: SectionSpec
+    access_hole: AccessHoleSpec
+    sting: StingSpec
+    store: OutlineSpec
+    parent: list[ParentPartSpec] = Field(default_factory=list)
+
+    def to_model(self) -> CollisionModel:
+        return CollisionModel(
+            margin_mm=self.margin_mm,
+            section=SectionWalls(**self.section.model_dump()),
+            access_hole=AccessHole(**self.access_hole.model_dump()),
+            sting=StingShape(**self.sting.model_dump()),
+            store=self.store.to_shape(),
+            parent=tuple(FixedBody(p.name, p.to_shape()) for p in self.parent),
+        )
+
+
 class RigFile(Strict):
     """A rig file as written on disk."""
 
@@ -73,6 +148,9 @@ class RigFile(Strict):
     mobile_rail_travel_mm: PositiveFloat
     axes: AxesSpec
     tunnel: TunnelSpec
+    # Optional so that a kinematics-only rig still loads; without it nothing
+    # may move (cts_core.scene.scene_for refuses).
+    collision: CollisionSpec | None = None
 
     def to_rig(self) -> Rig:
         def axis(spec: AxisSpec) -> AxisConfig:
@@ -94,6 +172,7 @@ class RigFile(Strict):
             mobile_rail_travel_mm=self.mobile_rail_travel_mm,
             mach=Range(self.tunnel.mach.min, self.tunnel.mach.max),
             pressure_bar=Range(self.tunnel.pressure_bar.min, self.tunnel.pressure_bar.max),
+            collision=None if self.collision is None else self.collision.to_model(),
         )
 
 

@@ -43,3 +43,24 @@ axes:
 tunnel:                         # the TTP's operating envelope (paper, abstract)
   mach: {min: 0.2, max: 1.3}
   pressure_bar: {min: 0.5, max: 1.2}
+
+# The software collision envelope (docs/collision.md), in the model frame:
+# origin at P_M with all torpedoes at zero and theta = 0, X downstream, Y up.
+# The sting enters through the upper wall; the store hangs below the parent.
+collision:
+  margin_mm: 3                    # ASSUMED: least clearance a move may keep from any fixed part
+  section:                        # paper: 0.25 m x 0.30 m x 0.85 m
+    floor_y_mm: -130              # ASSUMED: lower wall 130 mm below P_M at rest
+    height_mm: 300                # ASSUMED: the 0.30 m side is the height (pitch plane)
+    upstream_x_mm: -330           # ASSUMED: the section starts 330 mm upstream of P_M at rest
+    length_mm: 850                # paper
+    upper_wall_thickness_mm: 20   # ASSUMED
+  access_hole: {x_min_mm: 260, x_max_mm: 700}   # ASSUMED: slot in the upper wall for the sting
+  sting: {diameter_mm: 16, tip_diameter_mm: 12} # ASSUMED: P1-P2 and P2-P_M diameters
+  store:                          # ASSUMED: generic store, balance centre (P_M) 120 mm behind the nose
+    body_of_revolution: {nose_x_mm: -120, length_mm: 150, nose_length_mm: 45, diameter_mm: 20}  # ASSUMED
+  parent:                         # ASSUMED: generic fuselage and pylon above the store
+    - name: parent fuselage
+      body_of_revolution: {nose_x_mm: -300, axis_y_mm: 55, length_mm: 420, nose_length_mm: 100, diameter_mm: 50}  # ASSUMED
+    - name: parent pylon
+      polygon_mm: [[-75, 16], [-15, 16], [-15, 40], [-75, 40]]   # ASSUMED

@@ -1,0 +1,193 @@
+"""Plane shapes of the collision envelope and the distances between them.
+
+Everything is in the pitch plane, millimetres, arrays of points with a last
+axis of length 2 (x, y). The distance functions broadcast over any leading
+axes, so one call checks many poses at once.
+
+Outlines that are curved (an ogive nose) become polygons whose chords lie
+inside the true curve. Each compiled `Outline` therefore carries
+`tolerance_mm`, the largest gap between a chord and its arc (the sagitta);
+the checks treat the outline as the polygon grown by that much, which
+contains the true body.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class BodyOfRevolution:
+    """A tangent-ogive nose on a cylinder with a flat base, nose pointing upstream (-X).
+
+    Placed in its owner's frame: the nose tip at (nose_x_mm, axis_y_mm), the
+    base at nose_x_mm + length_mm. nose_length_mm is 0 (a flat front) or at
+    least the radius (a tangent ogive needs it).
+    """
+
+    nose_x_mm: float
+    length_mm: float
+    nose_length_mm: float
+    diameter_mm: float
+    axis_y_mm: float = 0.0
+
+    def __post_init__(self) -> None:
+        values = (self.nose_x_mm, self.length_mm, self.nose_length_mm, self.diameter_mm)
+        if not all(math.isfinite(v) for v in (*values, self.axis_y_mm)):
+            raise ValueError("body of revolution: every value must be finite")
+        if self.length_mm <= 0 or self.diameter_mm <= 0:
+            raise ValueError("body of revolution: length_mm and diameter_mm must be positive")
+        radius = self.diameter_mm / 2.0
+        if not (self.nose_length_mm == 0 or radius <= self.nose_length_mm <= self.length_mm):
+            raise ValueError(
+                f"body of revolution: nose_length_mm={self.nose_length_mm:g} must be 0 or "
+                f"between the radius ({radius:g}) and the length ({self.length_mm:g})"
+            )
+
+
+@dataclass(frozen=True)
+class PolygonOutline:
+    """A simple polygon given by its vertices, in its owner's frame."""
+
+    vertices_mm: tuple[tuple[float, float], ...]
+
+    def __post_init__(self) -> None:
+        if len(self.vertices_mm) < 3:
+            raise ValueError("polygon: at least 3 vertices are needed")
+        v = np.asarray(self.vertices_mm, dtype=np.float64)
+        if v.shape != (len(self.vertices_mm), 2) or not np.isfinite(v).all():
+            raise ValueError("polygon: vertices must be finite [x, y] pairs")
+        if abs(_signed_area(v)) <= 1e-9:
+            raise ValueError("polygon: the vertices enclose no area")
+
+
+Shape = BodyOfRevolution | PolygonOutline
+
+
+@dataclass(frozen=True, eq=False)
+class Outline:
+    """A closed polygon ready for the checks.
+
+    Edge i runs from vertex i to vertex i + 1 (the last back to the first);
+    `edge_regions` and `vertex_regions` name the part of the body each lies on
+    ("nose", "body", "base"), for reasons a person reads.
+    """
+
+    vertices_mm: np.ndarray
+    edge_regions: tuple[str, ...]
+    vertex_regions: tuple[str, ...]
+    tolerance_mm: float
+
+    @property
+    def edges_mm(self) -> tuple[np.ndarray, np.ndarray]:
+        """Edge start and end points, each of shape (K, 2)."""
+        return self.vertices_mm, np.roll(self.vertices_mm, -1, axis=0)
+
+
+def _signed_area(v: np.ndarray) -> float:
+    x, y = v[:, 0], v[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def outline_of(shape: Shape, nose_segments: int = 8) -> Outline:
+    """The polygon of a shape, with the region of every edge and its chord tolerance."""
+    if isinstance(shape, PolygonOutline):
+        v = np.asarray(shape.vertices_mm, dtype=np.float64)
+        n = len(v)
+        return Outline(v, ("outline",) * n, ("outline",) * n, 0.0)
+    return _revolution_outline(shape, nose_segments)
+
+
+def _revolution_outline(b: BodyOfRevolution, n: int) -> Outline:
+    r = b.diameter_mm / 2.0
+    tip_x, base_x, y0 = b.nose_x_mm, b.nose_x_mm + b.length_mm, b.axis_y_mm
+    if b.nose_length_mm == 0:  # flat front
+        v = [(tip_x, y0 + r), (base_x, y0 + r), (base_x, y0 - r), (tip_x, y0 - r)]
+        return Outline(
+            np.asarray(v), ("body", "base", "body", "nose"), ("nose", "base", "base", "nose"), 0.0
+        )
+    # Tangent ogive: a circular arc of radius rho through the tip, tangent to
+    # the cylinder at the shoulder. Equal angle steps give chords of equal
+    # sagitta rho (1 - cos(step / 2)): the tolerance of the polygon.
+    ln = b.nose_length_mm
+    rho = (r * r + ln * ln) / (2.0 * r)
+    cx, cy = tip_x + ln, y0 + r - rho  # arc centre
+    psi_tip = math.atan2(y0 - cy, tip_x - cx)
+    psi = np.linspace(psi_tip, math.pi / 2.0, n + 1)
+    xs, ys = cx + rho * np.cos(psi), cy + rho * np.sin(psi)
+    xs[0], ys[0], xs[-1], ys[-1] = tip_x, y0, tip_x + ln, y0 + r  # exact ends
+    tolerance = rho * (1.0 - math.cos((math.pi / 2.0 - psi_tip) / n / 2.0))
+    # Upper side from the tip to the shoulder, the base, then the lower side
+    # back towards the tip (mirror image; the tip is not repeated).
+    upper = list(zip(xs.tolist(), ys.tolist(), strict=True))
+    lower = [(x, 2.0 * y0 - y) for x, y in reversed(upper[1:])]
+    has_body = b.length_mm > ln
+    base = [(base_x, y0 + r), (base_x, y0 - r)] if has_body else []
+    vertices = [*upper, *base, *lower]
+    regions = ["nose"] + ["body"] * n + ["base"] * len(base) + ["body"] + ["nose"] * (n - 1)
+    if has_body:
+        edges = ["nose"] * n + ["body", "base", "body"] + ["nose"] * n
+    else:  # all nose: the shoulders are the base corners
+        edges = ["nose"] * n + ["base"] + ["nose"] * n
+    return Outline(np.asarray(vertices), tuple(edges), tuple(regions), tolerance)
+
+
+def cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """z component of a x b for arrays of 2-vectors."""
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def segment_parameter(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """t in [0, 1] of the point of segment a-b nearest to p."""
+    ab = b - a
+    denom = np.sum(ab * ab, axis=-1)
+    t = np.sum((p - a) * ab, axis=-1) / np.where(denom > 0.0, denom, 1.0)
+    return np.clip(t, 0.0, 1.0)
+
+
+def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points p to segments a-b (broadcast), mm."""
+    t = segment_parameter(p, a, b)[..., None]
+    d = p - a - t * (b - a)
+    return np.sqrt(np.sum(d * d, axis=-1))
+
+
+def segments_cross(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """True where segment a-b properly crosses segment c-d (broadcast).
+
+    Touching and collinear overlaps are not counted: there an end point lies
+    on the other segment, so the point-to-segment distances are already zero.
+    """
+    o1 = cross2(b - a, c - a)
+    o2 = cross2(b - a, d - a)
+    o3 = cross2(d - c, a - c)
+    o4 = cross2(d - c, b - c)
+    return (o1 * o2 < 0.0) & (o3 * o4 < 0.0)
+
+
+def segment_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Distance between segments a-b and c-d (broadcast), mm.
+
+    In the plane two segments that do not cross are nearest at an end point
+    of one of them, so the minimum of four point-to-segment distances is exact.
+    """
+    four = np.minimum(
+        np.minimum(point_segment_distance(a, c, d), point_segment_distance(b, c, d)),
+        np.minimum(point_segment_distance(c, a, b), point_segment_distance(d, a, b)),
+    )
+    return np.where(segments_cross(a, b, c, d), 0.0, four)
+
+
+def points_in_polygon(p: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """True where points p (..., 2) lie strictly inside the closed polygon (J, 2): even-odd rule."""
+    px, py = p[..., 0][..., None], p[..., 1][..., None]
+    ax, ay = polygon[:, 0], polygon[:, 1]
+    bx, by = np.roll(ax, -1), np.roll(ay, -1)
+    straddles = (ay > py) != (by > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_at = ax + (py - ay) * (bx - ax) / (by - ay)
+    hits = straddles & (px < x_at)
+    return (np.count_nonzero(hits, axis=-1) % 2) == 1
