@@ -134,7 +134,8 @@ def _pose_chunk(scene, dx, dyf, dym, theta) -> _Candidate:
     # the exact distance, nearest pairs first so the cut bites early. The store
     # has a second filter, the capsule that holds it; exact store-to-polygon
     # distances (the costly pair) run only where that capsule is near enough.
-    # Bounds never exceed the exact clearance, so no nearest pair is skipped.
+    # Bounds never exceed the exact clearance where it is positive, so no
+    # nearest pair is skipped.
     lo, hi = store.min(axis=1), store.max(axis=1)
     boxes = [(np.minimum(a, b) - r, np.maximum(a, b) + r) for a, b, r, _ in capsules]
     boxes.append((lo - scene.store.tolerance_mm, hi + scene.store.tolerance_mm))
@@ -147,7 +148,9 @@ def _pose_chunk(scene, dx, dyf, dym, theta) -> _Candidate:
             pairs.append((float(np.median(gap)), which, part, gap))
     hull_a, hull_b = _store_axis(scene, pm, np.asarray(n.alpha_deg))
     for _, which, part, gap in sorted(pairs, key=lambda p: p[0]):
-        need = np.flatnonzero(gap < best.clearance)
+        # Against a negative best (an overlap) every pair whose boxes touch is
+        # computed, so that the deepest overlap is found whatever the order.
+        need = np.flatnonzero(gap <= np.maximum(best.clearance, 0.0))
         if need.size == 0:
             continue
         if which < len(capsules):
@@ -155,7 +158,7 @@ def _pose_chunk(scene, dx, dyf, dym, theta) -> _Candidate:
             best = _merge(best, need, _capsule_polygon(a[need], b[need], r, code, part))
             continue
         hull = _capsule_polygon(hull_a[need], hull_b[need], scene.store_hull_radius_mm, 0, part)
-        need = need[hull.clearance < best.clearance[need]]
+        need = need[hull.clearance <= np.maximum(best.clearance[need], 0.0)]
         if need.size:
             best = _merge(best, need, _polygon_polygon(store[need], scene.store, part))
     return best

@@ -96,6 +96,12 @@ class RevolutionSpec(Strict):
     nose_length_mm: float = Field(ge=0)
     diameter_mm: PositiveFloat
 
+    @model_validator(mode="after")
+    def _shape(self) -> RevolutionSpec:
+        # The same rule as cts_core.shapes.BodyOfRevolution, here to get a line number.
+        BodyOfRevolution(**self.model_dump())
+        return self
+
 
 class OutlineSpec(Strict):
     """Exactly one of a body of revolution or a polygon."""

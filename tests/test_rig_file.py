@@ -37,9 +37,27 @@ def test_every_unmeasured_value_is_marked_as_an_assumption():
                 "pot:",
                 "theta_deg",
                 "mobile_rail",
+                # the collision envelope: only the section's length is in the paper
+                "margin_mm",
+                "floor_y_mm",
+                "height_mm",
+                "upstream_x_mm",
+                "upper_wall_thickness_mm",
+                "access_hole",
+                "sting:",
+                "body_of_revolution",
+                "polygon_mm",
             )
         ):
             assert "ASSUMED" in line, line
+
+
+def test_builtin_ttp_has_a_collision_envelope():
+    c = load_rig("ttp").collision
+    assert c is not None
+    assert c.section.height_mm == 300 and c.section.length_mm == 850
+    assert c.margin_mm == 3
+    assert [p.name for p in c.parent] == ["parent fuselage", "parent pylon"]
 
 
 def test_rig_by_path(tmp_path):
@@ -62,6 +80,15 @@ def test_rig_by_path(tmp_path):
         ("support_length_mm: 300", "support_lenght_mm: 300", "unknown key 'support_lenght_mm'"),
         ("theta_deg: {min: -15, max: 15}", "theta_deg: {min: 15, max: -15}", "must not exceed"),
         ("counts_per_mm: 200,", "counts_per_mm: 0,", "must not be zero"),
+        ("x_min_mm: 260", "x_min_mm: 800", "x_min_mm must be below x_max_mm"),
+        ("margin_mm: 3 ", "margin_mm: 0 ", "collision.margin_mm: Input should be greater than 0"),
+        (
+            "    polygon_mm:",
+            "    body_of_revolution: {nose_x_mm: 0, length_mm: 1, "
+            "nose_length_mm: 0, diameter_mm: 1}\n      polygon_mm:",
+            "exactly one of",
+        ),
+        ("nose_length_mm: 45", "nose_length_mm: 5", "nose_length_mm=5 must be 0 or"),
         (
             "  sting_tip_mm: 182.109",
             "  sting_tip_mm: 182.109\n  sting_tip_mm: 182",
