@@ -1,0 +1,297 @@
+"""The collision envelope as a picture: walls, parent, reachable region, planned poses, paths.
+
+`plot_envelope` is what `cts envelope MATRIX.yaml --png OUT.png` calls: it
+takes the rig and plain arrays (planned movers, per-move clearance, which
+points are refused) and writes one PNG. It computes nothing the planner
+decides; it draws it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only, never a window
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.collections import LineCollection
+from matplotlib.colors import Normalize
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch, Polygon, Rectangle
+
+from cts_core.clearance import store_vertices
+from cts_core.kinematics import forward, nodes
+from cts_core.rig import Rig
+from cts_core.scene import Scene, scene_for, upper_wall_outlines
+
+# More store outlines than this turn into a grey smear: draw every refused
+# point's outline and this many of the rest, evenly spread.
+MAX_OUTLINES = 40
+_CMAP = "viridis"
+
+
+@dataclass(frozen=True, eq=False)
+class PlannedPoints:
+    """What the plot needs of a plan, as plain arrays.
+
+    movers_mm: (N, 3) dx, dyf, dym of each point, in run order.
+    min_clearance_mm: (N,) clearance along the move into each point (from
+        home for the first), as `cts plan` reports it.
+    refused: (N,) True where the point is refused (unsafe pose or path).
+    home_mm: (3,) movers of the rig's current position, or None.
+    labels: optional names of the points, drawn next to refused ones.
+    """
+
+    movers_mm: np.ndarray
+    theta_deg: float
+    min_clearance_mm: np.ndarray
+    refused: np.ndarray
+    home_mm: np.ndarray | None = None
+    labels: Sequence[str] | None = None
+    # Where each move starts: index of the point moved from, -1 for home
+    # (cts_core.paths.check_plan's from_index). None: the previous point.
+    from_index: np.ndarray | None = None
+
+
+def reachable_mask(
+    rig: Rig, theta_deg: float, x_mm: np.ndarray, y_mm: np.ndarray, n_beta: int = 121
+) -> np.ndarray:
+    """True on the (len(y), len(x)) grid where some alpha puts P_M there within the workspace.
+
+    For a fixed beta the reachable P_M form a rectangle (x is dx plus a
+    function of beta, y the mean of dyf and dym plus one); the union over the
+    beta the rail allows, sampled finely, is the region.
+    """
+    ws = rig.workspace
+    g = rig.geometry
+    mask = np.zeros((len(y_mm), len(x_mm)), dtype=bool)
+    b_max = np.radians(ws.max_beta_deg)
+    for beta in np.linspace(-b_max, b_max, n_beta):
+        d = g.support_length_mm * np.sin(beta)  # dym - dyf
+        lo = max(ws.dyf_mm.min, ws.dym_mm.min - d)
+        hi = min(ws.dyf_mm.max, ws.dym_mm.max - d)
+        if lo > hi:
+            continue
+        corners = forward(
+            np.array([ws.dx_mm.min, ws.dx_mm.max]),
+            np.array([lo, hi]),
+            np.array([lo + d, hi + d]),
+            theta_deg,
+            g,
+        )
+        x0, x1 = np.sort(np.asarray(corners.x_mm))
+        y0, y1 = np.sort(np.asarray(corners.y_mm))
+        mask |= ((x_mm >= x0) & (x_mm <= x1))[None, :] & ((y_mm >= y0) & (y_mm <= y1))[:, None]
+    return mask
+
+
+def _draw_fixed(ax, scene: Scene) -> None:
+    s = scene.model.section
+    grey = dict(facecolor="0.75", edgecolor="0.3", hatch="///", linewidth=0.8)
+    x0, x1 = s.upstream_x_mm - 150, s.downstream_x_mm + 350
+    ax.add_patch(Rectangle((x0, s.floor_y_mm - 25), x1 - x0, 25, **grey))
+    for outline in upper_wall_outlines(scene.model):
+        v = outline.vertices_mm.copy()
+        v[:, 0] = np.clip(v[:, 0], x0, x1)
+        ax.add_patch(Polygon(v, closed=True, **grey))
+    hole = scene.model.access_hole
+    ax.annotate(
+        "access hole",
+        ((hole.x_min_mm + hole.x_max_mm) / 2, s.ceiling_y_mm + s.upper_wall_thickness_mm),
+        xytext=(0, 6),
+        textcoords="offset points",
+        ha="center",
+        fontsize=8,
+    )
+    for x in (s.upstream_x_mm, s.downstream_x_mm):
+        ax.axvline(x, color="0.5", linestyle=":", linewidth=0.8)
+    for body in scene.fixed[2:]:
+        ax.add_patch(
+            Polygon(
+                body.vertices_mm,
+                closed=True,
+                facecolor="#c9b79c",
+                edgecolor="#6b5a3e",
+                linewidth=1.0,
+                zorder=3,
+            )
+        )
+
+
+def _draw_reachable(ax, rig: Rig, theta_deg: float, xlim, ylim) -> None:
+    xs = np.linspace(*xlim, 500)
+    ys = np.linspace(*ylim, 400)
+    mask = reachable_mask(rig, theta_deg, xs, ys)
+    ax.contourf(
+        xs, ys, mask.astype(float), levels=[0.5, 1.5], colors=["#9ecae1"], alpha=0.35, zorder=1
+    )
+    ax.contour(
+        xs,
+        ys,
+        mask.astype(float),
+        levels=[0.5],
+        colors=["#3182bd"],
+        linewidths=1.0,
+        linestyles="--",
+        zorder=1,
+    )
+
+
+def _draw_poses(ax, scene: Scene, q: np.ndarray, theta: float, refused: np.ndarray) -> None:
+    n = len(q)
+    keep = np.zeros(n, dtype=bool)
+    keep[np.linspace(0, n - 1, min(n, MAX_OUTLINES)).astype(int)] = True
+    keep |= refused
+    idx = np.flatnonzero(keep)
+    nd = nodes(q[idx, 0], q[idx, 1], q[idx, 2], theta, scene.geometry)
+    pm = np.column_stack((nd.pm_x_mm, nd.pm_y_mm))
+    store = store_vertices(scene, pm, np.asarray(nd.alpha_deg))
+    for k, i in enumerate(idx):
+        bad = refused[i]
+        colour, width, z = ("#d62728", 1.4, 6) if bad else ("0.25", 0.6, 4)
+        ax.add_patch(
+            Polygon(store[k], closed=True, fill=False, edgecolor=colour, linewidth=width, zorder=z)
+        )
+        chain = np.array([[nd.p1_x_mm[k], nd.p1_y_mm[k]], [nd.p2_x_mm[k], nd.p2_y_mm[k]], pm[k]])
+        ax.plot(chain[:, 0], chain[:, 1], color=colour, linewidth=width * 0.8, alpha=0.5, zorder=z)
+
+
+def _draw_paths(ax, scene: Scene, plan: PlannedPoints, refused: np.ndarray, norm: Normalize):
+    q = np.asarray(plan.movers_mm, dtype=np.float64).reshape(-1, 3)
+    home = q[0] if plan.home_mm is None else np.asarray(plan.home_mm, dtype=np.float64)
+    src = np.arange(len(q)) - 1 if plan.from_index is None else np.asarray(plan.from_index)
+    starts = np.where((src < 0)[:, None], home, q[np.maximum(src, 0)])
+    u = np.linspace(0.0, 1.0, 9)  # the P_M path is slightly curved: a few points per move
+    path = starts[:, None] + u[None, :, None] * (q - starts)[:, None]
+    flat = path.reshape(-1, 3)
+    p = forward(flat[:, 0], flat[:, 1], flat[:, 2], plan.theta_deg, scene.geometry)
+    xy = np.column_stack((p.x_mm, p.y_mm)).reshape(len(q), len(u), 2)
+    segs = np.concatenate((xy[:, :-1, None], xy[:, 1:, None]), axis=2)  # (N, 8, 2, 2)
+    clear = np.asarray(plan.min_clearance_mm, dtype=np.float64)
+    good = ~refused
+    lines = LineCollection(
+        segs[good].reshape(-1, 2, 2), cmap=_CMAP, norm=norm, linewidths=1.8, zorder=5
+    )
+    lines.set_array(np.repeat(clear[good], len(u) - 1))
+    ax.add_collection(lines)
+    # Refused moves are never made: drawn dotted red, for the eye only.
+    ax.add_collection(
+        LineCollection(
+            segs[refused].reshape(-1, 2, 2),
+            colors="#d62728",
+            linewidths=1.0,
+            linestyles=":",
+            zorder=5,
+        )
+    )
+    home_xy = None if plan.home_mm is None else forward(*home, plan.theta_deg, scene.geometry)
+    return lines, xy[:, -1], None if home_xy is None else (home_xy.x_mm, home_xy.y_mm)
+
+
+def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str = "") -> Path:
+    """Draw the envelope and the plan to a PNG; returns its path."""
+    scene = scene_for(rig)
+    s = scene.model.section
+    q = np.asarray(plan.movers_mm, dtype=np.float64).reshape(-1, 3)
+    refused = np.asarray(plan.refused, dtype=bool).reshape(-1)
+    fig, ax = plt.subplots(figsize=(13, 6.5), dpi=110)
+    xlim = (s.upstream_x_mm - 60, s.downstream_x_mm + 260)
+    ylim = (s.floor_y_mm - 40, s.ceiling_y_mm + s.upper_wall_thickness_mm + 110)
+    _draw_reachable(ax, rig, plan.theta_deg, xlim, ylim)
+    _draw_fixed(ax, scene)
+    clearance = np.asarray(plan.min_clearance_mm, dtype=np.float64)[~refused]
+    top = max(20.0, float(np.nanpercentile(clearance, 95))) if clearance.size else 20.0
+    norm = Normalize(vmin=0.0, vmax=top)
+    if len(q):
+        _draw_poses(ax, scene, q, plan.theta_deg, refused)
+        lines, ends, home_xy = _draw_paths(ax, scene, plan, refused, norm)
+        ax.scatter(ends[~refused, 0], ends[~refused, 1], s=9, color="black", zorder=7)
+        ax.scatter(
+            ends[refused, 0],
+            ends[refused, 1],
+            s=90,
+            marker="X",
+            color="#d62728",
+            edgecolor="white",
+            linewidth=0.8,
+            zorder=8,
+        )
+        if plan.labels is not None:
+            for i in np.flatnonzero(refused):
+                ax.annotate(
+                    str(plan.labels[i]),
+                    ends[i],
+                    xytext=(5, -10),
+                    textcoords="offset points",
+                    fontsize=7,
+                    color="#d62728",
+                    zorder=9,
+                )
+        if home_xy is not None:
+            ax.scatter(*home_xy, s=80, marker="s", color="white", edgecolor="black", zorder=8)
+        bar = fig.colorbar(lines, ax=ax, fraction=0.03, pad=0.01, extend="max")
+        bar.set_label(
+            f"clearance along the move into each point [mm] (red: margin {scene.margin_mm:g})"
+        )
+        bar.ax.axhline(scene.margin_mm, color="#d62728", linewidth=2)
+    n_bad = int(refused.sum())
+    handles = [
+        Patch(facecolor="0.75", edgecolor="0.3", hatch="///", label="test-section walls"),
+        Patch(facecolor="#c9b79c", edgecolor="#6b5a3e", label="parent body"),
+        Patch(
+            facecolor="#9ecae1",
+            alpha=0.5,
+            edgecolor="#3182bd",
+            linestyle="--",
+            label=f"reachable P_M (any alpha, theta={plan.theta_deg:g} deg)",
+        ),
+        Line2D([], [], color="0.25", linewidth=0.8, label="store and sting at a planned point"),
+        Line2D([], [], color="#3b528b", linewidth=1.8, label="path of P_M, coloured by clearance"),
+        Line2D(
+            [],
+            [],
+            marker="X",
+            color="#d62728",
+            linestyle=":",
+            markersize=9,
+            label=f"refused point and its move, never made ({n_bad})",
+        ),
+        Line2D(
+            [],
+            [],
+            marker="s",
+            color="white",
+            markeredgecolor="black",
+            linestyle="none",
+            label="home",
+        ),
+    ]
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.1),
+        ncol=3,
+        fontsize=8,
+        frameon=False,
+    )
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm], downstream →  (model frame: origin at P_M at rest)")
+    ax.set_ylabel("y [mm], up")
+    shown = min(len(q), MAX_OUTLINES) if len(q) else 0
+    ax.set_title(
+        title
+        or f"{rig.name}: collision envelope, {len(q)} points, {n_bad} refused "
+        f"(outlines: {shown} of {len(q)} + every refused point)",
+        fontsize=10,
+    )
+    ax.grid(True, color="0.9", linewidth=0.5, zorder=0)
+    out = Path(out_png)
+    fig.savefig(out, bbox_inches="tight")
+    plt.close(fig)
+    return out
