@@ -58,7 +58,7 @@ def main() -> None:
         total = t_load + t_plan
         print(f"10k matrix: {len(plan.points)} points, {plan.refused} refused")
         print(f"  read + validate + expand  {t_load * 1e3:8.1f} ms")
-        print(f"  plan (IK, limits, steps, move times) {t_plan * 1e3:8.1f} ms")
+        print(f"  plan (IK, limits, collision paths, steps, times) {t_plan * 1e3:8.1f} ms")
         print(
             f"  total                     {total * 1e3:8.1f} ms  (target <= 2000 ms: "
             f"{'met' if total <= 2 else 'NOT met'})"

@@ -9,6 +9,7 @@ from typing import Annotated
 
 import typer
 
+from cts_core.errors import CtsCoreError
 from schemas.matrix_schema import run_matrix_schema
 from schemas.source import Problem, SourceError
 
@@ -44,16 +45,23 @@ def _open(matrix: Path, rig: str | None) -> Inputs:
         raise InvalidInput(str(exc)) from None
 
 
-def refusal_problems(plan: Plan) -> list[Problem]:
+def _plan(inputs: Inputs, order: str) -> Plan:
+    try:
+        return plan_matrix(inputs.matrix, inputs.rig, order)
+    except CtsCoreError as exc:  # e.g. a rig without a collision envelope
+        raise InvalidInput(f"{inputs.rig_path}: {exc}") from None
+
+
+def refusal_problems(plan: Plan, file: Path) -> list[Problem]:
     """Each refused point as a FILE:LINE:COLUMN problem at the place it was written."""
-    problems = []
+    problems = [Problem(str(file), 0, 0, problem) for problem in plan.park_problems]
     for p in plan.points:
         if p.ok:
             continue
         m = p.point
         pose = f"x_mm={m.x_mm:g}, y_mm={m.y_mm:g}, alpha_deg={m.alpha_deg:g}"
         problems.append(
-            m.origin.problem(f"run {m.run} point {m.index} ({pose}) cannot be reached: {p.reason}")
+            m.origin.problem(f"run {m.run} point {m.index} ({pose}) refused: {p.reason}")
         )
     return problems
 
@@ -66,8 +74,8 @@ def _count(n: int, noun: str) -> str:
 def validate(matrix: MatrixArg, rig: MatrixRigOption = None) -> None:
     """Check a run matrix: format, ranges, and that the rig can reach every pose."""
     inputs = _open(matrix, rig)
-    plan = plan_matrix(inputs.matrix, inputs.rig)
-    problems = refusal_problems(plan)
+    plan = _plan(inputs, "as-written")
+    problems = refusal_problems(plan, matrix)
     if problems:
         raise InvalidInput("\n".join(str(p) for p in problems))
     runs = len(inputs.matrix.runs)
@@ -95,7 +103,7 @@ def plan(
 ) -> None:
     """Dry run: every point with its mover targets, move time and status. No hardware."""
     inputs = _open(matrix, rig)
-    result = plan_matrix(inputs.matrix, inputs.rig, order.value)
+    result = _plan(inputs, order.value)
     if fmt is Format.json:
         output.print_json(result.as_json())
     elif fmt is Format.csv:
@@ -109,6 +117,8 @@ def plan(
             output.stdout.print(table)
         for line in plan_summary(result):
             output.stdout.print(line, markup=False)
+    if result.park_problems:
+        raise SafetyRefusal(f"{result.park_problems[0]}; nothing was moved")
     if result.refused:
         raise SafetyRefusal(
             f"{result.refused} of {len(result.points)} points refused (see their reasons); "

@@ -9,17 +9,20 @@ from typing import Literal
 
 import numpy as np
 
+from cts_core.detour import find_detour
 from cts_core.kinematics import Movers, inverse
 from cts_core.limits import check_movers
 from cts_core.motion import move_time_s
+from cts_core.paths import NOT_CHECKED, PATH_UNSAFE, UNPROVEN, check_plan, path_clearance
 from cts_core.rig import Rig
+from cts_core.scene import scene_for
 from cts_core.steps import to_steps
 from schemas.expand import ExpandedMatrix, MatrixPoint
 
 from .ordering import shortest_order
 
 Order = Literal["as-written", "shortest"]
-HOME_MOVERS_MM = (0.0, 0.0, 0.0)  # the movers' zero: X at its start, both Y at mid-course
+PARK = -1  # a stop at the rig's park position in a route
 
 
 @dataclass(frozen=True)
@@ -34,6 +37,8 @@ class PlannedPoint:
     move_s: float  # the move into this point from the previous point visited (0 if refused)
     status: Literal["ok", "refused"]
     reason: str
+    min_clearance_mm: float  # least clearance along the move into this point (NaN: not checked)
+    nearest: str  # the pair of parts nearest on that move, e.g. "store nose / lower wall"
 
     @property
     def ok(self) -> bool:
@@ -63,6 +68,8 @@ class PlannedPoint:
             "dym_steps": self.dym_steps if np.isfinite(self.dym_mm) else None,
             "move_s": self.move_s,
             "settle_s": p.settle_s,
+            "min_clearance_mm": _finite(self.min_clearance_mm),
+            "nearest": self.nearest,
             "status": self.status,
             "reason": self.reason,
             "source": str(p.origin),
@@ -79,17 +86,23 @@ class Plan:
     rig: str
     order: Order
     points: tuple[PlannedPoint, ...]
-    return_move_s: float  # from the last point back to home
+    park_move_s: float  # the moves to the park position: before each theta change, and at the end
     written_order_move_s: float  # total move time had the points been taken as written
-    notes: tuple[str, ...] = field(default=())
+    park_min_clearance_mm: float = float("nan")  # least clearance of the moves to park
+    park_problems: tuple[str, ...] = ()  # unsafe moves to park; empty when all are safe
 
     @property
     def refused(self) -> int:
         return sum(1 for p in self.points if not p.ok)
 
     @property
+    def safe(self) -> bool:
+        """Every point reachable along a checked path, and the way back home too."""
+        return self.refused == 0 and not self.park_problems
+
+    @property
     def total_move_s(self) -> float:
-        return sum(p.move_s for p in self.points) + self.return_move_s
+        return sum(p.move_s for p in self.points) + self.park_move_s
 
     @property
     def total_s(self) -> float:
@@ -103,7 +116,9 @@ class Plan:
             "points": [p.as_json() for p in self.points],
             "total_move_s": self.total_move_s,
             "total_s": self.total_s,
-            "return_move_s": self.return_move_s,
+            "park_move_s": self.park_move_s,
+            "park_min_clearance_mm": _finite(self.park_min_clearance_mm),
+            "park_problems": list(self.park_problems),
             "written_order_move_s": self.written_order_move_s,
             "refused": self.refused,
         }
@@ -139,93 +154,199 @@ def _limits(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
     return v, a
 
 
-def _move_times(path_mm: np.ndarray, rig: Rig) -> np.ndarray:
-    """Durations of the moves between consecutive rows of path_mm (K, 3) -> (K - 1,)."""
-    if len(path_mm) < 2:
-        return np.zeros(0)
+def _runs_in_order(points: list[MatrixPoint], sequence: list[int]) -> list[list[int]]:
+    """The visiting sequence cut where the run changes."""
+    runs: list[list[int]] = []
+    for i in sequence:
+        if not runs or points[runs[-1][0]].run != points[i].run:
+            runs.append([])
+        runs[-1].append(i)
+    return runs
+
+
+def _via_park(points: list[MatrixPoint], runs: list[list[int]], r: int) -> bool:
+    """Whether run r starts from the park position: the first run, and every theta change."""
+    return r == 0 or points[runs[r][0]].theta_deg != points[runs[r - 1][0]].theta_deg
+
+
+def _shortest(matrix: ExpandedMatrix, rig: Rig, targets: np.ndarray, ok: np.ndarray) -> list[int]:
+    """Written order of runs; within each run, one pass reordered, every pass in that order."""
+    points = matrix.points
     v, a = _limits(rig)
-    return move_time_s(np.diff(path_mm, axis=0), v, a)
-
-
-def _visit_order(
-    matrix: ExpandedMatrix, targets: np.ndarray, ok: np.ndarray, rig: Rig, order: Order
-):
-    """Indices into the expanded point list, in the order they will be visited."""
-    indices: list[int] = []
+    park = np.array(rig.park_mm)
+    sequence: list[int] = []
     start = 0
-    position = np.array(HOME_MOVERS_MM)
-    v, a = _limits(rig)
+    position = park
+    previous_theta: float | None = None
     for run in matrix.runs:
         run_idx = list(range(start, start + len(run.points)))
         start += len(run.points)
-        if order == "shortest":
-            per_pass = len(run.points) // run.repeat
-            first = run_idx[:per_pass]
-            reachable = [i for i in first if ok[i]]
-            best = shortest_order(position, targets[reachable], v, a)
-            pass_order = [reachable[k] for k in best] + [i for i in first if not ok[i]]
-            offsets = [i - run_idx[0] for i in pass_order]
-            run_idx = [
-                run_idx[0] + rep * per_pass + off for rep in range(run.repeat) for off in offsets
-            ]
-        indices.extend(run_idx)
-        visited = [i for i in run_idx if ok[i]]
-        if visited:
-            position = targets[visited[-1]]
-    return indices
+        if run.theta_deg != previous_theta:
+            position = park
+        previous_theta = run.theta_deg
+        per_pass = len(run.points) // run.repeat
+        first = run_idx[:per_pass]
+        reachable = [i for i in first if ok[i]]
+        best = shortest_order(position, targets[reachable], v, a)
+        offsets = [
+            i - run_idx[0] for i in [reachable[k] for k in best] + [i for i in first if not ok[i]]
+        ]
+        sequence += [
+            run_idx[0] + rep * per_pass + off for rep in range(run.repeat) for off in offsets
+        ]
+        kept = [i for i in sequence[-len(run_idx) :] if ok[i]]
+        if kept:
+            position = targets[kept[-1]]
+    assert sorted(sequence) == list(range(len(points)))
+    return sequence
 
 
-def _total_move_s(order: list[int], targets: np.ndarray, ok: np.ndarray, rig: Rig) -> float:
-    home = np.array([HOME_MOVERS_MM])
-    path = np.vstack([home, targets[[i for i in order if ok[i]]], home])
-    return float(_move_times(path, rig).sum())
+def _route(points: list[MatrixPoint], sequence: list[int], ok: np.ndarray) -> list[int]:
+    """Stops in visiting order: park, the kept points, park before each theta change, park."""
+    route = [PARK]
+    runs = _runs_in_order(points, sequence)
+    for r, idx in enumerate(runs):
+        if r > 0 and _via_park(points, runs, r) and route[-1] != PARK:
+            route.append(PARK)
+        route += [i for i in idx if ok[i]]
+    if route[-1] != PARK or len(route) == 1:
+        route.append(PARK)
+    return route
+
+
+def _route_times(route: list[int], targets: np.ndarray, rig: Rig) -> tuple[dict[int, float], float]:
+    """Move time into every point of the route, and the total of the moves into park."""
+    park = np.array(rig.park_mm)
+    path = np.array([park if stop == PARK else targets[stop] for stop in route])
+    v, a = _limits(rig)
+    times = move_time_s(np.diff(path, axis=0), v, a) if len(path) > 1 else np.zeros(0)
+    into: dict[int, float] = {}
+    park_s = 0.0
+    for stop, t in zip(route[1:], times, strict=True):
+        if stop == PARK:
+            park_s += float(t)
+        else:
+            into[stop] = float(t)
+    return into, park_s
+
+
+@dataclass
+class _Clearances:
+    """The collision checks of a whole plan, per point in the expanded order."""
+
+    min_clearance_mm: np.ndarray
+    nearest: list[str]
+    park_min_clearance_mm: float = float("inf")
+    park_problems: list[str] = field(default_factory=list)
+
+
+MAX_DETOUR_SEARCHES = 50  # a detour search costs tens of ms; enough to guide the engineer
+
+
+def _check_paths(
+    rig: Rig, points: list[MatrixPoint], targets: np.ndarray, ok: np.ndarray,
+    reasons: list[str], sequence: list[int],
+) -> _Clearances:  # fmt: skip
+    """Check every move of the route, run by run (theta is fixed within a run).
+
+    A point refused here is never moved to; the next move starts from the last
+    point kept (cts_core.paths.check_plan). Updates `ok` and `reasons` in place.
+    Runs start at park (the first, and after a theta change: the pose at park
+    is checked at the new theta) or where the previous run ended.
+    """
+    scene = scene_for(rig)
+    result = _Clearances(np.full(len(points), np.nan), [""] * len(points))
+    runs = _runs_in_order(points, sequence)
+    park = np.array(rig.park_mm)
+    position = park
+    searches = 0
+    for r, idx in enumerate(runs):
+        theta = points[idx[0]].theta_deg
+        if _via_park(points, runs, r):
+            position = park
+        pts = np.where(np.isfinite(targets[idx]), targets[idx], 0.0)
+        checked = check_plan(scene, position, pts, theta, allowed=ok[idx], return_home=False)
+        moves = checked.moves
+        for k, i in enumerate(idx):
+            result.min_clearance_mm[i] = moves.min_clearance_mm[k]
+            if moves.status[k] != NOT_CHECKED:
+                result.nearest[i] = moves.nearest(k)
+            if not ok[i] or not checked.refused[k]:
+                continue
+            ok[i] = False
+            reasons[i] = moves.reason(k)
+            if moves.status[k] in (PATH_UNSAFE, UNPROVEN) and searches < MAX_DETOUR_SEARCHES:
+                searches += 1
+                frm = int(checked.from_index[k])
+                begin = position if frm < 0 else pts[frm]
+                detour = find_detour(scene, rig.workspace, begin, pts[k], theta)
+                if detour.kind == "detour":
+                    reasons[i] = detour.reason
+        kept = [i for i in idx if ok[i]]
+        if kept:
+            position = targets[kept[-1]]
+        if r == len(runs) - 1 or _via_park(points, runs, r + 1):
+            back = path_clearance(scene, position, park, theta)
+            result.park_min_clearance_mm = min(
+                result.park_min_clearance_mm, float(back.min_clearance_mm[0])
+            )
+            if not back.safe[0]:
+                run = points[idx[0]].run
+                result.park_problems.append(f"run {run}, the move to park: {back.reason(0)}")
+    return result
 
 
 def plan_matrix(matrix: ExpandedMatrix, rig: Rig, order: Order = "as-written") -> Plan:
-    """Plan every point of an expanded matrix on a rig."""
+    """Plan every point of an expanded matrix on a rig: limits, collisions, steps, times.
+
+    Raises cts_core.CtsCoreError when the rig has no collision envelope: then no
+    move can be checked, and none is allowed.
+    """
     points = matrix.points
     targets, reasons = _solve(rig, points)
     ok = np.array([not r for r in reasons], dtype=bool)
     written = list(range(len(points)))
-    sequence = _visit_order(matrix, targets, ok, rig, order) if order == "shortest" else written
+    sequence = _shortest(matrix, rig, targets, ok) if order == "shortest" else written
+    limits_ok = ok.copy()
+    clearances = _check_paths(rig, points, targets, ok, reasons, sequence)
+    move_into, park_s = _route_times(_route(points, sequence, ok), targets, rig)
+    if order == "shortest":
+        written_into, written_park_s = _route_times(
+            _route(points, written, limits_ok), targets, rig
+        )
+        written_s = sum(written_into.values()) + written_park_s
+    else:
+        written_s = sum(move_into.values()) + park_s
 
-    home = np.array([HOME_MOVERS_MM])
-    visited = [i for i in sequence if ok[i]]
-    times = _move_times(np.vstack([home, targets[visited], home]), rig)
-    move_into = dict(zip(visited, times[:-1], strict=True))
-    return_s = float(times[-1]) if len(times) else 0.0
-
-    safe = np.where(np.isfinite(targets), targets, 0.0)
+    finite = np.where(np.isfinite(targets), targets, 0.0)
     steps = to_steps(
-        Movers(dx_mm=safe[:, 0], dyf_mm=safe[:, 1], dym_mm=safe[:, 2], beta_deg=0.0),
+        Movers(dx_mm=finite[:, 0], dyf_mm=finite[:, 1], dym_mm=finite[:, 2], beta_deg=0.0),
         rig.steps_per_mm,
     )
-    planned = []
-    for i in sequence:
-        planned.append(
-            PlannedPoint(
-                point=points[i],
-                dx_mm=float(targets[i, 0]),
-                dyf_mm=float(targets[i, 1]),
-                dym_mm=float(targets[i, 2]),
-                dx_steps=int(steps.dx_steps[i]),
-                dyf_steps=int(steps.dyf_steps[i]),
-                dym_steps=int(steps.dym_steps[i]),
-                move_s=float(move_into.get(i, 0.0)),
-                status="ok" if ok[i] else "refused",
-                reason=reasons[i],
-            )
+    planned = [
+        PlannedPoint(
+            point=points[i],
+            dx_mm=float(targets[i, 0]),
+            dyf_mm=float(targets[i, 1]),
+            dym_mm=float(targets[i, 2]),
+            dx_steps=int(steps.dx_steps[i]),
+            dyf_steps=int(steps.dyf_steps[i]),
+            dym_steps=int(steps.dym_steps[i]),
+            move_s=move_into.get(i, 0.0),
+            status="ok" if ok[i] else "refused",
+            reason=reasons[i],
+            min_clearance_mm=float(clearances.min_clearance_mm[i]),
+            nearest=clearances.nearest[i],
         )
-    written_s = (
-        return_s + sum(move_into.values())
-        if order == "as-written"
-        else _total_move_s(written, targets, ok, rig)
-    )
+        for i in sequence
+    ]
     return Plan(
         campaign=matrix.campaign,
         rig=rig.name,
         order=order,
         points=tuple(planned),
-        return_move_s=return_s,
+        park_move_s=park_s,
         written_order_move_s=written_s,
+        park_min_clearance_mm=clearances.park_min_clearance_mm,
+        park_problems=tuple(clearances.park_problems),
     )

@@ -13,7 +13,7 @@ from .plan import Plan
 CSV_COLUMNS = (
     "run", "index", "repeat", "mach", "pressure_bar", "theta_deg", "x_mm", "y_mm", "alpha_deg",
     "dx_mm", "dyf_mm", "dym_mm", "dx_steps", "dyf_steps", "dym_steps", "move_s", "settle_s",
-    "status", "reason", "source",
+    "min_clearance_mm", "nearest", "status", "reason", "source",
 )  # fmt: skip
 
 
@@ -70,9 +70,16 @@ def plan_summary(plan: Plan) -> list[str]:
     ok = len(plan.points) - plan.refused
     lines = [
         f"{len(plan.points)} points: {ok} ok, {plan.refused} refused",
-        f"moving {duration(plan.total_move_s)} (including {duration(plan.return_move_s)} back "
-        f"home), total with settling {duration(plan.total_s)}",
+        f"moving {duration(plan.total_move_s)} (including {duration(plan.park_move_s)} to the "
+        f"park position), total with settling {duration(plan.total_s)}",
     ]
+    clear = [p.min_clearance_mm for p in plan.points if p.ok]
+    if clear:
+        lines.append(
+            f"least clearance along the moves: {min(clear):.1f} mm "
+            f"(park moves {plan.park_min_clearance_mm:.1f} mm)"
+        )
+    lines += [f"refused: {problem}" for problem in plan.park_problems]
     if plan.order == "shortest":
         saved = plan.written_order_move_s - plan.total_move_s
         lines.append(

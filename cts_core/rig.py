@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from .errors import KinematicsError, LimitError
 from .geometry import CtsGeometry
 from .kinematics import Movers, Pose, forward, inverse
-from .limits import Range, Workspace, check_movers_one
+from .limits import Range, Workspace, check_movers, check_movers_one
 from .scene import CollisionModel
 from .steps import StepsPerMm, StepTargets, to_steps
 
@@ -71,6 +71,14 @@ class Rig:
     # The software collision envelope; None only for a rig file without a
     # `collision:` section, on which `cts_core.scene.scene_for` refuses to plan.
     collision: CollisionModel | None = None
+    # Where the movers wait while the tunnel is set up and the sting tip is
+    # changed: every plan starts and ends there and passes there to change theta.
+    park_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        refusal = check_movers(self.workspace, *self.park_mm, self.theta_deg.min)[0]
+        if refusal is not None and refusal.limit != "theta_range":
+            raise ValueError(f"park position: {refusal.reason}")
 
     @property
     def workspace(self) -> Workspace:

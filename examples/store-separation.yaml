@@ -54,6 +54,6 @@ runs:
     repeat: 3
     tolerance: {alpha_deg: 0.01}
     points:
-      - {x_mm: 0, y_mm: 0, alpha_deg: 6}
+      - {x_mm: 0, y_mm: -15, alpha_deg: 6}
       - {x_mm: 20, y_mm: -20, alpha_deg: 4}
       - {x_mm: 40, y_mm: -40, alpha_deg: 2}

@@ -144,6 +144,14 @@ class CollisionSpec(Strict):
         )
 
 
+class ParkSpec(Strict):
+    """Mover positions where the model waits between runs; default all zero."""
+
+    dx_mm: float = 0.0
+    dyf_mm: float = 0.0
+    dym_mm: float = 0.0
+
+
 class RigFile(Strict):
     """A rig file as written on disk."""
 
@@ -157,6 +165,7 @@ class RigFile(Strict):
     # Optional so that a kinematics-only rig still loads; without it nothing
     # may move (cts_core.scene.scene_for refuses).
     collision: CollisionSpec | None = None
+    park: ParkSpec = ParkSpec()
 
     def to_rig(self) -> Rig:
         def axis(spec: AxisSpec) -> AxisConfig:
@@ -179,6 +188,7 @@ class RigFile(Strict):
             mach=Range(self.tunnel.mach.min, self.tunnel.mach.max),
             pressure_bar=Range(self.tunnel.pressure_bar.min, self.tunnel.pressure_bar.max),
             collision=None if self.collision is None else self.collision.to_model(),
+            park_mm=(self.park.dx_mm, self.park.dyf_mm, self.park.dym_mm),
         )
 
 

@@ -88,7 +88,7 @@ def where(lines, path):
         ("      - {x_mm: 0, y_mm: 0, alpha_deg: 0}", "      - {x_mm: 0, y_mm: 0, alpha_deg: 0, x_mm: 1}",
          13, "duplicate key 'runs[0].points[0].x_mm' (first given at line 13)"),
         ("      - {x_mm: 0, y_mm: 0, alpha_deg: 0}", "      - {x_mm: 400, y_mm: 0, alpha_deg: 0}",
-         13, "run R01-M0.8-P0.9 point 1 (x_mm=400, y_mm=0, alpha_deg=0) cannot be reached: "
+         13, "run R01-M0.8-P0.9 point 1 (x_mm=400, y_mm=0, alpha_deg=0) refused: "
          "dx_mm=400.000 outside the X mover stroke"),
         ("      - {x_mm: 0, y_mm: 0, alpha_deg: 0}", "      - {x_mm: 0, y_mm: 0, alpha_deg: 95}",
          13, "out of the support's reach"),
@@ -143,7 +143,7 @@ def test_absurd_expansion_is_refused_with_the_count_without_hanging(tmp_path, ca
         ("x_mm,y_mm,alpha_deg\n0,0\n", 2, "expected 3 fields, found 2"),
         ("", 0, "CSV file is empty"),
         ("x_mm,y_mm,alpha_deg\n", 0, "header but no poses"),
-        ("x_mm,y_mm,alpha_deg\n0,0,0\n450,0,0\n", 3, "cannot be reached"),
+        ("x_mm,y_mm,alpha_deg\n0,0,0\n450,0,0\n", 3, "refused: "),
     ],
 )
 def test_csv_problems_point_into_the_csv(tmp_path, capsys, csv, line, text):

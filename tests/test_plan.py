@@ -91,16 +91,23 @@ def test_plan_json_has_every_promised_key_and_true_values(tmp_path, capsys):
         m = inverse(p["x_mm"], p["y_mm"], p["alpha_deg"], p["theta_deg"])
         assert p["dx_mm"] == pytest.approx(m.dx_mm, abs=1e-9)
         assert p["dym_steps"] == round(m.dym_mm * 200)
-    # Move times, recomputed independently from home through every ok point and back.
+    # Move times, recomputed independently: from park through every ok point of run A,
+    # back to park for the theta change (2 -> 0 deg), through run B, and back to park.
     v = [a.max_speed_mm_s for a in RIG.axes]
     acc = [a.max_accel_mm_s2 for a in RIG.axes]
-    path = [np.zeros(3)] + [np.array([p["dx_mm"], p["dyf_mm"], p["dym_mm"]]) for p in ok]
-    path.append(np.zeros(3))
+    park = np.array(RIG.park_mm)
+    movers = [np.array([p["dx_mm"], p["dyf_mm"], p["dym_mm"]]) for p in ok]
+    a_count = sum(1 for p in ok if p["run"].startswith("A"))
+    path = [park, *movers[:a_count], park, *movers[a_count:], park]
     times = [sync_profile(b - a, v, acc).duration_s for a, b in itertools.pairwise(path)]
-    assert [p["move_s"] for p in ok] == pytest.approx(times[:-1])
+    into_points = times[:a_count] + times[a_count + 1 : -1]
+    assert [p["move_s"] for p in ok] == pytest.approx(into_points)
+    assert plan["park_move_s"] == pytest.approx(times[a_count] + times[-1])
     assert plan["total_move_s"] == pytest.approx(sum(times))
     settle = sum(p["settle_s"] for p in ok)
     assert plan["total_s"] == pytest.approx(sum(times) + settle)
+    # Every move was checked for collisions: clearance and nearest parts are reported.
+    assert all(p["min_clearance_mm"] >= 3.0 and " / " in p["nearest"] for p in ok)
 
 
 def test_csv_has_the_same_columns(tmp_path, capsys):
@@ -152,11 +159,8 @@ runs:
     assert [p.point.run for p in short.points] == [p.point.run for p in written.points]
     order = [p.point.point for p in short.points if p.point.run == "Z"]
     assert sorted(order[:6]) == list(range(1, 7)) and order[:6] == order[6:]
-    # The optimal zigzag removal: the near points together, then the far ones.
-    assert [p.point.x_mm for p in short.points[:6]] in (
-        [0, 10, 20, 130, 140, 150],
-        [0, 10, 20, 150, 140, 130],
-    )
+    # The zigzag removed: from park (dx 275) the far points first, then the near ones.
+    assert [p.point.x_mm for p in short.points[:6]] == [150, 140, 130, 20, 10, 0]
 
 
 def test_examples_are_valid(capsys):
@@ -182,9 +186,9 @@ def test_rig_from_the_matrix_is_relative_to_it(tmp_path, capsys):
     rig_text = (Path(__file__).parent.parent / "schemas/rigs/ttp.yaml").read_text()
     (tmp_path / "rigs").mkdir()
     (tmp_path / "rigs/narrow.yaml").write_text(
-        rig_text.replace("name: ttp", "name: narrow").replace(
-            "{min: -50, max: 300}", "{min: 0, max: 20}"
-        )
+        rig_text.replace("name: ttp", "name: narrow")
+        .replace("{min: -50, max: 300}", "{min: 0, max: 20}")
+        .replace("park: {dx_mm: 275,", "park: {dx_mm: 10,")
     )
     text = MATRIX.replace("campaign: plan-test\n", "campaign: plan-test\nrig: rigs/narrow.yaml\n")
     code, out, _ = run_cli(capsys, "plan", str(write(tmp_path, text)), "--format", "json")
@@ -216,12 +220,55 @@ def test_move_time_of_a_single_long_x_move(tmp_path):
         "      - grid: {y_mm: [0, -10], x_mm: {start: 0, stop: 25, step: 10}, alpha_deg: 2}\n", ""
     )
     text = text.replace(
-        "{x_mm: 10, y_mm: -5, alpha_deg: 1}", "{x_mm: 100, y_mm: 0, alpha_deg: 0}"
+        "{x_mm: 10, y_mm: -5, alpha_deg: 1}", "{x_mm: 175, y_mm: -10, alpha_deg: 0}"
     ).replace("theta_deg: 2", "theta_deg: 0")
     inputs = open_inputs(write(tmp_path, text), None)
     plan = plan_matrix(inputs.matrix, inputs.rig)
-    # 100 mm at 5 mm/s with 20 mm/s^2 ramps: 100/5 + 5/20, there and back.
+    # From park (dx 275) 100 mm upstream at 5 mm/s with 20 mm/s^2 ramps: 100/5 + 5/20, there and back.
+    assert plan.points[0].dx_mm == pytest.approx(175.0)
     assert plan.points[0].move_s == pytest.approx(20.25)
     assert plan.total_move_s == pytest.approx(40.5)
     assert plan.total_s == pytest.approx(40.5 + 0.5)
-    assert math.isclose(plan.return_move_s, 20.25)
+    assert math.isclose(plan.park_move_s, 20.25)
+
+
+COLLISIONS = """\
+campaign: collisions
+runs:
+  - id: C
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    points:
+      - {x_mm: -40, y_mm: -5, alpha_deg: 0}
+      - {x_mm: 120, y_mm: 10, alpha_deg: 0}
+      - {x_mm: 100, y_mm: -98, alpha_deg: -16}
+      - {x_mm: 60, y_mm: -40, alpha_deg: 0}
+"""
+
+
+def test_plan_refuses_a_path_that_cuts_the_pylon_and_a_pose_in_the_floor(tmp_path, capsys):
+    code, out, _ = run_cli(capsys, "plan", str(write(tmp_path, COLLISIONS)), "--format", "json")
+    assert code == 3
+    points = json.loads(out)["points"]
+    assert [p["status"] for p in points] == ["ok", "refused", "refused", "ok"]
+    # Both ends of the second move are clear of everything; the straight path between is not.
+    cut = points[1]
+    assert cut["reason"].startswith("path comes within 1.6")
+    assert "parent pylon" in cut["reason"] and "proposed detour through" in cut["reason"]
+    # Nose-down alpha turns the nose into the floor, P_M itself being 32 mm above it.
+    floor = points[2]
+    assert floor["reason"].startswith("end point: store nose collides with lower wall")
+    assert floor["min_clearance_mm"] < 0
+    # The last point is reached from the first, the last point kept.
+    assert points[3]["min_clearance_mm"] > 3.0
+    assert points[3]["move_s"] > 0 and points[1]["move_s"] == points[2]["move_s"] == 0
+
+
+def test_validate_reports_collisions_at_their_lines(tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["validate", str(write(tmp_path, COLLISIONS))])
+    err = capsys.readouterr().err.splitlines()
+    assert info.value.code == 2
+    assert [line.split(":")[2] for line in err] == ["9", "10"]
+    assert "parent pylon" in err[0] and "lower wall" in err[1]

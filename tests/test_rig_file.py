@@ -37,6 +37,7 @@ def test_every_unmeasured_value_is_marked_as_an_assumption():
                 "pot:",
                 "theta_deg",
                 "mobile_rail",
+                "park:",
                 # the collision envelope: only the section's length is in the paper
                 "margin_mm",
                 "floor_y_mm",

@@ -15,6 +15,9 @@ geometry:
   sting_tip_mm: 182.109         # S_T, eq. 27
 
 theta_deg: {min: -15, max: 15}  # ASSUMED: the sting tip angles that can be mounted
+# ASSUMED: where the movers wait while the tunnel is set up and the sting tip is
+# changed (downstream of the parent, clear by 37 mm at every theta in range).
+park: {dx_mm: 275, dyf_mm: -10, dym_mm: -10}   # ASSUMED
 mobile_rail_travel_mm: 25       # ASSUMED: mobile Y torpedo's slide towards the fixed one (|beta| <= 23.6 deg)
 
 axes:
