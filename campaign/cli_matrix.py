@@ -15,6 +15,7 @@ from schemas.source import Problem, SourceError
 
 from . import output
 from .app import app
+from .envelope import draw_plan
 from .errors import InvalidInput, SafetyRefusal
 from .inputs import Inputs, open_inputs
 from .plan import Plan, plan_matrix
@@ -79,11 +80,10 @@ def validate(matrix: MatrixArg, rig: MatrixRigOption = None) -> None:
     if problems:
         raise InvalidInput("\n".join(str(p) for p in problems))
     runs = len(inputs.matrix.runs)
-    output.stdout.print(
+    output.plain(
         f"{matrix}: valid: campaign '{plan.campaign}' on rig '{plan.rig}', "
         f"{_count(runs, 'run')}, {_count(len(plan.points), 'point')}, "
-        f"about {duration(plan.total_s)}",
-        markup=False,
+        f"about {duration(plan.total_s)}"
     )
 
 
@@ -109,20 +109,41 @@ def plan(
     elif fmt is Format.csv:
         output.stdout.file.write(plan_csv(result))
     else:
-        output.stdout.print(
-            f"Plan of campaign '{result.campaign}' on rig '{result.rig}' ({result.order} order)",
-            markup=False,
+        output.plain(
+            f"Plan of campaign '{result.campaign}' on rig '{result.rig}' ({result.order} order)"
         )
         for table in plan_tables(result):
             output.stdout.print(table)
         for line in plan_summary(result):
-            output.stdout.print(line, markup=False)
+            output.plain(line)
     if result.park_problems:
         raise SafetyRefusal(f"{result.park_problems[0]}; nothing was moved")
     if result.refused:
         raise SafetyRefusal(
             f"{result.refused} of {len(result.points)} points refused (see their reasons); "
             "nothing was moved"
+        )
+
+
+@app.command()
+def envelope(
+    matrix: MatrixArg,
+    png: Annotated[Path, typer.Option("--png", help="PNG to write; other thetas get -theta<deg>.")],
+    rig: MatrixRigOption = None,
+) -> None:
+    """Draw the test section, parent, the store at every planned point and the paths."""
+    inputs = _open(matrix, rig)
+    result = _plan(inputs, "as-written")
+    try:
+        png.parent.mkdir(parents=True, exist_ok=True)
+        written = draw_plan(inputs.rig, result, png)
+    except OSError as exc:
+        raise InvalidInput(f"cannot write {png}: {exc}") from None
+    for path in written:
+        output.plain(str(path))
+    if not result.safe:
+        raise SafetyRefusal(
+            f"{result.refused} of {len(result.points)} points refused (marked in red)"
         )
 
 

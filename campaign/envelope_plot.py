@@ -267,7 +267,7 @@ def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str
             color="white",
             markeredgecolor="black",
             linestyle="none",
-            label="home",
+            label="start and end (park)",
         ),
     ]
     ax.legend(

@@ -19,6 +19,12 @@ def message(text: str) -> None:
     stderr.print(text, markup=False)
 
 
+def plain(text: str) -> None:
+    """One line on stdout exactly as given: no wrapping, no markup (paths, summaries)."""
+    sys.stdout.write(text + "\n")
+    sys.stdout.flush()
+
+
 def print_json(obj: Any) -> None:
     """One JSON document on stdout; NaN would not be valid JSON, so it is refused here."""
     sys.stdout.write(json.dumps(obj, allow_nan=False) + "\n")

@@ -272,3 +272,24 @@ def test_validate_reports_collisions_at_their_lines(tmp_path, capsys):
     assert info.value.code == 2
     assert [line.split(":")[2] for line in err] == ["9", "10"]
     assert "parent pylon" in err[0] and "lower wall" in err[1]
+
+
+def test_envelope_draws_one_png_per_theta(tmp_path, capsys):
+    out = tmp_path / "pics" / "env.png"
+    code, stdout, _ = run_cli(
+        capsys, "envelope", str(EXAMPLES / "store-separation.yaml"), "--png", str(out)
+    )
+    assert code == 0
+    written = stdout.split()
+    assert written == [str(out), str(out.with_name("env-theta6.png"))]
+    for path in written:
+        data = Path(path).read_bytes()
+        assert data.startswith(b"\x89PNG") and len(data) > 20_000
+
+
+def test_envelope_of_a_plan_with_refusals_exits_3(tmp_path, capsys):
+    code, _, err = run_cli(
+        capsys, "envelope", str(write(tmp_path, COLLISIONS)), "--png", str(tmp_path / "c.png")
+    )
+    assert code == 3 and (tmp_path / "c.png").exists()
+    assert "2 of 4 points refused" in err

@@ -1,0 +1,67 @@
+"""A plan drawn over the collision envelope: one picture per sting tip angle."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from cts_core.rig import Rig
+
+from .envelope_plot import PlannedPoints, plot_envelope
+from .plan import Plan, PlannedPoint
+
+
+def _groups_by_theta(plan: Plan) -> dict[float, list[list[PlannedPoint]]]:
+    """Contiguous blocks of the visiting order with the same theta, grouped by theta."""
+    groups: dict[float, list[list[PlannedPoint]]] = {}
+    previous: float | None = None
+    for p in plan.points:
+        theta = p.point.theta_deg
+        if theta != previous:
+            groups.setdefault(theta, []).append([])
+            previous = theta
+        groups[theta][-1].append(p)
+    return groups
+
+
+def planned_points(rig: Rig, blocks: list[list[PlannedPoint]], theta_deg: float) -> PlannedPoints:
+    """The plot's view of a plan's points at one theta; each block starts at park."""
+    points = [p for block in blocks for p in block]
+    from_index = []
+    offset = 0
+    for block in blocks:
+        last = -1  # park
+        for k, p in enumerate(block):
+            from_index.append(last)
+            if p.ok:
+                last = offset + k
+        offset += len(block)
+    return PlannedPoints(
+        movers_mm=np.array([p.movers_mm for p in points], dtype=float),
+        theta_deg=theta_deg,
+        min_clearance_mm=np.array([p.min_clearance_mm for p in points], dtype=float),
+        refused=np.array([not p.ok for p in points]),
+        home_mm=np.array(rig.park_mm, dtype=float),
+        labels=[f"{p.point.run} #{p.point.index}" for p in points],
+        from_index=np.array(from_index),
+    )
+
+
+def draw_plan(rig: Rig, plan: Plan, out_png: Path) -> list[Path]:
+    """OUT.png for the first theta of the plan, OUT-theta<deg>.png for each other one."""
+    written = []
+    for n, (theta, blocks) in enumerate(_groups_by_theta(plan).items()):
+        out = (
+            out_png
+            if n == 0
+            else out_png.with_name(f"{out_png.stem}-theta{theta:g}{out_png.suffix}")
+        )
+        refused = sum(1 for block in blocks for p in block if not p.ok)
+        count = sum(len(block) for block in blocks)
+        title = (
+            f"Campaign {plan.campaign} on rig {rig.name}, theta {theta:g} deg: "
+            f"{count} points, {refused} refused"
+        )
+        written.append(plot_envelope(rig, planned_points(rig, blocks, theta), out, title))
+    return written
