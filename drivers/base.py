@@ -1,0 +1,89 @@
+"""The Driver API: what `campaign/` calls, whatever the rig is behind it.
+
+Every backend (`sim`, `serial:`, `can:`) is a `drivers.host.HostDriver` over a
+different `Link`, so they behave identically; open one with
+`drivers.uri.open_driver(spec, rig)`. Typical use by the campaign runner::
+
+    with open_driver("sim:inf", rig) as drv:      # connected, heartbeat running
+        drv.home().wait(timeout_s=10)              # reference on the potentiometers
+        op = drv.move_to(to_steps(movers, rig.steps_per_mm))
+        while not op.done():                       # or op.wait(timeout_s=...)
+            st = drv.status()                      # pot_counts, steps, switches...
+            drv.sleep(0.02)                        # 50 Hz on the rig's clock
+        drv.sleep(settle_s)
+
+Errors (drivers.errors): DriverTimeout, LinkLost (HeartbeatLost), CorruptLink,
+LimitSwitchTripped, PresenceTripped, Stall, DeviceFault, MotionAborted,
+CommandRefused and InvalidTarget (nothing moved), DriverFailed (latched, nothing
+sent). After a link failure the host has already e-stopped the movers.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+from cts_core.rig import Rig
+from cts_core.steps import StepTargets
+
+from .operation import Operation
+from .status import Identity, Status
+
+
+@runtime_checkable
+class Driver(Protocol):
+    """A connected CTS controller."""
+
+    rig: Rig
+    identity: Identity | None
+
+    def connect(self) -> Identity:
+        """Open the link and shake hands (identity, protocol version); start the heartbeat."""
+        ...
+
+    def status(self) -> Status:
+        """One status report: state, step counts, potentiometer counts, switches, fault.
+
+        Cheap (one round trip, well under a millisecond on the simulators) and
+        current under motion. Device faults are reported as data here; an
+        Operation's wait raises them.
+        """
+        ...
+
+    def home(self) -> Operation:
+        """Reference the step counts on the potentiometers; required after power-up,
+        a stall or an e-stop. Nothing moves."""
+        ...
+
+    def move_to(self, target: StepTargets) -> Operation:
+        """Start a move to absolute whole-step targets; all three movers follow one
+        synchronised profile (a straight line in mover space) and arrive together.
+
+        The caller must have checked the path (workspace, collision) first; the
+        host refuses targets outside the strokes (InvalidTarget) and the device
+        refuses them again (CommandRefused), so a resent command is harmless.
+        """
+        ...
+
+    def stop(self, timeout_s: float = 60.0) -> Status:
+        """Controlled stop along the current path; returns once the movers are still."""
+        ...
+
+    def estop(self) -> None:
+        """Emergency stop on the wire's real-time path (never queued behind a command)."""
+        ...
+
+    def reset_fault(self) -> Status:
+        """Clear a device fault or e-stop once its cause is gone."""
+        ...
+
+    def now_s(self) -> float:
+        """The driver's clock (rig time under `sim:SCALE` and `sim:inf`)."""
+        ...
+
+    def sleep(self, duration_s: float) -> None:
+        """Wait on the driver's clock: use it for settle times and sample periods."""
+        ...
+
+    def close(self) -> None:
+        """Stop any move, stop the heartbeat, close the link. Never raises."""
+        ...

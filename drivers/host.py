@@ -1,0 +1,278 @@
+"""The host driver: the one implementation of the Driver API, over any `Link`."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+from cts_core.rig import AXIS_NAMES, Rig
+from cts_core.steps import StepTargets
+
+from .errors import (
+    CommandRefused,
+    CorruptLink,
+    DeviceFault,
+    DriverError,
+    DriverFailed,
+    DriverTimeout,
+    HeartbeatLost,
+    InvalidTarget,
+    LimitSwitchTripped,
+    LinkLost,
+    MotionAborted,
+    PresenceTripped,
+    Stall,
+)
+from .link import Link, ReplyTimeout, TransportClosed
+from .messages import Command, Op, Reply
+from .operation import Operation
+from .status import Fault, Identity, State, Status, steps_tuple
+
+HOST_PROTOCOL_VERSION = 1
+
+_NAK_TEXT = {
+    "RANGE": "a target is outside the device's stroke limits",
+    "NOT_REFERENCED": "the movers are not referenced: run home first",
+    "BUSY": "the device is busy (moving or homing): stop first",
+    "FAULT": "the device is in fault: reset it first",
+    "ESTOP": "the device is e-stopped: reset it first",
+    "SWITCH": "a switch is tripped (presence sensor, or a move into a limit switch)",
+}
+
+
+class HostDriver:
+    """Connects to a CTS controller through a Link and speaks the Driver API (see base.Driver)."""
+
+    def __init__(self, link: Link, rig: Rig, poll_s: float = 0.02) -> None:
+        self.link = link
+        self.rig = rig
+        self.poll_s = poll_s
+        self.identity: Identity | None = None
+        self.heartbeat_enabled = True  # a test switches it off to simulate a frozen host
+        self._lock = threading.RLock()
+        self._link_failure: DriverError | None = None  # permanent: reconnect
+        self._device_fault: DriverError | None = None  # cleared by reset_fault()
+        self._last_tx_s = time.monotonic()
+        self._closing = threading.Event()
+        self._heartbeat: threading.Thread | None = None
+        limits = [
+            (
+                math.ceil(a.stroke_mm.min * a.steps_per_mm - 1e-9),
+                math.floor(a.stroke_mm.max * a.steps_per_mm + 1e-9),
+            )
+            for a in rig.axes
+        ]
+        self._step_limits = limits
+
+    # --- lifecycle -------------------------------------------------------------------
+
+    def connect(self) -> Identity:
+        """Open the link and shake hands; starts the heartbeat the device watches."""
+        try:
+            self.link.open()
+        except TransportClosed as exc:
+            raise LinkLost(f"cannot open {self.link.name}: {exc}") from None
+        reply = self._transact(Command(Op.HELLO))
+        identity = reply.identity
+        if identity is None:
+            raise DeviceFault(f"{self.link.name} did not identify itself")
+        if identity.protocol_version != HOST_PROTOCOL_VERSION:
+            self.close()
+            raise DeviceFault(
+                f"{self.link.name} speaks protocol {identity.protocol_version}, "
+                f"this host speaks {HOST_PROTOCOL_VERSION}"
+            )
+        self.identity = identity
+        if self.link.heartbeat_period_s is not None and self._heartbeat is None:
+            self._heartbeat = threading.Thread(
+                target=self._heartbeat_loop, name="cts-heartbeat", daemon=True
+            )
+            self._heartbeat.start()
+        return identity
+
+    def close(self) -> None:
+        """Stop a running move, stop the heartbeat, close the link. Never raises."""
+        self._closing.set()
+        if self._link_failure is None:
+            try:
+                status = self._transact(Command(Op.STATUS)).status
+                if status is not None and status.moving:
+                    self._transact(Command(Op.STOP))
+            except DriverError:
+                pass
+        if self._heartbeat is not None:
+            self._heartbeat.join(timeout=2.0)
+        try:
+            self.link.close()
+        except Exception:  # closing must never mask the error that led here
+            pass
+
+    def __enter__(self) -> HostDriver:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- queries -----------------------------------------------------------------------
+
+    def status(self) -> Status:
+        """One status report; device faults are data here (see `raise_for_fault`)."""
+        reply = self._transact(Command(Op.STATUS))
+        if reply.status is None:
+            raise DeviceFault(f"{self.link.name} sent no status")
+        status = reply.status
+        if status.state in (State.FAULT, State.ESTOP) and self._device_fault is None:
+            self._device_fault = self._fault_error(status)
+        return status
+
+    def raise_for_fault(self, status: Status) -> None:
+        """Raise the typed error for a status in FAULT or ESTOP; return otherwise."""
+        if status.state in (State.FAULT, State.ESTOP):
+            raise self._fault_error(status)
+
+    # --- motion ------------------------------------------------------------------------
+
+    def home(self) -> Operation:
+        """Reference the step counts on the potentiometers (nothing moves)."""
+        self._refuse_if_failed()
+        self._expect_ack(self._transact(Command(Op.HOME)), "home")
+        return Operation(self, "home", None)
+
+    def move_to(self, target: StepTargets) -> Operation:
+        """Start a synchronised straight-line move to absolute step targets."""
+        self._refuse_if_failed()
+        steps = self._checked_target(target)
+        self._expect_ack(self._transact(Command(Op.MOVE, steps)), "move")
+        return Operation(self, "move", steps)
+
+    def stop(self, timeout_s: float = 60.0) -> Status:
+        """Controlled stop along the path; returns the status once still."""
+        self._expect_ack(self._transact(Command(Op.STOP)), "stop")
+        deadline = self.now_s() + timeout_s
+        while True:
+            status = self.status()
+            if not status.moving:
+                return status
+            if self.now_s() >= deadline:
+                self.estop()
+                raise DriverTimeout(f"movers still moving {timeout_s:g} s after stop; e-stopped")
+            self.sleep(self.poll_s)
+
+    def estop(self) -> None:
+        """Emergency stop: sent at once on the wire's real-time path; latches the driver."""
+        self.link.send_estop()
+        if self._device_fault is None:
+            self._device_fault = MotionAborted("emergency stop sent by the host")
+
+    def reset_fault(self) -> Status:
+        """Clear a device fault or e-stop once its cause is gone; returns the new status."""
+        if self._link_failure is not None:
+            raise DriverFailed(f"link failed earlier ({self._link_failure}); reconnect")
+        self._expect_ack(self._transact(Command(Op.RESET)), "reset")
+        self._device_fault = None
+        return self.status()
+
+    # --- time ----------------------------------------------------------------------------
+
+    def now_s(self) -> float:
+        """The driver's clock: rig time for the simulator, wall time for hardware."""
+        return self.link.now_s()
+
+    def sleep(self, duration_s: float) -> None:
+        """Wait on the driver's clock (instant under `sim:inf`): use it for settle times."""
+        self.link.sleep(duration_s)
+
+    # --- internals -----------------------------------------------------------------------
+
+    def _refuse_if_failed(self) -> None:
+        failure = self._link_failure or self._device_fault
+        if failure is not None:
+            raise DriverFailed(f"refused, nothing sent: the driver is latched after: {failure}")
+
+    def _checked_target(self, target: StepTargets) -> tuple[int, int, int]:
+        try:
+            steps = steps_tuple(target)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise InvalidTarget(str(exc)) from None
+        for name, value, (lo, hi) in zip(AXIS_NAMES, steps, self._step_limits, strict=True):
+            if not lo <= value <= hi:
+                raise InvalidTarget(
+                    f"{name}_steps={value} outside the stroke [{lo}, {hi}] steps; nothing sent"
+                )
+        return steps
+
+    def _expect_ack(self, reply: Reply, what: str) -> None:
+        if reply.nak is not None:
+            name = reply.nak.name
+            text = _NAK_TEXT.get(name, f"refused ({name})")
+            raise CommandRefused(f"{what} refused by the device: {text}", name)
+
+    def _transact(self, command: Command) -> Reply:
+        if self._link_failure is not None:
+            raise DriverFailed(
+                f"refused, nothing sent: the link failed earlier: {self._link_failure}"
+            )
+        with self._lock:
+            try:
+                reply = self.link.transact(command)
+            except TransportClosed as exc:
+                raise self._fail(LinkLost(f"link to {self.link.name} lost: {exc}")) from None
+            except ReplyTimeout as exc:
+                raise self._fail(self._classify_timeout(command, exc)) from None
+            self._last_tx_s = time.monotonic()
+            return reply
+
+    def _classify_timeout(self, command: Command, exc: ReplyTimeout) -> DriverError:
+        # Whatever the cause, the host can no longer supervise motion: e-stop first.
+        self.link.send_estop()
+        op = command.op.name
+        if exc.corrupt_frames:
+            return CorruptLink(
+                f"{op}: {exc.corrupt_frames} replies from {self.link.name} failed their CRC; "
+                "e-stopped"
+            )
+        try:  # is the device still there? (not a motion command)
+            self.link.transact(Command(Op.HEARTBEAT))
+        except (ReplyTimeout, TransportClosed):
+            return LinkLost(f"{self.link.name} went silent ({op} unanswered); e-stopped")
+        return DriverTimeout(f"{op}: no reply from {self.link.name} after retries; e-stopped")
+
+    def _fail(self, error: DriverError) -> DriverError:
+        if self._link_failure is None:
+            self._link_failure = error
+        try:
+            self.link.send_estop()
+        except Exception:
+            pass
+        return error
+
+    def _fault_error(self, status: Status) -> DriverError:
+        axis = status.fault_axis
+        where = f" on {axis}" if axis else ""
+        tripped = ", ".join(status.switches.tripped()) or "none"
+        fault = status.fault
+        if fault is Fault.LIMIT:
+            return LimitSwitchTripped(f"limit switch tripped{where} (switches: {tripped})", axis)
+        if fault is Fault.PRESENCE:
+            return PresenceTripped("presence sensor at the access hole tripped; movers halted")
+        if fault is Fault.STALL:
+            return Stall(f"mover stalled{where}; movers halted, home again after reset", axis)
+        if fault is Fault.HEARTBEAT:
+            return HeartbeatLost("the device lost the host's heartbeat and stopped the movers")
+        if fault is Fault.ESTOP or status.state is State.ESTOP:
+            return MotionAborted("emergency stop; movers halted")
+        return DeviceFault(f"device fault {fault.name}{where}", axis)
+
+    def _heartbeat_loop(self) -> None:
+        period = self.link.heartbeat_period_s
+        assert period is not None
+        while not self._closing.wait(period / 2):
+            if not self.heartbeat_enabled or self._link_failure is not None:
+                continue
+            if time.monotonic() - self._last_tx_s < period:
+                continue  # other traffic already fed the device's watchdog
+            try:
+                self._transact(Command(Op.HEARTBEAT))
+            except DriverError:
+                return  # latched; the next call from the caller raises it

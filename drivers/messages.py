@@ -1,0 +1,59 @@
+"""Commands and replies independent of the wire; the serial and CAN codecs encode these."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+from .status import Identity, Status
+
+
+class Op(IntEnum):
+    """Host commands. The numbers are the CAN opcodes; serial uses the names."""
+
+    HELLO = 1  # handshake: identity and protocol version
+    HEARTBEAT = 2  # nothing else to say; keeps the device's watchdog fed
+    STATUS = 3  # status report
+    HOME = 4  # reference the step counts on the potentiometers
+    MOVE = 5  # synchronised move to absolute step targets
+    STOP = 6  # controlled stop along the path
+    RESET = 7  # clear a fault or e-stop once its cause is gone
+
+
+class Nak(IntEnum):
+    """Negative acknowledgement codes (wire codes of both protocols)."""
+
+    CRC = 1  # the frame failed its CRC: the host resends it
+    SYNTAX = 2  # the frame is not a command
+    UNKNOWN = 3  # unknown command
+    RANGE = 4  # a target outside the device's stroke limits
+    NOT_REFERENCED = 5  # move before home
+    BUSY = 6  # moving or referencing: stop first
+    FAULT = 7  # in fault: reset first
+    ESTOP = 8  # e-stopped: reset first
+    SWITCH = 9  # a switch is still tripped (reset, or a move into a tripped switch)
+    SEQUENCE = 10  # CAN: second half of a move without its first half
+
+
+@dataclass(frozen=True)
+class Command:
+    """One host command; `target` (dx, dyf, dym steps) only for MOVE."""
+
+    op: Op
+    target: tuple[int, int, int] | None = None
+
+
+@dataclass(frozen=True)
+class Reply:
+    """The device's answer: an ack, a NAK code, an identity (HELLO) or a status (STATUS)."""
+
+    nak: Nak | None = None
+    identity: Identity | None = None
+    status: Status | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.nak is None
+
+
+ACK = Reply()

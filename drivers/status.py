@@ -1,0 +1,131 @@
+"""Values that cross the hardware boundary: identity, state, faults, switches, status."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+from cts_core.rig import AXIS_NAMES, Rig
+from cts_core.steps import StepTargets
+
+
+class State(IntEnum):
+    """What the device is doing. The numbers are the wire codes of both protocols."""
+
+    UNREFERENCED = 0  # step counts unknown (power-up, after a stall): home first
+    REFERENCING = 1  # reading the potentiometers to set the step counts
+    IDLE = 2  # referenced, still, ready for a move
+    MOVING = 3
+    STOPPING = 4  # decelerating along the path after a stop
+    FAULT = 5  # stopped on a fault; RESET clears it once the cause is gone
+    ESTOP = 6  # stopped by an emergency stop; RESET clears it
+
+
+class Fault(IntEnum):
+    """Why the device stopped. The numbers are the wire codes of both protocols."""
+
+    NONE = 0
+    LIMIT = 1  # a limit switch
+    PRESENCE = 2  # the presence sensor at the access hole
+    STALL = 3  # potentiometer and step count disagree
+    HEARTBEAT = 4  # the host went silent
+    ESTOP = 5  # emergency stop received
+    INTERNAL = 6  # anything else the firmware detects
+
+
+# Bit order of the switch byte on both wires (docs/serial-protocol.md).
+SWITCH_NAMES = ("dx_min", "dx_max", "dyf_min", "dyf_max", "dym_min", "dym_max", "presence")
+
+
+@dataclass(frozen=True)
+class Switches:
+    """Limit switches at each stroke end and the presence sensor; True is tripped."""
+
+    dx_min: bool = False
+    dx_max: bool = False
+    dyf_min: bool = False
+    dyf_max: bool = False
+    dym_min: bool = False
+    dym_max: bool = False
+    presence: bool = False
+
+    @property
+    def bits(self) -> int:
+        return sum(1 << i for i, name in enumerate(SWITCH_NAMES) if getattr(self, name))
+
+    @classmethod
+    def from_bits(cls, bits: int) -> Switches:
+        return cls(**{name: bool(bits >> i & 1) for i, name in enumerate(SWITCH_NAMES)})
+
+    def tripped(self) -> list[str]:
+        return [name for name in SWITCH_NAMES if getattr(self, name)]
+
+
+@dataclass(frozen=True)
+class PotCounts:
+    """Raw ADC counts of the three potentiometers."""
+
+    dx: int
+    dyf: int
+    dym: int
+
+
+@dataclass(frozen=True)
+class Identity:
+    """What the device said in the handshake."""
+
+    device: str  # e.g. "cts-sim"
+    firmware_version: str  # e.g. "1.0.0"
+    protocol_version: int
+    heartbeat_timeout_s: float | None  # the device stops when the host is silent this long
+
+
+@dataclass(frozen=True)
+class Status:
+    """One status report.
+
+    `steps` are the motor step counts (meaningful once referenced); `pot_counts`
+    the raw potentiometers (absolute, always meaningful); `last_seq` the sequence
+    number of the last command the device acknowledged (-1 for none, or for the
+    in-process simulator); `time_s` when the host received it, on the driver's clock.
+    """
+
+    state: State
+    steps: StepTargets
+    pot_counts: PotCounts
+    switches: Switches
+    fault: Fault
+    fault_axis: str | None
+    last_seq: int
+    time_s: float
+
+    @property
+    def moving(self) -> bool:
+        return self.state in (State.MOVING, State.STOPPING, State.REFERENCING)
+
+    def steps_mm(self, rig: Rig) -> tuple[float, float, float]:
+        """The step counts in millimetres (dx, dyf, dym)."""
+        return tuple(  # type: ignore[return-value]
+            int(getattr(self.steps, f"{name}_steps")) / axis.steps_per_mm
+            for name, axis in zip(AXIS_NAMES, rig.axes, strict=True)
+        )
+
+    def pot_mm(self, rig: Rig) -> tuple[float, float, float]:
+        """The potentiometers through the rig file's calibration, mm (dx, dyf, dym)."""
+        return tuple(  # type: ignore[return-value]
+            axis.pot.counts_to_mm(getattr(self.pot_counts, name))
+            for name, axis in zip(AXIS_NAMES, rig.axes, strict=True)
+        )
+
+
+def steps_tuple(target: StepTargets) -> tuple[int, int, int]:
+    """A StepTargets as three Python ints (refuses arrays and non-whole values)."""
+    values = []
+    for name in AXIS_NAMES:
+        value = getattr(target, f"{name}_steps")
+        if hasattr(value, "ndim") and getattr(value, "ndim", 0) != 0:
+            raise TypeError(f"{name}_steps must be one whole number, got an array")
+        if isinstance(value, bool) or int(value) != value:
+            raise TypeError(f"{name}_steps must be a whole number of steps, got {value!r}")
+        values.append(int(value))
+    return values[0], values[1], values[2]
