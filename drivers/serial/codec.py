@@ -1,0 +1,176 @@
+"""Encoding and decoding of the serial line protocol (docs/serial-protocol.md).
+
+A frame is one line of printable ASCII: `PAYLOAD*CCCC\n`, CCCC the CRC-16 of
+PAYLOAD in upper-case hex. PAYLOAD is `SS VERB [ARGS]`, SS the sequence number
+in two hex digits (`--` where the device cannot know it). The e-stop is the
+single byte 0x18 anywhere in the stream, outside any line.
+"""
+
+from __future__ import annotations
+
+import re
+
+from cts_core.steps import StepTargets
+
+from ..messages import ACK, Command, Nak, Op, Reply
+from ..status import Fault, Identity, PotCounts, State, Status, Switches
+from .crc import crc16
+
+ESTOP_BYTE = 0x18
+MAX_LINE_BYTES = 120  # longer lines are discarded whole: no frame comes close
+_VERBS = {
+    Op.HELLO: "HELLO",
+    Op.HEARTBEAT: "HB",
+    Op.STATUS: "STATUS",
+    Op.HOME: "HOME",
+    Op.MOVE: "MOVE",
+    Op.STOP: "STOP",
+    Op.RESET: "RESET",
+}
+_OPS = {verb: op for op, verb in _VERBS.items()}
+_FRAME = re.compile(rb"^([\x20-\x29\x2b-\x7e]{1,110})\*([0-9A-F]{4})$")
+_SEQ = re.compile(r"^(?:[0-9A-F]{2}|--)$")
+_INT = re.compile(r"^[-+]?[0-9]{1,10}$")
+_NAME = re.compile(r"^[A-Za-z0-9._-]{1,24}$")
+_AXES = ("dx", "dyf", "dym")
+
+
+class FrameError(ValueError):
+    """A line that is not a valid frame. `nak` is what the device answers; `seq` if known."""
+
+    def __init__(self, message: str, nak: Nak, seq: int | None = None) -> None:
+        self.nak = nak
+        self.seq = seq
+        super().__init__(message)
+
+
+def frame(payload: str) -> bytes:
+    """PAYLOAD*CRC\\n."""
+    raw = payload.encode("ascii")
+    return raw + b"*%04X\n" % crc16(raw)
+
+
+def _unframe(line: bytes) -> tuple[int | None, list[str]]:
+    """Check framing and CRC; returns the sequence number and the words after it."""
+    line = line.rstrip(b"\r\n")
+    match = _FRAME.match(line)
+    if match is None:
+        raise FrameError("not a frame", Nak.SYNTAX)
+    payload, crc_hex = match.group(1), match.group(2)
+    if crc16(payload) != int(crc_hex, 16):
+        raise FrameError("CRC mismatch", Nak.CRC)
+    words = payload.decode("ascii").split(" ")
+    if not _SEQ.match(words[0]):
+        raise FrameError("bad sequence number", Nak.SYNTAX)
+    seq = None if words[0] == "--" else int(words[0], 16)
+    return seq, words[1:]
+
+
+def _seq_text(seq: int | None) -> str:
+    return "--" if seq is None else f"{seq:02X}"
+
+
+def _int(word: str, seq: int | None) -> int:
+    if not _INT.match(word):
+        raise FrameError(f"not an integer: {word!r}", Nak.SYNTAX, seq)
+    return int(word)
+
+
+# --- host -> device ---------------------------------------------------------------------
+
+
+def encode_command(seq: int, command: Command) -> bytes:
+    words = [f"{seq:02X}", _VERBS[command.op]]
+    if command.op is Op.MOVE:
+        assert command.target is not None
+        words += [str(int(v)) for v in command.target]
+    return frame(" ".join(words))
+
+
+def decode_command(line: bytes) -> tuple[int, Command]:
+    """Device side: one line to a command; raises FrameError (never anything else)."""
+    seq, words = _unframe(line)
+    if seq is None:
+        raise FrameError("a command needs a sequence number", Nak.SYNTAX)
+    if not words or words[0] not in _OPS:
+        raise FrameError("unknown command", Nak.UNKNOWN, seq)
+    op = _OPS[words[0]]
+    args = words[1:]
+    if op is Op.MOVE:
+        if len(args) != 3:
+            raise FrameError("MOVE takes three step targets", Nak.SYNTAX, seq)
+        dx, dyf, dym = (_int(a, seq) for a in args)
+        return seq, Command(Op.MOVE, (dx, dyf, dym))
+    if args:
+        raise FrameError(f"{words[0]} takes no arguments", Nak.SYNTAX, seq)
+    return seq, Command(op)
+
+
+# --- device -> host ---------------------------------------------------------------------
+
+
+def encode_reply(seq: int | None, reply: Reply) -> bytes:
+    s = _seq_text(seq)
+    if reply.nak is not None:
+        return frame(f"{s} NAK {reply.nak.name}")
+    if reply.identity is not None:
+        i = reply.identity
+        hb_ms = 0 if i.heartbeat_timeout_s is None else round(i.heartbeat_timeout_s * 1000)
+        return frame(f"{s} ID {i.device} {i.firmware_version} {i.protocol_version} {hb_ms}")
+    if reply.status is not None:
+        st = reply.status
+        t = st.steps
+        p = st.pot_counts
+        last = "--" if st.last_seq < 0 else f"{st.last_seq:02X}"
+        return frame(
+            f"{s} ST {st.state.name} {int(t.dx_steps)} {int(t.dyf_steps)} {int(t.dym_steps)} "
+            f"{p.dx} {p.dyf} {p.dym} {st.switches.bits:02X} {st.fault.name} "
+            f"{st.fault_axis or '-'} {last}"
+        )
+    return frame(f"{s} OK")
+
+
+def encode_estop_notice() -> bytes:
+    """Sent by the device after acting on the e-stop byte (informational)."""
+    return frame("-- ESTOP")
+
+
+def decode_reply(line: bytes, time_s: float = 0.0) -> tuple[int | None, Reply]:
+    """Host side: one line to a reply; raises FrameError (never anything else)."""
+    seq, words = _unframe(line)
+    if not words:
+        raise FrameError("empty reply", Nak.SYNTAX, seq)
+    verb, args = words[0], words[1:]
+    if verb == "OK" and not args:
+        return seq, ACK
+    if verb == "NAK" and len(args) == 1 and args[0] in Nak.__members__:
+        return seq, Reply(nak=Nak[args[0]])
+    if verb == "ESTOP" and not args:
+        return seq, Reply(nak=Nak.ESTOP)
+    if verb == "ID" and len(args) == 4 and _NAME.match(args[0]) and _NAME.match(args[1]):
+        proto, hb_ms = _int(args[2], seq), _int(args[3], seq)
+        hb = None if hb_ms <= 0 else hb_ms / 1000.0
+        return seq, Reply(identity=Identity(args[0], args[1], proto, hb))
+    if verb == "ST" and len(args) == 11:
+        return seq, Reply(status=_status(args, seq, time_s))
+    raise FrameError(f"unknown reply {verb!r}", Nak.SYNTAX, seq)
+
+
+def _status(args: list[str], seq: int | None, time_s: float) -> Status:
+    state, dx, dyf, dym, pdx, pdyf, pdym, bits, fault, axis, last = args
+    if state not in State.__members__ or fault not in Fault.__members__:
+        raise FrameError("unknown state or fault", Nak.SYNTAX, seq)
+    if not re.match(r"^[0-9A-F]{2}$", bits) or not _SEQ.match(last):
+        raise FrameError("bad switch byte or sequence", Nak.SYNTAX, seq)
+    if axis != "-" and axis not in _AXES:
+        raise FrameError("bad fault axis", Nak.SYNTAX, seq)
+    return Status(
+        state=State[state],
+        steps=StepTargets(_int(dx, seq), _int(dyf, seq), _int(dym, seq)),
+        pot_counts=PotCounts(_int(pdx, seq), _int(pdyf, seq), _int(pdym, seq)),
+        switches=Switches.from_bits(int(bits, 16)),
+        fault=Fault[fault],
+        fault_axis=None if axis == "-" else axis,
+        last_seq=-1 if last == "--" else int(last, 16),
+        time_s=time_s,
+    )

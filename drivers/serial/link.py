@@ -1,0 +1,145 @@
+"""The host side of the serial protocol over pyserial (`--driver serial:PORT`)."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import serial
+
+from ..link import ReplyTimeout, TransportClosed
+from ..messages import Command, Nak, Reply
+from .codec import ESTOP_BYTE, MAX_LINE_BYTES, FrameError, decode_reply, encode_command
+
+
+class SerialLink:
+    """Frames, sequence numbers, CRC and bounded retries on a pyserial port or URL.
+
+    Every read runs against this link's own deadline (pyserial's
+    inter_byte_timeout is unreliable on POSIX); writes have `write_timeout_s`.
+    """
+
+    def __init__(
+        self,
+        port: str,
+        baudrate: int = 115200,
+        reply_timeout_s: float = 0.25,
+        retries: int = 3,
+        heartbeat_period_s: float = 0.1,
+        write_timeout_s: float = 1.0,
+    ) -> None:
+        self.name = f"serial:{port}"
+        self.port = port
+        self.baudrate = baudrate
+        self.reply_timeout_s = reply_timeout_s
+        self.retries = retries
+        self.heartbeat_period_s = heartbeat_period_s
+        self.write_timeout_s = write_timeout_s
+        self._ser: serial.SerialBase | None = None
+        self._tx_lock = threading.Lock()
+        self._buf = bytearray()
+        self._seq = 0
+        self._t0 = time.monotonic()
+
+    def open(self) -> None:
+        try:
+            self._ser = serial.serial_for_url(
+                self.port,
+                baudrate=self.baudrate,
+                timeout=0.05,
+                write_timeout=self.write_timeout_s,
+            )
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise TransportClosed(str(exc)) from None
+
+    def transact(self, command: Command) -> Reply:
+        self._seq = (self._seq + 1) % 256
+        seq = self._seq
+        data = encode_command(seq, command)
+        corrupt = 0
+        for _ in range(1 + self.retries):
+            self._write(data)
+            deadline = time.monotonic() + self.reply_timeout_s
+            while True:
+                line = self._read_line(deadline)
+                if line is None:
+                    break  # timed out: resend (the target is absolute, a resend is harmless)
+                try:
+                    rseq, reply = decode_reply(line, self.now_s())
+                except FrameError as exc:
+                    if exc.nak is Nak.CRC:
+                        corrupt += 1
+                        break  # our reply was damaged: ask again at once
+                    continue
+                if rseq is None and reply.nak is Nak.CRC:
+                    break  # the device received our frame damaged
+                if rseq != seq:
+                    continue  # a late reply to an earlier attempt, or a notice
+                return reply
+        raise ReplyTimeout(
+            f"no valid reply to {command.op.name} from {self.name} "
+            f"after {1 + self.retries} attempts",
+            corrupt,
+        )
+
+    def send_estop(self) -> None:
+        ser = self._ser
+        if ser is None:
+            return
+        try:
+            with self._tx_lock:
+                ser.write(bytes([ESTOP_BYTE]))
+                ser.flush()
+        except Exception:  # the e-stop is best effort on a failing port; never raise
+            pass
+
+    def _write(self, data: bytes) -> None:
+        ser = self._require()
+        try:
+            with self._tx_lock:
+                ser.write(data)
+        except serial.SerialTimeoutException:
+            raise TransportClosed(f"write timed out after {self.write_timeout_s:g} s") from None
+        except (serial.SerialException, OSError) as exc:
+            raise TransportClosed(str(exc)) from None
+
+    def _read_line(self, deadline: float) -> bytes | None:
+        """One line (without its newline), or None at the deadline."""
+        ser = self._require()
+        while True:
+            newline = self._buf.find(b"\n")
+            if newline >= 0:
+                line = bytes(self._buf[:newline])
+                del self._buf[: newline + 1]
+                return line
+            if len(self._buf) > 4 * MAX_LINE_BYTES:
+                self._buf.clear()  # garbage without newlines: drop it
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            try:
+                ser.timeout = min(remaining, 0.05)
+                chunk = ser.read(max(1, ser.in_waiting))
+            except (serial.SerialException, OSError, TypeError) as exc:
+                raise TransportClosed(str(exc) or "port closed") from None
+            self._buf += chunk
+
+    def _require(self) -> serial.SerialBase:
+        if self._ser is None:
+            raise TransportClosed("port not open")
+        return self._ser
+
+    def now_s(self) -> float:
+        return time.monotonic() - self._t0
+
+    def sleep(self, duration_s: float) -> None:
+        if duration_s > 0:
+            time.sleep(duration_s)
+
+    def close(self) -> None:
+        ser, self._ser = self._ser, None
+        if ser is not None:
+            try:
+                ser.close()
+            except Exception:
+                pass
