@@ -1,0 +1,1 @@
+"""The CAN backend: the protocol in cts.dbc, encoded with cantools, carried by python-can."""
