@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from . import cli_kinematics, output  # noqa: F401  (registers its commands)
+from . import cli_hardware, cli_kinematics, output  # noqa: F401  (registers its commands)
 from .app import app
 from .errors import EXIT_FAILED, CliFailure
 

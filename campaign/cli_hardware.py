@@ -1,0 +1,251 @@
+"""`cts status`, `cts home`, `cts jog` and `cts firmware-sim`: the rig through a driver."""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from cts_core.limits import check_movers
+from cts_core.motion import move_time_s
+from cts_core.rig import Rig
+from cts_core.steps import StepTargets, mm_to_steps
+from drivers.errors import DriverError, InvalidDriverSpec
+from drivers.host import HostDriver
+from drivers.status import Status
+from drivers.uri import DRIVER_HELP, make_driver, parse_driver_spec
+
+from . import output
+from .app import JsonOption, RigOption, app, open_rig
+from .errors import InvalidInput, RunFailed, SafetyRefusal
+
+DriverOption = Annotated[str, typer.Option("--driver", help=DRIVER_HELP)]
+SimFirmwareOption = Annotated[
+    bool,
+    typer.Option(
+        "--sim-firmware",
+        help="With --driver can:virtual:CHANNEL: run the CAN firmware simulator in this process.",
+    ),
+]
+HOME_TIMEOUT_S = 10.0
+
+
+@contextmanager
+def connected(spec: str, rig: Rig, sim_firmware: bool = False) -> Iterator[HostDriver]:
+    """A connected driver for `--driver`; every driver failure becomes one stderr line."""
+    try:
+        parsed = parse_driver_spec(spec)
+    except InvalidDriverSpec as exc:
+        raise InvalidInput(str(exc)) from None
+    with ExitStack() as stack:
+        if sim_firmware:
+            if parsed.kind != "can" or parsed.interface != "virtual" or not parsed.channel:
+                raise InvalidInput("--sim-firmware needs --driver can:virtual:CHANNEL")
+            from drivers.can.firmware import CanFirmwareServer
+            from drivers.sim.clock import ScaledClock
+            from drivers.sim.local import sim_device
+
+            device = sim_device(rig, ScaledClock(1.0), heartbeat_timeout_s=0.5)
+            stack.enter_context(CanFirmwareServer(device, "virtual", parsed.channel))
+        try:
+            driver = make_driver(parsed, rig)
+        except InvalidDriverSpec as exc:
+            raise InvalidInput(str(exc)) from None
+        stack.callback(driver.close)
+        try:
+            driver.connect()
+            yield driver
+        except DriverError as exc:
+            raise RunFailed(f"{spec}: {exc}") from None
+
+
+def check_jog(rig: Rig, target_mm: tuple[float, float, float], theta_deg: float) -> None:
+    """The guard every operator move passes before anything is sent: the rig's workspace.
+
+    Raises SafetyRefusal naming the limit. The path is a straight line in mover
+    space and the workspace limits are convex, so checking the target suffices
+    for them; the collision check of the path (issue 4) belongs here too.
+    """
+    refusal = check_movers(rig.workspace, *target_mm, theta_deg)[0]
+    if refusal is not None:
+        raise SafetyRefusal(f"refused, nothing moved: {refusal}")
+
+
+def _status_json(rig: Rig, st: Status) -> dict[str, object]:
+    steps = (int(st.steps.dx_steps), int(st.steps.dyf_steps), int(st.steps.dym_steps))
+    pots = (st.pot_counts.dx, st.pot_counts.dyf, st.pot_counts.dym)
+    names = ("dx", "dyf", "dym")
+    return {
+        "rig": rig.name,
+        "state": st.state.name,
+        "fault": st.fault.name,
+        "fault_axis": st.fault_axis,
+        **{f"{n}_steps": v for n, v in zip(names, steps, strict=True)},
+        **{f"{n}_mm": v for n, v in zip(names, st.steps_mm(rig), strict=True)},
+        **{f"{n}_pot_counts": v for n, v in zip(names, pots, strict=True)},
+        **{f"{n}_pot_mm": v for n, v in zip(names, st.pot_mm(rig), strict=True)},
+        "switches_tripped": st.switches.tripped(),
+        "last_seq": st.last_seq,
+    }
+
+
+def _print_status(title: str, rig: Rig, st: Status, as_json: bool) -> None:
+    d = _status_json(rig, st)
+    if as_json:
+        output.print_json(d)
+        return
+    f = output.fmt
+    rows = [("state", str(d["state"]), ""), ("fault", str(d["fault"]), str(d["fault_axis"] or ""))]
+    for n in ("dx", "dyf", "dym"):
+        rows.append((f"{n} steps", str(d[f"{n}_steps"]), f"= {f(d[f'{n}_mm'])} mm"))  # type: ignore[arg-type]
+        rows.append(
+            (f"{n} potentiometer", str(d[f"{n}_pot_counts"]), f"counts = {f(d[f'{n}_pot_mm'])} mm")  # type: ignore[arg-type]
+        )
+    rows.append(("switches tripped", ", ".join(st.switches.tripped()) or "none", ""))
+    rows.append(("last acknowledged command", str(st.last_seq), "seq"))
+    output.stdout.print(output.key_value_table(f"{title} ({rig.name})", rows))
+
+
+@app.command()
+def status(
+    driver: DriverOption = "sim",
+    rig: RigOption = "ttp",
+    sim_firmware: SimFirmwareOption = False,
+    as_json: JsonOption = False,
+) -> None:
+    """Print the rig's status: state, step counts, potentiometers, switches, fault."""
+    the_rig = open_rig(rig)
+    with connected(driver, the_rig, sim_firmware) as drv:
+        _print_status("Status", the_rig, drv.status(), as_json)
+
+
+@app.command()
+def home(
+    driver: DriverOption = "sim",
+    rig: RigOption = "ttp",
+    sim_firmware: SimFirmwareOption = False,
+    as_json: JsonOption = False,
+) -> None:
+    """Reference the step counts on the potentiometers (nothing moves)."""
+    the_rig = open_rig(rig)
+    with connected(driver, the_rig, sim_firmware) as drv:
+        _print_status("Referenced", the_rig, drv.home().wait(HOME_TIMEOUT_S), as_json)
+
+
+@app.command()
+def jog(
+    dx: Annotated[float, typer.Option("--dx", help="Relative X mover move, mm.")] = 0.0,
+    dyf: Annotated[float, typer.Option("--dyf", help="Relative fixed Y mover move, mm.")] = 0.0,
+    dym: Annotated[float, typer.Option("--dym", help="Relative mobile Y mover move, mm.")] = 0.0,
+    theta: Annotated[
+        float, typer.Option("--theta", help="Sting tip angle mounted, deg (for the checks).")
+    ] = 0.0,
+    reference: Annotated[
+        bool, typer.Option("--home", help="Reference on the potentiometers first if needed.")
+    ] = False,
+    driver: DriverOption = "sim",
+    rig: RigOption = "ttp",
+    sim_firmware: SimFirmwareOption = False,
+    as_json: JsonOption = False,
+) -> None:
+    """Move the movers by a relative amount, checked against the rig's limits first."""
+    deltas = (dx, dyf, dym)
+    if not all(math.isfinite(v) for v in deltas):
+        raise InvalidInput("refused, nothing moved: --dx, --dyf and --dym must be finite")
+    the_rig = open_rig(rig)
+    with connected(driver, the_rig, sim_firmware) as drv:
+        current = drv.status()
+        if reference and current.state.name == "UNREFERENCED":
+            current = drv.home().wait(HOME_TIMEOUT_S)
+        if current.state.name == "UNREFERENCED":
+            raise RunFailed("the movers are not referenced: run `cts home` or add --home")
+        start_mm = current.steps_mm(the_rig)
+        target_mm = tuple(s + d for s, d in zip(start_mm, deltas, strict=True))
+        check_jog(the_rig, target_mm, theta)  # type: ignore[arg-type]
+        spm = the_rig.steps_per_mm
+        target = StepTargets(
+            dx_steps=mm_to_steps(target_mm[0], spm.dx),
+            dyf_steps=mm_to_steps(target_mm[1], spm.dyf),
+            dym_steps=mm_to_steps(target_mm[2], spm.dym),
+        )
+        axes = list(the_rig.axes)
+        duration_s = float(
+            move_time_s(
+                np.array([deltas]),
+                np.array([a.max_speed_mm_s for a in axes]),
+                np.array([a.max_accel_mm_s2 for a in axes]),
+            )[0]
+        )
+        final = drv.move_to(target).wait(timeout_s=2.0 * duration_s + 5.0)
+        _print_status("Jogged", the_rig, final, as_json)
+
+
+@app.command("firmware-sim")
+def firmware_sim(
+    serial: Annotated[
+        bool, typer.Option("--serial", help="Serve on a pseudo-terminal; prints its path first.")
+    ] = False,
+    tcp: Annotated[
+        int | None, typer.Option("--tcp", help="Serve on 127.0.0.1:PORT (socket:// URL).")
+    ] = None,
+    can_bus: Annotated[
+        str | None, typer.Option("--can", help="Serve on python-can INTERFACE:CHANNEL.")
+    ] = None,
+    scale: Annotated[float, typer.Option("--scale", help="Rig clock speed-up.")] = 1.0,
+    heartbeat_timeout_s: Annotated[
+        float, typer.Option("--heartbeat-timeout-s", help="Stop when the host is silent, s.")
+    ] = 0.5,
+    rig: RigOption = "ttp",
+) -> None:
+    """Run the simulated controller firmware until interrupted (Ctrl-C)."""
+    if sum((serial, tcp is not None, can_bus is not None)) != 1:
+        raise InvalidInput("give exactly one of --serial, --tcp PORT, --can INTERFACE:CHANNEL")
+    if not (math.isfinite(scale) and scale > 0):
+        raise InvalidInput("--scale must be a positive number")
+    if not (math.isfinite(heartbeat_timeout_s) and heartbeat_timeout_s > 0):
+        raise InvalidInput("--heartbeat-timeout-s must be a positive number")
+    if tcp is not None and not 0 < tcp < 65536:
+        raise InvalidInput(f"--tcp {tcp}: not a TCP port")
+    from drivers.sim.clock import ScaledClock
+    from drivers.sim.local import sim_device
+
+    the_rig = open_rig(rig)
+    device = sim_device(the_rig, ScaledClock(scale), heartbeat_timeout_s=heartbeat_timeout_s)
+    try:
+        server, where = _start_firmware(device, serial, tcp, can_bus)
+    except (OSError, DriverError, ValueError, ImportError) as exc:
+        raise RunFailed(f"cannot start the firmware simulator: {exc}") from None
+    sys.stdout.write(where + "\n")
+    sys.stdout.flush()
+    output.message(f"cts: firmware simulator for rig '{the_rig.name}' on {where}; Ctrl-C stops")
+    try:
+        server.wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.close()
+
+
+def _start_firmware(device, serial: bool, tcp: int | None, can_bus: str | None):
+    if serial:
+        from drivers.serial.servers import PtyServer
+
+        pty = PtyServer(device).start()
+        return pty, pty.device_path
+    if tcp is not None:
+        from drivers.serial.servers import TcpServer
+
+        server = TcpServer(device, tcp).start()
+        return server, f"socket://127.0.0.1:{server.port}"
+    from drivers.can.firmware import CanFirmwareServer
+
+    interface, _, channel = (can_bus or "").partition(":")
+    if not interface:
+        raise ValueError("--can needs INTERFACE:CHANNEL")
+    server = CanFirmwareServer(device, interface, channel or None).start()
+    return server, f"can:{interface}:{channel}"
