@@ -209,11 +209,11 @@ class HostDriver:
             raise CommandRefused(f"{what} refused by the device: {text}", name)
 
     def _transact(self, command: Command) -> Reply:
-        if self._link_failure is not None:
-            raise DriverFailed(
-                f"refused, nothing sent: the link failed earlier: {self._link_failure}"
-            )
         with self._lock:
+            if self._link_failure is not None:  # checked under the lock: another thread
+                raise DriverFailed(  # may have failed while this one waited
+                    f"refused, nothing sent: the link failed earlier: {self._link_failure}"
+                )
             try:
                 reply = self.link.transact(command)
             except TransportClosed as exc:

@@ -91,12 +91,14 @@ class PtyServer(_Server):
         self.device_path = os.ttyname(self._slave)
 
     def disconnect(self) -> None:
-        """Pull the cable: close the pty, the host sees its port fail."""
-        self._stop.set()
+        """Pull the cable: close the pty, the host sees its port fail; the firmware runs on."""
         self._close_fds()
 
     def _run(self) -> None:
-        self._serve_fd(self._master)
+        if self._master is not None:
+            self._serve_fd(self._master)
+        while not self._stop.wait(_TICK_S):  # unplugged: the watchdog still runs
+            self.device.tick()
 
     def _close_fds(self) -> None:
         for name in ("_master", "_slave"):
