@@ -214,7 +214,9 @@ def test_driver_specs(spec, parsed):
     assert parse_driver_spec(spec) == parsed
 
 
-@pytest.mark.parametrize("spec", ["", "simx", "sim:0", "sim:-2", "sim:nan", "serial:", "can:", "usb"])
+@pytest.mark.parametrize(
+    "spec", ["", "simx", "sim:0", "sim:-2", "sim:nan", "serial:", "can:", "usb"]
+)
 def test_bad_driver_specs_are_refused(spec):
     with pytest.raises(InvalidDriverSpec):
         parse_driver_spec(spec)

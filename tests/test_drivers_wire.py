@@ -48,7 +48,12 @@ def test_serial_commands_round_trip(command):
 
 @pytest.mark.parametrize(
     "reply",
-    [ACK, Reply(nak=Nak.BUSY), Reply(status=STATUS), Reply(identity=Identity("a", "1.2.3", 1, 0.5))],
+    [
+        ACK,
+        Reply(nak=Nak.BUSY),
+        Reply(status=STATUS),
+        Reply(identity=Identity("a", "1.2.3", 1, 0.5)),
+    ],
 )
 def test_serial_replies_round_trip(reply):
     assert serial_codec.decode_reply(serial_codec.encode_reply(0xFE, reply)) == (0xFE, reply)

@@ -1,0 +1,99 @@
+"""`cts status`, `home`, `jog` and `firmware-sim` as a user runs them: output, exit codes."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from campaign.cli import main
+
+
+def run(capsys, *args):
+    with pytest.raises(SystemExit) as info:
+        main(list(args))
+    out, err = capsys.readouterr()
+    return info.value.code, out, err
+
+
+def test_status_json_on_the_default_sim(capsys):
+    code, out, err = run(capsys, "status", "--json")
+    assert code in (0, None) and err == ""
+    data = json.loads(out)
+    assert data["state"] == "UNREFERENCED" and data["dx_pot_counts"] == 2000
+
+
+def test_home_then_jog_moves_by_the_amount(capsys):
+    code, out, _ = run(
+        capsys, "jog", "--driver", "sim:inf", "--home", "--dx", "12.5", "--dym", "-2", "--json"
+    )
+    assert code in (0, None)
+    data = json.loads(out)
+    assert (data["dx_mm"], data["dyf_mm"], data["dym_mm"]) == (12.5, 0.0, -2.0)
+    assert data["dx_pot_mm"] == pytest.approx(12.5, abs=0.03)
+
+
+def test_jog_beyond_the_stroke_is_a_safety_refusal_with_no_motion(capsys):
+    code, out, err = run(capsys, "jog", "--driver", "sim:inf", "--home", "--dx", "-1")
+    assert code == 3 and out == ""
+    assert err.strip() == (
+        "cts: refused, nothing moved: dx_mm=-1.000 outside the X mover stroke [0, 300] mm"
+    )
+
+
+def test_jog_beyond_the_rail_travel_is_refused(capsys):
+    code, _, err = run(
+        capsys, "jog", "--driver", "sim:inf", "--home", "--dyf", "-60", "--dym", "60"
+    )
+    assert code == 3 and "would slide" in err
+
+
+def test_jog_without_reference_fails_cleanly(capsys):
+    code, _, err = run(capsys, "jog", "--driver", "sim:inf", "--dx", "1")
+    assert code == 1 and "not referenced" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("spec", ["bogus", "sim:fast", "serial:"])
+def test_bad_driver_spec_is_invalid_input(capsys, spec):
+    code, _, err = run(capsys, "status", "--driver", spec)
+    assert code == 2 and err.startswith("cts: driver") and len(err.splitlines()) == 1
+
+
+def test_unreachable_port_is_a_run_failure(capsys):
+    code, _, err = run(capsys, "status", "--driver", "serial:/nonexistent/tty")
+    assert code == 1 and "/nonexistent/tty" in err and len(err.splitlines()) == 1
+
+
+def test_sim_firmware_needs_a_virtual_can_driver(capsys):
+    code, _, err = run(capsys, "status", "--driver", "sim", "--sim-firmware")
+    assert code == 2 and "can:virtual:CHANNEL" in err
+
+
+def test_can_with_in_process_firmware(capsys):
+    code, out, _ = run(
+        capsys, "home", "--driver", "can:virtual:cli-test-home", "--sim-firmware", "--json"
+    )
+    assert code in (0, None) and json.loads(out)["state"] == "IDLE"
+
+
+def test_firmware_sim_serial_prints_the_pty_path_first_and_serves_it():
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "campaign", "firmware-sim", "--serial"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        path = proc.stdout.readline().strip()
+        assert path.startswith("/dev/")
+        done = subprocess.run(
+            [sys.executable, "-m", "campaign", "status", "--driver", f"serial:{path}", "--json"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert done.returncode == 0, done.stderr
+        assert json.loads(done.stdout)["state"] == "UNREFERENCED"
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
