@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 
@@ -10,6 +11,8 @@ import serial
 from ..link import ReplyTimeout, TransportClosed
 from ..messages import Command, Nak, Reply
 from .codec import ESTOP_BYTE, MAX_LINE_BYTES, FrameError, decode_reply, encode_command
+
+_READ_SLICE_S = 0.005  # each read blocks at most this long; reconfiguring it costs a syscall
 
 
 class SerialLink:
@@ -46,11 +49,14 @@ class SerialLink:
             self._ser = serial.serial_for_url(
                 self.port,
                 baudrate=self.baudrate,
-                timeout=0.05,
+                timeout=_READ_SLICE_S,
                 write_timeout=self.write_timeout_s,
             )
         except (serial.SerialException, OSError, ValueError) as exc:
             raise TransportClosed(str(exc)) from None
+        sock = getattr(self._ser, "_socket", None)  # socket:// URLs: no Nagle delay on frames
+        if sock is not None:
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
 
     def transact(self, command: Command) -> Reply:
         self._seq = (self._seq + 1) % 256
@@ -118,7 +124,7 @@ class SerialLink:
             if remaining <= 0:
                 return None
             try:
-                ser.timeout = min(remaining, 0.05)
+                # The port's own timeout is one short slice; the deadline is ours.
                 chunk = ser.read(max(1, ser.in_waiting))
             except (serial.SerialException, OSError, TypeError) as exc:
                 raise TransportClosed(str(exc) or "port closed") from None
