@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import signal
 import sys
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
@@ -220,6 +221,7 @@ def firmware_sim(
         server, where = _start_firmware(device, serial, tcp, can_bus)
     except (OSError, DriverError, ValueError, ImportError) as exc:
         raise RunFailed(f"cannot start the firmware simulator: {exc}") from None
+    _interrupt_on_signals()
     sys.stdout.write(where + "\n")
     sys.stdout.flush()
     output.message(f"cts: firmware simulator for rig '{the_rig.name}' on {where}; Ctrl-C stops")
@@ -229,6 +231,16 @@ def firmware_sim(
         pass
     finally:
         server.close()
+
+
+def _interrupt_on_signals() -> None:
+    """Ctrl-C and SIGTERM end the simulator cleanly, even when started in the background."""
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, interrupt)
+    signal.signal(signal.SIGTERM, interrupt)
 
 
 def _start_firmware(device, serial: bool, tcp: int | None, can_bus: str | None):

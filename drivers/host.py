@@ -72,7 +72,7 @@ class HostDriver:
         try:
             self.link.open()
         except TransportClosed as exc:
-            raise LinkLost(f"cannot open {self.link.name}: {exc}") from None
+            raise LinkLost(f"cannot open the link: {exc}") from None
         reply = self._transact(Command(Op.HELLO))
         identity = reply.identity
         if identity is None:

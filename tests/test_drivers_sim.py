@@ -220,3 +220,9 @@ def test_driver_specs(spec, parsed):
 def test_bad_driver_specs_are_refused(spec):
     with pytest.raises(InvalidDriverSpec):
         parse_driver_spec(spec)
+
+
+def test_every_backend_driver_satisfies_the_driver_protocol(sim):
+    from drivers.base import Driver
+
+    assert isinstance(sim, Driver)

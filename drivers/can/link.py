@@ -56,6 +56,9 @@ class CanLink:
         heartbeat_period_s: float = 0.1,
         **bus_kwargs: object,
     ) -> None:
+        if interface not in can.VALID_INTERFACES:
+            known = ", ".join(sorted(can.VALID_INTERFACES))
+            raise InvalidDriverSpec(f"unknown python-can interface {interface!r} (known: {known})")
         check_rig_fits(rig)
         self.name = f"can:{interface}:{channel or ''}"
         self.interface = interface
