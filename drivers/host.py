@@ -52,6 +52,7 @@ class HostDriver:
         self.heartbeat_enabled = True  # a test switches it off to simulate a frozen host
         self._lock = threading.RLock()
         self._link_failure: DriverError | None = None  # permanent: reconnect
+        self._failure_reported = False  # False while only the heartbeat thread has seen it
         self._device_fault: DriverError | None = None  # cleared by reset_fault()
         self._last_tx_s = time.monotonic()
         self._closing = threading.Event()
@@ -186,7 +187,9 @@ class HostDriver:
     # --- internals -----------------------------------------------------------------------
 
     def _refuse_if_failed(self) -> None:
-        failure = self._link_failure or self._device_fault
+        if self._link_failure is not None:
+            raise self._latched_link_error()
+        failure = self._device_fault
         if failure is not None:
             raise DriverFailed(f"refused, nothing sent: the driver is latched after: {failure}")
 
@@ -211,9 +214,7 @@ class HostDriver:
     def _transact(self, command: Command) -> Reply:
         with self._lock:
             if self._link_failure is not None:  # checked under the lock: another thread
-                raise DriverFailed(  # may have failed while this one waited
-                    f"refused, nothing sent: the link failed earlier: {self._link_failure}"
-                )
+                raise self._latched_link_error()  # may have failed while this one waited
             try:
                 reply = self.link.transact(command)
             except TransportClosed as exc:
@@ -238,9 +239,18 @@ class HostDriver:
             return LinkLost(f"{self.link.name} went silent ({op} unanswered); e-stopped")
         return DriverTimeout(f"{op}: no reply from {self.link.name} after retries; e-stopped")
 
+    def _latched_link_error(self) -> DriverError:
+        """A failure only the heartbeat thread saw, once, to the caller; then DriverFailed."""
+        assert self._link_failure is not None
+        if not self._failure_reported and threading.current_thread() is not self._heartbeat:
+            self._failure_reported = True
+            return self._link_failure
+        return DriverFailed(f"refused, nothing sent: the link failed earlier: {self._link_failure}")
+
     def _fail(self, error: DriverError) -> DriverError:
         if self._link_failure is None:
             self._link_failure = error
+            self._failure_reported = threading.current_thread() is not self._heartbeat
         try:
             self.link.send_estop()
         except Exception:

@@ -171,3 +171,20 @@ def test_heartbeat_loss_stops_the_movers(kind):
         assert_latched_and_silent(rigged, mark)
     finally:
         rigged.close()
+
+
+@pytest.mark.parametrize("kind", WIRED)
+def test_a_link_loss_seen_first_by_the_heartbeat_reaches_the_caller_once(kind):
+    rigged = start(kind, heartbeat_timeout_s=0.3)
+    try:
+        mark = len(rigged.sent)
+        rigged.device.link_faults.lose_link_after_commands = 0
+        wait_until(lambda: rigged.driver._link_failure is not None, what="heartbeat failure")
+        with pytest.raises(LinkLost):
+            rigged.driver.status()
+        with pytest.raises(DriverFailed):
+            rigged.driver.status()
+        assert set(rigged.ops_since(mark)) == {Op.HEARTBEAT}
+        assert_latched_and_silent(rigged, mark)
+    finally:
+        rigged.close()
