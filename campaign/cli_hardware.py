@@ -65,13 +65,19 @@ def connected(spec: str, rig: Rig, sim_firmware: bool = False) -> Iterator[HostD
             raise RunFailed(f"{spec}: {exc}") from None
 
 
-def check_jog(rig: Rig, target_mm: tuple[float, float, float], theta_deg: float) -> None:
-    """The guard every operator move passes before anything is sent: the rig's workspace.
+def check_jog(
+    rig: Rig,
+    start_mm: tuple[float, float, float],
+    target_mm: tuple[float, float, float],
+    theta_deg: float,
+) -> None:
+    """The guard every operator move passes before anything is sent; raises SafetyRefusal.
 
-    Raises SafetyRefusal naming the limit. The path is a straight line in mover
-    space and the workspace limits are convex, so checking the target suffices
-    for them; the collision check of the path (issue 4) belongs here too.
+    Today: the rig's workspace at the target (the limits are convex and the move
+    is a straight line in mover space, so the target decides them). The
+    collision check of the path from `start_mm` (issue 4) belongs here too.
     """
+    del start_mm  # used by the path check
     refusal = check_movers(rig.workspace, *target_mm, theta_deg)[0]
     if refusal is not None:
         raise SafetyRefusal(f"refused, nothing moved: {refusal}")
@@ -167,7 +173,7 @@ def jog(
             raise RunFailed("the movers are not referenced: run `cts home` or add --home")
         start_mm = current.steps_mm(the_rig)
         target_mm = tuple(s + d for s, d in zip(start_mm, deltas, strict=True))
-        check_jog(the_rig, target_mm, theta)  # type: ignore[arg-type]
+        check_jog(the_rig, start_mm, target_mm, theta)  # type: ignore[arg-type]
         spm = the_rig.steps_per_mm
         target = StepTargets(
             dx_steps=mm_to_steps(target_mm[0], spm.dx),
