@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from . import cli_hardware, cli_kinematics, cli_matrix, output  # noqa: F401  (registers commands)
+from . import cli_hardware, cli_kinematics, cli_matrix, cli_run, output  # noqa: F401  (registers commands)
 from .app import app
 from .errors import EXIT_FAILED, CliFailure
 

@@ -44,4 +44,5 @@ def test_a_rig_without_an_envelope_moves_nothing():
 
 @pytest.mark.parametrize("theta", [0.0, 6.0, -6.0])
 def test_park_is_clear_at_every_theta(theta):
-    assert check_move(RIG, RIG.park_mm, tuple(np.array(RIG.park_mm) + [0, -1, -1]), theta).ok
+    nearby = tuple(np.array(RIG.park_mm) + np.array([0.0, -1.0, -1.0]))
+    assert check_move(RIG, RIG.park_mm, nearby, theta).ok

@@ -33,7 +33,7 @@ class SimParams:
 
     switch_margin_mm: float = 1.0  # limit switches this far beyond each stroke end
     stall_tolerance_mm: float = 0.25  # |nut - step count| beyond this is a stall (> backlash)
-    reference_samples: int = 32  # potentiometer samples averaged when homing
+    reference_samples: int = 32  # potentiometer samples whose median references a mover
     sample_period_s: float = 0.001  # ADC sample period
     initial_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)  # carriages at power-up
     adc: AdcParams = field(default_factory=AdcParams)
@@ -260,8 +260,9 @@ class RigModel:
         nut = self._steps / self.steps_per_mm + self._offset_mm
         n = self.params.reference_samples
         for i, (adc, axis) in enumerate(zip(self._adcs, self.rig.axes, strict=True)):
-            mean_counts = sum(adc.sample(carriage[i]) for _ in range(n)) / n
-            self._steps[i] = round(axis.pot.counts_to_mm(mean_counts) * self.steps_per_mm[i])
+            # The median, not the mean: one noise spike must not shift the reference.
+            counts = float(np.median([adc.sample(carriage[i]) for _ in range(n)]))
+            self._steps[i] = round(axis.pot.counts_to_mm(counts) * self.steps_per_mm[i])
         self._offset_mm = nut - self._steps / self.steps_per_mm
         self._reference_end_s = None
         self.state = State.IDLE

@@ -1,0 +1,239 @@
+"""`cts run` and `cts demo`: walk the rig through a run matrix, logging everything."""
+
+from __future__ import annotations
+
+import getpass
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from drivers.errors import DriverError, InvalidDriverSpec
+from drivers.uri import DRIVER_HELP, open_driver
+
+from . import __version__, output
+from .app import app
+from .cli_matrix import MatrixRigOption, OrderChoice, _open, refusal_problems
+from .display import ConsoleDisplay
+from .errors import InvalidInput, RunFailed, SafetyRefusal
+from .inputs import Inputs
+from .log_writer import LogWriter, sha256
+from .operator import AutoOperator, Operator, TerminalOperator
+from .plan import Plan, plan_matrix
+from .plan_output import duration
+from .resume import Prior, ResumeError, describe_changes, read_prior
+from .session import Outcome, RunOptions, Session
+
+DEMO_MATRIX = Path(__file__).parent / "demo" / "quick-demo.yaml"
+
+DriverOption = Annotated[str, typer.Option("--driver", help=DRIVER_HELP)]
+
+
+def default_log_path(campaign: str) -> Path:
+    return Path(f"{campaign}-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
+
+
+def _prior(resume: Path | None, inputs: Inputs, operator: Operator, yes: bool) -> Prior | None:
+    if resume is None:
+        return None
+    try:
+        prior = read_prior(resume)
+    except ResumeError as exc:
+        raise InvalidInput(str(exc)) from None
+    if prior.campaign != inputs.matrix.campaign:
+        raise InvalidInput(
+            f"{resume} is a log of campaign '{prior.campaign}', not '{inputs.matrix.campaign}'"
+        )
+    changes = describe_changes(
+        prior, inputs.matrix.text, inputs.rig_text, sha256(inputs.matrix.text.encode()),
+        sha256(inputs.rig_text.encode()),
+    )  # fmt: skip
+    for note in prior.notes:
+        output.message(f"resume: {note}")
+    if changes:
+        for line in changes:
+            output.message(f"resume: {line}")
+        if yes:
+            raise InvalidInput(
+                "the inputs changed since the logged session; resume without --yes to decide"
+            )
+        if not operator.confirm("Resume with the changed inputs?"):
+            raise InvalidInput("resume declined: the inputs changed")
+    return prior
+
+
+def _write_header(
+    log: LogWriter,
+    inputs: Inputs,
+    plan: Plan,
+    operator: Operator,
+    driver_spec: str,
+    identity: str,
+    prior: Prior | None,
+    resume: Path | None,
+    log_path: Path,
+) -> None:
+    matrix_bytes = inputs.matrix.text.encode()
+    rig_bytes = inputs.rig_text.encode()
+    meta = {
+        "software": f"cts {__version__}",
+        "campaign": inputs.matrix.campaign,
+        "operator": operator.name,
+        "start_time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "matrix_file": str(inputs.matrix.file),
+        "matrix_sha256": sha256(matrix_bytes),
+        "rig": inputs.rig.name,
+        "rig_file": str(inputs.rig_path),
+        "rig_sha256": sha256(rig_bytes),
+        "driver": driver_spec,
+        "device": identity,
+        "order": plan.order,
+        "points": str(len(plan.points)),
+        "resumes": "",
+    }
+    if prior is not None and resume is not None:
+        meta["resumes"] = _relative(resume, log_path.parent)
+        meta["resumes_sha256"] = sha256(resume.read_bytes())
+    log.metadata("cts", meta)
+    log.attach(f"matrix/{inputs.matrix.file.name}", matrix_bytes)
+    log.attach(f"rig/{inputs.rig_path.name}", rig_bytes)
+    for csv_path in inputs.matrix.csv_files:
+        log.attach(f"csv/{csv_path.name}", csv_path.read_bytes(), "text/csv")
+    log.flush(durable=True)
+
+
+def _relative(path: Path, base: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(base.resolve()))
+    except ValueError:
+        return str(path.resolve())
+
+
+def run_campaign(
+    matrix: Path,
+    rig: str | None,
+    driver_spec: str,
+    log_path: Path | None,
+    operator: Operator,
+    yes: bool,
+    resume: Path | None,
+    skip_unsafe: bool,
+    order: OrderChoice,
+    sample_hz: float,
+) -> Outcome:
+    """Everything `cts run` does, in order; raises CliFailure subclasses for the exit code."""
+    inputs = _open(matrix, rig)
+    plan = plan_matrix(inputs.matrix, inputs.rig, order.value)
+    if plan.park_problems:
+        raise SafetyRefusal(f"{plan.park_problems[0]}; nothing moved")
+    if plan.refused and not skip_unsafe:
+        for problem in refusal_problems(plan, matrix):
+            output.message(f"cts: {problem}")
+        raise SafetyRefusal(
+            f"{plan.refused} of {len(plan.points)} points refused: nothing moved "
+            "(fix the matrix, or pass --skip-unsafe to log them as skipped)"
+        )
+    prior = _prior(resume, inputs, operator, yes)
+    done = prior.done if prior else set()
+    path = log_path or default_log_path(inputs.matrix.campaign)
+    try:
+        driver = open_driver(driver_spec, inputs.rig)
+    except InvalidDriverSpec as exc:
+        raise InvalidInput(str(exc)) from None
+    except DriverError as exc:
+        raise RunFailed(f"cannot connect to the CTS ({driver_spec}): {exc}") from None
+    display = ConsoleDisplay(output.stdout)
+    try:
+        try:
+            log = LogWriter(path)
+        except FileExistsError:
+            raise InvalidInput(
+                f"{path} exists: a log is never overwritten; choose another --log"
+            ) from None
+        except OSError as exc:
+            raise InvalidInput(f"cannot create log {path}: {exc}") from None
+        with log:
+            identity = driver.identity
+            who = f"{identity.device} {identity.firmware_version}" if identity else "unknown"
+            _write_header(log, inputs, plan, operator, driver_spec, who, prior, resume, path)
+            left = sum(1 for p in plan.points if (p.point.run, p.point.index) not in done)
+            display.message(
+                f"Campaign '{inputs.matrix.campaign}' on rig '{inputs.rig.name}' via "
+                f"{driver_spec}: {left} of {len(plan.points)} points to do, about "
+                f"{duration(plan.total_s)} planned; logging to {path}"
+            )
+            log.event("started", f"campaign {inputs.matrix.campaign}, operator {operator.name}")
+            session = Session(
+                inputs, plan, driver, log, operator, display, RunOptions(sample_hz=sample_hz),
+                done=done, attempts=prior.attempts if prior else None,
+            )  # fmt: skip
+            outcome = session.run()
+    finally:
+        display.close()
+        driver.close()
+    o = outcome
+    display.message(
+        f"{o.accepted} accepted ({o.out_of_tolerance_accepted} out of tolerance), "
+        f"{o.skipped} skipped, {o.repeated} repeated; log: {path}"
+    )
+    if o.aborted:
+        raise RunFailed(f"aborted: {o.reason}; continue with: cts run {matrix} --resume {path}")
+    return o
+
+
+@app.command()
+def run(
+    matrix: Annotated[Path, typer.Argument(help="Run-matrix YAML file.", show_default=False)],
+    rig: MatrixRigOption = None,
+    driver: DriverOption = "sim",
+    log: Annotated[
+        Path | None, typer.Option("--log", help="MCAP log to write (never overwritten).")
+    ] = None,
+    operator: Annotated[
+        str | None, typer.Option("--operator", help="Operator name for the log.")
+    ] = None,
+    yes: Annotated[
+        bool,
+        typer.Option("--yes", help="Accept every point automatically (simulation, scripted runs)."),
+    ] = False,
+    resume: Annotated[
+        Path | None, typer.Option("--resume", help="Continue the campaign of this earlier log.")
+    ] = None,
+    skip_unsafe: Annotated[
+        bool,
+        typer.Option(
+            "--skip-unsafe", help="Log refused points as skipped instead of refusing to start."
+        ),
+    ] = False,
+    order: Annotated[
+        OrderChoice, typer.Option("--order", help="Point order within each run.")
+    ] = OrderChoice.as_written,
+    sample_hz: Annotated[
+        float, typer.Option("--sample-hz", min=1.0, max=1000.0, help="Potentiometer sampling rate.")
+    ] = 50.0,
+) -> None:
+    """Walk the CTS through a run matrix, point by point, operator in control."""
+    name = operator or getpass.getuser()
+    who: Operator = AutoOperator() if yes else TerminalOperator(name)
+    run_campaign(matrix, rig, driver, log, who, yes, resume, skip_unsafe, order, sample_hz)
+
+
+@app.command()
+def demo(
+    driver: DriverOption = "sim:10",
+    log: Annotated[Path | None, typer.Option("--log", help="MCAP log to write.")] = None,
+) -> None:
+    """A short campaign on the built-in simulator, accepted automatically (--yes)."""
+    run_campaign(
+        DEMO_MATRIX,
+        None,
+        driver,
+        log,
+        AutoOperator(),
+        True,
+        None,
+        False,
+        OrderChoice.as_written,
+        50.0,
+    )

@@ -1,0 +1,108 @@
+"""What the operator sees: progress, the estimated time left, live potentiometers, results."""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+from rich.console import Console
+from rich.live import Live
+from rich.table import Table
+from rich.text import Text
+
+from .measurement import PointResult
+from .plan import PlannedPoint
+from .plan_output import duration
+
+Movers3 = tuple[float, float, float]
+
+
+class Display(Protocol):
+    def message(self, text: str) -> None: ...
+
+    def point_started(
+        self, planned: PlannedPoint, attempt: int, done: int, total: int, left_s: float
+    ) -> None: ...
+
+    def sample(self, phase: str, pot_mm: Movers3) -> None: ...
+
+    def point_measured(self, result: PointResult) -> None: ...
+
+    def close(self) -> None: ...
+
+
+def result_table(result: PointResult) -> Table:
+    """Commanded versus measured movers and pose, with the errors and the verdict."""
+    verdict = (
+        "[green]in tolerance[/green]" if result.in_tolerance else "[red]OUT OF TOLERANCE[/red]"
+    )
+    p = result.planned.point
+    table = Table(
+        title=f"{p.run} point {p.index} attempt {result.attempt}: {verdict} "
+        f"(tolerance {p.tolerance_position_mm:g} mm, {p.tolerance_alpha_deg:g} deg)",
+        title_justify="left",
+        header_style="bold",
+    )
+    for name in ("", "commanded", "measured", "error"):
+        table.add_column(name, justify="right" if name else "left", no_wrap=True)
+    c, m, e = result.commanded, result.measured, result.error
+    for key, unit, digits in (
+        ("x_mm", "x mm", 4), ("y_mm", "y mm", 4), ("alpha_deg", "alpha deg", 5),
+        ("dx_mm", "dx mm", 4), ("dyf_mm", "dyf mm", 4), ("dym_mm", "dym mm", 4),
+    ):  # fmt: skip
+        measured = "-" if m is None else f"{getattr(m, key):.{digits}f}"
+        error = "-" if e is None else f"{getattr(e, key):+.{digits}f}"
+        table.add_row(unit, f"{getattr(c, key):.{digits}f}", measured, error)
+    return table
+
+
+class ConsoleDisplay:
+    """Live progress on a terminal; plain lines otherwise (logs, CI, pipes)."""
+
+    def __init__(self, console: Console, live: bool | None = None) -> None:
+        self.console = console
+        self.live_enabled = console.is_terminal if live is None else live
+        self._live: Live | None = None
+        self._header = ""
+
+    def message(self, text: str) -> None:
+        self._stop_live()
+        self.console.print(text, markup=False, highlight=False, soft_wrap=True)
+
+    def point_started(
+        self, planned: PlannedPoint, attempt: int, done: int, total: int, left_s: float
+    ) -> None:
+        p = planned.point
+        again = f" (attempt {attempt})" if attempt > 1 else ""
+        self._header = (
+            f"[{done}/{total}] {p.run} point {p.index}{again}: x {p.x_mm:g} mm, y {p.y_mm:g} mm, "
+            f"alpha {p.alpha_deg:g} deg; about {duration(left_s)} left"
+        )
+        if self.live_enabled:
+            self._live = Live(
+                Text(self._header), console=self.console, refresh_per_second=10, transient=True
+            )
+            self._live.start()
+        else:
+            self.console.print(self._header, markup=False, highlight=False, soft_wrap=True)
+
+    def sample(self, phase: str, pot_mm: Movers3) -> None:
+        if self._live is not None:
+            dx, dyf, dym = pot_mm
+            self._live.update(
+                Text(
+                    f"{self._header}\n  {phase:6s} pots: "
+                    f"dx {dx:9.3f}  dyf {dyf:9.3f}  dym {dym:9.3f} mm"
+                )
+            )
+
+    def point_measured(self, result: PointResult) -> None:
+        self._stop_live()
+        self.console.print(result_table(result))
+
+    def _stop_live(self) -> None:
+        if self._live is not None:
+            self._live.stop()
+            self._live = None
+
+    def close(self) -> None:
+        self._stop_live()

@@ -1,0 +1,159 @@
+"""Executing one attempt at one point: move, sample the potentiometers, settle.
+
+Samples are taken on the driver's clock at `sample_hz` while the movers run and
+while they settle, logged to /cts/samples (raw counts and mm) and /cts/pose, and
+shown live. A mover whose potentiometer stops following its step count by more
+than `stall_threshold_mm` for three samples in a row is a stall: the movers are
+e-stopped at once.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from cts_core.rig import Rig
+from cts_core.steps import StepTargets
+from drivers.base import Driver
+from drivers.errors import DriverTimeout, Stall
+from drivers.status import Status
+
+from .log_channels import COMMAND, POSE_TRANSFORM, SAMPLE
+from .log_writer import LogWriter
+from .measurement import measured_of
+
+Movers3 = tuple[float, float, float]
+_CLOCK_EPS_S = 1e-6
+STALL_SAMPLES = 3  # consecutive samples off by more than the threshold make a stall
+SampleHook = Callable[[str, Movers3], None]
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """Which point and attempt the samples belong to."""
+
+    run: str
+    index: int
+    attempt: int
+    theta_deg: float
+
+
+class Executor:
+    def __init__(
+        self,
+        driver: Driver,
+        rig: Rig,
+        log: LogWriter,
+        sample_hz: float = 50.0,
+        stall_threshold_mm: float = 1.0,
+        on_sample: SampleHook | None = None,
+    ) -> None:
+        self.driver = driver
+        self.rig = rig
+        self.log = log
+        self.period_s = 1.0 / sample_hz
+        self.stall_threshold_mm = stall_threshold_mm
+        self.on_sample = on_sample
+        self._off_count = [0, 0, 0]
+
+    def position_mm(self) -> Movers3:
+        """Where the movers are by their step counts (what the next move starts from)."""
+        return self.driver.status().steps_mm(self.rig)
+
+    def sample(self, phase: str, at: Attempt) -> tuple[Status, Movers3]:
+        status = self.driver.status()
+        pot = status.pot_mm(self.rig)
+        counts = status.pot_counts
+        self.log.write(
+            SAMPLE,
+            {
+                "run": at.run, "index": at.index, "attempt": at.attempt, "phase": phase,
+                "dx_counts": counts.dx, "dyf_counts": counts.dyf, "dym_counts": counts.dym,
+                "dx_mm": pot[0], "dyf_mm": pot[1], "dym_mm": pot[2],
+            },
+        )  # fmt: skip
+        self._log_pose(pot, at)
+        if self.on_sample is not None:
+            self.on_sample(phase, pot)
+        return status, pot
+
+    def _log_pose(self, pot: Movers3, at: Attempt) -> None:
+        pose = measured_of(self.rig, pot, at.theta_deg)
+        if pose is None:
+            return
+        half = math.radians(pose.alpha_deg) / 2.0
+        t = time.time_ns()
+        self.log.write(
+            POSE_TRANSFORM,
+            {
+                "timestamp": {"sec": t // 1_000_000_000, "nsec": t % 1_000_000_000},
+                "parent_frame_id": "cts_model_frame",
+                "child_frame_id": "store",
+                "translation": {"x": pose.x_mm / 1000.0, "y": pose.y_mm / 1000.0, "z": 0.0},
+                "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)},
+            },
+            t,
+        )
+
+    def _check_following(self, status: Status, pot: Movers3) -> None:
+        """A stall is a potentiometer off its motor's position for STALL_SAMPLES samples
+        in a row: one noise spike on an ADC must not e-stop the rig."""
+        steps = status.steps_mm(self.rig)
+        for k, (name, s, p) in enumerate(zip(("dx", "dyf", "dym"), steps, pot, strict=True)):
+            if abs(s - p) <= self.stall_threshold_mm:
+                self._off_count[k] = 0
+                continue
+            self._off_count[k] += 1
+            if self._off_count[k] >= STALL_SAMPLES:
+                self.driver.estop()
+                raise Stall(
+                    f"{name} potentiometer at {p:.3f} mm is not following its motor "
+                    f"({s:.3f} mm): e-stopped",
+                    axis=name,
+                )
+
+    def move(self, target: StepTargets, at: Attempt, expected_s: float) -> float:
+        """Run one synchronised move to `target`, sampling; returns its duration in seconds.
+
+        Raises the driver's typed error if anything stops it; a move that takes
+        far longer than planned is stopped and raises DriverTimeout.
+        """
+        self.log.write(
+            COMMAND,
+            {
+                "kind": "move", "run": at.run, "index": at.index, "attempt": at.attempt,
+                "dx_steps": int(target.dx_steps), "dyf_steps": int(target.dyf_steps),
+                "dym_steps": int(target.dym_steps),
+            },
+        )  # fmt: skip
+        self.log.flush()  # the command is in the file before the movers start
+        limit_s = 2.0 * expected_s + 10.0
+        self._off_count = [0, 0, 0]
+        start = self.driver.now_s()
+        operation = self.driver.move_to(target)
+        while True:
+            status, pot = self.sample("move", at)
+            self._check_following(status, pot)
+            if not status.moving:
+                break
+            if self.driver.now_s() - start > limit_s:
+                self.driver.stop()
+                raise DriverTimeout(f"move took over {limit_s:.1f} s (planned {expected_s:.1f} s)")
+            self.driver.sleep(self.period_s)
+        operation.wait(timeout_s=limit_s)  # raises the typed error of a fault
+        return self.driver.now_s() - start
+
+    def settle(self, settle_s: float, at: Attempt) -> list[Movers3]:
+        """Wait `settle_s`, sampling; at least one sample even for no settle time."""
+        samples: list[Movers3] = []
+        end = self.driver.now_s() + settle_s
+        while True:
+            status, pot = self.sample("settle", at)
+            self.driver.raise_for_fault(status)
+            samples.append(pot)
+            left_s = end - self.driver.now_s()
+            if left_s <= _CLOCK_EPS_S:  # a clock that advances in float steps may fall short
+                return samples
+            self.driver.sleep(min(self.period_s, left_s))

@@ -1,0 +1,116 @@
+"""Commanded versus measured: what the potentiometers say about one attempt at one point."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cts_core.kinematics import forward
+from cts_core.rig import Rig
+
+from .plan import PlannedPoint
+
+
+@dataclass(frozen=True)
+class PoseMovers:
+    """A pose and the movers that produce it (mm, deg)."""
+
+    x_mm: float
+    y_mm: float
+    alpha_deg: float
+    dx_mm: float
+    dyf_mm: float
+    dym_mm: float
+
+    def as_json(self) -> dict[str, float]:
+        return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
+
+    def minus(self, other: PoseMovers) -> PoseMovers:
+        return PoseMovers(
+            **{k: getattr(self, k) - getattr(other, k) for k in self.__dataclass_fields__}
+        )
+
+
+@dataclass(frozen=True)
+class PointResult:
+    """One attempt: commanded and measured pose, their difference, and the verdict."""
+
+    planned: PlannedPoint
+    attempt: int
+    commanded: PoseMovers
+    measured: PoseMovers | None  # None when the pose of the measured movers has no solution
+    in_tolerance: bool
+    move_s: float
+    settle_s: float
+    samples: int
+
+    @property
+    def error(self) -> PoseMovers | None:
+        return None if self.measured is None else self.measured.minus(self.commanded)
+
+    @property
+    def position_error_mm(self) -> float:
+        e = self.error
+        return math.inf if e is None else math.hypot(e.x_mm, e.y_mm)
+
+
+def commanded_of(planned: PlannedPoint) -> PoseMovers:
+    p = planned.point
+    return PoseMovers(p.x_mm, p.y_mm, p.alpha_deg, *planned.movers_mm)
+
+
+def measured_of(
+    rig: Rig, movers_mm: tuple[float, float, float], theta_deg: float
+) -> PoseMovers | None:
+    """The measured pose is the forward kinematics of the measured movers."""
+    try:
+        pose = forward(*(float(v) for v in movers_mm), float(theta_deg), rig.geometry)
+    except ValueError:  # the pots read something the support cannot span
+        return None
+    return PoseMovers(pose.x_mm, pose.y_mm, pose.alpha_deg, *movers_mm)
+
+
+def settled_movers(samples_mm: list[tuple[float, float, float]]) -> tuple[float, float, float]:
+    """The movers as measured: the median of the second half of the settle samples.
+
+    The first half is left to the settling transient; the median, unlike the
+    mean, ignores an occasional noise spike on an ADC.
+    """
+    if not samples_mm:
+        raise ValueError("no potentiometer samples")
+    tail = np.array(samples_mm[len(samples_mm) // 2 :], dtype=float)
+    middle = np.median(tail, axis=0)
+    return float(middle[0]), float(middle[1]), float(middle[2])
+
+
+def evaluate(
+    rig: Rig,
+    planned: PlannedPoint,
+    attempt: int,
+    samples_mm: list[tuple[float, float, float]],
+    move_s: float,
+    settle_s: float,
+) -> PointResult:
+    """In tolerance when the position error (Euclidean, x and y) and the alpha error are
+    within the point's tolerance."""
+    commanded = commanded_of(planned)
+    measured = measured_of(rig, settled_movers(samples_mm), planned.point.theta_deg)
+    ok = False
+    if measured is not None:
+        e = measured.minus(commanded)
+        ok = (
+            math.hypot(e.x_mm, e.y_mm) <= planned.point.tolerance_position_mm
+            and abs(e.alpha_deg) <= planned.point.tolerance_alpha_deg
+        )
+    return PointResult(
+        planned=planned,
+        attempt=attempt,
+        commanded=commanded,
+        measured=measured,
+        in_tolerance=ok,
+        move_s=move_s,
+        settle_s=settle_s,
+        samples=len(samples_mm),
+    )

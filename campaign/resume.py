@@ -1,0 +1,115 @@
+"""Resuming a campaign from the logs of earlier sessions, finished or crashed.
+
+A resumed session's log names the log it resumes (metadata `cts.resumes`),
+so a chain of sessions is followed back to its first log. A point is done
+once any log holds an `accepted` or `skipped` decision for it; every other
+point (never reached, `repeated` last, or `aborted`) is run again.
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .log_channels import POINT
+from .log_reader import LogFormatError, RawLog, read_log
+
+FINAL_DECISIONS = ("accepted", "skipped")
+MAX_CHAIN = 100
+
+
+class ResumeError(Exception):
+    """The log to resume cannot be used (missing, not a campaign log, a loop of resumes)."""
+
+
+@dataclass
+class Prior:
+    """What earlier sessions of a campaign did."""
+
+    logs: list[Path] = field(default_factory=list)  # newest first
+    notes: list[str] = field(default_factory=list)  # how each log ended, for the operator
+    campaign: str = ""
+    matrix_sha256: str = ""
+    rig_sha256: str = ""
+    matrix_text: str = ""
+    rig_text: str = ""
+    done: set[tuple[str, int]] = field(default_factory=set)
+    attempts: dict[tuple[str, int], int] = field(default_factory=dict)
+    decisions: int = 0
+
+
+def _open(path: Path) -> RawLog:
+    try:
+        return read_log(path)
+    except FileNotFoundError:
+        raise ResumeError(f"{path}: no such log") from None
+    except (OSError, LogFormatError) as exc:
+        raise ResumeError(f"{path}: cannot read log: {exc}") from None
+
+
+def read_prior(path: Path) -> Prior:
+    """Decisions of `path` and of every log it resumes, oldest first."""
+    prior = Prior()
+    chain: list[RawLog] = []
+    seen: set[Path] = set()
+    current: Path | None = path
+    while current is not None:
+        resolved = current.resolve()
+        if resolved in seen or len(chain) >= MAX_CHAIN:
+            raise ResumeError(f"{current}: the chain of resumed logs loops")
+        seen.add(resolved)
+        raw = _open(current)
+        meta = raw.metadata.get("cts")
+        if meta is None:
+            raise ResumeError(f"{current}: not a cts campaign log (no 'cts' metadata)")
+        chain.append(raw)
+        earlier = meta.get("resumes", "")
+        current = (current.parent / earlier) if earlier else None
+    newest = chain[0].metadata["cts"]
+    prior.campaign = newest.get("campaign", "")
+    prior.matrix_sha256 = newest.get("matrix_sha256", "")
+    prior.rig_sha256 = newest.get("rig_sha256", "")
+    prior.matrix_text = _attachment_text(chain[0], "matrix")
+    prior.rig_text = _attachment_text(chain[0], "rig")
+    for raw in reversed(chain):
+        prior.logs.insert(0, raw.path)
+        prior.notes.insert(0, f"{raw.path}: {raw.recovery_note}")
+        if raw.metadata["cts"].get("campaign", "") != prior.campaign:
+            raise ResumeError(f"{raw.path}: belongs to another campaign")
+        for d in raw.decode(POINT.topic):
+            key = (d["run"], int(d["index"]))
+            prior.decisions += 1
+            prior.attempts[key] = max(prior.attempts.get(key, 0), int(d["attempt"]))
+            if d["decision"] in FINAL_DECISIONS:
+                prior.done.add(key)
+    return prior
+
+
+def _attachment_text(raw: RawLog, role: str) -> str:
+    for name, data in raw.attachments.items():
+        if name.startswith(f"{role}/"):
+            return data.decode("utf-8", errors="replace")
+    return ""
+
+
+def describe_changes(
+    prior: Prior, matrix_text: str, rig_text: str, matrix_sha: str, rig_sha: str
+) -> list[str]:
+    """What differs between the logged inputs and today's, as lines for the operator."""
+    changes = []
+    for what, old_sha, new_sha, old, new in (
+        ("run matrix", prior.matrix_sha256, matrix_sha, prior.matrix_text, matrix_text),
+        ("rig file", prior.rig_sha256, rig_sha, prior.rig_text, rig_text),
+    ):
+        if old_sha == new_sha:
+            continue
+        changes.append(f"the {what} changed since the logged session:")
+        diff = difflib.unified_diff(
+            old.splitlines(), new.splitlines(), "logged", "now", n=0, lineterm=""
+        )
+        lines = [line for line in diff if not line.startswith(("---", "+++", "@@"))]
+        changes.extend(f"  {line}" for line in lines[:20])
+        if len(lines) > 20:
+            changes.append(f"  ... and {len(lines) - 20} more changed lines")
+    return changes

@@ -1,0 +1,117 @@
+"""Shared pieces of the runner tests: a small matrix, a scripted operator, a quiet display."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from campaign.inputs import Inputs, open_inputs
+from campaign.log_writer import LogWriter
+from campaign.operator import Answer, Decision, Recovery
+from campaign.plan import plan_matrix
+from campaign.session import Outcome, RunOptions, Session
+from drivers.host import HostDriver
+from drivers.sim.local import sim_link
+from drivers.sim.model import SimParams
+
+MATRIX = """\
+campaign: runner-test
+runs:
+  - id: R1
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    settle_s: 0.2
+    points:
+      - {x_mm: 10, y_mm: -5, alpha_deg: 0.5}
+      - {x_mm: 20, y_mm: -10, alpha_deg: 1}
+      - {x_mm: 40, y_mm: -30, alpha_deg: 0}
+  - id: R2
+    mach: 0.9
+    pressure_bar: 1.0
+    theta_deg: 4
+    settle_s: 0.2
+    points:
+      - {x_mm: 30, y_mm: -30, alpha_deg: 4}
+      - {x_mm: 60, y_mm: -40, alpha_deg: 2}
+"""
+POINTS = 5
+
+
+def write_matrix(folder: Path, text: str = MATRIX) -> Path:
+    path = folder / "matrix.yaml"
+    path.write_text(text)
+    return path
+
+
+@dataclass
+class ScriptedOperator:
+    """Answers from lists; runs out -> abort (like a terminal at end of input)."""
+
+    reviews: list[str] = field(default_factory=list)  # "a", "r", "s", "b"
+    recoveries: list[str] = field(default_factory=list)  # "retry", "skip", "abort"
+    name: str = "script"
+    asked: list[str] = field(default_factory=list)
+
+    def confirm(self, question: str) -> bool:
+        self.asked.append(question)
+        return True
+
+    def set_conditions(self, instruction: str) -> bool:
+        self.asked.append(instruction)
+        return True
+
+    def review(self, result) -> Answer:
+        code = self.reviews.pop(0) if self.reviews else "a"
+        decision = {"a": Decision.ACCEPTED, "r": Decision.REPEATED, "s": Decision.SKIPPED,
+                    "b": Decision.ABORTED}[code]  # fmt: skip
+        return Answer(decision, f"scripted {code}")
+
+    def recover(self, problem: str) -> Recovery:
+        self.asked.append(problem)
+        return Recovery(self.recoveries.pop(0)) if self.recoveries else Recovery.ABORT
+
+
+class QuietDisplay:
+    def __init__(self) -> None:
+        self.messages: list[str] = []
+        self.samples = 0
+
+    def message(self, text: str) -> None:
+        self.messages.append(text)
+
+    def point_started(self, planned, attempt, done, total, left_s) -> None:
+        pass
+
+    def sample(self, phase, pot_mm) -> None:
+        self.samples += 1
+
+    def point_measured(self, result) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+@dataclass
+class Rig:
+    """A campaign session wired to an in-process simulated rig (sim:inf)."""
+
+    inputs: Inputs
+    driver: HostDriver
+    log_path: Path
+
+    def run(self, operator, display=None, done=None, attempts=None) -> Outcome:
+        plan = plan_matrix(self.inputs.matrix, self.inputs.rig)
+        with LogWriter(self.log_path) as log:
+            session = Session(self.inputs, plan, self.driver, log, operator,
+                              display or QuietDisplay(), RunOptions(), done, attempts)  # fmt: skip
+            return session.run()
+
+
+def sim_session(folder: Path, params: SimParams | None = None, text: str = MATRIX) -> Rig:
+    inputs = open_inputs(write_matrix(folder, text), None)
+    driver = HostDriver(sim_link(inputs.rig, math.inf, params), inputs.rig)
+    driver.connect()
+    return Rig(inputs, driver, folder / "log.mcap")

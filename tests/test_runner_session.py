@@ -1,0 +1,210 @@
+"""The campaign session end to end on the simulated rig: decisions, faults, Ctrl-C.
+
+Every fault the simulator can inject is driven through the runner: the movers
+end stopped, the event and the decision are in the log, and no further move
+command follows the fault unless the operator retried.
+"""
+
+import pytest
+from runner_support import POINTS, QuietDisplay, ScriptedOperator, sim_session
+
+from campaign.log_reader import read_log
+from campaign.operator import AutoOperator
+from drivers.sim.faults import StallAt, SwitchAt
+from drivers.status import State
+
+
+def decisions(path):
+    return [(d["run"], d["index"], d["decision"]) for d in read_log(path).decode("/cts/point")]
+
+
+def moves(path):
+    return [(c["run"], c["index"]) for c in read_log(path).decode("/cts/command")]
+
+
+def events(path):
+    return [(e["kind"], e["message"]) for e in read_log(path).decode("/cts/event")]
+
+
+def test_whole_campaign_accepted_within_tolerance(tmp_path):
+    rig = sim_session(tmp_path)
+    outcome = rig.run(AutoOperator())
+    assert not outcome.aborted and outcome.accepted == POINTS
+    raw = read_log(rig.log_path)
+    points = raw.decode("/cts/point")
+    assert [(p["run"], p["index"]) for p in points] == [
+        ("R1", 1), ("R1", 2), ("R1", 3), ("R2", 1), ("R2", 2)
+    ]  # fmt: skip
+    for p in points:
+        assert p["decision"] == "accepted" and p["in_tolerance"] is True
+        assert abs(p["error"]["x_mm"]) < 0.05 and abs(p["error"]["alpha_deg"]) < 0.01
+    # Every point was sampled while moving and settling; the movers went to park between
+    # the runs (theta 0 -> 4) and at the end.
+    samples = raw.decode("/cts/samples")
+    for run, index in [("R1", 1), ("R2", 2)]:
+        phases = {s["phase"] for s in samples if (s["run"], s["index"]) == (run, index)}
+        assert phases == {"move", "settle"}
+    assert moves(rig.log_path) == [
+        ("R1", 1), ("R1", 2), ("R1", 3), ("park", 0), ("R2", 1), ("R2", 2), ("park", 0)
+    ]  # fmt: skip
+    conditions = raw.decode("/cts/conditions")
+    assert [(c["run"], c["mach"], c["theta_deg"]) for c in conditions] == [
+        ("R1", 0.8, 0.0), ("R2", 0.9, 4.0)
+    ]  # fmt: skip
+    final = rig.driver.status()
+    assert final.steps_mm(rig.inputs.rig) == pytest.approx(rig.inputs.rig.park_mm, abs=0.003)
+
+
+def test_every_operator_answer_is_logged(tmp_path):
+    rig = sim_session(tmp_path)
+    outcome = rig.run(ScriptedOperator(reviews=["r", "a", "s", "b"]))
+    assert outcome.aborted and outcome.accepted == 1 and outcome.skipped == 1
+    assert decisions(rig.log_path) == [
+        ("R1", 1, "repeated"), ("R1", 1, "accepted"), ("R1", 2, "skipped"), ("R1", 3, "aborted")
+    ]  # fmt: skip
+    raw = read_log(rig.log_path)
+    assert [p["attempt"] for p in raw.decode("/cts/point")] == [1, 2, 1, 1]
+    assert [p["note"] for p in raw.decode("/cts/point")][:2] == ["scripted r", "scripted a"]
+    # Nothing moved after the abort.
+    assert moves(rig.log_path) == [("R1", 1), ("R1", 1), ("R1", 2), ("R1", 3)]
+    assert events(rig.log_path)[-1][0] == "aborted"
+
+
+@pytest.mark.parametrize(
+    ("fault", "error"),
+    [
+        (StallAt("dyf", 0.5), "Stall"),
+        (SwitchAt("dx_max", 0.4), "LimitSwitchTripped"),
+        (SwitchAt("presence", 0.3), "PresenceTripped"),
+    ],
+)
+def test_motion_faults_stop_log_and_abort_under_yes(tmp_path, fault, error):
+    rig = sim_session(tmp_path)
+    rig.driver.link.device.model.inject(fault)
+    outcome = rig.run(AutoOperator())
+    assert outcome.aborted and outcome.accepted == 0
+    assert decisions(rig.log_path) == [("R1", 1, "aborted")]
+    assert moves(rig.log_path) == [("R1", 1)]  # no further motion command
+    assert any(kind == "fault" and error in msg for kind, msg in events(rig.log_path))
+    assert not rig.driver.status().moving
+
+
+def test_stall_then_retry_completes_the_campaign(tmp_path):
+    rig = sim_session(tmp_path)
+    rig.driver.link.device.model.inject(StallAt("dx", 0.5))
+    operator = ScriptedOperator(recoveries=["retry"])
+    outcome = rig.run(operator)
+    assert not outcome.aborted and outcome.accepted == POINTS
+    assert decisions(rig.log_path)[:2] == [("R1", 1, "repeated"), ("R1", 1, "accepted")]
+    assert any("Stall" in q for q in operator.asked)
+    assert ("home", "referencing again after the fault") in events(rig.log_path)
+
+
+def test_limit_switch_then_skip_goes_on_from_where_it_stopped(tmp_path):
+    rig = sim_session(tmp_path)
+    rig.driver.link.device.model.inject(SwitchAt("dx_min", 0.5))
+    outcome = rig.run(ScriptedOperator(recoveries=["skip"]))
+    assert not outcome.aborted and outcome.skipped == 1 and outcome.accepted == POINTS - 1
+    assert decisions(rig.log_path)[0] == ("R1", 1, "skipped")
+
+
+def test_a_momentary_presence_trip_can_be_retried(tmp_path):
+    rig = sim_session(tmp_path)
+    rig.driver.link.device.model.inject(SwitchAt("presence", 0.2))
+    outcome = rig.run(ScriptedOperator(recoveries=["retry"]))
+    assert not outcome.aborted and outcome.accepted == POINTS
+    assert decisions(rig.log_path)[:2] == [("R1", 1, "repeated"), ("R1", 1, "accepted")]
+
+
+class AtPoint(QuietDisplay):
+    """Runs `action` when the point with this number (1-based, in order) starts."""
+
+    def __init__(self, number, action):
+        super().__init__()
+        self.number, self.action = number, action
+
+    def point_started(self, planned, attempt, done, total, left_s):
+        if done == self.number and attempt == 1:
+            self.action()
+
+
+def test_a_blocked_presence_sensor_refuses_motion_until_abort(tmp_path):
+    rig = sim_session(tmp_path)
+    model = rig.driver.link.device.model
+    display = AtPoint(1, lambda: setattr(model, "presence", True))  # something in the hole
+    outcome = rig.run(ScriptedOperator(recoveries=["retry"]), display)
+    assert outcome.aborted and outcome.accepted == 0
+    assert decisions(rig.log_path) == [("R1", 1, "repeated"), ("R1", 1, "aborted")]
+    assert rig.driver.status().steps_mm(rig.inputs.rig) == (0.0, 0.0, 0.0)  # never moved
+
+
+@pytest.mark.parametrize(
+    ("setup", "error", "device_hears_estop"),
+    [
+        (lambda f: setattr(f, "drop_replies", 1000), "LinkLost", True),
+        (lambda f: setattr(f, "corrupt_replies", 1000), "CorruptLink", True),
+        # A dead link carries no e-stop: the device's heartbeat watchdog stops it
+        # (tested on the wired backends in test_drivers_faults.py).
+        (lambda f: setattr(f, "lose_link_after_commands", 3), "LinkLost", False),
+    ],
+)
+def test_link_faults_abort_with_the_movers_stopped(tmp_path, setup, error, device_hears_estop):
+    rig = sim_session(tmp_path)
+    faults = rig.driver.link.device.link_faults
+    display = AtPoint(2, lambda: setup(faults))
+    outcome = rig.run(ScriptedOperator(recoveries=["retry"]), display)
+    assert outcome.aborted and outcome.accepted == 1
+    assert any(kind == "fault" and error in msg for kind, msg in events(rig.log_path))
+    last = read_log(rig.log_path).decode("/cts/point")[-1]
+    assert (last["run"], last["index"], last["decision"]) == ("R1", 2, "aborted")
+    assert "--resume" in last["note"]
+    # Nothing sent after the failure (it struck before or during the move into point 2).
+    assert moves(rig.log_path) in ([("R1", 1)], [("R1", 1), ("R1", 2)])
+    if device_hears_estop:  # the host e-stopped the movers on the real-time path
+        model = rig.driver.link.device.model
+        model.advance()
+        assert model.state is State.ESTOP
+
+
+class InterruptOnce:
+    """Wraps a driver: the Nth status call raises KeyboardInterrupt, as Ctrl-C would."""
+
+    def __init__(self, driver, at_call: int, times: int = 1) -> None:
+        self._driver, self._at, self._left, self._calls = driver, at_call, times, 0
+
+    def status(self):
+        self._calls += 1
+        if self._calls >= self._at and self._left > 0:
+            self._left -= 1
+            raise KeyboardInterrupt
+        return self._driver.status()
+
+    def __getattr__(self, name):
+        return getattr(self._driver, name)
+
+
+def test_ctrl_c_stops_motion_then_asks(tmp_path):
+    rig = sim_session(tmp_path)
+    rig.driver = InterruptOnce(rig.driver, at_call=20)
+    operator = ScriptedOperator(recoveries=["retry"])
+    outcome = rig.run(operator)
+    assert not outcome.aborted and outcome.accepted == POINTS
+    assert any("Interrupted" in q for q in operator.asked)
+    assert any(kind == "interrupt" for kind, _ in events(rig.log_path))
+    assert ("R1", 1, "repeated") in decisions(rig.log_path)
+
+
+class InterruptingOperator(ScriptedOperator):
+    def recover(self, problem):
+        raise KeyboardInterrupt  # the second Ctrl-C, at the question
+
+
+def test_second_ctrl_c_aborts_cleanly_with_the_log_finished(tmp_path):
+    rig = sim_session(tmp_path)
+    rig.driver = InterruptOnce(rig.driver, at_call=20)
+    outcome = rig.run(InterruptingOperator())
+    assert outcome.aborted and "second Ctrl-C" in outcome.reason
+    raw = read_log(rig.log_path)
+    assert raw.complete
+    assert decisions(rig.log_path) == [("R1", 1, "aborted")]
+    assert not rig.driver.status().moving
