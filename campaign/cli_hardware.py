@@ -17,6 +17,7 @@ from cts_core.rig import Rig
 from cts_core.steps import StepTargets, mm_to_steps
 from drivers.errors import DriverError, InvalidDriverSpec
 from drivers.host import HostDriver
+from drivers.sim.model import SimParams
 from drivers.status import Status
 from drivers.uri import DRIVER_HELP, make_driver, parse_driver_spec
 
@@ -51,7 +52,9 @@ def connected(spec: str, rig: Rig, sim_firmware: bool = False) -> Iterator[HostD
             from drivers.sim.clock import ScaledClock
             from drivers.sim.local import sim_device
 
-            device = sim_device(rig, ScaledClock(1.0), heartbeat_timeout_s=0.5)
+            device = sim_device(
+                rig, ScaledClock(1.0), SimParams(initial_mm=rig.park_mm), heartbeat_timeout_s=0.5
+            )
             stack.enter_context(CanFirmwareServer(device, "virtual", parsed.channel))
         try:
             driver = make_driver(parsed, rig)
@@ -220,7 +223,12 @@ def firmware_sim(
     from drivers.sim.local import sim_device
 
     the_rig = open_rig(rig)
-    device = sim_device(the_rig, ScaledClock(scale), heartbeat_timeout_s=heartbeat_timeout_s)
+    device = sim_device(
+        the_rig,
+        ScaledClock(scale),
+        SimParams(initial_mm=the_rig.park_mm),
+        heartbeat_timeout_s=heartbeat_timeout_s,
+    )
     try:
         server, where = _start_firmware(device, serial, tcp, can_bus)
     except (OSError, DriverError, ValueError, ImportError) as exc:

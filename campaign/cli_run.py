@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import getpass
 import time
+from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -14,6 +16,7 @@ from drivers.uri import DRIVER_HELP, open_driver
 
 from . import __version__, output
 from .app import app
+from .approach import Approach
 from .cli_matrix import MatrixRigOption, OrderChoice, _open, refusal_problems
 from .display import ConsoleDisplay
 from .errors import InvalidInput, RunFailed, SafetyRefusal
@@ -28,6 +31,19 @@ from .session import Outcome, RunOptions, Session
 DEMO_MATRIX = Path(__file__).parent / "demo" / "quick-demo.yaml"
 
 DriverOption = Annotated[str, typer.Option("--driver", help=DRIVER_HELP)]
+
+
+class ApproachChoice(StrEnum):
+    positive = "positive"
+    negative = "negative"
+    off = "off"
+
+
+APPROACH_DIRECTION = {
+    ApproachChoice.positive: 1,
+    ApproachChoice.negative: -1,
+    ApproachChoice.off: 0,
+}
 
 
 def default_log_path(campaign: str) -> Path:
@@ -110,33 +126,39 @@ def _relative(path: Path, base: Path) -> str:
         return str(path.resolve())
 
 
-def run_campaign(
-    matrix: Path,
-    rig: str | None,
-    driver_spec: str,
-    log_path: Path | None,
-    operator: Operator,
-    yes: bool,
-    resume: Path | None,
-    skip_unsafe: bool,
-    order: OrderChoice,
-    sample_hz: float,
-) -> Outcome:
+@dataclass(frozen=True)
+class RunRequest:
+    """What `cts run` was asked to do."""
+
+    matrix: Path
+    rig: str | None
+    driver: str
+    log: Path | None
+    operator: Operator
+    yes: bool = False
+    resume: Path | None = None
+    skip_unsafe: bool = False
+    order: OrderChoice = OrderChoice.as_written
+    options: RunOptions = field(default_factory=RunOptions)
+
+
+def run_campaign(request: RunRequest) -> Outcome:
     """Everything `cts run` does, in order; raises CliFailure subclasses for the exit code."""
-    inputs = _open(matrix, rig)
-    plan = plan_matrix(inputs.matrix, inputs.rig, order.value)
+    matrix, operator, driver_spec = request.matrix, request.operator, request.driver
+    inputs = _open(matrix, request.rig)
+    plan = plan_matrix(inputs.matrix, inputs.rig, request.order.value)
     if plan.park_problems:
         raise SafetyRefusal(f"{plan.park_problems[0]}; nothing moved")
-    if plan.refused and not skip_unsafe:
+    if plan.refused and not request.skip_unsafe:
         for problem in refusal_problems(plan, matrix):
             output.message(f"cts: {problem}")
         raise SafetyRefusal(
             f"{plan.refused} of {len(plan.points)} points refused: nothing moved "
             "(fix the matrix, or pass --skip-unsafe to log them as skipped)"
         )
-    prior = _prior(resume, inputs, operator, yes)
+    prior = _prior(request.resume, inputs, operator, request.yes)
     done = prior.done if prior else set()
-    path = log_path or default_log_path(inputs.matrix.campaign)
+    path = request.log or default_log_path(inputs.matrix.campaign)
     try:
         driver = open_driver(driver_spec, inputs.rig)
     except InvalidDriverSpec as exc:
@@ -156,7 +178,9 @@ def run_campaign(
         with log:
             identity = driver.identity
             who = f"{identity.device} {identity.firmware_version}" if identity else "unknown"
-            _write_header(log, inputs, plan, operator, driver_spec, who, prior, resume, path)
+            _write_header(
+                log, inputs, plan, operator, driver_spec, who, prior, request.resume, path
+            )
             left = sum(1 for p in plan.points if (p.point.run, p.point.index) not in done)
             display.message(
                 f"Campaign '{inputs.matrix.campaign}' on rig '{inputs.rig.name}' via "
@@ -165,7 +189,7 @@ def run_campaign(
             )
             log.event("started", f"campaign {inputs.matrix.campaign}, operator {operator.name}")
             session = Session(
-                inputs, plan, driver, log, operator, display, RunOptions(sample_hz=sample_hz),
+                inputs, plan, driver, log, operator, display, request.options,
                 done=done, attempts=prior.attempts if prior else None,
             )  # fmt: skip
             outcome = session.run()
@@ -212,11 +236,22 @@ def run(
     sample_hz: Annotated[
         float, typer.Option("--sample-hz", min=1.0, max=1000.0, help="Potentiometer sampling rate.")
     ] = 50.0,
+    approach: Annotated[
+        ApproachChoice,
+        typer.Option(
+            "--approach",
+            help="Backlash compensation: every mover finally approaches its target moving "
+            "positive or negative; off moves straight.",
+        ),
+    ] = ApproachChoice.positive,
 ) -> None:
     """Walk the CTS through a run matrix, point by point, operator in control."""
     name = operator or getpass.getuser()
     who: Operator = AutoOperator() if yes else TerminalOperator(name)
-    run_campaign(matrix, rig, driver, log, who, yes, resume, skip_unsafe, order, sample_hz)
+    options = RunOptions(sample_hz=sample_hz, approach=Approach(APPROACH_DIRECTION[approach]))
+    run_campaign(
+        RunRequest(matrix, rig, driver, log, who, yes, resume, skip_unsafe, order, options)
+    )
 
 
 @app.command()
@@ -225,15 +260,4 @@ def demo(
     log: Annotated[Path | None, typer.Option("--log", help="MCAP log to write.")] = None,
 ) -> None:
     """A short campaign on the built-in simulator, accepted automatically (--yes)."""
-    run_campaign(
-        DEMO_MATRIX,
-        None,
-        driver,
-        log,
-        AutoOperator(),
-        True,
-        None,
-        False,
-        OrderChoice.as_written,
-        50.0,
-    )
+    run_campaign(RunRequest(DEMO_MATRIX, None, driver, log, AutoOperator(), yes=True))

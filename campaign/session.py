@@ -10,11 +10,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from cts_core.steps import StepTargets, mm_to_steps
+import numpy as np
+
+from cts_core.motion import move_time_s
+from cts_core.steps import StepTargets
 from drivers.base import Driver
 from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
 from drivers.status import State
 
+from .approach import Approach, nut_target_mm, steps_of, waypoint
 from .display import Display
 from .execute import Attempt, Executor
 from .inputs import Inputs
@@ -26,6 +30,7 @@ from .plan import Plan, PlannedPoint
 from .safety import check_move
 
 HOME_TIMEOUT_S = 300.0
+Movers3 = tuple[float, float, float]
 _UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed)
 
 
@@ -33,6 +38,7 @@ _UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed)
 class RunOptions:
     sample_hz: float = 50.0
     stall_threshold_mm: float = 1.0
+    approach: Approach = field(default_factory=Approach)  # Approach(0): no compensation
 
 
 @dataclass
@@ -87,6 +93,11 @@ class Session:
         self.done = set(done or ())
         self.attempts = dict(attempts or {})
         self.outcome = Outcome()
+        self.options = options
+        self._limits = (
+            np.array([a.max_speed_mm_s for a in self.rig.axes]),
+            np.array([a.max_accel_mm_s2 for a in self.rig.axes]),
+        )
         self.executor = Executor(
             driver, self.rig, log, options.sample_hz, options.stall_threshold_mm, display.sample
         )
@@ -262,17 +273,27 @@ class Session:
         self.display.point_started(
             planned, attempt, self.progress.done + 1, self.progress.total, self.progress.left_s
         )
-        self._move_to(planned.movers_mm, _steps(planned), p.theta_deg, at, planned.move_s)
+        target = planned.movers_mm
+        approach = self.options.approach
+        via = waypoint(approach, self.executor.position_mm(), target, every_axis=attempt > 1)
+        move_s = 0.0
+        if via is not None:
+            move_s += self._move_to(via, steps_of(self.rig, via), p.theta_deg, at)
+        nut = nut_target_mm(approach, self.rig, target) if approach.direction else target
+        move_s += self._move_to(target, steps_of(self.rig, nut), p.theta_deg, at)
         samples = self.executor.settle(p.settle_s, at)
-        return evaluate(self.rig, planned, attempt, samples, planned.move_s, p.settle_s)
+        return evaluate(self.rig, planned, attempt, samples, move_s, p.settle_s)
 
     def _move_to(
-        self, target_mm, target_steps: StepTargets, theta_deg: float, at: Attempt, expected_s: float
+        self, target_mm: Movers3, target_steps: StepTargets, theta_deg: float, at: Attempt
     ) -> float:
+        """One checked move from wherever the movers are; returns its duration in seconds."""
         start = self.executor.position_mm()
         check = check_move(self.rig, start, target_mm, theta_deg)
         if not check.ok:
             raise UnsafeMove(check.reason)
+        delta = np.subtract([target_mm], [start])
+        expected_s = float(move_time_s(delta, *self._limits)[0])
         return self.executor.move(target_steps, at, expected_s)
 
     def _go_park(self) -> None:
@@ -280,16 +301,11 @@ class Session:
         if self.progress.theta_deg is None:
             return  # nothing moved in this session
         park = self.rig.park_mm
-        spm = self.rig.steps_per_mm
-        steps = StepTargets(
-            mm_to_steps(park[0], spm.dx),
-            mm_to_steps(park[1], spm.dyf),
-            mm_to_steps(park[2], spm.dym),
-        )
+        steps = steps_of(self.rig, park)
         self.display.message("Moving to the park position.")
         at = Attempt("park", 0, 0, self.progress.theta_deg)
         try:
-            self._move_to(park, steps, self.progress.theta_deg, at, self.plan.park_move_s)
+            self._move_to(park, steps, self.progress.theta_deg, at)
         except (DriverError, UnsafeMove) as exc:
             self._stop_motion()
             self.log.event("fault", f"move to park: {exc}", "error")
@@ -352,10 +368,6 @@ class Session:
 
 def _key(planned: PlannedPoint) -> tuple[str, int]:
     return (planned.point.run, planned.point.index)
-
-
-def _steps(planned: PlannedPoint) -> StepTargets:
-    return StepTargets(planned.dx_steps, planned.dyf_steps, planned.dym_steps)
 
 
 def _measured(result: PointResult | None) -> dict[str, float] | None:

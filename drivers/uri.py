@@ -65,7 +65,10 @@ def make_driver(spec: str | DriverSpec, rig: Rig, **options: object) -> HostDriv
     parsed = parse_driver_spec(spec) if isinstance(spec, str) else spec
     if parsed.kind == "sim":
         from .sim.local import sim_link
+        from .sim.model import SimParams
 
+        # The simulated rig powers up where a real one is left: at the park position.
+        options.setdefault("params", SimParams(initial_mm=rig.park_mm))
         return HostDriver(sim_link(rig, parsed.time_scale, **options), rig)  # type: ignore[arg-type]
     if parsed.kind == "serial":
         from .serial.link import SerialLink

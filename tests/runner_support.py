@@ -102,16 +102,19 @@ class Rig:
     driver: HostDriver
     log_path: Path
 
-    def run(self, operator, display=None, done=None, attempts=None) -> Outcome:
+    def run(self, operator, display=None, done=None, attempts=None, options=None) -> Outcome:
         plan = plan_matrix(self.inputs.matrix, self.inputs.rig)
         with LogWriter(self.log_path) as log:
             session = Session(self.inputs, plan, self.driver, log, operator,
-                              display or QuietDisplay(), RunOptions(), done, attempts)  # fmt: skip
+                              display or QuietDisplay(), options or RunOptions(), done,
+                              attempts)  # fmt: skip
             return session.run()
 
 
 def sim_session(folder: Path, params: SimParams | None = None, text: str = MATRIX) -> Rig:
     inputs = open_inputs(write_matrix(folder, text), None)
+    # Powered up at park, as `--driver sim` is.
+    params = params or SimParams(initial_mm=inputs.rig.park_mm)
     driver = HostDriver(sim_link(inputs.rig, math.inf, params), inputs.rig)
     driver.connect()
     return Rig(inputs, driver, folder / "log.mcap")

@@ -20,7 +20,8 @@ def test_status_json_on_the_default_sim(capsys):
     code, out, err = run(capsys, "status", "--json")
     assert code in (0, None) and err == ""
     data = json.loads(out)
-    assert data["state"] == "UNREFERENCED" and data["dx_pot_counts"] == 2000
+    # The simulated rig powers up at the rig's park position, dx 275 mm.
+    assert data["state"] == "UNREFERENCED" and data["dx_pot_counts"] == 2000 + 275 * 200
 
 
 def test_home_then_jog_moves_by_the_amount(capsys):
@@ -29,25 +30,26 @@ def test_home_then_jog_moves_by_the_amount(capsys):
     )
     assert code in (0, None)
     data = json.loads(out)
-    assert (data["dx_mm"], data["dyf_mm"], data["dym_mm"]) == (12.5, 0.0, -2.0)
-    assert data["dx_pot_mm"] == pytest.approx(12.5, abs=0.03)
+    # From park (275, -10, -10).
+    assert (data["dx_mm"], data["dyf_mm"], data["dym_mm"]) == (287.5, -10.0, -12.0)
+    assert data["dx_pot_mm"] == pytest.approx(287.5, abs=0.03)
 
 
 def test_jog_beyond_the_stroke_is_a_safety_refusal_with_no_motion(capsys):
-    code, out, err = run(capsys, "jog", "--driver", "sim:inf", "--home", "--dx", "-51")
+    code, out, err = run(capsys, "jog", "--driver", "sim:inf", "--home", "--dx", "30")
     assert code == 3 and out == ""
     assert err.strip() == (
-        "cts: refused, nothing moved: dx_mm=-51.000 outside the X mover stroke [-50, 300] mm"
+        "cts: refused, nothing moved: dx_mm=305.000 outside the X mover stroke [-50, 300] mm"
     )
 
 
 def test_jog_into_the_parent_pylon_is_refused_with_no_motion(capsys):
-    # From the movers' zero the store sits 6 mm below the pylon: 10 mm up hits it.
+    # From park (dx 275, y -10) to dx 25, y +30: the store ends up in the pylon.
     code, out, err = run(
-        capsys, "jog", "--driver", "sim:inf", "--home", "--dyf", "10", "--dym", "10"
+        capsys, "jog", "--driver", "sim:inf", "--home", "--dx", "-250", "--dyf", "40", "--dym", "40"
     )
     assert code == 3 and out == ""
-    assert "refused, nothing moved" in err and "parent pylon" in err
+    assert "refused, nothing moved" in err and "collides with parent" in err
 
 
 def test_jog_beyond_the_rail_travel_is_refused(capsys):

@@ -5,11 +5,15 @@ end stopped, the event and the decision are in the log, and no further move
 command follows the fault unless the operator retried.
 """
 
+import math
+
 import pytest
 from runner_support import POINTS, QuietDisplay, ScriptedOperator, sim_session
 
+from campaign.approach import Approach
 from campaign.log_reader import read_log
 from campaign.operator import AutoOperator
+from campaign.session import RunOptions
 from drivers.sim.faults import StallAt, SwitchAt
 from drivers.status import State
 
@@ -19,7 +23,13 @@ def decisions(path):
 
 
 def moves(path):
-    return [(c["run"], c["index"]) for c in read_log(path).decode("/cts/command")]
+    """The points moved to, in order: one entry per attempt (an approach may take two legs)."""
+    seen = []
+    for c in read_log(path).decode("/cts/command"):
+        key = (c["run"], c["index"], c["attempt"])
+        if not seen or seen[-1] != key:
+            seen.append(key)
+    return [(run, index) for run, index, _ in seen]
 
 
 def events(path):
@@ -53,6 +63,21 @@ def test_whole_campaign_accepted_within_tolerance(tmp_path):
     ]  # fmt: skip
     final = rig.driver.status()
     assert final.steps_mm(rig.inputs.rig) == pytest.approx(rig.inputs.rig.park_mm, abs=0.003)
+
+
+def test_backlash_compensation_keeps_the_pose_error_down(tmp_path):
+    """Without it the Y movers arrive from opposite sides at point 1 (from park, dyf rises,
+    dym falls): the 0.02 mm backlash tilts the support and the sting's lever multiplies it."""
+    errors = {}
+    for direction in (0, 1):
+        folder = tmp_path / str(direction)
+        folder.mkdir()
+        rig = sim_session(folder)
+        rig.run(ScriptedOperator(), options=RunOptions(approach=Approach(direction)))
+        first = read_log(rig.log_path).decode("/cts/point")[0]["error"]
+        errors[direction] = math.hypot(first["x_mm"], first["y_mm"])
+    assert errors[0] > 0.04
+    assert errors[1] < 0.01
 
 
 def test_every_operator_answer_is_logged(tmp_path):
@@ -135,7 +160,7 @@ def test_a_blocked_presence_sensor_refuses_motion_until_abort(tmp_path):
     outcome = rig.run(ScriptedOperator(recoveries=["retry"]), display)
     assert outcome.aborted and outcome.accepted == 0
     assert decisions(rig.log_path) == [("R1", 1, "repeated"), ("R1", 1, "aborted")]
-    assert rig.driver.status().steps_mm(rig.inputs.rig) == (0.0, 0.0, 0.0)  # never moved
+    assert rig.driver.status().steps_mm(rig.inputs.rig) == rig.inputs.rig.park_mm  # never moved
 
 
 @pytest.mark.parametrize(

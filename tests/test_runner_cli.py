@@ -1,0 +1,260 @@
+"""`cts run` and `cts demo` as a user runs them: exit codes, logs, resume."""
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from runner_support import MATRIX, POINTS, write_matrix
+
+from campaign.cli import main
+from campaign.log_reader import read_log
+
+REPO = Path(__file__).parent.parent
+
+
+def run_cli(capsys, *args):
+    with pytest.raises(SystemExit) as info:
+        main(list(args))
+    out, err = capsys.readouterr()
+    return info.value.code or 0, out, err
+
+
+def test_run_under_yes_logs_a_complete_campaign(tmp_path, capsys):
+    matrix = write_matrix(tmp_path)
+    log = tmp_path / "run.mcap"
+    code, out, err = run_cli(
+        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)
+    )
+    assert code == 0, err
+    assert f"{POINTS} accepted (0 out of tolerance), 0 skipped, 0 repeated; log: {log}" in out
+    raw = read_log(log)
+    assert raw.complete
+    meta = raw.metadata["cts"]
+    assert meta["campaign"] == "runner-test" and meta["operator"] == "auto (--yes)"
+    assert meta["matrix_sha256"] == hashlib.sha256(matrix.read_bytes()).hexdigest()
+    rig_text = (REPO / "schemas/rigs/ttp.yaml").read_bytes()
+    assert meta["rig_sha256"] == hashlib.sha256(rig_text).hexdigest()
+    assert raw.attachments["matrix/matrix.yaml"] == matrix.read_bytes()
+    assert raw.attachments["rig/ttp.yaml"] == rig_text
+    assert [d["decision"] for d in raw.decode("/cts/point")] == ["accepted"] * POINTS
+    # Foxglove and every other MCAP reader open it: every channel has a schema.
+    with open(log, "rb") as f:
+        summary = make_reader(f).get_summary()
+    encodings = {s.encoding for s in summary.schemas.values()}
+    assert encodings == {"jsonschema"}
+    assert {c.topic for c in summary.channels.values()} >= {
+        "/cts/point",
+        "/foxglove/log",
+        "/cts/pose",
+    }
+
+
+def test_run_refuses_to_start_with_a_refused_point(tmp_path, capsys):
+    text = MATRIX.replace(
+        "{x_mm: 60, y_mm: -40, alpha_deg: 2}", "{x_mm: 60, y_mm: 30, alpha_deg: 2}"
+    )
+    matrix = write_matrix(tmp_path, text)
+    log = tmp_path / "run.mcap"
+    code, _, err = run_cli(
+        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)
+    )
+    assert code == 3
+    assert "run R2 point 2" in err and "nothing moved" in err
+    assert not log.exists()
+
+
+def test_skip_unsafe_logs_the_refused_point_as_skipped(tmp_path, capsys):
+    text = MATRIX.replace(
+        "{x_mm: 60, y_mm: -40, alpha_deg: 2}", "{x_mm: 60, y_mm: 30, alpha_deg: 2}"
+    )
+    matrix = write_matrix(tmp_path, text)
+    log = tmp_path / "run.mcap"
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--log",
+        str(log),
+        "--skip-unsafe",
+    )
+    assert code == 0, err
+    points = read_log(log).decode("/cts/point")
+    skipped = [p for p in points if p["decision"] == "skipped"]
+    assert [(p["run"], p["index"]) for p in skipped] == [("R2", 2)]
+    assert skipped[0]["note"].startswith("refused by the plan:") and skipped[0]["measured"] is None
+    # It was never moved to.
+    moves = [(c["run"], c["index"]) for c in read_log(log).decode("/cts/command")]
+    assert ("R2", 2) not in moves
+
+
+def test_never_overwrites_a_log(tmp_path, capsys):
+    matrix = write_matrix(tmp_path)
+    log = tmp_path / "run.mcap"
+    log.write_bytes(b"precious")
+    code, _, err = run_cli(
+        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)
+    )
+    assert code == 2 and "never overwritten" in err
+    assert log.read_bytes() == b"precious"
+
+
+@pytest.mark.parametrize(
+    ("driver", "code", "text"),
+    [("bogus", 2, "driver 'bogus'"), ("serial:/nonexistent/tty", 1, "cannot connect")],
+)
+def test_bad_driver(tmp_path, capsys, driver, code, text):
+    matrix = write_matrix(tmp_path)
+    got, _, err = run_cli(
+        capsys, "run", str(matrix), "--driver", driver, "--yes", "--log", str(tmp_path / "l.mcap")
+    )
+    assert got == code and text in err and "Traceback" not in err
+
+
+def test_resume_runs_only_what_is_left_and_names_the_earlier_log(tmp_path, capsys):
+    matrix = write_matrix(tmp_path)
+    first = tmp_path / "first.mcap"
+    # A first session that the operator aborted at the third point.
+    stdin = "y\n" + "\n" + "a\n" + "s\n" + "b\n"  # home? conditions, then three points
+    proc = subprocess.run(
+        [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf", "--log", str(first),
+         "--operator", "alice"],
+        input=stdin, capture_output=True, text=True, cwd=tmp_path, timeout=120, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    assert f"--resume {first}" in proc.stderr
+    second = tmp_path / "second.mcap"
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--resume",
+        str(first),
+        "--log",
+        str(second),
+    )
+    assert code == 0, err
+    raw = read_log(second)
+    assert raw.metadata["cts"]["resumes"] == "first.mcap"
+    assert raw.metadata["cts"]["resumes_sha256"] == hashlib.sha256(first.read_bytes()).hexdigest()
+    done_first = [
+        (p["run"], p["index"], p["decision"]) for p in read_log(first).decode("/cts/point")
+    ]
+    done_second = [(p["run"], p["index"], p["decision"]) for p in raw.decode("/cts/point")]
+    assert done_first == [("R1", 1, "accepted"), ("R1", 2, "skipped"), ("R1", 3, "aborted")]
+    assert done_second == [("R1", 3, "accepted"), ("R2", 1, "accepted"), ("R2", 2, "accepted")]
+    # The aborted point's attempts continue counting.
+    assert raw.decode("/cts/point")[0]["attempt"] == 2
+
+
+def test_resume_with_a_changed_matrix_is_refused_under_yes(tmp_path, capsys):
+    matrix = write_matrix(tmp_path)
+    first = tmp_path / "first.mcap"
+    code, _, _ = run_cli(
+        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(first)
+    )
+    assert code == 0
+    matrix.write_text(MATRIX.replace("settle_s: 0.2", "settle_s: 0.3", 1))
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--resume",
+        str(first),
+        "--log",
+        str(tmp_path / "b.mcap"),
+    )
+    assert code == 2
+    assert "-    settle_s: 0.2" in err and "+    settle_s: 0.3" in err
+    assert "resume without --yes to decide" in err
+
+
+def test_resume_of_another_campaign_is_refused(tmp_path, capsys):
+    matrix = write_matrix(tmp_path)
+    first = tmp_path / "first.mcap"
+    run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(first))
+    other = write_matrix(tmp_path, MATRIX.replace("campaign: runner-test", "campaign: other"))
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        str(other),
+        "--yes",
+        "--resume",
+        str(first),
+        "--log",
+        str(tmp_path / "x.mcap"),
+    )
+    assert code == 2 and "is a log of campaign 'runner-test', not 'other'" in err
+
+
+def test_demo_is_the_readme_main_job(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "campaign", "demo", "--driver", "sim:inf", "--log", str(tmp_path / "d.mcap")],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "4 accepted" in proc.stdout
+    assert read_log(tmp_path / "d.mcap").complete
+
+
+def test_kill_9_at_random_moments_then_resume_loses_nothing(tmp_path):
+    """kill -9 during a real-time run, then resume from the cut-off log; repeated."""
+    matrix = write_matrix(tmp_path)
+    rng_delays = [0.6, 1.1, 1.7, 2.3, 0.9, 1.4]
+    for n, delay in enumerate(rng_delays):
+        log = tmp_path / f"killed-{n}.mcap"
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:60", "--yes",
+             "--log", str(log)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path,
+        )  # fmt: skip
+        time.sleep(delay)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        if not log.exists():
+            continue  # killed before the log was created: nothing to resume
+        before = read_log(log)  # never raises
+        done = {
+            (p["run"], p["index"])
+            for p in before.decode("/cts/point")
+            if p["decision"] == "accepted"
+        }
+        resumed = tmp_path / f"resumed-{n}.mcap"
+        result = subprocess.run(
+            [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf", "--yes",
+             "--resume", str(log), "--log", str(resumed)],
+            capture_output=True, text=True, cwd=tmp_path, timeout=120, check=False,
+        )  # fmt: skip
+        assert result.returncode == 0, result.stderr
+        after = [
+            (p["run"], p["index"])
+            for p in read_log(resumed).decode("/cts/point")
+            if p["decision"] == "accepted"
+        ]
+        assert not done & set(after), "a point was done twice"
+        assert done | set(after) == {("R1", 1), ("R1", 2), ("R1", 3), ("R2", 1), ("R2", 2)}
+        assert len(after) == len(set(after))
+
+
+def test_json_of_the_decisions_is_plain(tmp_path, capsys):
+    matrix = write_matrix(tmp_path)
+    log = tmp_path / "run.mcap"
+    run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log))
+    first = read_log(log).messages["/cts/point"][0][1]
+    decoded = json.loads(first)
+    assert set(decoded["commanded"]) == {"x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm"}
