@@ -20,7 +20,7 @@ from drivers.base import Driver
 from drivers.errors import DriverTimeout, Stall
 from drivers.status import Status
 
-from .log_channels import COMMAND, POSE_TRANSFORM, SAMPLE
+from .log_channels import COMMAND, POSE_TRANSFORM, SAMPLE, encode_sample
 from .log_writer import LogWriter
 from .measurement import measured_of
 
@@ -65,15 +65,9 @@ class Executor:
     def sample(self, phase: str, at: Attempt) -> tuple[Status, Movers3]:
         status = self.driver.status()
         pot = status.pot_mm(self.rig)
-        counts = status.pot_counts
-        self.log.write(
-            SAMPLE,
-            {
-                "run": at.run, "index": at.index, "attempt": at.attempt, "phase": phase,
-                "dx_counts": counts.dx, "dyf_counts": counts.dyf, "dym_counts": counts.dym,
-                "dx_mm": pot[0], "dyf_mm": pot[1], "dym_mm": pot[2],
-            },
-        )  # fmt: skip
+        c = status.pot_counts
+        counts = (c.dx, c.dyf, c.dym)
+        self.log.write(SAMPLE, encode_sample(at.run, at.index, at.attempt, phase, counts, pot))
         self._log_pose(pot, at)
         if self.on_sample is not None:
             self.on_sample(phase, pot)
@@ -128,7 +122,6 @@ class Executor:
                 "dym_steps": int(target.dym_steps),
             },
         )  # fmt: skip
-        self.log.flush()  # the command is in the file before the movers start
         limit_s = 2.0 * expected_s + 10.0
         self._off_count = [0, 0, 0]
         start = self.driver.now_s()

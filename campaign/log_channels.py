@@ -7,7 +7,10 @@ it is; `/foxglove/log` and `/cts/pose` use Foxglove's well-known schemas
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 _NUMBER = {"type": "number"}
@@ -90,6 +93,34 @@ SAMPLE = Channel(
          "dx_mm", "dyf_mm", "dym_mm"],
     ),
 )  # fmt: skip
+
+
+@lru_cache(maxsize=256)
+def _sample_prefix(run: str, index: int, attempt: int, phase: str) -> str:
+    return (
+        f'{{"run":{json.dumps(run)},"index":{int(index)},"attempt":{int(attempt)},'
+        f'"phase":{json.dumps(phase)},'
+    )
+
+
+def encode_sample(
+    run: str, index: int, attempt: int, phase: str,
+    counts: tuple[int, int, int], mm: tuple[float, float, float],
+) -> bytes:  # fmt: skip
+    """A /cts/samples message as JSON, written directly: the logger's hot path.
+
+    Equal to json.dumps of the same fields (a test checks it); refuses
+    non-finite millimetres, which JSON cannot carry.
+    """
+    if not all(math.isfinite(v) for v in mm):
+        raise ValueError(f"non-finite potentiometer reading {mm}")
+    c0, c1, c2 = (int(c) for c in counts)
+    m0, m1, m2 = (float(v) for v in mm)
+    return (
+        f'{_sample_prefix(run, index, attempt, phase)}"dx_counts":{c0},"dyf_counts":{c1},'
+        f'"dym_counts":{c2},"dx_mm":{m0!r},"dyf_mm":{m1!r},"dym_mm":{m2!r}}}'
+    ).encode()
+
 
 COMMAND = Channel(
     "/cts/command",

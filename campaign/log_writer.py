@@ -76,15 +76,15 @@ class LogWriter:
         )
 
     def write(
-        self, channel: Channel, payload: dict[str, Any], log_time_ns: int | None = None
+        self, channel: Channel, payload: dict[str, Any] | bytes, log_time_ns: int | None = None
     ) -> None:
-        """Buffer one message; it reaches the disk within flush_interval_s."""
+        """Buffer one message (a dict, or JSON already encoded); on disk within flush_interval_s."""
         t = now_ns() if log_time_ns is None else log_time_ns
         self._sequence += 1
         self._writer.add_message(
             channel_id=self._channel_ids[channel.topic],
             log_time=t,
-            data=_ENCODE(payload).encode(),
+            data=payload if isinstance(payload, bytes) else _ENCODE(payload).encode(),
             publish_time=t,
             sequence=self._sequence,
         )

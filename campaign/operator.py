@@ -39,6 +39,7 @@ class Answer:
 
 class Operator(Protocol):
     name: str
+    interactive: bool  # a person answers: the runner writes everything out before asking
 
     def confirm(self, question: str) -> bool:
         """A yes/no question (home the rig? resume with a changed matrix?)."""
@@ -65,6 +66,7 @@ class AutoOperator:
 
     name: str = "auto (--yes)"
     repeats_out_of_tolerance: int = 1
+    interactive: bool = False
 
     def confirm(self, question: str) -> bool:
         return True
@@ -85,6 +87,8 @@ class AutoOperator:
 
 class TerminalOperator:
     """A person at the terminal. Reads lines from `stdin`; end of input means abort."""
+
+    interactive = True
 
     def __init__(self, name: str, stdin: TextIO | None = None, stdout: TextIO | None = None):
         self.name = name

@@ -31,16 +31,58 @@ class MoveCheck:
 
 def check_move(rig: Rig, start_mm: Movers3, end_mm: Movers3, theta_deg: float) -> MoveCheck:
     """Whether the straight mover-space move from start to end is safe, and why not."""
-    for label, movers in (("start", start_mm), ("target", end_mm)):
-        refusal = check_movers(rig.workspace, *movers, theta_deg)[0]
-        if refusal is not None:
-            return MoveCheck(False, f"move {label} refused: {refusal.reason}")
-    try:
-        scene = scene_for(rig)
-    except CtsCoreError as exc:
-        return MoveCheck(False, str(exc))
-    path = path_clearance(scene, np.asarray(start_mm, float), np.asarray(end_mm, float), theta_deg)
-    clearance = float(path.min_clearance_mm[0])
-    if not path.safe[0]:
-        return MoveCheck(False, path.reason(0), clearance)
-    return MoveCheck(True, "", clearance)
+    return check_moves(rig, [(start_mm, end_mm, theta_deg)])[0]
+
+
+def check_moves(rig: Rig, moves: list[tuple[Movers3, Movers3, float]]) -> list[MoveCheck]:
+    """`check_move` for many moves at once (one vectorised path check)."""
+    results: list[MoveCheck | None] = [None] * len(moves)
+    if not moves:
+        return []
+    thetas = np.array([m[2] for m in moves], dtype=float)
+    for label, column in (("start", 0), ("target", 1)):
+        movers = np.array([m[column] for m in moves], dtype=float)
+        refusals = check_movers(rig.workspace, *movers.T, thetas)
+        for i, refusal in enumerate(refusals):
+            if refusal is not None and results[i] is None:
+                results[i] = MoveCheck(False, f"move {label} refused: {refusal.reason}")
+    todo = [i for i, r in enumerate(results) if r is None]
+    if todo:
+        try:
+            scene = scene_for(rig)
+        except CtsCoreError as exc:
+            return [r or MoveCheck(False, str(exc)) for r in results]
+        starts = np.array([moves[i][0] for i in todo], dtype=float)
+        ends = np.array([moves[i][1] for i in todo], dtype=float)
+        path = path_clearance(scene, starts, ends, thetas[todo])
+        for k, i in enumerate(todo):
+            clearance = float(path.min_clearance_mm[k])
+            ok = bool(path.safe[k])
+            results[i] = MoveCheck(ok, "" if ok else path.reason(k), clearance)
+    return results  # type: ignore[return-value]
+
+
+class MoveGate:
+    """`check_move` with the moves the runner expects to make checked ahead, in one batch.
+
+    A campaign's moves are known before it starts: from where the movers are,
+    through every planned point (and its approach waypoint) and park. Step
+    motors end exactly on their commanded steps, so when the movers are where
+    expected the move is the very move already checked, and its result is
+    reused. Any other move (after a fault, a skip, an operator jog) is checked
+    when it is asked for. Either way the same proof decides.
+    """
+
+    def __init__(self, rig: Rig) -> None:
+        self.rig = rig
+        self._known: dict[tuple[Movers3, Movers3, float], MoveCheck] = {}
+
+    def prefetch(self, moves: list[tuple[Movers3, Movers3, float]]) -> None:
+        fresh = [m for m in dict.fromkeys(moves) if m not in self._known]
+        for move, result in zip(fresh, check_moves(self.rig, fresh), strict=True):
+            self._known[move] = result
+
+    def check(self, start_mm: Movers3, end_mm: Movers3, theta_deg: float) -> MoveCheck:
+        key = (tuple(start_mm), tuple(end_mm), float(theta_deg))
+        known = self._known.get(key)  # type: ignore[arg-type]
+        return known if known is not None else check_move(self.rig, start_mm, end_mm, theta_deg)

@@ -27,7 +27,7 @@ from .log_writer import LogWriter, finite_or_none
 from .measurement import PointResult, commanded_of, evaluate
 from .operator import Answer, Decision, Operator, Recovery
 from .plan import Plan, PlannedPoint
-from .safety import check_move
+from .safety import MoveGate
 
 HOME_TIMEOUT_S = 300.0
 Movers3 = tuple[float, float, float]
@@ -94,6 +94,7 @@ class Session:
         self.attempts = dict(attempts or {})
         self.outcome = Outcome()
         self.options = options
+        self.gate = MoveGate(self.rig)
         self._limits = (
             np.array([a.max_speed_mm_s for a in self.rig.axes]),
             np.array([a.max_accel_mm_s2 for a in self.rig.axes]),
@@ -113,6 +114,7 @@ class Session:
     def run(self) -> Outcome:
         try:
             self._prepare()
+            self.gate.prefetch(self._expected_moves())
             for run_points in _by_run(self.plan.points):
                 self._run(run_points)
             self._go_park()
@@ -153,6 +155,39 @@ class Session:
                 raise Aborted("the movers are not referenced")
             self.log.event("home", "referencing the movers on the potentiometers")
             self.driver.home().wait(timeout_s=HOME_TIMEOUT_S)
+
+    def _expected_moves(self) -> list[tuple[Movers3, Movers3, float]]:
+        """Every move of the session if nothing goes wrong, as `_point` and `_go_park` make
+        them, so that the gate can check them all in one batch."""
+        rig, approach = self.rig, self.options.approach
+        position = self.executor.position_mm()
+        theta: float | None = None
+        moves: list[tuple[Movers3, Movers3, float]] = []
+
+        def go(target_mm: Movers3, steps: StepTargets, t: float) -> None:
+            nonlocal position
+            moves.append((position, target_mm, t))
+            position = _steps_mm(rig, steps)
+
+        for run_points in _by_run(self.plan.points):
+            pending = [p for p in run_points if p.ok and _key(p) not in self.done]
+            if not pending:
+                continue
+            t = pending[0].point.theta_deg
+            if theta is not None and t != theta:
+                go(rig.park_mm, steps_of(rig, rig.park_mm), theta)
+            theta = t
+            for p in pending:
+                via = waypoint(approach, position, p.movers_mm, every_axis=False)
+                if via is not None:
+                    go(via, steps_of(rig, via), t)
+                nut = (
+                    nut_target_mm(approach, rig, p.movers_mm) if approach.direction else p.movers_mm
+                )
+                go(p.movers_mm, steps_of(rig, nut), t)
+        if theta is not None:
+            go(rig.park_mm, steps_of(rig, rig.park_mm), theta)
+        return moves
 
     # --- one run: one tunnel condition ------------------------------------------------
 
@@ -245,7 +280,8 @@ class Session:
                 return answer
             return self._after_problem(planned, attempt, problem)
         self.display.point_measured(result)
-        self.log.flush()  # samples are on disk before we wait for a person
+        if self.operator.interactive:
+            self.log.flush()  # the samples are on disk before we wait for a person
         answer = self.operator.review(result)
         if answer.decision is Decision.ACCEPTED and not result.in_tolerance:
             self.outcome.out_of_tolerance_accepted += 1
@@ -275,21 +311,28 @@ class Session:
         )
         target = planned.movers_mm
         approach = self.options.approach
-        via = waypoint(approach, self.executor.position_mm(), target, every_axis=attempt > 1)
+        start = self.executor.position_mm()
+        via = waypoint(approach, start, target, every_axis=attempt > 1)
         move_s = 0.0
         if via is not None:
-            move_s += self._move_to(via, steps_of(self.rig, via), p.theta_deg, at)
-        nut = nut_target_mm(approach, self.rig, target) if approach.direction else target
-        move_s += self._move_to(target, steps_of(self.rig, nut), p.theta_deg, at)
+            move_s += self._move_to(via, steps_of(self.rig, via), p.theta_deg, at, start)
+            start = None  # wherever that leg ended
+        nut = nut_target_mm(approach, self.rig, target)
+        move_s += self._move_to(target, steps_of(self.rig, nut), p.theta_deg, at, start)
         samples = self.executor.settle(p.settle_s, at)
         return evaluate(self.rig, planned, attempt, samples, move_s, p.settle_s)
 
     def _move_to(
-        self, target_mm: Movers3, target_steps: StepTargets, theta_deg: float, at: Attempt
+        self,
+        target_mm: Movers3,
+        target_steps: StepTargets,
+        theta_deg: float,
+        at: Attempt,
+        start: Movers3 | None = None,
     ) -> float:
-        """One checked move from wherever the movers are; returns its duration in seconds."""
-        start = self.executor.position_mm()
-        check = check_move(self.rig, start, target_mm, theta_deg)
+        """One checked move from where the movers are (`start` if just read); returns seconds."""
+        start = start or self.executor.position_mm()
+        check = self.gate.check(start, target_mm, theta_deg)
         if not check.ok:
             raise UnsafeMove(check.reason)
         delta = np.subtract([target_mm], [start])
@@ -376,6 +419,14 @@ def _measured(result: PointResult | None) -> dict[str, float] | None:
 
 def _finite(values: dict[str, float]) -> dict[str, float | None]:
     return {k: finite_or_none(v) for k, v in values.items()}
+
+
+def _steps_mm(rig, steps: StepTargets) -> Movers3:
+    """Where the step counts say the movers are, exactly as `Status.steps_mm` computes it."""
+    return tuple(  # type: ignore[return-value]
+        int(getattr(steps, f"{name}_steps")) / axis.steps_per_mm
+        for name, axis in zip(("dx", "dyf", "dym"), rig.axes, strict=True)
+    )
 
 
 def _by_run(points: tuple[PlannedPoint, ...]) -> list[list[PlannedPoint]]:

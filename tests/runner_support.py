@@ -53,6 +53,7 @@ class ScriptedOperator:
     recoveries: list[str] = field(default_factory=list)  # "retry", "skip", "abort"
     name: str = "script"
     asked: list[str] = field(default_factory=list)
+    interactive: bool = True
 
     def confirm(self, question: str) -> bool:
         self.asked.append(question)

@@ -106,3 +106,27 @@ def test_samples_reach_the_disk_within_the_flush_interval(tmp_path):
     raw = read_log(path)  # the writer is still open: as after a crash
     assert [json.loads(d)["dx_counts"] for _, d in raw.messages["/cts/samples"]] == [2001]
     log.close()
+
+
+@given(
+    run=st.from_regex(r"[A-Za-z0-9._-]{1,12}", fullmatch=True),
+    index=st.integers(1, 10**6),
+    attempt=st.integers(1, 50),
+    phase=st.sampled_from(["move", "settle"]),
+    counts=st.tuples(*[st.integers(0, 65535)] * 3),
+    mm=st.tuples(*[st.floats(-1e4, 1e4)] * 3),
+)
+def test_fast_sample_encoding_equals_json(run, index, attempt, phase, counts, mm):
+    from campaign.log_channels import encode_sample
+
+    expected = {"run": run, "index": index, "attempt": attempt, "phase": phase,
+                "dx_counts": counts[0], "dyf_counts": counts[1], "dym_counts": counts[2],
+                "dx_mm": mm[0], "dyf_mm": mm[1], "dym_mm": mm[2]}  # fmt: skip
+    assert json.loads(encode_sample(run, index, attempt, phase, counts, mm)) == expected
+
+
+def test_fast_sample_encoding_refuses_nan():
+    from campaign.log_channels import encode_sample
+
+    with pytest.raises(ValueError):
+        encode_sample("R", 1, 1, "move", (0, 0, 0), (float("nan"), 0.0, 0.0))

@@ -1,6 +1,6 @@
 """Driver latency and polling: each backend against the firmware simulator.
 
-Run: python bench/drivers.py [N]
+Run: python bench/driver_latency.py [N]
 Prints, per backend, the command-to-acknowledgement round trip (median and
 99th percentile over N heartbeats) and whether status polling holds 100 Hz for
 3 s while a move runs without falling behind (on an absolute schedule, no poll

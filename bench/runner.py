@@ -1,0 +1,170 @@
+"""Runner overhead per point, and logger throughput.
+
+Run: python bench/runner.py [POINTS]
+Targets (issue 6): with the simulator at zero motion time, --yes and logging
+on, the runner's own overhead per point is at most 1 ms; the logger sustains
+at least 100,000 sample messages per second.
+
+Zero motion time: the ttp rig with movers a million times faster and no
+settle time, on sim:inf, so what is timed is the runner itself: the path
+check of every move, the commands, the potentiometer samples, the
+measurement, the durable (fsynced) decision.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from campaign.approach import Approach
+from campaign.inputs import Inputs, open_inputs
+from campaign.log_channels import SAMPLE, encode_sample
+from campaign.log_writer import LogWriter
+from campaign.operator import AutoOperator
+from campaign.plan import plan_matrix
+from campaign.session import RunOptions, Session
+from cts_core.rig import Axes
+from drivers.host import HostDriver
+from drivers.sim.local import sim_link
+from drivers.sim.model import SimParams
+
+
+class TimedDriver:
+    """Counts the time spent inside the driver (and the simulated rig behind it)."""
+
+    def __init__(self, driver: HostDriver) -> None:
+        self._driver = driver
+        self.inside_s = 0.0
+
+    def __getattr__(self, name: str):
+        attr = getattr(self._driver, name)
+        if not callable(attr):
+            return attr
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return attr(*args, **kwargs)
+            finally:
+                self.inside_s += time.perf_counter() - t0
+
+        return timed
+
+
+class FsyncTimer:
+    """Times os.fsync, the disk's share of a durable decision."""
+
+    def __init__(self) -> None:
+        self._fsync = os.fsync
+        self.reset()
+        os.fsync = self._timed
+
+    def reset(self) -> None:
+        self.calls, self.total_s = 0, 0.0
+
+    def _timed(self, fd: int) -> None:
+        t0 = time.perf_counter()
+        self._fsync(fd)
+        self.total_s += time.perf_counter() - t0
+        self.calls += 1
+
+    @property
+    def per_call_s(self) -> float:
+        return self.total_s / max(1, self.calls)
+
+
+FSYNC = FsyncTimer()
+
+
+class NoDisplay:
+    def message(self, text): ...
+    def point_started(self, *args): ...
+    def sample(self, *args): ...
+    def point_measured(self, result): ...
+    def close(self): ...
+
+
+def matrix_text(n: int) -> str:
+    side = math.ceil(math.sqrt(n))
+    return f"""\
+campaign: bench-runner
+defaults: {{settle_s: 0}}
+runs:
+  - id: B
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    points:
+      - grid:
+          x_mm: {{start: 20, stop: {20 + 2 * (side - 1)}, step: 2}}
+          y_mm: {{start: -20, stop: {-20 - 1 * (side - 1)}, step: -1}}
+          alpha_deg: 0
+"""
+
+
+def fast(inputs: Inputs) -> Inputs:
+    """The same rig with movers that take no time (so the runner alone is measured)."""
+    axes = Axes(*(replace(a, max_speed_mm_s=1e6, max_accel_mm_s2=1e12) for a in inputs.rig.axes))
+    return replace(inputs, rig=replace(inputs.rig, axes=axes))
+
+
+def runner_overhead(n: int, folder: Path, approach: int) -> tuple[float, float, int]:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"m{approach}.yaml"
+    path.write_text(matrix_text(n))
+    inputs = fast(open_inputs(path, None))
+    plan = plan_matrix(inputs.matrix, inputs.rig)
+    rig = inputs.rig
+    driver = HostDriver(sim_link(rig, math.inf, SimParams(initial_mm=rig.park_mm)), rig)
+    driver.connect()
+    driver.home().wait(timeout_s=10)
+    options = RunOptions(approach=Approach(approach))
+    timed = TimedDriver(driver)
+    with LogWriter(folder / f"run{approach}.mcap") as log:
+        session = Session(inputs, plan, timed, log, AutoOperator(), NoDisplay(), options)
+        t0 = time.perf_counter()
+        outcome = session.run()
+        elapsed = time.perf_counter() - t0
+    driver.close()
+    n_points = len(plan.points)
+    return elapsed / n_points, (elapsed - timed.inside_s) / n_points, outcome.accepted
+
+
+def logger_rate(folder: Path, n: int = 200_000) -> float:
+    with LogWriter(folder / "rate.mcap") as log:
+        t0 = time.perf_counter()
+        for i in range(n):
+            counts = (2000 + i % 100, 32768, 32000)
+            mm = (counts[0] / 200.0, 0.1, -2.5)
+            log.write(SAMPLE, encode_sample("R01", 3, 1, "move", counts, mm))
+        elapsed = time.perf_counter() - t0
+    return n / elapsed
+
+
+def main(n: int = 400) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        for approach, label in ((1, "with backlash compensation"), (0, "straight moves")):
+            best = min((runner_overhead(n, folder / f"{approach}-{k}", approach)
+                        for k in range(3)), key=lambda r: r[1])  # fmt: skip
+            total, own, accepted = best
+            verdict = "met" if own <= 1e-3 else "NOT met"
+            print(
+                f"runner, {label}: {accepted} points; per point {total * 1e3:.3f} ms in all, "
+                f"{(total - own) * 1e3:.3f} ms inside the driver and simulated rig, "
+                f"{own * 1e3:.3f} ms the runner's own with logging (an fsync takes "
+                f"{FSYNC.per_call_s * 1e3:.3f} ms here) (target <= 1 ms: {verdict})"
+            )
+            FSYNC.reset()
+        rate = logger_rate(folder)
+        print(f"logger: {rate:,.0f} sample messages per second "
+              f"(target >= 100,000: {'met' if rate >= 1e5 else 'NOT met'})")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 400)
