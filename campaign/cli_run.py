@@ -256,7 +256,7 @@ def run(
 
 @app.command()
 def demo(
-    driver: DriverOption = "sim:10",
+    driver: DriverOption = "sim:20",
     log: Annotated[Path | None, typer.Option("--log", help="MCAP log to write.")] = None,
 ) -> None:
     """A short campaign on the built-in simulator, accepted automatically (--yes)."""

@@ -30,18 +30,22 @@ class Display(Protocol):
     def close(self) -> None: ...
 
 
-def result_table(result: PointResult) -> Table:
-    """Commanded versus measured movers and pose, with the errors and the verdict."""
+def result_line(result: PointResult) -> str:
+    """The verdict of one attempt, as one line above its table."""
+    p = result.planned.point
     verdict = (
         "[green]in tolerance[/green]" if result.in_tolerance else "[red]OUT OF TOLERANCE[/red]"
     )
-    p = result.planned.point
-    table = Table(
-        title=f"{p.run} point {p.index} attempt {result.attempt}: {verdict} "
-        f"(tolerance {p.tolerance_position_mm:g} mm, {p.tolerance_alpha_deg:g} deg)",
-        title_justify="left",
-        header_style="bold",
+    return (
+        f"{p.run} point {p.index}, attempt {result.attempt}: {verdict} "
+        f"(tolerance {p.tolerance_position_mm:g} mm, {p.tolerance_alpha_deg:g} deg; "
+        f"moved in {result.move_s:.1f} s)"
     )
+
+
+def result_table(result: PointResult) -> Table:
+    """Commanded versus measured movers and pose, with the errors."""
+    table = Table(header_style="bold")
     for name in ("", "commanded", "measured", "error"):
         table.add_column(name, justify="right" if name else "left", no_wrap=True)
     c, m, e = result.commanded, result.measured, result.error
@@ -77,26 +81,21 @@ class ConsoleDisplay:
             f"[{done}/{total}] {p.run} point {p.index}{again}: x {p.x_mm:g} mm, y {p.y_mm:g} mm, "
             f"alpha {p.alpha_deg:g} deg; about {duration(left_s)} left"
         )
-        if self.live_enabled:
-            self._live = Live(
-                Text(self._header), console=self.console, refresh_per_second=10, transient=True
-            )
+        self.console.print(self._header, markup=False, highlight=False, soft_wrap=True)
+        if self.live_enabled:  # the potentiometers while the movers run, then gone
+            self._live = Live(Text(""), console=self.console, refresh_per_second=10, transient=True)
             self._live.start()
-        else:
-            self.console.print(self._header, markup=False, highlight=False, soft_wrap=True)
 
     def sample(self, phase: str, pot_mm: Movers3) -> None:
         if self._live is not None:
             dx, dyf, dym = pot_mm
             self._live.update(
-                Text(
-                    f"{self._header}\n  {phase:6s} pots: "
-                    f"dx {dx:9.3f}  dyf {dyf:9.3f}  dym {dym:9.3f} mm"
-                )
+                Text(f"  {phase:6s} pots: dx {dx:9.3f}  dyf {dyf:9.3f}  dym {dym:9.3f} mm")
             )
 
     def point_measured(self, result: PointResult) -> None:
         self._stop_live()
+        self.console.print(result_line(result), soft_wrap=True)
         self.console.print(result_table(result))
 
     def _stop_live(self) -> None:

@@ -114,7 +114,8 @@ class TerminalOperator:
                 return False
 
     def set_conditions(self, instruction: str) -> bool:
-        answer = self._ask(f"{instruction}\n  Press Enter when done, or type 'abort': ")
+        # The instruction itself is already on the screen (the runner shows it).
+        answer = self._ask("  Press Enter when done, or type 'abort': ")
         return answer is not None and answer.lower() not in ("abort", "q")
 
     def review(self, result: PointResult) -> Answer:
@@ -140,7 +141,8 @@ class TerminalOperator:
 
     def recover(self, problem: str) -> Recovery:
         while True:
-            answer = self._ask(f"{problem}\n  [r]etry the point, [s]kip it, or a[b]ort? ")
+            # The problem itself is already on the screen (the runner shows it).
+            answer = self._ask("  [r]etry the point, [s]kip it, or a[b]ort? ")
             if answer is None:
                 return Recovery.ABORT
             choice = answer.lower()

@@ -105,7 +105,7 @@ class Session:
         todo = [p for p in plan.points if _key(p) not in self.done]
         self.progress = _Progress(
             total=len(todo),
-            left_s=sum(p.move_s + p.point.settle_s for p in todo if p.ok),
+            left_s=sum(p.move_s + p.point.settle_s for p in todo if p.ok) + plan.park_move_s,
             pending_keys={_key(p) for p in todo},
         )
 
