@@ -7,6 +7,7 @@ and in-process backends behave identically above this line.
 
 from __future__ import annotations
 
+import time
 from typing import Protocol
 
 from .messages import Command, Reply
@@ -52,3 +53,17 @@ class Link(Protocol):
     def sleep(self, duration_s: float) -> None: ...
 
     def close(self) -> None: ...
+
+
+class WallClock:
+    """The clock of a link to real hardware (or to a firmware simulator on a port): wall time."""
+
+    def __init__(self) -> None:
+        self._t0 = time.monotonic()
+
+    def now_s(self) -> float:
+        return time.monotonic() - self._t0
+
+    def sleep(self, duration_s: float) -> None:
+        if duration_s > 0:
+            time.sleep(duration_s)

@@ -10,7 +10,7 @@ import can
 from cts_core.rig import Rig
 
 from ..errors import InvalidDriverSpec
-from ..link import ReplyTimeout, TransportClosed
+from ..link import ReplyTimeout, TransportClosed, WallClock
 from ..messages import Command, Nak, Reply
 from .codec import (
     POT_LIMIT,
@@ -39,7 +39,7 @@ def check_rig_fits(rig: Rig) -> None:
             )
 
 
-class CanLink:
+class CanLink(WallClock):
     """Sequence numbers, CRC-8 and bounded retries on a python-can bus.
 
     `can.Bus(interface=..., channel=...)` reads python-can's own configuration
@@ -70,7 +70,7 @@ class CanLink:
         self._bus: can.BusABC | None = None
         self._tx_lock = threading.Lock()
         self._seq = 0
-        self._t0 = time.monotonic()
+        WallClock.__init__(self)
 
     def open(self) -> None:
         filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in REPLY_IDS]
@@ -148,13 +148,6 @@ class CanLink:
         if self._bus is None:
             raise TransportClosed("bus not open")
         return self._bus
-
-    def now_s(self) -> float:
-        return time.monotonic() - self._t0
-
-    def sleep(self, duration_s: float) -> None:
-        if duration_s > 0:
-            time.sleep(duration_s)
 
     def close(self) -> None:
         bus, self._bus = self._bus, None

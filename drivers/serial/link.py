@@ -8,14 +8,14 @@ import time
 
 import serial
 
-from ..link import ReplyTimeout, TransportClosed
+from ..link import ReplyTimeout, TransportClosed, WallClock
 from ..messages import Command, Nak, Reply
 from .codec import ESTOP_BYTE, MAX_LINE_BYTES, FrameError, decode_reply, encode_command
 
 _READ_SLICE_S = 0.005  # each read blocks at most this long; reconfiguring it costs a syscall
 
 
-class SerialLink:
+class SerialLink(WallClock):
     """Frames, sequence numbers, CRC and bounded retries on a pyserial port or URL.
 
     Every read runs against this link's own deadline (pyserial's
@@ -42,7 +42,7 @@ class SerialLink:
         self._tx_lock = threading.Lock()
         self._buf = bytearray()
         self._seq = 0
-        self._t0 = time.monotonic()
+        WallClock.__init__(self)
 
     def open(self) -> None:
         try:
@@ -134,13 +134,6 @@ class SerialLink:
         if self._ser is None:
             raise TransportClosed("port not open")
         return self._ser
-
-    def now_s(self) -> float:
-        return time.monotonic() - self._t0
-
-    def sleep(self, duration_s: float) -> None:
-        if duration_s > 0:
-            time.sleep(duration_s)
 
     def close(self) -> None:
         ser, self._ser = self._ser, None
