@@ -1,0 +1,70 @@
+"""The rig and the plan a log was run with, rebuilt from the log's own attachments.
+
+Every log carries the run matrix (`matrix/<file>`), the rig file (`rig/<file>`)
+and the trajectory CSVs (`csv/<file>`) exactly as read. Written side by side
+into a scratch folder they load as they did for `cts run`, and
+`campaign.plan.plan_matrix` (deterministic) gives back each point's tolerance
+and the estimated move and settle times.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from cts_core.errors import CtsCoreError
+from cts_core.rig import Rig
+from schemas.expand import load_matrix
+from schemas.rig import load_rig_file
+from schemas.source import SourceError
+
+from ..log_reader import RawLog
+from ..plan import Plan, plan_matrix
+
+
+@dataclass(frozen=True)
+class Context:
+    """The rig and plan of a log; None with a reason when they cannot be rebuilt."""
+
+    rig: Rig | None
+    plan: Plan | None
+    note: str  # "" when both were rebuilt
+
+
+def _attached(raw: RawLog, role: str) -> list[tuple[str, bytes]]:
+    return [
+        (name.split("/", 1)[1], data)
+        for name, data in raw.attachments.items()
+        if name.startswith(f"{role}/")
+    ]
+
+
+def rebuild(raw: RawLog) -> Context:
+    """Rig and plan from the attachments of one log (the newest of a campaign)."""
+    rigs, matrices = _attached(raw, "rig"), _attached(raw, "matrix")
+    if not rigs:
+        return Context(None, None, "the log has no rig attachment")
+    order = raw.metadata.get("cts", {}).get("order", "as-written")
+    with tempfile.TemporaryDirectory(prefix="cts-analyze-") as tmp:
+        folder = Path(tmp)
+        for role in ("rig", "matrix", "csv"):
+            for name, data in _attached(raw, role):
+                (folder / Path(name).name).write_bytes(data)
+        try:
+            spec, _, _ = load_rig_file(str(folder / Path(rigs[0][0]).name))
+            rig = spec.to_rig()
+        except (SourceError, ValueError, CtsCoreError) as exc:
+            return Context(None, None, f"the attached rig file does not load: {_first(exc)}")
+        if not matrices:
+            return Context(rig, None, "the log has no run-matrix attachment")
+        try:
+            matrix = load_matrix(folder / Path(matrices[0][0]).name)
+            plan = plan_matrix(matrix, rig, "shortest" if order == "shortest" else "as-written")
+        except (SourceError, ValueError, CtsCoreError) as exc:
+            return Context(rig, None, f"the attached run matrix does not plan: {_first(exc)}")
+    return Context(rig, plan, "")
+
+
+def _first(exc: Exception) -> str:
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__

@@ -1,0 +1,190 @@
+"""One call from campaign logs to pandas DataFrames: `load(paths) -> CampaignData`.
+
+A campaign resumed after a crash or an abort spans several logs, each naming
+the one it continues (metadata `cts.resumes`). The logs given are put in
+campaign order (by their first message's time), every earlier log that one of
+them names but that was not given is reported, and logs of different
+campaigns are refused. Logs cut off by a crash are read up to their last
+complete record (campaign.log_reader).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from cts_core.rig import Rig
+
+from ..log_channels import COMMAND, CONDITIONS, EVENT, POINT, SAMPLE, Channel
+from ..log_reader import LogFormatError, RawLog, read_log
+from ..plan import Plan
+from .context import Context, rebuild
+from .frames import to_frame
+
+AXES = ("dx", "dyf", "dym")
+POSE = ("x_mm", "y_mm", "alpha_deg")
+MOVERS = ("dx_mm", "dyf_mm", "dym_mm")
+
+
+class AnalysisError(Exception):
+    """The logs cannot be analysed together (unreadable, not cts logs, different campaigns)."""
+
+
+@dataclass(frozen=True)
+class LogInfo:
+    """One log of the campaign, as read."""
+
+    path: Path
+    session: int  # 0 for the earliest log given, in campaign order
+    complete: bool
+    recovery_note: str  # RawLog.recovery_note: finished cleanly, or what was recovered
+    resumes: str  # the earlier log it names, relative to its folder ("" for a first session)
+    decisions: int
+    samples: int
+    start_time: str
+
+
+@dataclass
+class CampaignData:
+    """Everything in a campaign's logs, as DataFrames (one row per message, log order).
+
+    points: one row per /cts/point decision, commanded_*, measured_*, error_* side
+        by side (error = measured - commanded, as logged), plus session, t_s and,
+        when the plan could be rebuilt, tolerance_position_mm, tolerance_alpha_deg,
+        planned_move_s and planned_settle_s.
+    samples: the potentiometer time series (/cts/samples), counts and mm.
+    events, conditions, commands: /cts/event, /cts/conditions, /cts/command.
+    Every frame has log_time_ns (host wall clock), t_s (seconds since the first
+    message of the earliest log) and session (index into `logs`).
+    """
+
+    campaign: str
+    logs: list[LogInfo]
+    missing: list[str]  # earlier logs named by `resumes` but not given
+    metadata: dict[str, str]  # the newest log's `cts` metadata
+    points: pd.DataFrame
+    samples: pd.DataFrame
+    events: pd.DataFrame
+    conditions: pd.DataFrame
+    commands: pd.DataFrame
+    context: Context = field(repr=False, default_factory=lambda: Context(None, None, "not built"))
+
+    @property
+    def rig(self) -> Rig | None:
+        return self.context.rig
+
+    @property
+    def plan(self) -> Plan | None:
+        return self.context.plan
+
+
+def _read(path: Path) -> RawLog:
+    try:
+        raw = read_log(path)
+    except FileNotFoundError:
+        raise AnalysisError(f"{path}: no such log") from None
+    except (OSError, LogFormatError) as exc:
+        raise AnalysisError(f"{path}: cannot read log: {exc}") from None
+    if "cts" not in raw.metadata:
+        raise AnalysisError(f"{path}: not a cts campaign log (no 'cts' metadata)")
+    return raw
+
+
+def _first_time_ns(raw: RawLog) -> int:
+    firsts = [msgs[0][0] for msgs in raw.messages.values() if msgs]
+    return min(firsts) if firsts else 0
+
+
+def order_logs(raws: list[RawLog]) -> tuple[list[RawLog], list[str]]:
+    """Campaign order, and the earlier logs named by `resumes` that are not among them."""
+    campaigns = {raw.metadata["cts"].get("campaign", "") for raw in raws}
+    if len(campaigns) > 1:
+        names = ", ".join(f"{r.path}: '{r.metadata['cts'].get('campaign', '')}'" for r in raws)
+        raise AnalysisError(f"the logs belong to different campaigns ({names})")
+    ordered = sorted(raws, key=_first_time_ns)
+    given = {raw.path.resolve() for raw in raws}
+    missing = []
+    for raw in ordered:
+        earlier = raw.metadata["cts"].get("resumes", "")
+        if earlier and (raw.path.parent / earlier).resolve() not in given:
+            missing.append(str(raw.path.parent / earlier))
+    return ordered, missing
+
+
+def _frame(channel: Channel, raws: list[RawLog], t0_ns: int) -> pd.DataFrame:
+    frames = []
+    for session, raw in enumerate(raws):
+        frame = to_frame(channel, raw.messages.get(channel.topic, []))
+        frame.insert(1, "session", np.full(len(frame), session, dtype=np.int64))
+        frames.append(frame)
+    out = frames[0] if len(frames) == 1 else pd.concat(frames, ignore_index=True)
+    out.insert(1, "t_s", (out["log_time_ns"].to_numpy() - t0_ns) * 1e-9)
+    return out
+
+
+def _plan_columns(points: pd.DataFrame, plan: Plan | None) -> pd.DataFrame:
+    """Each decision's tolerance and planned times, looked up by (run, index)."""
+    if plan is None:
+        return points
+    planned = pd.DataFrame(
+        {
+            "run": [p.point.run for p in plan.points],
+            "index": [p.point.index for p in plan.points],
+            "tolerance_position_mm": [p.point.tolerance_position_mm for p in plan.points],
+            "tolerance_alpha_deg": [p.point.tolerance_alpha_deg for p in plan.points],
+            "planned_move_s": [p.move_s for p in plan.points],
+            "planned_settle_s": [p.point.settle_s for p in plan.points],
+        }
+    )
+    return points.merge(planned, on=["run", "index"], how="left", validate="many_to_one")
+
+
+def _with_position(points: pd.DataFrame) -> pd.DataFrame:
+    points["error_position_mm"] = np.hypot(points["error_x_mm"], points["error_y_mm"])
+    return points
+
+
+def load(paths: Iterable[Path | str], plan: bool = True) -> CampaignData:
+    """Read the logs of one campaign into DataFrames in one call.
+
+    With plan (the default) the rig and plan are rebuilt from the newest log's
+    attachments, adding tolerance and planned-time columns to `points`.
+    Raises AnalysisError for unreadable logs or logs of different campaigns.
+    """
+    raws = [_read(Path(p)) for p in paths]
+    if not raws:
+        raise AnalysisError("no log given")
+    raws, missing = order_logs(raws)
+    t0 = _first_time_ns(raws[0])
+    context = rebuild(raws[-1]) if plan else Context(None, None, "not rebuilt (plan=False)")
+    points = _with_position(_frame(POINT, raws, t0))
+    samples = _frame(SAMPLE, raws, t0)
+    logs = [
+        LogInfo(
+            path=raw.path,
+            session=k,
+            complete=raw.complete,
+            recovery_note=raw.recovery_note,
+            resumes=raw.metadata["cts"].get("resumes", ""),
+            decisions=int((points["session"] == k).sum()),
+            samples=int((samples["session"] == k).sum()),
+            start_time=raw.metadata["cts"].get("start_time", ""),
+        )
+        for k, raw in enumerate(raws)
+    ]
+    return CampaignData(
+        campaign=raws[-1].metadata["cts"].get("campaign", ""),
+        logs=logs,
+        missing=missing,
+        metadata=dict(raws[-1].metadata["cts"]),
+        points=_plan_columns(points, context.plan),
+        samples=samples,
+        events=_frame(EVENT, raws, t0),
+        conditions=_frame(CONDITIONS, raws, t0),
+        commands=_frame(COMMAND, raws, t0),
+        context=context,
+    )
