@@ -8,7 +8,14 @@ from __future__ import annotations
 
 import sys
 
-from . import cli_hardware, cli_kinematics, cli_matrix, cli_run, output  # noqa: F401  (registers commands)
+from . import (  # noqa: F401  (registers commands)
+    cli_analyze,
+    cli_hardware,
+    cli_kinematics,
+    cli_matrix,
+    cli_run,
+    output,
+)
 from .app import app
 from .errors import EXIT_FAILED, CliFailure
 

@@ -1,0 +1,87 @@
+"""The files of `cts analyze --out DIR`: tables, summary, plots and the report."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .load import CampaignData
+from .plots import plot_errors, plot_traces, plot_xy
+from .report import write_report
+from .stats import Summary, final_mask
+
+POINT_KEYS = ("session", "log_time_ns", "t_s", "run", "index", "repeat", "point", "attempt",
+              "decision", "mach", "pressure_bar", "theta_deg")  # fmt: skip
+POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")
+POINT_TAIL = ("error_position_mm", "in_tolerance", "tolerance_position_mm", "tolerance_alpha_deg",
+              "move_s", "planned_move_s", "settle_s", "planned_settle_s", "final", "note",
+              "operator", "reason")  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Written:
+    files: list[Path]
+    plots: dict[str, Path]  # title -> PNG
+    report: Path
+
+
+def points_table(data: CampaignData) -> pd.DataFrame:
+    """One row per decision: keys, then commanded / measured / error of each quantity side by
+    side, then the verdicts and times. `final` marks the rows the statistics count."""
+    p = data.points.assign(final=final_mask(data.points) if len(data.points) else False)
+    side_by_side = [
+        f"{kind}_{f}" for f in POSE_FIELDS for kind in ("commanded", "measured", "error")
+    ]
+    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL]
+    return p[[c for c in columns if c in p.columns]]
+
+
+def _worst_attempt(table: pd.DataFrame) -> pd.Series | None:
+    final = table[table["final"]]
+    if not len(final):
+        return None
+    return final.loc[final["error_position_mm"].idxmax()]
+
+
+def _outside(final: pd.DataFrame, summary: Summary) -> np.ndarray:
+    keys = {(o.run, o.index) for o in summary.out_of_tolerance}
+    return np.array([(r, i) in keys for r, i in zip(final["run"], final["index"], strict=True)],
+                    dtype=bool)  # fmt: skip
+
+
+def write_plots(data: CampaignData, summary: Summary, table: pd.DataFrame, out: Path
+                ) -> dict[str, Path]:  # fmt: skip
+    final = table[table["final"]]
+    outside = _outside(final, summary)
+    name = data.campaign
+    plots = {
+        "Error per point": plot_errors(final, outside, out / "errors.png",
+                                       f"{name}: error per point"),
+        "X-Y plane": plot_xy(final, outside, data.rig, out / "xy.png",
+                             f"{name}: commanded versus measured pose"),
+    }  # fmt: skip
+    worst = _worst_attempt(table)
+    if worst is not None:
+        title = (f"{name}: potentiometer traces of the worst point, run {worst['run']} index "
+                 f"{worst['index']} attempt {worst['attempt']} "
+                 f"(position error {worst['error_position_mm']:.4f} mm)")  # fmt: skip
+        plots["Potentiometer traces"] = plot_traces(data.samples, worst, out / "traces.png", title)
+    return plots
+
+
+def write_all(data: CampaignData, summary: Summary, out: Path) -> Written:
+    """points.csv, points.parquet, samples.parquet, summary.json, the PNGs and report.html."""
+    out.mkdir(parents=True, exist_ok=True)
+    table = points_table(data)
+    table.to_csv(out / "points.csv", index=False)
+    table.to_parquet(out / "points.parquet", index=False)
+    data.samples.to_parquet(out / "samples.parquet", index=False)
+    (out / "summary.json").write_text(json.dumps(summary.as_json(), indent=2, allow_nan=False))
+    plots = write_plots(data, summary, table, out)
+    report = write_report(summary, table, plots, out / "report.html")
+    files = [out / n for n in ("points.csv", "points.parquet", "samples.parquet", "summary.json")]
+    return Written(files=[*files, *plots.values(), report], plots=plots, report=report)

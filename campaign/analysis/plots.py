@@ -1,0 +1,234 @@
+"""The PNG plots of `cts analyze`: errors per point, the X-Y plane, potentiometer traces.
+
+Each function takes the DataFrames of `load` (and the rig for the outline),
+draws one figure with Agg and writes one PNG. They compute nothing the
+summary does not: the points drawn are the final measurements (stats.final_mask).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only, never a window
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch
+
+from cts_core.rig import Rig
+from cts_core.scene import scene_for
+
+from ..envelope_plot import _draw_fixed  # the test section and parent, drawn one way only
+
+_AXIS_COLOURS = {"dx": "#1f77b4", "dyf": "#ff7f0e", "dym": "#2ca02c"}
+_BAD = "#d62728"
+_BAND = "#2ca02c"
+
+
+def _run_separators(ax, runs: list[str], label: bool) -> None:
+    """Vertical lines between runs, and the run names on top of the first panel."""
+    starts = [k for k in range(len(runs)) if k == 0 or runs[k] != runs[k - 1]]
+    for k in starts[1:]:
+        ax.axvline(k + 0.5, color="0.6", linewidth=0.7, linestyle=":")
+    if label:
+        ends = [*starts[1:], len(runs)]
+        for s, e in zip(starts, ends, strict=True):
+            ax.annotate(runs[s], ((s + e + 1) / 2, 1.0), xycoords=("data", "axes fraction"),
+                        xytext=(0, 3), textcoords="offset points", ha="center", va="bottom",
+                        fontsize=7, rotation=20 if len(starts) > 6 else 0)  # fmt: skip
+
+
+def _band(ax, n: np.ndarray, low: np.ndarray, high: np.ndarray, label: str) -> None:
+    if np.all(np.isnan(high)):
+        return
+    ax.fill_between(n, low, high, step="mid", color=_BAND, alpha=0.15, linewidth=0, label=label)
+    ax.step(n, high, where="mid", color=_BAND, linewidth=0.8)
+    ax.step(n, low, where="mid", color=_BAND, linewidth=0.8)
+
+
+def _tolerances(final: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    nan = np.full(len(final), np.nan)
+    pos = (
+        final["tolerance_position_mm"].to_numpy(float) if "tolerance_position_mm" in final else nan
+    )
+    alpha = final["tolerance_alpha_deg"].to_numpy(float) if "tolerance_alpha_deg" in final else nan
+    return pos, alpha
+
+
+def plot_errors(final: pd.DataFrame, outside: np.ndarray, out_png: Path, title: str) -> Path:
+    """Error of every final measurement, per axis and for the pose, with the tolerance band."""
+    n = np.arange(1, len(final) + 1)
+    runs = final["run"].tolist()
+    tol_pos, tol_alpha = _tolerances(final)
+    fig, axes = plt.subplots(5, 1, figsize=(12, 13), dpi=100, sharex=True)
+    panels = [
+        ("error_position_mm", "position error\nhypot(x, y) [mm]", np.zeros_like(tol_pos), tol_pos,
+         "tolerance (position)"),
+        ("error_alpha_deg", "alpha error [deg]", -tol_alpha, tol_alpha, "tolerance (alpha)"),
+        ("error_x_mm", "x error [mm]", -tol_pos, tol_pos, "± position tolerance"),
+        ("error_y_mm", "y error [mm]", -tol_pos, tol_pos, "± position tolerance"),
+    ]  # fmt: skip
+    for ax, (column, ylabel, low, high, band) in zip(axes, panels, strict=False):
+        values = final[column].to_numpy(float)
+        _band(ax, n, low, high, band)
+        ax.plot(n, values, color="0.2", linewidth=0.6, marker="o", markersize=3, label="error")
+        if outside.any():
+            ax.scatter(n[outside], values[outside], s=40, color=_BAD, zorder=5,
+                       label="outside tolerance")  # fmt: skip
+        ax.axhline(0, color="0.4", linewidth=0.6)
+        ax.set_ylabel(ylabel)
+        ax.legend(loc="upper right", fontsize=8, ncol=3)
+    movers = axes[4]
+    for axis, colour in _AXIS_COLOURS.items():
+        movers.plot(n, final[f"error_{axis}_mm"].to_numpy(float), color=colour, linewidth=0.7,
+                    marker=".", markersize=4, label=f"{axis}")  # fmt: skip
+    movers.axhline(0, color="0.4", linewidth=0.6)
+    movers.set_ylabel("mover error [mm]")
+    movers.legend(loc="best", fontsize=8, ncol=3,
+                  title="no tolerance per mover: the matrix sets it on the pose",
+                  title_fontsize=7)  # fmt: skip
+    for k, ax in enumerate(axes):
+        _run_separators(ax, runs, label=k == 0)
+        ax.grid(True, color="0.9", linewidth=0.5)
+    movers.set_xlabel("accepted point, in campaign order (final measurement of each point)")
+    movers.set_xlim(0.5, len(final) + 0.5)
+    fig.suptitle(f"{title}\nerror = measured - commanded, {len(final)} accepted points, "
+                 f"{int(outside.sum())} outside tolerance", fontsize=11)  # fmt: skip
+    fig.tight_layout()
+    fig.savefig(out_png)
+    plt.close(fig)
+    return out_png
+
+
+def _gain(final: pd.DataFrame, span_mm: float) -> float:
+    """A 1-2-5 magnification that makes the largest error vector about 8 % of the plot."""
+    largest = float(np.nanmax(final["error_position_mm"].to_numpy(float), initial=0.0))
+    if largest <= 0:
+        return 1.0
+    raw = 0.08 * span_mm / largest
+    decade = 10 ** np.floor(np.log10(raw))
+    return float(max(m * decade for m in (1, 2, 5) if m * decade <= raw))
+
+
+def plot_xy(final: pd.DataFrame, outside: np.ndarray, rig: Rig | None, out_png: Path,
+            title: str) -> Path:  # fmt: skip
+    """Commanded and measured P_M over the test section and parent, error vectors magnified;
+    beside it the error plane (x error against y error) with the tolerance circles."""
+    fig, (ax, err) = plt.subplots(1, 2, figsize=(15, 5.6), dpi=100,
+                                  gridspec_kw={"width_ratios": [2.1, 1]})  # fmt: skip
+    cx, cy = final["commanded_x_mm"].to_numpy(float), final["commanded_y_mm"].to_numpy(float)
+    mx, my = final["measured_x_mm"].to_numpy(float), final["measured_y_mm"].to_numpy(float)
+    if rig is not None:
+        scene = scene_for(rig)
+        s = scene.model.section
+        _draw_fixed(ax, scene)
+        ax.set_xlim(s.upstream_x_mm - 60, s.downstream_x_mm + 260)
+        ax.set_ylim(s.floor_y_mm - 40, s.ceiling_y_mm + s.upper_wall_thickness_mm + 110)
+        span = s.length_mm
+    else:
+        span = max(float(np.ptp(cx)) if len(cx) else 1.0, 1.0)
+    gain = _gain(final, span)
+    ax.scatter(cx, cy, s=30, facecolor="none", edgecolor="black", linewidth=0.8, zorder=6)
+    ax.scatter(mx, my, s=12, marker="+", color="#1f77b4", linewidth=0.8, zorder=7)
+    colours = np.where(outside, _BAD, "#1f77b4")
+    ax.quiver(cx, cy, (mx - cx) * gain, (my - cy) * gain, angles="xy", scale_units="xy",
+              scale=1, color=colours, width=0.0025, zorder=8)  # fmt: skip
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm], downstream →  (model frame: origin at P_M at rest)")
+    ax.set_ylabel("y [mm], up")
+    ax.grid(True, color="0.9", linewidth=0.5, zorder=0)
+    handles = [
+        Line2D([], [], marker="o", markerfacecolor="none", markeredgecolor="black",
+               linestyle="none", label="commanded P_M"),
+        Line2D([], [], marker="+", color="#1f77b4", linestyle="none", label="measured P_M"),
+        Line2D([], [], color="#1f77b4", label=f"error vector × {gain:g}"),
+        Line2D([], [], color=_BAD, label="outside tolerance"),
+    ]  # fmt: skip
+    if rig is not None:
+        handles += [
+            Patch(facecolor="0.75", edgecolor="0.3", hatch="///", label="test-section walls"),
+            Patch(facecolor="#c9b79c", edgecolor="#6b5a3e", label="parent body"),
+        ]
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3,
+              fontsize=8, frameon=False)  # fmt: skip
+    ax.set_title("commanded and measured pose in the X-Y plane", fontsize=10)
+    _error_plane(err, final, outside)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    fig.savefig(out_png, bbox_inches="tight")
+    plt.close(fig)
+    return out_png
+
+
+def _error_plane(ax, final: pd.DataFrame, outside: np.ndarray) -> None:
+    ex, ey = final["error_x_mm"].to_numpy(float), final["error_y_mm"].to_numpy(float)
+    tol_pos, _ = _tolerances(final)
+    for tol in sorted({float(t) for t in tol_pos if np.isfinite(t)}):
+        ax.add_patch(Circle((0, 0), tol, fill=False, color=_BAND, linewidth=1.2,
+                            label=f"position tolerance {tol:g} mm"))  # fmt: skip
+    ax.scatter(ex[~outside], ey[~outside], s=14, color="#1f77b4", label="accepted point")
+    if outside.any():
+        ax.scatter(ex[outside], ey[outside], s=30, color=_BAD, label="outside tolerance")
+    reach = max(float(np.nanmax(np.abs(np.r_[ex, ey, tol_pos]), initial=0.0)), 1e-6) * 1.15
+    ax.set_xlim(-reach, reach)
+    ax.set_ylim(-reach, reach)
+    ax.set_aspect("equal")
+    ax.axhline(0, color="0.5", linewidth=0.6)
+    ax.axvline(0, color="0.5", linewidth=0.6)
+    ax.set_xlabel("x error [mm] (measured - commanded)")
+    ax.set_ylabel("y error [mm]")
+    ax.set_title("position error of every accepted point", fontsize=10)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(True, color="0.9", linewidth=0.5)
+
+
+def plot_traces(samples: pd.DataFrame, row: pd.Series, out_png: Path, title: str) -> Path:
+    """The potentiometer traces of one attempt (move, then settle) against its commanded
+    mover targets; below, the settle phase as the deviation from the target."""
+    same = [samples[k] == row[k] for k in ("session", "run", "index", "attempt")]
+    mine = samples[same[0] & same[1] & same[2] & same[3]]
+    fig, (top, low) = plt.subplots(2, 1, figsize=(12, 8), dpi=100, sharex=True)
+    if len(mine) == 0:
+        top.text(0.5, 0.5, "no samples of this attempt in the log", ha="center",
+                 transform=top.transAxes)  # fmt: skip
+    t = mine["t_s"].to_numpy(float) - (mine["t_s"].iloc[0] if len(mine) else 0.0)
+    settle = (mine["phase"] == "settle").to_numpy()
+    for ax in (top, low):
+        if settle.any():
+            ax.axvspan(t[settle][0], t[settle][-1], color="0.92", zorder=0)
+    for axis, colour in _AXIS_COLOURS.items():
+        values = mine[f"{axis}_mm"].to_numpy(float)
+        target = float(row[f"commanded_{axis}_mm"])
+        top.plot(t, values, color=colour, linewidth=1.2, label=f"{axis} potentiometer")
+        top.axhline(target, color=colour, linewidth=0.8, linestyle="--")
+        low.plot(t[settle], values[settle] - target, color=colour, marker=".", markersize=4,
+                 linewidth=0.8, label=f"{axis}: measured {row[f'measured_{axis}_mm'] - target:+.4f}"
+                 " mm")  # fmt: skip
+    handles = top.get_legend_handles_labels()[0] + [
+        Line2D([], [], color="0.3", linestyle="--", label="commanded target (dashed)"),
+        Patch(color="0.92", label="settle phase (grey)"),
+    ]
+    top.legend(handles=handles, loc="best", fontsize=8, ncol=2)
+    top.set_ylabel("mover position [mm]")
+    low.axhline(0, color="0.4", linewidth=0.6)
+    low.set_ylabel("settle: potentiometer - target [mm]")
+    planned_s = float(row["move_s"]) + float(row["settle_s"])
+    fast = len(t) > 1 and t[-1] < 0.5 * planned_s  # a simulator run faster than real time
+    low.set_xlabel(
+        "time since the first sample of the attempt [s] (host clock"
+        + ("; this log ran faster than real time: a simulator" if fast else "")
+        + ")"
+    )
+    low.legend(loc="best", fontsize=8, title="measured = median of the second half",
+               title_fontsize=7)  # fmt: skip
+    for ax in (top, low):
+        ax.grid(True, color="0.9", linewidth=0.5)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    fig.savefig(out_png)
+    plt.close(fig)
+    return out_png

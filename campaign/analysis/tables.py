@@ -1,0 +1,111 @@
+"""The summary as titled tables of text, shared by the terminal and the HTML report."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..plan_output import duration
+from .stats import Summary
+
+_LABELS = {"dx_mm": "dx [mm]", "dyf_mm": "dyf [mm]", "dym_mm": "dym [mm]", "x_mm": "x [mm]",
+           "y_mm": "y [mm]", "alpha_deg": "alpha [deg]",
+           "position_mm": "position hypot(x, y) [mm]"}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class TextTable:
+    title: str
+    columns: tuple[str, ...]
+    rows: list[tuple[str, ...]]
+    note: str = ""
+
+
+def num(value: float | None, digits: int = 5) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    return f"{value:.{digits}f}"
+
+
+def headline(s: Summary) -> list[str]:
+    """The lines a person reads first: what was read, and how it ended."""
+    lines = [f"campaign '{s.campaign}': {len(s.logs)} log(s)"]
+    lines += [f"{log.path}: {log.recovery_note}; {log.decisions} decisions, {log.samples:,} "
+              "samples" for log in s.logs]  # fmt: skip
+    lines += [f"warning: {w}" for w in s.warnings if "named by 'resumes'" in w]
+    if s.plan_note:
+        lines.append(f"plan not rebuilt: {s.plan_note}")
+    return lines
+
+
+def counts_table(s: Summary) -> TextTable:
+    c = s.counts
+    rows = [("points planned", "-" if c.points_planned is None else str(c.points_planned)),
+            ("accepted", str(c.accepted)), ("skipped", str(c.skipped)),
+            ("not done", "-" if c.not_done is None else str(c.not_done)),
+            ("repeated attempts", str(c.repeated)), ("aborted", str(c.aborted)),
+            ("accepted outside tolerance", str(len(s.out_of_tolerance))),
+            ("decisions in the logs", str(c.decisions))]  # fmt: skip
+    if c.accepted_unmeasured:
+        rows.append(("accepted without a measured pose", str(c.accepted_unmeasured)))
+    return TextTable("Points", ("", "count"), rows)
+
+
+def errors_table(s: Summary) -> TextTable:
+    rows = [(_LABELS[e.quantity], str(e.n), num(e.max_abs), num(e.mean), num(e.rms),
+             f"{e.worst_run} #{e.worst_index}" if e.n else "-") for e in s.errors]  # fmt: skip
+    return TextTable(
+        "Error (measured - commanded) over the final measurement of each accepted point",
+        ("quantity", "n", "max |e|", "mean", "RMS", "worst point"),
+        rows,
+    )
+
+
+def tolerance_table(s: Summary) -> TextTable:
+    rows = [(o.run, str(o.index), num(o.error_position_mm), num(o.tolerance_position_mm),
+             num(o.error_alpha_deg), num(o.tolerance_alpha_deg),
+             {True: "in", False: "out", None: "-"}[o.logged_in_tolerance])
+            for o in s.out_of_tolerance]  # fmt: skip
+    return TextTable(
+        f"Accepted points outside tolerance: {len(rows)}",
+        ("run", "index", "position err [mm]", "tol [mm]", "alpha err [deg]", "tol [deg]",
+         "runner said"),
+        rows,
+        f"tolerance from {s.tolerance_source}",
+    )  # fmt: skip
+
+
+def repeatability_table(s: Summary) -> TextTable:
+    rows = [(r.kind, r.run, str(r.point), str(r.n), num(r.std_x_mm), num(r.std_y_mm),
+             num(r.std_alpha_deg), num(r.max_position_deviation_mm))
+            for r in s.repeatability]  # fmt: skip
+    return TextTable(
+        f"Repeatability: {len(rows)} points measured more than once",
+        ("kind", "run", "point / index", "n", "std x [mm]", "std y [mm]", "std alpha [deg]",
+         "max dev. [mm]"),
+        rows,
+        "passes: the same run and point across repeat passes; attempts: the measured attempts "
+        "of one index. std: sample standard deviation (n - 1); max dev.: largest distance of a "
+        "measured position from the group's mean position",
+    )  # fmt: skip
+
+
+def timing_table(s: Summary) -> TextTable:
+    t = s.timing
+    rows = [("move, all attempts", f"{t.actual_move_s:.1f}",
+             "-" if t.planned_move_s is None else f"{t.planned_move_s:.1f}",
+             duration(t.actual_move_s)),
+            ("settle, all attempts", f"{t.actual_settle_s:.1f}",
+             "-" if t.planned_settle_s is None else f"{t.planned_settle_s:.1f}",
+             duration(t.actual_settle_s))]  # fmt: skip
+    note = t.note
+    if t.mean_move_excess_s is not None:
+        note += (f"; per point, actual - planned move: mean {t.mean_move_excess_s:+.2f} s, "
+                 f"max {t.max_move_excess_s:+.2f} s ({t.worst_run} #{t.worst_index})")  # fmt: skip
+    return TextTable(f"Times of the {t.points} accepted points", ("", "actual [s]", "planned [s]",
+                     "actual"), rows, note)  # fmt: skip
+
+
+def all_tables(s: Summary) -> list[TextTable]:
+    return [counts_table(s), errors_table(s), tolerance_table(s), repeatability_table(s),
+            timing_table(s)]  # fmt: skip

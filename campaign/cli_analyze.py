@@ -1,0 +1,71 @@
+"""`cts analyze`: how well the positioner did, from the campaign's logs (docs/analysis.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.markup import escape
+from rich.table import Table
+
+from . import output
+from .analysis import AnalysisError, load, summarize
+from .analysis.export import points_table, write_all
+from .analysis.tables import TextTable, all_tables, headline
+from .app import app
+from .cli_matrix import Format
+from .errors import InvalidInput
+
+
+def _rich(t: TextTable) -> Table | str:
+    """A rich table (cells are text, never markup: "[mm]" stays); an empty one is one line."""
+    if not t.rows:
+        return escape(f"{t.title}.")
+    caption = escape(t.note) if t.note else None
+    table = Table(title=escape(t.title), title_justify="left", header_style="bold",
+                  caption=caption, caption_justify="left")  # fmt: skip
+    for k, name in enumerate(t.columns):
+        table.add_column(escape(name), justify="left" if k == 0 else "right")
+    for row in t.rows:
+        table.add_row(*(escape(v) for v in row))
+    return table
+
+
+@app.command()
+def analyze(
+    logs: Annotated[
+        list[Path],
+        typer.Argument(help="Campaign logs (.mcap): one, or every log of a resumed campaign.",
+                       show_default=False),
+    ],
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Write points.csv/.parquet, samples.parquet, summary.json, "
+                     "PNG plots and report.html here."),
+    ] = None,
+    fmt: Annotated[
+        Format, typer.Option("--format", help="Output format on stdout.")
+    ] = Format.table,
+) -> None:  # fmt: skip
+    """Summarise a campaign: points, errors, tolerance, repeatability, times against the plan."""
+    try:
+        data = load(logs)
+    except AnalysisError as exc:
+        raise InvalidInput(str(exc)) from None
+    summary = summarize(data)
+    for line in headline(summary):  # the data on stdout stays pure for csv and json
+        output.plain(line) if fmt is Format.table else output.message(line)
+    if fmt is Format.json:
+        output.print_json(summary.as_json())
+    elif fmt is Format.csv:
+        output.plain(points_table(data).to_csv(index=False).rstrip("\n"))
+    else:
+        for table in all_tables(summary):
+            output.stdout.print(_rich(table))
+    if out is not None:
+        try:
+            written = write_all(data, summary, out)
+        except OSError as exc:
+            raise InvalidInput(f"cannot write to {out}: {exc}") from None
+        output.message(f"wrote {len(written.files)} files to {out}; open {written.report}")
