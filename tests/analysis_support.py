@@ -48,8 +48,13 @@ GAIN = 1.0003  # every potentiometer reads 0.03 % long: error = (GAIN - 1) * tra
 NOISE_COUNTS_RMS = 2.0
 
 
-def gain_log(folder: Path, reviews: list[str] | None = None, name: str = "log.mcap",
-             resume: Path | None = None, seed: int = 7) -> Path:
+def gain_log(
+    folder: Path,
+    reviews: list[str] | None = None,
+    name: str = "log.mcap",
+    resume: Path | None = None,
+    seed: int = 7,
+) -> Path:
     """A whole campaign through `cts run`'s own code (header, attachments), on the simulator
     (sim:inf) whose ADCs have a known gain error."""
     matrix = write_matrix(folder, MATRIX)
