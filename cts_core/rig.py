@@ -48,6 +48,19 @@ class AxisConfig:
     pot: PotCalibration
 
 
+def _check_pot_covers_stroke(name: str, axis: AxisConfig) -> None:
+    """A potentiometer that saturates inside the stroke reads a wrong position there,
+    which the runner would take for a stall (or worse, believe)."""
+    full_scale = (1 << axis.pot.adc_bits) - 1
+    for end in (axis.stroke_mm.min, axis.stroke_mm.max):
+        counts = axis.pot.mm_to_counts(end)
+        if not 0 <= counts <= full_scale:
+            raise ValueError(
+                f"{name} potentiometer reads {counts:.0f} counts at the stroke end {end:g} mm, "
+                f"outside its {axis.pot.adc_bits}-bit ADC range 0..{full_scale}"
+            )
+
+
 @dataclass(frozen=True)
 class Axes:
     dx: AxisConfig
@@ -79,6 +92,8 @@ class Rig:
         refusal = check_movers(self.workspace, *self.park_mm, self.theta_deg.min)[0]
         if refusal is not None and refusal.limit != "theta_range":
             raise ValueError(f"park position: {refusal.reason}")
+        for name, axis in zip(AXIS_NAMES, self.axes, strict=True):
+            _check_pot_covers_stroke(name, axis)
 
     @property
     def workspace(self) -> Workspace:

@@ -21,7 +21,7 @@ def test_status_json_on_the_default_sim(capsys):
     assert code in (0, None) and err == ""
     data = json.loads(out)
     # The simulated rig powers up at the rig's park position, dx 275 mm.
-    assert data["state"] == "UNREFERENCED" and data["dx_pot_counts"] == 2000 + 275 * 200
+    assert data["state"] == "UNREFERENCED" and data["dx_pot_counts"] == 10000 + 275 * 180
 
 
 def test_home_then_jog_moves_by_the_amount(capsys):

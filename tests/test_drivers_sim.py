@@ -76,19 +76,19 @@ def test_backlash_shows_on_the_potentiometer_after_a_reversal():
 def test_adc_offset_gain_resolution_and_clipping():
     params = SimParams(initial_mm=(10.0, 0.0, 0.0), adc=AdcParams(0.0, 1.0, 0.0))
     model, _ = referenced_model(params)
-    assert model.pot_counts().dx == 2000 + 10 * 200
+    assert model.pot_counts().dx == 10000 + 10 * 180
     skewed = SimParams(initial_mm=(10.0, 0.0, 0.0), adc=AdcParams(50.0, 1.01, 0.0))
-    assert RigModel(RIG, VirtualClock(), skewed).pot_counts().dx == round(1.01 * 4000 + 50)
+    assert RigModel(RIG, VirtualClock(), skewed).pot_counts().dx == round(1.01 * 11800 + 50)
     beyond = SimParams(initial_mm=(400.0, 0.0, 0.0), adc=AdcParams(noise_counts_rms=0.0))
     assert RigModel(RIG, VirtualClock(), beyond).pot_counts().dx == 65535  # 16-bit full scale
-    low = SimParams(initial_mm=(-20.0, 0.0, 0.0), adc=AdcParams(noise_counts_rms=0.0))
+    low = SimParams(initial_mm=(-60.0, 0.0, 0.0), adc=AdcParams(noise_counts_rms=0.0))
     assert RigModel(RIG, VirtualClock(), low).pot_counts().dx == 0  # clipped at zero
 
 
 def test_noise_spikes_are_injected():
     spiky = SimParams(adc=AdcParams(noise_counts_rms=0.0, spike_probability=1.0))
     model = RigModel(RIG, VirtualClock(), spiky)
-    assert abs(model.pot_counts().dx - 2000) == 2000
+    assert abs(model.pot_counts().dx - 10000) == 2000
 
 
 def test_limit_switches_sit_beyond_the_stroke_ends():

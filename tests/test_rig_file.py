@@ -80,7 +80,7 @@ def test_rig_by_path(tmp_path):
         ("steps_per_mm: 200 ", "steps_per_mm: .nan ", "must be a finite number"),
         ("support_length_mm: 300", "support_lenght_mm: 300", "unknown key 'support_lenght_mm'"),
         ("theta_deg: {min: -15, max: 15}", "theta_deg: {min: 15, max: -15}", "must not exceed"),
-        ("counts_per_mm: 200,", "counts_per_mm: 0,", "must not be zero"),
+        ("counts_per_mm: 180,", "counts_per_mm: 0,", "must not be zero"),
         ("x_min_mm: 260", "x_min_mm: 800", "x_min_mm must be below x_max_mm"),
         ("margin_mm: 3 ", "margin_mm: 0 ", "collision.margin_mm: Input should be greater than 0"),
         (
@@ -112,3 +112,14 @@ def test_broken_rig_files_are_refused_with_a_line(tmp_path, old, new, expected):
 def test_missing_rig_names_the_builtins():
     with pytest.raises(SourceError, match="built-in rigs: ttp"):
         load_rig("no-such-rig")
+
+
+def test_a_potentiometer_that_saturates_inside_the_stroke_is_refused(tmp_path):
+    # 2000 counts at zero, 180 counts/mm: the ADC reaches 0 at -11 mm, the stroke goes to -50.
+    path = write(tmp_path, TTP.replace("counts_at_zero: 10000,", "counts_at_zero: 2000,", 1))
+    with pytest.raises(SourceError) as info:
+        load_rig(path)
+    assert str(info.value) == (
+        f"{path}: inconsistent rig: dx potentiometer reads -7000 counts at the stroke end "
+        "-50 mm, outside its 16-bit ADC range 0..65535"
+    )

@@ -27,7 +27,7 @@ axes:
     max_speed_mm_s: 5               # ASSUMED
     max_accel_mm_s2: 20             # ASSUMED
     backlash_mm: 0.02               # ASSUMED
-    pot: {counts_at_zero: 2000, counts_per_mm: 200, adc_bits: 16}      # ASSUMED calibration
+    pot: {counts_at_zero: 10000, counts_per_mm: 180, adc_bits: 16}     # ASSUMED calibration (-50..300 mm in 1000..64000 counts)
   dyf:
     stroke_mm: {min: -100, max: 100}  # ASSUMED; zero is mid-course (paper, section 3)
     steps_per_mm: 200               # ASSUMED
