@@ -89,7 +89,8 @@ def reachable_mask(
     return mask
 
 
-def _draw_fixed(ax, scene: Scene) -> None:
+def draw_fixed_parts(ax, scene: Scene) -> None:
+    """The test-section walls, access hole and parent bodies on a matplotlib axes."""
     s = scene.model.section
     grey = dict(facecolor="0.75", edgecolor="0.3", hatch="///", linewidth=0.8)
     x0, x1 = s.upstream_x_mm - 150, s.downstream_x_mm + 350
@@ -202,7 +203,7 @@ def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str
     xlim = (s.upstream_x_mm - 60, s.downstream_x_mm + 260)
     ylim = (s.floor_y_mm - 40, s.ceiling_y_mm + s.upper_wall_thickness_mm + 110)
     _draw_reachable(ax, rig, plan.theta_deg, xlim, ylim)
-    _draw_fixed(ax, scene)
+    draw_fixed_parts(ax, scene)
     clearance = np.asarray(plan.min_clearance_mm, dtype=np.float64)[~refused]
     top = max(20.0, float(np.nanpercentile(clearance, 95))) if clearance.size else 20.0
     norm = Normalize(vmin=0.0, vmax=top)

@@ -22,7 +22,7 @@ from matplotlib.patches import Circle, Patch
 from cts_core.rig import Rig
 from cts_core.scene import scene_for
 
-from ..envelope_plot import _draw_fixed  # the test section and parent, drawn one way only
+from ..envelope_plot import draw_fixed_parts  # the test section and parent, drawn one way only
 
 _AXIS_COLOURS = {"dx": "#1f77b4", "dyf": "#ff7f0e", "dym": "#2ca02c"}
 _BAD = "#d62728"
@@ -125,7 +125,7 @@ def plot_xy(final: pd.DataFrame, outside: np.ndarray, rig: Rig | None, out_png: 
     if rig is not None:
         scene = scene_for(rig)
         s = scene.model.section
-        _draw_fixed(ax, scene)
+        draw_fixed_parts(ax, scene)
         ax.set_xlim(s.upstream_x_mm - 60, s.downstream_x_mm + 260)
         ax.set_ylim(s.floor_y_mm - 40, s.ceiling_y_mm + s.upper_wall_thickness_mm + 110)
         span = s.length_mm
