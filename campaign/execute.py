@@ -9,7 +9,6 @@ e-stopped at once.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -20,7 +19,7 @@ from drivers.base import Driver
 from drivers.errors import DriverTimeout, Stall
 from drivers.status import Status
 
-from .log_channels import COMMAND, POSE_TRANSFORM, SAMPLE, encode_sample
+from .log_channels import COMMAND, POSE_TRANSFORM, SAMPLE, encode_pose, encode_sample
 from .log_writer import LogWriter
 from .measurement import measured_of
 
@@ -77,19 +76,8 @@ class Executor:
         pose = measured_of(self.rig, pot, at.theta_deg)
         if pose is None:
             return
-        half = math.radians(pose.alpha_deg) / 2.0
         t = time.time_ns()
-        self.log.write(
-            POSE_TRANSFORM,
-            {
-                "timestamp": {"sec": t // 1_000_000_000, "nsec": t % 1_000_000_000},
-                "parent_frame_id": "cts_model_frame",
-                "child_frame_id": "store",
-                "translation": {"x": pose.x_mm / 1000.0, "y": pose.y_mm / 1000.0, "z": 0.0},
-                "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)},
-            },
-            t,
-        )
+        self.log.write(POSE_TRANSFORM, encode_pose(t, pose.x_mm, pose.y_mm, pose.alpha_deg), t)
 
     def _check_following(self, status: Status, pot: Movers3) -> None:
         """A stall is a potentiometer off its motor's position for STALL_SAMPLES samples

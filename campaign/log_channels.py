@@ -122,6 +122,22 @@ def encode_sample(
     ).encode()
 
 
+def encode_pose(time_ns: int, x_mm: float, y_mm: float, alpha_deg: float) -> bytes:
+    """A /cts/pose foxglove.FrameTransform as JSON, written directly (the hot path):
+    translation in metres, rotation about z by alpha."""
+    values = (x_mm, y_mm, alpha_deg)
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"non-finite pose {values}")
+    half = math.radians(alpha_deg) / 2.0
+    sec, nsec = divmod(int(time_ns), 1_000_000_000)
+    return (
+        f'{{"timestamp":{{"sec":{sec},"nsec":{nsec}}},"parent_frame_id":"cts_model_frame",'
+        f'"child_frame_id":"store","translation":{{"x":{x_mm / 1000.0!r},'
+        f'"y":{y_mm / 1000.0!r},"z":0.0}},"rotation":{{"x":0.0,"y":0.0,'
+        f'"z":{math.sin(half)!r},"w":{math.cos(half)!r}}}}}'
+    ).encode()
+
+
 COMMAND = Channel(
     "/cts/command",
     "cts.Command",

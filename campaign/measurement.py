@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import math
+import statistics
 from dataclasses import dataclass
-
-import numpy as np
 
 from cts_core.kinematics import forward
 from cts_core.rig import Rig
@@ -80,9 +79,8 @@ def settled_movers(samples_mm: list[tuple[float, float, float]]) -> tuple[float,
     """
     if not samples_mm:
         raise ValueError("no potentiometer samples")
-    tail = np.array(samples_mm[len(samples_mm) // 2 :], dtype=float)
-    middle = np.median(tail, axis=0)
-    return float(middle[0]), float(middle[1]), float(middle[2])
+    tail = samples_mm[len(samples_mm) // 2 :]
+    return tuple(float(statistics.median(axis)) for axis in zip(*tail, strict=True))  # type: ignore[return-value]
 
 
 def evaluate(

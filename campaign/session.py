@@ -10,9 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
-from cts_core.motion import move_time_s
+from cts_core.motion import move_time_one_s
 from cts_core.steps import StepTargets
 from drivers.base import Driver
 from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
@@ -96,8 +94,8 @@ class Session:
         self.options = options
         self.gate = MoveGate(self.rig)
         self._limits = (
-            np.array([a.max_speed_mm_s for a in self.rig.axes]),
-            np.array([a.max_accel_mm_s2 for a in self.rig.axes]),
+            tuple(a.max_speed_mm_s for a in self.rig.axes),
+            tuple(a.max_accel_mm_s2 for a in self.rig.axes),
         )
         self.executor = Executor(
             driver, self.rig, log, options.sample_hz, options.stall_threshold_mm, display.sample
@@ -335,8 +333,8 @@ class Session:
         check = self.gate.check(start, target_mm, theta_deg)
         if not check.ok:
             raise UnsafeMove(check.reason)
-        delta = np.subtract([target_mm], [start])
-        expected_s = float(move_time_s(delta, *self._limits)[0])
+        delta = tuple(t - s for t, s in zip(target_mm, start, strict=True))
+        expected_s = move_time_one_s(delta, *self._limits)
         return self.executor.move(target_steps, at, expected_s)
 
     def _go_park(self) -> None:

@@ -104,3 +104,22 @@ def move_time_s(
         trapezoid = 1.0 / u_speed + u_speed / u_accel
         t = np.where(u_speed * u_speed / u_accel >= 1.0, triangle, trapezoid)
     return np.where(np.isinf(u_speed), 0.0, t)
+
+
+def move_time_one_s(
+    delta_mm: tuple[float, float, float],
+    max_speed_mm_s: tuple[float, float, float],
+    max_accel_mm_s2: tuple[float, float, float],
+) -> float:
+    """`move_time_s` of a single move in plain Python (no array overhead: the runner's path)."""
+    u_speed = u_accel = math.inf
+    for d, v, a in zip(delta_mm, max_speed_mm_s, max_accel_mm_s2, strict=True):
+        d = abs(d)
+        if d > _STILL_MM:
+            u_speed = min(u_speed, v / d)
+            u_accel = min(u_accel, a / d)
+    if math.isinf(u_speed):
+        return 0.0
+    if u_speed * u_speed / u_accel >= 1.0:
+        return 2.0 * math.sqrt(1.0 / u_accel)
+    return 1.0 / u_speed + u_speed / u_accel

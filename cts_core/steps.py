@@ -33,7 +33,9 @@ class StepsPerMm:
 
 
 def mm_to_steps(mm: Number, steps_per_mm: float) -> int | np.ndarray:
-    """The nearest whole step (ties to even, as np.rint)."""
+    """The nearest whole step (ties to even, as np.rint and Python's round)."""
+    if isinstance(mm, (int, float)):
+        return round(mm * steps_per_mm)
     steps = np.rint(np.asarray(mm, dtype=np.float64) * steps_per_mm).astype(np.int64)
     return int(steps) if steps.ndim == 0 else steps
 

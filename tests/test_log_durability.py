@@ -130,3 +130,24 @@ def test_fast_sample_encoding_refuses_nan():
 
     with pytest.raises(ValueError):
         encode_sample("R", 1, 1, "move", (0, 0, 0), (float("nan"), 0.0, 0.0))
+
+
+@given(
+    t=st.integers(0, 2**62),
+    x=st.floats(-1e3, 1e3),
+    y=st.floats(-1e3, 1e3),
+    alpha=st.floats(-90, 90),
+)
+def test_fast_pose_encoding_is_a_foxglove_frame_transform(t, x, y, alpha):
+    import math
+
+    from campaign.log_channels import encode_pose
+
+    half = math.radians(alpha) / 2
+    assert json.loads(encode_pose(t, x, y, alpha)) == {
+        "timestamp": {"sec": t // 10**9, "nsec": t % 10**9},
+        "parent_frame_id": "cts_model_frame",
+        "child_frame_id": "store",
+        "translation": {"x": x / 1000, "y": y / 1000, "z": 0.0},
+        "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)},
+    }

@@ -71,3 +71,13 @@ def test_path_is_a_straight_line_in_mover_space():
     # Every intermediate point is on the segment: the cross-ratio is the same for all axes.
     ratios = (points - start) / (end - start)
     assert np.allclose(ratios, ratios[:, :1])
+
+
+@given(moves)
+def test_scalar_move_time_equals_the_vectorised_one(move):
+    from cts_core.motion import move_time_one_s
+
+    delta, v, a = move
+    assert move_time_one_s(tuple(delta), tuple(v), tuple(a)) == pytest.approx(
+        move_time_s(np.array([delta]), np.array(v), np.array(a))[0], rel=1e-12, abs=1e-12
+    )
