@@ -38,6 +38,26 @@ HOME_TIMEOUT_S = 10.0
 
 
 @contextmanager
+def in_process_can_firmware(spec: str, rig: Rig) -> Iterator[None]:
+    """`--sim-firmware`: the CAN firmware simulator on `can:virtual:CHANNEL`, in this process."""
+    try:
+        parsed = parse_driver_spec(spec)
+    except InvalidDriverSpec as exc:
+        raise InvalidInput(str(exc)) from None
+    if parsed.kind != "can" or parsed.interface != "virtual" or not parsed.channel:
+        raise InvalidInput("--sim-firmware needs --driver can:virtual:CHANNEL")
+    from drivers.can.firmware import CanFirmwareServer
+    from drivers.sim.clock import ScaledClock
+    from drivers.sim.local import sim_device
+
+    device = sim_device(
+        rig, ScaledClock(1.0), SimParams(initial_mm=rig.park_mm), heartbeat_timeout_s=0.5
+    )
+    with CanFirmwareServer(device, "virtual", parsed.channel):
+        yield
+
+
+@contextmanager
 def connected(spec: str, rig: Rig, sim_firmware: bool = False) -> Iterator[HostDriver]:
     """A connected driver for `--driver`; every driver failure becomes one stderr line."""
     try:
@@ -46,16 +66,7 @@ def connected(spec: str, rig: Rig, sim_firmware: bool = False) -> Iterator[HostD
         raise InvalidInput(str(exc)) from None
     with ExitStack() as stack:
         if sim_firmware:
-            if parsed.kind != "can" or parsed.interface != "virtual" or not parsed.channel:
-                raise InvalidInput("--sim-firmware needs --driver can:virtual:CHANNEL")
-            from drivers.can.firmware import CanFirmwareServer
-            from drivers.sim.clock import ScaledClock
-            from drivers.sim.local import sim_device
-
-            device = sim_device(
-                rig, ScaledClock(1.0), SimParams(initial_mm=rig.park_mm), heartbeat_timeout_s=0.5
-            )
-            stack.enter_context(CanFirmwareServer(device, "virtual", parsed.channel))
+            stack.enter_context(in_process_can_firmware(spec, rig))
         try:
             driver = make_driver(parsed, rig)
         except InvalidDriverSpec as exc:

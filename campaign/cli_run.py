@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import getpass
 import time
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
@@ -17,6 +18,7 @@ from drivers.uri import DRIVER_HELP, open_driver
 from . import __version__, output
 from .app import app
 from .approach import Approach
+from .cli_hardware import SimFirmwareOption, in_process_can_firmware
 from .cli_matrix import MatrixRigOption, OrderChoice, _open, refusal_problems
 from .display import ConsoleDisplay
 from .errors import InvalidInput, RunFailed, SafetyRefusal
@@ -140,6 +142,7 @@ class RunRequest:
     skip_unsafe: bool = False
     order: OrderChoice = OrderChoice.as_written
     options: RunOptions = field(default_factory=RunOptions)
+    sim_firmware: bool = False  # start the CAN firmware simulator for can:virtual:CHANNEL
 
 
 def run_campaign(request: RunRequest) -> Outcome:
@@ -159,6 +162,15 @@ def run_campaign(request: RunRequest) -> Outcome:
     prior = _prior(request.resume, inputs, operator, request.yes)
     done = prior.done if prior else set()
     path = request.log or default_log_path(inputs.matrix.campaign)
+    with ExitStack() as stack:
+        if request.sim_firmware:
+            stack.enter_context(in_process_can_firmware(driver_spec, inputs.rig))
+        return _session(request, inputs, plan, prior, done, path)
+
+
+def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | None,
+             done: set[tuple[str, int]], path: Path) -> Outcome:  # fmt: skip
+    matrix, operator, driver_spec = request.matrix, request.operator, request.driver
     try:
         driver = open_driver(driver_spec, inputs.rig)
     except InvalidDriverSpec as exc:
@@ -244,13 +256,16 @@ def run(
             "positive or negative; off moves straight.",
         ),
     ] = ApproachChoice.positive,
+    sim_firmware: SimFirmwareOption = False,
 ) -> None:
     """Walk the CTS through a run matrix, point by point, operator in control."""
     name = operator or getpass.getuser()
     who: Operator = AutoOperator() if yes else TerminalOperator(name)
     options = RunOptions(sample_hz=sample_hz, approach=Approach(APPROACH_DIRECTION[approach]))
     run_campaign(
-        RunRequest(matrix, rig, driver, log, who, yes, resume, skip_unsafe, order, options)
+        RunRequest(
+            matrix, rig, driver, log, who, yes, resume, skip_unsafe, order, options, sim_firmware
+        )
     )
 
 

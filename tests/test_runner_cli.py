@@ -258,3 +258,40 @@ def test_json_of_the_decisions_is_plain(tmp_path, capsys):
     first = read_log(log).messages["/cts/point"][0][1]
     decoded = json.loads(first)
     assert set(decoded["commanded"]) == {"x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm"}
+
+
+NEAR_PARK = """\
+campaign: can-run
+runs:
+  - id: C
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    settle_s: 0.1
+    points:
+      - {x_mm: 272, y_mm: -10, alpha_deg: 0}
+      - {x_mm: 270, y_mm: -11, alpha_deg: 0.1}
+"""
+
+
+def test_run_over_virtual_can_with_the_firmware_in_process(tmp_path, capsys):
+    """The whole stack on a CAN bus without hardware (real time: points next to park)."""
+    matrix = write_matrix(tmp_path, NEAR_PARK)
+    log = tmp_path / "can.mcap"
+    code, _, err = run_cli(
+        capsys, "run", str(matrix), "--driver", "can:virtual:cts-run-test", "--sim-firmware",
+        "--yes", "--log", str(log),
+    )  # fmt: skip
+    assert code == 0, err
+    raw = read_log(log)
+    assert raw.metadata["cts"]["driver"] == "can:virtual:cts-run-test"
+    assert [p["decision"] for p in raw.decode("/cts/point")] == ["accepted", "accepted"]
+    assert all(p["in_tolerance"] for p in raw.decode("/cts/point"))
+
+
+def test_sim_firmware_needs_a_virtual_can_driver_for_run(tmp_path, capsys):
+    matrix = write_matrix(tmp_path, NEAR_PARK)
+    code, _, err = run_cli(
+        capsys, "run", str(matrix), "--sim-firmware", "--yes", "--log", str(tmp_path / "x.mcap")
+    )
+    assert code == 2 and "--sim-firmware needs --driver can:virtual:CHANNEL" in err
