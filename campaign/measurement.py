@@ -49,11 +49,6 @@ class PointResult:
     def error(self) -> PoseMovers | None:
         return None if self.measured is None else self.measured.minus(self.commanded)
 
-    @property
-    def position_error_mm(self) -> float:
-        e = self.error
-        return math.inf if e is None else math.hypot(e.x_mm, e.y_mm)
-
 
 def commanded_of(planned: PlannedPoint) -> PoseMovers:
     p = planned.point
