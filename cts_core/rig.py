@@ -6,6 +6,7 @@ Files are read by `schemas.rig`; this module knows nothing of YAML.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 from .errors import KinematicsError, LimitError
 from .geometry import CtsGeometry
@@ -95,7 +96,7 @@ class Rig:
         for name, axis in zip(AXIS_NAMES, self.axes, strict=True):
             _check_pot_covers_stroke(name, axis)
 
-    @property
+    @cached_property  # a frozen value: built once, not on every check
     def workspace(self) -> Workspace:
         return Workspace(
             dx_mm=self.axes.dx.stroke_mm,
@@ -106,7 +107,7 @@ class Rig:
             support_length_mm=self.geometry.support_length_mm,
         )
 
-    @property
+    @cached_property
     def steps_per_mm(self) -> StepsPerMm:
         return StepsPerMm(*(axis.steps_per_mm for axis in self.axes))
 
