@@ -9,6 +9,7 @@ e-stopped at once.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,7 +26,9 @@ from .measurement import measured_of
 
 Movers3 = tuple[float, float, float]
 _CLOCK_EPS_S = 1e-6
-STALL_SAMPLES = 3  # consecutive samples off by more than the threshold make a stall
+STALL_SAMPLES = 3
+# The pose for Foxglove's 3D panel is derived from the samples: 10 Hz is plenty.
+POSE_PERIOD_S = 0.1  # consecutive samples off by more than the threshold make a stall
 SampleHook = Callable[[str, Movers3], None]
 
 
@@ -55,6 +58,8 @@ class Executor:
         self.period_s = 1.0 / sample_hz
         self.stall_threshold_mm = stall_threshold_mm
         self.on_sample = on_sample
+        self._last_pose_s = -math.inf
+        self._last_phase = ""
         self._off_count = [0, 0, 0]
 
     def position_mm(self) -> Movers3:
@@ -67,7 +72,10 @@ class Executor:
         c = status.pot_counts
         counts = (c.dx, c.dyf, c.dym)
         self.log.write(SAMPLE, encode_sample(at.run, at.index, at.attempt, phase, counts, pot))
-        self._log_pose(pot, at)
+        now_s = self.driver.now_s()
+        if now_s - self._last_pose_s >= POSE_PERIOD_S or phase != self._last_phase:
+            self._log_pose(pot, at)
+            self._last_pose_s, self._last_phase = now_s, phase
         if self.on_sample is not None:
             self.on_sample(phase, pot)
         return status, pot
