@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import getpass
+import os
 import time
 from contextlib import ExitStack
 from dataclasses import dataclass, field
@@ -116,8 +117,11 @@ def _write_header(
     log.metadata("cts", meta)
     log.attach(f"matrix/{inputs.matrix.file.name}", matrix_bytes)
     log.attach(f"rig/{inputs.rig_path.name}", rig_bytes)
+    base = inputs.matrix.file.parent.resolve()
     for csv_path in inputs.matrix.csv_files:
-        log.attach(f"csv/{csv_path.name}", csv_path.read_bytes(), "text/csv")
+        # Relative to the matrix, as the matrix names it, so that the plan can be rebuilt.
+        name = Path(os.path.relpath(csv_path, base)).as_posix()
+        log.attach(f"csv/{name}", csv_path.read_bytes(), "text/csv")
     log.flush(durable=True)
 
 

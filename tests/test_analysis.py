@@ -283,3 +283,26 @@ def test_final_mask_is_the_last_measured_acceptance_of_each_point(rows):
     for k in last.values():
         expected[k] = True
     assert mask == expected
+
+
+def test_plan_is_rebuilt_when_the_csvs_sit_in_a_sub_folder(tmp_path):
+    from campaign.analysis.context import rebuild
+    from campaign.cli import main
+    from campaign.log_reader import read_log
+
+    (tmp_path / "traj").mkdir()
+    (tmp_path / "traj" / "drop.csv").write_text("x_mm,y_mm,alpha_deg\n30,-20,0\n40,-30,-1\n")
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(
+        "campaign: sub\nruns:\n  - {id: A, mach: 0.8, pressure_bar: 1.0, theta_deg: 0, settle_s: 0,\n"
+        "     points: [{csv: traj/drop.csv}]}\n"
+    )
+    log = tmp_path / "sub.mcap"
+    with pytest.raises(SystemExit) as info:
+        main(["run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)])
+    assert info.value.code in (0, None)
+    raw = read_log(log)
+    assert "csv/traj/drop.csv" in raw.attachments
+    context = rebuild(raw)
+    assert context.note == "" and context.plan is not None
+    assert [(p.point.x_mm, p.point.y_mm) for p in context.plan.points] == [(30, -20), (40, -30)]

@@ -1,7 +1,7 @@
 """The rig and the plan a log was run with, rebuilt from the log's own attachments.
 
 Every log carries the run matrix (`matrix/<file>`), the rig file (`rig/<file>`)
-and the trajectory CSVs (`csv/<file>`) exactly as read. Written side by side
+and the trajectory CSVs (`csv/<path relative to the matrix>`) exactly as read. Written side by side
 into a scratch folder they load as they did for `cts run`, and
 `campaign.plan.plan_matrix` (deterministic) gives back each point's tolerance
 and the estimated move and settle times.
@@ -50,7 +50,9 @@ def rebuild(raw: RawLog) -> Context:
         folder = Path(tmp)
         for role in ("rig", "matrix", "csv"):
             for name, data in _attached(raw, role):
-                (folder / Path(name).name).write_bytes(data)
+                target = folder / _inside(name, role)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(data)
         try:
             spec, _, _ = load_rig_file(str(folder / Path(rigs[0][0]).name))
             rig = spec.to_rig()
@@ -64,6 +66,15 @@ def rebuild(raw: RawLog) -> Context:
         except (SourceError, ValueError, CtsCoreError) as exc:
             return Context(rig, None, f"the attached run matrix does not plan: {_first(exc)}")
     return Context(rig, plan, "")
+
+
+def _inside(name: str, role: str) -> Path:
+    """Where an attachment goes in the scratch folder: a CSV keeps its path relative to
+    the matrix (as the matrix names it), unless that path would leave the folder."""
+    path = Path(name)
+    if role == "csv" and not path.is_absolute() and ".." not in path.parts:
+        return path
+    return Path(path.name)
 
 
 def _first(exc: Exception) -> str:
