@@ -37,7 +37,7 @@ class RawLog:
     """Every complete record of a log, grouped for the campaign code."""
 
     path: Path
-    complete: bool = False  # the footer was read: the writer finished cleanly
+    complete: bool = False  # footer and closing magic read: the writer finished cleanly
     end_reason: str = ""  # why reading stopped early, for a person
     bytes_read: int = 0
     bytes_total: int = 0
@@ -152,8 +152,7 @@ class _Walker:
             name = c.text()
             c.text()  # media type
             self.log.attachments[name] = c.raw(c.u64())
-        elif op == _OP_FOOTER:
-            self.log.complete = True
+        # The footer is handled where records are walked: it must close the file.
 
     def message(self, body: memoryview) -> None:
         channel_id, _seq, log_time, _pub = _MESSAGE.unpack_from(body, 0)
@@ -180,6 +179,11 @@ class _Walker:
             if not inner:
                 self.log.bytes_read = pos
             if op == _OP_FOOTER:
+                # Finished cleanly only with the closing magic after the footer.
+                if bytes(buf[pos : pos + len(MAGIC)]) == MAGIC:
+                    self.log.complete = True
+                else:
+                    self.log.end_reason = "the file ends inside its closing magic"
                 return pos
         if not inner and pos < end:
             self.log.end_reason = "the file ends inside a record header"

@@ -151,3 +151,13 @@ def test_fast_pose_encoding_is_a_foxglove_frame_transform(t, x, y, alpha):
         "translation": {"x": x / 1000, "y": y / 1000, "z": 0.0},
         "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)},
     }
+
+
+def test_a_log_cut_inside_its_closing_magic_is_not_finished(written, tmp_path):
+    data, _ = written
+    for cut in range(len(data) - 16, len(data) + 1):
+        path = tmp_path / f"c{cut}.mcap"
+        path.write_bytes(data[:cut])
+        raw = read_log(path)
+        assert raw.complete == (cut == len(data)), cut
+        assert len(raw.decode("/cts/point")) == 12
