@@ -60,8 +60,12 @@ def waypoint(
 
 def nut_target_mm(approach: Approach, rig: Rig, target_mm: Movers3) -> Movers3:
     """Where the nuts go so that the carriages, lagging b/2, stop on the target."""
-    half = [axis.backlash_mm / 2.0 for axis in rig.axes]
-    return tuple(t + approach.direction * h for t, h in zip(target_mm, half, strict=True))  # type: ignore[return-value]
+    nuts = []
+    for t, axis in zip(target_mm, rig.axes, strict=True):
+        nut = t + approach.direction * axis.backlash_mm / 2.0
+        # At a stroke end the nut stays inside the stroke (the carriage stops b/2 short).
+        nuts.append(min(max(nut, axis.stroke_mm.min), axis.stroke_mm.max))
+    return tuple(nuts)  # type: ignore[return-value]
 
 
 def steps_of(rig: Rig, movers_mm: Movers3) -> StepTargets:

@@ -179,10 +179,7 @@ class Session:
                 via = waypoint(approach, position, p.movers_mm, every_axis=False)
                 if via is not None:
                     go(via, steps_of(rig, via), t)
-                nut = (
-                    nut_target_mm(approach, rig, p.movers_mm) if approach.direction else p.movers_mm
-                )
-                go(p.movers_mm, steps_of(rig, nut), t)
+                go(p.movers_mm, steps_of(rig, nut_target_mm(approach, rig, p.movers_mm)), t)
         if theta is not None:
             go(rig.park_mm, steps_of(rig, rig.park_mm), theta)
         return moves

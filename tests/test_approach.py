@@ -32,3 +32,9 @@ def test_nut_leads_the_carriage_by_half_the_backlash():
     assert nut == (10.01, -4.99, 2.01)  # ttp backlash 0.02 mm on every axis
     nut = nut_target_mm(Approach(-1), RIG, (10.0, -5.0, 2.0))
     assert nut == (9.99, -5.01, 1.99)
+
+
+def test_the_nut_never_leaves_the_stroke():
+    top = RIG.axes.dx.stroke_mm.max
+    nut = nut_target_mm(Approach(1), RIG, (top, 0.0, 0.0))
+    assert nut[0] == top and nut[1] == 0.01
