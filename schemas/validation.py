@@ -44,21 +44,14 @@ def _clean_loc(loc: tuple[Any, ...]) -> Path:
     return tuple(p for p in loc if isinstance(p, int) or not _is_internal(p))
 
 
+_INTERNAL_PREFIXES = ("function-", "tagged-union", "list[", "dict[", "union[", "<")
+_INTERNAL_NAMES = ("float", "int", "str", "bool", "list", "dict", "constrained-float")
+
+
 def _is_internal(part: str) -> bool:
-    return (
-        part.startswith(("function-", "tagged-union", "list[", "dict[", "union["))
-        or part
-        in (
-            "float",
-            "int",
-            "str",
-            "bool",
-            "list",
-            "dict",
-            "constrained-float",
-        )
-        or part[:1].isupper()
-    )
+    """Parts of a pydantic error location that are not keys of the file: validator and
+    union member names, and the run matrix's own discriminator tags ("<pose>")."""
+    return part.startswith(_INTERNAL_PREFIXES) or part in _INTERNAL_NAMES or part[:1].isupper()
 
 
 def problem_for(doc: SourceDoc, error: dict[str, Any], fields: set[str]) -> Problem:

@@ -66,8 +66,9 @@ def where(lines, path):
     ("old", "new", "line", "text"),
     [
         ("      - {x_mm: 0, y_mm: 0, alpha_deg: 0}", "      - {x_mm: 0, y_mm: 0, alpah_deg: 0}",
-         13, "unknown key 'alpah_deg'; did you mean 'alpha_deg'?"),
+         13, "runs[0].points[0].alpah_deg: unknown key 'alpah_deg'; did you mean 'alpha_deg'?"),
         ("    mach: 0.8", "    mach: fast", 8, "runs[0].mach: expected a number or a non-empty list"),
+        ("step: 10}", "step: ten}", 14, "runs[0].points[1].grid.x_mm.step: expected a number"),
         ("    mach: 0.8", "    mach: .nan", 8, "must be a finite number"),
         ("    mach: 0.8", "    mach: .inf", 8, "must be a finite number"),
         ("    mach: 0.8", "    mach: '0.8'", 8, "expected a number"),
