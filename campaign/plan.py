@@ -97,7 +97,7 @@ class Plan:
 
     @property
     def safe(self) -> bool:
-        """Every point reachable along a checked path, and the way back home too."""
+        """Every point reachable along a checked path, and every move to park too."""
         return self.refused == 0 and not self.park_problems
 
     @property

@@ -3,6 +3,7 @@
 import hashlib
 import json
 import os
+import random
 import signal
 import subprocess
 import sys
@@ -215,7 +216,8 @@ def test_demo_is_the_readme_main_job(tmp_path):
 def test_kill_9_at_random_moments_then_resume_loses_nothing(tmp_path):
     """kill -9 during a real-time run, then resume from the cut-off log; repeated."""
     matrix = write_matrix(tmp_path)
-    rng_delays = [0.6, 1.1, 1.7, 2.3, 0.9, 1.4]
+    rng_delays = [random.Random(k).uniform(0.4, 2.6) for k in range(10)]  # ten moments, repeatable
+    cut_mid_campaign = 0
     for n, delay in enumerate(rng_delays):
         log = tmp_path / f"killed-{n}.mcap"
         proc = subprocess.Popen(
@@ -234,6 +236,7 @@ def test_kill_9_at_random_moments_then_resume_loses_nothing(tmp_path):
             for p in before.decode("/cts/point")
             if p["decision"] == "accepted"
         }
+        cut_mid_campaign += 0 < len(done) < 5 and not before.complete
         resumed = tmp_path / f"resumed-{n}.mcap"
         result = subprocess.run(
             [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf", "--yes",
@@ -249,6 +252,7 @@ def test_kill_9_at_random_moments_then_resume_loses_nothing(tmp_path):
         assert not done & set(after), "a point was done twice"
         assert done | set(after) == {("R1", 1), ("R1", 2), ("R1", 3), ("R2", 1), ("R2", 2)}
         assert len(after) == len(set(after))
+    assert cut_mid_campaign >= 3  # the kills really struck in the middle of campaigns
 
 
 def test_json_of_the_decisions_is_plain(tmp_path, capsys):
