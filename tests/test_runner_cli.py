@@ -213,29 +213,44 @@ def test_demo_is_the_readme_main_job(tmp_path):
     assert read_log(tmp_path / "d.mcap").complete
 
 
+def _accepted(log):
+    return [
+        (p["run"], p["index"])
+        for p in read_log(log).decode("/cts/point")
+        if p["decision"] == "accepted"
+    ]
+
+
 def test_kill_9_at_random_moments_then_resume_loses_nothing(tmp_path):
-    """kill -9 during a real-time run, then resume from the cut-off log; repeated."""
+    """kill -9 during a real-time run, then resume from the cut-off log; repeated.
+
+    The moments are drawn relative to the campaign's progress (after k decisions,
+    then a random fraction of a second), so that a loaded machine still kills in
+    the middle of campaigns.
+    """
     matrix = write_matrix(tmp_path)
-    rng_delays = [random.Random(k).uniform(0.4, 2.6) for k in range(10)]  # ten moments, repeatable
+    rng = random.Random(11)
     cut_mid_campaign = 0
-    for n, delay in enumerate(rng_delays):
+    for n in range(8):
+        after_decisions, extra_s = n % 5, rng.uniform(0.0, 0.4)
         log = tmp_path / f"killed-{n}.mcap"
         proc = subprocess.Popen(
-            [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:60", "--yes",
+            [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:30", "--yes",
              "--log", str(log)],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path,
         )  # fmt: skip
-        time.sleep(delay)
+        deadline = time.monotonic() + 60
+        while proc.poll() is None and time.monotonic() < deadline:
+            if log.exists() and len(_accepted(log)) >= after_decisions:
+                break
+            time.sleep(0.02)
+        time.sleep(extra_s)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
         if not log.exists():
             continue  # killed before the log was created: nothing to resume
         before = read_log(log)  # never raises
-        done = {
-            (p["run"], p["index"])
-            for p in before.decode("/cts/point")
-            if p["decision"] == "accepted"
-        }
+        done = set(_accepted(log))
         cut_mid_campaign += 0 < len(done) < 5 and not before.complete
         resumed = tmp_path / f"resumed-{n}.mcap"
         result = subprocess.run(
@@ -244,11 +259,7 @@ def test_kill_9_at_random_moments_then_resume_loses_nothing(tmp_path):
             capture_output=True, text=True, cwd=tmp_path, timeout=120, check=False,
         )  # fmt: skip
         assert result.returncode == 0, result.stderr
-        after = [
-            (p["run"], p["index"])
-            for p in read_log(resumed).decode("/cts/point")
-            if p["decision"] == "accepted"
-        ]
+        after = _accepted(resumed)
         assert not done & set(after), "a point was done twice"
         assert done | set(after) == {("R1", 1), ("R1", 2), ("R1", 3), ("R2", 1), ("R2", 2)}
         assert len(after) == len(set(after))
