@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from cts_core.rig import Rig
-from cts_core.steps import StepTargets, mm_to_steps
 
 Movers3 = tuple[float, float, float]
 _STILL_MM = 1e-6
@@ -66,12 +65,3 @@ def nut_target_mm(approach: Approach, rig: Rig, target_mm: Movers3) -> Movers3:
         # At a stroke end the nut stays inside the stroke (the carriage stops b/2 short).
         nuts.append(min(max(nut, axis.stroke_mm.min), axis.stroke_mm.max))
     return tuple(nuts)  # type: ignore[return-value]
-
-
-def steps_of(rig: Rig, movers_mm: Movers3) -> StepTargets:
-    spm = rig.steps_per_mm
-    return StepTargets(
-        mm_to_steps(movers_mm[0], spm.dx),
-        mm_to_steps(movers_mm[1], spm.dyf),
-        mm_to_steps(movers_mm[2], spm.dym),
-    )

@@ -9,12 +9,11 @@ from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
 from typing import Annotated
 
-import numpy as np
 import typer
 
-from cts_core.motion import move_time_s
+from cts_core.motion import move_time_one_s
 from cts_core.rig import Rig
-from cts_core.steps import StepTargets, mm_to_steps
+from cts_core.steps import movers_to_steps
 from drivers.errors import DriverError, InvalidDriverSpec
 from drivers.host import HostDriver
 from drivers.sim.model import SimParams
@@ -186,20 +185,8 @@ def jog(
         start_mm = current.steps_mm(the_rig)
         target_mm = tuple(s + d for s, d in zip(start_mm, deltas, strict=True))
         check_jog(the_rig, start_mm, target_mm, theta)  # type: ignore[arg-type]
-        spm = the_rig.steps_per_mm
-        target = StepTargets(
-            dx_steps=mm_to_steps(target_mm[0], spm.dx),
-            dyf_steps=mm_to_steps(target_mm[1], spm.dyf),
-            dym_steps=mm_to_steps(target_mm[2], spm.dym),
-        )
-        axes = list(the_rig.axes)
-        duration_s = float(
-            move_time_s(
-                np.array([deltas]),
-                np.array([a.max_speed_mm_s for a in axes]),
-                np.array([a.max_accel_mm_s2 for a in axes]),
-            )[0]
-        )
+        target = movers_to_steps(target_mm, the_rig.steps_per_mm)  # type: ignore[arg-type]
+        duration_s = move_time_one_s(deltas, the_rig.speed_limits_mm_s, the_rig.accel_limits_mm_s2)
         final = drv.move_to(target).wait(timeout_s=2.0 * duration_s + 5.0)
         _print_status("Jogged", the_rig, final, as_json)
 

@@ -149,9 +149,7 @@ def _solve(rig: Rig, points: list[MatrixPoint]) -> tuple[np.ndarray, list[str]]:
 
 
 def _limits(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
-    v = np.array([a.max_speed_mm_s for a in rig.axes])
-    a = np.array([a.max_accel_mm_s2 for a in rig.axes])
-    return v, a
+    return np.array(rig.speed_limits_mm_s), np.array(rig.accel_limits_mm_s2)
 
 
 def _runs_in_order(points: list[MatrixPoint], sequence: list[int]) -> list[list[int]]:

@@ -11,12 +11,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from cts_core.motion import move_time_one_s
-from cts_core.steps import StepTargets
+from cts_core.steps import StepTargets, achieved_movers, movers_to_steps
 from drivers.base import Driver
 from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
 from drivers.status import State
 
-from .approach import Approach, nut_target_mm, steps_of, waypoint
+from .approach import Approach, nut_target_mm, waypoint
 from .display import Display
 from .execute import Attempt, Executor
 from .inputs import Inputs
@@ -93,10 +93,6 @@ class Session:
         self.outcome = Outcome()
         self.options = options
         self.gate = MoveGate(self.rig)
-        self._limits = (
-            tuple(a.max_speed_mm_s for a in self.rig.axes),
-            tuple(a.max_accel_mm_s2 for a in self.rig.axes),
-        )
         self.executor = Executor(
             driver, self.rig, log, options.sample_hz, options.stall_threshold_mm, display.sample
         )
@@ -165,7 +161,7 @@ class Session:
         def go(target_mm: Movers3, steps: StepTargets, t: float) -> None:
             nonlocal position
             moves.append((position, target_mm, t))
-            position = _steps_mm(rig, steps)
+            position = achieved_movers(steps, rig.steps_per_mm)  # as Status.steps_mm reads it
 
         for run_points in _by_run(self.plan.points):
             pending = [p for p in run_points if p.ok and _key(p) not in self.done]
@@ -173,15 +169,16 @@ class Session:
                 continue
             t = pending[0].point.theta_deg
             if theta is not None and t != theta:
-                go(rig.park_mm, steps_of(rig, rig.park_mm), theta)
+                go(rig.park_mm, movers_to_steps(rig.park_mm, rig.steps_per_mm), theta)
             theta = t
             for p in pending:
                 via = waypoint(approach, position, p.movers_mm, every_axis=False)
                 if via is not None:
-                    go(via, steps_of(rig, via), t)
-                go(p.movers_mm, steps_of(rig, nut_target_mm(approach, rig, p.movers_mm)), t)
+                    go(via, movers_to_steps(via, rig.steps_per_mm), t)
+                nut = nut_target_mm(approach, rig, p.movers_mm)
+                go(p.movers_mm, movers_to_steps(nut, rig.steps_per_mm), t)
         if theta is not None:
-            go(rig.park_mm, steps_of(rig, rig.park_mm), theta)
+            go(rig.park_mm, movers_to_steps(rig.park_mm, rig.steps_per_mm), theta)
         return moves
 
     # --- one run: one tunnel condition ------------------------------------------------
@@ -306,14 +303,15 @@ class Session:
         )
         target = planned.movers_mm
         approach = self.options.approach
+        spm = self.rig.steps_per_mm
         start = self.executor.position_mm()
         via = waypoint(approach, start, target, every_axis=attempt > 1)
         move_s = 0.0
         if via is not None:
-            move_s += self._move_to(via, steps_of(self.rig, via), p.theta_deg, at, start)
+            move_s += self._move_to(via, movers_to_steps(via, spm), p.theta_deg, at, start)
             start = None  # wherever that leg ended
         nut = nut_target_mm(approach, self.rig, target)
-        move_s += self._move_to(target, steps_of(self.rig, nut), p.theta_deg, at, start)
+        move_s += self._move_to(target, movers_to_steps(nut, spm), p.theta_deg, at, start)
         samples = self.executor.settle(p.settle_s, at)
         return evaluate(self.rig, planned, attempt, samples, move_s, p.settle_s)
 
@@ -331,7 +329,7 @@ class Session:
         if not check.ok:
             raise UnsafeMove(check.reason)
         delta = tuple(t - s for t, s in zip(target_mm, start, strict=True))
-        expected_s = move_time_one_s(delta, *self._limits)
+        expected_s = move_time_one_s(delta, self.rig.speed_limits_mm_s, self.rig.accel_limits_mm_s2)
         return self.executor.move(target_steps, at, expected_s)
 
     def _go_park(self) -> None:
@@ -339,7 +337,7 @@ class Session:
         if self.progress.theta_deg is None:
             return  # nothing moved in this session
         park = self.rig.park_mm
-        steps = steps_of(self.rig, park)
+        steps = movers_to_steps(park, self.rig.steps_per_mm)
         self.display.message("Moving to the park position.")
         at = Attempt("park", 0, 0, self.progress.theta_deg)
         try:
@@ -414,14 +412,6 @@ def _measured(result: PointResult | None) -> dict[str, float] | None:
 
 def _finite(values: dict[str, float]) -> dict[str, float | None]:
     return {k: finite_or_none(v) for k, v in values.items()}
-
-
-def _steps_mm(rig, steps: StepTargets) -> Movers3:
-    """Where the step counts say the movers are, exactly as `Status.steps_mm` computes it."""
-    return tuple(  # type: ignore[return-value]
-        int(getattr(steps, f"{name}_steps")) / axis.steps_per_mm
-        for name, axis in zip(("dx", "dyf", "dym"), rig.axes, strict=True)
-    )
 
 
 def _by_run(points: tuple[PlannedPoint, ...]) -> list[list[PlannedPoint]]:

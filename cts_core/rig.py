@@ -108,6 +108,16 @@ class Rig:
         )
 
     @cached_property
+    def speed_limits_mm_s(self) -> tuple[float, float, float]:
+        """Each mover's speed limit, (dx, dyf, dym)."""
+        return tuple(axis.max_speed_mm_s for axis in self.axes)  # type: ignore[return-value]
+
+    @cached_property
+    def accel_limits_mm_s2(self) -> tuple[float, float, float]:
+        """Each mover's acceleration limit, (dx, dyf, dym)."""
+        return tuple(axis.max_accel_mm_s2 for axis in self.axes)  # type: ignore[return-value]
+
+    @cached_property
     def steps_per_mm(self) -> StepsPerMm:
         return StepsPerMm(*(axis.steps_per_mm for axis in self.axes))
 

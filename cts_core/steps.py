@@ -41,6 +41,8 @@ def mm_to_steps(mm: Number, steps_per_mm: float) -> int | np.ndarray:
 
 
 def steps_to_mm(steps: int | np.ndarray, steps_per_mm: float) -> Number:
+    if isinstance(steps, int):  # the runner's path: no array overhead
+        return steps / steps_per_mm
     mm = np.asarray(steps, dtype=np.float64) / steps_per_mm
     return float(mm) if mm.ndim == 0 else mm
 
@@ -50,6 +52,15 @@ def to_steps(movers: Movers, scale: StepsPerMm) -> StepTargets:
         dx_steps=mm_to_steps(movers.dx_mm, scale.dx),
         dyf_steps=mm_to_steps(movers.dyf_mm, scale.dyf),
         dym_steps=mm_to_steps(movers.dym_mm, scale.dym),
+    )
+
+
+def movers_to_steps(movers_mm: tuple[float, float, float], scale: StepsPerMm) -> StepTargets:
+    """Whole-step targets for one set of mover positions (dx, dyf, dym in mm)."""
+    return StepTargets(
+        dx_steps=mm_to_steps(movers_mm[0], scale.dx),
+        dyf_steps=mm_to_steps(movers_mm[1], scale.dyf),
+        dym_steps=mm_to_steps(movers_mm[2], scale.dym),
     )
 
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from cts_core.rig import AXIS_NAMES, Rig
-from cts_core.steps import StepTargets
+from cts_core.steps import StepTargets, achieved_movers
 
 
 class State(IntEnum):
@@ -105,10 +105,7 @@ class Status:
 
     def steps_mm(self, rig: Rig) -> tuple[float, float, float]:
         """The step counts in millimetres (dx, dyf, dym)."""
-        return tuple(  # type: ignore[return-value]
-            int(getattr(self.steps, f"{name}_steps")) / axis.steps_per_mm
-            for name, axis in zip(AXIS_NAMES, rig.axes, strict=True)
-        )
+        return achieved_movers(self.steps, rig.steps_per_mm)  # type: ignore[return-value]
 
     def pot_mm(self, rig: Rig) -> tuple[float, float, float]:
         """The potentiometers through the rig file's calibration, mm (dx, dyf, dym)."""

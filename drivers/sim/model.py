@@ -70,8 +70,8 @@ class RigModel:
         self.params = params = params or SimParams()
         axes = list(rig.axes)
         self.steps_per_mm = np.array([a.steps_per_mm for a in axes])
-        self._vmax = np.array([a.max_speed_mm_s for a in axes])
-        self._amax = np.array([a.max_accel_mm_s2 for a in axes])
+        self._vmax = np.array(rig.speed_limits_mm_s)
+        self._amax = np.array(rig.accel_limits_mm_s2)
         self._half_backlash = np.array([a.backlash_mm for a in axes]) / 2.0
         self.switch_min_mm = np.array([a.stroke_mm.min for a in axes]) - params.switch_margin_mm
         self.switch_max_mm = np.array([a.stroke_mm.max for a in axes]) + params.switch_margin_mm
