@@ -194,6 +194,9 @@ def read_log(path: Path) -> RawLog:
     """Every complete record of a campaign log; never raises for a torn tail."""
     data = path.read_bytes()
     log = RawLog(path=path, bytes_total=len(data))
+    if MAGIC.startswith(data):  # killed as the file was being created: nothing in it yet
+        log.end_reason = "the file ends inside its opening magic"
+        return log
     if not data.startswith(MAGIC):
         raise LogFormatError(f"{path}: not an MCAP file")
     buf = memoryview(data)

@@ -61,6 +61,11 @@ def read_prior(path: Path) -> Prior:
         seen.add(resolved)
         raw = _open(current)
         meta = raw.metadata.get("cts")
+        if meta is None and not raw.complete:
+            raise ResumeError(
+                f"{current}: cut off before its header was written: no decision is in it; "
+                "run again without --resume"
+            )
         if meta is None:
             raise ResumeError(f"{current}: not a cts campaign log (no 'cts' metadata)")
         chain.append(raw)

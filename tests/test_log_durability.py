@@ -161,3 +161,13 @@ def test_a_log_cut_inside_its_closing_magic_is_not_finished(written, tmp_path):
         raw = read_log(path)
         assert raw.complete == (cut == len(data)), cut
         assert len(raw.decode("/cts/point")) == 12
+
+
+@pytest.mark.parametrize("size", [0, 3, 7])
+def test_a_log_killed_while_being_created_reads_as_empty(tmp_path, size):
+    from campaign.log_reader import MAGIC
+
+    path = tmp_path / "new.mcap"
+    path.write_bytes(MAGIC[:size])
+    raw = read_log(path)
+    assert not raw.complete and raw.messages == {} and "opening magic" in raw.recovery_note

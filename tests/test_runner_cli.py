@@ -250,6 +250,14 @@ def test_kill_9_at_random_moments_then_resume_loses_nothing(tmp_path):
         if not log.exists():
             continue  # killed before the log was created: nothing to resume
         before = read_log(log)  # never raises
+        if "cts" not in before.metadata:  # killed before the header was on disk
+            assert not before.decode("/cts/point")
+            refused = subprocess.run(
+                [sys.executable, "-m", "campaign", "run", str(matrix), "--yes", "--resume", str(log)],
+                capture_output=True, text=True, cwd=tmp_path, timeout=120, check=False,
+            )  # fmt: skip
+            assert refused.returncode == 2 and "run again without --resume" in refused.stderr
+            continue
         done = set(_accepted(log))
         cut_mid_campaign += 0 < len(done) < 5 and not before.complete
         resumed = tmp_path / f"resumed-{n}.mcap"
