@@ -34,6 +34,8 @@ from .errors import KinematicsError
 from .geometry import TTP_GEOMETRY, CtsGeometry
 
 Number = float | np.ndarray
+# One set of mover positions or offsets, (dx, dyf, dym), in mm: the scalar form of Movers.
+Movers3 = tuple[float, float, float]
 
 _DEG = math.pi / 180.0
 _RAD = 180.0 / math.pi
