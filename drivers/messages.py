@@ -57,3 +57,22 @@ class Reply:
 
 
 ACK = Reply()
+
+
+class FrameError(ValueError):
+    """A frame (serial line or CAN frame) that is not valid for its protocol.
+
+    Raised by both codecs, never anything else for bad input. `nak` is what a
+    device answers to it (serial: SYNTAX, CRC, UNKNOWN; CAN frames are never
+    answered), `seq` the sequence number when it could be read, and `crc` is
+    True when only the CRC was wrong (the receiver asks again at once).
+    """
+
+    def __init__(self, message: str, nak: Nak = Nak.SYNTAX, seq: int | None = None) -> None:
+        self.nak = nak
+        self.seq = seq
+        super().__init__(message)
+
+    @property
+    def crc(self) -> bool:
+        return self.nak is Nak.CRC

@@ -7,7 +7,7 @@ from backends import RIG, WIRED, start
 from cts_core.steps import StepTargets
 from drivers.can import codec as can_codec
 from drivers.can.crc import crc8
-from drivers.messages import ACK, Command, Nak, Op, Reply
+from drivers.messages import ACK, Command, FrameError, Nak, Op, Reply
 from drivers.serial import codec as serial_codec
 from drivers.serial.crc import crc16
 from drivers.serial.firmware import SerialFirmware
@@ -155,3 +155,10 @@ def test_device_refusal_reaches_the_host_as_command_refused(wired):
         wired.driver.move_to(StepTargets(4000, 0, 0))
     assert info.value.code == "SWITCH"
     assert wired.device.model.moves_started == []
+
+
+def test_both_codecs_raise_the_one_frame_error():
+    assert serial_codec.FrameError is can_codec.FrameError is FrameError
+    with pytest.raises(FrameError) as info:
+        serial_codec.decode_reply(b"01 OK*0000")
+    assert info.value.crc and info.value.nak is Nak.CRC

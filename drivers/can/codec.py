@@ -12,17 +12,19 @@ from pathlib import Path
 import can
 import cantools
 
+from cts_core.rig import AXIS_NAMES
 from cts_core.steps import StepTargets
 
-from ..messages import ACK, Command, Nak, Op, Reply
+from ..messages import ACK, Command, FrameError, Nak, Op, Reply
 from ..status import Fault, Identity, PotCounts, State, Status, Switches
 from .crc import crc8
 
 DBC_PATH = Path(__file__).with_name("cts.dbc")
 DB = cantools.database.load_file(str(DBC_PATH))
 ESTOP_ID = DB.get_message_by_name("CTS_EStop").frame_id
-_AXIS_CODES = {None: 0, "dx": 1, "dyf": 2, "dym": 3}
-_AXIS_NAMES = {code: name for name, code in _AXIS_CODES.items()}
+# St_FaultAxis in cts.dbc: 0 NONE, then the movers in AXIS_NAMES order (1 DX, 2 DYF, 3 DYM).
+_AXIS_CODES = {None: 0, **{name: code for code, name in enumerate(AXIS_NAMES, start=1)}}
+_AXIS_BY_CODE = {code: name for name, code in _AXIS_CODES.items()}
 REPLY_IDS = tuple(
     DB.get_message_by_name(n).frame_id
     for n in ("CTS_Ack", "CTS_Status", "CTS_StepsA", "CTS_StepsB", "CTS_Pots", "CTS_Ident")
@@ -30,14 +32,6 @@ REPLY_IDS = tuple(
 STEPS_LIMIT = (1 << 23) - 1  # 24-bit signed step fields
 POT_LIMIT = (1 << 16) - 1  # 16-bit potentiometer fields
 _STATUS_PARTS = ("CTS_Status", "CTS_StepsA", "CTS_StepsB", "CTS_Pots")
-
-
-class FrameError(ValueError):
-    """A frame that is not valid for this protocol; `crc` when only its CRC was wrong."""
-
-    def __init__(self, message: str, crc: bool = False) -> None:
-        self.crc = crc
-        super().__init__(message)
 
 
 def _crc_input(frame_id: int, data: bytes) -> bytes:
@@ -65,7 +59,7 @@ def decode(msg: can.Message) -> tuple[str, dict[str, int]]:
     if len(data) != message.length or message.length != 8:
         raise FrameError(f"{message.name}: {len(data)} bytes, expected {message.length}")
     if crc8(_crc_input(message.frame_id, data)) != data[7]:
-        raise FrameError(f"{message.name}: CRC mismatch", crc=True)
+        raise FrameError(f"{message.name}: CRC mismatch", Nak.CRC)
     try:
         signals = message.decode(data, decode_choices=False, scaling=False)
     except Exception as exc:  # cantools raises several types; all mean "not decodable"
@@ -217,7 +211,7 @@ class ReplyAssembler:
             pot_counts=PotCounts(p["Pot_DX"], p["Pot_DYF"], p["Pot_DYM"]),
             switches=Switches.from_bits(st["St_Switches"]),
             fault=Fault(st["St_Fault"]),
-            fault_axis=_AXIS_NAMES[st["St_FaultAxis"]],
+            fault_axis=_AXIS_BY_CODE[st["St_FaultAxis"]],
             last_seq=st["St_LastSeq"] if st["St_LastSeqValid"] else -1,
             time_s=self.time_s,
         )

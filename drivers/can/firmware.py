@@ -6,9 +6,9 @@ import threading
 
 import can
 
-from ..messages import Nak, Reply
+from ..messages import FrameError, Nak, Reply
 from ..sim.device import DeviceCore
-from .codec import ESTOP_ID, CommandAssembler, FrameError, encode_reply
+from .codec import ESTOP_ID, CommandAssembler, encode_reply
 
 _TICK_S = 0.002
 

@@ -7,7 +7,7 @@ import time
 
 import can
 
-from cts_core.rig import Rig
+from cts_core.rig import AXIS_NAMES, Rig
 
 from ..errors import InvalidDriverSpec
 from ..link import ReplyTimeout, TransportClosed, WallClock
@@ -25,7 +25,7 @@ from .codec import (
 
 def check_rig_fits(rig: Rig) -> None:
     """The CAN frames carry 24-bit step counts and 16-bit potentiometers: refuse rigs beyond."""
-    for name, axis in zip(("dx", "dyf", "dym"), rig.axes, strict=True):
+    for name, axis in zip(AXIS_NAMES, rig.axes, strict=True):
         steps = max(abs(axis.stroke_mm.min), abs(axis.stroke_mm.max)) * axis.steps_per_mm
         if steps > STEPS_LIMIT:
             raise InvalidDriverSpec(

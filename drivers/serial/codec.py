@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import re
 
+from cts_core.rig import AXIS_NAMES
 from cts_core.steps import StepTargets
 
-from ..messages import ACK, Command, Nak, Op, Reply
+from ..messages import ACK, Command, FrameError, Nak, Op, Reply
 from ..status import Fault, Identity, PotCounts, State, Status, Switches
 from .crc import crc16
 
@@ -32,16 +33,6 @@ _FRAME = re.compile(rb"^([\x20-\x29\x2b-\x7e]{1,110})\*([0-9A-F]{4})$")
 _SEQ = re.compile(r"^(?:[0-9A-F]{2}|--)$")
 _INT = re.compile(r"^[-+]?[0-9]{1,10}$")
 _NAME = re.compile(r"^[A-Za-z0-9._-]{1,24}$")
-_AXES = ("dx", "dyf", "dym")
-
-
-class FrameError(ValueError):
-    """A line that is not a valid frame. `nak` is what the device answers; `seq` if known."""
-
-    def __init__(self, message: str, nak: Nak, seq: int | None = None) -> None:
-        self.nak = nak
-        self.seq = seq
-        super().__init__(message)
 
 
 def frame(payload: str) -> bytes:
@@ -162,7 +153,7 @@ def _status(args: list[str], seq: int | None, time_s: float) -> Status:
         raise FrameError("unknown state or fault", Nak.SYNTAX, seq)
     if not re.match(r"^[0-9A-F]{2}$", bits) or not _SEQ.match(last):
         raise FrameError("bad switch byte or sequence", Nak.SYNTAX, seq)
-    if axis != "-" and axis not in _AXES:
+    if axis != "-" and axis not in AXIS_NAMES:
         raise FrameError("bad fault axis", Nak.SYNTAX, seq)
     return Status(
         state=State[state],

@@ -6,9 +6,9 @@ puts it behind a pseudo-terminal or a TCP port.
 
 from __future__ import annotations
 
-from ..messages import Nak, Reply
+from ..messages import FrameError, Reply
 from ..sim.device import DeviceCore
-from .codec import ESTOP_BYTE, MAX_LINE_BYTES, FrameError, decode_command, encode_reply
+from .codec import ESTOP_BYTE, MAX_LINE_BYTES, decode_command, encode_reply
 from .codec import encode_estop_notice as _estop_notice
 
 
@@ -53,9 +53,7 @@ class SerialFirmware:
         except FrameError as exc:
             # A corrupted line may have been anything: only a CRC-valid line
             # is ever executed, and the NAK makes the host resend at once.
-            return self._send(
-                exc.seq, Reply(nak=exc.nak if exc.nak is not Nak.SYNTAX else Nak.SYNTAX)
-            )
+            return self._send(exc.seq, Reply(nak=exc.nak))
         faults = self.device.link_faults
         faults.count_command()
         if faults.link_dead:

@@ -13,6 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from cts_core.rig import AXIS_NAMES
 from cts_core.steps import StepTargets
 
 from ..messages import ACK, Command, Nak, Op, Reply
@@ -166,7 +167,7 @@ class DeviceCore:
     def _into_tripped_switch(self, target: np.ndarray) -> bool:
         current = np.array(self.model.steps(), dtype=np.float64)
         switches = self.model.switches()
-        for i, name in enumerate(("dx", "dyf", "dym")):
+        for i, name in enumerate(AXIS_NAMES):
             if getattr(switches, f"{name}_min") and target[i] < current[i]:
                 return True
             if getattr(switches, f"{name}_max") and target[i] > current[i]:
