@@ -7,10 +7,12 @@ and in-process backends behave identically above this line.
 
 from __future__ import annotations
 
+import threading
 import time
-from typing import Protocol
+from collections.abc import Callable, Sequence
+from typing import Final, Generic, Protocol, TypeVar
 
-from .messages import Command, Reply
+from .messages import Command, FrameError, Reply
 
 
 class ReplyTimeout(Exception):
@@ -67,3 +69,115 @@ class WallClock:
     def sleep(self, duration_s: float) -> None:
         if duration_s > 0:
             time.sleep(duration_s)
+
+
+TxFrame = TypeVar("TxFrame")
+RxFrame = TypeVar("RxFrame")
+
+
+class Resend:
+    """See `RESEND`."""
+
+    def __repr__(self) -> str:
+        return "RESEND"
+
+
+RESEND: Final = Resend()
+"""Returned by a reply reader when the device says it received our command damaged."""
+
+
+class RetryingLink(WallClock, Generic[TxFrame, RxFrame]):
+    """The retry loop and the e-stop path shared by the wired links (serial, CAN).
+
+    One command is one exchange: take the next sequence number, send the
+    command's frames, then read frames until the reply or `reply_timeout_s`;
+    resend up to `retries` times (every target is absolute and the device
+    answers a resend without redoing it, so a resend is harmless). While
+    reading, a frame failing its CRC (`FrameError.crc`) makes the link resend
+    at once and is counted in `ReplyTimeout.corrupt_frames`; any other invalid
+    frame is ignored, and so is a frame that is not the reply (a late answer
+    to an earlier attempt, a notice).
+
+    A subclass gives the wire: `_encode`, `_send` (one frame), `_receive`
+    (one frame before a deadline, or None), `_reply_reader` (frames of one
+    attempt to a Reply, RESEND or None) and `_send_estop_frame`. Frames go out
+    under `_tx_lock`, held for one frame only, so `send_estop` never waits for
+    a transaction in progress.
+    """
+
+    heartbeat_period_s: float | None
+
+    def __init__(
+        self, name: str, reply_timeout_s: float, retries: int, heartbeat_period_s: float | None
+    ) -> None:
+        WallClock.__init__(self)
+        self.name = name
+        self.reply_timeout_s = reply_timeout_s
+        self.retries = retries
+        self.heartbeat_period_s = heartbeat_period_s
+        self._tx_lock = threading.Lock()
+        self._seq = 0
+
+    def transact(self, command: Command) -> Reply:
+        self._seq = (self._seq + 1) % 256
+        seq = self._seq
+        frames = self._encode(seq, command)
+        corrupt = 0
+        for _ in range(1 + self.retries):
+            for frame in frames:
+                self._send(frame)
+            read = self._reply_reader(seq, command)
+            deadline = time.monotonic() + self.reply_timeout_s
+            while True:
+                received = self._receive(deadline)
+                if received is None:
+                    break  # timed out: resend
+                try:
+                    reply = read(received)
+                except FrameError as exc:
+                    if exc.crc:
+                        corrupt += 1
+                        break  # our reply was damaged: ask again at once
+                    continue
+                if isinstance(reply, Reply):
+                    return reply
+                if reply is RESEND:
+                    break  # the device received our command damaged: send it again
+                # None: not the reply (a late answer, a notice) or not complete yet
+        raise ReplyTimeout(
+            f"no valid reply to {command.op.name} from {self.name} "
+            f"after {1 + self.retries} attempts",
+            corrupt,
+        )
+
+    def send_estop(self) -> None:
+        try:
+            with self._tx_lock:
+                self._send_estop_frame()
+        except Exception:  # the e-stop is best effort on a failing port or bus; never raise
+            pass
+
+    # --- the wire ----------------------------------------------------------------------
+
+    def _encode(self, seq: int, command: Command) -> Sequence[TxFrame]:
+        """The frames carrying `command` with sequence number `seq`."""
+        raise NotImplementedError
+
+    def _send(self, frame: TxFrame) -> None:
+        """Send one frame, holding `_tx_lock` while writing; raises TransportClosed."""
+        raise NotImplementedError
+
+    def _receive(self, deadline: float) -> RxFrame | None:
+        """The next received frame, or None once `time.monotonic()` reaches `deadline`."""
+        raise NotImplementedError
+
+    def _reply_reader(
+        self, seq: int, command: Command
+    ) -> Callable[[RxFrame], Reply | Resend | None]:
+        """For one attempt: a frame to its Reply, RESEND, or None (not the reply, or not
+        complete yet); raises FrameError for an invalid frame."""
+        raise NotImplementedError
+
+    def _send_estop_frame(self) -> None:
+        """Put the e-stop on the wire now if the port or bus is open (`_tx_lock` is held)."""
+        raise NotImplementedError

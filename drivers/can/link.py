@@ -2,25 +2,17 @@
 
 from __future__ import annotations
 
-import threading
 import time
+from collections.abc import Callable
 
 import can
 
 from cts_core.rig import AXIS_NAMES, Rig
 
 from ..errors import InvalidDriverSpec
-from ..link import ReplyTimeout, TransportClosed, WallClock
+from ..link import RESEND, Resend, RetryingLink, TransportClosed
 from ..messages import Command, Nak, Reply
-from .codec import (
-    POT_LIMIT,
-    REPLY_IDS,
-    STEPS_LIMIT,
-    FrameError,
-    ReplyAssembler,
-    encode_command,
-    estop_frame,
-)
+from .codec import POT_LIMIT, REPLY_IDS, STEPS_LIMIT, ReplyAssembler, encode_command, estop_frame
 
 
 def check_rig_fits(rig: Rig) -> None:
@@ -39,8 +31,8 @@ def check_rig_fits(rig: Rig) -> None:
             )
 
 
-class CanLink(WallClock):
-    """Sequence numbers, CRC-8 and bounded retries on a python-can bus.
+class CanLink(RetryingLink[can.Message, can.Message]):
+    """Sequence numbers, CRC-8 and bounded retries (`RetryingLink`'s loop) on a python-can bus.
 
     `can.Bus(interface=..., channel=...)` reads python-can's own configuration
     (config file, CAN_* environment variables) for everything not given here.
@@ -60,17 +52,13 @@ class CanLink(WallClock):
             known = ", ".join(sorted(can.VALID_INTERFACES))
             raise InvalidDriverSpec(f"unknown python-can interface {interface!r} (known: {known})")
         check_rig_fits(rig)
-        self.name = f"can:{interface}:{channel or ''}"
+        super().__init__(
+            f"can:{interface}:{channel or ''}", reply_timeout_s, retries, heartbeat_period_s
+        )
         self.interface = interface
         self.channel = channel
-        self.reply_timeout_s = reply_timeout_s
-        self.retries = retries
-        self.heartbeat_period_s = heartbeat_period_s
         self._bus_kwargs = bus_kwargs
         self._bus: can.BusABC | None = None
-        self._tx_lock = threading.Lock()
-        self._seq = 0
-        WallClock.__init__(self)
 
     def open(self) -> None:
         filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in REPLY_IDS]
@@ -84,50 +72,10 @@ class CanLink(WallClock):
         except (can.CanError, OSError, ValueError, ImportError, TypeError) as exc:
             raise TransportClosed(str(exc)) from None
 
-    def transact(self, command: Command) -> Reply:
-        self._seq = (self._seq + 1) % 256
-        seq = self._seq
-        frames = encode_command(seq, command)
-        corrupt = 0
-        for _ in range(1 + self.retries):
-            for frame in frames:
-                self._send(frame)
-            assembler = ReplyAssembler(seq, command.op, self.now_s())
-            deadline = time.monotonic() + self.reply_timeout_s
-            while True:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    break
-                msg = self._recv(remaining)
-                if msg is None:
-                    break
-                try:
-                    reply = assembler.feed(msg)
-                except FrameError as exc:
-                    if exc.crc:
-                        corrupt += 1
-                        break  # resend at once: the device answers again
-                    continue
-                if reply is None:
-                    continue
-                if reply.nak in (Nak.CRC, Nak.SEQUENCE):
-                    break
-                return reply
-        raise ReplyTimeout(
-            f"no valid reply to {command.op.name} from {self.name} "
-            f"after {1 + self.retries} attempts",
-            corrupt,
-        )
+    # --- the wire, for RetryingLink -----------------------------------------------------
 
-    def send_estop(self) -> None:
-        bus = self._bus
-        if bus is None:
-            return
-        try:
-            with self._tx_lock:
-                bus.send(estop_frame(), timeout=0.1)
-        except Exception:  # best effort on a failing bus; never raise
-            pass
+    def _encode(self, seq: int, command: Command) -> list[can.Message]:
+        return encode_command(seq, command)
 
     def _send(self, frame: can.Message) -> None:
         bus = self._require()
@@ -136,6 +84,30 @@ class CanLink(WallClock):
                 bus.send(frame, timeout=1.0)
         except (can.CanError, OSError, ValueError) as exc:
             raise TransportClosed(str(exc)) from None
+
+    def _receive(self, deadline: float) -> can.Message | None:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return None
+        return self._recv(remaining)
+
+    def _reply_reader(
+        self, seq: int, command: Command
+    ) -> Callable[[can.Message], Reply | Resend | None]:
+        assembler = ReplyAssembler(seq, command.op, self.now_s())
+
+        def read(msg: can.Message) -> Reply | Resend | None:
+            reply = assembler.feed(msg)
+            if reply is not None and reply.nak in (Nak.CRC, Nak.SEQUENCE):
+                return RESEND  # the device received our frames damaged or split
+            return reply
+
+        return read
+
+    def _send_estop_frame(self) -> None:
+        bus = self._bus
+        if bus is not None:
+            bus.send(estop_frame(), timeout=0.1)
 
     def _recv(self, timeout_s: float) -> can.Message | None:
         bus = self._require()

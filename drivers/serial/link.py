@@ -3,23 +3,24 @@
 from __future__ import annotations
 
 import socket
-import threading
 import time
+from collections.abc import Callable
 
 import serial
 
-from ..link import ReplyTimeout, TransportClosed, WallClock
+from ..link import RESEND, Resend, RetryingLink, TransportClosed
 from ..messages import Command, Nak, Reply
-from .codec import ESTOP_BYTE, MAX_LINE_BYTES, FrameError, decode_reply, encode_command
+from .codec import ESTOP_BYTE, MAX_LINE_BYTES, decode_reply, encode_command
 
 _READ_SLICE_S = 0.005  # each read blocks at most this long; reconfiguring it costs a syscall
 
 
-class SerialLink(WallClock):
+class SerialLink(RetryingLink[bytes, bytes]):
     """Frames, sequence numbers, CRC and bounded retries on a pyserial port or URL.
 
-    Every read runs against this link's own deadline (pyserial's
-    inter_byte_timeout is unreliable on POSIX); writes have `write_timeout_s`.
+    The retry loop is `RetryingLink`'s. Every read runs against this link's own
+    deadline (pyserial's inter_byte_timeout is unreliable on POSIX); writes
+    have `write_timeout_s`.
     """
 
     def __init__(
@@ -31,18 +32,12 @@ class SerialLink(WallClock):
         heartbeat_period_s: float = 0.1,
         write_timeout_s: float = 1.0,
     ) -> None:
-        self.name = f"serial:{port}"
+        super().__init__(f"serial:{port}", reply_timeout_s, retries, heartbeat_period_s)
         self.port = port
         self.baudrate = baudrate
-        self.reply_timeout_s = reply_timeout_s
-        self.retries = retries
-        self.heartbeat_period_s = heartbeat_period_s
         self.write_timeout_s = write_timeout_s
         self._ser: serial.SerialBase | None = None
-        self._tx_lock = threading.Lock()
         self._buf = bytearray()
-        self._seq = 0
-        WallClock.__init__(self)
 
     def open(self) -> None:
         try:
@@ -58,56 +53,40 @@ class SerialLink(WallClock):
         if sock is not None:
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
 
-    def transact(self, command: Command) -> Reply:
-        self._seq = (self._seq + 1) % 256
-        seq = self._seq
-        data = encode_command(seq, command)
-        corrupt = 0
-        for _ in range(1 + self.retries):
-            self._write(data)
-            deadline = time.monotonic() + self.reply_timeout_s
-            while True:
-                line = self._read_line(deadline)
-                if line is None:
-                    break  # timed out: resend (the target is absolute, a resend is harmless)
-                try:
-                    rseq, reply = decode_reply(line, self.now_s())
-                except FrameError as exc:
-                    if exc.nak is Nak.CRC:
-                        corrupt += 1
-                        break  # our reply was damaged: ask again at once
-                    continue
-                if rseq is None and reply.nak is Nak.CRC:
-                    break  # the device received our frame damaged
-                if rseq != seq:
-                    continue  # a late reply to an earlier attempt, or a notice
-                return reply
-        raise ReplyTimeout(
-            f"no valid reply to {command.op.name} from {self.name} "
-            f"after {1 + self.retries} attempts",
-            corrupt,
-        )
+    # --- the wire, for RetryingLink -----------------------------------------------------
 
-    def send_estop(self) -> None:
-        ser = self._ser
-        if ser is None:
-            return
-        try:
-            with self._tx_lock:
-                ser.write(bytes([ESTOP_BYTE]))
-                ser.flush()
-        except Exception:  # the e-stop is best effort on a failing port; never raise
-            pass
+    def _encode(self, seq: int, command: Command) -> list[bytes]:
+        return [encode_command(seq, command)]
 
-    def _write(self, data: bytes) -> None:
+    def _send(self, frame: bytes) -> None:
         ser = self._require()
         try:
             with self._tx_lock:
-                ser.write(data)
+                ser.write(frame)
         except serial.SerialTimeoutException:
             raise TransportClosed(f"write timed out after {self.write_timeout_s:g} s") from None
         except (serial.SerialException, OSError) as exc:
             raise TransportClosed(str(exc)) from None
+
+    def _receive(self, deadline: float) -> bytes | None:
+        return self._read_line(deadline)
+
+    def _reply_reader(self, seq: int, command: Command) -> Callable[[bytes], Reply | Resend | None]:
+        def read(line: bytes) -> Reply | Resend | None:
+            rseq, reply = decode_reply(line, self.now_s())
+            if rseq is None and reply.nak is Nak.CRC:
+                return RESEND  # the device received our frame damaged
+            if rseq != seq:
+                return None  # a late reply to an earlier attempt, or a notice
+            return reply
+
+        return read
+
+    def _send_estop_frame(self) -> None:
+        ser = self._ser
+        if ser is not None:
+            ser.write(bytes([ESTOP_BYTE]))
+            ser.flush()
 
     def _read_line(self, deadline: float) -> bytes | None:
         """One line (without its newline), or None at the deadline."""
