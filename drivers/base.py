@@ -26,7 +26,7 @@ from cts_core.rig import Rig
 from cts_core.steps import StepTargets
 
 from .operation import Operation
-from .status import Identity, Status
+from .status import Identity, Status, TimeBase
 
 
 @runtime_checkable
@@ -76,8 +76,21 @@ class Driver(Protocol):
         """Clear a device fault or e-stop once its cause is gone."""
         ...
 
+    @property
+    def time_base(self) -> TimeBase:
+        """Which clock `now_s`, `sleep`, `Status.time_s` and every `timeout_s` are on.
+
+        `TimeBase("rig", scale)` for the in-process simulator (its own clock:
+        1.0 for `sim`, 10.0 for `sim:10`, `math.inf` for `sim:inf`);
+        `TimeBase("host", 1.0)` over serial and CAN, where the driver times
+        with the host's wall clock. Use it to turn rig time into wall time
+        (a progress display, a wall-clock deadline) or to tell a log's
+        time stamps apart.
+        """
+        ...
+
     def now_s(self) -> float:
-        """The driver's clock (rig time under `sim:SCALE` and `sim:inf`)."""
+        """The driver's clock (rig time under `sim:SCALE` and `sim:inf`; see `time_base`)."""
         ...
 
     def sleep(self, duration_s: float) -> None:

@@ -27,7 +27,7 @@ from .errors import (
 from .link import Link, ReplyTimeout, TransportClosed
 from .messages import Command, Op, Reply
 from .operation import Operation
-from .status import Fault, Identity, State, Status, steps_tuple
+from .status import Fault, Identity, State, Status, TimeBase, steps_tuple
 
 HOST_PROTOCOL_VERSION = 1
 
@@ -175,6 +175,11 @@ class HostDriver:
         return self.status()
 
     # --- time ----------------------------------------------------------------------------
+
+    @property
+    def time_base(self) -> TimeBase:
+        """Which clock `now_s` is on: the link's (see `drivers.status.TimeBase`)."""
+        return self.link.time_base
 
     def now_s(self) -> float:
         """The driver's clock: rig time for the simulator, wall time for hardware."""

@@ -13,6 +13,10 @@ from collections.abc import Callable, Sequence
 from typing import Final, Generic, Protocol, TypeVar
 
 from .messages import Command, FrameError, Reply
+from .status import TimeBase
+
+HOST_TIME = TimeBase("host", 1.0)
+"""The time base of every link that times with the host's wall clock (serial, CAN)."""
 
 
 class ReplyTimeout(Exception):
@@ -50,6 +54,11 @@ class Link(Protocol):
         """Send the emergency stop now, bypassing any lock held by `transact`; never raises."""
         ...
 
+    @property
+    def time_base(self) -> TimeBase:
+        """Which clock `now_s` and `sleep` are on (see `drivers.status.TimeBase`)."""
+        ...
+
     def now_s(self) -> float: ...
 
     def sleep(self, duration_s: float) -> None: ...
@@ -59,6 +68,8 @@ class Link(Protocol):
 
 class WallClock:
     """The clock of a link to real hardware (or to a firmware simulator on a port): wall time."""
+
+    time_base: TimeBase = HOST_TIME
 
     def __init__(self) -> None:
         self._t0 = time.monotonic()

@@ -81,6 +81,29 @@ class Identity:
 
 
 @dataclass(frozen=True)
+class TimeBase:
+    """Which clock a driver's times are on: `now_s()`, `sleep()`, `Status.time_s` and
+    every `timeout_s` given to it.
+
+    `source` is "rig" when the driver's clock is the rig's own (the in-process
+    simulator, whose clock may run faster than the wall) and "host" when it is
+    the host's wall clock (serial and CAN: the device's clock is not on the
+    wire). `rig_per_wall` is rig seconds per wall second: 1.0 for hardware and
+    the real-time simulator, 10.0 for `sim:10`, `math.inf` for `sim:inf`
+    (moves complete as soon as they are waited on).
+    """
+
+    source: str  # "rig" or "host"
+    rig_per_wall: float
+
+    def __post_init__(self) -> None:
+        if self.source not in ("rig", "host"):
+            raise ValueError(f"time base source must be 'rig' or 'host', got {self.source!r}")
+        if not self.rig_per_wall > 0:
+            raise ValueError(f"rig_per_wall must be positive, got {self.rig_per_wall!r}")
+
+
+@dataclass(frozen=True)
 class Status:
     """One status report.
 

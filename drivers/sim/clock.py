@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from typing import Protocol
 
+from ..status import TimeBase
+
 
 class Clock(Protocol):
     """Seconds of rig time; `sleep` waits that many seconds of rig time."""
+
+    @property
+    def time_base(self) -> TimeBase:
+        """TimeBase("rig", rig seconds per wall second)."""
+        ...
 
     def now_s(self) -> float: ...
 
@@ -24,6 +32,10 @@ class ScaledClock:
         self.scale = scale
         self._t0 = time.monotonic()
 
+    @property
+    def time_base(self) -> TimeBase:
+        return TimeBase("rig", self.scale)
+
     def now_s(self) -> float:
         return (time.monotonic() - self._t0) * self.scale
 
@@ -38,6 +50,10 @@ class VirtualClock:
     def __init__(self) -> None:
         self._t = 0.0
         self._lock = threading.Lock()
+
+    @property
+    def time_base(self) -> TimeBase:
+        return TimeBase("rig", math.inf)
 
     def now_s(self) -> float:
         return self._t

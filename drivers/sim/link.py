@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ..link import ReplyTimeout
 from ..messages import Command, Nak, Reply
+from ..status import TimeBase
 from .clock import Clock
 from .device import DeviceCore
 
@@ -47,6 +48,11 @@ class SimLink:
     def send_estop(self) -> None:
         if not self.device.link_faults.link_dead:
             self.device.estop()
+
+    @property
+    def time_base(self) -> TimeBase:
+        """The rig's own clock: the simulator's, at its speed-up."""
+        return self.clock.time_base
 
     def now_s(self) -> float:
         return self.clock.now_s()
