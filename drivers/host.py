@@ -41,20 +41,117 @@ _NAK_TEXT = {
 }
 
 
+class _SharedState:
+    """Everything the caller's threads and the heartbeat thread share, behind one lock.
+
+    Every read and every write is one of these methods, each a short critical
+    section under `_lock` with no I/O in it, so `HostDriver.estop()` never
+    waits for a transaction in progress. (Transactions on the link are
+    serialised separately, by `HostDriver._io_lock`.)
+
+    A link failure is permanent (reconnect). Which error a call raises after
+    one depends only on which path saw it first, never on the thread:
+
+    - seen by a call of the Driver API (from any thread): that call raised the
+      original typed error; every later call raises DriverFailed;
+    - seen first by the heartbeat: it is kept for the caller. The next Driver
+      API call raises the original typed error (LinkLost, DriverTimeout,
+      CorruptLink), once; every later call raises DriverFailed. The heartbeat
+      never takes that report, whatever it runs into afterwards.
+
+    A device fault (or the host's e-stop) latches until `reset_fault()`.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._link_failure: DriverError | None = None
+        self._kept_for_caller = False  # the heartbeat saw the failure; the caller not yet
+        self._device_fault: DriverError | None = None
+        self._last_tx_s = time.monotonic()
+        self._heartbeat_enabled = True
+
+    # --- the link failure --------------------------------------------------------------
+
+    def latch_link_failure(self, error: DriverError, *, by_heartbeat: bool) -> DriverError:
+        """Record `error` unless a failure is latched already; returns the error to raise."""
+        with self._lock:
+            if self._link_failure is None:
+                self._link_failure = error
+                self._kept_for_caller = by_heartbeat
+            return error
+
+    def link_error(self, *, by_heartbeat: bool) -> DriverError | None:
+        """None while the link is sound; otherwise the error this call must raise."""
+        with self._lock:
+            failure = self._link_failure
+            if failure is None:
+                return None
+            if self._kept_for_caller and not by_heartbeat:
+                self._kept_for_caller = False
+                return failure
+        return DriverFailed(f"refused, nothing sent: the link failed earlier: {failure}")
+
+    def link_failed(self) -> bool:
+        with self._lock:
+            return self._link_failure is not None
+
+    # --- the device fault --------------------------------------------------------------
+
+    def latch_device_fault(self, error: DriverError) -> None:
+        """Latch `error` unless a device fault is latched already (the first one stays)."""
+        with self._lock:
+            if self._device_fault is None:
+                self._device_fault = error
+
+    def device_fault(self) -> DriverError | None:
+        with self._lock:
+            return self._device_fault
+
+    def clear_device_fault(self) -> None:
+        with self._lock:
+            self._device_fault = None
+
+    # --- the heartbeat -----------------------------------------------------------------
+
+    def note_traffic(self) -> None:
+        """A command was answered: the device's watchdog has been fed."""
+        with self._lock:
+            self._last_tx_s = time.monotonic()
+
+    def quiet_for_s(self) -> float:
+        """Wall seconds since the device last answered a command."""
+        with self._lock:
+            return time.monotonic() - self._last_tx_s
+
+    @property
+    def heartbeat_enabled(self) -> bool:
+        with self._lock:
+            return self._heartbeat_enabled
+
+    @heartbeat_enabled.setter
+    def heartbeat_enabled(self, enabled: bool) -> None:
+        with self._lock:
+            self._heartbeat_enabled = enabled
+
+
 class HostDriver:
-    """Connects to a CTS controller through a Link and speaks the Driver API (see base.Driver)."""
+    """Connects to a CTS controller through a Link and speaks the Driver API (see base.Driver).
+
+    Threads: the caller may use one driver from several threads; a wired link
+    adds the heartbeat thread. Commands go out one at a time (`_io_lock`);
+    the state they share is one `_SharedState`. A link failure the heartbeat
+    sees first reaches the caller's next call once, as its original typed
+    error; later calls get DriverFailed (see `_SharedState`). `estop()` takes
+    neither the link's turn nor a long lock: it is sent at once.
+    """
 
     def __init__(self, link: Link, rig: Rig, poll_s: float = 0.02) -> None:
         self.link = link
         self.rig = rig
         self.poll_s = poll_s
         self.identity: Identity | None = None
-        self.heartbeat_enabled = True  # a test switches it off to simulate a frozen host
-        self._lock = threading.RLock()
-        self._link_failure: DriverError | None = None  # permanent: reconnect
-        self._failure_reported = False  # False while only the heartbeat thread has seen it
-        self._device_fault: DriverError | None = None  # cleared by reset_fault()
-        self._last_tx_s = time.monotonic()
+        self._io_lock = threading.RLock()  # one transaction on the link at a time
+        self._state = _SharedState()
         self._closing = threading.Event()
         self._heartbeat: threading.Thread | None = None
         limits = [
@@ -92,10 +189,19 @@ class HostDriver:
             self._heartbeat.start()
         return identity
 
+    @property
+    def heartbeat_enabled(self) -> bool:
+        """False makes the heartbeat thread send nothing: a test's frozen host."""
+        return self._state.heartbeat_enabled
+
+    @heartbeat_enabled.setter
+    def heartbeat_enabled(self, enabled: bool) -> None:
+        self._state.heartbeat_enabled = enabled
+
     def close(self) -> None:
         """Stop a running move, stop the heartbeat, close the link. Never raises."""
         self._closing.set()
-        if self._link_failure is None:
+        if not self._state.link_failed():
             try:
                 status = self._transact(Command(Op.STATUS)).status
                 if status is not None and status.moving:
@@ -119,12 +225,13 @@ class HostDriver:
 
     def status(self) -> Status:
         """One status report; device faults are data here (see `raise_for_fault`)."""
-        reply = self._transact(Command(Op.STATUS))
-        if reply.status is None:
-            raise DeviceFault(f"{self.link.name} sent no status")
-        status = reply.status
-        if status.state in (State.FAULT, State.ESTOP) and self._device_fault is None:
-            self._device_fault = self._fault_error(status)
+        with self._io_lock:  # latched in the same turn, so a reset_fault() cannot interleave
+            reply = self._transact(Command(Op.STATUS))
+            if reply.status is None:
+                raise DeviceFault(f"{self.link.name} sent no status")
+            status = reply.status
+            if status.state in (State.FAULT, State.ESTOP):
+                self._state.latch_device_fault(self._fault_error(status))
         return status
 
     def raise_for_fault(self, status: Status) -> None:
@@ -136,15 +243,17 @@ class HostDriver:
 
     def home(self) -> Operation:
         """Reference the step counts on the potentiometers (nothing moves)."""
-        self._refuse_if_failed()
-        self._expect_ack(self._transact(Command(Op.HOME)), "home")
+        with self._io_lock:
+            self._refuse_if_failed()
+            self._expect_ack(self._transact(Command(Op.HOME)), "home")
         return Operation(self, "home", None)
 
     def move_to(self, target: StepTargets) -> Operation:
         """Start a synchronised straight-line move to absolute step targets."""
-        self._refuse_if_failed()
-        steps = self._checked_target(target)
-        self._expect_ack(self._transact(Command(Op.MOVE, steps)), "move")
+        with self._io_lock:
+            self._refuse_if_failed()
+            steps = self._checked_target(target)
+            self._expect_ack(self._transact(Command(Op.MOVE, steps)), "move")
         return Operation(self, "move", steps)
 
     def stop(self, timeout_s: float = 60.0) -> Status:
@@ -162,17 +271,15 @@ class HostDriver:
 
     def estop(self) -> None:
         """Emergency stop: sent at once on the wire's real-time path; latches the driver."""
-        self.link.send_estop()
-        if self._device_fault is None:
-            self._device_fault = MotionAborted("emergency stop sent by the host")
+        self.link.send_estop()  # first, and without waiting for the link's turn
+        self._state.latch_device_fault(MotionAborted("emergency stop sent by the host"))
 
     def reset_fault(self) -> Status:
         """Clear a device fault or e-stop once its cause is gone; returns the new status."""
-        if self._link_failure is not None:
-            raise DriverFailed(f"link failed earlier ({self._link_failure}); reconnect")
-        self._expect_ack(self._transact(Command(Op.RESET)), "reset")
-        self._device_fault = None
-        return self.status()
+        with self._io_lock:
+            self._expect_ack(self._transact(Command(Op.RESET)), "reset")
+            self._state.clear_device_fault()
+            return self.status()
 
     # --- time ----------------------------------------------------------------------------
 
@@ -192,9 +299,10 @@ class HostDriver:
     # --- internals -----------------------------------------------------------------------
 
     def _refuse_if_failed(self) -> None:
-        if self._link_failure is not None:
-            raise self._latched_link_error()
-        failure = self._device_fault
+        error = self._state.link_error(by_heartbeat=False)
+        if error is not None:
+            raise error
+        failure = self._state.device_fault()
         if failure is not None:
             raise DriverFailed(f"refused, nothing sent: the driver is latched after: {failure}")
 
@@ -216,17 +324,22 @@ class HostDriver:
             text = _NAK_TEXT.get(name, f"refused ({name})")
             raise CommandRefused(f"{what} refused by the device: {text}", name)
 
-    def _transact(self, command: Command) -> Reply:
-        with self._lock:
-            if self._link_failure is not None:  # checked under the lock: another thread
-                raise self._latched_link_error()  # may have failed while this one waited
+    def _transact(self, command: Command, *, by_heartbeat: bool = False) -> Reply:
+        """One command on the link, in turn. `by_heartbeat` only from the heartbeat thread's
+        loop: it decides who gets a link failure's report (see `_SharedState`)."""
+        with self._io_lock:
+            # Checked in turn: the link may have failed while this call waited for it.
+            error = self._state.link_error(by_heartbeat=by_heartbeat)
+            if error is not None:
+                raise error
             try:
                 reply = self.link.transact(command)
             except TransportClosed as exc:
-                raise self._fail(LinkLost(f"link to {self.link.name} lost: {exc}")) from None
+                lost = LinkLost(f"link to {self.link.name} lost: {exc}")
+                raise self._fail(lost, by_heartbeat) from None
             except ReplyTimeout as exc:
-                raise self._fail(self._classify_timeout(command, exc)) from None
-            self._last_tx_s = time.monotonic()
+                raise self._fail(self._classify_timeout(command, exc), by_heartbeat) from None
+            self._state.note_traffic()
             return reply
 
     def _classify_timeout(self, command: Command, exc: ReplyTimeout) -> DriverError:
@@ -244,18 +357,9 @@ class HostDriver:
             return LinkLost(f"{self.link.name} went silent ({op} unanswered); e-stopped")
         return DriverTimeout(f"{op}: no reply from {self.link.name} after retries; e-stopped")
 
-    def _latched_link_error(self) -> DriverError:
-        """A failure only the heartbeat thread saw, once, to the caller; then DriverFailed."""
-        assert self._link_failure is not None
-        if not self._failure_reported and threading.current_thread() is not self._heartbeat:
-            self._failure_reported = True
-            return self._link_failure
-        return DriverFailed(f"refused, nothing sent: the link failed earlier: {self._link_failure}")
-
-    def _fail(self, error: DriverError) -> DriverError:
-        if self._link_failure is None:
-            self._link_failure = error
-            self._failure_reported = threading.current_thread() is not self._heartbeat
+    def _fail(self, error: DriverError, by_heartbeat: bool) -> DriverError:
+        """Latch a link failure (the movers are e-stopped next); returns the error to raise."""
+        self._state.latch_link_failure(error, by_heartbeat=by_heartbeat)
         try:
             self.link.send_estop()
         except Exception:
@@ -283,11 +387,11 @@ class HostDriver:
         period = self.link.heartbeat_period_s
         assert period is not None
         while not self._closing.wait(period / 2):
-            if not self.heartbeat_enabled or self._link_failure is not None:
+            if not self._state.heartbeat_enabled or self._state.link_failed():
                 continue
-            if time.monotonic() - self._last_tx_s < period:
+            if self._state.quiet_for_s() < period:
                 continue  # other traffic already fed the device's watchdog
             try:
-                self._transact(Command(Op.HEARTBEAT))
+                self._transact(Command(Op.HEARTBEAT), by_heartbeat=True)
             except DriverError:
-                return  # latched; the next call from the caller raises it
+                return  # latched and kept for the caller: its next call raises it

@@ -179,7 +179,7 @@ def test_a_link_loss_seen_first_by_the_heartbeat_reaches_the_caller_once(kind):
     try:
         mark = len(rigged.sent)
         rigged.device.link_faults.lose_link_after_commands = 0
-        wait_until(lambda: rigged.driver._link_failure is not None, what="heartbeat failure")
+        wait_until(lambda: rigged.driver._state.link_failed(), what="heartbeat failure")
         with pytest.raises(LinkLost):
             rigged.driver.status()
         with pytest.raises(DriverFailed):
