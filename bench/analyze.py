@@ -4,7 +4,7 @@ Run: python bench/analyze.py
 Targets (issue 7): at most 2 s, at least 2x faster than the plain way in the same run
 (mcap's reader, json.loads per message, DataFrames built from the dicts), under 500 MB.
 
-The log is written synthetically with campaign.log_writer.LogWriter and the real
+The log is written synthetically with campaign.log.writer.LogWriter and the real
 channels: 1000 points of a one-hour campaign, 50 Hz potentiometer samples while
 moving and settling (180,000 samples, each with its /cts/pose message as the
 runner writes them), one move command and one decision per point, the run
@@ -26,8 +26,8 @@ import pandas as pd
 from mcap.reader import make_reader
 
 from campaign.analysis import load
-from campaign.log_channels import COMMAND, POINT, POSE_TRANSFORM, SAMPLE
-from campaign.log_writer import LogWriter
+from campaign.log.channels import COMMAND, POINT, POSE_TRANSFORM, SAMPLE
+from campaign.log.writer import LogWriter
 from schemas.rig import load_rig_file
 
 HOUR_S = 3600.0

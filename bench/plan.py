@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from campaign.inputs import open_inputs
-from campaign.plan import plan_matrix
-from campaign.plan_output import duration
+from campaign.planning.inputs import open_inputs
+from campaign.planning.output import duration
+from campaign.planning.plan import plan_matrix
 
 GRID_MATRIX = """\
 campaign: bench-10k

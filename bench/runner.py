@@ -21,13 +21,13 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from campaign.approach import Approach
-from campaign.inputs import Inputs, open_inputs
-from campaign.log_channels import SAMPLE, encode_sample
-from campaign.log_writer import LogWriter
-from campaign.operator import AutoOperator
-from campaign.plan import plan_matrix
-from campaign.session import RunOptions, Session
+from campaign.log.channels import SAMPLE, encode_sample
+from campaign.log.writer import LogWriter
+from campaign.planning.approach import Approach
+from campaign.planning.inputs import Inputs, open_inputs
+from campaign.planning.plan import plan_matrix
+from campaign.runner.operator import AutoOperator
+from campaign.runner.session import RunOptions, Session
 from cts_core.rig import Axes
 from drivers.host import HostDriver
 from drivers.sim.local import sim_link

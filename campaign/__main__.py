@@ -1,3 +1,3 @@
-from .cli import main
+from campaign.cli import main
 
 main()

@@ -9,12 +9,7 @@ from cts_core.rig import Rig
 
 from .errors import InvalidDriverSpec
 from .host import HostDriver
-
-DRIVER_HELP = (
-    "sim (default), sim:SCALE (clock SCALE times faster), sim:inf (no waiting), "
-    "serial:PORT (device path or pyserial URL, e.g. socket://127.0.0.1:7000), "
-    "can:INTERFACE:CHANNEL (any python-can interface, e.g. can:socketcan:can0)"
-)
+from .spec_help import DRIVER_HELP
 
 
 @dataclass(frozen=True)

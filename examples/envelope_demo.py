@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from campaign.envelope_plot import PlannedPoints, plot_envelope
+from campaign.planning.envelope_plot import PlannedPoints, plot_envelope
 from cts_core import check_movers, inverse
 from cts_core.paths import check_plan
 from cts_core.scene import scene_for

@@ -9,11 +9,11 @@ from pathlib import Path
 
 from runner_support import ScriptedOperator, write_matrix
 
-from campaign import cli_run
+from campaign.cli import run as cli_run
 from campaign.errors import RunFailed
-from campaign.inputs import open_inputs
-from campaign.log_channels import POINT, SAMPLE
-from campaign.log_writer import LogWriter
+from campaign.log.channels import POINT, SAMPLE
+from campaign.log.writer import LogWriter
+from campaign.planning.inputs import open_inputs
 from drivers.host import HostDriver
 from drivers.sim.adc import AdcParams
 from drivers.sim.local import sim_link

@@ -6,11 +6,11 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from campaign.inputs import Inputs, open_inputs
-from campaign.log_writer import LogWriter
-from campaign.operator import Answer, Decision, Recovery
-from campaign.plan import plan_matrix
-from campaign.session import Outcome, RunOptions, Session
+from campaign.log.writer import LogWriter
+from campaign.planning.inputs import Inputs, open_inputs
+from campaign.planning.plan import plan_matrix
+from campaign.runner.operator import Answer, Decision, Recovery
+from campaign.runner.session import Outcome, RunOptions, Session
 from drivers.host import HostDriver
 from drivers.sim.local import sim_link
 from drivers.sim.model import SimParams

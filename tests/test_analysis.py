@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from campaign.analysis import AnalysisError, load, summarize
 from campaign.analysis.stats import error_stats, final_mask
 from campaign.cli import main
-from campaign.log_reader import read_log
+from campaign.log.reader import read_log
 from schemas.rig import load_rig
 
 FIELDS = ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")
@@ -288,7 +288,7 @@ def test_final_mask_is_the_last_measured_acceptance_of_each_point(rows):
 def test_plan_is_rebuilt_when_the_csvs_sit_in_a_sub_folder(tmp_path):
     from campaign.analysis.context import rebuild
     from campaign.cli import main
-    from campaign.log_reader import read_log
+    from campaign.log.reader import read_log
 
     (tmp_path / "traj").mkdir()
     (tmp_path / "traj" / "drop.csv").write_text("x_mm,y_mm,alpha_deg\n30,-20,0\n40,-30,-1\n")

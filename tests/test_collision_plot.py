@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from campaign.envelope_plot import PlannedPoints, plot_envelope, reachable_mask
+from campaign.planning.envelope_plot import PlannedPoints, plot_envelope, reachable_mask
 from cts_core import check_movers, forward
 from schemas.rig import load_rig
 

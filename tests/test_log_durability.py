@@ -7,9 +7,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
-from campaign.log_channels import POINT, SAMPLE
-from campaign.log_reader import read_log
-from campaign.log_writer import LogWriter
+from campaign.log.channels import POINT, SAMPLE
+from campaign.log.reader import read_log
+from campaign.log.writer import LogWriter
 
 
 def sample(i):
@@ -117,7 +117,7 @@ def test_samples_reach_the_disk_within_the_flush_interval(tmp_path):
     mm=st.tuples(*[st.floats(-1e4, 1e4)] * 3),
 )
 def test_fast_sample_encoding_equals_json(run, index, attempt, phase, counts, mm):
-    from campaign.log_channels import encode_sample
+    from campaign.log.channels import encode_sample
 
     expected = {"run": run, "index": index, "attempt": attempt, "phase": phase,
                 "dx_counts": counts[0], "dyf_counts": counts[1], "dym_counts": counts[2],
@@ -126,7 +126,7 @@ def test_fast_sample_encoding_equals_json(run, index, attempt, phase, counts, mm
 
 
 def test_fast_sample_encoding_refuses_nan():
-    from campaign.log_channels import encode_sample
+    from campaign.log.channels import encode_sample
 
     with pytest.raises(ValueError):
         encode_sample("R", 1, 1, "move", (0, 0, 0), (float("nan"), 0.0, 0.0))
@@ -141,7 +141,7 @@ def test_fast_sample_encoding_refuses_nan():
 def test_fast_pose_encoding_is_a_foxglove_frame_transform(t, x, y, alpha):
     import math
 
-    from campaign.log_channels import encode_pose
+    from campaign.log.channels import encode_pose
 
     half = math.radians(alpha) / 2
     assert json.loads(encode_pose(t, x, y, alpha)) == {
@@ -165,7 +165,7 @@ def test_a_log_cut_inside_its_closing_magic_is_not_finished(written, tmp_path):
 
 @pytest.mark.parametrize("size", [0, 3, 7])
 def test_a_log_killed_while_being_created_reads_as_empty(tmp_path, size):
-    from campaign.log_reader import MAGIC
+    from campaign.log.reader import MAGIC
 
     path = tmp_path / "new.mcap"
     path.write_bytes(MAGIC[:size])

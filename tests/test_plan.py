@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from campaign.cli import main
-from campaign.inputs import open_inputs
-from campaign.plan import plan_matrix
+from campaign.planning.inputs import open_inputs
+from campaign.planning.plan import plan_matrix
 from cts_core import inverse
 from cts_core.motion import sync_profile
 from schemas.expand import load_matrix

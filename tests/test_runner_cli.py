@@ -15,7 +15,7 @@ from mcap.reader import make_reader
 from runner_support import MATRIX, POINTS, write_matrix
 
 from campaign.cli import main
-from campaign.log_reader import read_log
+from campaign.log.reader import read_log
 
 REPO = Path(__file__).parent.parent
 

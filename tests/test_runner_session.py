@@ -10,10 +10,10 @@ import math
 import pytest
 from runner_support import POINTS, QuietDisplay, ScriptedOperator, sim_session
 
-from campaign.approach import Approach
-from campaign.log_reader import read_log
-from campaign.operator import AutoOperator
-from campaign.session import RunOptions
+from campaign.log.reader import read_log
+from campaign.planning.approach import Approach
+from campaign.runner.operator import AutoOperator
+from campaign.runner.session import RunOptions
 from drivers.sim.faults import StallAt, SwitchAt
 from drivers.status import State
 

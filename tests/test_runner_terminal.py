@@ -9,7 +9,7 @@ import time
 
 from runner_support import write_matrix
 
-from campaign.log_reader import read_log
+from campaign.log.reader import read_log
 
 
 class Terminal:

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from campaign.safety import check_move
 from cts_core import inverse
+from cts_core.gate import check_move
 from schemas.rig import load_rig
 
 RIG = load_rig("ttp")

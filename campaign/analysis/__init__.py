@@ -6,7 +6,7 @@ data.points, data.samples, data.events   # pandas DataFrames
 summary = summarize(data)
 """
 
-from .load import AnalysisError, CampaignData, LogInfo, load
-from .stats import Summary, summarize
+from campaign.analysis.load import AnalysisError, CampaignData, LogInfo, load
+from campaign.analysis.stats import Summary, summarize
 
 __all__ = ["AnalysisError", "CampaignData", "LogInfo", "Summary", "load", "summarize"]

@@ -3,7 +3,7 @@
 Every log carries the run matrix (`matrix/<file>`), the rig file (`rig/<file>`)
 and the trajectory CSVs (`csv/<path relative to the matrix>`) exactly as read. Written side by side
 into a scratch folder they load as they did for `cts run`, and
-`campaign.plan.plan_matrix` (deterministic) gives back each point's tolerance
+`campaign.planning.plan.plan_matrix` (deterministic) gives back each point's tolerance
 and the estimated move and settle times.
 """
 
@@ -13,14 +13,13 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from campaign.log.reader import RawLog
+from campaign.planning.plan import Plan, plan_matrix
 from cts_core.errors import CtsCoreError
 from cts_core.rig import Rig
 from schemas.expand import load_matrix
 from schemas.rig import load_rig_file
 from schemas.source import SourceError
-
-from ..log_reader import RawLog
-from ..plan import Plan, plan_matrix
 
 
 @dataclass(frozen=True)

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .load import CampaignData
-from .plots import plot_errors, plot_traces, plot_xy
-from .report import write_report
-from .stats import Summary, final_mask
+from campaign.analysis.load import CampaignData
+from campaign.analysis.plots import plot_errors, plot_traces, plot_xy
+from campaign.analysis.report import write_report
+from campaign.analysis.stats import Summary, final_mask
 
 POINT_KEYS = ("session", "log_time_ns", "t_s", "run", "index", "repeat", "point", "attempt",
               "decision", "mach", "pressure_bar", "theta_deg")  # fmt: skip

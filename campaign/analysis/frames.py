@@ -2,7 +2,7 @@
 
 Each topic's payloads are joined into newline-delimited JSON and parsed once by
 pyarrow's JSON reader with an explicit Arrow schema derived from the channel's
-JSON Schema (campaign.log_channels), so the column types do not depend on what
+JSON Schema (campaign.log.channels), so the column types do not depend on what
 the first messages happen to hold, and a field an older log lacks is null.
 Nested objects (commanded, measured, error) become `<object>_<field>` columns.
 """
@@ -17,7 +17,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.json as pa_json
 
-from ..log_channels import Channel
+from campaign.log.channels import Channel
 
 LogMessages = list[tuple[int, bytes]]  # (log_time_ns, JSON payload), as RawLog holds them
 _SCALARS = {"number": pa.float64(), "integer": pa.int64(), "string": pa.string(),

@@ -5,7 +5,7 @@ the one it continues (metadata `cts.resumes`). The logs given are put in
 campaign order (by their first message's time), every earlier log that one of
 them names but that was not given is reported, and logs of different
 campaigns are refused. Logs cut off by a crash are read up to their last
-complete record (campaign.log_reader).
+complete record (campaign.log.reader).
 """
 
 from __future__ import annotations
@@ -17,13 +17,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from campaign.analysis.context import Context, rebuild
+from campaign.analysis.frames import to_frame
+from campaign.log.channels import COMMAND, CONDITIONS, EVENT, POINT, SAMPLE, Channel
+from campaign.log.reader import LogFormatError, RawLog, read_log
+from campaign.planning.plan import Plan
 from cts_core.rig import Rig
-
-from ..log_channels import COMMAND, CONDITIONS, EVENT, POINT, SAMPLE, Channel
-from ..log_reader import LogFormatError, RawLog, read_log
-from ..plan import Plan
-from .context import Context, rebuild
-from .frames import to_frame
 
 AXES = ("dx", "dyf", "dym")
 POSE = ("x_mm", "y_mm", "alpha_deg")

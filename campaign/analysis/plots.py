@@ -9,20 +9,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only, never a window
-
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 
+from campaign.planning.envelope_plot import (
+    draw_fixed_parts,  # the test section and parent, drawn one way only
+)
 from cts_core.rig import Rig
 from cts_core.scene import scene_for
-
-from ..envelope_plot import draw_fixed_parts  # the test section and parent, drawn one way only
 
 _AXIS_COLOURS = {"dx": "#1f77b4", "dyf": "#ff7f0e", "dym": "#2ca02c"}
 _BAD = "#d62728"
@@ -64,7 +61,8 @@ def plot_errors(final: pd.DataFrame, outside: np.ndarray, out_png: Path, title: 
     n = np.arange(1, len(final) + 1)
     runs = final["run"].tolist()
     tol_pos, tol_alpha = _tolerances(final)
-    fig, axes = plt.subplots(5, 1, figsize=(12, 13), dpi=100, sharex=True)
+    fig = Figure(figsize=(12, 13), dpi=100)  # savefig renders with Agg: no pyplot
+    axes = fig.subplots(5, 1, sharex=True)
     panels = [
         ("error_position_mm", "position error\nhypot(x, y) [mm]", np.zeros_like(tol_pos), tol_pos,
          "tolerance (position)"),
@@ -100,7 +98,6 @@ def plot_errors(final: pd.DataFrame, outside: np.ndarray, out_png: Path, title: 
                  f"{int(outside.sum())} outside tolerance", fontsize=11)  # fmt: skip
     fig.tight_layout()
     fig.savefig(out_png)
-    plt.close(fig)
     return out_png
 
 
@@ -118,8 +115,8 @@ def plot_xy(final: pd.DataFrame, outside: np.ndarray, rig: Rig | None, out_png: 
             title: str) -> Path:  # fmt: skip
     """Commanded and measured P_M over the test section and parent, error vectors magnified;
     beside it the error plane (x error against y error) with the tolerance circles."""
-    fig, (ax, err) = plt.subplots(1, 2, figsize=(15, 5.6), dpi=100,
-                                  gridspec_kw={"width_ratios": [2.1, 1]})  # fmt: skip
+    fig = Figure(figsize=(15, 5.6), dpi=100)  # savefig renders with Agg: no pyplot
+    ax, err = fig.subplots(1, 2, gridspec_kw={"width_ratios": [2.1, 1]})
     cx, cy = final["commanded_x_mm"].to_numpy(float), final["commanded_y_mm"].to_numpy(float)
     mx, my = final["measured_x_mm"].to_numpy(float), final["measured_y_mm"].to_numpy(float)
     if rig is not None:
@@ -160,7 +157,6 @@ def plot_xy(final: pd.DataFrame, outside: np.ndarray, rig: Rig | None, out_png: 
     fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     fig.savefig(out_png, bbox_inches="tight")
-    plt.close(fig)
     return out_png
 
 
@@ -191,7 +187,8 @@ def plot_traces(samples: pd.DataFrame, row: pd.Series, out_png: Path, title: str
     mover targets; below, the settle phase as the deviation from the target."""
     same = [samples[k] == row[k] for k in ("session", "run", "index", "attempt")]
     mine = samples[same[0] & same[1] & same[2] & same[3]]
-    fig, (top, low) = plt.subplots(2, 1, figsize=(12, 8), dpi=100, sharex=True)
+    fig = Figure(figsize=(12, 8), dpi=100)  # savefig renders with Agg: no pyplot
+    top, low = fig.subplots(2, 1, sharex=True)
     if len(mine) == 0:
         top.text(0.5, 0.5, "no samples of this attempt in the log", ha="center",
                  transform=top.transAxes)  # fmt: skip
@@ -230,5 +227,4 @@ def plot_traces(samples: pd.DataFrame, row: pd.Series, out_png: Path, title: str
     fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     fig.savefig(out_png)
-    plt.close(fig)
     return out_png

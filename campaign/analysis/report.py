@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from .stats import Summary
-from .tables import TextTable, all_tables, headline
+from campaign.analysis.stats import Summary
+from campaign.analysis.tables import TextTable, all_tables, headline
 
 MAX_POINT_ROWS = 2000  # the full table is in points.csv; a page this long is still usable
 _STYLE = """

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .load import CampaignData, LogInfo
+from campaign.analysis.load import CampaignData, LogInfo
 
 ERROR_QUANTITIES = ("dx_mm", "dyf_mm", "dym_mm", "x_mm", "y_mm", "alpha_deg", "position_mm")
 MEASURED = ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..plan_output import duration
-from .stats import Summary
+from campaign.analysis.stats import Summary
+from campaign.planning.output import duration
 
 _LABELS = {"dx_mm": "dx [mm]", "dyf_mm": "dyf [mm]", "dym_mm": "dym [mm]", "x_mm": "x [mm]",
            "y_mm": "y [mm]", "alpha_deg": "alpha [deg]",

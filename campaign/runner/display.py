@@ -9,9 +9,9 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
-from .measurement import PointResult
-from .plan import PlannedPoint
-from .plan_output import duration
+from campaign.planning.output import duration
+from campaign.planning.plan import PlannedPoint
+from campaign.runner.measurement import PointResult
 
 Movers3 = tuple[float, float, float]
 

@@ -12,8 +12,8 @@ import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .log_channels import POINT
-from .log_reader import LogFormatError, RawLog, read_log
+from campaign.log.channels import POINT
+from campaign.log.reader import LogFormatError, RawLog, read_log
 
 FINAL_DECISIONS = ("accepted", "skipped")
 MAX_CHAIN = 100

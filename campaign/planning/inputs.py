@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from campaign.errors import InvalidInput
 from cts_core.rig import Rig
 from schemas.expand import ExpandedMatrix, check_conditions, load_matrix
 from schemas.rig import RigFile, load_rig_file
@@ -19,7 +20,6 @@ class Inputs:
 
     matrix: ExpandedMatrix
     rig: Rig
-    rig_spec: RigFile
     rig_path: Path
     rig_text: str
 
@@ -41,7 +41,7 @@ def open_inputs(matrix_path: Path, rig_option: str | None) -> Inputs:
     problems = check_conditions(matrix, rig)
     if problems:
         raise SourceError(problems)
-    return Inputs(matrix=matrix, rig=rig, rig_spec=spec, rig_path=path, rig_text=text)
+    return Inputs(matrix=matrix, rig=rig, rig_path=path, rig_text=text)
 
 
 def _rig_from_matrix(matrix: ExpandedMatrix) -> tuple[RigFile, Path, str]:
@@ -51,3 +51,11 @@ def _rig_from_matrix(matrix: ExpandedMatrix) -> tuple[RigFile, Path, str]:
         # Point at the matrix's `rig:` line too, so the user knows who asked for it.
         where = Problem(str(matrix.file), 0, 0, f"rig '{matrix.rig}' named by this matrix")
         raise SourceError([where, *exc.problems]) from None
+
+
+def open_inputs_or_exit(matrix_path: Path, rig_option: str | None) -> Inputs:
+    """`open_inputs` for a command: every problem as FILE:LINE:COLUMN, exit 2."""
+    try:
+        return open_inputs(matrix_path, rig_option)
+    except SourceError as exc:
+        raise InvalidInput(str(exc)) from None

@@ -3,19 +3,18 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.markup import escape
 from rich.table import Table
 
-from . import output
-from .analysis import AnalysisError, load, summarize
-from .analysis.export import points_table, write_all
-from .analysis.tables import TextTable, all_tables, headline
-from .app import app
-from .cli_matrix import Format
-from .errors import InvalidInput
+from campaign import output
+from campaign.cli.options import Format
+from campaign.errors import InvalidInput
+
+if TYPE_CHECKING:
+    from campaign.analysis.tables import TextTable
 
 
 def _rich(t: TextTable) -> Table | str:
@@ -32,7 +31,6 @@ def _rich(t: TextTable) -> Table | str:
     return table
 
 
-@app.command()
 def analyze(
     logs: Annotated[
         list[Path],
@@ -49,6 +47,11 @@ def analyze(
     ] = Format.table,
 ) -> None:  # fmt: skip
     """Summarise a campaign: points, errors, tolerance, repeatability, times against the plan."""
+    # pandas and pyarrow load here, for this command only.
+    from campaign.analysis import AnalysisError, load, summarize
+    from campaign.analysis.export import points_table, write_all
+    from campaign.analysis.tables import all_tables, headline
+
     try:
         data = load(logs)
     except AnalysisError as exc:

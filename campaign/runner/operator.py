@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Protocol, TextIO
 
-from .measurement import PointResult
+from campaign.runner.measurement import PointResult
 
 
 class Decision(StrEnum):

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
+from cts_core.rig import AXIS_NAMES
+
 _NUMBER = {"type": "number"}
 _INT = {"type": "integer"}
 _TEXT = {"type": "string"}
@@ -68,7 +70,8 @@ POINT = Channel(
             "note": _TEXT,
             "operator": _TEXT,
             "reason": _TEXT,
-            "move_s": _NUMBER,
+            "move_s": _NUMBER,  # the attempt's motion on the driver's clock (cts.time_base)
+            "wall_s": _NUMBER,  # the attempt on the host's clock, operator waits excluded
             "settle_s": _NUMBER,
         },
         ["run", "index", "attempt", "decision", "mach", "pressure_bar", "theta_deg",
@@ -86,8 +89,8 @@ SAMPLE = Channel(
             "index": _INT,
             "attempt": _INT,
             "phase": {"enum": ["move", "settle", "idle"]},
-            **{f"{a}_counts": _NUMBER for a in ("dx", "dyf", "dym")},
-            **{f"{a}_mm": _NUMBER for a in ("dx", "dyf", "dym")},
+            **{f"{a}_counts": _NUMBER for a in AXIS_NAMES},
+            **{f"{a}_mm": _NUMBER for a in AXIS_NAMES},
         },
         ["run", "index", "attempt", "phase", "dx_counts", "dyf_counts", "dym_counts",
          "dx_mm", "dyf_mm", "dym_mm"],
@@ -142,14 +145,30 @@ COMMAND = Channel(
     "/cts/command",
     "cts.Command",
     _object(
-        "A command sent to the CTS driver",
+        "One leg of the route as commanded, written when it ended",
         {
             "kind": _TEXT,
+            "purpose": {
+                "enum": [
+                    "park",
+                    "point",
+                    "approach",
+                    "overshoot",
+                    "backoff",
+                    "detour",
+                    "theta-change",
+                ]
+            },
+            "seq": _INT,
             "run": _TEXT,
             "index": _INT,
             "attempt": _INT,
-            **{f"{a}_steps": _INT for a in ("dx", "dyf", "dym")},
-            **{f"{a}_mm": _NUMBER for a in ("dx", "dyf", "dym")},
+            **{f"{a}_steps": _INT for a in AXIS_NAMES},
+            **{f"from_{a}_steps": _INT for a in AXIS_NAMES},
+            "planned_move_s": _NUMBER,
+            "move_s": _NUMBER,
+            "wall_s": _NUMBER,
+            "outcome": {"enum": ["done", "interrupted"]},
         },
         ["kind"],
     ),

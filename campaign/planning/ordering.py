@@ -15,6 +15,8 @@ from itertools import pairwise
 import numpy as np
 
 from cts_core.motion import move_time_s
+from cts_core.rig import Rig
+from schemas.expand import ExpandedMatrix
 
 
 def cost_matrix(
@@ -94,3 +96,42 @@ def shortest_order(
     route = [i - 1 for i in path[1:]]
     written = list(range(k))
     return route if route_cost(cost, route) < route_cost(cost, written) else written
+
+
+def shortest_sequence(
+    matrix: ExpandedMatrix, rig: Rig, targets_mm: np.ndarray, ok: np.ndarray
+) -> list[int]:
+    """`--order shortest`: the visiting sequence, indices into the expanded points.
+
+    Written order of runs; within each run one pass is reordered from where the
+    previous run ended (park after a theta change), and every pass follows it.
+    """
+    points = matrix.points
+    v, a = np.array(rig.speed_limits_mm_s), np.array(rig.accel_limits_mm_s2)
+    targets = targets_mm
+    park = np.array(rig.park_mm)
+    sequence: list[int] = []
+    start = 0
+    position = park
+    previous_theta: float | None = None
+    for run in matrix.runs:
+        run_idx = list(range(start, start + len(run.points)))
+        start += len(run.points)
+        if run.theta_deg != previous_theta:
+            position = park
+        previous_theta = run.theta_deg
+        per_pass = len(run.points) // run.repeat
+        first = run_idx[:per_pass]
+        reachable = [i for i in first if ok[i]]
+        best = shortest_order(position, targets[reachable], v, a)
+        offsets = [
+            i - run_idx[0] for i in [reachable[k] for k in best] + [i for i in first if not ok[i]]
+        ]
+        sequence += [
+            run_idx[0] + rep * per_pass + off for rep in range(run.repeat) for off in offsets
+        ]
+        kept = [i for i in sequence[-len(run_idx) :] if ok[i]]
+        if kept:
+            position = targets[kept[-1]]
+    assert sorted(sequence) == list(range(len(points)))
+    return sequence

@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from cts_core.errors import CtsCoreError
+from campaign import output
+from campaign.cli.common import open_rig
+from campaign.cli.options import JsonOption, RigOption
+from campaign.errors import InvalidInput
 
-from . import output
-from .app import JsonOption, RigOption, app, open_rig
-from .errors import InvalidInput
-from .poses import PoseSolution, solve_fk, solve_ik
+if TYPE_CHECKING:
+    from campaign.planning.poses import PoseSolution
 
 
 def _print_solution(title: str, sol: PoseSolution, as_json: bool) -> None:
@@ -47,7 +48,6 @@ def _print_solution(title: str, sol: PoseSolution, as_json: bool) -> None:
     output.stdout.print(output.key_value_table(f"{title} on rig '{sol.rig}'", rows))
 
 
-@app.command()
 def ik(
     x: Annotated[float, typer.Option("--x", help="P_M x in the model frame, mm.")],
     y: Annotated[float, typer.Option("--y", help="P_M y in the model frame, mm.")],
@@ -57,6 +57,9 @@ def ik(
     as_json: JsonOption = False,
 ) -> None:
     """Inverse kinematics: mover displacements and steps for a model pose."""
+    from campaign.planning.poses import solve_ik
+    from cts_core.errors import CtsCoreError
+
     the_rig = open_rig(rig)
     try:
         sol = solve_ik(the_rig, x, y, alpha, theta)
@@ -65,7 +68,6 @@ def ik(
     _print_solution("Inverse kinematics", sol, as_json)
 
 
-@app.command()
 def fk(
     dx: Annotated[float, typer.Option("--dx", help="X mover displacement, mm.")],
     dyf: Annotated[float, typer.Option("--dyf", help="Fixed Y mover displacement, mm.")],
@@ -75,6 +77,9 @@ def fk(
     as_json: JsonOption = False,
 ) -> None:
     """Forward kinematics: model pose for mover displacements."""
+    from campaign.planning.poses import solve_fk
+    from cts_core.errors import CtsCoreError
+
     the_rig = open_rig(rig)
     try:
         sol = solve_fk(the_rig, dx, dyf, dym, theta)

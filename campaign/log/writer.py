@@ -8,7 +8,7 @@ Durability, the reason this is more than `mcap.writer.Writer`:
   (1 s): every write checks the clock, and the runner calls `flush()` before
   it blocks (waiting for the operator).
 - After a crash (even kill -9) the file has no summary or footer, which the
-  standard MCAP readers refuse; `campaign.log_reader` reads it record by record
+  standard MCAP readers refuse; `campaign.log.reader` reads it record by record
   up to the last complete chunk. At most the samples of the last second are lost.
 """
 
@@ -24,8 +24,8 @@ from typing import Any, BinaryIO
 
 from mcap.writer import CompressionType, Writer
 
-from . import __version__
-from .log_channels import ALL_CHANNELS, EVENT, FOXGLOVE_LEVEL, FOXGLOVE_LOG, Channel
+from campaign import __version__
+from campaign.log.channels import ALL_CHANNELS, EVENT, FOXGLOVE_LEVEL, FOXGLOVE_LOG, Channel
 
 PROFILE = "cts"
 _ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode

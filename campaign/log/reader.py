@@ -138,7 +138,7 @@ class _Walker:
                 raise struct.error("chunk CRC mismatch")
             self.records(memoryview(data), 0, len(data), inner=True)
         elif op == _OP_SCHEMA:
-            pass  # the schemas are the ones in campaign.log_channels
+            pass  # the schemas are the ones in campaign.log.channels
         elif op == _OP_CHANNEL:
             channel_id, _schema = c.u16(), c.u16()
             topic = c.text()

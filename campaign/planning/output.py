@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 
 from rich.markup import escape
 from rich.table import Table
 
-from .plan import Plan
+from campaign.planning.plan import Plan
+from drivers.status import TimeBase
 
 CSV_COLUMNS = (
     "run", "index", "repeat", "mach", "pressure_bar", "theta_deg", "x_mm", "y_mm", "alpha_deg",
@@ -27,6 +29,21 @@ def duration(seconds: float) -> str:
     if minutes:
         return f"{minutes} min {secs:02d} s"
     return f"{seconds:.1f} s"
+
+
+def wall_time_s(rig_s: float, time_base: TimeBase) -> float:
+    """Rig seconds as the wall seconds they take (a scaled simulator runs faster)."""
+    scale = time_base.rig_per_wall
+    return 0.0 if math.isinf(scale) else rig_s / scale
+
+
+def estimate(rig_s: float, time_base: TimeBase) -> str:
+    """A time to go for the operator: wall time, with the rig's own where they differ."""
+    if time_base.rig_per_wall == 1.0:
+        return duration(rig_s)
+    scale = time_base.rig_per_wall
+    speed = "no waiting" if math.isinf(scale) else f"{scale:g}x"
+    return f"{duration(wall_time_s(rig_s, time_base))} ({duration(rig_s)} of rig time at {speed})"
 
 
 def plan_csv(plan: Plan) -> str:

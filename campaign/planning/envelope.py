@@ -6,10 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
+from campaign.planning.envelope_plot import PlannedPoints, plot_envelope
+from campaign.planning.plan import Plan, PlannedPoint
 from cts_core.rig import Rig
-
-from .envelope_plot import PlannedPoints, plot_envelope
-from .plan import Plan, PlannedPoint
 
 
 def _groups_by_theta(plan: Plan) -> dict[float, list[list[PlannedPoint]]]:

@@ -7,62 +7,34 @@ import signal
 import sys
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from cts_core.motion import move_time_one_s
-from cts_core.rig import Rig
-from cts_core.steps import movers_to_steps
-from drivers.errors import DriverError, InvalidDriverSpec
-from drivers.host import HostDriver
-from drivers.sim.model import SimParams
-from drivers.status import Status
-from drivers.uri import DRIVER_HELP, make_driver, parse_driver_spec
+from campaign import output
+from campaign.cli.common import open_rig
+from campaign.cli.options import DriverOption, JsonOption, RigOption, SimFirmwareOption
+from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
 
-from . import output
-from .app import JsonOption, RigOption, app, open_rig
-from .errors import InvalidInput, RunFailed, SafetyRefusal
-from .safety import check_move
-
-DriverOption = Annotated[str, typer.Option("--driver", help=DRIVER_HELP)]
-SimFirmwareOption = Annotated[
-    bool,
-    typer.Option(
-        "--sim-firmware",
-        help="With --driver can:virtual:CHANNEL: run the CAN firmware simulator in this process.",
-    ),
-]
-HOME_TIMEOUT_S = 10.0
-
-
-@contextmanager
-def in_process_can_firmware(spec: str, rig: Rig) -> Iterator[None]:
-    """`--sim-firmware`: the CAN firmware simulator on `can:virtual:CHANNEL`, in this process."""
-    try:
-        parsed = parse_driver_spec(spec)
-    except InvalidDriverSpec as exc:
-        raise InvalidInput(str(exc)) from None
-    if parsed.kind != "can" or parsed.interface != "virtual" or not parsed.channel:
-        raise InvalidInput("--sim-firmware needs --driver can:virtual:CHANNEL")
-    from drivers.can.firmware import CanFirmwareServer
-    from drivers.sim.clock import ScaledClock
-    from drivers.sim.local import sim_device
-
-    device = sim_device(
-        rig, ScaledClock(1.0), SimParams(initial_mm=rig.park_mm), heartbeat_timeout_s=0.5
-    )
-    with CanFirmwareServer(device, "virtual", parsed.channel):
-        yield
+if TYPE_CHECKING:
+    from cts_core.kinematics import Movers3
+    from cts_core.rig import Rig
+    from drivers.host import HostDriver
+    from drivers.status import Status
 
 
 @contextmanager
 def connected(spec: str, rig: Rig, sim_firmware: bool = False) -> Iterator[HostDriver]:
     """A connected driver for `--driver`; every driver failure becomes one stderr line."""
+    from drivers.errors import DriverError, InvalidDriverSpec
+    from drivers.uri import make_driver, parse_driver_spec
+
     try:
         parsed = parse_driver_spec(spec)
     except InvalidDriverSpec as exc:
         raise InvalidInput(str(exc)) from None
+    from campaign.runner.sim_firmware import in_process_can_firmware
+
     with ExitStack() as stack:
         if sim_firmware:
             stack.enter_context(in_process_can_firmware(spec, rig))
@@ -78,16 +50,15 @@ def connected(spec: str, rig: Rig, sim_firmware: bool = False) -> Iterator[HostD
             raise RunFailed(f"{spec}: {exc}") from None
 
 
-def check_jog(
-    rig: Rig, start_mm: tuple[float, float, float], target_mm: tuple[float, float, float],
-    theta_deg: float,
-) -> None:  # fmt: skip
+def check_jog(rig: Rig, start_mm: Movers3, target_mm: Movers3, theta_deg: float) -> None:
     """The guard every operator move passes before anything is sent.
 
     The same gate as the campaign runner's: workspace limits, then the whole
     straight path from where the movers are, proven clear of the collision
-    envelope (campaign.safety). Raises SafetyRefusal naming the reason.
+    envelope (cts_core.gate). Raises SafetyRefusal naming the reason.
     """
+    from cts_core.gate import check_move
+
     check = check_move(rig, start_mm, target_mm, theta_deg)
     if not check.ok:
         reason = check.reason.removeprefix("move target refused: ")
@@ -95,9 +66,10 @@ def check_jog(
 
 
 def _status_json(rig: Rig, st: Status) -> dict[str, object]:
+    from cts_core.rig import AXIS_NAMES as names
+
     steps = (int(st.steps.dx_steps), int(st.steps.dyf_steps), int(st.steps.dym_steps))
     pots = (st.pot_counts.dx, st.pot_counts.dyf, st.pot_counts.dym)
-    names = ("dx", "dyf", "dym")
     return {
         "rig": rig.name,
         "state": st.state.name,
@@ -113,13 +85,15 @@ def _status_json(rig: Rig, st: Status) -> dict[str, object]:
 
 
 def _print_status(title: str, rig: Rig, st: Status, as_json: bool) -> None:
+    from cts_core.rig import AXIS_NAMES
+
     d = _status_json(rig, st)
     if as_json:
         output.print_json(d)
         return
     f = output.fmt
     rows = [("state", str(d["state"]), ""), ("fault", str(d["fault"]), str(d["fault_axis"] or ""))]
-    for n in ("dx", "dyf", "dym"):
+    for n in AXIS_NAMES:
         rows.append((f"{n} steps", str(d[f"{n}_steps"]), f"= {f(d[f'{n}_mm'])} mm"))  # type: ignore[arg-type]
         rows.append(
             (f"{n} potentiometer", str(d[f"{n}_pot_counts"]), f"counts = {f(d[f'{n}_pot_mm'])} mm")  # type: ignore[arg-type]
@@ -129,7 +103,6 @@ def _print_status(title: str, rig: Rig, st: Status, as_json: bool) -> None:
     output.stdout.print(output.key_value_table(f"{title} ({rig.name})", rows))
 
 
-@app.command()
 def status(
     driver: DriverOption = "sim",
     rig: RigOption = "ttp",
@@ -142,7 +115,6 @@ def status(
         _print_status("Status", the_rig, drv.status(), as_json)
 
 
-@app.command()
 def home(
     driver: DriverOption = "sim",
     rig: RigOption = "ttp",
@@ -150,12 +122,13 @@ def home(
     as_json: JsonOption = False,
 ) -> None:
     """Reference the step counts on the potentiometers (nothing moves)."""
+    from drivers.timeouts import HOME_TIMEOUT_S
+
     the_rig = open_rig(rig)
     with connected(driver, the_rig, sim_firmware) as drv:
         _print_status("Referenced", the_rig, drv.home().wait(HOME_TIMEOUT_S), as_json)
 
 
-@app.command()
 def jog(
     dx: Annotated[float, typer.Option("--dx", help="Relative X mover move, mm.")] = 0.0,
     dyf: Annotated[float, typer.Option("--dyf", help="Relative fixed Y mover move, mm.")] = 0.0,
@@ -172,6 +145,10 @@ def jog(
     as_json: JsonOption = False,
 ) -> None:
     """Move the movers by a relative amount, checked against the rig's limits first."""
+    from cts_core.motion import move_time_one_s
+    from cts_core.steps import movers_to_steps
+    from drivers.timeouts import HOME_TIMEOUT_S, move_timeout_s
+
     deltas = (dx, dyf, dym)
     if not all(math.isfinite(v) for v in deltas):
         raise InvalidInput("refused, nothing moved: --dx, --dyf and --dym must be finite")
@@ -183,15 +160,14 @@ def jog(
         if current.state.name == "UNREFERENCED":
             raise RunFailed("the movers are not referenced: run `cts home` or add --home")
         start_mm = current.steps_mm(the_rig)
-        target_mm = tuple(s + d for s, d in zip(start_mm, deltas, strict=True))
-        check_jog(the_rig, start_mm, target_mm, theta)  # type: ignore[arg-type]
-        target = movers_to_steps(target_mm, the_rig.steps_per_mm)  # type: ignore[arg-type]
+        target_mm = (start_mm[0] + dx, start_mm[1] + dyf, start_mm[2] + dym)
+        check_jog(the_rig, start_mm, target_mm, theta)
+        target = movers_to_steps(target_mm, the_rig.steps_per_mm)
         duration_s = move_time_one_s(deltas, the_rig.speed_limits_mm_s, the_rig.accel_limits_mm_s2)
-        final = drv.move_to(target).wait(timeout_s=2.0 * duration_s + 5.0)
+        final = drv.move_to(target).wait(timeout_s=move_timeout_s(duration_s))
         _print_status("Jogged", the_rig, final, as_json)
 
 
-@app.command("firmware-sim")
 def firmware_sim(
     serial: Annotated[
         bool, typer.Option("--serial", help="Serve on a pseudo-terminal; prints its path first.")
@@ -217,8 +193,10 @@ def firmware_sim(
         raise InvalidInput("--heartbeat-timeout-s must be a positive number")
     if tcp is not None and not 0 < tcp < 65536:
         raise InvalidInput(f"--tcp {tcp}: not a TCP port")
+    from drivers.errors import DriverError
     from drivers.sim.clock import ScaledClock
     from drivers.sim.local import sim_device
+    from drivers.sim.model import SimParams
 
     the_rig = open_rig(rig)
     device = sim_device(
@@ -253,7 +231,7 @@ def _interrupt_on_signals() -> None:
     signal.signal(signal.SIGTERM, interrupt)
 
 
-def _start_firmware(device, serial: bool, tcp: int | None, can_bus: str | None):
+def _start_firmware(device: Any, serial: bool, tcp: int | None, can_bus: str | None) -> Any:
     if serial:
         from drivers.serial.servers import PtyServer
 

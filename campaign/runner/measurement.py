@@ -6,10 +6,9 @@ import math
 import statistics
 from dataclasses import dataclass
 
+from campaign.planning.plan import PlannedPoint
 from cts_core.kinematics import forward
 from cts_core.rig import Rig
-
-from .plan import PlannedPoint
 
 
 @dataclass(frozen=True)
@@ -41,7 +40,8 @@ class PointResult:
     commanded: PoseMovers
     measured: PoseMovers | None  # None when the pose of the measured movers has no solution
     in_tolerance: bool
-    move_s: float
+    move_s: float  # the attempt's motion on the driver's clock
+    wall_s: float  # the attempt on the host's clock, moves and settling
     settle_s: float
     samples: int
 
@@ -84,6 +84,7 @@ def evaluate(
     attempt: int,
     samples_mm: list[tuple[float, float, float]],
     move_s: float,
+    wall_s: float,
     settle_s: float,
 ) -> PointResult:
     """In tolerance when the position error (Euclidean, x and y) and the alpha error are
@@ -104,6 +105,7 @@ def evaluate(
         measured=measured,
         in_tolerance=ok,
         move_s=move_s,
+        wall_s=wall_s,
         settle_s=settle_s,
         samples=len(samples_mm),
     )

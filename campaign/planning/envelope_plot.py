@@ -12,14 +12,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only, never a window
-
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Polygon, Rectangle
 
@@ -199,7 +195,8 @@ def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str
     s = scene.model.section
     q = np.asarray(plan.movers_mm, dtype=np.float64).reshape(-1, 3)
     refused = np.asarray(plan.refused, dtype=bool).reshape(-1)
-    fig, ax = plt.subplots(figsize=(13, 6.5), dpi=110)
+    fig = Figure(figsize=(13, 6.5), dpi=110)  # savefig renders with Agg: no pyplot
+    ax = fig.subplots()
     xlim = (s.upstream_x_mm - 60, s.downstream_x_mm + 260)
     ylim = (s.floor_y_mm - 40, s.ceiling_y_mm + s.upper_wall_thickness_mm + 110)
     _draw_reachable(ax, rig, plan.theta_deg, xlim, ylim)
@@ -294,5 +291,4 @@ def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str
     ax.grid(True, color="0.9", linewidth=0.5, zorder=0)
     out = Path(out_png)
     fig.savefig(out, bbox_inches="tight")
-    plt.close(fig)
     return out

@@ -1,81 +1,30 @@
-"""`cts validate`, `cts plan` and `cts schema`: run matrices before any hardware."""
+"""`cts validate`, `cts plan`, `cts envelope` and `cts schema`: run matrices before any hardware."""
 
 from __future__ import annotations
 
 import json
-from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from cts_core.errors import CtsCoreError
-from schemas.matrix_schema import run_matrix_schema
-from schemas.source import Problem, SourceError
-
-from . import output
-from .app import app
-from .envelope import draw_plan
-from .errors import InvalidInput, SafetyRefusal
-from .inputs import Inputs, open_inputs
-from .plan import Plan, plan_matrix
-from .plan_output import duration, plan_csv, plan_summary, plan_tables
-
-MatrixArg = Annotated[Path, typer.Argument(help="Run-matrix YAML file.", show_default=False)]
-MatrixRigOption = Annotated[
-    str | None,
-    typer.Option("--rig", help="Rig name or file; default: the matrix's own rig, else ttp."),
-]
-
-
-class Format(StrEnum):
-    table = "table"
-    csv = "csv"
-    json = "json"
-
-
-class OrderChoice(StrEnum):
-    as_written = "as-written"
-    shortest = "shortest"
-
-
-def _open(matrix: Path, rig: str | None) -> Inputs:
-    try:
-        return open_inputs(matrix, rig)
-    except SourceError as exc:
-        raise InvalidInput(str(exc)) from None
-
-
-def _plan(inputs: Inputs, order: str) -> Plan:
-    try:
-        return plan_matrix(inputs.matrix, inputs.rig, order)
-    except CtsCoreError as exc:  # e.g. a rig without a collision envelope
-        raise InvalidInput(f"{inputs.rig_path}: {exc}") from None
-
-
-def refusal_problems(plan: Plan, file: Path) -> list[Problem]:
-    """Each refused point as a FILE:LINE:COLUMN problem at the place it was written."""
-    problems = [Problem(str(file), 0, 0, problem) for problem in plan.park_problems]
-    for p in plan.points:
-        if p.ok:
-            continue
-        m = p.point
-        pose = f"x_mm={m.x_mm:g}, y_mm={m.y_mm:g}, alpha_deg={m.alpha_deg:g}"
-        problems.append(
-            m.origin.problem(f"run {m.run} point {m.index} ({pose}) refused: {p.reason}")
-        )
-    return problems
+from campaign import output
+from campaign.cli.common import open_matrix
+from campaign.cli.options import Format, MatrixArg, MatrixRigOption, OrderChoice, OrderOption
+from campaign.errors import InvalidInput, SafetyRefusal
 
 
 def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
-@app.command()
 def validate(matrix: MatrixArg, rig: MatrixRigOption = None) -> None:
     """Check a run matrix: format, ranges, and that the rig can reach every pose."""
-    inputs = _open(matrix, rig)
-    plan = _plan(inputs, "as-written")
+    from campaign.planning.output import duration
+    from campaign.planning.plan import plan_or_exit, refusal_problems
+
+    inputs = open_matrix(matrix, rig)
+    plan = plan_or_exit(inputs, OrderChoice.as_written.value)
     problems = refusal_problems(plan, matrix)
     if problems:
         raise InvalidInput("\n".join(str(p) for p in problems))
@@ -87,23 +36,18 @@ def validate(matrix: MatrixArg, rig: MatrixRigOption = None) -> None:
     )
 
 
-@app.command()
 def plan(
     matrix: MatrixArg,
     rig: MatrixRigOption = None,
     fmt: Annotated[Format, typer.Option("--format", help="Output format.")] = Format.table,
-    order: Annotated[
-        OrderChoice,
-        typer.Option(
-            "--order",
-            help="as-written keeps the approach order; shortest reorders "
-            "points within each run to cut move time.",
-        ),
-    ] = OrderChoice.as_written,
+    order: OrderOption = OrderChoice.as_written,
 ) -> None:
     """Dry run: every point with its mover targets, move time and status. No hardware."""
-    inputs = _open(matrix, rig)
-    result = _plan(inputs, order.value)
+    from campaign.planning.output import plan_csv, plan_summary, plan_tables
+    from campaign.planning.plan import plan_or_exit
+
+    inputs = open_matrix(matrix, rig)
+    result = plan_or_exit(inputs, order.value)
     if fmt is Format.json:
         output.print_json(result.as_json())
     elif fmt is Format.csv:
@@ -125,15 +69,17 @@ def plan(
         )
 
 
-@app.command()
 def envelope(
     matrix: MatrixArg,
     png: Annotated[Path, typer.Option("--png", help="PNG to write; other thetas get -theta<deg>.")],
     rig: MatrixRigOption = None,
 ) -> None:
     """Draw the test section, parent, the store at every planned point and the paths."""
-    inputs = _open(matrix, rig)
-    result = _plan(inputs, "as-written")
+    from campaign.planning.envelope import draw_plan  # matplotlib loads here, for this command
+    from campaign.planning.plan import plan_or_exit
+
+    inputs = open_matrix(matrix, rig)
+    result = plan_or_exit(inputs, OrderChoice.as_written.value)
     try:
         png.parent.mkdir(parents=True, exist_ok=True)
         written = draw_plan(inputs.rig, result, png)
@@ -147,7 +93,8 @@ def envelope(
         )
 
 
-@app.command()
 def schema() -> None:
     """Print the run-matrix JSON Schema (for editors with the YAML language server)."""
+    from schemas.matrix_schema import run_matrix_schema
+
     output.stdout.file.write(json.dumps(run_matrix_schema(), indent=2) + "\n")

@@ -1,23 +1,14 @@
-"""The `cts` command line. Commands stay thin: they parse, call a module, print.
+"""The `cts` command line. Commands stay thin: they parse, call a room of `campaign`, print.
 
-Each group of commands lives in its own `cli_*` module and registers itself on
-`campaign.app.app` when imported here.
+`app.build_app` registers every command; `main` is the entry point.
 """
 
 from __future__ import annotations
 
 import sys
 
-from . import (  # noqa: F401  (registers commands)
-    cli_analyze,
-    cli_hardware,
-    cli_kinematics,
-    cli_matrix,
-    cli_run,
-    output,
-)
-from .app import app
-from .errors import EXIT_FAILED, CliFailure
+from campaign import output
+from campaign.errors import EXIT_FAILED, CliFailure
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -25,8 +16,10 @@ def main(argv: list[str] | None = None) -> None:
 
     Usage errors (unknown option, bad number) are Typer's own, exit code 2.
     """
+    from campaign.cli.app import build_app
+
     try:
-        app(args=argv, prog_name="cts")
+        build_app()(args=argv, prog_name="cts")
     except CliFailure as exc:
         for line in exc.message.splitlines():
             output.message(f"cts: {line}")

@@ -1,4 +1,12 @@
-"""One session of `cts run`: the rig walked through the plan, point by point, operator in control.
+"""One session of `cts run`: the rig walked along the route, point by point, operator in control.
+
+The session executes the legs of a route (campaign.planning.route) made from
+where the movers really are, with the same function that made the plan. When
+reality departs from it (a repeat, a retry after a fault, a skip, a leg cut
+short), it makes a new route from the movers' real step counts and checks it
+before anything moves. The move gate (cts_core.gate) checks every leg once
+more right before it is sent: the last line of defence, which on a clean
+campaign answers from the route's own checks.
 
 Every operator answer and every outcome is a /cts/point message written
 durably (flushed and fsynced) before the next move starts. Faults and Ctrl-C
@@ -8,27 +16,27 @@ closes both on every path out.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from cts_core.motion import move_time_one_s
-from cts_core.steps import StepTargets, achieved_movers, movers_to_steps
+from campaign.log.channels import CONDITIONS, POINT
+from campaign.log.writer import LogWriter, finite_or_none
+from campaign.planning.approach import Approach
+from campaign.planning.inputs import Inputs
+from campaign.planning.output import estimate, wall_time_s
+from campaign.planning.plan import Plan, PlannedPoint
+from campaign.planning.route import Leg, PointKey, Route, Stops, plan_route
+from campaign.runner.display import Display
+from campaign.runner.execute import Attempt, Executor, Tally
+from campaign.runner.measurement import PointResult, commanded_of, evaluate
+from campaign.runner.operator import Answer, Decision, Operator, Recovery
+from cts_core.gate import MoveGate
 from drivers.base import Driver
 from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
 from drivers.status import State
+from drivers.timeouts import HOME_TIMEOUT_S
 
-from .approach import Approach, nut_target_mm, waypoint
-from .display import Display
-from .execute import Attempt, Executor
-from .inputs import Inputs
-from .log_channels import CONDITIONS, POINT
-from .log_writer import LogWriter, finite_or_none
-from .measurement import PointResult, commanded_of, evaluate
-from .operator import Answer, Decision, Operator, Recovery
-from .plan import Plan, PlannedPoint
-from .safety import MoveGate
-
-HOME_TIMEOUT_S = 300.0
-Movers3 = tuple[float, float, float]
 _UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed)
 
 
@@ -46,6 +54,7 @@ class Outcome:
     repeated: int = 0
     out_of_tolerance_accepted: int = 0
     aborted: bool = False
+    refused: bool = False  # the route from where the movers were was unsafe: nothing moved
     reason: str = ""
 
 
@@ -53,19 +62,22 @@ class Aborted(Exception):
     """The campaign stops here; the reason is logged and shown."""
 
 
+class RouteRefused(Aborted):
+    """The route from where the movers are is unsafe before anything moved."""
+
+
 class UnsafeMove(Exception):
-    """The safety gate refused a move; nothing was sent."""
+    """The route or the safety gate refused a move; nothing was sent."""
 
 
 @dataclass
 class _Progress:
     done: int = 0
     total: int = 0
-    left_s: float = 0.0
     current: PlannedPoint | None = None
     attempt: int = 0
-    theta_deg: float | None = None
-    pending_keys: set[tuple[str, int]] = field(default_factory=set)
+    theta_deg: float | None = None  # the sting tip mounted (None: not yet asked for)
+    run: str | None = None  # the run whose tunnel conditions are set
 
 
 class Session:
@@ -80,6 +92,7 @@ class Session:
         options: RunOptions,
         done: set[tuple[str, int]] | None = None,
         attempts: dict[tuple[str, int], int] | None = None,
+        gate: MoveGate | None = None,
     ) -> None:
         self.inputs = inputs
         self.rig = inputs.rig
@@ -92,27 +105,35 @@ class Session:
         self.attempts = dict(attempts or {})
         self.outcome = Outcome()
         self.options = options
-        self.gate = MoveGate(self.rig)
+        self.gate = gate or MoveGate(self.rig)
         self.executor = Executor(
             driver, self.rig, log, options.sample_hz, options.stall_threshold_mm, display.sample
         )
-        todo = [p for p in plan.points if _key(p) not in self.done]
-        self.progress = _Progress(
-            total=len(todo),
-            left_s=sum(p.move_s + p.point.settle_s for p in todo if p.ok) + plan.park_move_s,
-            pending_keys={_key(p) for p in todo},
-        )
+        # What is left to do, in the plan's visiting order; a point leaves it once decided.
+        self._pending = [p for p in plan.points if p.ok and _key(p) not in self.done]
+        self._planned = {_key(p): p for p in plan.points}
+        self._pending_settle_s = sum(p.point.settle_s for p in self._pending)
+        self.route = Route(legs=())
+        self._left_move_s: list[float] = [0.0]  # move time from leg i of the route to its end
+        self.progress = _Progress(total=len(self._pending))
 
     # --- the whole session ------------------------------------------------------------
 
-    def run(self) -> Outcome:
+    def run(self, announce: Callable[[Session], None] | None = None) -> Outcome:
+        """The whole session; `announce` is called once the route from the real position
+        is made and checked, before anything moves (the banner with the time to go)."""
         try:
             self._prepare()
-            self.gate.prefetch(self._expected_moves())
-            for run_points in _by_run(self.plan.points):
-                self._run(run_points)
-            self._go_park()
+            self._skip_refused()
+            self._reroute(again=False)
+            self._refuse_unsafe_start()
+            if announce is not None:
+                announce(self)
+            self._walk()
             self.log.event("finished", self._summary())
+        except RouteRefused as exc:
+            self.outcome.refused = True
+            self._abort(str(exc))
         except Aborted as exc:
             self._abort(str(exc))
         except DriverError as exc:  # outside a point: referencing, the reset of a fault
@@ -123,6 +144,10 @@ class Session:
             self._abort("second Ctrl-C: aborted by the operator")
         return self.outcome
 
+    def left_s(self) -> float:
+        """Rig time still to come: every leg of the route from here, and every settle."""
+        return self._left_move_s[0] + self._pending_settle_s
+
     def _summary(self) -> str:
         o = self.outcome
         return f"{o.accepted} accepted, {o.skipped} skipped, {o.repeated} repeated"
@@ -131,7 +156,7 @@ class Session:
         self.outcome.aborted = True
         self.outcome.reason = reason
         current = self.progress.current
-        if current is not None and _key(current) in self.progress.pending_keys:
+        if current is not None and _key(current) not in self.done:
             self._decide(current, self.progress.attempt, Answer(Decision.ABORTED, reason), None)
         self.log.event("aborted", reason, "error")
 
@@ -150,58 +175,111 @@ class Session:
             self.log.event("home", "referencing the movers on the potentiometers")
             self.driver.home().wait(timeout_s=HOME_TIMEOUT_S)
 
-    def _expected_moves(self) -> list[tuple[Movers3, Movers3, float]]:
-        """Every move of the session if nothing goes wrong, as `_point` and `_go_park` make
-        them, so that the gate can check them all in one batch."""
-        rig, approach = self.rig, self.options.approach
-        position = self.executor.position_mm()
-        theta: float | None = None
-        moves: list[tuple[Movers3, Movers3, float]] = []
+    def _skip_refused(self) -> None:
+        """Points the plan refused (only with --skip-unsafe): logged as skipped, never moved to."""
+        for p in self.plan.points:
+            if not p.ok and _key(p) not in self.done:
+                answer = Answer(Decision.SKIPPED, f"refused by the plan: {p.reason}")
+                self._decide(p, self._next_attempt(p), answer, None)
 
-        def go(target_mm: Movers3, steps: StepTargets, t: float) -> None:
-            nonlocal position
-            moves.append((position, target_mm, t))
-            position = achieved_movers(steps, rig.steps_per_mm)  # as Status.steps_mm reads it
+    def _refuse_unsafe_start(self) -> None:
+        """From where the movers are, the route must be as safe as the plan: else nothing moves."""
+        problems = [f"{k[0]} point {k[1]}: {why}" for k, why in self.route.refused.items()]
+        problems += list(self.route.problems)
+        if problems:
+            raise RouteRefused(
+                f"from where the movers are, the route is refused: {problems[0]}; nothing moved"
+            )
 
-        for run_points in _by_run(self.plan.points):
-            pending = [p for p in run_points if p.ok and _key(p) not in self.done]
-            if not pending:
+    # --- the route --------------------------------------------------------------------
+
+    def _reroute(self, again: bool) -> None:
+        """A new route from the movers' real step counts through every pending point.
+
+        `again`: the first pending point is attempted again, so its movers back off
+        first. Every leg is checked (by the shared gate) before anything moves.
+        """
+        stops = Stops.build(
+            keys=[_key(p) for p in self._pending],
+            theta_deg=[p.point.theta_deg for p in self._pending],
+            target_mm=[p.movers_mm for p in self._pending] or [[0.0, 0.0, 0.0]][:0],
+            allowed=[True] * len(self._pending),
+            again=[again and k == 0 for k in range(len(self._pending))],
+        )
+        start = self.executor.position_steps()
+        self.route = plan_route(
+            stops, self.rig, self.options.approach, start, self.progress.theta_deg, self.gate
+        )
+        left = [0.0]
+        for leg in reversed(self.route.legs):
+            left.append(left[-1] + leg.move_s)
+        self._left_move_s = left[::-1]
+
+    def _walk(self) -> None:
+        """Execute the route leg by leg; re-route wherever the movers are not where it starts."""
+        i = 0
+        while i < len(self.route.legs):
+            leg = self.route.legs[i]
+            if leg.start_steps != self.executor.position_steps():
+                self._reroute(again=False)
+                i = 0
                 continue
-            t = pending[0].point.theta_deg
-            if theta is not None and t != theta:
-                go(rig.park_mm, movers_to_steps(rig.park_mm, rig.steps_per_mm), theta)
-            theta = t
-            for p in pending:
-                via = waypoint(approach, position, p.movers_mm, every_axis=False)
-                if via is not None:
-                    go(via, movers_to_steps(via, rig.steps_per_mm), t)
-                nut = nut_target_mm(approach, rig, p.movers_mm)
-                go(p.movers_mm, movers_to_steps(nut, rig.steps_per_mm), t)
-        if theta is not None:
-            go(rig.park_mm, movers_to_steps(rig.park_mm, rig.steps_per_mm), theta)
-        return moves
+            if leg.point is None:
+                self._park_leg(leg, i)
+                i += 1
+                continue
+            planned = self._planned[leg.point]
+            if self.progress.run != planned.point.run:
+                self._set_conditions(planned)
+            self._point(planned)
+            i = self._index_after(_key(planned))
+
+    def _index_after(self, key: PointKey) -> int:
+        """Where the walk goes on after a decided point: after its legs, if the movers are
+        where they end; else a new route from where they are."""
+        legs = self.route.by_point.get(key)
+        if legs and legs[-1].end_steps == self.executor.position_steps():
+            return legs[-1].seq + 1
+        self._reroute(again=False)
+        return 0
+
+    def _legs_for(self, planned: PlannedPoint, attempt: int) -> tuple[tuple[Leg, ...], int]:
+        """The legs of this attempt (a new route when the movers are not where the current
+        one starts the point, or for a repeated attempt) and where they start in the route."""
+        key = _key(planned)
+        legs = self.route.by_point.get(key)
+        if attempt > 1 or not legs or legs[0].start_steps != self.executor.position_steps():
+            self._reroute(again=attempt > 1)
+            legs = self.route.by_point.get(key)
+        if key in self.route.refused or not legs:
+            raise UnsafeMove(self.route.refused.get(key, "no route to this point"))
+        return legs, legs[0].seq
+
+    def _park_leg(self, leg: Leg, i: int) -> None:
+        """To the park position (before a theta change, and at the end), along a checked leg."""
+        what = "for the sting change" if leg.purpose == "theta-change" else "at the end"
+        left = estimate(self._left_move_s[i], self.driver.time_base)
+        self.display.message(f"Moving to the park position {what}; about {left} of moves left.")
+        at = Attempt("park", 0, 0, leg.theta_deg)
+        try:
+            self._move(leg, at, Tally())
+        except (DriverError, UnsafeMove) as exc:
+            self._stop_motion()
+            self.log.event("fault", f"move to park: {exc}", "error")
+            raise Aborted(
+                f"could not reach the park position: {exc}; the movers are stopped"
+            ) from None
+
+    def _move(self, leg: Leg, at: Attempt, tally: Tally) -> None:
+        """One leg, after the gate's last check from the real step counts."""
+        start = self.executor.position_steps()
+        check = self.gate.check(start, leg.end_steps, leg.theta_deg)
+        if start != leg.start_steps or not check.ok:
+            # Never expected on a clean campaign: the route is made from these counts.
+            raise UnsafeMove(check.reason or f"the movers are at {start}, not {leg.start_steps}")
+        self.executor.move(leg, at, tally)
 
     # --- one run: one tunnel condition ------------------------------------------------
-
-    def _run(self, points: list[PlannedPoint]) -> None:
-        pending = [p for p in points if _key(p) not in self.done]
-        for p in pending:
-            if not p.ok:  # only with --skip-unsafe: logged, never moved to
-                self._decide(
-                    p,
-                    self._next_attempt(p),
-                    Answer(Decision.SKIPPED, f"refused by the plan: {p.reason}"),
-                    None,
-                )
-        movable = [p for p in pending if p.ok]
-        if not movable:
-            return
-        theta = self.progress.theta_deg
-        if theta is not None and theta != movable[0].point.theta_deg:
-            self._go_park()  # the sting tip is changed at park, as planned
-        self._set_conditions(movable[0])
-        for planned in movable:
-            self._point(planned)
 
     def _set_conditions(self, first: PlannedPoint) -> None:
         p = first.point
@@ -216,6 +294,7 @@ class Session:
         if not self.operator.set_conditions(instruction):
             raise Aborted(f"the operator aborted at the conditions of run {p.run}")
         self.progress.theta_deg = p.theta_deg
+        self.progress.run = p.run
         self.log.write_durable(
             CONDITIONS,
             {"run": p.run, "mach": p.mach, "pressure_bar": p.pressure_bar, "theta_deg": p.theta_deg,
@@ -244,21 +323,22 @@ class Session:
             break
         self.progress.current = None
         self.progress.done += 1
-        self.progress.left_s -= planned.move_s + planned.point.settle_s
 
     def _attempt(self, planned: PlannedPoint, attempt: int) -> Answer:
         """Move, measure, ask; on a fault or Ctrl-C stop first, then ask what to do."""
         where = f"{planned.point.run} point {planned.point.index}"
+        tally = Tally()
         try:
-            result = self._measure(planned, attempt)
+            result = self._measure(planned, attempt, tally)
         except KeyboardInterrupt:
             self._stop_motion()
             self.log.event("interrupt", f"Ctrl-C at {where}: movers stopped", "warning")
             problem = "Interrupted: the movers are stopped (Ctrl-C again aborts)."
-            return self._after_problem(planned, attempt, problem)
+            return self._after_problem(planned, attempt, problem, tally)
         except UnsafeMove as exc:
             self.log.event("refused", f"{where}: move refused: {exc}", "error")
-            return self._after_problem(planned, attempt, f"MOVE REFUSED: {exc}. Nothing moved.")
+            problem = f"MOVE REFUSED: {exc}. Nothing moved."
+            return self._after_problem(planned, attempt, problem, tally)
         except DriverError as exc:
             self._stop_motion()
             kind = type(exc).__name__
@@ -268,19 +348,21 @@ class Session:
                 # Nothing more can be sent on this link: no question, the campaign stops here.
                 answer = Answer(Decision.ABORTED, f"{problem} Resume the campaign with --resume.")
                 self.display.message(answer.note)
-                self._decide(planned, attempt, answer, None)
+                self._decide(planned, attempt, answer, None, tally)
                 return answer
-            return self._after_problem(planned, attempt, problem)
+            return self._after_problem(planned, attempt, problem, tally)
         self.display.point_measured(result)
         if self.operator.interactive:
             self.log.flush()  # the samples are on disk before we wait for a person
         answer = self.operator.review(result)
         if answer.decision is Decision.ACCEPTED and not result.in_tolerance:
             self.outcome.out_of_tolerance_accepted += 1
-        self._decide(planned, attempt, answer, result)
+        self._decide(planned, attempt, answer, result, tally)
         return answer
 
-    def _after_problem(self, planned: PlannedPoint, attempt: int, problem: str) -> Answer:
+    def _after_problem(
+        self, planned: PlannedPoint, attempt: int, problem: str, tally: Tally
+    ) -> Answer:
         """Retry, skip or abort; retrying or going on first resets the CTS (and homes it)."""
         self.display.message(problem)
         choice = self.operator.recover(problem)
@@ -292,68 +374,35 @@ class Session:
             answer = Answer(Decision.REPEATED, f"retried after: {problem}")
         else:
             answer = Answer(Decision.SKIPPED, problem)
-        self._decide(planned, attempt, answer, None)
+        self._decide(planned, attempt, answer, None, tally)
         return answer
 
-    def _measure(self, planned: PlannedPoint, attempt: int) -> PointResult:
+    def _measure(self, planned: PlannedPoint, attempt: int, tally: Tally) -> PointResult:
         p = planned.point
         at = Attempt(p.run, p.index, attempt, p.theta_deg)
+        started = time.monotonic()
+        legs, first = self._legs_for(planned, attempt)
         self.display.point_started(
-            planned, attempt, self.progress.done + 1, self.progress.total, self.progress.left_s
-        )
-        target = planned.movers_mm
-        approach = self.options.approach
-        spm = self.rig.steps_per_mm
-        start = self.executor.position_mm()
-        via = waypoint(approach, start, target, every_axis=attempt > 1)
-        move_s = 0.0
-        if via is not None:
-            move_s += self._move_to(via, movers_to_steps(via, spm), p.theta_deg, at, start)
-            start = None  # wherever that leg ended
-        nut = nut_target_mm(approach, self.rig, target)
-        move_s += self._move_to(target, movers_to_steps(nut, spm), p.theta_deg, at, start)
+            planned, attempt, self.progress.done + 1, self.progress.total,
+            wall_time_s(self._left_move_s[first] + self._pending_settle_s, self.driver.time_base),
+        )  # fmt: skip
+        for leg in legs:
+            self._move(leg, at, tally)
         samples = self.executor.settle(p.settle_s, at)
-        return evaluate(self.rig, planned, attempt, samples, move_s, p.settle_s)
-
-    def _move_to(
-        self,
-        target_mm: Movers3,
-        target_steps: StepTargets,
-        theta_deg: float,
-        at: Attempt,
-        start: Movers3 | None = None,
-    ) -> float:
-        """One checked move from where the movers are (`start` if just read); returns seconds."""
-        start = start or self.executor.position_mm()
-        check = self.gate.check(start, target_mm, theta_deg)
-        if not check.ok:
-            raise UnsafeMove(check.reason)
-        delta = tuple(t - s for t, s in zip(target_mm, start, strict=True))
-        expected_s = move_time_one_s(delta, self.rig.speed_limits_mm_s, self.rig.accel_limits_mm_s2)
-        return self.executor.move(target_steps, at, expected_s)
-
-    def _go_park(self) -> None:
-        """To the park position (before a theta change, and at the end), along a checked path."""
-        if self.progress.theta_deg is None:
-            return  # nothing moved in this session
-        park = self.rig.park_mm
-        steps = movers_to_steps(park, self.rig.steps_per_mm)
-        self.display.message("Moving to the park position.")
-        at = Attempt("park", 0, 0, self.progress.theta_deg)
-        try:
-            self._move_to(park, steps, self.progress.theta_deg, at)
-        except (DriverError, UnsafeMove) as exc:
-            self._stop_motion()
-            self.log.event("fault", f"move to park: {exc}", "error")
-            raise Aborted(
-                f"could not reach the park position: {exc}; the movers are stopped"
-            ) from None
+        wall_s = time.monotonic() - started
+        return evaluate(self.rig, planned, attempt, samples, tally.move_s, wall_s, p.settle_s)
 
     def _decide(
-        self, planned: PlannedPoint, attempt: int, answer: Answer, result: PointResult | None
+        self,
+        planned: PlannedPoint,
+        attempt: int,
+        answer: Answer,
+        result: PointResult | None,
+        tally: Tally | None = None,
     ) -> None:
         p = planned.point
         error = None if result is None or result.error is None else result.error.as_json()
+        moved = tally or Tally()
         self.log.write_durable(
             POINT,
             {
@@ -365,7 +414,8 @@ class Session:
                 "error": error,
                 "in_tolerance": None if result is None else result.in_tolerance,
                 "note": answer.note, "operator": self.operator.name, "reason": planned.reason,
-                "move_s": 0.0 if result is None else result.move_s,
+                "move_s": moved.move_s,
+                "wall_s": moved.wall_s if result is None else result.wall_s,
                 "settle_s": 0.0 if result is None else result.settle_s,
             },
         )  # fmt: skip
@@ -374,8 +424,11 @@ class Session:
         elif answer.decision is Decision.SKIPPED:
             self.outcome.skipped += 1
         if answer.decision in (Decision.ACCEPTED, Decision.SKIPPED):
-            self.done.add(_key(planned))
-            self.progress.pending_keys.discard(_key(planned))
+            key = _key(planned)
+            self.done.add(key)
+            if planned in self._pending:
+                self._pending.remove(planned)
+                self._pending_settle_s -= p.settle_s
 
     # --- stopping and recovering --------------------------------------------------------
 
@@ -412,12 +465,3 @@ def _measured(result: PointResult | None) -> dict[str, float] | None:
 
 def _finite(values: dict[str, float]) -> dict[str, float | None]:
     return {k: finite_or_none(v) for k, v in values.items()}
-
-
-def _by_run(points: tuple[PlannedPoint, ...]) -> list[list[PlannedPoint]]:
-    groups: list[list[PlannedPoint]] = []
-    for p in points:
-        if not groups or groups[-1][0].point.run != p.point.run:
-            groups.append([])
-        groups[-1].append(p)
-    return groups

@@ -1,10 +1,16 @@
-"""Executing one attempt at one point: move, sample the potentiometers, settle.
+"""Executing the route's legs one at a time: move, sample the potentiometers, settle.
 
 Samples are taken on the driver's clock at `sample_hz` while the movers run and
 while they settle, logged to /cts/samples (raw counts and mm) and /cts/pose, and
 shown live. A mover whose potentiometer stops following its step count by more
 than `stall_threshold_mm` for three samples in a row is a stall: the movers are
 e-stopped at once.
+
+Every leg is timed on two clocks: `move_s` on the driver's clock (the rig's own
+clock where the driver has one: the in-process simulator; the host's otherwise,
+see `Driver.time_base`) and `wall_s` on the host's monotonic clock. Each leg is
+one /cts/command message, written when the leg ends however it ends, with what
+it really moved.
 """
 
 from __future__ import annotations
@@ -14,22 +20,32 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from cts_core.rig import Rig
+from campaign.log.channels import COMMAND, POSE_TRANSFORM, SAMPLE, encode_pose, encode_sample
+from campaign.log.writer import LogWriter
+from campaign.planning.route import Leg
+from campaign.runner.measurement import measured_of
+from cts_core.gate import Steps3
+from cts_core.kinematics import Movers3
+from cts_core.rig import AXIS_NAMES, Rig
 from cts_core.steps import StepTargets
 from drivers.base import Driver
 from drivers.errors import DriverTimeout, Stall
-from drivers.status import Status
+from drivers.status import Status, steps_tuple
+from drivers.timeouts import move_timeout_s
 
-from .log_channels import COMMAND, POSE_TRANSFORM, SAMPLE, encode_pose, encode_sample
-from .log_writer import LogWriter
-from .measurement import measured_of
-
-Movers3 = tuple[float, float, float]
 _CLOCK_EPS_S = 1e-6
 STALL_SAMPLES = 3
 # The pose for Foxglove's 3D panel is derived from the samples: 10 Hz is plenty.
 POSE_PERIOD_S = 0.1  # consecutive samples off by more than the threshold make a stall
 SampleHook = Callable[[str, Movers3], None]
+
+
+@dataclass
+class Tally:
+    """Motion time of one attempt so far, on both clocks (interrupted legs included)."""
+
+    move_s: float = 0.0
+    wall_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -62,9 +78,9 @@ class Executor:
         self._last_phase = ""
         self._off_count = [0, 0, 0]
 
-    def position_mm(self) -> Movers3:
-        """Where the movers are by their step counts (what the next move starts from)."""
-        return self.driver.status().steps_mm(self.rig)
+    def position_steps(self) -> Steps3:
+        """Where the movers are by their step counts (what the next leg starts from)."""
+        return steps_tuple(self.driver.status().steps)
 
     def sample(self, phase: str, at: Attempt) -> tuple[Status, Movers3]:
         status = self.driver.status()
@@ -91,7 +107,7 @@ class Executor:
         """A stall is a potentiometer off its motor's position for STALL_SAMPLES samples
         in a row: one noise spike on an ADC must not e-stop the rig."""
         steps = status.steps_mm(self.rig)
-        for k, (name, s, p) in enumerate(zip(("dx", "dyf", "dym"), steps, pot, strict=True)):
+        for k, (name, s, p) in enumerate(zip(AXIS_NAMES, steps, pot, strict=True)):
             if abs(s - p) <= self.stall_threshold_mm:
                 self._off_count[k] = 0
                 continue
@@ -104,35 +120,54 @@ class Executor:
                     axis=name,
                 )
 
-    def move(self, target: StepTargets, at: Attempt, expected_s: float) -> float:
-        """Run one synchronised move to `target`, sampling; returns its duration in seconds.
+    def move(self, leg: Leg, at: Attempt, tally: Tally) -> None:
+        """Run one leg of the route, sampling; its time goes into `tally` however it ends.
 
-        Raises the driver's typed error if anything stops it; a move that takes
+        Raises the driver's typed error if anything stops it; a leg that takes
         far longer than planned is stopped and raises DriverTimeout.
         """
+        limit_s = move_timeout_s(leg.move_s)
+        self._off_count = [0, 0, 0]
+        start_s, start_wall = self.driver.now_s(), time.monotonic()
+        outcome = "interrupted"
+        try:
+            target = StepTargets(*leg.end_steps)
+            operation = self.driver.move_to(target)
+            while True:
+                status, pot = self.sample("move", at)
+                self._check_following(status, pot)
+                if not status.moving:
+                    break
+                if self.driver.now_s() - start_s > limit_s:
+                    self.driver.stop()
+                    raise DriverTimeout(
+                        f"move took over {limit_s:.1f} s (planned {leg.move_s:.1f} s)"
+                    )
+                self.driver.sleep(self.period_s)
+            operation.wait(timeout_s=limit_s)  # raises the typed error of a fault
+            outcome = "done"
+        finally:
+            move_s = self.driver.now_s() - start_s
+            wall_s = time.monotonic() - start_wall
+            tally.move_s += move_s
+            tally.wall_s += wall_s
+            self._log_command(leg, at, move_s, wall_s, outcome)
+
+    def _log_command(
+        self, leg: Leg, at: Attempt, move_s: float, wall_s: float, outcome: str
+    ) -> None:
+        s, e = leg.start_steps, leg.end_steps
         self.log.write(
             COMMAND,
             {
-                "kind": "move", "run": at.run, "index": at.index, "attempt": at.attempt,
-                "dx_steps": int(target.dx_steps), "dyf_steps": int(target.dyf_steps),
-                "dym_steps": int(target.dym_steps),
+                "kind": "move", "purpose": leg.purpose, "seq": leg.seq, "run": at.run,
+                "index": at.index, "attempt": at.attempt,
+                "dx_steps": e[0], "dyf_steps": e[1], "dym_steps": e[2],
+                "from_dx_steps": s[0], "from_dyf_steps": s[1], "from_dym_steps": s[2],
+                "planned_move_s": leg.move_s, "move_s": move_s, "wall_s": wall_s,
+                "outcome": outcome,
             },
         )  # fmt: skip
-        limit_s = 2.0 * expected_s + 10.0
-        self._off_count = [0, 0, 0]
-        start = self.driver.now_s()
-        operation = self.driver.move_to(target)
-        while True:
-            status, pot = self.sample("move", at)
-            self._check_following(status, pot)
-            if not status.moving:
-                break
-            if self.driver.now_s() - start > limit_s:
-                self.driver.stop()
-                raise DriverTimeout(f"move took over {limit_s:.1f} s (planned {expected_s:.1f} s)")
-            self.driver.sleep(self.period_s)
-        operation.wait(timeout_s=limit_s)  # raises the typed error of a fault
-        return self.driver.now_s() - start
 
     def settle(self, settle_s: float, at: Attempt) -> list[Movers3]:
         """Wait `settle_s`, sampling; at least one sample even for no settle time."""

@@ -1,52 +1,32 @@
-"""`cts run` and `cts demo`: walk the rig through a run matrix, logging everything."""
+"""Starting a campaign: inputs, plan, resume, the log's header, then the session.
+
+`run_campaign` is everything `cts run` does once its options are parsed; it
+raises campaign.errors failures, which the command line turns into exit codes.
+"""
 
 from __future__ import annotations
 
-import getpass
 import os
 import time
 from contextlib import ExitStack
 from dataclasses import dataclass, field
-from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
 
-import typer
-
+from campaign import __version__, output
+from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
+from campaign.log.resume import Prior, ResumeError, describe_changes, read_prior
+from campaign.log.writer import LogWriter, sha256
+from campaign.planning.inputs import Inputs, open_inputs_or_exit
+from campaign.planning.output import estimate
+from campaign.planning.plan import Plan, plan_or_exit, refusal_problems
+from campaign.runner.display import ConsoleDisplay
+from campaign.runner.operator import Operator
+from campaign.runner.session import Outcome, RunOptions, Session
+from campaign.runner.sim_firmware import in_process_can_firmware
 from drivers.errors import DriverError, InvalidDriverSpec
-from drivers.uri import DRIVER_HELP, open_driver
+from drivers.uri import open_driver
 
-from . import __version__, output
-from .app import app
-from .approach import Approach
-from .cli_hardware import SimFirmwareOption, in_process_can_firmware
-from .cli_matrix import MatrixRigOption, OrderChoice, _open, refusal_problems
-from .display import ConsoleDisplay
-from .errors import InvalidInput, RunFailed, SafetyRefusal
-from .inputs import Inputs
-from .log_writer import LogWriter, sha256
-from .operator import AutoOperator, Operator, TerminalOperator
-from .plan import Plan, plan_matrix
-from .plan_output import duration
-from .resume import Prior, ResumeError, describe_changes, read_prior
-from .session import Outcome, RunOptions, Session
-
-DEMO_MATRIX = Path(__file__).parent / "demo" / "quick-demo.yaml"
-
-DriverOption = Annotated[str, typer.Option("--driver", help=DRIVER_HELP)]
-
-
-class ApproachChoice(StrEnum):
-    positive = "positive"
-    negative = "negative"
-    off = "off"
-
-
-APPROACH_DIRECTION = {
-    ApproachChoice.positive: 1,
-    ApproachChoice.negative: -1,
-    ApproachChoice.off: 0,
-}
+DEMO_MATRIX = Path(__file__).resolve().parent.parent / "demo" / "quick-demo.yaml"
 
 
 def default_log_path(campaign: str) -> Path:
@@ -144,7 +124,7 @@ class RunRequest:
     yes: bool = False
     resume: Path | None = None
     skip_unsafe: bool = False
-    order: OrderChoice = OrderChoice.as_written
+    order: str = "as-written"  # or "shortest"
     options: RunOptions = field(default_factory=RunOptions)
     sim_firmware: bool = False  # start the CAN firmware simulator for can:virtual:CHANNEL
 
@@ -152,8 +132,8 @@ class RunRequest:
 def run_campaign(request: RunRequest) -> Outcome:
     """Everything `cts run` does, in order; raises CliFailure subclasses for the exit code."""
     matrix, operator, driver_spec = request.matrix, request.operator, request.driver
-    inputs = _open(matrix, request.rig)
-    plan = plan_matrix(inputs.matrix, inputs.rig, request.order.value)
+    inputs = open_inputs_or_exit(matrix, request.rig)
+    plan = plan_or_exit(inputs, request.order, request.options.approach)
     if plan.park_problems:
         raise SafetyRefusal(f"{plan.park_problems[0]}; nothing moved")
     if plan.refused and not request.skip_unsafe:
@@ -197,18 +177,21 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
             _write_header(
                 log, inputs, plan, operator, driver_spec, who, prior, request.resume, path
             )
-            left = sum(1 for p in plan.points if (p.point.run, p.point.index) not in done)
-            display.message(
-                f"Campaign '{inputs.matrix.campaign}' on rig '{inputs.rig.name}' via "
-                f"{driver_spec}: {left} of {len(plan.points)} points to do, about "
-                f"{duration(plan.total_s)} planned; logging to {path}"
-            )
             log.event("started", f"campaign {inputs.matrix.campaign}, operator {operator.name}")
             session = Session(
                 inputs, plan, driver, log, operator, display, request.options,
                 done=done, attempts=prior.attempts if prior else None,
             )  # fmt: skip
-            outcome = session.run()
+
+            def announce(routed: Session) -> None:
+                display.message(
+                    f"Campaign '{inputs.matrix.campaign}' on rig '{inputs.rig.name}' via "
+                    f"{driver_spec}: {routed.progress.total} of {len(plan.points)} points to "
+                    f"do, about {estimate(routed.left_s(), driver.time_base)} to go; "
+                    f"logging to {path}"
+                )
+
+            outcome = session.run(announce)
     finally:
         display.close()
         driver.close()
@@ -217,66 +200,8 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
         f"{o.accepted} accepted ({o.out_of_tolerance_accepted} out of tolerance), "
         f"{o.skipped} skipped, {o.repeated} repeated; log: {path}"
     )
+    if o.refused:
+        raise SafetyRefusal(o.reason)
     if o.aborted:
         raise RunFailed(f"aborted: {o.reason}; continue with: cts run {matrix} --resume {path}")
     return o
-
-
-@app.command()
-def run(
-    matrix: Annotated[Path, typer.Argument(help="Run-matrix YAML file.", show_default=False)],
-    rig: MatrixRigOption = None,
-    driver: DriverOption = "sim",
-    log: Annotated[
-        Path | None, typer.Option("--log", help="MCAP log to write (never overwritten).")
-    ] = None,
-    operator: Annotated[
-        str | None, typer.Option("--operator", help="Operator name for the log.")
-    ] = None,
-    yes: Annotated[
-        bool,
-        typer.Option("--yes", help="Accept every point automatically (simulation, scripted runs)."),
-    ] = False,
-    resume: Annotated[
-        Path | None, typer.Option("--resume", help="Continue the campaign of this earlier log.")
-    ] = None,
-    skip_unsafe: Annotated[
-        bool,
-        typer.Option(
-            "--skip-unsafe", help="Log refused points as skipped instead of refusing to start."
-        ),
-    ] = False,
-    order: Annotated[
-        OrderChoice, typer.Option("--order", help="Point order within each run.")
-    ] = OrderChoice.as_written,
-    sample_hz: Annotated[
-        float, typer.Option("--sample-hz", min=1.0, max=1000.0, help="Potentiometer sampling rate.")
-    ] = 50.0,
-    approach: Annotated[
-        ApproachChoice,
-        typer.Option(
-            "--approach",
-            help="Backlash compensation: every mover finally approaches its target moving "
-            "positive or negative; off moves straight.",
-        ),
-    ] = ApproachChoice.positive,
-    sim_firmware: SimFirmwareOption = False,
-) -> None:
-    """Walk the CTS through a run matrix, point by point, operator in control."""
-    name = operator or getpass.getuser()
-    who: Operator = AutoOperator() if yes else TerminalOperator(name)
-    options = RunOptions(sample_hz=sample_hz, approach=Approach(APPROACH_DIRECTION[approach]))
-    run_campaign(
-        RunRequest(
-            matrix, rig, driver, log, who, yes, resume, skip_unsafe, order, options, sim_firmware
-        )
-    )
-
-
-@app.command()
-def demo(
-    driver: DriverOption = "sim:20",
-    log: Annotated[Path | None, typer.Option("--log", help="MCAP log to write.")] = None,
-) -> None:
-    """A short campaign on the built-in simulator, accepted automatically (--yes)."""
-    run_campaign(RunRequest(DEMO_MATRIX, None, driver, log, AutoOperator(), yes=True))

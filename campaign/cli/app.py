@@ -1,0 +1,56 @@
+"""The Typer application: every `cts` command registered here, in one place.
+
+The command modules import only Typer and the option types at import time;
+each command imports what it needs when it runs, so `cts ik` never loads
+pandas, matplotlib or the drivers.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from campaign import __version__
+from campaign.cli import analyze, hardware, kinematics, matrix, run
+
+HELP = "Control and data logging for wind-tunnel Captive Trajectory Systems."
+
+
+def _root(
+    version: Annotated[bool, typer.Option("--version", help="Print the version and exit.")] = False,
+) -> None:
+    if version:
+        print(f"cts {__version__}")
+        raise typer.Exit(0)
+
+
+def build_app() -> typer.Typer:
+    """The `cts` application with every command, in the order `cts --help` lists them."""
+    app = typer.Typer(
+        name="cts",
+        help=HELP,
+        no_args_is_help=True,
+        add_completion=False,
+        pretty_exceptions_enable=False,
+        rich_markup_mode=None,
+    )
+    app.callback()(_root)
+    commands = (
+        ("ik", kinematics.ik),
+        ("fk", kinematics.fk),
+        ("validate", matrix.validate),
+        ("plan", matrix.plan),
+        ("schema", matrix.schema),
+        ("envelope", matrix.envelope),
+        ("run", run.run),
+        ("demo", run.demo),
+        ("status", hardware.status),
+        ("home", hardware.home),
+        ("jog", hardware.jog),
+        ("firmware-sim", hardware.firmware_sim),
+        ("analyze", analyze.analyze),
+    )
+    for name, function in commands:
+        app.command(name)(function)
+    return app

@@ -1,0 +1,63 @@
+"""The options several commands share, as Typer annotations (nothing heavy is imported here)."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+# The grammar of `--driver` is drivers.uri's; its help text lives there too, in a module
+# that imports nothing, so that `cts --help` does not load the drivers.
+from drivers.spec_help import DRIVER_HELP
+
+
+class Format(StrEnum):
+    table = "table"
+    csv = "csv"
+    json = "json"
+
+
+class OrderChoice(StrEnum):
+    as_written = "as-written"
+    shortest = "shortest"
+
+
+class ApproachChoice(StrEnum):
+    positive = "positive"
+    negative = "negative"
+    off = "off"
+
+
+APPROACH_DIRECTION = {
+    ApproachChoice.positive: 1,
+    ApproachChoice.negative: -1,
+    ApproachChoice.off: 0,
+}
+
+RigOption = Annotated[
+    str, typer.Option("--rig", help="Built-in rig name or path to a rig YAML file.")
+]
+JsonOption = Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")]
+MatrixArg = Annotated[Path, typer.Argument(help="Run-matrix YAML file.", show_default=False)]
+MatrixRigOption = Annotated[
+    str | None,
+    typer.Option("--rig", help="Rig name or file; default: the matrix's own rig, else ttp."),
+]
+OrderOption = Annotated[
+    OrderChoice,
+    typer.Option(
+        "--order",
+        help="as-written keeps the approach order; shortest reorders points within each run "
+        "to cut move time.",
+    ),
+]
+DriverOption = Annotated[str, typer.Option("--driver", help=DRIVER_HELP)]
+SimFirmwareOption = Annotated[
+    bool,
+    typer.Option(
+        "--sim-firmware",
+        help="With --driver can:virtual:CHANNEL: run the CAN firmware simulator in this process.",
+    ),
+]

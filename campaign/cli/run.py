@@ -1,0 +1,94 @@
+"""`cts run` and `cts demo`: walk the rig through a run matrix, logging everything."""
+
+from __future__ import annotations
+
+import getpass
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from campaign.cli.options import (
+    APPROACH_DIRECTION,
+    ApproachChoice,
+    DriverOption,
+    MatrixRigOption,
+    OrderChoice,
+    SimFirmwareOption,
+)
+
+
+def run(
+    matrix: Annotated[Path, typer.Argument(help="Run-matrix YAML file.", show_default=False)],
+    rig: MatrixRigOption = None,
+    driver: DriverOption = "sim",
+    log: Annotated[
+        Path | None, typer.Option("--log", help="MCAP log to write (never overwritten).")
+    ] = None,
+    operator: Annotated[
+        str | None, typer.Option("--operator", help="Operator name for the log.")
+    ] = None,
+    yes: Annotated[
+        bool,
+        typer.Option("--yes", help="Accept every point automatically (simulation, scripted runs)."),
+    ] = False,
+    resume: Annotated[
+        Path | None, typer.Option("--resume", help="Continue the campaign of this earlier log.")
+    ] = None,
+    skip_unsafe: Annotated[
+        bool,
+        typer.Option(
+            "--skip-unsafe", help="Log refused points as skipped instead of refusing to start."
+        ),
+    ] = False,
+    order: Annotated[
+        OrderChoice, typer.Option("--order", help="Point order within each run.")
+    ] = OrderChoice.as_written,
+    sample_hz: Annotated[
+        float, typer.Option("--sample-hz", min=1.0, max=1000.0, help="Potentiometer sampling rate.")
+    ] = 50.0,
+    approach: Annotated[
+        ApproachChoice,
+        typer.Option(
+            "--approach",
+            help="Backlash compensation: every mover finally approaches its target moving "
+            "positive or negative; off moves straight.",
+        ),
+    ] = ApproachChoice.positive,
+    sim_firmware: SimFirmwareOption = False,
+) -> None:
+    """Walk the CTS through a run matrix, point by point, operator in control."""
+    from campaign.planning.approach import Approach
+    from campaign.runner.operator import AutoOperator, Operator, TerminalOperator
+    from campaign.runner.session import RunOptions
+    from campaign.runner.start import RunRequest, run_campaign
+
+    name = operator or getpass.getuser()
+    who: Operator = AutoOperator() if yes else TerminalOperator(name)
+    options = RunOptions(sample_hz=sample_hz, approach=Approach(APPROACH_DIRECTION[approach]))
+    run_campaign(
+        RunRequest(
+            matrix,
+            rig,
+            driver,
+            log,
+            who,
+            yes,
+            resume,
+            skip_unsafe,
+            order.value,
+            options,
+            sim_firmware,
+        )
+    )
+
+
+def demo(
+    driver: DriverOption = "sim:20",
+    log: Annotated[Path | None, typer.Option("--log", help="MCAP log to write.")] = None,
+) -> None:
+    """A short campaign on the built-in simulator, accepted automatically (--yes)."""
+    from campaign.runner.operator import AutoOperator
+    from campaign.runner.start import DEMO_MATRIX, RunRequest, run_campaign
+
+    run_campaign(RunRequest(DEMO_MATRIX, None, driver, log, AutoOperator(), yes=True))

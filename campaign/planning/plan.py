@@ -1,0 +1,286 @@
+"""The dry run of a matrix: every point through the inverse kinematics, the route of
+every leg (campaign.planning.route) checked whole, whole steps, and the time each
+leg takes. No hardware is touched.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from campaign.errors import InvalidInput
+from campaign.planning.approach import Approach
+from campaign.planning.inputs import Inputs
+from campaign.planning.ordering import shortest_sequence
+from campaign.planning.route import PARK_PURPOSES, Leg, Route, Stops, plan_route
+from cts_core.gate import MoveGate
+from cts_core.kinematics import Movers, inverse
+from cts_core.limits import check_movers
+from cts_core.rig import Rig
+from cts_core.steps import to_steps
+from schemas.expand import ExpandedMatrix, MatrixPoint
+from schemas.source import Problem
+
+Order = Literal["as-written", "shortest"]
+
+
+@dataclass(frozen=True)
+class PlannedPoint:
+    point: MatrixPoint
+    dx_mm: float
+    dyf_mm: float
+    dym_mm: float
+    dx_steps: int
+    dyf_steps: int
+    dym_steps: int
+    status: Literal["ok", "refused"]
+    reason: str
+    legs: tuple[Leg, ...] = ()  # the route's legs into this point, in order (none if refused)
+
+    @property
+    def move_s(self) -> float:
+        """The moves into this point from the previous point visited (0 if refused)."""
+        return sum(leg.move_s for leg in self.legs)
+
+    @property
+    def min_clearance_mm(self) -> float:
+        """Least clearance along the legs into this point (NaN: not checked)."""
+        return min((leg.min_clearance_mm for leg in self.legs), default=float("nan"))
+
+    @property
+    def nearest(self) -> str:
+        """The pair of parts nearest on those legs, e.g. "store nose / lower wall"."""
+        checked = [leg for leg in self.legs if leg.check is not None]
+        if not checked:
+            return ""
+        return min(checked, key=lambda leg: leg.min_clearance_mm).check.nearest  # type: ignore[union-attr]
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def movers_mm(self) -> tuple[float, float, float]:
+        return (self.dx_mm, self.dyf_mm, self.dym_mm)
+
+    def as_json(self) -> dict[str, object]:
+        p = self.point
+        return {
+            "run": p.run,
+            "index": p.index,
+            "repeat": p.repeat,
+            "mach": p.mach,
+            "pressure_bar": p.pressure_bar,
+            "theta_deg": p.theta_deg,
+            "x_mm": p.x_mm,
+            "y_mm": p.y_mm,
+            "alpha_deg": p.alpha_deg,
+            "dx_mm": _finite(self.dx_mm),
+            "dyf_mm": _finite(self.dyf_mm),
+            "dym_mm": _finite(self.dym_mm),
+            "dx_steps": self.dx_steps if np.isfinite(self.dx_mm) else None,
+            "dyf_steps": self.dyf_steps if np.isfinite(self.dyf_mm) else None,
+            "dym_steps": self.dym_steps if np.isfinite(self.dym_mm) else None,
+            "move_s": self.move_s,
+            "settle_s": p.settle_s,
+            "min_clearance_mm": _finite(self.min_clearance_mm),
+            "nearest": self.nearest,
+            "status": self.status,
+            "reason": self.reason,
+            "source": str(p.origin),
+            "legs": [leg.as_json() for leg in self.legs],
+        }
+
+
+def _finite(value: float) -> float | None:
+    return value if np.isfinite(value) else None
+
+
+@dataclass(frozen=True)
+class Plan:
+    campaign: str
+    rig: str
+    order: Order
+    points: tuple[PlannedPoint, ...]
+    route: Route  # every leg from park and back, the approach legs included
+    written_order_move_s: float  # total move time had the points been taken as written
+
+    @property
+    def park_legs(self) -> tuple[Leg, ...]:
+        return tuple(leg for leg in self.route.legs if leg.purpose in PARK_PURPOSES)
+
+    @property
+    def park_move_s(self) -> float:
+        """The moves to the park position: before each theta change, and at the end."""
+        return sum(leg.move_s for leg in self.park_legs)
+
+    @property
+    def park_min_clearance_mm(self) -> float:
+        return min((leg.min_clearance_mm for leg in self.park_legs), default=float("nan"))
+
+    @property
+    def park_problems(self) -> tuple[str, ...]:
+        """Unsafe moves to park; empty when all are safe."""
+        return self.route.problems
+
+    @property
+    def refused(self) -> int:
+        return sum(1 for p in self.points if not p.ok)
+
+    @property
+    def safe(self) -> bool:
+        """Every point reachable along checked legs, and every move to park too."""
+        return self.refused == 0 and not self.park_problems
+
+    @property
+    def total_move_s(self) -> float:
+        return self.route.total_move_s
+
+    @property
+    def total_s(self) -> float:
+        return self.total_move_s + sum(p.point.settle_s for p in self.points if p.ok)
+
+    def as_json(self) -> dict[str, object]:
+        return {
+            "campaign": self.campaign,
+            "rig": self.rig,
+            "order": self.order,
+            "points": [p.as_json() for p in self.points],
+            "legs": [leg.as_json() for leg in self.park_legs],
+            "total_move_s": self.total_move_s,
+            "total_s": self.total_s,
+            "park_move_s": self.park_move_s,
+            "park_min_clearance_mm": _finite(self.park_min_clearance_mm),
+            "park_problems": list(self.park_problems),
+            "written_order_move_s": self.written_order_move_s,
+            "refused": self.refused,
+        }
+
+
+def _solve(rig: Rig, points: list[MatrixPoint]) -> tuple[np.ndarray, list[str]]:
+    """Mover targets (N, 3) and a refusal reason per point ('' when reachable)."""
+    n = len(points)
+    x = np.fromiter((p.x_mm for p in points), float, n)
+    y = np.fromiter((p.y_mm for p in points), float, n)
+    alpha = np.fromiter((p.alpha_deg for p in points), float, n)
+    theta = np.fromiter((p.theta_deg for p in points), float, n)
+    reasons = [""] * n
+    # |theta - alpha| >= 90 deg has no inverse; solve the others and refuse these.
+    foldable = ~(np.abs(theta - alpha) < 90.0)
+    for i in np.flatnonzero(foldable):
+        reasons[i] = (
+            f"theta_deg - alpha_deg = {theta[i] - alpha[i]:.3f} deg is out of the support's reach"
+        )
+    alpha_safe = np.where(foldable, theta, alpha)
+    movers = inverse(x, y, alpha_safe, theta, rig.geometry)
+    targets = np.column_stack([movers.dx_mm, movers.dyf_mm, movers.dym_mm])
+    targets[foldable] = np.nan
+    for i, refusal in enumerate(check_movers(rig.workspace, *targets.T, theta)):
+        if refusal is not None and not reasons[i]:
+            reasons[i] = refusal.reason
+    return targets, reasons
+
+
+def park_steps(rig: Rig) -> tuple[int, int, int]:
+    """The park position in whole steps: where every plan starts and ends."""
+    s = to_steps(Movers(*rig.park_mm, beta_deg=0.0), rig.steps_per_mm)
+    return (int(s.dx_steps), int(s.dyf_steps), int(s.dym_steps))
+
+
+def plan_matrix(
+    matrix: ExpandedMatrix,
+    rig: Rig,
+    order: Order = "as-written",
+    approach: Approach | None = None,
+    gate: MoveGate | None = None,
+) -> Plan:
+    """Plan every point of an expanded matrix on a rig: limits, the route checked whole,
+    steps, times. `approach` is the runner's backlash compensation (default positive).
+
+    Raises cts_core.CtsCoreError when the rig has no collision envelope: then no
+    move can be checked, and none is allowed.
+    """
+    approach = approach or Approach()
+    gate = gate or MoveGate(rig)
+    points = matrix.points
+    targets, reasons = _solve(rig, points)
+    ok = np.array([not r for r in reasons], dtype=bool)
+    written = list(range(len(points)))
+    sequence = shortest_sequence(matrix, rig, targets, ok) if order == "shortest" else written
+    start = park_steps(rig)
+    route = plan_route(_stops(points, sequence, targets, ok), rig, approach, start, None, gate)
+    if order == "shortest":
+        timing = plan_route(_stops(points, written, targets, ok), rig, approach, start)
+        written_s = timing.total_move_s
+    else:
+        written_s = route.total_move_s
+    finite = np.where(np.isfinite(targets), targets, 0.0)
+    steps = to_steps(
+        Movers(dx_mm=finite[:, 0], dyf_mm=finite[:, 1], dym_mm=finite[:, 2], beta_deg=0.0),
+        rig.steps_per_mm,
+    )
+    legs = route.by_point
+    planned = []
+    for i in sequence:
+        key = (points[i].run, points[i].index)
+        reason = reasons[i] or route.refused.get(key, "")
+        planned.append(
+            PlannedPoint(
+                point=points[i],
+                dx_mm=float(targets[i, 0]),
+                dyf_mm=float(targets[i, 1]),
+                dym_mm=float(targets[i, 2]),
+                dx_steps=int(steps.dx_steps[i]),
+                dyf_steps=int(steps.dyf_steps[i]),
+                dym_steps=int(steps.dym_steps[i]),
+                status="refused" if reason else "ok",
+                reason=reason,
+                legs=legs.get(key, ()),
+            )
+        )
+    return Plan(
+        campaign=matrix.campaign,
+        rig=rig.name,
+        order=order,
+        points=tuple(planned),
+        route=route,
+        written_order_move_s=written_s,
+    )
+
+
+def _stops(
+    points: list[MatrixPoint], sequence: list[int], targets: np.ndarray, ok: np.ndarray
+) -> Stops:
+    return Stops.build(
+        keys=[(points[i].run, points[i].index) for i in sequence],
+        theta_deg=[points[i].theta_deg for i in sequence],
+        target_mm=targets[sequence],
+        allowed=ok[sequence],
+    )
+
+
+def plan_or_exit(inputs: Inputs, order: Order, approach: Approach | None = None) -> Plan:
+    """`plan_matrix` for a command: a rig the checks cannot use is invalid input (exit 2)."""
+    from cts_core.errors import CtsCoreError
+
+    try:
+        return plan_matrix(inputs.matrix, inputs.rig, order, approach)
+    except CtsCoreError as exc:  # e.g. a rig without a collision envelope
+        raise InvalidInput(f"{inputs.rig_path}: {exc}") from None
+
+
+def refusal_problems(plan: Plan, file: Path) -> list[Problem]:
+    """Each refused point as a FILE:LINE:COLUMN problem at the place it was written."""
+    problems = [Problem(str(file), 0, 0, problem) for problem in plan.park_problems]
+    for p in plan.points:
+        if p.ok:
+            continue
+        m = p.point
+        pose = f"x_mm={m.x_mm:g}, y_mm={m.y_mm:g}, alpha_deg={m.alpha_deg:g}"
+        problems.append(
+            m.origin.problem(f"run {m.run} point {m.index} ({pose}) refused: {p.reason}")
+        )
+    return problems
