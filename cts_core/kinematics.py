@@ -29,13 +29,21 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .errors import KinematicsError
 from .geometry import TTP_GEOMETRY, CtsGeometry
 
-Number = float | np.ndarray
-# One set of mover positions or offsets, (dx, dyf, dym), in mm: the scalar form of Movers.
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+IntArray = npt.NDArray[np.int64]
+# A scalar or an array of values, broadcast together by every function here.
+Number = float | FloatArray
+# One value per mover, in this order (dx, dyf, dym): positions, offsets or limits
+# in mm (mm/s, mm/s^2). The scalar form of Movers.
 Movers3 = tuple[float, float, float]
+# The movers' names, in the order of every Movers3.
+AXIS_NAMES = ("dx", "dyf", "dym")
 
 _DEG = math.pi / 180.0
 _RAD = 180.0 / math.pi
@@ -87,11 +95,25 @@ class Nodes:
     mobile_rail_mm: Number
 
 
-def _is_scalar(*values: Any) -> bool:
-    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+def _scalars(
+    a: Number, b: Number, c: Number, d: Number
+) -> tuple[float, float, float, float] | None:
+    """The four values when all are plain numbers (the fast `math` path), else None."""
+    if (
+        isinstance(a, (int, float))
+        and isinstance(b, (int, float))
+        and isinstance(c, (int, float))
+        and isinstance(d, (int, float))
+        and not isinstance(a, bool)
+        and not isinstance(b, bool)
+        and not isinstance(c, bool)
+        and not isinstance(d, bool)
+    ):
+        return a, b, c, d
+    return None
 
 
-def _first_bad(mask: np.ndarray) -> int | None:
+def _first_bad(mask: BoolArray) -> int | None:
     if mask.ndim == 0:
         return None
     return int(np.flatnonzero(mask)[0])
@@ -103,7 +125,7 @@ def _require_finite_scalars(**values: float) -> None:
             raise KinematicsError(f"{name}={value} is not a finite number")
 
 
-def _require_finite_arrays(**values: np.ndarray) -> None:
+def _require_finite_arrays(**values: FloatArray) -> None:
     # One pass over the sum is enough for the common all-finite case: any NaN or
     # infinity makes the sum non-finite. Only then look for the culprit.
     total = sum(values.values())
@@ -113,12 +135,12 @@ def _require_finite_arrays(**values: np.ndarray) -> None:
         bad = ~np.isfinite(np.broadcast_to(value, np.shape(total)))
         if bad.any():
             index = _first_bad(bad)
-            shown = np.broadcast_to(value, bad.shape)
-            shown = shown if index is None else shown.flat[index]
+            spread = np.broadcast_to(value, bad.shape)
+            shown = spread if index is None else spread.flat[index]
             raise KinematicsError(f"{name}={float(shown)} is not a finite number", index)
 
 
-def _asarray(value: Any) -> np.ndarray:
+def _asarray(value: Any) -> FloatArray:
     return np.asarray(value, dtype=np.float64)
 
 
@@ -137,14 +159,25 @@ def forward(
     g = geometry
     length = g.support_length_mm
     h = g.half_support_mm
-    if _is_scalar(dx_mm, dyf_mm, dym_mm, theta_deg):
-        _require_finite_scalars(dx_mm=dx_mm, dyf_mm=dyf_mm, dym_mm=dym_mm, theta_deg=theta_deg)
-        s = (dym_mm - dyf_mm) / length
+    dx: Number
+    dyf: Number
+    dym: Number
+    theta: Number
+    s: Number
+    c: Number
+    beta: Number
+    st: Number
+    ct: Number
+    scalars = _scalars(dx_mm, dyf_mm, dym_mm, theta_deg)
+    if scalars is not None:
+        dx, dyf, dym, theta = scalars
+        _require_finite_scalars(dx_mm=dx, dyf_mm=dyf, dym_mm=dym, theta_deg=theta)
+        s = (dym - dyf) / length
         if not abs(s) < 1.0:
-            raise KinematicsError(_reach_reason(dym_mm - dyf_mm, length))
+            raise KinematicsError(_reach_reason(dym - dyf, length))
         c = math.sqrt(1.0 - s * s)
         beta = math.asin(s)
-        th = theta_deg * _DEG
+        th = theta * _DEG
         st, ct = math.sin(th), math.cos(th)
     else:
         dx, dyf, dym, theta = np.broadcast_arrays(
@@ -155,22 +188,22 @@ def forward(
         out = np.abs(s) >= 1.0
         if out.any():
             i = _first_bad(out)
-            diff = (dym - dyf) if out.ndim == 0 else np.broadcast_to(dym - dyf, out.shape).flat[i]
-            raise KinematicsError(_reach_reason(float(diff), length), i)
+            diff = dym - dyf
+            shown = diff if i is None else np.broadcast_to(diff, out.shape).flat[i]
+            raise KinematicsError(_reach_reason(float(shown), length), i)
         c = np.sqrt(1.0 - s * s)
         beta = np.arcsin(s)
-        th = theta * _DEG
-        st, ct = np.sin(th), np.cos(th)
-        dx_mm, dyf_mm, dym_mm, theta_deg = dx, dyf, dym, theta
+        th_rad = theta * _DEG
+        st, ct = np.sin(th_rad), np.cos(th_rad)
     # alpha = theta - beta; the sum formulas avoid two more trig calls.
     cos_a = ct * c + st * s
     sin_a = st * c - ct * s
-    x = dx_mm + (h - g.sting_sx_mm) * c + g.sting_sy_mm * s - g.sting_tip_mm * cos_a
+    x = dx + (h - g.sting_sx_mm) * c + g.sting_sy_mm * s - g.sting_tip_mm * cos_a
     x = x + g.model_origin_offset_x_mm
-    y = 0.5 * (dyf_mm + dym_mm) - g.sting_sy_mm * c - g.sting_sx_mm * s
+    y = 0.5 * (dyf + dym) - g.sting_sy_mm * c - g.sting_sx_mm * s
     y = y + g.sting_tip_mm * sin_a + g.model_origin_offset_y_mm
     beta_deg = beta * _RAD
-    return Pose(x_mm=x, y_mm=y, alpha_deg=theta_deg - beta_deg, beta_deg=beta_deg)
+    return Pose(x_mm=x, y_mm=y, alpha_deg=theta - beta_deg, beta_deg=beta_deg)
 
 
 def inverse(
@@ -187,36 +220,45 @@ def inverse(
     """
     g = geometry
     h = g.half_support_mm
-    if _is_scalar(x_mm, y_mm, alpha_deg, theta_deg):
-        _require_finite_scalars(x_mm=x_mm, y_mm=y_mm, alpha_deg=alpha_deg, theta_deg=theta_deg)
-        a, th = alpha_deg * _DEG, theta_deg * _DEG
+    x: Number
+    y: Number
+    alpha: Number
+    theta: Number
+    sa: Number
+    ca: Number
+    st: Number
+    ct: Number
+    scalars = _scalars(x_mm, y_mm, alpha_deg, theta_deg)
+    if scalars is not None:
+        x, y, alpha, theta = scalars
+        _require_finite_scalars(x_mm=x, y_mm=y, alpha_deg=alpha, theta_deg=theta)
+        a, th = alpha * _DEG, theta * _DEG
         sa, ca = math.sin(a), math.cos(a)
         st, ct = math.sin(th), math.cos(th)
-        if not abs(theta_deg - alpha_deg) < 90.0:
-            raise KinematicsError(_beta_reason(theta_deg - alpha_deg))
-        c = ct * ca + st * sa
+        if not abs(theta - alpha) < 90.0:
+            raise KinematicsError(_beta_reason(theta - alpha))
     else:
-        x_mm, y_mm, alpha_deg, theta_deg = np.broadcast_arrays(
+        x, y, alpha, theta = np.broadcast_arrays(
             *(_asarray(v) for v in (x_mm, y_mm, alpha_deg, theta_deg))
         )
-        _require_finite_arrays(x_mm=x_mm, y_mm=y_mm, alpha_deg=alpha_deg, theta_deg=theta_deg)
-        a, th = alpha_deg * _DEG, theta_deg * _DEG
-        sa, ca = np.sin(a), np.cos(a)
-        st, ct = np.sin(th), np.cos(th)
-        beta_deg = theta_deg - alpha_deg
+        _require_finite_arrays(x_mm=x, y_mm=y, alpha_deg=alpha, theta_deg=theta)
+        a_rad, th_rad = alpha * _DEG, theta * _DEG
+        sa, ca = np.sin(a_rad), np.cos(a_rad)
+        st, ct = np.sin(th_rad), np.cos(th_rad)
+        beta_deg = theta - alpha
         bad = ~(np.abs(beta_deg) < 90.0)
         if bad.any():
             i = _first_bad(bad)
             shown = beta_deg if i is None else beta_deg.flat[i]
             raise KinematicsError(_beta_reason(float(shown)), i)
-        c = ct * ca + st * sa
-    s = st * ca - ct * sa  # sin(beta), beta = theta - alpha
-    dyf = y_mm + (g.sting_sx_mm - h) * s + g.sting_sy_mm * c - g.sting_tip_mm * sa
+    c = ct * ca + st * sa  # cos(beta), beta = theta - alpha
+    s = st * ca - ct * sa  # sin(beta)
+    dyf = y + (g.sting_sx_mm - h) * s + g.sting_sy_mm * c - g.sting_tip_mm * sa
     dyf = dyf - g.model_origin_offset_y_mm
     dym = dyf + g.support_length_mm * s
-    dx = x_mm + (g.sting_sx_mm - h) * c - g.sting_sy_mm * s + g.sting_tip_mm * ca
+    dx = x + (g.sting_sx_mm - h) * c - g.sting_sy_mm * s + g.sting_tip_mm * ca
     dx = dx - g.model_origin_offset_x_mm
-    return Movers(dx_mm=dx, dyf_mm=dyf, dym_mm=dym, beta_deg=theta_deg - alpha_deg)
+    return Movers(dx_mm=dx, dyf_mm=dyf, dym_mm=dym, beta_deg=theta - alpha)
 
 
 def nodes(
@@ -274,7 +316,7 @@ def jacobian(
     dym_mm: Number,
     theta_deg: Number,
     geometry: CtsGeometry = TTP_GEOMETRY,
-) -> np.ndarray:
+) -> FloatArray:
     """d(x_mm, y_mm, alpha_deg) / d(dx_mm, dyf_mm, dym_mm), shape (..., 3, 3).
 
     Used to bound pose errors from step rounding and from mover errors.

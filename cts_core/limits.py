@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 
 from .errors import LimitError
-from .kinematics import Number
+from .kinematics import AXIS_NAMES, BoolArray, FloatArray, Number
 
 
 @dataclass(frozen=True)
@@ -22,7 +24,11 @@ class Range:
         if not (math.isfinite(self.min) and math.isfinite(self.max) and self.min <= self.max):
             raise ValueError(f"invalid range [{self.min}, {self.max}]")
 
-    def contains(self, value: Number) -> Number:
+    @overload
+    def contains(self, value: float) -> bool: ...
+    @overload
+    def contains(self, value: FloatArray) -> BoolArray: ...
+    def contains(self, value: Number) -> bool | BoolArray:
         return (value >= self.min) & (value <= self.max)
 
     def __str__(self) -> str:
@@ -51,7 +57,7 @@ class Workspace:
         return math.degrees(math.acos(max(-1.0, min(1.0, ratio))))
 
 
-_AXES = (("dx", "X mover"), ("dyf", "fixed Y mover"), ("dym", "mobile Y mover"))
+_LABELS = dict(zip(AXIS_NAMES, ("X mover", "fixed Y mover", "mobile Y mover"), strict=True))
 
 
 def check_movers(
@@ -71,16 +77,18 @@ def check_movers(
     dx, dyf, dym, theta = (a.ravel() for a in arrays)
     result: list[LimitError | None] = [None] * dx.size
 
-    def refuse(mask: np.ndarray, limit: str, reason) -> None:
+    def refuse(mask: BoolArray, limit: str, reason: Callable[[int], str]) -> None:
         for i in np.flatnonzero(mask):
             if result[i] is None:
                 result[i] = LimitError(limit, reason(int(i)))
 
     # The order below is the order of precedence: the first failed check is named.
     for name, v in (("dx_mm", dx), ("dyf_mm", dyf), ("dym_mm", dym), ("theta_deg", theta)):
-        refuse(
-            ~np.isfinite(v), "finite", lambda i, n=name, v=v: f"{n}={v[i]} is not a finite number"
-        )
+
+        def not_finite(i: int, name: str = name, v: FloatArray = v) -> str:
+            return f"{name}={v[i]} is not a finite number"
+
+        refuse(~np.isfinite(v), "finite", not_finite)
     with np.errstate(invalid="ignore"):
         refuse(
             ~ws.theta_deg.contains(theta),
@@ -108,15 +116,19 @@ def check_movers(
                 f"{ws.mobile_rail_travel_mm:g} mm (|beta| <= {ws.max_beta_deg:.3f} deg)"
             ),
         )
-        for (axis, label), v in zip(_AXES, (dx, dyf, dym), strict=True):
+        for (axis, label), v in zip(_LABELS.items(), (dx, dyf, dym), strict=True):
             stroke: Range = getattr(ws, f"{axis}_mm")
-            refuse(
-                ~stroke.contains(v),
-                f"{axis}_stroke",
-                lambda i, v=v, axis=axis, label=label, stroke=stroke: (
-                    f"{axis}_mm={v[i]:.3f} outside the {label} stroke {stroke} mm"
-                ),
-            )
+
+            def outside(
+                i: int,
+                v: FloatArray = v,
+                axis: str = axis,
+                label: str = label,
+                stroke: Range = stroke,
+            ) -> str:
+                return f"{axis}_mm={v[i]:.3f} outside the {label} stroke {stroke} mm"
+
+            refuse(~stroke.contains(v), f"{axis}_stroke", outside)
     return result
 
 

@@ -5,17 +5,17 @@ Files are read by `schemas.rig`; this module knows nothing of YAML.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
 
 from .errors import KinematicsError, LimitError
 from .geometry import CtsGeometry
-from .kinematics import Movers, Pose, forward, inverse
+from .kinematics import AXIS_NAMES as AXIS_NAMES  # re-exported: the drivers read it here
+from .kinematics import Movers, Movers3, Pose, forward, inverse
 from .limits import Range, Workspace, check_movers, check_movers_one
 from .scene import CollisionModel
 from .steps import StepsPerMm, StepTargets, to_steps
-
-AXIS_NAMES = ("dx", "dyf", "dym")
 
 
 @dataclass(frozen=True)
@@ -68,7 +68,8 @@ class Axes:
     dyf: AxisConfig
     dym: AxisConfig
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[AxisConfig]:
+        """The movers in the order of AXIS_NAMES."""
         return iter((self.dx, self.dyf, self.dym))
 
 
@@ -87,7 +88,7 @@ class Rig:
     collision: CollisionModel | None = None
     # Where the movers wait while the tunnel is set up and the sting tip is
     # changed: every plan starts and ends there and passes there to change theta.
-    park_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    park_mm: Movers3 = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         refusal = check_movers(self.workspace, *self.park_mm, self.theta_deg.min)[0]
@@ -108,14 +109,16 @@ class Rig:
         )
 
     @cached_property
-    def speed_limits_mm_s(self) -> tuple[float, float, float]:
+    def speed_limits_mm_s(self) -> Movers3:
         """Each mover's speed limit, (dx, dyf, dym)."""
-        return tuple(axis.max_speed_mm_s for axis in self.axes)  # type: ignore[return-value]
+        a = self.axes
+        return (a.dx.max_speed_mm_s, a.dyf.max_speed_mm_s, a.dym.max_speed_mm_s)
 
     @cached_property
-    def accel_limits_mm_s2(self) -> tuple[float, float, float]:
+    def accel_limits_mm_s2(self) -> Movers3:
         """Each mover's acceleration limit, (dx, dyf, dym)."""
-        return tuple(axis.max_accel_mm_s2 for axis in self.axes)  # type: ignore[return-value]
+        a = self.axes
+        return (a.dx.max_accel_mm_s2, a.dyf.max_accel_mm_s2, a.dym.max_accel_mm_s2)
 
     @cached_property
     def steps_per_mm(self) -> StepsPerMm:
@@ -130,7 +133,9 @@ def solve_pose(
         movers = inverse(x_mm, y_mm, alpha_deg, theta_deg, rig.geometry)
     except KinematicsError as exc:
         raise LimitError("support_reach", exc.reason) from None
-    check_movers_one(rig.workspace, movers.dx_mm, movers.dyf_mm, movers.dym_mm, theta_deg)
+    # Scalar input gives scalar movers; float() says so to the type checker.
+    dx, dyf, dym = float(movers.dx_mm), float(movers.dyf_mm), float(movers.dym_mm)
+    check_movers_one(rig.workspace, dx, dyf, dym, theta_deg)
     return movers, to_steps(movers, rig.steps_per_mm)
 
 

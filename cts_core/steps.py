@@ -7,16 +7,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import CtsGeometry
-from .kinematics import Movers, Number, Pose, forward, jacobian
+from .kinematics import AXIS_NAMES, IntArray, Movers, Movers3, Number, Pose, forward, jacobian
 
 
 @dataclass(frozen=True)
 class StepTargets:
     """Whole-step targets per mover (int for scalar input, int64 arrays otherwise)."""
 
-    dx_steps: int | np.ndarray
-    dyf_steps: int | np.ndarray
-    dym_steps: int | np.ndarray
+    dx_steps: int | IntArray
+    dyf_steps: int | IntArray
+    dym_steps: int | IntArray
 
 
 @dataclass(frozen=True)
@@ -26,13 +26,13 @@ class StepsPerMm:
     dym: float
 
     def __post_init__(self) -> None:
-        for name in ("dx", "dyf", "dym"):
+        for name in AXIS_NAMES:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"steps_per_mm of {name} must be positive, got {value!r}")
 
 
-def mm_to_steps(mm: Number, steps_per_mm: float) -> int | np.ndarray:
+def mm_to_steps(mm: Number, steps_per_mm: float) -> int | IntArray:
     """The nearest whole step (ties to even, as np.rint and Python's round)."""
     if isinstance(mm, (int, float)):
         return round(mm * steps_per_mm)
@@ -40,7 +40,7 @@ def mm_to_steps(mm: Number, steps_per_mm: float) -> int | np.ndarray:
     return int(steps) if steps.ndim == 0 else steps
 
 
-def steps_to_mm(steps: int | np.ndarray, steps_per_mm: float) -> Number:
+def steps_to_mm(steps: int | IntArray, steps_per_mm: float) -> Number:
     if isinstance(steps, int):  # the runner's path: no array overhead
         return steps / steps_per_mm
     mm = np.asarray(steps, dtype=np.float64) / steps_per_mm
@@ -55,7 +55,7 @@ def to_steps(movers: Movers, scale: StepsPerMm) -> StepTargets:
     )
 
 
-def movers_to_steps(movers_mm: tuple[float, float, float], scale: StepsPerMm) -> StepTargets:
+def movers_to_steps(movers_mm: Movers3, scale: StepsPerMm) -> StepTargets:
     """Whole-step targets for one set of mover positions (dx, dyf, dym in mm)."""
     return StepTargets(
         dx_steps=mm_to_steps(movers_mm[0], scale.dx),
