@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from cts_core.motion import move_time_s, sync_profile
+from cts_core.motion import move_time_one_s, move_time_s, sync_profile
 
 
 def single_axis_time(d, v, a):
@@ -17,11 +17,16 @@ def single_axis_time(d, v, a):
     return 2 * math.sqrt(d / a) if d <= v * v / a else d / v + v / a
 
 
-moves = st.tuples(
-    st.lists(st.floats(-300, 300), min_size=3, max_size=3),
-    st.lists(st.floats(0.5, 20), min_size=3, max_size=3),
-    st.lists(st.floats(1, 100), min_size=3, max_size=3),
+# A mover's part of a move: often none at all, sometimes below the nanometre
+# under which it counts as still.
+deltas = st.lists(
+    st.one_of(st.just(0.0), st.floats(-1e-6, 1e-6), st.floats(-300, 300)),
+    min_size=3,
+    max_size=3,
 )
+speeds = st.lists(st.floats(0.5, 20), min_size=3, max_size=3)
+accels = st.lists(st.floats(1, 100), min_size=3, max_size=3)
+moves = st.tuples(deltas, speeds, accels)
 
 
 @given(moves)
@@ -43,12 +48,61 @@ def test_profile_respects_every_movers_limits(move):
     assert prof.duration_s >= own - 1e-9
 
 
+@given(st.lists(deltas, min_size=1, max_size=8), speeds, accels)
+def test_profile_vectorised_and_scalar_times_agree(batch, v, a):
+    """The three ways to the duration of a move are one formula: they agree to rounding."""
+    times = move_time_s(np.array(batch), np.array(v), np.array(a))
+    assert times.shape == (len(batch),)
+    for delta, t in zip(batch, times, strict=True):
+        profile = sync_profile(np.array(delta), np.array(v), np.array(a))
+        one = move_time_one_s(tuple(delta), tuple(v), tuple(a))
+        assert isinstance(one, float)
+        assert profile.duration_s == pytest.approx(t, rel=1e-12, abs=1e-12)
+        assert one == pytest.approx(t, rel=1e-12, abs=1e-12)
+
+
+def driven_move_time(delta, v, a, steps=4000):
+    """How long the movers take along the line when driven step by step, as hard as each
+    mover's own limits allow: a numerical integration that knows no trapezoid formula.
+
+    Every step raises the common progress rate as far as every mover allows, in its own
+    millimetres: its speed limit, its acceleration limit over the step, and the speed
+    from which it can still stop, at its acceleration limit, within its own travel left.
+    """
+    moving = [(abs(d), vi, ai) for d, vi, ai in zip(delta, v, a, strict=True) if abs(d) > 1e-6]
+    if not moving:
+        return 0.0
+    # The step: from an upper bound of the time, each mover alone and one after the other.
+    dt = sum(single_axis_time(d, vi, ai) for d, vi, ai in moving) / steps
+    u = rate = t = 0.0
+    while True:
+        left = 1.0 - u - 0.5 * rate * dt  # share of the move left after half of this step
+        caps = []
+        for d, vi, ai in moving:
+            # Mover speed d r must stop within d (left - r dt / 2): (d r)^2 / (2 a) <= that.
+            k = ai / d
+            stop = k * (math.sqrt(0.25 * dt * dt + 2.0 * max(left, 0.0) / k) - 0.5 * dt)
+            caps.append(min(vi / d, rate + k * dt, stop))
+        new_rate = max(min(caps), 0.0)
+        step = 0.5 * (rate + new_rate) * dt
+        if u + step >= 1.0 or new_rate == 0.0:  # the last step, in part
+            return t + (dt * (1.0 - u) / step if step > 0.0 else 0.0)
+        u, rate, t = u + step, new_rate, t + dt
+
+
 @given(moves)
-def test_vectorised_time_matches_the_profile(move):
-    delta, v, a = (np.array(x) for x in move)
-    assert move_time_s(delta[None, :], v, a)[0] == pytest.approx(
-        sync_profile(delta, v, a).duration_s, rel=1e-12, abs=1e-12
-    )
+def test_move_time_matches_a_numerical_drive_of_each_mover(move):
+    delta, v, a = move
+    expected = driven_move_time(delta, v, a)
+    got = move_time_one_s(tuple(delta), tuple(v), tuple(a))
+    # The drive's error is below a step or two (of 4000).
+    assert got == pytest.approx(expected, rel=2e-3, abs=1e-12)
+
+
+def test_profile_of_a_triangle_has_no_cruise():
+    prof = sync_profile([1.0, 0.5, 0.0], [5.0, 5.0, 5.0], [20.0, 20.0, 20.0])
+    assert prof.t_cruise_s == 0.0
+    assert prof.u_speed == pytest.approx(math.sqrt(20.0))
 
 
 def test_known_trapezoid_and_triangle():
@@ -58,6 +112,8 @@ def test_known_trapezoid_and_triangle():
     # 1 mm never reaches 5 mm/s: 2 sqrt(1/20).
     assert sync_profile([1, 0.5, 0], v, a).duration_s == pytest.approx(2 * math.sqrt(1 / 20))
     assert sync_profile([0, 0, 0], v, a).duration_s == 0.0
+    assert move_time_one_s((0.0, 0.0, 0.0), (5.0, 5.0, 5.0), (20.0, 20.0, 20.0)) == 0.0
+    assert move_time_s(np.zeros((2, 3)), v, a).tolist() == [0.0, 0.0]
     # The slower axis sets the pace for all.
     slow = sync_profile([100, 100, 0], np.array([5.0, 2.5, 5.0]), a)
     assert slow.duration_s == pytest.approx(100 / 2.5 + 2.5 / 20 * (100 / 100))
@@ -71,13 +127,3 @@ def test_path_is_a_straight_line_in_mover_space():
     # Every intermediate point is on the segment: the cross-ratio is the same for all axes.
     ratios = (points - start) / (end - start)
     assert np.allclose(ratios, ratios[:, :1])
-
-
-@given(moves)
-def test_scalar_move_time_equals_the_vectorised_one(move):
-    from cts_core.motion import move_time_one_s
-
-    delta, v, a = move
-    assert move_time_one_s(tuple(delta), tuple(v), tuple(a)) == pytest.approx(
-        move_time_s(np.array([delta]), np.array(v), np.array(a))[0], rel=1e-12, abs=1e-12
-    )
