@@ -15,10 +15,12 @@ the samples of its paths are checked in a few numpy passes.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-from .kinematics import Number, nodes
+from .kinematics import BoolArray, FloatArray, IntArray, Number, nodes
 from .scene import LOWER_WALL, MOVING_STING, MOVING_TIP, CodedOutline, Scene
 from .shapes import points_in_polygon
 
@@ -33,16 +35,16 @@ class PoseClearance:
     `x_mm`, `y_mm` locate the nearest point of the moving part (model frame).
     """
 
-    clearance_mm: np.ndarray
-    moving_code: np.ndarray
-    fixed_code: np.ndarray
-    x_mm: np.ndarray
-    y_mm: np.ndarray
+    clearance_mm: FloatArray
+    moving_code: IntArray
+    fixed_code: IntArray
+    x_mm: FloatArray
+    y_mm: FloatArray
     names: tuple[str, ...]
     margin_mm: float
 
     @property
-    def safe(self) -> np.ndarray:
+    def safe(self) -> BoolArray:
         """True where the clearance is at least the margin."""
         return self.clearance_mm >= self.margin_mm
 
@@ -64,11 +66,11 @@ class PoseClearance:
 
 @dataclass(frozen=True, eq=False)
 class _Candidate:
-    clearance: np.ndarray
-    moving: np.ndarray
-    fixed: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
+    clearance: FloatArray
+    moving: IntArray
+    fixed: IntArray
+    x: FloatArray
+    y: FloatArray
 
 
 def pose_clearance(
@@ -94,21 +96,26 @@ def pose_clearance(
         )
         for i in range(0, dx.size, _CHUNK)
     ]
-    fields = [
-        np.concatenate([getattr(p, f) for p in parts])
-        for f in ("clearance", "moving", "fixed", "x", "y")
-    ]
-    return PoseClearance(*fields, names=scene.names, margin_mm=scene.margin_mm)
+    return PoseClearance(
+        clearance_mm=np.concatenate([p.clearance for p in parts]),
+        moving_code=np.concatenate([p.moving for p in parts]),
+        fixed_code=np.concatenate([p.fixed for p in parts]),
+        x_mm=np.concatenate([p.x for p in parts]),
+        y_mm=np.concatenate([p.y for p in parts]),
+        names=scene.names,
+        margin_mm=scene.margin_mm,
+    )
 
 
-def _rotate(points: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray) -> np.ndarray:
+def _rotate(points: FloatArray, cos_a: FloatArray, sin_a: FloatArray) -> FloatArray:
     """Rotate body points (K, 2) by per-pose angles -> (P, K, 2)."""
     x, y = points[:, 0][None, :], points[:, 1][None, :]
     c, s = cos_a[:, None], sin_a[:, None]
-    return np.stack((c * x - s * y, s * x + c * y), axis=-1)
+    turned: FloatArray = np.stack((c * x - s * y, s * x + c * y), axis=-1)
+    return turned
 
 
-def store_vertices(scene: Scene, pm: np.ndarray, alpha_deg: np.ndarray) -> np.ndarray:
+def store_vertices(scene: Scene, pm: FloatArray, alpha_deg: FloatArray) -> FloatArray:
     """The store outline in the model frame for each pose: (P, K, 2).
 
     The body frame turns by -alpha: nose up for alpha > 0 (see cts_core.scene).
@@ -117,14 +124,16 @@ def store_vertices(scene: Scene, pm: np.ndarray, alpha_deg: np.ndarray) -> np.nd
     return pm[:, None, :] + _rotate(scene.store.vertices_mm, np.cos(a), -np.sin(a))
 
 
-def _pose_chunk(scene, dx, dyf, dym, theta) -> _Candidate:
+def _pose_chunk(
+    scene: Scene, dx: FloatArray, dyf: FloatArray, dym: FloatArray, theta: FloatArray
+) -> _Candidate:
     n = nodes(dx, dyf, dym, theta, scene.geometry)
     p1 = np.stack((n.p1_x_mm, n.p1_y_mm), axis=-1)
     p2 = np.stack((n.p2_x_mm, n.p2_y_mm), axis=-1)
     pm = np.stack((n.pm_x_mm, n.pm_y_mm), axis=-1)
     store = store_vertices(scene, pm, np.asarray(n.alpha_deg))
     sting_code, tip_code = scene.code(MOVING_STING), scene.code(MOVING_TIP)
-    capsules = (
+    capsules: tuple[tuple[FloatArray, FloatArray, float, int], ...] = (
         (p1, p2, scene.sting_radius_mm, sting_code),
         (p2, pm, scene.tip_radius_mm, tip_code),
     )
@@ -139,7 +148,7 @@ def _pose_chunk(scene, dx, dyf, dym, theta) -> _Candidate:
     lo, hi = store.min(axis=1), store.max(axis=1)
     boxes = [(np.minimum(a, b) - r, np.maximum(a, b) + r) for a, b, r, _ in capsules]
     boxes.append((lo - scene.store.tolerance_mm, hi + scene.store.tolerance_mm))
-    pairs = []
+    pairs: list[tuple[float, int, CodedOutline, FloatArray]] = []
     for part in scene.fixed:
         f_lo = part.vertices_mm.min(axis=0) - part.tolerance_mm
         f_hi = part.vertices_mm.max(axis=0) + part.tolerance_mm
@@ -164,20 +173,23 @@ def _pose_chunk(scene, dx, dyf, dym, theta) -> _Candidate:
     return best
 
 
-def _store_axis(scene: Scene, pm: np.ndarray, alpha_deg: np.ndarray):
+def _store_axis(
+    scene: Scene, pm: FloatArray, alpha_deg: FloatArray
+) -> tuple[FloatArray, FloatArray]:
     a = np.radians(alpha_deg)
     ends = _rotate(scene.store_hull_axis_mm, np.cos(a), -np.sin(a))
     return pm + ends[:, 0], pm + ends[:, 1]
 
 
-def _box_gap(lo: np.ndarray, hi: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray) -> np.ndarray:
+def _box_gap(lo: FloatArray, hi: FloatArray, f_lo: FloatArray, f_hi: FloatArray) -> FloatArray:
     # Distance between axis-aligned boxes: a lower bound of the distance between
     # anything inside them.
     d = np.maximum(0.0, np.maximum(f_lo - hi, lo - f_hi))
-    return np.hypot(d[:, 0], d[:, 1])
+    gap: FloatArray = np.hypot(d[:, 0], d[:, 1])
+    return gap
 
 
-def _store_floor(scene: Scene, store: np.ndarray) -> _Candidate:
+def _store_floor(scene: Scene, store: FloatArray) -> _Candidate:
     y = store[..., 1]
     i = np.argmin(y, axis=1)
     rows = np.arange(len(i))
@@ -191,7 +203,7 @@ def _store_floor(scene: Scene, store: np.ndarray) -> _Candidate:
     )
 
 
-def _capsule_floor(scene: Scene, a, b, r, code) -> _Candidate:
+def _capsule_floor(scene: Scene, a: FloatArray, b: FloatArray, r: float, code: int) -> _Candidate:
     lower = np.where((a[:, 1] <= b[:, 1])[:, None], a, b)
     clearance = lower[:, 1] - scene.floor_y_mm - r
     return _Candidate(
@@ -203,11 +215,19 @@ def _capsule_floor(scene: Scene, a, b, r, code) -> _Candidate:
     )
 
 
-def _full(like: np.ndarray, code: int) -> np.ndarray:
+def _full(like: npt.ArrayLike, code: int) -> IntArray:
     return np.full(np.shape(like), code, dtype=np.int64)
 
 
-def _pt_seg2(px, py, ax, ay, ex, ey, inv):
+def _pt_seg2(
+    px: FloatArray,
+    py: FloatArray,
+    ax: FloatArray,
+    ay: FloatArray,
+    ex: FloatArray,
+    ey: FloatArray,
+    inv: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
     """Squared distance from points to segments a + t e, t in [0, 1] (components, broadcast).
 
     `inv` is 1 / |e|^2 (0 for a degenerate segment). Components instead of
@@ -220,13 +240,26 @@ def _pt_seg2(px, py, ax, ay, ex, ey, inv):
     return dx * dx + dy * dy, t
 
 
-def _inv_len2(ex, ey):
+def _inv_len2(ex: FloatArray, ey: FloatArray) -> FloatArray:
     n = ex * ex + ey * ey
     return np.where(n > 0.0, 1.0 / np.where(n > 0.0, n, 1.0), 0.0)
 
 
-def _crosses(ax, ay, ex, ey, cx, cy, fx, fy):
-    """Segment a + s e properly crosses segment c + t f (components, broadcast)."""
+def _crosses(
+    ax: FloatArray,
+    ay: FloatArray,
+    ex: FloatArray,
+    ey: FloatArray,
+    cx: FloatArray,
+    cy: FloatArray,
+    fx: FloatArray,
+    fy: FloatArray,
+) -> BoolArray:
+    """Segment a + s e properly crosses segment c + t f (components, broadcast).
+
+    Touching and collinear overlaps are not counted: there an end point lies
+    on the other segment, so the point-to-segment distances are already zero.
+    """
     acx, acy = cx - ax, cy - ay
     o1 = ex * acy - ey * acx
     o2 = ex * (acy + fy) - ey * (acx + fx)
@@ -235,13 +268,17 @@ def _crosses(ax, ay, ex, ey, cx, cy, fx, fy):
     return (o1 * o2 < 0.0) & (o3 * o4 < 0.0)
 
 
-def _fixed_edges(part: CodedOutline):
+def _fixed_edges(
+    part: CodedOutline,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     a, b = part.edges_mm
     ex, ey = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
     return a[:, 0], a[:, 1], ex, ey, _inv_len2(ex, ey)
 
 
-def _capsule_polygon(a, b, r, code, part: CodedOutline) -> _Candidate:
+def _capsule_polygon(
+    a: FloatArray, b: FloatArray, r: float, code: int, part: CodedOutline
+) -> _Candidate:
     """A capsule (segments a-b, (P, 2), radius r) against one fixed polygon."""
     fax, fay, fex, fey, finv = _fixed_edges(part)  # (J,)
     J = len(fax)
@@ -265,7 +302,7 @@ def _capsule_polygon(a, b, r, code, part: CodedOutline) -> _Candidate:
     return _Candidate(clearance, _full(clearance, code), fcode, wx, wy)
 
 
-def _polygon_polygon(store: np.ndarray, moving: CodedOutline, part: CodedOutline) -> _Candidate:
+def _polygon_polygon(store: FloatArray, moving: CodedOutline, part: CodedOutline) -> _Candidate:
     """The store outline (P, K, 2) against one fixed polygon (J, 2).
 
     Two closed polygons whose edges do not cross are nearest at a vertex of
@@ -312,7 +349,7 @@ def _polygon_polygon(store: np.ndarray, moving: CodedOutline, part: CodedOutline
     return _Candidate(clearance, mcode, fcode, wx, wy)
 
 
-def _points_in_polygons(p: np.ndarray, polygons: np.ndarray) -> np.ndarray:
+def _points_in_polygons(p: FloatArray, polygons: FloatArray) -> BoolArray:
     """Point p[i] (P, 2) strictly inside polygon polygons[i] (P, K, 2): even-odd rule."""
     px, py = p[:, 0][:, None], p[:, 1][:, None]
     ax, ay = polygons[..., 0], polygons[..., 1]
@@ -320,7 +357,8 @@ def _points_in_polygons(p: np.ndarray, polygons: np.ndarray) -> np.ndarray:
     straddles = (ay > py) != (by > py)
     with np.errstate(divide="ignore", invalid="ignore"):
         x_at = ax + (py - ay) * (bx - ax) / (by - ay)
-    return (np.count_nonzero(straddles & (px < x_at), axis=1) % 2) == 1
+    inside: BoolArray = (np.count_nonzero(straddles & (px < x_at), axis=1) % 2) == 1
+    return inside
 
 
 def _combine(cands: list[_Candidate]) -> _Candidate:
@@ -328,13 +366,14 @@ def _combine(cands: list[_Candidate]) -> _Candidate:
     i = np.argmin(c, axis=0)
     cols = np.arange(c.shape[1])
 
-    def pick(field: str) -> np.ndarray:
-        return np.stack([getattr(k, field) for k in cands])[i, cols]
+    def pick(field: str) -> npt.NDArray[Any]:
+        picked: npt.NDArray[Any] = np.stack([getattr(k, field) for k in cands])[i, cols]
+        return picked
 
     return _Candidate(c[i, cols], pick("moving"), pick("fixed"), pick("x"), pick("y"))
 
 
-def _merge(best: _Candidate, rows: np.ndarray, new: _Candidate) -> _Candidate:
+def _merge(best: _Candidate, rows: IntArray, new: _Candidate) -> _Candidate:
     better = new.clearance < best.clearance[rows]
     take = rows[better]
     out = {f: getattr(best, f).copy() for f in ("clearance", "moving", "fixed", "x", "y")}

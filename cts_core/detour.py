@@ -9,10 +9,12 @@ intermediate pose against the workspace limits.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-from .kinematics import forward, inverse
+from .kinematics import FloatArray, forward, inverse
 from .limits import Workspace, check_movers
 from .paths import END_UNSAFE, START_UNSAFE, PathClearance, path_clearance
 from .scene import Scene
@@ -35,7 +37,7 @@ class Detour:
 
     kind: str
     direct: PathClearance
-    via_mm: np.ndarray | None
+    via_mm: FloatArray | None
     via_pose: tuple[float, float, float] | None
     legs: tuple[PathClearance, PathClearance] | None
     min_clearance_mm: float
@@ -45,7 +47,7 @@ class Detour:
         direct = self.direct.reason(0)
         if self.kind == "direct":
             return ""
-        if self.kind == "none":
+        if self.kind == "none" or self.via_pose is None:
             return f"{direct}; no safe detour through one intermediate pose was found"
         x, y, a = self.via_pose
         return (
@@ -56,7 +58,7 @@ class Detour:
 
 def detour_candidates(
     start_pose: tuple[float, float, float], end_pose: tuple[float, float, float]
-) -> np.ndarray:
+) -> FloatArray:
     """Intermediate poses (C, 3) to try: x_mm, y_mm, alpha_deg.
 
     The corners of the box spanned by the two poses (move one coordinate
@@ -74,16 +76,17 @@ def detour_candidates(
     unique = np.unique(np.round(np.asarray(out), 9), axis=0)
     # Drop the end points themselves: a detour through them is the direct move.
     same = np.all(np.isclose(unique, s), axis=1) | np.all(np.isclose(unique, e), axis=1)
-    return unique[~same]
+    kept: FloatArray = unique[~same]
+    return kept
 
 
 def find_detour(
     scene: Scene,
     workspace: Workspace,
-    start_mm: np.ndarray,
-    end_mm: np.ndarray,
+    start_mm: npt.ArrayLike,
+    end_mm: npt.ArrayLike,
     theta_deg: float,
-    candidates: np.ndarray | None = None,
+    candidates: npt.ArrayLike | None = None,
 ) -> Detour:
     """Check the direct move start_mm -> end_mm (dx, dyf, dym); if unsafe, look for a detour.
 
@@ -100,10 +103,11 @@ def find_detour(
     if direct.status[0] in (START_UNSAFE, END_UNSAFE):  # no detour helps an unsafe end point
         return none
     if candidates is None:
-        p0 = forward(*q0, theta_deg, scene.geometry)
-        p1 = forward(*q1, theta_deg, scene.geometry)
+        p0 = forward(float(q0[0]), float(q0[1]), float(q0[2]), theta_deg, scene.geometry)
+        p1 = forward(float(q1[0]), float(q1[1]), float(q1[2]), theta_deg, scene.geometry)
         candidates = detour_candidates(
-            (p0.x_mm, p0.y_mm, p0.alpha_deg), (p1.x_mm, p1.y_mm, p1.alpha_deg)
+            (float(p0.x_mm), float(p0.y_mm), float(p0.alpha_deg)),
+            (float(p1.x_mm), float(p1.y_mm), float(p1.alpha_deg)),
         )
     c = np.asarray(candidates, dtype=np.float64).reshape(-1, 3)
     if len(c) == 0:
@@ -139,7 +143,7 @@ def find_detour(
 
 
 def _row(pc: PathClearance, i: int) -> PathClearance:
-    def pick(a: np.ndarray) -> np.ndarray:
+    def pick(a: npt.NDArray[Any]) -> npt.NDArray[Any]:
         return a[i : i + 1].copy()
 
     return PathClearance(

@@ -31,8 +31,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from .clearance import PoseClearance, pose_clearance
+from .kinematics import BoolArray, FloatArray, IntArray
 from .scene import Scene
 
 SAFE, START_UNSAFE, END_UNSAFE, PATH_UNSAFE, UNPROVEN, NOT_CHECKED = range(6)
@@ -51,21 +53,22 @@ class PathClearance:
     PATH_UNSAFE, UNPROVEN, NOT_CHECKED. `samples` counts the poses checked.
     """
 
-    status: np.ndarray
-    min_clearance_mm: np.ndarray
-    proven_clearance_mm: np.ndarray
-    worst_u: np.ndarray
-    moving_code: np.ndarray
-    fixed_code: np.ndarray
-    x_mm: np.ndarray
-    y_mm: np.ndarray
+    status: IntArray
+    min_clearance_mm: FloatArray
+    proven_clearance_mm: FloatArray
+    worst_u: FloatArray
+    moving_code: IntArray
+    fixed_code: IntArray
+    x_mm: FloatArray
+    y_mm: FloatArray
     names: tuple[str, ...]
     margin_mm: float
     samples: int
 
     @property
-    def safe(self) -> np.ndarray:
-        return self.status == SAFE
+    def safe(self) -> BoolArray:
+        safe: BoolArray = self.status == SAFE
+        return safe
 
     def nearest(self, i: int) -> str:
         return f"{self.names[self.moving_code[i]]} / {self.names[self.fixed_code[i]]}"
@@ -99,8 +102,8 @@ class PathClearance:
 
 
 def speed_bound_mm(
-    scene: Scene, start_mm: np.ndarray, end_mm: np.ndarray, theta_deg: np.ndarray
-) -> np.ndarray:
+    scene: Scene, start_mm: FloatArray, end_mm: FloatArray, theta_deg: FloatArray
+) -> FloatArray:
     """V: no point of any moving part travels more than V * du along a move (mm, shape (M,))."""
     g = scene.geometry
     d = end_mm - start_mm
@@ -120,14 +123,15 @@ def speed_bound_mm(
     ry = -g.sting_sy_mm - s * bx + c * by
     lever = np.maximum(np.hypot(rx, ry).max(axis=1), np.hypot(g.sting_sx_mm, g.sting_sy_mm))
     # A relative 1e-9 covers the rounding of all the above.
-    return (v1 + w * lever) * (1.0 + 1e-9)
+    bound: FloatArray = (v1 + w * lever) * (1.0 + 1e-9)
+    return bound
 
 
 def path_clearance(
     scene: Scene,
-    start_mm: np.ndarray,
-    end_mm: np.ndarray,
-    theta_deg: float | np.ndarray,
+    start_mm: npt.ArrayLike,
+    end_mm: npt.ArrayLike,
+    theta_deg: float | FloatArray,
     *,
     tolerance_mm: float = 1.0,
     resolution_mm: float = 0.01,
@@ -197,11 +201,11 @@ def path_clearance(
     )
 
 
-def _at(scene: Scene, q: np.ndarray, theta: np.ndarray) -> PoseClearance:
+def _at(scene: Scene, q: FloatArray, theta: FloatArray) -> PoseClearance:
     return pose_clearance(scene, q[:, 0], q[:, 1], q[:, 2], theta)
 
 
-def _take(pc: PoseClearance, rows: np.ndarray) -> PoseClearance:
+def _take(pc: PoseClearance, rows: IntArray) -> PoseClearance:
     return PoseClearance(
         pc.clearance_mm[rows],
         pc.moving_code[rows],
@@ -216,7 +220,7 @@ def _take(pc: PoseClearance, rows: np.ndarray) -> PoseClearance:
 class _Worst:
     """The lowest sample of each move so far, and where it lies."""
 
-    def __init__(self, ends: PoseClearance, m: int, second: np.ndarray) -> None:
+    def __init__(self, ends: PoseClearance, m: int, second: BoolArray) -> None:
         pick = np.where(second, np.arange(m) + m, np.arange(m))
         self.clearance = ends.clearance_mm[pick].copy()
         self.u = second.astype(np.float64)
@@ -225,7 +229,7 @@ class _Worst:
         self.x = ends.x_mm[pick].copy()
         self.y = ends.y_mm[pick].copy()
 
-    def update(self, idx: np.ndarray, u: np.ndarray, at: PoseClearance) -> None:
+    def update(self, idx: IntArray, u: FloatArray, at: PoseClearance) -> None:
         # Several samples of one move may arrive at once: take each move's lowest.
         order = np.lexsort((at.clearance_mm, idx))
         idx_s = idx[order]
@@ -242,24 +246,6 @@ class _Worst:
         self.y[moves] = at.y_mm[rows]
 
 
-def plan_moves(
-    home_mm: np.ndarray, points_mm: np.ndarray, *, return_home: bool = True
-) -> tuple[np.ndarray, np.ndarray]:
-    """Starts and ends of every move of a plan: home -> p0 -> ... -> p[n-1] (-> home).
-
-    Row i of the result is the move into point i; with return_home the last
-    row is the move back.
-    """
-    home = np.asarray(home_mm, dtype=np.float64).reshape(1, 3)
-    pts = np.asarray(points_mm, dtype=np.float64).reshape(-1, 3)
-    starts = np.concatenate((home, pts[:-1]))
-    ends = pts
-    if return_home and len(pts):
-        starts = np.concatenate((starts, pts[-1:]))
-        ends = np.concatenate((ends, home))
-    return starts, ends
-
-
 @dataclass(frozen=True, eq=False)
 class PlanClearance:
     """A whole run checked in order, refused points skipped.
@@ -272,18 +258,18 @@ class PlanClearance:
     """
 
     moves: PathClearance
-    from_index: np.ndarray
-    refused: np.ndarray
+    from_index: IntArray
+    refused: BoolArray
     back: PathClearance | None
 
 
 def check_plan(
     scene: Scene,
-    home_mm: np.ndarray,
-    points_mm: np.ndarray,
+    home_mm: npt.ArrayLike,
+    points_mm: npt.ArrayLike,
     theta_deg: float,
     *,
-    allowed: np.ndarray | None = None,
+    allowed: npt.ArrayLike | None = None,
     return_home: bool = True,
 ) -> PlanClearance:
     """Check every move of a run: home -> points in order (-> home), skipping refused points.
@@ -318,10 +304,11 @@ def check_plan(
     return PlanClearance(result, want, refused, back)
 
 
-def _last_accepted(accepted: np.ndarray) -> np.ndarray:
+def _last_accepted(accepted: BoolArray) -> IntArray:
     """For each point, the index of the last accepted point before it (-1: none, start at home)."""
     idx = np.where(accepted, np.arange(len(accepted)), -1)
-    return np.maximum.accumulate(np.concatenate(([-1], idx[:-1])))[: len(accepted)]
+    last: IntArray = np.maximum.accumulate(np.concatenate(([-1], idx[:-1])))[: len(accepted)]
+    return last
 
 
 def _unchecked(scene: Scene, n: int) -> PathClearance:
@@ -342,7 +329,7 @@ def _unchecked(scene: Scene, n: int) -> PathClearance:
     )
 
 
-def _put(old: PathClearance, rows: np.ndarray, new: PathClearance) -> PathClearance:
+def _put(old: PathClearance, rows: IntArray, new: PathClearance) -> PathClearance:
     fields = (
         "status",
         "min_clearance_mm",

@@ -15,13 +15,16 @@ as in the kinematics: the tip direction from P2 to P_M is (-cos a, sin a)).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Protocol
 
 import numpy as np
 
 from .errors import CtsCoreError
 from .geometry import CtsGeometry
+from .kinematics import FloatArray, IntArray
 from .shapes import Outline, PolygonOutline, Shape, outline_of
 
 # The upper wall is a plate along the whole tunnel but for the access hole;
@@ -121,13 +124,13 @@ def _positive(obj: object, *names: str) -> None:
 class CodedOutline:
     """An outline with its edge and vertex names as codes into `Scene.names`."""
 
-    vertices_mm: np.ndarray  # (K, 2)
-    edge_codes: np.ndarray  # (K,) edge i runs from vertex i to vertex i + 1
-    vertex_codes: np.ndarray  # (K,)
+    vertices_mm: FloatArray  # (K, 2)
+    edge_codes: IntArray  # (K,) edge i runs from vertex i to vertex i + 1
+    vertex_codes: IntArray  # (K,)
     tolerance_mm: float
 
     @property
-    def edges_mm(self) -> tuple[np.ndarray, np.ndarray]:
+    def edges_mm(self) -> tuple[FloatArray, FloatArray]:
         return self.vertices_mm, np.roll(self.vertices_mm, -1, axis=0)
 
 
@@ -167,7 +170,7 @@ class Scene:
         return self.names.index(name)
 
     @cached_property
-    def store_hull_axis_mm(self) -> np.ndarray:
+    def store_hull_axis_mm(self) -> FloatArray:
         """Axis (2, 2) of a capsule that holds the store: body-frame end points."""
         v = self.store.vertices_mm
         y = 0.5 * (v[:, 1].min() + v[:, 1].max())
@@ -183,7 +186,7 @@ class Scene:
         return float(d.max()) + self.store.tolerance_mm
 
 
-def _plate(x0: float, x1: float, y0: float, y1: float, edges: tuple[str, str, str, str]):
+def _plate(x0: float, x1: float, y0: float, y1: float, edges: tuple[str, str, str, str]) -> Outline:
     # Edges in order: bottom, downstream end, top, upstream end.
     v = np.array([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], dtype=np.float64)
     return Outline(v, edges, (edges[3], edges[1], edges[1], edges[3]), 0.0)
@@ -220,8 +223,8 @@ def build_scene(model: CollisionModel, geometry: CtsGeometry) -> Scene:
     """Compile a collision model for the checks."""
     names: list[str] = [MOVING_STING, MOVING_TIP, LOWER_WALL]
 
-    def coded(outline: Outline, rename) -> CodedOutline:
-        def codes(regions: tuple[str, ...]) -> np.ndarray:
+    def coded(outline: Outline, rename: Callable[[str], str]) -> CodedOutline:
+        def codes(regions: tuple[str, ...]) -> IntArray:
             out = []
             for region in regions:
                 name = rename(region)
@@ -243,11 +246,26 @@ def build_scene(model: CollisionModel, geometry: CtsGeometry) -> Scene:
     )
     fixed = [coded(o, lambda r: r) for o in upper_wall_outlines(model)]
     for body in model.parent:
-        fixed.append(coded(outline_of(body.shape, nose_segments=6), lambda r, n=body.name: n))
+
+        def whole_body(_region: str, name: str = body.name) -> str:  # one name for every part
+            return name
+
+        fixed.append(coded(outline_of(body.shape, nose_segments=6), whole_body))
     return Scene(geometry, model, tuple(names), store, tuple(fixed))
 
 
-def scene_for(rig) -> Scene:
+class _RigLike(Protocol):
+    """What `scene_for` reads of a `cts_core.rig.Rig` (which imports this module)."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def geometry(self) -> CtsGeometry: ...
+    @property
+    def collision(self) -> CollisionModel | None: ...
+
+
+def scene_for(rig: _RigLike) -> Scene:
     """The scene of a rig; refuses a rig without a `collision:` section.
 
     Without an envelope no move can be checked, so nothing may move: the

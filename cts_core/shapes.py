@@ -1,8 +1,8 @@
-"""Plane shapes of the collision envelope and the distances between them.
+"""Plane shapes of the collision envelope, as the polygons the checks use.
 
 Everything is in the pitch plane, millimetres, arrays of points with a last
-axis of length 2 (x, y). The distance functions broadcast over any leading
-axes, so one call checks many poses at once.
+axis of length 2 (x, y). The distances between the shapes are computed in
+`cts_core.clearance`.
 
 Outlines that are curved (an ogive nose) become polygons whose chords lie
 inside the true curve. Each compiled `Outline` therefore carries
@@ -17,6 +17,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from .kinematics import BoolArray, FloatArray
 
 
 @dataclass(frozen=True)
@@ -76,18 +78,13 @@ class Outline:
     ("nose", "body", "base"), for reasons a person reads.
     """
 
-    vertices_mm: np.ndarray
+    vertices_mm: FloatArray
     edge_regions: tuple[str, ...]
     vertex_regions: tuple[str, ...]
     tolerance_mm: float
 
-    @property
-    def edges_mm(self) -> tuple[np.ndarray, np.ndarray]:
-        """Edge start and end points, each of shape (K, 2)."""
-        return self.vertices_mm, np.roll(self.vertices_mm, -1, axis=0)
 
-
-def _signed_area(v: np.ndarray) -> float:
+def _signed_area(v: FloatArray) -> float:
     x, y = v[:, 0], v[:, 1]
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
@@ -135,53 +132,7 @@ def _revolution_outline(b: BodyOfRevolution, n: int) -> Outline:
     return Outline(np.asarray(vertices), tuple(edges), tuple(regions), tolerance)
 
 
-def cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """z component of a x b for arrays of 2-vectors."""
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-
-
-def segment_parameter(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """t in [0, 1] of the point of segment a-b nearest to p."""
-    ab = b - a
-    denom = np.sum(ab * ab, axis=-1)
-    t = np.sum((p - a) * ab, axis=-1) / np.where(denom > 0.0, denom, 1.0)
-    return np.clip(t, 0.0, 1.0)
-
-
-def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from points p to segments a-b (broadcast), mm."""
-    t = segment_parameter(p, a, b)[..., None]
-    d = p - a - t * (b - a)
-    return np.sqrt(np.sum(d * d, axis=-1))
-
-
-def segments_cross(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """True where segment a-b properly crosses segment c-d (broadcast).
-
-    Touching and collinear overlaps are not counted: there an end point lies
-    on the other segment, so the point-to-segment distances are already zero.
-    """
-    o1 = cross2(b - a, c - a)
-    o2 = cross2(b - a, d - a)
-    o3 = cross2(d - c, a - c)
-    o4 = cross2(d - c, b - c)
-    return (o1 * o2 < 0.0) & (o3 * o4 < 0.0)
-
-
-def segment_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Distance between segments a-b and c-d (broadcast), mm.
-
-    In the plane two segments that do not cross are nearest at an end point
-    of one of them, so the minimum of four point-to-segment distances is exact.
-    """
-    four = np.minimum(
-        np.minimum(point_segment_distance(a, c, d), point_segment_distance(b, c, d)),
-        np.minimum(point_segment_distance(c, a, b), point_segment_distance(d, a, b)),
-    )
-    return np.where(segments_cross(a, b, c, d), 0.0, four)
-
-
-def points_in_polygon(p: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+def points_in_polygon(p: FloatArray, polygon: FloatArray) -> BoolArray:
     """True where points p (..., 2) lie strictly inside the closed polygon (J, 2): even-odd rule."""
     px, py = p[..., 0][..., None], p[..., 1][..., None]
     ax, ay = polygon[:, 0], polygon[:, 1]
@@ -190,4 +141,5 @@ def points_in_polygon(p: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         x_at = ax + (py - ay) * (bx - ax) / (by - ay)
     hits = straddles & (px < x_at)
-    return (np.count_nonzero(hits, axis=-1) % 2) == 1
+    inside: BoolArray = (np.count_nonzero(hits, axis=-1) % 2) == 1
+    return inside

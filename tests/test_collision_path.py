@@ -17,7 +17,6 @@ from cts_core.paths import (
     START_UNSAFE,
     check_plan,
     path_clearance,
-    plan_moves,
     speed_bound_mm,
 )
 from cts_core.scene import scene_for
@@ -66,12 +65,9 @@ def test_unsafe_end_points_are_named():
     assert pc.reason(1).startswith("end point: store")
 
 
-def test_plan_moves_include_home_and_the_way_back():
+def test_the_moves_of_a_plan_are_checked_in_one_call():
     home = movers(0.0, -60.0, 0.0)[0]
-    pts = np.vstack((A, B))
-    starts, ends = plan_moves(home, pts)
-    assert starts.tolist() == [home.tolist(), A.tolist(), B.tolist()]
-    assert ends.tolist() == [A.tolist(), B.tolist(), home.tolist()]
+    starts, ends = np.vstack((home, A, B)), np.vstack((A, B, home))
     # Home -> A (straight up, below the square) is clear; A -> B cuts the corner.
     pc = path_clearance(CORNER, starts, ends, 0.0)
     assert list(pc.status[:2]) == [SAFE, PATH_UNSAFE]
@@ -132,7 +128,9 @@ def test_vectorised_paths_equal_one_at_a_time():
     rng = np.random.default_rng(5)
     n = 40
     q = movers(rng.uniform(0, 150, n), rng.uniform(-90, 10, n), rng.uniform(-6, 6, n))
-    starts, ends = plan_moves(np.zeros(3), q)
+    # Home -> q[0] -> ... -> q[-1] -> home.
+    home = np.zeros((1, 3))
+    starts, ends = np.vstack((home, q)), np.vstack((q, home))
     many = path_clearance(TTP, starts, ends, 0.0)
     for i in range(0, len(starts), 5):
         one = path_clearance(TTP, starts[i], ends[i], 0.0)

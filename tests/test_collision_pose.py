@@ -119,11 +119,39 @@ def test_vectorised_equals_scalar():
         assert one.nearest(0) == many.nearest(i)
 
 
+def _point_segment_distance(p, a, b):
+    """Distance from points p to segments a-b (broadcast over leading axes)."""
+    ab = b - a
+    denom = np.sum(ab * ab, axis=-1)
+    t = np.clip(np.sum((p - a) * ab, axis=-1) / np.where(denom > 0.0, denom, 1.0), 0.0, 1.0)
+    return np.linalg.norm(p - a - t[..., None] * ab, axis=-1)
+
+
+def _segment_distance(a, b, c, d):
+    """Distance between segments a-b and c-d (broadcast).
+
+    In the plane two segments that do not cross are nearest at an end point of
+    one of them, so the minimum of four point-to-segment distances is exact.
+    """
+
+    def cross(u, v):
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+    four = np.minimum(
+        np.minimum(_point_segment_distance(a, c, d), _point_segment_distance(b, c, d)),
+        np.minimum(_point_segment_distance(c, a, b), _point_segment_distance(d, a, b)),
+    )
+    crosses = (cross(b - a, c - a) * cross(b - a, d - a) < 0.0) & (
+        cross(d - c, a - c) * cross(d - c, b - c) < 0.0
+    )
+    return np.where(crosses, 0.0, four)
+
+
 def _reference(sc, q, theta):
-    """All pairs, no culling, from the plain shape functions (independent of the kernels)."""
+    """All pairs, no culling, from plain segment distances (independent of the kernels)."""
     from cts_core.clearance import store_vertices
     from cts_core.kinematics import nodes
-    from cts_core.shapes import points_in_polygon, segment_distance
+    from cts_core.shapes import points_in_polygon
 
     n = nodes(*q, theta)
     pm = np.array([n.pm_x_mm, n.pm_y_mm])
@@ -139,7 +167,7 @@ def _reference(sc, q, theta):
         b = np.roll(pts, -1, axis=0) if closed else pts[1:]
         for part in sc.fixed:
             fa, fb = part.edges_mm
-            d = segment_distance(a[:, None], b[:, None], fa[None], fb[None]).min()
+            d = _segment_distance(a[:, None], b[:, None], fa[None], fb[None]).min()
             inside = points_in_polygon(pts, part.vertices_mm).any()
             if closed:
                 inside |= bool(points_in_polygon(part.vertices_mm[:1], pts)[0])
