@@ -32,10 +32,6 @@ class PotCalibration:
     def mm_to_counts(self, mm: float) -> float:
         return self.counts_at_zero + mm * self.counts_per_mm
 
-    @property
-    def resolution_mm(self) -> float:
-        return 1.0 / abs(self.counts_per_mm)
-
 
 @dataclass(frozen=True)
 class AxisConfig:

@@ -40,6 +40,12 @@ class Origin:
         return Problem(self.file, self.line, self.column, message)
 
 
+# settle_s, tolerance_position_mm, tolerance_alpha_deg of a point.
+Settings = tuple[float, float, float]
+# x_mm, y_mm, alpha_deg, settings and origin of one pose of a pass.
+PassPose = tuple[float, float, float, Settings, Origin]
+
+
 @dataclass(frozen=True)
 class MatrixPoint:
     run: str
@@ -129,7 +135,7 @@ class _Expander:
         self.problems: list[Problem] = []
         self.csv_cache: dict[Path, list[CsvPose]] = {}
 
-    def settings(self, *layers: Overrides) -> tuple[float, float, float]:
+    def settings(self, *layers: Overrides) -> Settings:
         """settle_s and tolerances: the innermost layer that sets a value wins."""
         settle, position, alpha = (
             DEFAULT_SETTLE_S,
@@ -169,10 +175,10 @@ class _Expander:
             return count
         return len(self.csv_poses(item, path)[1])
 
-    def one_pass(self, run_index: int) -> list[tuple[float, float, float, tuple, Origin]]:
+    def one_pass(self, run_index: int) -> list[PassPose]:
         """The poses of one pass of a run, each with its settings and origin."""
         run = self.matrix.runs[run_index]
-        poses = []
+        poses: list[PassPose] = []
         for i, item in enumerate(run.points):
             path = ("runs", run_index, "points", i)
             settings = self.settings(self.matrix.defaults, run, item)
@@ -281,7 +287,16 @@ def _grid_poses(item: GridPoints) -> list[tuple[float, float, float]]:
     return [(c["x_mm"], c["y_mm"], c["alpha_deg"]) for c in combos]
 
 
-def _make_run(run_id, written_id, mach, pressure, theta, repeat, poses, origins) -> MatrixRun:
+def _make_run(
+    run_id: str,
+    written_id: str,
+    mach: float,
+    pressure: float,
+    theta: float,
+    repeat: int,
+    poses: list[PassPose],
+    origins: dict[str, Origin],
+) -> MatrixRun:
     points = []
     n = len(poses)
     for rep in range(1, repeat + 1):

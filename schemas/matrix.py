@@ -12,6 +12,7 @@ from typing import Annotated, Any
 from pydantic import (
     Discriminator,
     Field,
+    ModelWrapValidatorHandler,
     PrivateAttr,
     StrictFloat,
     StrictInt,
@@ -125,10 +126,11 @@ class Grid(Strict):
 
     @model_validator(mode="wrap")
     @classmethod
-    def _remember_order(cls, data: Any, handler: Any) -> Grid:
+    def _remember_order(cls, data: Any, handler: ModelWrapValidatorHandler[Grid]) -> Grid:
         grid = handler(data)
         if isinstance(data, dict):
-            grid.__pydantic_private__["_order"] = tuple(k for k in data if k in POSE_AXES)
+            # A private attribute, so the frozen model allows it.
+            grid._order = tuple(k for k in data if k in POSE_AXES)
         return grid
 
     @property

@@ -117,7 +117,8 @@ class OutlineSpec(Strict):
 
     def to_shape(self) -> Shape:
         if self.polygon_mm is not None:
-            return PolygonOutline(tuple(tuple(p) for p in self.polygon_mm))
+            return PolygonOutline(tuple((x, y) for x, y in self.polygon_mm))
+        assert self.body_of_revolution is not None  # one of the two: _one_shape
         return BodyOfRevolution(**self.body_of_revolution.model_dump())
 
 

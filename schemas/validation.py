@@ -6,6 +6,7 @@ import difflib
 from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
+from pydantic_core import ErrorDetails
 
 from .source import Path, Problem, SourceDoc, SourceError, join_path
 
@@ -54,7 +55,7 @@ def _is_internal(part: str) -> bool:
     return part.startswith(_INTERNAL_PREFIXES) or part in _INTERNAL_NAMES or part[:1].isupper()
 
 
-def problem_for(doc: SourceDoc, error: dict[str, Any], fields: set[str]) -> Problem:
+def problem_for(doc: SourceDoc, error: ErrorDetails, fields: set[str]) -> Problem:
     path = _clean_loc(error["loc"])
     kind = error["type"]
     where = join_path(path)
