@@ -128,14 +128,16 @@ class Status:
 
     def steps_mm(self, rig: Rig) -> tuple[float, float, float]:
         """The step counts in millimetres (dx, dyf, dym)."""
-        return achieved_movers(self.steps, rig.steps_per_mm)  # type: ignore[return-value]
+        dx, dyf, dym = achieved_movers(self.steps, rig.steps_per_mm)
+        return float(dx), float(dyf), float(dym)  # one status: scalars, never arrays
 
     def pot_mm(self, rig: Rig) -> tuple[float, float, float]:
         """The potentiometers through the rig file's calibration, mm (dx, dyf, dym)."""
-        return tuple(  # type: ignore[return-value]
+        dx, dyf, dym = (
             axis.pot.counts_to_mm(getattr(self.pot_counts, name))
             for name, axis in zip(AXIS_NAMES, rig.axes, strict=True)
         )
+        return dx, dyf, dym
 
 
 def steps_tuple(target: StepTargets) -> tuple[int, int, int]:

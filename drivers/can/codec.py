@@ -20,10 +20,22 @@ from ..status import Fault, Identity, PotCounts, State, Status, Switches
 from .crc import crc8
 
 DBC_PATH = Path(__file__).with_name("cts.dbc")
-DB = cantools.database.load_file(str(DBC_PATH))
+
+
+def _load_dbc(path: Path) -> cantools.database.can.Database:
+    db = cantools.database.load_file(str(path))
+    if not isinstance(db, cantools.database.can.Database):  # load_file also reads CDD files
+        raise TypeError(f"{path} is not a CAN database")
+    return db
+
+
+DB = _load_dbc(DBC_PATH)
 ESTOP_ID = DB.get_message_by_name("CTS_EStop").frame_id
 # St_FaultAxis in cts.dbc: 0 NONE, then the movers in AXIS_NAMES order (1 DX, 2 DYF, 3 DYM).
-_AXIS_CODES = {None: 0, **{name: code for code, name in enumerate(AXIS_NAMES, start=1)}}
+_AXIS_CODES: dict[str | None, int] = {
+    None: 0,
+    **{name: code for code, name in enumerate(AXIS_NAMES, start=1)},
+}
 _AXIS_BY_CODE = {code: name for name, code in _AXIS_CODES.items()}
 REPLY_IDS = tuple(
     DB.get_message_by_name(n).frame_id
@@ -64,7 +76,14 @@ def decode(msg: can.Message) -> tuple[str, dict[str, int]]:
         signals = message.decode(data, decode_choices=False, scaling=False)
     except Exception as exc:  # cantools raises several types; all mean "not decodable"
         raise FrameError(f"{message.name}: {exc}") from None
-    return message.name, {k: int(v) for k, v in signals.items()}
+    if not isinstance(signals, dict):  # a container message: none in cts.dbc
+        raise FrameError(f"{message.name}: not a plain frame")
+    values: dict[str, int] = {}
+    for name, value in signals.items():
+        if not isinstance(value, int | float):  # raw values (no scaling, no choices): numbers
+            raise FrameError(f"{message.name}: {name} is not a number")
+        values[name] = int(value)
+    return message.name, values
 
 
 def estop_frame() -> can.Message:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+from typing import Any
 
 import can
 
@@ -53,7 +54,13 @@ class CanFirmware:
 class CanFirmwareServer:
     """The CAN firmware simulator on a thread, on `can.Bus(interface, channel)`."""
 
-    def __init__(self, device: DeviceCore, interface: str, channel: str | None, **bus_kwargs):
+    def __init__(
+        self,
+        device: DeviceCore,
+        interface: str,
+        channel: str | None,
+        **bus_kwargs: Any,  # python-can's own options for its interface (bitrate...)
+    ) -> None:
         self.device = device
         self.firmware = CanFirmware(device)
         self.bus = can.Bus(interface=interface, channel=channel, **bus_kwargs)

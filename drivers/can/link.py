@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
 import can
 
@@ -46,7 +47,7 @@ class CanLink(RetryingLink[can.Message, can.Message]):
         reply_timeout_s: float = 0.25,
         retries: int = 3,
         heartbeat_period_s: float = 0.1,
-        **bus_kwargs: object,
+        **bus_kwargs: Any,  # python-can's own options for the interface (bitrate...)
     ) -> None:
         if interface not in can.VALID_INTERFACES:
             known = ", ".join(sorted(can.VALID_INTERFACES))

@@ -7,6 +7,7 @@ import select
 import socket
 import threading
 import tty
+from typing import Self
 
 from ..sim.device import DeviceCore
 from .firmware import SerialFirmware
@@ -23,7 +24,7 @@ class _Server:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=type(self).__name__, daemon=True)
 
-    def start(self) -> _Server:
+    def start(self) -> Self:
         self._thread.start()
         return self
 
@@ -38,7 +39,7 @@ class _Server:
         while self._thread.is_alive():
             self._thread.join(timeout=0.2)
 
-    def __enter__(self):
+    def __enter__(self) -> Self:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:

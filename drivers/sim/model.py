@@ -105,7 +105,7 @@ class RigModel:
 
     def _nut_at(self, move: _Move, u: float) -> np.ndarray:
         delta_mm = (move.target_steps - move.start_steps) / self.steps_per_mm
-        nut = move.start_nut_mm + u * delta_mm
+        nut: np.ndarray = move.start_nut_mm + u * delta_mm
         for axis, u_stall in move.stalled_at.items():
             if u > u_stall:
                 nut[axis] = move.start_nut_mm[axis] + u_stall * delta_mm[axis]
@@ -124,7 +124,8 @@ class RigModel:
 
     def _steps_at(self, move: _Move, u: float) -> np.ndarray:
         # Whole steps issued so far: truncated towards the start.
-        return move.start_steps + np.trunc(u * (move.target_steps - move.start_steps))
+        steps: np.ndarray = move.start_steps + np.trunc(u * (move.target_steps - move.start_steps))
+        return steps
 
     def _events_for(self, move: _Move) -> list[_Event]:
         delta_mm = (move.target_steps - move.start_steps) / self.steps_per_mm
@@ -137,9 +138,9 @@ class RigModel:
                     tol = self.params.stall_tolerance_mm / abs(delta_mm[axis])
                     events.append(_Event(armed.at_progress + tol, "stall", axis))
             else:
-                axis = None if armed.switch == "presence" else armed.switch.split("_")[0]
-                kind = "presence" if axis is None else "limit"
-                index = None if axis is None else AXIS_NAMES.index(axis)
+                name = None if armed.switch == "presence" else armed.switch.split("_")[0]
+                kind = "presence" if name is None else "limit"
+                index = None if name is None else AXIS_NAMES.index(name)
                 events.append(_Event(armed.at_progress, kind, index, armed.switch))
         self._armed.clear()
         # A carriage that would reach a switch (a wrong reference, a rig file off).
