@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from cts_core.rig import Rig
 
@@ -88,3 +89,14 @@ def open_driver(spec: str | DriverSpec, rig: Rig, **options: object) -> HostDriv
         driver.close()
         raise
     return driver
+
+
+if TYPE_CHECKING:  # mypy checks that the driver and every link fit the protocols used
+    from .base import Driver
+    from .can.link import CanLink
+    from .link import Link
+    from .serial.link import SerialLink
+    from .sim.link import SimLink
+
+    _DRIVER: type[Driver] = HostDriver
+    _LINKS: tuple[type[Link], ...] = (SerialLink, CanLink, SimLink)

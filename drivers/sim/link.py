@@ -12,7 +12,7 @@ from .device import DeviceCore
 class SimLink:
     """No wire, but the same link faults as the wired simulators: drops, corruption, silence."""
 
-    heartbeat_period_s = None
+    heartbeat_period_s: float | None = None  # no wire, no watchdog: no heartbeat thread
 
     def __init__(self, device: DeviceCore, clock: Clock, retries: int = 3, name: str = "sim"):
         self.device = device
