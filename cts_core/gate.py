@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .clearance import pose_clearance
 from .errors import CtsCoreError
 from .kinematics import Movers3
 from .limits import check_movers
@@ -102,6 +103,19 @@ class MoveGate:
             for key, result in zip(fresh, check_moves(self.rig, starts, ends, thetas), strict=True):
                 self._known[key] = result
         return [self._known[k] for k in keys]
+
+    def check_position(self, steps: Steps3, theta_deg: float) -> MoveCheck:
+        """The verdict on standing still at `steps`: the pose itself, as a move's end."""
+        mm = self.to_mm(np.array(steps))
+        refusal = check_movers(self.rig.workspace, *mm, theta_deg)[0]
+        if refusal is not None:
+            return MoveCheck(False, f"move target refused: {refusal.reason}")
+        pose = pose_clearance(scene_for(self.rig), *(np.atleast_1d(v) for v in mm),
+                              np.atleast_1d(float(theta_deg)))  # fmt: skip
+        reason = pose.reason(0)
+        clearance = float(pose.clearance_mm[0])
+        return MoveCheck(not reason, f"end point: {reason}" if reason else "", clearance,
+                         pose.nearest(0))  # fmt: skip
 
     def check(self, start_steps: Steps3, end_steps: Steps3, theta_deg: float) -> MoveCheck:
         """The verdict on one move (from memory when the route already asked)."""

@@ -9,11 +9,11 @@ from pathlib import Path
 
 from runner_support import ScriptedOperator, write_matrix
 
-from campaign.cli import run as cli_run
 from campaign.errors import RunFailed
 from campaign.log.channels import POINT, SAMPLE
 from campaign.log.writer import LogWriter
 from campaign.planning.inputs import open_inputs
+from campaign.runner import start as cli_run
 from drivers.host import HostDriver
 from drivers.sim.adc import AdcParams
 from drivers.sim.local import sim_link

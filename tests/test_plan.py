@@ -2,19 +2,18 @@
 
 import csv
 import io
-import itertools
 import json
 import math
 from pathlib import Path
 
-import numpy as np
 import pytest
+from route_reference import expected_legs, plan_legs
 
 from campaign.cli import main
+from campaign.planning.approach import Approach
 from campaign.planning.inputs import open_inputs
 from campaign.planning.plan import plan_matrix
 from cts_core import inverse
-from cts_core.motion import sync_profile
 from schemas.expand import load_matrix
 from schemas.matrix_schema import SCHEMA_PATH, run_matrix_schema
 from schemas.rig import load_rig
@@ -91,21 +90,22 @@ def test_plan_json_has_every_promised_key_and_true_values(tmp_path, capsys):
         m = inverse(p["x_mm"], p["y_mm"], p["alpha_deg"], p["theta_deg"])
         assert p["dx_mm"] == pytest.approx(m.dx_mm, abs=1e-9)
         assert p["dym_steps"] == round(m.dym_mm * 200)
-    # Move times, recomputed independently: from park through every ok point of run A,
-    # back to park for the theta change (2 -> 0 deg), through run B, and back to park.
-    v = [a.max_speed_mm_s for a in RIG.axes]
-    acc = [a.max_accel_mm_s2 for a in RIG.axes]
-    park = np.array(RIG.park_mm)
-    movers = [np.array([p["dx_mm"], p["dyf_mm"], p["dym_mm"]]) for p in ok]
-    a_count = sum(1 for p in ok if p["run"].startswith("A"))
-    path = [park, *movers[:a_count], park, *movers[a_count:], park]
-    times = [sync_profile(b - a, v, acc).duration_s for a, b in itertools.pairwise(path)]
-    into_points = times[:a_count] + times[a_count + 1 : -1]
-    assert [p["move_s"] for p in ok] == pytest.approx(into_points)
-    assert plan["park_move_s"] == pytest.approx(times[a_count] + times[-1])
-    assert plan["total_move_s"] == pytest.approx(sum(times))
+    # The route, rebuilt independently from its documented rules: from park through every
+    # ok point (approach legs where a mover would arrive from the wrong side), through park
+    # for the theta change (2 -> 0 deg), and back to park; each leg a synchronised trapezoid.
+    expected = expected_legs(RIG, ok)
+    legs = plan_legs(plan)
+    assert [(p, k, e) for p, k, e, _ in legs] == [(p, k, e) for p, k, e, _ in expected]
+    assert [t for *_, t in legs] == pytest.approx([t for *_, t in expected])
+    assert {p for p, *_ in legs} == {"approach", "point", "theta-change", "park"}
+    for p in ok:  # a point's move time is the sum of its legs
+        mine = [t for _, k, _, t in expected if k == (p["run"], p["index"])]
+        assert p["move_s"] == pytest.approx(sum(mine))
+    park_s = sum(t for _, k, _, t in expected if k is None)
+    assert plan["park_move_s"] == pytest.approx(park_s)
+    assert plan["total_move_s"] == pytest.approx(sum(t for *_, t in expected))
     settle = sum(p["settle_s"] for p in ok)
-    assert plan["total_s"] == pytest.approx(sum(times) + settle)
+    assert plan["total_s"] == pytest.approx(plan["total_move_s"] + settle)
     # Every move was checked for collisions: clearance and nearest parts are reported.
     assert all(p["min_clearance_mm"] >= 3.0 and " / " in p["nearest"] for p in ok)
 
@@ -223,8 +223,8 @@ def test_move_time_of_a_single_long_x_move(tmp_path):
         "{x_mm: 10, y_mm: -5, alpha_deg: 1}", "{x_mm: 175, y_mm: -10, alpha_deg: 0}"
     ).replace("theta_deg: 2", "theta_deg: 0")
     inputs = open_inputs(write(tmp_path, text), None)
-    plan = plan_matrix(inputs.matrix, inputs.rig)
-    # From park (dx 275) 100 mm upstream at 5 mm/s with 20 mm/s^2 ramps: 100/5 + 5/20, there and back.
+    plan = plan_matrix(inputs.matrix, inputs.rig, approach=Approach(0))
+    # Straight moves (no backlash compensation): from park (dx 275) 100 mm upstream at 5 mm/s with 20 mm/s^2 ramps: 100/5 + 5/20, there and back.
     assert plan.points[0].dx_mm == pytest.approx(175.0)
     assert plan.points[0].move_s == pytest.approx(20.25)
     assert plan.total_move_s == pytest.approx(40.5)
@@ -254,11 +254,11 @@ def test_plan_refuses_a_path_that_cuts_the_pylon_and_a_pose_in_the_floor(tmp_pat
     assert [p["status"] for p in points] == ["ok", "refused", "refused", "ok"]
     # Both ends of the second move are clear of everything; the straight path between is not.
     cut = points[1]
-    assert cut["reason"].startswith("path comes within 1.6")
+    assert cut["reason"].startswith("point leg: path comes within 1.6")
     assert "parent pylon" in cut["reason"] and "proposed detour through" in cut["reason"]
     # Nose-down alpha turns the nose into the floor, P_M itself being 32 mm above it.
     floor = points[2]
-    assert floor["reason"].startswith("end point: store nose collides with lower wall")
+    assert floor["reason"].startswith("point leg: end point: store nose collides with lower wall")
     assert floor["min_clearance_mm"] < 0
     # The last point is reached from the first, the last point kept.
     assert points[3]["min_clearance_mm"] > 3.0
@@ -269,7 +269,7 @@ def test_validate_reports_collisions_at_their_lines(tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
         main(["validate", str(write(tmp_path, COLLISIONS))])
     err = capsys.readouterr().err.splitlines()
-    assert info.value.code == 2
+    assert info.value.code == 3  # collisions only: a safety refusal
     assert [line.split(":")[2] for line in err] == ["9", "10"]
     assert "parent pylon" in err[0] and "lower wall" in err[1]
 

@@ -4,30 +4,71 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from campaign import output
 from campaign.cli.common import open_matrix
-from campaign.cli.options import Format, MatrixArg, MatrixRigOption, OrderChoice, OrderOption
+from campaign.cli.options import (
+    APPROACH_DIRECTION,
+    ApproachChoice,
+    ApproachOption,
+    Format,
+    MatrixArg,
+    MatrixRigOption,
+    OrderChoice,
+    OrderOption,
+)
 from campaign.errors import InvalidInput, SafetyRefusal
+
+if TYPE_CHECKING:
+    from campaign.planning.approach import Approach
+    from campaign.planning.plan import Plan
+
+
+def _approach(choice: ApproachChoice) -> Approach:
+    from campaign.planning.approach import Approach
+
+    return Approach(APPROACH_DIRECTION[choice])
+
+
+def _safety_exit(plan: Plan) -> None:
+    """Exit 3 when the route refuses anything: a point, or a move to park."""
+    if plan.park_problems:
+        raise SafetyRefusal(f"{plan.park_problems[0]}; nothing was moved")
+    if plan.refused:
+        raise SafetyRefusal(
+            f"{plan.refused} of {len(plan.points)} points refused (see their reasons); "
+            "nothing was moved"
+        )
 
 
 def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
-def validate(matrix: MatrixArg, rig: MatrixRigOption = None) -> None:
-    """Check a run matrix: format, ranges, and that the rig can reach every pose."""
+def validate(
+    matrix: MatrixArg,
+    rig: MatrixRigOption = None,
+    order: OrderOption = OrderChoice.as_written,
+    approach: ApproachOption = ApproachChoice.positive,
+) -> None:
+    """Check a run matrix: format, ranges, and that the rig can reach every pose safely.
+
+    Exit 2 for a matrix that is invalid or asks for poses outside the workspace;
+    exit 3 when the only problems are unsafe legs of the route (collisions).
+    """
     from campaign.planning.output import duration
     from campaign.planning.plan import plan_or_exit, refusal_problems
 
     inputs = open_matrix(matrix, rig)
-    plan = plan_or_exit(inputs, OrderChoice.as_written.value)
+    plan = plan_or_exit(inputs, order.value, _approach(approach))
     problems = refusal_problems(plan, matrix)
     if problems:
-        raise InvalidInput("\n".join(str(p) for p in problems))
+        text = "\n".join(str(p) for p in problems)
+        limits = any(not p.ok and p.refusal is None for p in plan.points)
+        raise InvalidInput(text) if limits else SafetyRefusal(text)
     runs = len(inputs.matrix.runs)
     output.plain(
         f"{matrix}: valid: campaign '{plan.campaign}' on rig '{plan.rig}', "
@@ -41,13 +82,14 @@ def plan(
     rig: MatrixRigOption = None,
     fmt: Annotated[Format, typer.Option("--format", help="Output format.")] = Format.table,
     order: OrderOption = OrderChoice.as_written,
+    approach: ApproachOption = ApproachChoice.positive,
 ) -> None:
-    """Dry run: every point with its mover targets, move time and status. No hardware."""
+    """Dry run: every point with its legs, mover targets, move time and status. No hardware."""
     from campaign.planning.output import plan_csv, plan_summary, plan_tables
     from campaign.planning.plan import plan_or_exit
 
     inputs = open_matrix(matrix, rig)
-    result = plan_or_exit(inputs, order.value)
+    result = plan_or_exit(inputs, order.value, _approach(approach))
     if fmt is Format.json:
         output.print_json(result.as_json())
     elif fmt is Format.csv:
@@ -60,26 +102,22 @@ def plan(
             output.stdout.print(table)
         for line in plan_summary(result):
             output.plain(line)
-    if result.park_problems:
-        raise SafetyRefusal(f"{result.park_problems[0]}; nothing was moved")
-    if result.refused:
-        raise SafetyRefusal(
-            f"{result.refused} of {len(result.points)} points refused (see their reasons); "
-            "nothing was moved"
-        )
+    _safety_exit(result)
 
 
 def envelope(
     matrix: MatrixArg,
     png: Annotated[Path, typer.Option("--png", help="PNG to write; other thetas get -theta<deg>.")],
     rig: MatrixRigOption = None,
+    order: OrderOption = OrderChoice.as_written,
+    approach: ApproachOption = ApproachChoice.positive,
 ) -> None:
     """Draw the test section, parent, the store at every planned point and the paths."""
     from campaign.planning.envelope import draw_plan  # matplotlib loads here, for this command
     from campaign.planning.plan import plan_or_exit
 
     inputs = open_matrix(matrix, rig)
-    result = plan_or_exit(inputs, OrderChoice.as_written.value)
+    result = plan_or_exit(inputs, order.value, _approach(approach))
     try:
         png.parent.mkdir(parents=True, exist_ok=True)
         written = draw_plan(inputs.rig, result, png)

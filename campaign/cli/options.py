@@ -53,6 +53,14 @@ OrderOption = Annotated[
         "to cut move time.",
     ),
 ]
+ApproachOption = Annotated[
+    ApproachChoice,
+    typer.Option(
+        "--approach",
+        help="Backlash compensation: every mover finally approaches its target moving "
+        "positive or negative; off moves straight.",
+    ),
+]
 DriverOption = Annotated[str, typer.Option("--driver", help=DRIVER_HELP)]
 SimFirmwareOption = Annotated[
     bool,

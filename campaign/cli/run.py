@@ -11,6 +11,7 @@ import typer
 from campaign.cli.options import (
     APPROACH_DIRECTION,
     ApproachChoice,
+    ApproachOption,
     DriverOption,
     MatrixRigOption,
     OrderChoice,
@@ -47,14 +48,7 @@ def run(
     sample_hz: Annotated[
         float, typer.Option("--sample-hz", min=1.0, max=1000.0, help="Potentiometer sampling rate.")
     ] = 50.0,
-    approach: Annotated[
-        ApproachChoice,
-        typer.Option(
-            "--approach",
-            help="Backlash compensation: every mover finally approaches its target moving "
-            "positive or negative; off moves straight.",
-        ),
-    ] = ApproachChoice.positive,
+    approach: ApproachOption = ApproachChoice.positive,
     sim_firmware: SimFirmwareOption = False,
 ) -> None:
     """Walk the CTS through a run matrix, point by point, operator in control."""

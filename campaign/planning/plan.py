@@ -16,7 +16,7 @@ from campaign.planning.approach import Approach
 from campaign.planning.inputs import Inputs
 from campaign.planning.ordering import shortest_sequence
 from campaign.planning.route import PARK_PURPOSES, Leg, Route, Stops, plan_route
-from cts_core.gate import MoveGate
+from cts_core.gate import MoveCheck, MoveGate
 from cts_core.kinematics import Movers, inverse
 from cts_core.limits import check_movers
 from cts_core.rig import Rig
@@ -39,6 +39,7 @@ class PlannedPoint:
     status: Literal["ok", "refused"]
     reason: str
     legs: tuple[Leg, ...] = ()  # the route's legs into this point, in order (none if refused)
+    refusal: MoveCheck | None = None  # the verdict on the unsafe leg, where the route refused it
 
     @property
     def move_s(self) -> float:
@@ -48,15 +49,20 @@ class PlannedPoint:
     @property
     def min_clearance_mm(self) -> float:
         """Least clearance along the legs into this point (NaN: not checked)."""
+        if self.refusal is not None:
+            c = self.refusal.min_clearance_mm
+            return float("nan") if c is None else c
         return min((leg.min_clearance_mm for leg in self.legs), default=float("nan"))
 
     @property
     def nearest(self) -> str:
         """The pair of parts nearest on those legs, e.g. "store nose / lower wall"."""
-        checked = [leg for leg in self.legs if leg.check is not None]
-        if not checked:
+        if self.refusal is not None:
+            return self.refusal.nearest
+        checks = [leg.check for leg in self.legs if leg.check is not None]
+        if not checks:
             return ""
-        return min(checked, key=lambda leg: leg.min_clearance_mm).check.nearest  # type: ignore[union-attr]
+        return min(checks, key=lambda c: c.min_clearance_mm or 0.0).nearest
 
     @property
     def ok(self) -> bool:
@@ -226,7 +232,8 @@ def plan_matrix(
     planned = []
     for i in sequence:
         key = (points[i].run, points[i].index)
-        reason = reasons[i] or route.refused.get(key, "")
+        refusal = route.refused.get(key)
+        reason = reasons[i] or (refusal.reason if refusal else "")
         planned.append(
             PlannedPoint(
                 point=points[i],
@@ -239,6 +246,7 @@ def plan_matrix(
                 status="refused" if reason else "ok",
                 reason=reason,
                 legs=legs.get(key, ()),
+                refusal=None if refusal is None else refusal.check,
             )
         )
     return Plan(

@@ -122,9 +122,17 @@ class Stops:
 
 
 @dataclass(frozen=True)
+class Refusal:
+    """Why the route refuses a point: the unsafe leg's purpose first, and its verdict."""
+
+    reason: str
+    check: MoveCheck
+
+
+@dataclass(frozen=True)
 class Route:
     legs: tuple[Leg, ...]
-    refused: dict[PointKey, str] = field(default_factory=dict)  # point -> why (leg purpose first)
+    refused: dict[PointKey, Refusal] = field(default_factory=dict)
     problems: tuple[str, ...] = ()  # unsafe park and theta-change legs
 
     @cached_property
@@ -247,7 +255,7 @@ def plan_route(
     """
     start = np.asarray(start_steps, dtype=np.int64).reshape(3)
     kept_mask = stops.allowed.copy()
-    refused: dict[PointKey, str] = {}
+    refused: dict[PointKey, Refusal] = {}
     searches = 0
     while True:
         layout = _layout(stops, kept_mask, rig, approach, start, mounted_theta_deg)
@@ -271,14 +279,20 @@ def plan_route(
         for j in np.flatnonzero(settled):
             ak, pk = approach_keys[j], point_keys[j]
             purpose = "backoff" if stops.again[layout.kept[j]] else "approach"
-            leg_key, leg_purpose = (ak, purpose) if ak is not None and not verdicts[ak].ok else (
-                pk, "point")  # fmt: skip
-            verdict = verdicts[leg_key]
+            # A target that is itself unsafe is the fact the engineer needs, whatever the
+            # waypoint before it does; otherwise the first unsafe leg is named.
+            target = gate.check_position(pk[1], pk[2])
+            if not target.ok:
+                leg_key, leg_purpose, verdict = pk, "point", target
+            elif ak is not None and not verdicts[ak].ok:
+                leg_key, leg_purpose, verdict = ak, purpose, verdicts[ak]
+            else:
+                leg_key, leg_purpose, verdict = pk, "point", verdicts[pk]
             reason = f"{leg_purpose} leg: {verdict.reason}"
             if verdict.between and searches < MAX_DETOUR_SEARCHES:
                 searches += 1
                 reason = f"{leg_purpose} leg: {_detour_reason(rig, gate, leg_key, verdict)}"
-            refused[stops.keys[layout.kept[j]]] = reason
+            refused[stops.keys[layout.kept[j]]] = Refusal(reason, verdict)
             kept_mask[layout.kept[j]] = False
     return _assemble(stops, layout, rig, gate, refused)
 
@@ -290,7 +304,11 @@ def _detour_reason(rig: Rig, gate: MoveGate, key: MoveKey, verdict: MoveCheck) -
 
 
 def _assemble(
-    stops: Stops, layout: _Layout, rig: Rig, gate: MoveGate | None, refused: dict[PointKey, str]
+    stops: Stops,
+    layout: _Layout,
+    rig: Rig,
+    gate: MoveGate | None,
+    refused: dict[PointKey, Refusal],
 ) -> Route:
     """The Leg objects in order, with their move times and verdicts."""
     thetas = stops.theta_deg[layout.kept]

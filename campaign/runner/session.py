@@ -125,7 +125,7 @@ class Session:
         try:
             self._prepare()
             self._skip_refused()
-            self._reroute(again=False)
+            self._reroute(again=self._resumed_attempt())
             self._refuse_unsafe_start()
             if announce is not None:
                 announce(self)
@@ -184,7 +184,7 @@ class Session:
 
     def _refuse_unsafe_start(self) -> None:
         """From where the movers are, the route must be as safe as the plan: else nothing moves."""
-        problems = [f"{k[0]} point {k[1]}: {why}" for k, why in self.route.refused.items()]
+        problems = [f"{k[0]} point {k[1]}: {r.reason}" for k, r in self.route.refused.items()]
         problems += list(self.route.problems)
         if problems:
             raise RouteRefused(
@@ -215,13 +215,18 @@ class Session:
             left.append(left[-1] + leg.move_s)
         self._left_move_s = left[::-1]
 
+    def _resumed_attempt(self) -> bool:
+        """Whether the next point was attempted before (in an earlier session): then it is
+        approached again, every mover backing off first, as for a repeat."""
+        return bool(self._pending) and self.attempts.get(_key(self._pending[0]), 0) >= 1
+
     def _walk(self) -> None:
         """Execute the route leg by leg; re-route wherever the movers are not where it starts."""
         i = 0
         while i < len(self.route.legs):
             leg = self.route.legs[i]
             if leg.start_steps != self.executor.position_steps():
-                self._reroute(again=False)
+                self._reroute(again=self._resumed_attempt())
                 i = 0
                 continue
             if leg.point is None:
@@ -251,8 +256,9 @@ class Session:
         if attempt > 1 or not legs or legs[0].start_steps != self.executor.position_steps():
             self._reroute(again=attempt > 1)
             legs = self.route.by_point.get(key)
-        if key in self.route.refused or not legs:
-            raise UnsafeMove(self.route.refused.get(key, "no route to this point"))
+        refusal = self.route.refused.get(key)
+        if refusal is not None or not legs:
+            raise UnsafeMove(refusal.reason if refusal else "no route to this point")
         return legs, legs[0].seq
 
     def _park_leg(self, leg: Leg, i: int) -> None:

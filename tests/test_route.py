@@ -1,0 +1,324 @@
+"""The plan is the program: the legs `cts plan` shows are the legs `cts run` commands, and
+every leg (approach legs and re-routes included) is checked before anything moves."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from route_reference import expected_legs, plan_legs
+from runner_support import QuietDisplay, ScriptedOperator
+
+from campaign.cli import main
+from campaign.log.reader import read_log
+from campaign.planning.inputs import open_inputs
+from campaign.planning.plan import plan_matrix
+from campaign.runner.session import RunOptions, Session
+from cts_core.clearance import store_vertices
+from cts_core.gate import MoveGate
+from cts_core.kinematics import inverse
+from cts_core.scene import scene_for
+from drivers.host import HostDriver
+from drivers.sim.faults import StallAt
+from drivers.sim.local import sim_link
+from drivers.sim.model import SimParams
+from schemas.rig import load_rig
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+RIG_FILE = Path(__file__).parent.parent / "schemas" / "rigs" / "ttp.yaml"
+TTP = load_rig("ttp")
+
+
+def cli(capsys, *args):
+    with pytest.raises(SystemExit) as info:
+        main(list(args))
+    out, err = capsys.readouterr()
+    return info.value.code or 0, out, err
+
+
+def commanded(log: Path):
+    """The log's /cts/command legs: (purpose, point or None, from steps, end steps)."""
+    legs = []
+    for c in read_log(log).decode("/cts/command"):
+        key = None if c["purpose"] in ("park", "theta-change") else (c["run"], c["index"])
+        start = (c["from_dx_steps"], c["from_dyf_steps"], c["from_dym_steps"])
+        legs.append((c["purpose"], key, start, (c["dx_steps"], c["dyf_steps"], c["dym_steps"])))
+    return legs
+
+
+def planned(plan_json):
+    """The plan's legs in route order, with their start steps (from_steps)."""
+    legs = []
+    for p in plan_json["points"]:
+        for leg in p["legs"]:
+            legs.append((leg["seq"], leg["purpose"], (p["run"], p["index"]), leg))
+    legs += [(leg["seq"], leg["purpose"], None, leg) for leg in plan_json["legs"]]
+    return [
+        (purpose, key, tuple(leg["from_steps"]),
+         (leg["dx_steps"], leg["dyf_steps"], leg["dym_steps"]))
+        for _, purpose, key, leg in sorted(legs, key=lambda item: item[0])
+    ]  # fmt: skip
+
+
+def plan_then_run(capsys, matrix: Path, log: Path, *options: str):
+    code, out, err = cli(capsys, "plan", str(matrix), "--format", "json", *options)
+    assert code in (0, 3), err
+    plan = json.loads(out)
+    code, _, err = cli(
+        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--skip-unsafe",
+        "--log", str(log), *options,
+    )  # fmt: skip
+    assert code == 0, err
+    return plan, commanded(log)
+
+
+@pytest.mark.parametrize("name", ["quick-demo.yaml", "store-separation.yaml"])
+@pytest.mark.parametrize("order", ["as-written", "shortest"])
+def test_the_run_commands_exactly_the_plans_legs_for_the_examples(tmp_path, capsys, name, order):
+    plan, commands = plan_then_run(capsys, EXAMPLES / name, tmp_path / "log.mcap", "--order", order)
+    legs = planned(plan)
+    assert commands == legs
+    # Every kind of leg the examples need is there, and checked.
+    assert {"approach", "point", "park"} <= {p for p, *_ in legs}
+    if name == "store-separation.yaml":
+        assert "theta-change" in {p for p, *_ in legs}
+    for p in plan["points"]:
+        assert all(leg["min_clearance_mm"] >= 3.0 for leg in p["legs"])
+
+
+def test_the_plans_legs_follow_the_documented_rules(capsys):
+    code, out, _ = cli(capsys, "plan", str(EXAMPLES / "store-separation.yaml"), "--format", "json")
+    assert code == 0
+    plan = json.loads(out)
+    ok = [p for p in plan["points"] if p["status"] == "ok"]
+    expected = expected_legs(TTP, ok)
+    legs = plan_legs(plan)
+    assert [leg[:3] for leg in legs] == [leg[:3] for leg in expected]
+    assert [leg[3] for leg in legs] == pytest.approx([leg[3] for leg in expected])
+
+
+XS = st.sampled_from([0.0, 10.0, 20.0, 30.0, 40.0, 60.0])
+YS = st.sampled_from([-5.0, -10.0, -20.0, -40.0, -60.0])
+ALPHAS = st.sampled_from([-1.0, 0.0, 1.0, 2.0])
+THETAS = st.sampled_from([0, 2, 4])
+
+
+@st.composite
+def matrices(draw):
+    runs = []
+    csv_rows = None
+    for r in range(draw(st.integers(1, 3))):
+        theta = draw(THETAS)
+        repeat = draw(st.integers(1, 2))
+        kind = draw(st.sampled_from(["points", "grid", "csv"]))
+        if kind == "points":
+            pts = draw(st.lists(st.tuples(XS, YS, ALPHAS), min_size=1, max_size=4))
+            body = "\n".join(
+                f"      - {{x_mm: {x}, y_mm: {y}, alpha_deg: {a + theta}}}" for x, y, a in pts
+            )
+        elif kind == "grid":
+            xs = sorted(set(draw(st.lists(XS, min_size=1, max_size=2))))
+            ys = sorted(set(draw(st.lists(YS, min_size=1, max_size=2))))
+            body = f"      - grid: {{x_mm: {xs}, y_mm: {ys}, alpha_deg: {theta}}}"
+        else:
+            csv_rows = draw(st.lists(st.tuples(XS, YS, ALPHAS), min_size=1, max_size=4))
+            body = "      - csv: traj.csv"
+        runs.append(
+            f"  - id: R{r}\n    mach: 0.8\n    pressure_bar: 1.0\n    theta_deg: {theta}\n"
+            f"    settle_s: 0.1\n    repeat: {repeat}\n    points:\n{body}\n"
+        )
+    return "campaign: generated\nruns:\n" + "".join(runs), csv_rows
+
+
+# capsys is read (and so emptied) on every call: sharing it between examples is harmless.
+@settings(max_examples=12, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    matrices(),
+    st.sampled_from(["as-written", "shortest"]),
+    st.sampled_from(["positive", "negative", "off"]),
+)
+def test_the_run_commands_exactly_the_plans_legs_for_any_matrix(
+    tmp_path_factory, capsys, generated, order, approach
+):
+    text, csv_rows = generated
+    folder = tmp_path_factory.mktemp("route")
+    (folder / "m.yaml").write_text(text)
+    if csv_rows is not None:
+        lines = [f"{x},{y},{a}" for x, y, a in csv_rows]
+        (folder / "traj.csv").write_text("x_mm,y_mm,alpha_deg\n" + "\n".join(lines) + "\n")
+    plan, commands = plan_then_run(
+        capsys, folder / "m.yaml", folder / "log.mcap", "--order", order, "--approach", approach
+    )
+    assert commands == planned(plan)
+    # With the approach on, every mover makes its last move of a point in that direction.
+    sign = {"positive": 1, "negative": -1, "off": 0}[approach]
+    for purpose, _, start, end in commands:
+        if purpose == "point" and sign:
+            assert all((e - s) * sign >= 0 for s, e in zip(start, end, strict=True))
+
+
+# --- unsafe approach legs and unsafe re-routes ---------------------------------------
+
+
+def plate_rig(folder: Path, x_mm: float, y_mm: float, gap_mm: float) -> Path:
+    """The ttp rig with a plate `gap_mm` below the store at pose (x_mm, y_mm, 0) at theta 0."""
+    gate = MoveGate(TTP)
+    m = inverse(x_mm, y_mm, 0.0, 0.0, TTP.geometry)
+    steps = tuple(round(v * 200) for v in (m.dx_mm, m.dyf_mm, m.dym_mm))
+    assert gate.check_position(steps, 0.0).ok
+    store = store_vertices(scene_for(TTP), np.array([[x_mm, y_mm]]), np.array([0.0]))
+    top = float(store[0, :, 1].min()) - gap_mm
+    text = RIG_FILE.read_text().replace(
+        "  parent:                         # ASSUMED: generic fuselage and pylon above the store\n",
+        "  parent:\n"
+        f"    - name: test plate\n"
+        f"      polygon_mm: [[{x_mm - 150}, {top - 5}], [{x_mm + 60}, {top - 5}], "
+        f"[{x_mm + 60}, {top}], [{x_mm - 150}, {top}]]\n",
+    )
+    path = folder / "plate.yaml"
+    path.write_text(text)
+    return path
+
+
+ONE_POINT = """\
+campaign: plate
+runs:
+  - id: P
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    settle_s: 0.1
+    points:
+      - {x_mm: 0, y_mm: -60, alpha_deg: 0}
+"""
+
+
+def test_an_unsafe_approach_leg_is_refused_before_anything_runs(tmp_path, capsys):
+    # 3.25 mm below the store at the point: the point and the straight path down to it
+    # keep the 3 mm margin; the approach waypoint, 0.5 mm lower on every mover, does not.
+    rig = plate_rig(tmp_path, 0.0, -60.0, 3.25)
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(ONE_POINT)
+    code, _, err = cli(capsys, "validate", str(matrix), "--rig", str(rig))
+    assert code == 3 and "approach leg: end point: store" in err and "test plate" in err
+    assert f"{matrix}:9:" in err  # at the point's own line
+    code, out, _ = cli(capsys, "plan", str(matrix), "--rig", str(rig), "--format", "json")
+    point = json.loads(out)["points"][0]
+    assert code == 3 and point["status"] == "refused"
+    assert point["reason"].startswith("approach leg:") and point["min_clearance_mm"] < 3.0
+    # Without backlash compensation the same matrix is safe: the approach leg was the only
+    # unsafe move.
+    code, _, err = cli(capsys, "validate", str(matrix), "--rig", str(rig), "--approach", "off")
+    assert code == 0, err
+    log = tmp_path / "run.mcap"
+    code, _, err = cli(
+        capsys, "run", str(matrix), "--rig", str(rig), "--driver", "sim:inf", "--yes",
+        "--log", str(log),
+    )  # fmt: skip
+    assert code == 3 and "approach leg" in err and not log.exists()
+
+
+# Level with park (dyf = dym = -10 mm): the first approach backs off dx only.
+REPEATED = ONE_POINT.replace("y_mm: -60", "y_mm: -10")
+
+
+def session(tmp_path, rig_path, text, params=None, reviews=(), recoveries=()):
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(text)
+    inputs = open_inputs(matrix, str(rig_path))
+    driver = HostDriver(
+        sim_link(inputs.rig, math.inf, params or SimParams(initial_mm=inputs.rig.park_mm)),
+        inputs.rig,
+    )
+    driver.connect()
+    operator = ScriptedOperator(reviews=list(reviews), recoveries=list(recoveries))
+    return inputs, driver, operator
+
+
+def run_session(inputs, driver, operator, log, done=None, attempts=None):
+    from campaign.log.writer import LogWriter
+
+    plan = plan_matrix(inputs.matrix, inputs.rig)
+    with LogWriter(log) as writer:
+        s = Session(inputs, plan, driver, writer, operator, QuietDisplay(), RunOptions(),
+                    done, attempts)  # fmt: skip
+        return plan, s.run()
+
+
+def test_a_repeat_reroutes_and_its_backoff_leg_is_checked(tmp_path):
+    # Level with park, the first approach backs off dx only: the store keeps its height
+    # above a plate 3.25 mm below. A repeat backs every mover off, 0.5 mm down towards it.
+    rig = plate_rig(tmp_path, 0.0, -10.0, 3.25)
+    inputs, driver, operator = session(tmp_path, rig, REPEATED, reviews=["r"],
+                                       recoveries=["skip"])  # fmt: skip
+    log = tmp_path / "log.mcap"
+    plan, outcome = run_session(inputs, driver, operator, log)
+    assert plan.safe and outcome.skipped == 1 and outcome.repeated == 1
+    legs = commanded(log)
+    assert [p for p, *_ in legs] == ["approach", "point", "park"]  # no backoff was sent
+    events = [e["message"] for e in read_log(log).decode("/cts/event")]
+    assert any("backoff leg: end point: store" in m and "test plate" in m for m in events)
+    decisions = [d["decision"] for d in read_log(log).decode("/cts/point")]
+    assert decisions == ["repeated", "skipped"]
+    driver.close()
+
+
+def test_a_retry_after_a_fault_reroutes_from_where_the_movers_stopped(tmp_path):
+    inputs, driver, operator = session(tmp_path, RIG_FILE, REPEATED, recoveries=["retry"])
+    driver.link.device.model.inject(StallAt("dx", 0.5))
+    log = tmp_path / "log.mcap"
+    _, outcome = run_session(inputs, driver, operator, log)
+    assert outcome.accepted == 1
+    legs = commanded(log)
+    # The stall cut the approach short; the retry starts from where the movers stopped
+    # (not from park, where the plan began), backs every mover off, and goes on.
+    assert legs[0][0] == "approach" and legs[1][0] == "backoff"
+    stopped = legs[1][2]
+    assert stopped != legs[0][2] and stopped != legs[0][3]
+    commands = read_log(log).decode("/cts/command")
+    assert commands[0]["outcome"] == "interrupted" and commands[0]["move_s"] > 0
+    point = read_log(log).decode("/cts/point")
+    # The interrupted attempt records what it really moved, on both clocks.
+    assert point[0]["decision"] == "repeated" and point[0]["move_s"] == pytest.approx(
+        commands[0]["move_s"]
+    )
+    driver.close()
+
+
+def test_a_resume_reroutes_from_where_the_rig_is_and_checks_it(tmp_path):
+    rig = plate_rig(tmp_path, 0.0, -10.0, 3.25)
+    inputs, driver, operator = session(tmp_path, rig, REPEATED, reviews=["b"])
+    first = tmp_path / "first.mcap"
+    _, outcome = run_session(inputs, driver, operator, first)
+    assert outcome.aborted
+    # The point was aborted at the pose: resuming attempts it again from there, which
+    # backs every mover off towards the plate. The new route is refused before any motion.
+    before = read_log(first).decode("/cts/command")
+    second = tmp_path / "second.mcap"
+    _, outcome = run_session(inputs, driver, ScriptedOperator(), second, attempts={("P", 1): 1})
+    assert outcome.refused and "backoff leg" in outcome.reason
+    assert read_log(second).decode("/cts/command") == []
+    assert len(before) == 2
+    driver.close()
+
+
+def test_time_on_two_clocks_is_recorded_per_leg_and_per_point(tmp_path):
+    # sim:10: the rig's clock runs ten times the host's.
+    inputs, _, operator = session(tmp_path, RIG_FILE, ONE_POINT)
+    driver = HostDriver(sim_link(inputs.rig, 10.0, SimParams(initial_mm=TTP.park_mm)), inputs.rig)
+    driver.connect()
+    log = tmp_path / "log.mcap"
+    plan, outcome = run_session(inputs, driver, operator, log)
+    driver.close()
+    assert outcome.accepted == 1
+    commands = read_log(log).decode("/cts/command")
+    for c, leg in zip(commands, plan.route.legs, strict=True):
+        assert c["planned_move_s"] == pytest.approx(leg.move_s)
+        assert c["move_s"] == pytest.approx(leg.move_s, abs=0.1)  # one 50 Hz sample late at most
+        assert c["wall_s"] == pytest.approx(c["move_s"] / 10, rel=0.2, abs=0.02)
+    point = read_log(log).decode("/cts/point")[0]
+    assert point["move_s"] == pytest.approx(sum(c["move_s"] for c in commands[:-1]))
+    assert point["wall_s"] >= (point["move_s"] + point["settle_s"]) / 10 * 0.9
