@@ -1,22 +1,40 @@
-"""Writing to the terminal: data on stdout, messages on stderr."""
+"""Writing to the terminal: data on stdout, messages on stderr.
+
+`stdout` and `stderr` are rich Consoles, made on first use (module `__getattr__`):
+rich costs tens of milliseconds to import, and `cts ik --json`, `cts validate` or a
+one-line error never need it.
+"""
 
 from __future__ import annotations
 
 import json
 import math
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from rich.console import Console
-from rich.table import Table
+if TYPE_CHECKING:
+    from rich.console import Console
+    from rich.table import Table
 
-stdout = Console(highlight=False)
-stderr = Console(stderr=True, highlight=False, soft_wrap=True)
+    stdout: Console
+    stderr: Console
+
+
+def __getattr__(name: str) -> Any:
+    """`stdout` and `stderr`, made once on first use; the same objects ever after."""
+    if name not in ("stdout", "stderr"):
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    from rich.console import Console
+
+    consoles = globals()
+    consoles.setdefault("stdout", Console(highlight=False))
+    consoles.setdefault("stderr", Console(stderr=True, highlight=False, soft_wrap=True))
+    return consoles[name]
 
 
 def message(text: str) -> None:
     """One line for the operator on stderr (never markup-interpreted)."""
-    stderr.print(text, markup=False)
+    __getattr__("stderr").print(text, markup=False)
 
 
 def plain(text: str) -> None:
@@ -37,8 +55,26 @@ def fmt(value: float, digits: int = 4) -> str:
     return f"{value:.{digits}f}"
 
 
+def duration(seconds: float) -> str:
+    """1 h 02 min 05 s, for estimates a person plans a shift with.
+
+    The same as campaign.planning.output.duration, here so that `cts validate`
+    can say it without importing the plan's tables (rich).
+    """
+    total = round(seconds)
+    hours, rest = divmod(total, 3600)
+    minutes, secs = divmod(rest, 60)
+    if hours:
+        return f"{hours} h {minutes:02d} min {secs:02d} s"
+    if minutes:
+        return f"{minutes} min {secs:02d} s"
+    return f"{seconds:.1f} s"
+
+
 def key_value_table(title: str, rows: list[tuple[str, str, str]]) -> Table:
     """A three-column table: quantity, value, unit."""
+    from rich.table import Table
+
     table = Table(title=title, title_justify="left", show_header=True, header_style="bold")
     table.add_column("quantity")
     table.add_column("value", justify="right")

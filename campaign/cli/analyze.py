@@ -6,19 +6,22 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.markup import escape
-from rich.table import Table
 
 from campaign import output
 from campaign.cli.options import Format
 from campaign.errors import InvalidInput
 
 if TYPE_CHECKING:
+    from rich.table import Table
+
     from campaign.analysis.tables import TextTable
 
 
 def _rich(t: TextTable) -> Table | str:
     """A rich table (cells are text, never markup: "[mm]" stays); an empty one is one line."""
+    from rich.markup import escape
+    from rich.table import Table
+
     if not t.rows:
         return escape(f"{t.title}.")
     caption = escape(t.note) if t.note else None

@@ -33,10 +33,11 @@ def connected(spec: str, rig: Rig, sim_firmware: bool = False) -> Iterator[HostD
         parsed = parse_driver_spec(spec)
     except InvalidDriverSpec as exc:
         raise InvalidInput(str(exc)) from None
-    from campaign.runner.sim_firmware import in_process_can_firmware
 
     with ExitStack() as stack:
         if sim_firmware:
+            from campaign.runner.sim_firmware import in_process_can_firmware
+
             stack.enter_context(in_process_can_firmware(spec, rig))
         try:
             driver = make_driver(parsed, rig)

@@ -20,7 +20,7 @@ def _count(n: int, noun: str) -> str:
 
 def validate(matrix: MatrixArg, rig: MatrixRigOption = None) -> None:
     """Check a run matrix: format, ranges, and that the rig can reach every pose."""
-    from campaign.planning.output import duration
+    # Not campaign.planning.output: its tables would load rich for one line of text.
     from campaign.planning.plan import plan_or_exit, refusal_problems
 
     inputs = open_matrix(matrix, rig)
@@ -32,7 +32,7 @@ def validate(matrix: MatrixArg, rig: MatrixRigOption = None) -> None:
     output.plain(
         f"{matrix}: valid: campaign '{plan.campaign}' on rig '{plan.rig}', "
         f"{_count(runs, 'run')}, {_count(len(plan.points), 'point')}, "
-        f"about {duration(plan.total_s)}"
+        f"about {output.duration(plan.total_s)}"
     )
 
 

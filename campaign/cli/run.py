@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import getpass
 from pathlib import Path
 from typing import Annotated
 
@@ -58,6 +57,8 @@ def run(
     sim_firmware: SimFirmwareOption = False,
 ) -> None:
     """Walk the CTS through a run matrix, point by point, operator in control."""
+    import getpass
+
     from campaign.planning.approach import Approach
     from campaign.runner.operator import AutoOperator, Operator, TerminalOperator
     from campaign.runner.session import RunOptions
