@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from campaign.output import duration
 from campaign.planning.inputs import open_inputs
-from campaign.planning.output import duration
 from campaign.planning.plan import plan_matrix
 
 GRID_MATRIX = """\

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 
 from campaign.analysis.stats import Summary
-from campaign.planning.output import duration
+from campaign.output import duration
 
 _LABELS = {"dx_mm": "dx [mm]", "dyf_mm": "dyf [mm]", "dym_mm": "dym [mm]", "x_mm": "x [mm]",
            "y_mm": "y [mm]", "alpha_deg": "alpha [deg]",

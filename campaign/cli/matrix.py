@@ -59,7 +59,6 @@ def validate(
     Exit 2 for a matrix that is invalid or asks for poses outside the workspace;
     exit 3 when the only problems are unsafe legs of the route (collisions).
     """
-    from campaign.planning.output import duration
     from campaign.planning.plan import plan_or_exit, refusal_problems
 
     inputs = open_matrix(matrix, rig)
@@ -73,7 +72,7 @@ def validate(
     output.plain(
         f"{matrix}: valid: campaign '{plan.campaign}' on rig '{plan.rig}', "
         f"{_count(runs, 'run')}, {_count(len(plan.points), 'point')}, "
-        f"about {duration(plan.total_s)}"
+        f"about {output.duration(plan.total_s)}"
     )
 
 

@@ -9,6 +9,7 @@ import math
 from rich.markup import escape
 from rich.table import Table
 
+from campaign.output import duration
 from campaign.planning.plan import Plan
 from drivers.status import TimeBase
 
@@ -17,18 +18,6 @@ CSV_COLUMNS = (
     "dx_mm", "dyf_mm", "dym_mm", "dx_steps", "dyf_steps", "dym_steps", "move_s", "settle_s",
     "min_clearance_mm", "nearest", "status", "reason", "source",
 )  # fmt: skip
-
-
-def duration(seconds: float) -> str:
-    """1 h 02 min 05 s, for estimates a person plans a shift with."""
-    total = round(seconds)
-    hours, rest = divmod(total, 3600)
-    minutes, secs = divmod(rest, 60)
-    if hours:
-        return f"{hours} h {minutes:02d} min {secs:02d} s"
-    if minutes:
-        return f"{minutes} min {secs:02d} s"
-    return f"{seconds:.1f} s"
 
 
 def wall_time_s(rig_s: float, time_base: TimeBase) -> float:

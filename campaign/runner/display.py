@@ -9,7 +9,7 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
-from campaign.planning.output import duration
+from campaign.output import duration
 from campaign.planning.plan import PlannedPoint
 from campaign.runner.measurement import PointResult
 
