@@ -8,6 +8,7 @@ import numpy as np
 
 from campaign.planning.envelope_plot import PlannedPoints, plot_envelope
 from campaign.planning.plan import Plan, PlannedPoint
+from campaign.planning.route import Leg
 from cts_core.rig import Rig
 
 
@@ -24,8 +25,13 @@ def _groups_by_theta(plan: Plan) -> dict[float, list[list[PlannedPoint]]]:
     return groups
 
 
-def planned_points(rig: Rig, blocks: list[list[PlannedPoint]], theta_deg: float) -> PlannedPoints:
-    """The plot's view of a plan's points at one theta; each block starts at park."""
+def planned_points(
+    rig: Rig, blocks: list[list[PlannedPoint]], theta_deg: float, legs: list[Leg] | None = None
+) -> PlannedPoints:
+    """The plot's view of a plan's points at one theta; each block starts at park.
+
+    `legs`, the route's legs at this theta, are drawn as the paths the rig moves along.
+    """
     points = [p for block in blocks for p in block]
     from_index = []
     offset = 0
@@ -44,7 +50,17 @@ def planned_points(rig: Rig, blocks: list[list[PlannedPoint]], theta_deg: float)
         home_mm=np.array(rig.park_mm, dtype=float),
         labels=[f"{p.point.run} #{p.point.index}" for p in points],
         from_index=np.array(from_index),
+        legs_mm=None if legs is None else _legs_mm(rig, legs),
+        legs_clearance_mm=None
+        if legs is None
+        else np.array([leg.min_clearance_mm for leg in legs], dtype=float),
     )
+
+
+def _legs_mm(rig: Rig, legs: list[Leg]) -> np.ndarray:
+    spm = np.array([a.steps_per_mm for a in rig.axes], dtype=float)
+    steps = np.array([[leg.start_steps, leg.end_steps] for leg in legs], dtype=float)
+    return steps.reshape(-1, 2, 3) / spm
 
 
 def draw_plan(rig: Rig, plan: Plan, out_png: Path) -> list[Path]:
@@ -62,5 +78,7 @@ def draw_plan(rig: Rig, plan: Plan, out_png: Path) -> list[Path]:
             f"Campaign {plan.campaign} on rig {rig.name}, theta {theta:g} deg: "
             f"{count} points, {refused} refused"
         )
-        written.append(plot_envelope(rig, planned_points(rig, blocks, theta), out, title))
+        legs = [leg for leg in plan.route.legs if leg.theta_deg == theta]
+        points = planned_points(rig, blocks, theta, legs)
+        written.append(plot_envelope(rig, points, out, title))
     return written

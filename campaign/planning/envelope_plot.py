@@ -48,9 +48,13 @@ class PlannedPoints:
     refused: np.ndarray
     home_mm: np.ndarray | None = None
     labels: Sequence[str] | None = None
-    # Where each move starts: index of the point moved from, -1 for home
-    # (cts_core.paths.check_plan's from_index). None: the previous point.
+    # Where each move starts: index of the point moved from, -1 for home.
+    # None: the previous point.
     from_index: np.ndarray | None = None
+    # The route's legs when known, (L, 2, 3) start and end movers, with their clearance
+    # (L,): drawn instead of one straight move per point (approach legs, park legs).
+    legs_mm: np.ndarray | None = None
+    legs_clearance_mm: np.ndarray | None = None
 
 
 def reachable_mask(
@@ -157,23 +161,31 @@ def _draw_poses(ax, scene: Scene, q: np.ndarray, theta: float, refused: np.ndarr
         ax.plot(chain[:, 0], chain[:, 1], color=colour, linewidth=width * 0.8, alpha=0.5, zorder=z)
 
 
+def _pose_paths(scene: Scene, starts: np.ndarray, ends: np.ndarray, theta_deg: float) -> np.ndarray:
+    """P_M along each straight mover move, (M, 8, 2, 2) segments (the path is slightly curved)."""
+    u = np.linspace(0.0, 1.0, 9)
+    path = starts[:, None] + u[None, :, None] * (ends - starts)[:, None]
+    flat = path.reshape(-1, 3)
+    p = forward(flat[:, 0], flat[:, 1], flat[:, 2], theta_deg, scene.geometry)
+    xy = np.column_stack((p.x_mm, p.y_mm)).reshape(len(starts), len(u), 2)
+    return np.concatenate((xy[:, :-1, None], xy[:, 1:, None]), axis=2)
+
+
 def _draw_paths(ax, scene: Scene, plan: PlannedPoints, refused: np.ndarray, norm: Normalize):
     q = np.asarray(plan.movers_mm, dtype=np.float64).reshape(-1, 3)
     home = q[0] if plan.home_mm is None else np.asarray(plan.home_mm, dtype=np.float64)
     src = np.arange(len(q)) - 1 if plan.from_index is None else np.asarray(plan.from_index)
     starts = np.where((src < 0)[:, None], home, q[np.maximum(src, 0)])
-    u = np.linspace(0.0, 1.0, 9)  # the P_M path is slightly curved: a few points per move
-    path = starts[:, None] + u[None, :, None] * (q - starts)[:, None]
-    flat = path.reshape(-1, 3)
-    p = forward(flat[:, 0], flat[:, 1], flat[:, 2], plan.theta_deg, scene.geometry)
-    xy = np.column_stack((p.x_mm, p.y_mm)).reshape(len(q), len(u), 2)
-    segs = np.concatenate((xy[:, :-1, None], xy[:, 1:, None]), axis=2)  # (N, 8, 2, 2)
-    clear = np.asarray(plan.min_clearance_mm, dtype=np.float64)
-    good = ~refused
-    lines = LineCollection(
-        segs[good].reshape(-1, 2, 2), cmap=_CMAP, norm=norm, linewidths=1.8, zorder=5
-    )
-    lines.set_array(np.repeat(clear[good], len(u) - 1))
+    segs = _pose_paths(scene, starts, q, plan.theta_deg)  # (N, 8, 2, 2)
+    if plan.legs_mm is not None and plan.legs_clearance_mm is not None:
+        legs = np.asarray(plan.legs_mm, dtype=np.float64).reshape(-1, 2, 3)
+        moved = _pose_paths(scene, legs[:, 0], legs[:, 1], plan.theta_deg)
+        clear = np.asarray(plan.legs_clearance_mm, dtype=np.float64)
+    else:
+        moved = segs[~refused]
+        clear = np.asarray(plan.min_clearance_mm, dtype=np.float64)[~refused]
+    lines = LineCollection(moved.reshape(-1, 2, 2), cmap=_CMAP, norm=norm, linewidths=1.8, zorder=5)
+    lines.set_array(np.repeat(clear, moved.shape[1]))
     ax.add_collection(lines)
     # Refused moves are never made: drawn dotted red, for the eye only.
     ax.add_collection(
@@ -185,8 +197,9 @@ def _draw_paths(ax, scene: Scene, plan: PlannedPoints, refused: np.ndarray, norm
             zorder=5,
         )
     )
+    ends = segs[:, -1, 1]
     home_xy = None if plan.home_mm is None else forward(*home, plan.theta_deg, scene.geometry)
-    return lines, xy[:, -1], None if home_xy is None else (home_xy.x_mm, home_xy.y_mm)
+    return lines, ends, None if home_xy is None else (home_xy.x_mm, home_xy.y_mm)
 
 
 def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str = "") -> Path:
