@@ -104,18 +104,24 @@ class MoveGate:
                 self._known[key] = result
         return [self._known[k] for k in keys]
 
-    def check_position(self, steps: Steps3, theta_deg: float) -> MoveCheck:
-        """The verdict on standing still at `steps`: the pose itself, as a move's end."""
-        mm = self.to_mm(np.array(steps))
-        refusal = check_movers(self.rig.workspace, *mm, theta_deg)[0]
-        if refusal is not None:
-            return MoveCheck(False, f"move target refused: {refusal.reason}")
-        pose = pose_clearance(scene_for(self.rig), *(np.atleast_1d(v) for v in mm),
-                              np.atleast_1d(float(theta_deg)))  # fmt: skip
-        reason = pose.reason(0)
-        clearance = float(pose.clearance_mm[0])
-        return MoveCheck(not reason, f"end point: {reason}" if reason else "", clearance,
-                         pose.nearest(0))  # fmt: skip
+    def check_positions(self, positions: list[tuple[Steps3, float]]) -> list[MoveCheck]:
+        """The verdict on standing still at each (steps, theta): the pose itself, as a
+        move's end would be judged, in one batch."""
+        if not positions:
+            return []
+        mm = self.to_mm(np.array([p[0] for p in positions]))
+        thetas = np.array([p[1] for p in positions], dtype=np.float64)
+        refusals = check_movers(self.rig.workspace, *mm.T, thetas)
+        pose = pose_clearance(scene_for(self.rig), mm[:, 0], mm[:, 1], mm[:, 2], thetas)
+        results = []
+        for i, refusal in enumerate(refusals):
+            if refusal is not None:
+                results.append(MoveCheck(False, f"move target refused: {refusal.reason}"))
+                continue
+            reason = pose.reason(i)
+            results.append(MoveCheck(not reason, f"end point: {reason}" if reason else "",
+                                     float(pose.clearance_mm[i]), pose.nearest(i)))  # fmt: skip
+        return results
 
     def check(self, start_steps: Steps3, end_steps: Steps3, theta_deg: float) -> MoveCheck:
         """The verdict on one move (from memory when the route already asked)."""

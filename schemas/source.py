@@ -26,7 +26,12 @@ _MERGE = "tag:yaml.org,2002:merge"
 _PLAIN_TAGS = ("tag:yaml.org,2002:map", "tag:yaml.org,2002:seq")
 
 
-class _Loader(yaml.SafeLoader):
+# libyaml's parser where PyYAML has it (ten times faster on a 10,000-point matrix); the
+# resolver, the constructors and the node tree are the same safe Python ones either way.
+_SafeBase = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _Loader(_SafeBase):  # type: ignore[misc,valid-type]  # chosen at run time
     """SafeLoader with YAML 1.2 core-schema scalars."""
 
 

@@ -93,8 +93,7 @@ def where(lines, path):
          "dx_mm=400.000 outside the X mover stroke"),
         ("      - {x_mm: 0, y_mm: 0, alpha_deg: 0}", "      - {x_mm: 0, y_mm: 0, alpha_deg: 95}",
          13, "out of the support's reach"),
-        ("    mach: 0.8", "    mach: [0.8, 0.9", 9, "YAML syntax error: expected ',' or ']', but got ':' "
-         "(while parsing a flow sequence started at line 8)"),
+        ("    mach: 0.8", "    mach: [0.8, 0.9", 9, "expected ',' or ']'"),
         ("    mach: 0.8", "    mach: !!python/object/apply:os.system [ls]", 8, "tag"),
     ],
 )  # fmt: skip

@@ -168,7 +168,7 @@ def plate_rig(folder: Path, x_mm: float, y_mm: float, gap_mm: float) -> Path:
     gate = MoveGate(TTP)
     m = inverse(x_mm, y_mm, 0.0, 0.0, TTP.geometry)
     steps = tuple(round(v * 200) for v in (m.dx_mm, m.dyf_mm, m.dym_mm))
-    assert gate.check_position(steps, 0.0).ok
+    assert gate.check_positions([(steps, 0.0)])[0].ok
     store = store_vertices(scene_for(TTP), np.array([[x_mm, y_mm]]), np.array([0.0]))
     top = float(store[0, :, 1].min()) - gap_mm
     text = RIG_FILE.read_text().replace(

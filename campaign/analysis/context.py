@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from campaign.log.reader import RawLog
+from campaign.planning.approach import Approach
 from campaign.planning.plan import Plan, plan_matrix
 from cts_core.errors import CtsCoreError
 from cts_core.rig import Rig
@@ -44,7 +45,9 @@ def rebuild(raw: RawLog) -> Context:
     rigs, matrices = _attached(raw, "rig"), _attached(raw, "matrix")
     if not rigs:
         return Context(None, None, "the log has no rig attachment")
-    order = raw.metadata.get("cts", {}).get("order", "as-written")
+    meta = raw.metadata.get("cts", {})
+    order = meta.get("order", "as-written")
+    approach = _approach(meta.get("approach", "1"))
     with tempfile.TemporaryDirectory(prefix="cts-analyze-") as tmp:
         folder = Path(tmp)
         for role in ("rig", "matrix", "csv"):
@@ -61,10 +64,20 @@ def rebuild(raw: RawLog) -> Context:
             return Context(rig, None, "the log has no run-matrix attachment")
         try:
             matrix = load_matrix(folder / Path(matrices[0][0]).name)
-            plan = plan_matrix(matrix, rig, "shortest" if order == "shortest" else "as-written")
+            plan = plan_matrix(
+                matrix, rig, "shortest" if order == "shortest" else "as-written", approach
+            )
         except (SourceError, ValueError, CtsCoreError) as exc:
             return Context(rig, None, f"the attached run matrix does not plan: {_first(exc)}")
     return Context(rig, plan, "")
+
+
+def _approach(text: str) -> Approach:
+    """The run's backlash compensation; positive (the default) for logs that do not say."""
+    try:
+        return Approach(int(text))
+    except ValueError:
+        return Approach()
 
 
 def _inside(name: str, role: str) -> Path:

@@ -11,6 +11,7 @@ Definitions (docs/analysis.md):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -91,6 +92,29 @@ class Timing:
     worst_run: str
     worst_index: int
     note: str
+    motion: Motion | None = None
+
+
+@dataclass(frozen=True)
+class Motion:
+    """Every leg the rig moved (/cts/command), on the rig's clock and the host's.
+
+    `rig_move_s` is the legs' motion time on the driver's clock (`clock`: "rig"
+    when the driver reports the rig's own clock, "host" otherwise); `planned_move_s`
+    the plan's whole route from park and back. `host_overhead_s` is the host's time
+    at the points (moves and settling, operator waits excluded) beyond what the
+    rig's time takes at the clock's scale. `warnings` say when the clocks cannot be
+    taken at their word.
+    """
+
+    legs: int
+    rig_move_s: float
+    planned_move_s: float | None
+    host_wall_s: float
+    host_overhead_s: float | None
+    clock: str
+    rig_per_wall: float | None
+    warnings: tuple[str, ...]
 
 
 @dataclass
@@ -271,8 +295,37 @@ def timing(points: pd.DataFrame, final: pd.DataFrame, plan_note: str) -> Timing:
         worst_run=str(worst[0]),
         worst_index=int(worst[1]),
         note="actual: every attempt at the point (approach legs included); "
-        "planned: the plan's move into the point from the previous one",
+        "planned: the plan's legs into the point from the previous one",
     )
+
+
+def motion(data: CampaignData, plan_total_move_s: float | None) -> Motion | None:
+    """Planned against rig motion time, and the host's overhead, from every leg's record."""
+    commands = data.commands
+    if not len(commands) or "move_s" not in commands or commands["move_s"].isna().all():
+        return None  # a log from before the route was recorded leg by leg
+    rig_move = float(commands["move_s"].sum())
+    clock = data.metadata.get("clock", "")
+    scale_text = data.metadata.get("rig_per_wall", "")
+    scale = float(scale_text) if scale_text else None
+    points = data.points
+    wall = float(points["wall_s"].sum()) if "wall_s" in points else 0.0
+    overhead = None
+    if scale is not None and math.isfinite(scale) and "wall_s" in points:
+        rig_time = float(points["move_s"].sum() + points["settle_s"].sum())
+        overhead = wall - rig_time / scale
+    warnings = []
+    if scale is not None and scale != 1.0:
+        speed = "without waiting" if math.isinf(scale) else f"{scale:g} times as fast as the host's"
+        warnings.append(f"the rig's clock was scaled: it ran {speed} (a simulator)")
+    planned = plan_total_move_s
+    if planned and clock == "host" and rig_move < 0.5 * planned:
+        warnings.append(
+            f"the rig moved in {rig_move / planned:.2f} of the planned time on the host's clock: "
+            "its clock is scaled (a firmware simulator) or its speed limits are not the rig file's"
+        )
+    return Motion(len(commands), rig_move, planned, wall, overhead, clock or "unknown", scale,
+                  tuple(warnings))  # fmt: skip
 
 
 def _warnings(data: CampaignData) -> list[str]:
@@ -281,11 +334,19 @@ def _warnings(data: CampaignData) -> list[str]:
     return notes
 
 
+def _with_motion(t: Timing, data: CampaignData) -> Timing:
+    plan = data.context.plan
+    m = motion(data, None if plan is None else plan.total_move_s)
+    return dataclasses.replace(t, motion=m)
+
+
 def summarize(data: CampaignData) -> Summary:
     """Every number of the summary, from the DataFrames of `load`."""
     points = data.points
     final = points[final_mask(points)] if len(points) else points
     oot, source = out_of_tolerance(final)
+    times = _with_motion(timing(points, final, data.context.note), data)
+    clock_warnings = list(times.motion.warnings) if times.motion else []
     return Summary(
         campaign=data.campaign,
         logs=data.logs,
@@ -296,6 +357,6 @@ def summarize(data: CampaignData) -> Summary:
         out_of_tolerance=oot,
         tolerance_source=source,
         repeatability=repeatability(points, final),
-        timing=timing(points, final, data.context.note),
-        warnings=_warnings(data),
+        timing=times,
+        warnings=_warnings(data) + clock_warnings,
     )

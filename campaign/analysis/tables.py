@@ -102,8 +102,20 @@ def timing_table(s: Summary) -> TextTable:
     if t.mean_move_excess_s is not None:
         note += (f"; per point, actual - planned move: mean {t.mean_move_excess_s:+.2f} s, "
                  f"max {t.max_move_excess_s:+.2f} s ({t.worst_run} #{t.worst_index})")  # fmt: skip
-    return TextTable(f"Times of the {t.points} accepted points", ("", "actual [s]", "planned [s]",
-                     "actual"), rows, note)  # fmt: skip
+    m = t.motion
+    if m is not None:
+        planned = "-" if m.planned_move_s is None else f"{m.planned_move_s:.1f}"
+        rows.append((f"rig motion, all {m.legs} legs ({m.clock} clock)", f"{m.rig_move_s:.1f}",
+                     planned, duration(m.rig_move_s)))  # fmt: skip
+        if m.host_overhead_s is not None:
+            rows.append(("host overhead at the points", f"{m.host_overhead_s:.1f}", "-",
+                         duration(max(m.host_overhead_s, 0.0))))  # fmt: skip
+        note += ("; rig motion: every leg commanded (park and approach legs, interrupted and "
+                 "repeated attempts included) against the plan's whole route; host overhead: "
+                 "the host's time at the points, operator waits excluded, beyond the rig's time")
+        note += "".join(f"; {w}" for w in m.warnings)
+    return TextTable(f"Times of the {t.points} accepted points",
+                     ("", "actual [s]", "planned [s]", "actual [h:min:s]"), rows, note)  # fmt: skip
 
 
 def all_tables(s: Summary) -> list[TextTable]:

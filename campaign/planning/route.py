@@ -276,12 +276,13 @@ def plan_route(
         # A point's legs depend only on the points kept before it: the first bad point
         # of every run of bad points is refused for sure; the others are checked again.
         settled = bad & (layout.first_of_segment | ~np.concatenate(([False], bad[:-1])))
-        for j in np.flatnonzero(settled):
+        refuse = np.flatnonzero(settled)
+        targets = gate.check_positions([(point_keys[j][1], point_keys[j][2]) for j in refuse])
+        for j, target in zip(refuse, targets, strict=True):
             ak, pk = approach_keys[j], point_keys[j]
             purpose = "backoff" if stops.again[layout.kept[j]] else "approach"
             # A target that is itself unsafe is the fact the engineer needs, whatever the
             # waypoint before it does; otherwise the first unsafe leg is named.
-            target = gate.check_position(pk[1], pk[2])
             if not target.ok:
                 leg_key, leg_purpose, verdict = pk, "point", target
             elif ak is not None and not verdicts[ak].ok:

@@ -16,6 +16,7 @@ from campaign import __version__, output
 from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
 from campaign.log.resume import Prior, ResumeError, describe_changes, read_prior
 from campaign.log.writer import LogWriter, sha256
+from campaign.planning.approach import Approach
 from campaign.planning.inputs import Inputs, open_inputs_or_exit
 from campaign.planning.output import estimate
 from campaign.planning.plan import Plan, plan_or_exit, refusal_problems
@@ -24,6 +25,7 @@ from campaign.runner.operator import Operator
 from campaign.runner.session import Outcome, RunOptions, Session
 from campaign.runner.sim_firmware import in_process_can_firmware
 from drivers.errors import DriverError, InvalidDriverSpec
+from drivers.status import TimeBase
 from drivers.uri import open_driver
 
 DEMO_MATRIX = Path(__file__).resolve().parent.parent / "demo" / "quick-demo.yaml"
@@ -72,6 +74,8 @@ def _write_header(
     prior: Prior | None,
     resume: Path | None,
     log_path: Path,
+    time_base: TimeBase,
+    approach: Approach,
 ) -> None:
     matrix_bytes = inputs.matrix.text.encode()
     rig_bytes = inputs.rig_text.encode()
@@ -87,6 +91,11 @@ def _write_header(
         "rig_sha256": sha256(rig_bytes),
         "driver": driver_spec,
         "device": identity,
+        # Which clock move_s is on, and how fast the rig's runs (inf: a simulator that waits
+        # for nothing): the analysis compares planned and moved times on it.
+        "clock": time_base.source,
+        "rig_per_wall": repr(time_base.rig_per_wall),
+        "approach": str(approach.direction),
         "order": plan.order,
         "points": str(len(plan.points)),
         "resumes": "",
@@ -175,8 +184,9 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
             identity = driver.identity
             who = f"{identity.device} {identity.firmware_version}" if identity else "unknown"
             _write_header(
-                log, inputs, plan, operator, driver_spec, who, prior, request.resume, path
-            )
+                log, inputs, plan, operator, driver_spec, who, prior, request.resume, path,
+                driver.time_base, request.options.approach,
+            )  # fmt: skip
             log.event("started", f"campaign {inputs.matrix.campaign}, operator {operator.name}")
             session = Session(
                 inputs, plan, driver, log, operator, display, request.options,
