@@ -44,7 +44,9 @@ def _worst_attempt(table: pd.DataFrame) -> pd.Series | None:
     final = table[table["final"]]
     if not len(final):
         return None
-    return final.loc[final["error_position_mm"].idxmax()]
+    # pandas-stubs type idxmax's label as Hashable, which no .loc overload takes; it is a label.
+    worst: pd.Series = final.loc[final["error_position_mm"].idxmax()]  # type: ignore[call-overload]
+    return worst
 
 
 def _outside(final: pd.DataFrame, summary: Summary) -> np.ndarray:

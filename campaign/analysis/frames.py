@@ -31,7 +31,7 @@ def arrow_type(schema: dict[str, Any]) -> pa.DataType:
         return arrow_type(kinds[0])
     if "enum" in schema:
         return pa.string() if isinstance(schema["enum"][0], str) else pa.int64()
-    kind = schema.get("type")
+    kind: Any = schema.get("type")  # a JSON value: a type name, a list of them, or absent
     if isinstance(kind, list):
         kind = next(k for k in kind if k != "null")
     if kind == "object":
@@ -72,4 +72,5 @@ def parse_table(channel: Channel, messages: LogMessages) -> pa.Table:
 
 def to_frame(channel: Channel, messages: LogMessages) -> pd.DataFrame:
     """All messages of one channel as a DataFrame, one row per message, in log order."""
-    return parse_table(channel, messages).to_pandas()
+    frame: pd.DataFrame = parse_table(channel, messages).to_pandas()  # pyarrow is untyped
+    return frame

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
@@ -26,7 +28,7 @@ _BAD = "#d62728"
 _BAND = "#2ca02c"
 
 
-def _run_separators(ax, runs: list[str], label: bool) -> None:
+def _run_separators(ax: Axes, runs: list[str], label: bool) -> None:
     """Vertical lines between runs, and the run names on top of the first panel."""
     starts = [k for k in range(len(runs)) if k == 0 or runs[k] != runs[k - 1]]
     for k in starts[1:]:
@@ -39,7 +41,7 @@ def _run_separators(ax, runs: list[str], label: bool) -> None:
                         fontsize=7, rotation=20 if len(starts) > 6 else 0)  # fmt: skip
 
 
-def _band(ax, n: np.ndarray, low: np.ndarray, high: np.ndarray, label: str) -> None:
+def _band(ax: Axes, n: np.ndarray, low: np.ndarray, high: np.ndarray, label: str) -> None:
     if np.all(np.isnan(high)):
         return
     ax.fill_between(n, low, high, step="mid", color=_BAND, alpha=0.15, linewidth=0, label=label)
@@ -138,7 +140,7 @@ def plot_xy(final: pd.DataFrame, outside: np.ndarray, rig: Rig | None, out_png: 
     ax.set_xlabel("x [mm], downstream →  (model frame: origin at P_M at rest)")
     ax.set_ylabel("y [mm], up")
     ax.grid(True, color="0.9", linewidth=0.5, zorder=0)
-    handles = [
+    handles: list[Artist] = [
         Line2D([], [], marker="o", markerfacecolor="none", markeredgecolor="black",
                linestyle="none", label="commanded P_M"),
         Line2D([], [], marker="+", color="#1f77b4", linestyle="none", label="measured P_M"),
@@ -160,7 +162,7 @@ def plot_xy(final: pd.DataFrame, outside: np.ndarray, rig: Rig | None, out_png: 
     return out_png
 
 
-def _error_plane(ax, final: pd.DataFrame, outside: np.ndarray) -> None:
+def _error_plane(ax: Axes, final: pd.DataFrame, outside: np.ndarray) -> None:
     ex, ey = final["error_x_mm"].to_numpy(float), final["error_y_mm"].to_numpy(float)
     tol_pos, _ = _tolerances(final)
     for tol in sorted({float(t) for t in tol_pos if np.isfinite(t)}):

@@ -248,5 +248,5 @@ def _start_firmware(device: Any, serial: bool, tcp: int | None, can_bus: str | N
     interface, _, channel = (can_bus or "").partition(":")
     if not interface:
         raise ValueError("--can needs INTERFACE:CHANNEL")
-    server = CanFirmwareServer(device, interface, channel or None).start()
-    return server, f"can:{interface}:{channel}"
+    can_server = CanFirmwareServer(device, interface, channel or None).start()
+    return can_server, f"can:{interface}:{channel}"

@@ -55,7 +55,8 @@ class RawLog:
         payloads = self.payloads(topic)
         if not payloads:
             return []
-        return json.loads(b"[" + b",".join(payloads) + b"]")
+        messages: list[dict[str, Any]] = json.loads(b"[" + b",".join(payloads) + b"]")
+        return messages
 
     @property
     def recovery_note(self) -> str:
@@ -75,16 +76,19 @@ class _Cursor:
         self.pos = pos
 
     def u16(self) -> int:
+        v: int
         (v,) = _U16.unpack_from(self.buf, self.pos)
         self.pos += 2
         return v
 
     def u32(self) -> int:
+        v: int
         (v,) = _U32.unpack_from(self.buf, self.pos)
         self.pos += 4
         return v
 
     def u64(self) -> int:
+        v: int
         (v,) = _U64.unpack_from(self.buf, self.pos)
         self.pos += 8
         return v
@@ -114,9 +118,11 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     if compression == "zstd":
         return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
     if compression == "lz4":
-        import lz4.frame  # optional, only for logs written by other tools
+        # Optional, only for logs written by other tools; lz4 ships no type information.
+        import lz4.frame  # type: ignore[import-untyped]
 
-        return lz4.frame.decompress(data)
+        decompressed: bytes = lz4.frame.decompress(data)
+        return decompressed
     raise LogFormatError(f"unsupported chunk compression '{compression}'")
 
 

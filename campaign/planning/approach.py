@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from cts_core.rig import Rig
 
@@ -64,4 +65,5 @@ def nut_targets_mm(approach: Approach, rig: Rig, target_mm: np.ndarray) -> np.nd
     low = np.array([a.stroke_mm.min for a in rig.axes])
     high = np.array([a.stroke_mm.max for a in rig.axes])
     # At a stroke end the nut stays inside the stroke (the carriage stops b/2 short).
-    return np.clip(target + approach.direction * half, low, high)
+    nuts: npt.NDArray[np.float64] = np.clip(target + approach.direction * half, low, high)
+    return nuts

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from campaign.planning.envelope_plot import PlannedPoints, plot_envelope
 from campaign.planning.plan import Plan, PlannedPoint
@@ -60,7 +61,8 @@ def planned_points(
 def _legs_mm(rig: Rig, legs: list[Leg]) -> np.ndarray:
     spm = np.array([a.steps_per_mm for a in rig.axes], dtype=float)
     steps = np.array([[leg.start_steps, leg.end_steps] for leg in legs], dtype=float)
-    return steps.reshape(-1, 2, 3) / spm
+    legs_mm: npt.NDArray[np.float64] = steps.reshape(-1, 2, 3) / spm
+    return legs_mm
 
 
 def draw_plan(rig: Rig, plan: Plan, out_png: Path) -> list[Path]:

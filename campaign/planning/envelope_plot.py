@@ -11,8 +11,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
+import numpy.typing as npt
+from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
@@ -20,7 +23,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Polygon, Rectangle
 
 from cts_core.clearance import store_vertices
-from cts_core.kinematics import forward, nodes
+from cts_core.kinematics import Number, forward, nodes
 from cts_core.rig import Rig
 from cts_core.scene import Scene, scene_for, upper_wall_outlines
 
@@ -28,6 +31,13 @@ from cts_core.scene import Scene, scene_for, upper_wall_outlines
 # point's outline and this many of the rest, evenly spread.
 MAX_OUTLINES = 40
 _CMAP = "viridis"
+
+
+class _PatchStyle(TypedDict):
+    facecolor: str
+    edgecolor: str
+    hatch: str
+    linewidth: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,10 +99,10 @@ def reachable_mask(
     return mask
 
 
-def draw_fixed_parts(ax, scene: Scene) -> None:
+def draw_fixed_parts(ax: Axes, scene: Scene) -> None:
     """The test-section walls, access hole and parent bodies on a matplotlib axes."""
     s = scene.model.section
-    grey = dict(facecolor="0.75", edgecolor="0.3", hatch="///", linewidth=0.8)
+    grey = _PatchStyle(facecolor="0.75", edgecolor="0.3", hatch="///", linewidth=0.8)
     x0, x1 = s.upstream_x_mm - 150, s.downstream_x_mm + 350
     ax.add_patch(Rectangle((x0, s.floor_y_mm - 25), x1 - x0, 25, **grey))
     for outline in upper_wall_outlines(scene.model):
@@ -123,7 +133,9 @@ def draw_fixed_parts(ax, scene: Scene) -> None:
         )
 
 
-def _draw_reachable(ax, rig: Rig, theta_deg: float, xlim, ylim) -> None:
+def _draw_reachable(
+    ax: Axes, rig: Rig, theta_deg: float, xlim: tuple[float, float], ylim: tuple[float, float]
+) -> None:
     xs = np.linspace(*xlim, 500)
     ys = np.linspace(*ylim, 400)
     mask = reachable_mask(rig, theta_deg, xs, ys)
@@ -142,7 +154,7 @@ def _draw_reachable(ax, rig: Rig, theta_deg: float, xlim, ylim) -> None:
     )
 
 
-def _draw_poses(ax, scene: Scene, q: np.ndarray, theta: float, refused: np.ndarray) -> None:
+def _draw_poses(ax: Axes, scene: Scene, q: np.ndarray, theta: float, refused: np.ndarray) -> None:
     n = len(q)
     keep = np.zeros(n, dtype=bool)
     keep[np.linspace(0, n - 1, min(n, MAX_OUTLINES)).astype(int)] = True
@@ -150,6 +162,8 @@ def _draw_poses(ax, scene: Scene, q: np.ndarray, theta: float, refused: np.ndarr
     idx = np.flatnonzero(keep)
     nd = nodes(q[idx, 0], q[idx, 1], q[idx, 2], theta, scene.geometry)
     pm = np.column_stack((nd.pm_x_mm, nd.pm_y_mm))
+    p1 = np.column_stack((nd.p1_x_mm, nd.p1_y_mm))
+    p2 = np.column_stack((nd.p2_x_mm, nd.p2_y_mm))
     store = store_vertices(scene, pm, np.asarray(nd.alpha_deg))
     for k, i in enumerate(idx):
         bad = refused[i]
@@ -157,7 +171,7 @@ def _draw_poses(ax, scene: Scene, q: np.ndarray, theta: float, refused: np.ndarr
         ax.add_patch(
             Polygon(store[k], closed=True, fill=False, edgecolor=colour, linewidth=width, zorder=z)
         )
-        chain = np.array([[nd.p1_x_mm[k], nd.p1_y_mm[k]], [nd.p2_x_mm[k], nd.p2_y_mm[k]], pm[k]])
+        chain = np.array([p1[k], p2[k], pm[k]])
         ax.plot(chain[:, 0], chain[:, 1], color=colour, linewidth=width * 0.8, alpha=0.5, zorder=z)
 
 
@@ -171,7 +185,9 @@ def _pose_paths(scene: Scene, starts: np.ndarray, ends: np.ndarray, theta_deg: f
     return np.concatenate((xy[:, :-1, None], xy[:, 1:, None]), axis=2)
 
 
-def _draw_paths(ax, scene: Scene, plan: PlannedPoints, refused: np.ndarray, norm: Normalize):
+def _draw_paths(
+    ax: Axes, scene: Scene, plan: PlannedPoints, refused: npt.NDArray[np.bool_], norm: Normalize
+) -> tuple[LineCollection, npt.NDArray[np.float64], tuple[Number, Number] | None]:
     q = np.asarray(plan.movers_mm, dtype=np.float64).reshape(-1, 3)
     home = q[0] if plan.home_mm is None else np.asarray(plan.home_mm, dtype=np.float64)
     src = np.arange(len(q)) - 1 if plan.from_index is None else np.asarray(plan.from_index)
@@ -184,13 +200,21 @@ def _draw_paths(ax, scene: Scene, plan: PlannedPoints, refused: np.ndarray, norm
     else:
         moved = segs[~refused]
         clear = np.asarray(plan.min_clearance_mm, dtype=np.float64)[~refused]
-    lines = LineCollection(moved.reshape(-1, 2, 2), cmap=_CMAP, norm=norm, linewidths=1.8, zorder=5)
+    # matplotlib's stubs want a Sequence of lines, which an ndarray is not to a type checker;
+    # an (M, 2, 2) array of segments works the same at runtime.
+    lines = LineCollection(
+        moved.reshape(-1, 2, 2),  # type: ignore[arg-type]  # see above
+        cmap=_CMAP,
+        norm=norm,
+        linewidths=1.8,
+        zorder=5,
+    )
     lines.set_array(np.repeat(clear, moved.shape[1]))
     ax.add_collection(lines)
     # Refused moves are never made: drawn dotted red, for the eye only.
     ax.add_collection(
         LineCollection(
-            segs[refused].reshape(-1, 2, 2),
+            segs[refused].reshape(-1, 2, 2),  # type: ignore[arg-type]  # an array, as above
             colors="#d62728",
             linewidths=1.0,
             linestyles=":",
@@ -198,7 +222,11 @@ def _draw_paths(ax, scene: Scene, plan: PlannedPoints, refused: np.ndarray, norm
         )
     )
     ends = segs[:, -1, 1]
-    home_xy = None if plan.home_mm is None else forward(*home, plan.theta_deg, scene.geometry)
+    home_xy = (
+        None
+        if plan.home_mm is None
+        else forward(home[0], home[1], home[2], plan.theta_deg, scene.geometry)
+    )
     return lines, ends, None if home_xy is None else (home_xy.x_mm, home_xy.y_mm)
 
 
@@ -234,7 +262,7 @@ def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str
         if plan.labels is not None:
             for i in np.flatnonzero(refused):
                 ax.annotate(
-                    str(plan.labels[i]),
+                    str(plan.labels[int(i)]),
                     ends[i],
                     xytext=(5, -10),
                     textcoords="offset points",

@@ -34,7 +34,7 @@ def open_inputs(matrix_path: Path, rig_option: str | None) -> Inputs:
     if rig_option is not None:
         spec, path, text = load_rig_file(rig_option)
     elif matrix.rig is not None:
-        spec, path, text = _rig_from_matrix(matrix)
+        spec, path, text = _rig_from_matrix(matrix, matrix.rig)
     else:
         spec, path, text = load_rig_file(DEFAULT_RIG)
     rig = spec.to_rig()
@@ -44,9 +44,10 @@ def open_inputs(matrix_path: Path, rig_option: str | None) -> Inputs:
     return Inputs(matrix=matrix, rig=rig, rig_path=path, rig_text=text)
 
 
-def _rig_from_matrix(matrix: ExpandedMatrix) -> tuple[RigFile, Path, str]:
+def _rig_from_matrix(matrix: ExpandedMatrix, rig_name: str) -> tuple[RigFile, Path, str]:
+    """The rig file the matrix names; rig_name is matrix.rig, known here not to be None."""
     try:
-        return load_rig_file(matrix.rig, base_dir=matrix.file.parent)
+        return load_rig_file(rig_name, base_dir=matrix.file.parent)
     except SourceError as exc:
         # Point at the matrix's `rig:` line too, so the user knows who asked for it.
         where = Problem(str(matrix.file), 0, 0, f"rig '{matrix.rig}' named by this matrix")

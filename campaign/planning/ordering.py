@@ -71,7 +71,8 @@ def _two_opt(cost: np.ndarray, path: list[int], deadline: float) -> list[int]:
                 improved = True
         if time.perf_counter() >= deadline:
             break
-    return p.tolist()
+    order: list[int] = p.tolist()
+    return order
 
 
 def shortest_order(

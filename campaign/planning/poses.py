@@ -3,10 +3,40 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypedDict
 
 from cts_core.kinematics import Movers, Pose, nodes
 from cts_core.rig import Rig, solve_movers, solve_pose
 from cts_core.steps import StepTargets, achieved_pose, rounding_bound, to_steps
+
+
+class PoseJson(TypedDict):
+    """A pose in PoseSolutionJson: achieved, or the error rounding to steps makes."""
+
+    x_mm: float
+    y_mm: float
+    alpha_deg: float
+
+
+class PoseSolutionJson(TypedDict):
+    """What `PoseSolution.as_json` returns (and `cts ik` / `cts fk --json` print)."""
+
+    rig: str
+    x_mm: float
+    y_mm: float
+    alpha_deg: float
+    theta_deg: float
+    beta_deg: float
+    dx_mm: float
+    dyf_mm: float
+    dym_mm: float
+    dx_steps: int
+    dyf_steps: int
+    dym_steps: int
+    mobile_rail_mm: float
+    achieved: PoseJson
+    rounding_error: PoseJson
+    rounding_bound: dict[str, float]  # x_mm, y_mm, alpha_deg
 
 
 @dataclass(frozen=True)
@@ -22,7 +52,7 @@ class PoseSolution:
     bound: tuple[float, float, float]
     mobile_rail_mm: float
 
-    def as_json(self) -> dict[str, object]:
+    def as_json(self) -> PoseSolutionJson:
         p, m, s, a = self.pose, self.movers, self.steps, self.achieved
         return {
             "rig": self.rig,

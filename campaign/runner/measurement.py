@@ -60,10 +60,17 @@ def measured_of(
 ) -> PoseMovers | None:
     """The measured pose is the forward kinematics of the measured movers."""
     try:
-        pose = forward(*(float(v) for v in movers_mm), float(theta_deg), rig.geometry)
+        pose = forward(
+            float(movers_mm[0]),
+            float(movers_mm[1]),
+            float(movers_mm[2]),
+            float(theta_deg),
+            rig.geometry,
+        )
     except ValueError:  # the pots read something the support cannot span
         return None
-    return PoseMovers(pose.x_mm, pose.y_mm, pose.alpha_deg, *movers_mm)
+    # Scalar movers give a pose of floats; float() narrows forward's float-or-array type.
+    return PoseMovers(float(pose.x_mm), float(pose.y_mm), float(pose.alpha_deg), *movers_mm)
 
 
 def settled_movers(samples_mm: list[tuple[float, float, float]]) -> tuple[float, float, float]:
