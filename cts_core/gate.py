@@ -51,7 +51,7 @@ def check_moves(
     thetas = np.broadcast_to(np.asarray(thetas_deg, dtype=np.float64), (len(starts),))
     results: list[MoveCheck | None] = [None] * len(starts)
     for label, movers in (("start", starts), ("target", ends)):
-        refusals = check_movers(rig.workspace, *movers.T, thetas)
+        refusals = check_movers(rig.workspace, movers[:, 0], movers[:, 1], movers[:, 2], thetas)
         for i, refusal in enumerate(refusals):
             if refusal is not None and results[i] is None:
                 results[i] = MoveCheck(False, f"move {label} refused: {refusal.reason}")
@@ -111,7 +111,7 @@ class MoveGate:
             return []
         mm = self.to_mm(np.array([p[0] for p in positions]))
         thetas = np.array([p[1] for p in positions], dtype=np.float64)
-        refusals = check_movers(self.rig.workspace, *mm.T, thetas)
+        refusals = check_movers(self.rig.workspace, mm[:, 0], mm[:, 1], mm[:, 2], thetas)
         pose = pose_clearance(scene_for(self.rig), mm[:, 0], mm[:, 1], mm[:, 2], thetas)
         results = []
         for i, refusal in enumerate(refusals):

@@ -49,6 +49,10 @@ class Driver(Protocol):
         """
         ...
 
+    def raise_for_fault(self, status: Status) -> None:
+        """Raise the typed error for a status in FAULT or ESTOP; return otherwise."""
+        ...
+
     def home(self) -> Operation:
         """Reference the step counts on the potentiometers; required after power-up,
         a stall or an e-stop. Nothing moves."""

@@ -3,6 +3,7 @@ every leg (approach legs and re-routes included) is checked before anything move
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -134,7 +135,11 @@ def matrices(draw):
 
 
 # capsys is read (and so emptied) on every call: sharing it between examples is harmless.
-@settings(max_examples=12, suppress_health_check=[HealthCheck.function_scoped_fixture])
+# Each example is a whole campaign: a dozen here, more in CI.
+@settings(
+    max_examples=60 if os.environ.get("CI") else 12,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
 @given(
     matrices(),
     st.sampled_from(["as-written", "shortest"]),
@@ -306,8 +311,9 @@ def test_a_resume_reroutes_from_where_the_rig_is_and_checks_it(tmp_path):
 
 
 def test_time_on_two_clocks_is_recorded_per_leg_and_per_point(tmp_path):
-    # sim:10: the rig's clock runs ten times the host's.
-    inputs, _, operator = session(tmp_path, RIG_FILE, ONE_POINT)
+    # sim:10: the rig's clock runs ten times the host's; a point near park (19 s of moves).
+    near = ONE_POINT.replace("x_mm: 0, y_mm: -60", "x_mm: 230, y_mm: -20")
+    inputs, _, operator = session(tmp_path, RIG_FILE, near)
     driver = HostDriver(sim_link(inputs.rig, 10.0, SimParams(initial_mm=TTP.park_mm)), inputs.rig)
     driver.connect()
     log = tmp_path / "log.mcap"

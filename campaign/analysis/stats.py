@@ -261,13 +261,13 @@ def repeatability(points: pd.DataFrame, final: pd.DataFrame) -> list[Spread]:
     """Points measured more than once: across repeat passes (the final measurement of each
     index with the same run and point), and across the measured attempts of one index."""
     spreads = []
-    for (run, point), group in final.groupby(["run", "point"], sort=False):
+    for (run, _), group in final.groupby(["run", "point"], sort=False):
         if group["index"].nunique() >= 2:
-            spreads.append(spread_of("passes", str(run), int(point), group))
+            spreads.append(spread_of("passes", str(run), int(group["point"].iloc[0]), group))
     measured = points[points["measured_x_mm"].notna()]
-    for (run, index), group in measured.groupby(["run", "index"], sort=False):
+    for (run, _), group in measured.groupby(["run", "index"], sort=False):
         if len(group) >= 2:
-            spreads.append(spread_of("attempts", str(run), int(index), group))
+            spreads.append(spread_of("attempts", str(run), int(group["index"].iloc[0]), group))
     return spreads
 
 
@@ -283,7 +283,7 @@ def timing(points: pd.DataFrame, final: pd.DataFrame, plan_note: str) -> Timing:
         return Timing(len(final), actual_move, None, actual_settle, None, None, None, "", 0, note)
     planned = final.set_index(["run", "index"])[["planned_move_s", "planned_settle_s"]]
     excess = per_point["move_s"] - planned["planned_move_s"].reindex(per_point.index)
-    worst = excess.idxmax()
+    worst_run, worst_index = excess.index[int(np.argmax(excess.to_numpy()))]
     return Timing(
         points=len(final),
         actual_move_s=actual_move,
@@ -292,8 +292,8 @@ def timing(points: pd.DataFrame, final: pd.DataFrame, plan_note: str) -> Timing:
         planned_settle_s=float(planned["planned_settle_s"].sum()),
         mean_move_excess_s=float(excess.mean()),
         max_move_excess_s=float(excess.max()),
-        worst_run=str(worst[0]),
-        worst_index=int(worst[1]),
+        worst_run=str(worst_run),
+        worst_index=int(worst_index),
         note="actual: every attempt at the point (approach legs included); "
         "planned: the plan's legs into the point from the previous one",
     )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from campaign.analysis.stats import Summary
@@ -17,7 +18,7 @@ _LABELS = {"dx_mm": "dx [mm]", "dyf_mm": "dyf [mm]", "dym_mm": "dym [mm]", "x_mm
 class TextTable:
     title: str
     columns: tuple[str, ...]
-    rows: list[tuple[str, ...]]
+    rows: Sequence[tuple[str, ...]]
     note: str = ""
 
 
@@ -110,9 +111,11 @@ def timing_table(s: Summary) -> TextTable:
         if m.host_overhead_s is not None:
             rows.append(("host overhead at the points", f"{m.host_overhead_s:.1f}", "-",
                          duration(max(m.host_overhead_s, 0.0))))  # fmt: skip
-        note += ("; rig motion: every leg commanded (park and approach legs, interrupted and "
-                 "repeated attempts included) against the plan's whole route; host overhead: "
-                 "the host's time at the points, operator waits excluded, beyond the rig's time")
+        note += (
+            "; rig motion: every leg commanded (park and approach legs, interrupted and "
+            "repeated attempts included) against the plan's whole route; host overhead: "
+            "the host's time at the points, operator waits excluded, beyond the rig's time"
+        )
         note += "".join(f"; {w}" for w in m.warnings)
     return TextTable(f"Times of the {t.points} accepted points",
                      ("", "actual [s]", "planned [s]", "actual [h:min:s]"), rows, note)  # fmt: skip

@@ -119,7 +119,7 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
         return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
     if compression == "lz4":
         # Optional, only for logs written by other tools; lz4 ships no type information.
-        import lz4.frame  # type: ignore[import-untyped]
+        import lz4.frame
 
         decompressed: bytes = lz4.frame.decompress(data)
         return decompressed

@@ -116,7 +116,7 @@ class LogWriter:
 
     def flush(self, durable: bool = False) -> None:
         """Write the chunk in progress; with durable, also fsync."""
-        self._writer.flush()  # type: ignore[no-untyped-call]  # unannotated in mcap
+        self._writer.flush()
         if durable:
             os.fsync(self._file.fileno())
         self._last_flush = time.monotonic()
@@ -126,7 +126,7 @@ class LogWriter:
         if self._closed:
             return
         self._closed = True
-        self._writer.finish()  # type: ignore[no-untyped-call]  # unannotated in mcap
+        self._writer.finish()
         self._file.flush()
         os.fsync(self._file.fileno())
         self._file.close()

@@ -184,9 +184,10 @@ def _solve(rig: Rig, points: list[MatrixPoint]) -> tuple[np.ndarray, list[str]]:
     movers = inverse(x, y, alpha_safe, theta, rig.geometry)
     targets = np.column_stack([movers.dx_mm, movers.dyf_mm, movers.dym_mm])
     targets[foldable] = np.nan
-    for i, refusal in enumerate(check_movers(rig.workspace, *targets.T, theta)):
-        if refusal is not None and not reasons[i]:
-            reasons[i] = refusal.reason
+    limits = check_movers(rig.workspace, targets[:, 0], targets[:, 1], targets[:, 2], theta)
+    for k, refusal in enumerate(limits):
+        if refusal is not None and not reasons[k]:
+            reasons[k] = refusal.reason
     return targets, reasons
 
 
@@ -228,6 +229,9 @@ def plan_matrix(
         Movers(dx_mm=finite[:, 0], dyf_mm=finite[:, 1], dym_mm=finite[:, 2], beta_deg=0.0),
         rig.steps_per_mm,
     )
+    dx_steps, dyf_steps, dym_steps = (
+        np.asarray(s) for s in (steps.dx_steps, steps.dyf_steps, steps.dym_steps)
+    )
     legs = route.by_point
     planned = []
     for i in sequence:
@@ -240,9 +244,9 @@ def plan_matrix(
                 dx_mm=float(targets[i, 0]),
                 dyf_mm=float(targets[i, 1]),
                 dym_mm=float(targets[i, 2]),
-                dx_steps=int(steps.dx_steps[i]),
-                dyf_steps=int(steps.dyf_steps[i]),
-                dym_steps=int(steps.dym_steps[i]),
+                dx_steps=int(dx_steps[i]),
+                dyf_steps=int(dyf_steps[i]),
+                dym_steps=int(dym_steps[i]),
                 status="refused" if reason else "ok",
                 reason=reason,
                 legs=legs.get(key, ()),

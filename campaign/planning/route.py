@@ -314,7 +314,7 @@ def _assemble(
     """The Leg objects in order, with their move times and verdicts."""
     thetas = stops.theta_deg[layout.kept]
     raw: list[tuple[Purpose, PointKey | None, float, Steps3, Steps3]] = []
-    parks = {}
+    parks: dict[int, list[tuple[Purpose, Steps3, Steps3, float]]] = {}
     for j, purpose, a, b, th in layout.park_legs:
         parks.setdefault(j, []).append((purpose, a, b, th))
     for purpose, a, b, th in parks.get(-1, []):
@@ -333,8 +333,8 @@ def _assemble(
     spm = np.array([a.steps_per_mm for a in rig.axes], dtype=np.float64)
     if raw:
         delta = (np.array([r[4] for r in raw]) - np.array([r[3] for r in raw])) / spm
-        v, a = np.array(rig.speed_limits_mm_s), np.array(rig.accel_limits_mm_s2)
-        times = move_time_s(delta, v, a)
+        speed, accel = np.array(rig.speed_limits_mm_s), np.array(rig.accel_limits_mm_s2)
+        times = move_time_s(delta, speed, accel)
     else:
         times = np.zeros(0)
     checks: list[MoveCheck | None] = [None] * len(raw)

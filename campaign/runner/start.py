@@ -19,7 +19,7 @@ from campaign.log.writer import LogWriter, sha256
 from campaign.planning.approach import Approach
 from campaign.planning.inputs import Inputs, open_inputs_or_exit
 from campaign.planning.output import estimate
-from campaign.planning.plan import Plan, plan_or_exit, refusal_problems
+from campaign.planning.plan import Order, Plan, plan_or_exit, refusal_problems
 from campaign.runner.display import ConsoleDisplay
 from campaign.runner.operator import Operator
 from campaign.runner.session import Outcome, RunOptions, Session
@@ -133,7 +133,7 @@ class RunRequest:
     yes: bool = False
     resume: Path | None = None
     skip_unsafe: bool = False
-    order: str = "as-written"  # or "shortest"
+    order: Order = "as-written"
     options: RunOptions = field(default_factory=RunOptions)
     sim_firmware: bool = False  # start the CAN firmware simulator for can:virtual:CHANNEL
 
