@@ -6,9 +6,10 @@ shown live. A mover whose potentiometer stops following its step count by more
 than `stall_threshold_mm` for three samples in a row is a stall: the movers are
 e-stopped at once.
 
-Every leg is timed on two clocks: `move_s` on the driver's clock (the rig's own
-clock where the driver has one: the in-process simulator; the host's otherwise,
-see `Driver.time_base`) and `wall_s` on the host's monotonic clock. Each leg is
+Every leg is timed on two clocks: `move_s`, the rig's motion time as the device
+reports it (`Status.move_s`, the in-process simulator) or else as the host times
+it on the driver's clock (`Driver.time_base`), and `wall_s` on the host's
+monotonic clock. Each leg is
 one /cts/command message, written when the leg ends however it ends, with what
 it really moved.
 """
@@ -130,6 +131,7 @@ class Executor:
         self._off_count = [0, 0, 0]
         start_s, start_wall = self.driver.now_s(), time.monotonic()
         outcome = "interrupted"
+        status: Status | None = None
         try:
             target = StepTargets(*leg.end_steps)
             operation = self.driver.move_to(target)
@@ -147,8 +149,11 @@ class Executor:
             operation.wait(timeout_s=limit_s)  # raises the typed error of a fault
             outcome = "done"
         finally:
-            move_s = self.driver.now_s() - start_s
             wall_s = time.monotonic() - start_wall
+            # The device's own motion time where it reports one; else the host's timing
+            # of the move, on the driver's clock (late by up to one sample period).
+            reported = None if status is None else status.move_s
+            move_s = reported if reported is not None else self.driver.now_s() - start_s
             tally.move_s += move_s
             tally.wall_s += wall_s
             self._log_command(leg, at, move_s, wall_s, outcome)

@@ -98,6 +98,7 @@ class DeviceCore:
                 fault_axis=m.fault_axis,
                 last_seq=self._last_ack_seq,
                 time_s=m.clock.now_s(),
+                move_s=m.move_elapsed_s(),
             )
 
     def handle(self, seq: int, command: Command) -> Reply:

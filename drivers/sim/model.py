@@ -88,6 +88,8 @@ class RigModel:
         self._forced: set[str] = set()  # switches tripped by fault injection, until reset
         self._armed: list[StallAt | SwitchAt] = []
         self._move: _Move | None = None
+        self._move_t0_s: float | None = None  # when the last move started, rig time
+        self._move_end_s: float | None = None  # when it ended (None: still moving)
         self._reference_end_s: float | None = None
         self.moves_started: list[tuple[int, int, int]] = []  # every move ever started
 
@@ -173,6 +175,7 @@ class RigModel:
         )
         move.events = self._events_for(move)
         self._move = move
+        self._move_t0_s, self._move_end_s = now, None
         self.state = State.MOVING
         self.moves_started.append(tuple(int(v) for v in target_steps))  # type: ignore[arg-type]
         self.advance()
@@ -195,7 +198,8 @@ class RigModel:
         """Stop every motor pulse now (e-stop, switch, stall)."""
         self.advance()
         if self._move is not None:
-            self._settle(self._move, self._move.timing.u_at(self.clock.now_s()))
+            now = self.clock.now_s()
+            self._settle(self._move, self._move.timing.u_at(now), now)
         self._enter_fault(fault, axis, state)
 
     def start_reference(self) -> None:
@@ -230,7 +234,7 @@ class RigModel:
             if event.kind == "stall_begin":
                 move.stalled_at[event.axis] = event.u  # type: ignore[index]
                 continue
-            self._settle(move, event.u)
+            self._settle(move, event.u, t_event)
             axis = None if event.axis is None else AXIS_NAMES[event.axis]
             if event.switch is not None and event.kind in ("limit", "presence"):
                 self._forced.add(event.switch)
@@ -238,14 +242,23 @@ class RigModel:
             self._enter_fault(fault[event.kind], axis, State.FAULT)
             return
         if now >= move.timing.t_end_s:
-            self._settle(move, move.timing.u_end)
+            self._settle(move, move.timing.u_end, move.timing.t_end_s)
             if move.end_fault is not Fault.NONE:
                 self._enter_fault(move.end_fault, None, State.FAULT)
             else:
                 self.state = State.IDLE
 
-    def _settle(self, move: _Move, u: float) -> None:
-        """Come to rest at progress u of the current move."""
+    def move_elapsed_s(self) -> float | None:
+        """The last move's motion time so far on the rig's clock (None: no move yet)."""
+        if self._move_t0_s is None:
+            return None
+        self.advance()
+        end = self._move_end_s if self._move_end_s is not None else self.clock.now_s()
+        return end - self._move_t0_s
+
+    def _settle(self, move: _Move, u: float, t_s: float) -> None:
+        """Come to rest at progress u of the current move, at rig time t_s."""
+        self._move_end_s = t_s
         steps = self._steps_at(move, u)
         nut = self._nut_at(move, u)
         self._carriage_mm = self._carriage_at(move, u)
