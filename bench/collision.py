@@ -1,8 +1,9 @@
-"""Collision-check throughput: a 10,000-point plan, every pose and every path between them.
+"""Collision-check throughput: a 10,000-point route, every pose and every leg between them.
 
 Run: python bench/collision.py [N]
-Target (issue 4): <= 2 s for 10,000 points including every move (home -> p0 ->
-... -> p[N-1] -> home) on the 2-core reference machine.
+Target (issue 4): <= 2 s for 10,000 points including every leg of the route (park
+-> p0 -> ... -> p[N-1] -> park) on the 2-core reference machine: straight moves
+(no backlash compensation), and with the default approach legs.
 
 The plan is a store-separation grid on the ttp rig at theta 0 (x 40..150 mm,
 y -5..-60 mm, alpha -4..4 deg, alpha innermost, serpentine), so most moves are
@@ -16,9 +17,12 @@ import time
 
 import numpy as np
 
+from campaign.planning.approach import Approach
+from campaign.planning.plan import park_steps
+from campaign.planning.route import Stops, plan_route
 from cts_core import check_movers, inverse
 from cts_core.clearance import pose_clearance
-from cts_core.paths import check_plan
+from cts_core.gate import MoveGate
 from cts_core.scene import scene_for
 from schemas.rig import load_rig
 
@@ -42,29 +46,29 @@ def main(n: int = 10_000) -> None:
     poses = grid_plan(n)
     m = inverse(poses[:, 0], poses[:, 1], poses[:, 2], 0.0)
     q = np.column_stack((m.dx_mm, m.dyf_mm, m.dym_mm))
-    allowed = np.array([r is None for r in check_movers(rig.workspace, *q.T, 0.0)])
-    home = np.zeros(3)
+    allowed = np.array(
+        [r is None for r in check_movers(rig.workspace, q[:, 0], q[:, 1], q[:, 2], 0.0)]
+    )
+    keys = [("G", i) for i in range(len(q))]
+    stops = Stops.build(keys, [0.0] * len(q), q, allowed)
 
     t0 = time.perf_counter()
     pose_clearance(scene, q[:, 0], q[:, 1], q[:, 2], 0.0)
     t_pose = time.perf_counter() - t0
-
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        plan = check_plan(scene, home, q, 0.0, allowed=allowed)
-        best = min(best, time.perf_counter() - t0)
-    moves = plan.moves
     print(
         f"points                               {len(q)}  ({int((~allowed).sum())} outside limits)"
     )
     print(f"pose clearance of every point        {t_pose * 1e3:8.1f} ms")
-    print(f"whole plan, every move + home/back   {best * 1e3:8.1f} ms  (best of 3)")
-    print(f"poses checked along the paths        {moves.samples + plan.back.samples}")
-    print(f"refused points                       {int(plan.refused.sum())}")
-    lowest = np.nanmin(moves.min_clearance_mm[~plan.refused])
-    print(f"lowest clearance of an accepted move {lowest:8.2f} mm")
-    print("target (<= 2 s): " + ("met" if best <= 2.0 else "NOT met"))
+    for label, approach in (("straight legs", Approach(0)), ("with approach legs", Approach())):
+        best = float("inf")
+        for _ in range(3):
+            t0 = time.perf_counter()
+            route = plan_route(stops, rig, approach, park_steps(rig), None, MoveGate(rig))
+            best = min(best, time.perf_counter() - t0)
+        ok = [leg.min_clearance_mm for leg in route.legs]
+        print(f"whole route, {label:18s} {best * 1e3:8.1f} ms  (best of 3): {len(route.legs)} "
+              f"legs, {len(route.refused)} refused, lowest clearance {min(ok):.2f} mm; "
+              f"target (<= 2 s): {'met' if best <= 2.0 else 'NOT met'}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -37,7 +37,7 @@ from .clearance import PoseClearance, pose_clearance
 from .kinematics import BoolArray, FloatArray, IntArray
 from .scene import Scene
 
-SAFE, START_UNSAFE, END_UNSAFE, PATH_UNSAFE, UNPROVEN, NOT_CHECKED = range(6)
+SAFE, START_UNSAFE, END_UNSAFE, PATH_UNSAFE, UNPROVEN = range(5)
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,7 +50,7 @@ class PathClearance:
     within `tolerance_mm` of the sampled minimum. `worst_u` is the fraction of
     the move where the lowest sample lies, `x_mm`, `y_mm` the nearest point
     of the moving part there, `status` one of SAFE, START_UNSAFE, END_UNSAFE,
-    PATH_UNSAFE, UNPROVEN, NOT_CHECKED. `samples` counts the poses checked.
+    PATH_UNSAFE, UNPROVEN. `samples` counts the poses checked.
     """
 
     status: IntArray
@@ -78,8 +78,6 @@ class PathClearance:
         status = int(self.status[i])
         if status == SAFE:
             return ""
-        if status == NOT_CHECKED:
-            return "not checked: the point was refused before (workspace limits)"
         moving, fixed = self.names[self.moving_code[i]], self.names[self.fixed_code[i]]
         c = float(self.min_clearance_mm[i])
         where = f"at x={self.x_mm[i]:.1f} mm, y={self.y_mm[i]:.1f} mm"
@@ -244,108 +242,3 @@ class _Worst:
         self.fixed[moves] = at.fixed_code[rows]
         self.x[moves] = at.x_mm[rows]
         self.y[moves] = at.y_mm[rows]
-
-
-@dataclass(frozen=True, eq=False)
-class PlanClearance:
-    """A whole run checked in order, refused points skipped.
-
-    Row i of `moves` is the move into point i from `from_index[i]`: the last
-    accepted point before it (-1: home). With `return_home`, `back` is the
-    move from the last accepted point to home. `refused[i]` is True where the
-    move into point i (or the point itself, or `allowed[i]` False) is unsafe;
-    such points are never moved to, and the next move starts further back.
-    """
-
-    moves: PathClearance
-    from_index: IntArray
-    refused: BoolArray
-    back: PathClearance | None
-
-
-def check_plan(
-    scene: Scene,
-    home_mm: npt.ArrayLike,
-    points_mm: npt.ArrayLike,
-    theta_deg: float,
-    *,
-    allowed: npt.ArrayLike | None = None,
-    return_home: bool = True,
-) -> PlanClearance:
-    """Check every move of a run: home -> points in order (-> home), skipping refused points.
-
-    `allowed` (N,) False marks points refused beforehand (workspace limits):
-    they are never checked nor moved to (status NOT_CHECKED). A point's
-    acceptance depends only on the points before it, so each round settles
-    at least one more point; a round checks, in one vectorised call, the
-    moves whose start changed because an earlier point was refused.
-    """
-    home = np.asarray(home_mm, dtype=np.float64).reshape(3)
-    pts = np.asarray(points_mm, dtype=np.float64).reshape(-1, 3)
-    n = len(pts)
-    ok = np.ones(n, dtype=bool) if allowed is None else np.asarray(allowed, dtype=bool).copy()
-    result = _unchecked(scene, n)
-    src = np.full(n, -2)  # nothing checked yet
-    want = _last_accepted(ok)  # optimistic: every allowed point accepted
-    while True:
-        todo = np.flatnonzero(ok & (want != src))
-        if todo.size == 0:
-            break
-        starts = np.where((want[todo] < 0)[:, None], home, pts[np.maximum(want[todo], 0)])
-        result = _put(result, todo, path_clearance(scene, starts, pts[todo], theta_deg))
-        src[todo] = want[todo]
-        want = _last_accepted(ok & result.safe)
-    refused = ~(ok & result.safe)
-    back = None
-    if return_home:
-        good = np.flatnonzero(~refused)
-        start = pts[good[-1]] if good.size else home
-        back = path_clearance(scene, start, home, theta_deg)
-    return PlanClearance(result, want, refused, back)
-
-
-def _last_accepted(accepted: BoolArray) -> IntArray:
-    """For each point, the index of the last accepted point before it (-1: none, start at home)."""
-    idx = np.where(accepted, np.arange(len(accepted)), -1)
-    last: IntArray = np.maximum.accumulate(np.concatenate(([-1], idx[:-1])))[: len(accepted)]
-    return last
-
-
-def _unchecked(scene: Scene, n: int) -> PathClearance:
-    nan = np.full(n, np.nan)
-    zero = np.zeros(n, dtype=np.int64)
-    return PathClearance(
-        np.full(n, NOT_CHECKED),
-        nan,
-        nan.copy(),
-        nan.copy(),
-        zero,
-        zero.copy(),
-        nan.copy(),
-        nan.copy(),
-        names=scene.names,
-        margin_mm=scene.margin_mm,
-        samples=0,
-    )
-
-
-def _put(old: PathClearance, rows: IntArray, new: PathClearance) -> PathClearance:
-    fields = (
-        "status",
-        "min_clearance_mm",
-        "proven_clearance_mm",
-        "worst_u",
-        "moving_code",
-        "fixed_code",
-        "x_mm",
-        "y_mm",
-    )
-    out = {f: getattr(old, f).copy() for f in fields}
-    for f in fields:
-        out[f][rows] = getattr(new, f)
-    return PathClearance(
-        **out,
-        names=old.names,
-        margin_mm=old.margin_mm,
-        samples=old.samples + new.samples,
-    )

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
+from cts_core.kinematics import Movers3
 from cts_core.rig import AXIS_NAMES, Rig
 from cts_core.steps import StepTargets, achieved_movers
 
@@ -130,12 +131,12 @@ class Status:
     def moving(self) -> bool:
         return self.state in (State.MOVING, State.STOPPING, State.REFERENCING)
 
-    def steps_mm(self, rig: Rig) -> tuple[float, float, float]:
+    def steps_mm(self, rig: Rig) -> Movers3:
         """The step counts in millimetres (dx, dyf, dym)."""
         dx, dyf, dym = achieved_movers(self.steps, rig.steps_per_mm)
         return float(dx), float(dyf), float(dym)  # one status: scalars, never arrays
 
-    def pot_mm(self, rig: Rig) -> tuple[float, float, float]:
+    def pot_mm(self, rig: Rig) -> Movers3:
         """The potentiometers through the rig file's calibration, mm (dx, dyf, dym)."""
         dx, dyf, dym = (
             axis.pot.counts_to_mm(getattr(self.pot_counts, name))

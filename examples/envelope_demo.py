@@ -11,29 +11,43 @@ from pathlib import Path
 
 import numpy as np
 
+from campaign.planning.approach import Approach
 from campaign.planning.envelope_plot import PlannedPoints, plot_envelope
+from campaign.planning.plan import park_steps
+from campaign.planning.route import Stops, plan_route
 from cts_core import check_movers, inverse
-from cts_core.paths import check_plan
-from cts_core.scene import scene_for
+from cts_core.gate import MoveGate
 from schemas.rig import load_rig
 
 
 def planned(rig, poses: np.ndarray, theta_deg: float) -> PlannedPoints:
-    """Check a list of (x, y, alpha) the way `cts plan` will: limits, then every move."""
-    scene = scene_for(rig)
+    """Route a list of (x, y, alpha) the way `cts plan` does: limits, then every leg."""
     m = inverse(poses[:, 0], poses[:, 1], poses[:, 2], theta_deg, rig.geometry)
     q = np.column_stack((m.dx_mm, m.dyf_mm, m.dym_mm))
     limits = check_movers(rig.workspace, q[:, 0], q[:, 1], q[:, 2], theta_deg)
     inside = np.array([r is None for r in limits])
-    home = np.zeros(3)
-    plan = check_plan(scene, home, q, theta_deg, allowed=inside)
-    pc, refused = plan.moves, plan.refused
+    keys = [("demo", i) for i in range(len(q))]
+    stops = Stops.build(keys, [theta_deg] * len(q), q, inside)
+    route = plan_route(stops, rig, Approach(), park_steps(rig), None, MoveGate(rig))
+    refused = ~inside | np.array([k in route.refused for k in keys])
     for i in np.flatnonzero(refused)[:8]:
-        why = pc.reason(i) if inside[i] else limits[i].reason
+        why = route.refused[keys[i]].reason if inside[i] else limits[i].reason
         print(f"point {i} {poses[i].round(1).tolist()}: refused: {why}")
-    labels = [f"#{i}" for i in range(len(q))]
+    legs = route.legs
+    clearance = np.array([
+        min((leg.min_clearance_mm for leg in route.by_point.get(k, ())), default=np.nan)
+        for k in keys
+    ])  # fmt: skip
+    spm = np.array([a.steps_per_mm for a in rig.axes])
     return PlannedPoints(
-        q, theta_deg, pc.min_clearance_mm, refused, home, labels, from_index=plan.from_index
+        q,
+        theta_deg,
+        clearance,
+        refused,
+        np.array(rig.park_mm),
+        [f"#{i}" for i in range(len(q))],
+        legs_mm=np.array([[leg.start_steps, leg.end_steps] for leg in legs]) / spm,
+        legs_clearance_mm=np.array([leg.min_clearance_mm for leg in legs]),
     )
 
 

@@ -11,11 +11,9 @@ from cts_core.detour import find_detour
 from cts_core.kinematics import nodes
 from cts_core.paths import (
     END_UNSAFE,
-    NOT_CHECKED,
     PATH_UNSAFE,
     SAFE,
     START_UNSAFE,
-    check_plan,
     path_clearance,
     speed_bound_mm,
 )
@@ -156,23 +154,3 @@ def test_no_detour_for_a_safe_move_and_none_for_an_unsafe_end():
     d = find_detour(bad, RIG.workspace, A, B, 0.0)
     assert d.kind == "none"
     assert "no safe detour" in d.reason
-
-
-def test_check_plan_skips_a_refused_point_and_moves_from_the_last_good_one():
-    sc = scene(floor_y_mm=-55.0)
-    good0 = movers(0.0, -20.0, 0.0)[0]
-    bad = movers(30.0, -48.0, 0.0)[0]  # underside at -58: into the floor
-    good2 = movers(60.0, -20.0, 0.0)[0]
-    plan = check_plan(sc, movers(0.0, 0.0, 0.0)[0], np.vstack((good0, bad, good2)), 0.0)
-    assert plan.refused.tolist() == [False, True, False]
-    assert plan.from_index.tolist() == [-1, 0, 0]
-    assert plan.moves.status[2] == SAFE
-    assert plan.moves.reason(1).startswith("end point: store collides with lower wall")
-    assert plan.back is not None and plan.back.safe[0]
-
-
-def test_check_plan_never_checks_points_refused_beforehand():
-    pts = np.vstack((A, B))
-    plan = check_plan(CORNER, movers(0.0, -60.0, 0.0)[0], pts, 0.0, allowed=[True, False])
-    assert plan.refused.tolist() == [False, True]
-    assert plan.moves.status[1] == NOT_CHECKED

@@ -15,8 +15,10 @@ from runner_support import QuietDisplay, ScriptedOperator
 
 from campaign.cli import main
 from campaign.log.reader import read_log
+from campaign.planning.approach import Approach
 from campaign.planning.inputs import open_inputs
-from campaign.planning.plan import plan_matrix
+from campaign.planning.plan import park_steps, plan_matrix
+from campaign.planning.route import Stops, plan_route
 from campaign.runner.session import RunOptions, Session
 from cts_core.clearance import store_vertices
 from cts_core.gate import MoveGate
@@ -328,3 +330,31 @@ def test_time_on_two_clocks_is_recorded_per_leg_and_per_point(tmp_path):
     point = read_log(log).decode("/cts/point")[0]
     assert point["move_s"] == pytest.approx(sum(c["move_s"] for c in commands[:-1]))
     assert point["wall_s"] >= (point["move_s"] + point["settle_s"]) / 10 * 0.9
+
+
+def test_a_refused_point_is_never_moved_to_and_the_next_leg_starts_from_the_last_kept():
+    # The middle point turns the store's nose into the lower wall (nose down, low).
+    poses = [(0.0, -20.0, 0.0), (100.0, -98.0, -16.0), (60.0, -20.0, 0.0)]
+    targets = [
+        [(m := inverse(x, y, a, 0.0, TTP.geometry)).dx_mm, m.dyf_mm, m.dym_mm] for x, y, a in poses
+    ]
+    keys = [("R", 1), ("R", 2), ("R", 3)]
+    stops = Stops.build(keys, [0.0] * 3, targets, [True, True, True])
+    route = plan_route(stops, TTP, Approach(), park_steps(TTP), None, MoveGate(TTP))
+    assert list(route.refused) == [("R", 2)]
+    assert route.refused[("R", 2)].reason.startswith("point leg: end point: store")
+    assert "lower wall" in route.refused[("R", 2)].reason
+    assert ("R", 2) not in route.by_point
+    first, third = route.by_point[("R", 1)], route.by_point[("R", 3)]
+    assert third[0].start_steps == first[-1].end_steps  # straight on from the last kept point
+    assert all(leg.ok for leg in route.legs) and route.legs[-1].purpose == "park"
+
+
+def test_a_point_refused_beforehand_is_never_checked():
+    gate = MoveGate(TTP)
+    stops = Stops.build([("R", 1), ("R", 2)], [0.0, 0.0], [[0.0, 0.0, 0.0], [400.0, 0.0, 0.0]],
+                        [True, False])  # fmt: skip
+    route = plan_route(stops, TTP, Approach(), park_steps(TTP), None, gate)
+    assert not route.refused and ("R", 2) not in route.by_point
+    assert all(leg.end_steps[0] != 80_000 for leg in route.legs)  # 400 mm was never a key
+    assert all(key[1][0] != 80_000 for key in gate._known)

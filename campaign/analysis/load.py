@@ -22,9 +22,9 @@ from campaign.analysis.frames import to_frame
 from campaign.log.channels import COMMAND, CONDITIONS, EVENT, POINT, SAMPLE, Channel
 from campaign.log.reader import LogFormatError, RawLog, read_log
 from campaign.planning.plan import Plan
-from cts_core.rig import Rig
+from cts_core.rig import AXIS_NAMES, Rig
 
-AXES = ("dx", "dyf", "dym")
+AXES = AXIS_NAMES
 POSE = ("x_mm", "y_mm", "alpha_deg")
 MOVERS = ("dx_mm", "dyf_mm", "dym_mm")
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Annotated
 
 import typer
@@ -48,6 +49,17 @@ def _print_solution(title: str, sol: PoseSolution, as_json: bool) -> None:
     output.stdout.print(output.key_value_table(f"{title} on rig '{sol.rig}'", rows))
 
 
+def _report(title: str, solve: Callable[[], PoseSolution], as_json: bool) -> None:
+    """Solve, and print the solution; a pose or movers outside the workspace exit 2."""
+    from cts_core.errors import CtsCoreError
+
+    try:
+        sol = solve()
+    except CtsCoreError as exc:
+        raise InvalidInput(f"refused: {exc}") from None
+    _print_solution(title, sol, as_json)
+
+
 def ik(
     x: Annotated[float, typer.Option("--x", help="P_M x in the model frame, mm.")],
     y: Annotated[float, typer.Option("--y", help="P_M y in the model frame, mm.")],
@@ -58,14 +70,9 @@ def ik(
 ) -> None:
     """Inverse kinematics: mover displacements and steps for a model pose."""
     from campaign.planning.poses import solve_ik
-    from cts_core.errors import CtsCoreError
 
     the_rig = open_rig(rig)
-    try:
-        sol = solve_ik(the_rig, x, y, alpha, theta)
-    except CtsCoreError as exc:
-        raise InvalidInput(f"refused: {exc}") from None
-    _print_solution("Inverse kinematics", sol, as_json)
+    _report("Inverse kinematics", lambda: solve_ik(the_rig, x, y, alpha, theta), as_json)
 
 
 def fk(
@@ -78,11 +85,6 @@ def fk(
 ) -> None:
     """Forward kinematics: model pose for mover displacements."""
     from campaign.planning.poses import solve_fk
-    from cts_core.errors import CtsCoreError
 
     the_rig = open_rig(rig)
-    try:
-        sol = solve_fk(the_rig, dx, dyf, dym, theta)
-    except CtsCoreError as exc:
-        raise InvalidInput(f"refused: {exc}") from None
-    _print_solution("Forward kinematics", sol, as_json)
+    _report("Forward kinematics", lambda: solve_fk(the_rig, dx, dyf, dym, theta), as_json)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
+from cts_core.kinematics import Movers3
 from cts_core.rig import AXIS_NAMES
 
 _NUMBER = {"type": "number"}
@@ -108,7 +109,7 @@ def _sample_prefix(run: str, index: int, attempt: int, phase: str) -> str:
 
 def encode_sample(
     run: str, index: int, attempt: int, phase: str,
-    counts: tuple[int, int, int], mm: tuple[float, float, float],
+    counts: tuple[int, int, int], mm: Movers3,
 ) -> bytes:  # fmt: skip
     """A /cts/samples message as JSON, written directly: the logger's hot path.
 

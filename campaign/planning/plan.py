@@ -17,7 +17,7 @@ from campaign.planning.inputs import Inputs
 from campaign.planning.ordering import shortest_sequence
 from campaign.planning.route import PARK_PURPOSES, Leg, Route, Stops, plan_route
 from cts_core.gate import MoveCheck, MoveGate
-from cts_core.kinematics import Movers, inverse
+from cts_core.kinematics import Movers, Movers3, inverse
 from cts_core.limits import check_movers
 from cts_core.rig import Rig
 from cts_core.steps import to_steps
@@ -69,7 +69,7 @@ class PlannedPoint:
         return self.status == "ok"
 
     @property
-    def movers_mm(self) -> tuple[float, float, float]:
+    def movers_mm(self) -> Movers3:
         return (self.dx_mm, self.dyf_mm, self.dym_mm)
 
     def as_json(self) -> dict[str, object]:

@@ -12,8 +12,7 @@ from rich.text import Text
 from campaign.output import duration
 from campaign.planning.plan import PlannedPoint
 from campaign.runner.measurement import PointResult
-
-Movers3 = tuple[float, float, float]
+from cts_core.kinematics import Movers3
 
 
 class Display(Protocol):

@@ -7,7 +7,7 @@ import statistics
 from dataclasses import dataclass
 
 from campaign.planning.plan import PlannedPoint
-from cts_core.kinematics import forward
+from cts_core.kinematics import Movers3, forward
 from cts_core.rig import Rig
 
 
@@ -56,7 +56,7 @@ def commanded_of(planned: PlannedPoint) -> PoseMovers:
 
 
 def measured_of(
-    rig: Rig, movers_mm: tuple[float, float, float], theta_deg: float
+    rig: Rig, movers_mm: Movers3, theta_deg: float
 ) -> PoseMovers | None:
     """The measured pose is the forward kinematics of the measured movers."""
     try:
@@ -73,7 +73,7 @@ def measured_of(
     return PoseMovers(float(pose.x_mm), float(pose.y_mm), float(pose.alpha_deg), *movers_mm)
 
 
-def settled_movers(samples_mm: list[tuple[float, float, float]]) -> tuple[float, float, float]:
+def settled_movers(samples_mm: list[Movers3]) -> Movers3:
     """The movers as measured: the median of the second half of the settle samples.
 
     The first half is left to the settling transient; the median, unlike the
@@ -89,7 +89,7 @@ def evaluate(
     rig: Rig,
     planned: PlannedPoint,
     attempt: int,
-    samples_mm: list[tuple[float, float, float]],
+    samples_mm: list[Movers3],
     move_s: float,
     wall_s: float,
     settle_s: float,

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cts_core.kinematics import Movers3
 from cts_core.motion import sync_profile
 from cts_core.rig import AXIS_NAMES, Rig
 
@@ -35,7 +36,7 @@ class SimParams:
     stall_tolerance_mm: float = 0.25  # |nut - step count| beyond this is a stall (> backlash)
     reference_samples: int = 32  # potentiometer samples whose median references a mover
     sample_period_s: float = 0.001  # ADC sample period
-    initial_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)  # carriages at power-up
+    initial_mm: Movers3 = (0.0, 0.0, 0.0)  # carriages at power-up
     adc: AdcParams = field(default_factory=AdcParams)
     seed: int = 0
 
