@@ -59,15 +59,17 @@ def plan_tables(plan: Plan) -> list[Table]:
                 title_justify="left",
                 header_style="bold",
             )
-            for name in ("#", "x mm", "y mm", "α deg", "dx mm", "dyf mm", "dym mm", "move s"):
+            for name in ("#", "x mm", "y mm", "α deg", "dx mm", "dyf mm", "dym mm", "legs",
+                         "move s", "clear mm"):  # fmt: skip
                 table.add_column(name, justify="right", no_wrap=True)
             table.add_column("status", ratio=1)
             tables.append(table)
         movers = [f"{v:.3f}" for v in p.movers_mm] if p.ok else ["-", "-", "-"]
         status = "ok" if p.ok else f"[red]refused[/red]: {escape(p.reason)}"
+        clearance = "-" if math.isnan(p.min_clearance_mm) else f"{p.min_clearance_mm:.1f}"
         tables[-1].add_row(
             str(m.index), f"{m.x_mm:g}", f"{m.y_mm:g}", f"{m.alpha_deg:g}", *movers,
-            f"{p.move_s:.1f}", status,
+            str(len(p.legs)), f"{p.move_s:.1f}", clearance, status,
         )  # fmt: skip
     return tables
 
