@@ -4,6 +4,7 @@ every leg (approach legs and re-routes included) is checked before anything move
 import json
 import math
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -358,3 +359,35 @@ def test_a_point_refused_beforehand_is_never_checked():
     assert not route.refused and ("R", 2) not in route.by_point
     assert all(leg.end_steps[0] != 80_000 for leg in route.legs)  # 400 mm was never a key
     assert all(key[1][0] != 80_000 for key in gate._known)
+
+
+def test_after_a_resume_the_banner_counts_only_what_is_left_and_it_is_what_happens(
+    tmp_path, capsys
+):
+    from runner_support import MATRIX, write_matrix
+
+    from campaign.errors import RunFailed
+    from campaign.runner.operator import AutoOperator
+    from campaign.runner.start import RunRequest, run_campaign
+
+    matrix = write_matrix(tmp_path, MATRIX)  # 5 points, two thetas
+    first, second = tmp_path / "first.mcap", tmp_path / "second.mcap"
+    with pytest.raises(RunFailed):  # aborted at the third point's review
+        run_campaign(RunRequest(matrix, None, "sim:inf", first,
+                                ScriptedOperator(reviews=["a", "a", "b"]), yes=True))  # fmt: skip
+    capsys.readouterr()
+    run_campaign(RunRequest(matrix, None, "sim:inf", second, AutoOperator(), yes=True,
+                            resume=first))  # fmt: skip
+    out = capsys.readouterr().out
+    banner = next(line for line in out.splitlines() if "to go;" in line)
+    assert "3 of 5 points to do" in banner
+    rig_time = re.search(r"\((.*) of rig time", banner).group(1)
+    shown_s = sum(
+        float(v) * {"min": 60, "s": 1}[u] for v, u in re.findall(r"([\d.]+) (min|s)\b", rig_time)
+    )
+    commands = read_log(second).decode("/cts/command")
+    points = read_log(second).decode("/cts/point")
+    happened_s = sum(c["move_s"] for c in commands) + sum(p["settle_s"] for p in points)
+    whole_plan = plan_matrix(open_inputs(matrix, None).matrix, TTP).total_s
+    assert shown_s == pytest.approx(happened_s, abs=0.05 if shown_s < 60 else 0.5)
+    assert shown_s < whole_plan - 1.0  # not the whole entry's time
