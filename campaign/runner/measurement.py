@@ -55,9 +55,7 @@ def commanded_of(planned: PlannedPoint) -> PoseMovers:
     return PoseMovers(p.x_mm, p.y_mm, p.alpha_deg, *planned.movers_mm)
 
 
-def measured_of(
-    rig: Rig, movers_mm: Movers3, theta_deg: float
-) -> PoseMovers | None:
+def measured_of(rig: Rig, movers_mm: Movers3, theta_deg: float) -> PoseMovers | None:
     """The measured pose is the forward kinematics of the measured movers."""
     try:
         pose = forward(
