@@ -57,6 +57,8 @@ def fmt(value: float, digits: int = 4) -> str:
 
 def duration(seconds: float) -> str:
     """1 h 02 min 05 s, for estimates a person plans a shift with."""
+    if seconds < 0:
+        return f"-{duration(-seconds)}"
     total = round(seconds)
     hours, rest = divmod(total, 3600)
     minutes, secs = divmod(rest, 60)

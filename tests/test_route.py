@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from route_reference import expected_legs, plan_legs
 from runner_support import QuietDisplay, ScriptedOperator
@@ -68,6 +68,7 @@ def planned(plan_json):
 
 
 def plan_then_run(capsys, matrix: Path, log: Path, *options: str):
+    """The plan's JSON and the commands of a `--yes` run (None when the run was refused)."""
     code, out, err = cli(capsys, "plan", str(matrix), "--format", "json", *options)
     assert code in (0, 3), err
     plan = json.loads(out)
@@ -75,6 +76,9 @@ def plan_then_run(capsys, matrix: Path, log: Path, *options: str):
         capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--skip-unsafe",
         "--log", str(log), *options,
     )  # fmt: skip
+    if plan["park_problems"]:  # an unsafe move to park cannot be skipped: nothing starts
+        assert code == 3 and "to park" in err and not log.exists(), err
+        return plan, None
     assert code == 0, err
     return plan, commanded(log)
 
@@ -130,11 +134,36 @@ def matrices(draw):
         else:
             csv_rows = draw(st.lists(st.tuples(XS, YS, ALPHAS), min_size=1, max_size=4))
             body = "      - csv: traj.csv"
+        # A wide tolerance: no point is repeated for being out of it (a repeat under --yes
+        # is a departure from the plan, tested elsewhere), whatever the backlash does.
         runs.append(
             f"  - id: R{r}\n    mach: 0.8\n    pressure_bar: 1.0\n    theta_deg: {theta}\n"
-            f"    settle_s: 0.1\n    repeat: {repeat}\n    points:\n{body}\n"
+            f"    settle_s: 0.1\n    repeat: {repeat}\n"
+            f"    tolerance: {{position_mm: 1.0, alpha_deg: 0.5}}\n    points:\n{body}\n"
         )
     return "campaign: generated\nruns:\n" + "".join(runs), csv_rows
+
+
+UNSAFE_PARK = """\
+campaign: generated
+runs:
+  - id: R0
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    points:
+      - {x_mm: 40.0, y_mm: -5.0, alpha_deg: 1.0}
+  - id: R1
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 4
+    repeat: 2
+    points:
+      - {x_mm: 40.0, y_mm: -20.0, alpha_deg: 5.0}
+      - {x_mm: 0.0, y_mm: -5.0, alpha_deg: 5.0}
+      - {x_mm: 60.0, y_mm: -40.0, alpha_deg: 3.0}
+      - {x_mm: 60.0, y_mm: -60.0, alpha_deg: 3.0}
+"""
 
 
 # capsys is read (and so emptied) on every call: sharing it between examples is harmless.
@@ -148,6 +177,9 @@ def matrices(draw):
     st.sampled_from(["as-written", "shortest"]),
     st.sampled_from(["positive", "negative", "off"]),
 )
+# Found by the search: a route whose move to park passes within the margin of the pylon
+# (the run is refused whole, nothing starts).
+@example((UNSAFE_PARK, None), "shortest", "off")
 def test_the_run_commands_exactly_the_plans_legs_for_any_matrix(
     tmp_path_factory, capsys, generated, order, approach
 ):
@@ -160,6 +192,10 @@ def test_the_run_commands_exactly_the_plans_legs_for_any_matrix(
     plan, commands = plan_then_run(
         capsys, folder / "m.yaml", folder / "log.mcap", "--order", order, "--approach", approach
     )
+    # --order shortest is never worse than the written order, counting every leg.
+    assert plan["total_move_s"] <= plan["written_order_move_s"] + 1e-9
+    if commands is None:
+        return
     assert commands == planned(plan)
     # With the approach on, every mover makes its last move of a point in that direction.
     sign = {"positive": 1, "negative": -1, "off": 0}[approach]

@@ -219,11 +219,18 @@ def plan_matrix(
     sequence = shortest_sequence(matrix, rig, targets, ok) if order == "shortest" else written
     start = park_steps(rig)
     route = plan_route(_stops(points, sequence, targets, ok), rig, approach, start, None, gate)
+    written_s = route.total_move_s
     if order == "shortest":
-        timing = plan_route(_stops(points, written, targets, ok), rig, approach, start)
-        written_s = timing.total_move_s
-    else:
-        written_s = route.total_move_s
+        written_s = plan_route(
+            _stops(points, written, targets, ok), rig, approach, start
+        ).total_move_s
+        if route.total_move_s > written_s:
+            # The reordering minimises the moves between points; the legs it does not see
+            # (approach waypoints, the way back to park) can make it lose: never worse than
+            # the order given.
+            sequence = written
+            route = plan_route(_stops(points, written, targets, ok), rig, approach, start, None,
+                               gate)  # fmt: skip
     finite = np.where(np.isfinite(targets), targets, 0.0)
     steps = to_steps(
         Movers(dx_mm=finite[:, 0], dyf_mm=finite[:, 1], dym_mm=finite[:, 2], beta_deg=0.0),
