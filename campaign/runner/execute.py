@@ -78,13 +78,26 @@ class Executor:
         self._last_pose_s = -math.inf
         self._last_phase = ""
         self._off_count = [0, 0, 0]
+        # The step counts of the last status read with the movers still: nothing moves
+        # them until the next command, so the next leg's start is known without asking.
+        self._still_steps: Steps3 | None = None
 
     def position_steps(self) -> Steps3:
         """Where the movers are by their step counts (what the next leg starts from)."""
-        return steps_tuple(self.driver.status().steps)
+        if self._still_steps is None:
+            status = self.driver.status()
+            steps = steps_tuple(status.steps)
+            self._still_steps = None if status.moving else steps
+            return steps
+        return self._still_steps
+
+    def forget_position(self) -> None:
+        """After a stop, an e-stop, a reset or homing: ask the device where the movers are."""
+        self._still_steps = None
 
     def sample(self, phase: str, at: Attempt) -> tuple[Status, Movers3]:
         status = self.driver.status()
+        self._still_steps = None if status.moving else steps_tuple(status.steps)
         pot = status.pot_mm(self.rig)
         c = status.pot_counts
         counts = (c.dx, c.dyf, c.dym)
@@ -132,6 +145,7 @@ class Executor:
         start_s, start_wall = self.driver.now_s(), time.monotonic()
         outcome = "interrupted"
         status: Status | None = None
+        self._still_steps = None
         try:
             target = StepTargets(*leg.end_steps)
             operation = self.driver.move_to(target)
@@ -148,6 +162,9 @@ class Executor:
                 self.driver.sleep(self.period_s)
             operation.wait(timeout_s=limit_s)  # raises the typed error of a fault
             outcome = "done"
+        except BaseException:
+            self._still_steps = None  # stopped somewhere: the device says where
+            raise
         finally:
             wall_s = time.monotonic() - start_wall
             # The device's own motion time where it reports one; else the host's timing

@@ -440,6 +440,7 @@ class Session:
 
     def _stop_motion(self) -> None:
         """Controlled stop; if even that fails, the emergency stop."""
+        self.executor.forget_position()
         try:
             self.driver.stop()
         except (DriverError, KeyboardInterrupt):
@@ -450,6 +451,7 @@ class Session:
 
     def _recover_driver(self) -> bool:
         """Clear the fault (and the host's latch) and reference again if the rig lost it."""
+        self.executor.forget_position()
         try:
             status = self.driver.reset_fault()
             if status.state is State.UNREFERENCED:
