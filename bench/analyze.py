@@ -26,8 +26,7 @@ import pandas as pd
 from mcap.reader import make_reader
 
 from campaign.analysis import load
-from campaign.log.channels import COMMAND, POINT, POSE_TRANSFORM, SAMPLE
-from campaign.log.writer import LogWriter
+from campaign.log import COMMAND, POINT, POSE_TRANSFORM, SAMPLE, LogWriter
 from schemas.rig import load_rig_file
 
 HOUR_S = 3600.0

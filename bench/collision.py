@@ -17,9 +17,7 @@ import time
 
 import numpy as np
 
-from campaign.planning.approach import Approach
-from campaign.planning.plan import park_steps
-from campaign.planning.route import Stops, plan_route
+from campaign.planning import Approach, Stops, park_steps, plan_route
 from cts_core import check_movers, inverse
 from cts_core.clearance import pose_clearance
 from cts_core.gate import MoveGate

@@ -21,8 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from campaign.output import duration
-from campaign.planning.inputs import open_inputs
-from campaign.planning.plan import plan_matrix
+from campaign.planning import open_inputs, plan_matrix
 
 GRID_MATRIX = """\
 campaign: bench-10k

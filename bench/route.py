@@ -22,7 +22,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from campaign.log.reader import read_log
+from campaign.log import read_log
 
 ROOT = Path(__file__).resolve().parent.parent
 MATRIX = ROOT / "examples" / "store-separation.yaml"

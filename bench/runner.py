@@ -21,13 +21,9 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from campaign.log.channels import SAMPLE, encode_sample
-from campaign.log.writer import LogWriter
-from campaign.planning.approach import Approach
-from campaign.planning.inputs import Inputs, open_inputs
-from campaign.planning.plan import plan_matrix
-from campaign.runner.operator import AutoOperator
-from campaign.runner.session import RunOptions, Session
+from campaign.log import SAMPLE, LogWriter, encode_sample
+from campaign.planning import Approach, Inputs, open_inputs, plan_matrix
+from campaign.runner import AutoOperator, RunOptions, Session
 from cts_core.rig import Axes
 from drivers.host import HostDriver
 from drivers.sim.local import sim_link

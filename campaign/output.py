@@ -16,6 +16,8 @@ if TYPE_CHECKING:
     from rich.console import Console
     from rich.table import Table
 
+    from drivers.status import TimeBase
+
     stdout: Console
     stderr: Console
 
@@ -80,3 +82,18 @@ def key_value_table(title: str, rows: list[tuple[str, str, str]]) -> Table:
     for name, value, unit in rows:
         table.add_row(name, value, unit)
     return table
+
+
+def wall_time_s(rig_s: float, time_base: TimeBase) -> float:
+    """Rig seconds as the wall seconds they take (a scaled simulator runs faster)."""
+    scale = time_base.rig_per_wall
+    return 0.0 if math.isinf(scale) else rig_s / scale
+
+
+def estimate(rig_s: float, time_base: TimeBase) -> str:
+    """A time to go for the operator: wall time, with the rig's own where they differ."""
+    if time_base.rig_per_wall == 1.0:
+        return duration(rig_s)
+    scale = time_base.rig_per_wall
+    speed = "no waiting" if math.isinf(scale) else f"{scale:g}x"
+    return f"{duration(wall_time_s(rig_s, time_base))} ({duration(rig_s)} of rig time at {speed})"

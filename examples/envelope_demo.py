@@ -11,10 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from campaign.planning.approach import Approach
-from campaign.planning.envelope_plot import PlannedPoints, plot_envelope
-from campaign.planning.plan import park_steps
-from campaign.planning.route import Stops, plan_route
+from campaign.planning import Approach, PlannedPoints, Stops, park_steps, plan_route, plot_envelope
 from cts_core import check_movers, inverse
 from cts_core.gate import MoveGate
 from schemas.rig import load_rig

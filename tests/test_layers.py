@@ -55,3 +55,16 @@ def test_the_cli_loads_nothing_heavy_at_import():
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == ""
+
+
+@pytest.mark.parametrize("room", ["planning", "runner", "log", "analysis"])
+def test_every_name_a_room_exposes_resolves_to_what_it_names(room):
+    import importlib
+    import types
+
+    package = importlib.import_module(f"campaign.{room}")
+    names = getattr(package, "EXPORTS", None) or package.__all__
+    assert names
+    for name in names:
+        value = getattr(package, name)
+        assert not isinstance(value, types.ModuleType), f"campaign.{room}.{name} is a module"

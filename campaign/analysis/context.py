@@ -13,9 +13,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from campaign.log.reader import RawLog
-from campaign.planning.approach import Approach
-from campaign.planning.plan import Plan, plan_matrix
+from campaign.log import RawLog
+from campaign.planning import Approach, Plan, plan_matrix
 from cts_core.errors import CtsCoreError
 from cts_core.rig import Rig
 from schemas.expand import load_matrix

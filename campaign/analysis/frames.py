@@ -17,7 +17,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.json as pa_json
 
-from campaign.log.channels import Channel
+from campaign.log import Channel
 
 LogMessages = list[tuple[int, bytes]]  # (log_time_ns, JSON payload), as RawLog holds them
 _SCALARS = {"number": pa.float64(), "integer": pa.int64(), "string": pa.string(),

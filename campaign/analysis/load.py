@@ -19,9 +19,18 @@ import pandas as pd
 
 from campaign.analysis.context import Context, rebuild
 from campaign.analysis.frames import to_frame
-from campaign.log.channels import COMMAND, CONDITIONS, EVENT, POINT, SAMPLE, Channel
-from campaign.log.reader import LogFormatError, RawLog, read_log
-from campaign.planning.plan import Plan
+from campaign.log import (
+    COMMAND,
+    CONDITIONS,
+    EVENT,
+    POINT,
+    SAMPLE,
+    Channel,
+    LogFormatError,
+    RawLog,
+    read_log,
+)
+from campaign.planning import Plan
 from cts_core.rig import AXIS_NAMES, Rig
 
 AXES = AXIS_NAMES

@@ -17,9 +17,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 
-from campaign.planning.envelope_plot import (
-    draw_fixed_parts,  # the test section and parent, drawn one way only
-)
+from campaign.planning import draw_fixed_parts  # the test section and parent, drawn one way only )
 from cts_core.rig import Rig
 from cts_core.scene import scene_for
 

@@ -14,7 +14,7 @@ from campaign.errors import InvalidInput
 if TYPE_CHECKING:
     from rich.table import Table
 
-    from campaign.analysis.tables import TextTable
+    from campaign.analysis import TextTable
 
 
 def _rich(t: TextTable) -> Table | str:
@@ -51,9 +51,15 @@ def analyze(
 ) -> None:  # fmt: skip
     """Summarise a campaign: points, errors, tolerance, repeatability, times against the plan."""
     # pandas and pyarrow load here, for this command only.
-    from campaign.analysis import AnalysisError, load, summarize
-    from campaign.analysis.export import points_table, write_all
-    from campaign.analysis.tables import all_tables, headline
+    from campaign.analysis import (
+        AnalysisError,
+        all_tables,
+        headline,
+        load,
+        points_table,
+        summarize,
+        write_all,
+    )
 
     try:
         data = load(logs)

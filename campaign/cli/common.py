@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 from campaign.errors import InvalidInput
 
 if TYPE_CHECKING:
-    from campaign.planning.inputs import Inputs
+    from campaign.planning import Inputs
     from cts_core.rig import Rig
 
 
@@ -25,6 +25,6 @@ def open_rig(name_or_path: str) -> Rig:
 
 def open_matrix(matrix: Path, rig: str | None) -> Inputs:
     """A run matrix with its rig; exit 2 with every problem as FILE:LINE:COLUMN."""
-    from campaign.planning.inputs import open_inputs_or_exit
+    from campaign.planning import open_inputs_or_exit
 
     return open_inputs_or_exit(matrix, rig)

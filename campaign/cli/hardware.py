@@ -36,7 +36,7 @@ def connected(spec: str, rig: Rig, sim_firmware: bool = False) -> Iterator[HostD
 
     with ExitStack() as stack:
         if sim_firmware:
-            from campaign.runner.sim_firmware import in_process_can_firmware
+            from campaign.runner import in_process_can_firmware
 
             stack.enter_context(in_process_can_firmware(spec, rig))
         try:

@@ -13,7 +13,7 @@ from campaign.cli.options import JsonOption, RigOption
 from campaign.errors import InvalidInput
 
 if TYPE_CHECKING:
-    from campaign.planning.poses import PoseSolution
+    from campaign.planning import PoseSolution
 
 
 def _print_solution(title: str, sol: PoseSolution, as_json: bool) -> None:
@@ -69,7 +69,7 @@ def ik(
     as_json: JsonOption = False,
 ) -> None:
     """Inverse kinematics: mover displacements and steps for a model pose."""
-    from campaign.planning.poses import solve_ik
+    from campaign.planning import solve_ik
 
     the_rig = open_rig(rig)
     _report("Inverse kinematics", lambda: solve_ik(the_rig, x, y, alpha, theta), as_json)
@@ -84,7 +84,7 @@ def fk(
     as_json: JsonOption = False,
 ) -> None:
     """Forward kinematics: model pose for mover displacements."""
-    from campaign.planning.poses import solve_fk
+    from campaign.planning import solve_fk
 
     the_rig = open_rig(rig)
     _report("Forward kinematics", lambda: solve_fk(the_rig, dx, dyf, dym, theta), as_json)

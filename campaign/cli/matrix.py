@@ -23,12 +23,11 @@ from campaign.cli.options import (
 from campaign.errors import InvalidInput, SafetyRefusal
 
 if TYPE_CHECKING:
-    from campaign.planning.approach import Approach
-    from campaign.planning.plan import Plan
+    from campaign.planning import Approach, Plan
 
 
 def _approach(choice: ApproachChoice) -> Approach:
-    from campaign.planning.approach import Approach
+    from campaign.planning import Approach
 
     return Approach(APPROACH_DIRECTION[choice])
 
@@ -59,7 +58,7 @@ def validate(
     Exit 2 for a matrix that is invalid or asks for poses outside the workspace;
     exit 3 when the only problems are unsafe legs of the route (collisions).
     """
-    from campaign.planning.plan import plan_or_exit, refusal_problems
+    from campaign.planning import plan_or_exit, refusal_problems
 
     inputs = open_matrix(matrix, rig)
     plan = plan_or_exit(inputs, order.value, _approach(approach))
@@ -84,8 +83,7 @@ def plan(
     approach: ApproachOption = ApproachChoice.positive,
 ) -> None:
     """Dry run: every point with its legs, mover targets, move time and status. No hardware."""
-    from campaign.planning.output import plan_csv, plan_summary, plan_tables
-    from campaign.planning.plan import plan_or_exit
+    from campaign.planning import plan_csv, plan_or_exit, plan_summary, plan_tables
 
     inputs = open_matrix(matrix, rig)
     result = plan_or_exit(inputs, order.value, _approach(approach))
@@ -112,8 +110,10 @@ def envelope(
     approach: ApproachOption = ApproachChoice.positive,
 ) -> None:
     """Draw the test section, parent, the store at every planned point and the paths."""
-    from campaign.planning.envelope import draw_plan  # matplotlib loads here, for this command
-    from campaign.planning.plan import plan_or_exit
+    from campaign.planning import (
+        draw_plan,  # matplotlib loads here, for this command
+        plan_or_exit,
+    )
 
     inputs = open_matrix(matrix, rig)
     result = plan_or_exit(inputs, order.value, _approach(approach))

@@ -53,10 +53,15 @@ def run(
     """Walk the CTS through a run matrix, point by point, operator in control."""
     import getpass
 
-    from campaign.planning.approach import Approach
-    from campaign.runner.operator import AutoOperator, Operator, TerminalOperator
-    from campaign.runner.session import RunOptions
-    from campaign.runner.start import RunRequest, run_campaign
+    from campaign.planning import Approach
+    from campaign.runner import (
+        AutoOperator,
+        Operator,
+        RunOptions,
+        RunRequest,
+        TerminalOperator,
+        run_campaign,
+    )
 
     name = operator or getpass.getuser()
     who: Operator = AutoOperator() if yes else TerminalOperator(name)
@@ -83,7 +88,6 @@ def demo(
     log: Annotated[Path | None, typer.Option("--log", help="MCAP log to write.")] = None,
 ) -> None:
     """A short campaign on the built-in simulator, accepted automatically (--yes)."""
-    from campaign.runner.operator import AutoOperator
-    from campaign.runner.start import DEMO_MATRIX, RunRequest, run_campaign
+    from campaign.runner import DEMO_MATRIX, AutoOperator, RunRequest, run_campaign
 
     run_campaign(RunRequest(DEMO_MATRIX, None, driver, log, AutoOperator(), yes=True))

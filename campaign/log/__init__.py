@@ -1,0 +1,50 @@
+"""The campaign log: its channels, the crash-safe writer, the reader, resuming (docs/log-format.md).
+
+What the other rooms use, by name (each imported when first asked for):
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from campaign._exports import lazy_exports
+
+EXPORTS = {
+    "COMMAND": "channels",
+    "CONDITIONS": "channels",
+    "EVENT": "channels",
+    "POINT": "channels",
+    "POSE_TRANSFORM": "channels",
+    "SAMPLE": "channels",
+    "Channel": "channels",
+    "encode_pose": "channels",
+    "encode_sample": "channels",
+    "LogWriter": "writer",
+    "finite_or_none": "writer",
+    "sha256": "writer",
+    "LogFormatError": "reader",
+    "RawLog": "reader",
+    "read_log": "reader",
+    "Prior": "resume",
+    "ResumeError": "resume",
+    "describe_changes": "resume",
+    "read_prior": "resume",
+}
+__getattr__ = lazy_exports(__name__, EXPORTS)
+__all__ = sorted(EXPORTS)
+
+if TYPE_CHECKING:
+    from campaign.log.channels import (
+        COMMAND,
+        CONDITIONS,
+        EVENT,
+        POINT,
+        POSE_TRANSFORM,
+        SAMPLE,
+        Channel,
+        encode_pose,
+        encode_sample,
+    )
+    from campaign.log.reader import LogFormatError, RawLog, read_log
+    from campaign.log.resume import Prior, ResumeError, describe_changes, read_prior
+    from campaign.log.writer import LogWriter, finite_or_none, sha256

@@ -11,28 +11,12 @@ from rich.table import Table
 
 from campaign.output import duration
 from campaign.planning.plan import Plan
-from drivers.status import TimeBase
 
 CSV_COLUMNS = (
     "run", "index", "repeat", "mach", "pressure_bar", "theta_deg", "x_mm", "y_mm", "alpha_deg",
     "dx_mm", "dyf_mm", "dym_mm", "dx_steps", "dyf_steps", "dym_steps", "move_s", "settle_s",
     "min_clearance_mm", "nearest", "status", "reason", "source",
 )  # fmt: skip
-
-
-def wall_time_s(rig_s: float, time_base: TimeBase) -> float:
-    """Rig seconds as the wall seconds they take (a scaled simulator runs faster)."""
-    scale = time_base.rig_per_wall
-    return 0.0 if math.isinf(scale) else rig_s / scale
-
-
-def estimate(rig_s: float, time_base: TimeBase) -> str:
-    """A time to go for the operator: wall time, with the rig's own where they differ."""
-    if time_base.rig_per_wall == 1.0:
-        return duration(rig_s)
-    scale = time_base.rig_per_wall
-    speed = "no waiting" if math.isinf(scale) else f"{scale:g}x"
-    return f"{duration(wall_time_s(rig_s, time_base))} ({duration(rig_s)} of rig time at {speed})"
 
 
 def plan_csv(plan: Plan) -> str:

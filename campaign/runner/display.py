@@ -10,7 +10,7 @@ from rich.table import Table
 from rich.text import Text
 
 from campaign.output import duration
-from campaign.planning.plan import PlannedPoint
+from campaign.planning import PlannedPoint
 from campaign.runner.measurement import PointResult
 from cts_core.kinematics import Movers3
 

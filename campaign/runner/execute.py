@@ -21,9 +21,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from campaign.log.channels import COMMAND, POSE_TRANSFORM, SAMPLE, encode_pose, encode_sample
-from campaign.log.writer import LogWriter
-from campaign.planning.route import Leg
+from campaign.log import COMMAND, POSE_TRANSFORM, SAMPLE, LogWriter, encode_pose, encode_sample
+from campaign.planning import Leg
 from campaign.runner.measurement import measured_of
 from cts_core.gate import Steps3
 from cts_core.kinematics import Movers3

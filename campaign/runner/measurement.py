@@ -6,7 +6,7 @@ import math
 import statistics
 from dataclasses import dataclass
 
-from campaign.planning.plan import PlannedPoint
+from campaign.planning import PlannedPoint
 from cts_core.kinematics import Movers3, forward
 from cts_core.rig import Rig
 

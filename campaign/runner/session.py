@@ -20,13 +20,19 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from campaign.log.channels import CONDITIONS, POINT
-from campaign.log.writer import LogWriter, finite_or_none
-from campaign.planning.approach import Approach
-from campaign.planning.inputs import Inputs
-from campaign.planning.output import estimate, wall_time_s
-from campaign.planning.plan import Plan, PlannedPoint
-from campaign.planning.route import Leg, PointKey, Route, Stops, plan_route
+from campaign.log import CONDITIONS, POINT, LogWriter, finite_or_none
+from campaign.output import estimate, wall_time_s
+from campaign.planning import (
+    Approach,
+    Inputs,
+    Leg,
+    Plan,
+    PlannedPoint,
+    PointKey,
+    Route,
+    Stops,
+    plan_route,
+)
 from campaign.runner.display import Display
 from campaign.runner.execute import Attempt, Executor, Tally
 from campaign.runner.measurement import PointResult, commanded_of, evaluate

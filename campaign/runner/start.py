@@ -14,12 +14,17 @@ from pathlib import Path
 
 from campaign import __version__, output
 from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
-from campaign.log.resume import Prior, ResumeError, describe_changes, read_prior
-from campaign.log.writer import LogWriter, sha256
-from campaign.planning.approach import Approach
-from campaign.planning.inputs import Inputs, open_inputs_or_exit
-from campaign.planning.output import estimate
-from campaign.planning.plan import Order, Plan, plan_or_exit, refusal_problems
+from campaign.log import LogWriter, Prior, ResumeError, describe_changes, read_prior, sha256
+from campaign.output import estimate
+from campaign.planning import (
+    Approach,
+    Inputs,
+    Order,
+    Plan,
+    open_inputs_or_exit,
+    plan_or_exit,
+    refusal_problems,
+)
 from campaign.runner.display import ConsoleDisplay
 from campaign.runner.operator import Operator
 from campaign.runner.session import Outcome, RunOptions, Session
