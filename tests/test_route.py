@@ -427,3 +427,44 @@ def test_after_a_resume_the_banner_counts_only_what_is_left_and_it_is_what_happe
     whole_plan = plan_matrix(open_inputs(matrix, None).matrix, TTP).total_s
     assert shown_s == pytest.approx(happened_s, abs=0.05 if shown_s < 60 else 0.5)
     assert shown_s < whole_plan - 1.0  # not the whole entry's time
+
+
+TWO_POINTS = """\
+campaign: block
+runs:
+  - id: P
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    settle_s: 0.1
+    points:
+      - {x_mm: 0, y_mm: -10, alpha_deg: 0}
+      - {x_mm: 0, y_mm: -60, alpha_deg: 0}
+      - {x_mm: 0, y_mm: -10, alpha_deg: 0}
+"""
+
+
+def test_a_point_the_reroute_refuses_is_put_to_the_operator_never_skipped_silently(tmp_path):
+    # A block that the straight way from park down to the second point crosses, but the
+    # planned way (level to the first point, straight down, up and back level) does not.
+    rig = tmp_path / "block.yaml"
+    rig.write_text(
+        RIG_FILE.read_text().replace(
+            "  parent:                         # ASSUMED: generic fuselage and pylon above the store\n",
+            "  parent:\n    - name: test block\n"
+            "      polygon_mm: [[250, -40], [270, -40], [270, -30], [250, -30]]\n",
+        )
+    )
+    inputs, driver, operator = session(tmp_path, rig, TWO_POINTS, recoveries=["skip", "skip"])
+    driver.link.device.model.inject(StallAt("dx", 0.02))  # the first leg stops near park
+    log = tmp_path / "log.mcap"
+    plan, _ = run_session(inputs, driver, operator, log)
+    assert plan.safe
+    decisions = read_log(log).decode("/cts/point")
+    assert [(d["index"], d["decision"]) for d in decisions[:2]] == [(1, "skipped"), (2, "skipped")]
+    assert "MOVE REFUSED: approach leg: path hits test block" in decisions[1]["note"]
+    # Nothing moved towards the refused point: the stalled leg, then the third point.
+    commands = read_log(log).decode("/cts/command")
+    assert all(c["index"] != 2 for c in commands)
+    assert any("MOVE REFUSED" in q for q in operator.asked)
+    driver.close()

@@ -44,7 +44,6 @@ from cts_core.scene import scene_for
 
 Purpose = Literal["park", "point", "approach", "overshoot", "backoff", "detour", "theta-change"]
 PointKey = tuple[str, int]  # (run, index)
-POINT_PURPOSES = ("approach", "backoff", "point")
 PARK_PURPOSES = ("theta-change", "park")
 MAX_DETOUR_SEARCHES = 50  # a detour search costs tens of ms; enough to guide the engineer
 

@@ -208,7 +208,7 @@ class Session:
         stops = Stops.build(
             keys=[_key(p) for p in self._pending],
             theta_deg=[p.point.theta_deg for p in self._pending],
-            target_mm=[p.movers_mm for p in self._pending] or [[0.0, 0.0, 0.0]][:0],
+            target_mm=[p.movers_mm for p in self._pending],
             allowed=[True] * len(self._pending),
             again=[again and k == 0 for k in range(len(self._pending))],
         )
@@ -229,7 +229,14 @@ class Session:
     def _walk(self) -> None:
         """Execute the route leg by leg; re-route wherever the movers are not where it starts."""
         i = 0
-        while i < len(self.route.legs):
+        while i < len(self.route.legs) or self._next_refused() is not None:
+            refused = self._next_refused()
+            if refused is not None:
+                # A new route refused the next point: never skipped silently, the operator
+                # is told why and decides (retry, skip, abort), as for any refused move.
+                self._visit(refused)
+                i = self._index_after(_key(refused))
+                continue
             leg = self.route.legs[i]
             if leg.start_steps != self.executor.position_steps():
                 self._reroute(again=self._resumed_attempt())
@@ -240,10 +247,20 @@ class Session:
                 i += 1
                 continue
             planned = self._planned[leg.point]
-            if self.progress.run != planned.point.run:
-                self._set_conditions(planned)
-            self._point(planned)
+            self._visit(planned)
             i = self._index_after(_key(planned))
+
+    def _next_refused(self) -> PlannedPoint | None:
+        """The next pending point, if the current route refuses it."""
+        if self._pending and _key(self._pending[0]) in self.route.refused:
+            return self._pending[0]
+        return None
+
+    def _visit(self, planned: PlannedPoint) -> None:
+        """One point until its final decision; its run's conditions first if they change."""
+        if self.progress.run != planned.point.run:
+            self._set_conditions(planned)
+        self._point(planned)
 
     def _index_after(self, key: PointKey) -> int:
         """Where the walk goes on after a decided point: after its legs, if the movers are
