@@ -26,6 +26,7 @@ from .limits import check_movers
 from .paths import PATH_UNSAFE, UNPROVEN, path_clearance
 from .rig import Rig
 from .scene import scene_for
+from .steps import step_rows_to_movers
 
 Steps3 = tuple[int, int, int]
 MoveKey = tuple[Steps3, Steps3, float]  # start steps, end steps, theta_deg
@@ -86,12 +87,11 @@ class MoveGate:
 
     def __init__(self, rig: Rig) -> None:
         self.rig = rig
-        self._spm = np.array([a.steps_per_mm for a in rig.axes], dtype=np.float64)
         self._known: dict[MoveKey, MoveCheck] = {}
 
     def to_mm(self, steps: np.ndarray) -> np.ndarray:
         """Step counts (..., 3) in millimetres, as Status.steps_mm reads them."""
-        return np.asarray(steps, dtype=np.float64) / self._spm
+        return step_rows_to_movers(steps, self.rig.steps_per_mm)
 
     def check_many(self, keys: list[MoveKey]) -> list[MoveCheck]:
         """The verdict on every move, those not yet known checked in one batch."""

@@ -7,7 +7,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import CtsGeometry
-from .kinematics import AXIS_NAMES, IntArray, Movers, Movers3, Number, Pose, forward, jacobian
+from .kinematics import (
+    AXIS_NAMES,
+    FloatArray,
+    IntArray,
+    Movers,
+    Movers3,
+    Number,
+    Pose,
+    forward,
+    jacobian,
+)
 
 
 @dataclass(frozen=True)
@@ -30,6 +40,20 @@ class StepsPerMm:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"steps_per_mm of {name} must be positive, got {value!r}")
+
+
+def movers_to_step_rows(movers_mm: FloatArray, scale: StepsPerMm) -> IntArray:
+    """Mover positions (..., 3) in mm to the nearest whole steps (..., 3), ties to even."""
+    spm = np.array([scale.dx, scale.dyf, scale.dym], dtype=np.float64)
+    steps: IntArray = np.rint(np.asarray(movers_mm, dtype=np.float64) * spm).astype(np.int64)
+    return steps
+
+
+def step_rows_to_movers(steps: IntArray | FloatArray, scale: StepsPerMm) -> FloatArray:
+    """Whole steps (..., 3) back to mover positions in mm (as Status.steps_mm reads them)."""
+    spm = np.array([scale.dx, scale.dyf, scale.dym], dtype=np.float64)
+    mm: FloatArray = np.asarray(steps, dtype=np.float64) / spm
+    return mm
 
 
 def mm_to_steps(mm: Number, steps_per_mm: float) -> int | IntArray:

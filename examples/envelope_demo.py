@@ -14,6 +14,7 @@ import numpy as np
 from campaign.planning import Approach, PlannedPoints, Stops, park_steps, plan_route, plot_envelope
 from cts_core import check_movers, inverse
 from cts_core.gate import MoveGate
+from cts_core.steps import step_rows_to_movers
 from schemas.rig import load_rig
 
 
@@ -35,7 +36,6 @@ def planned(rig, poses: np.ndarray, theta_deg: float) -> PlannedPoints:
         min((leg.min_clearance_mm for leg in route.by_point.get(k, ())), default=np.nan)
         for k in keys
     ])  # fmt: skip
-    spm = np.array([a.steps_per_mm for a in rig.axes])
     return PlannedPoints(
         q,
         theta_deg,
@@ -43,7 +43,9 @@ def planned(rig, poses: np.ndarray, theta_deg: float) -> PlannedPoints:
         refused,
         np.array(rig.park_mm),
         [f"#{i}" for i in range(len(q))],
-        legs_mm=np.array([[leg.start_steps, leg.end_steps] for leg in legs]) / spm,
+        legs_mm=step_rows_to_movers(
+            np.array([[leg.start_steps, leg.end_steps] for leg in legs]), rig.steps_per_mm
+        ),
         legs_clearance_mm=np.array([leg.min_clearance_mm for leg in legs]),
     )
 

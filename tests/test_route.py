@@ -16,9 +16,9 @@ from runner_support import QuietDisplay, ScriptedOperator
 
 from campaign.cli import main
 from campaign.log.reader import read_log
+from campaign.planning import park_steps, plan_matrix
 from campaign.planning.approach import Approach
 from campaign.planning.inputs import open_inputs
-from campaign.planning.plan import park_steps, plan_matrix
 from campaign.planning.route import Stops, plan_route
 from campaign.runner.session import RunOptions, Session
 from cts_core.clearance import store_vertices

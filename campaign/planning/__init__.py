@@ -17,7 +17,7 @@ EXPORTS = {
     "Order": "plan",
     "Plan": "plan",
     "PlannedPoint": "plan",
-    "park_steps": "plan",
+    "park_steps": "route",
     "plan_matrix": "plan",
     "plan_or_exit": "plan",
     "refusal_problems": "plan",
@@ -50,10 +50,9 @@ if TYPE_CHECKING:
         Order,
         Plan,
         PlannedPoint,
-        park_steps,
         plan_matrix,
         plan_or_exit,
         refusal_problems,
     )
     from campaign.planning.poses import PoseSolution, solve_fk, solve_ik
-    from campaign.planning.route import Leg, PointKey, Route, Stops, plan_route
+    from campaign.planning.route import Leg, PointKey, Route, Stops, park_steps, plan_route

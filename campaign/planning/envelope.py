@@ -5,12 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 
 from campaign.planning.envelope_plot import PlannedPoints, plot_envelope
 from campaign.planning.plan import Plan, PlannedPoint
 from campaign.planning.route import Leg
 from cts_core.rig import Rig
+from cts_core.steps import step_rows_to_movers
 
 
 def _groups_by_theta(plan: Plan) -> dict[float, list[list[PlannedPoint]]]:
@@ -59,9 +59,8 @@ def planned_points(
 
 
 def _legs_mm(rig: Rig, legs: list[Leg]) -> np.ndarray:
-    spm = np.array([a.steps_per_mm for a in rig.axes], dtype=float)
     steps = np.array([[leg.start_steps, leg.end_steps] for leg in legs], dtype=float)
-    legs_mm: npt.NDArray[np.float64] = steps.reshape(-1, 2, 3) / spm
+    legs_mm = step_rows_to_movers(steps.reshape(-1, 2, 3), rig.steps_per_mm)
     return legs_mm
 
 

@@ -15,7 +15,7 @@ from campaign.errors import InvalidInput
 from campaign.planning.approach import Approach
 from campaign.planning.inputs import Inputs
 from campaign.planning.ordering import shortest_sequence
-from campaign.planning.route import PARK_PURPOSES, Leg, Route, Stops, plan_route
+from campaign.planning.route import PARK_PURPOSES, Leg, Route, Stops, park_steps, plan_route
 from cts_core.gate import MoveCheck, MoveGate
 from cts_core.kinematics import Movers, Movers3, inverse
 from cts_core.limits import check_movers
@@ -189,12 +189,6 @@ def _solve(rig: Rig, points: list[MatrixPoint]) -> tuple[np.ndarray, list[str]]:
         if refusal is not None and not reasons[k]:
             reasons[k] = refusal.reason
     return targets, reasons
-
-
-def park_steps(rig: Rig) -> tuple[int, int, int]:
-    """The park position in whole steps: where every plan starts and ends."""
-    s = to_steps(Movers(*rig.park_mm, beta_deg=0.0), rig.steps_per_mm)
-    return (int(s.dx_steps), int(s.dyf_steps), int(s.dym_steps))
 
 
 def plan_matrix(

@@ -41,6 +41,7 @@ from cts_core.gate import MoveCheck, MoveGate, MoveKey, Steps3
 from cts_core.motion import move_time_s
 from cts_core.rig import Rig
 from cts_core.scene import scene_for
+from cts_core.steps import movers_to_step_rows, step_rows_to_movers
 
 Purpose = Literal["park", "point", "approach", "overshoot", "backoff", "detour", "theta-change"]
 PointKey = tuple[str, int]  # (run, index)
@@ -169,10 +170,6 @@ class _Layout:
     park_legs: list[tuple[int, Purpose, Steps3, Steps3, float]]  # (after kept k, ...)
 
 
-def _steps(mm: np.ndarray, spm: np.ndarray) -> np.ndarray:
-    return np.rint(mm * spm).astype(np.int64)
-
-
 def _layout(
     stops: Stops,
     kept_mask: np.ndarray,
@@ -181,8 +178,8 @@ def _layout(
     start: np.ndarray,
     mounted_theta_deg: float | None,
 ) -> _Layout:
-    spm = np.array([a.steps_per_mm for a in rig.axes], dtype=np.float64)
-    park = _steps(np.array(rig.park_mm, dtype=np.float64), spm)
+    scale = rig.steps_per_mm
+    park = np.array(park_steps(rig), dtype=np.int64)
     kept = np.flatnonzero(kept_mask)
     theta = stops.theta_deg[kept]
     target = stops.target_mm[kept]
@@ -197,7 +194,7 @@ def _layout(
         begin = park
     elif not k and mounted_theta_deg is not None:
         park_legs.append((-1, "park", start_t, _t(park), mounted_theta_deg))
-    end = _steps(nut_targets_mm(approach, rig, target), spm)
+    end = movers_to_step_rows(nut_targets_mm(approach, rig, target), scale)
     # Where each point's nut and carriage come from: the previous point kept, or, at a
     # segment's first point, the route's start (park after a theta change). Where only
     # the nut is known, the carriage is taken to be there too (the safe assumption).
@@ -205,12 +202,12 @@ def _layout(
     carriage_from = np.empty((k, 3), dtype=np.float64)
     if k:
         nut_from[1:], carriage_from[1:] = end[:-1], target[:-1]
-        nut_from[0], carriage_from[0] = begin, begin / spm
+        nut_from[0], carriage_from[0] = begin, step_rows_to_movers(begin, scale)
         later = first.copy()
         later[0] = False
-        nut_from[later], carriage_from[later] = park, park / spm
+        nut_from[later], carriage_from[later] = park, step_rows_to_movers(park, scale)
     via_mm, has_via = waypoints(approach, carriage_from, target, stops.again[kept])
-    via = _steps(via_mm, spm)
+    via = movers_to_step_rows(via_mm, scale)
     point_start = np.where(has_via[:, None], via, nut_from)
     for j in range(k):
         last_of_segment = j == k - 1 or first[j + 1]
@@ -218,6 +215,11 @@ def _layout(
             purpose: Purpose = "park" if j == k - 1 else "theta-change"
             park_legs.append((j, purpose, _t(end[j]), _t(park), float(theta[j])))
     return _Layout(kept, nut_from, via, has_via, point_start, end, first, park_legs)
+
+
+def park_steps(rig: Rig) -> Steps3:
+    """The park position in whole steps: where every plan starts and ends."""
+    return _t(movers_to_step_rows(np.array(rig.park_mm, dtype=np.float64), rig.steps_per_mm))
 
 
 def _t(row: np.ndarray) -> Steps3:
@@ -329,9 +331,10 @@ def _assemble(
         for purpose, a, b, th_park in parks.get(j, []):
             if a != b:
                 raw.append((purpose, None, th_park, a, b))
-    spm = np.array([a.steps_per_mm for a in rig.axes], dtype=np.float64)
     if raw:
-        delta = (np.array([r[4] for r in raw]) - np.array([r[3] for r in raw])) / spm
+        delta = step_rows_to_movers(
+            np.array([r[4] for r in raw]) - np.array([r[3] for r in raw]), rig.steps_per_mm
+        )
         speed, accel = np.array(rig.speed_limits_mm_s), np.array(rig.accel_limits_mm_s2)
         times = move_time_s(delta, speed, accel)
     else:
