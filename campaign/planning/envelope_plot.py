@@ -274,7 +274,7 @@ def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str
             ax.scatter(*home_xy, s=80, marker="s", color="white", edgecolor="black", zorder=8)
         bar = fig.colorbar(lines, ax=ax, fraction=0.03, pad=0.01, extend="max")
         bar.set_label(
-            f"clearance along the move into each point [mm] (red: margin {scene.margin_mm:g})"
+            f"clearance along each leg of the route [mm] (red: margin {scene.margin_mm:g})"
         )
         bar.ax.axhline(scene.margin_mm, color="#d62728", linewidth=2)
     n_bad = int(refused.sum())
@@ -289,7 +289,7 @@ def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str
             label=f"reachable P_M (any alpha, theta={plan.theta_deg:g} deg)",
         ),
         Line2D([], [], color="0.25", linewidth=0.8, label="store and sting at a planned point"),
-        Line2D([], [], color="#3b528b", linewidth=1.8, label="path of P_M, coloured by clearance"),
+        Line2D([], [], color="#3b528b", linewidth=1.8, label="path of P_M along every leg"),
         Line2D(
             [],
             [],
