@@ -14,6 +14,7 @@ from typing import Any
 
 from cts_core.rig import Rig
 
+from .files import MAX_YAML_BYTES, FileRefused, read_bounded_text
 from .matrix import AxisRange, CsvPoints, GridPoints, Overrides, PosePoint, RunMatrix
 from .source import Problem, SourceDoc, SourceError, load_yaml
 from .trajectory_csv import CsvPose, read_trajectory
@@ -94,9 +95,11 @@ def load_matrix(path: Path) -> ExpandedMatrix:
     """Read, validate and expand a matrix file; raises SourceError with every problem."""
     shown = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_bounded_text(path, MAX_YAML_BYTES)
     except FileNotFoundError:
         raise SourceError([Problem(shown, 0, 0, "no such file")]) from None
+    except FileRefused as exc:
+        raise SourceError([Problem(shown, 0, 0, str(exc))]) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise SourceError([Problem(shown, 0, 0, f"cannot read: {exc}")]) from None
     doc = load_yaml(text, shown)
@@ -153,7 +156,10 @@ class _Expander:
         return settle, position, alpha
 
     def csv_poses(self, item: CsvPoints, path: tuple[Any, ...]) -> tuple[Path, list[CsvPose]]:
-        csv_path = (self.base_dir / item.csv).resolve()
+        try:
+            csv_path = (self.base_dir / item.csv).resolve()
+        except (RuntimeError, OSError):  # a symbolic-link loop: read_trajectory says so
+            csv_path = self.base_dir / item.csv
         if csv_path not in self.csv_cache:
             shown = str(self.base_dir / item.csv)
             poses, problems = read_trajectory(csv_path, shown, MAX_POINTS)
@@ -233,8 +239,8 @@ class _Expander:
         if total > MAX_POINTS:
             self.problems.append(
                 _origin(self.doc, ("runs",)).problem(
-                    f"runs: the matrix would expand to {total:,} points, more than the limit of "
-                    f"{MAX_POINTS:,}; check the grid steps and repeats"
+                    f"runs: the matrix would expand to {_count(total)} points, more than the "
+                    f"limit of {MAX_POINTS:,}; check the grid steps and repeats"
                 )
             )
             return []
@@ -367,3 +373,8 @@ def check_conditions(matrix: ExpandedMatrix, rig: Rig) -> list[Problem]:
                 )
             )
     return problems
+
+
+def _count(n: int) -> str:
+    """A count for a person: in full up to a trillion, as a power of ten beyond."""
+    return f"{n:,}" if n < 10**12 else f"about 10^{len(str(n)) - 1}"

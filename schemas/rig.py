@@ -14,6 +14,7 @@ from cts_core.scene import AccessHole, CollisionModel, FixedBody, SectionWalls, 
 from cts_core.shapes import BodyOfRevolution, PolygonOutline, Shape
 
 from .common import RangeSpec, Strict
+from .files import MAX_YAML_BYTES, FileRefused, read_bounded_text
 from .source import Problem, SourceError, load_yaml
 from .validation import validate_doc
 
@@ -216,7 +217,9 @@ def load_rig_file(name_or_path: str, base_dir: Path | None = None) -> tuple[RigF
     """
     path = resolve_rig_path(name_or_path, base_dir)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_bounded_text(path, MAX_YAML_BYTES)
+    except FileRefused as exc:
+        raise SourceError([Problem(str(path), 0, 0, f"rig file {exc}")]) from None
     except FileNotFoundError:
         known = ", ".join(builtin_rigs())
         raise SourceError(

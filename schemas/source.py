@@ -54,7 +54,15 @@ _Loader.add_implicit_resolver(
 
 
 def _construct_int(loader: _Loader, node: ScalarNode) -> int:
-    return int(loader.construct_scalar(node))
+    text = loader.construct_scalar(node)
+    if len(text.lstrip("+-")) > MAX_INT_DIGITS:  # Python refuses to convert such an int anyway
+        raise yaml.constructor.ConstructorError(
+            None,
+            None,
+            f"an integer of {len(text):,} digits is not a number cts can use",
+            node.start_mark,
+        )
+    return int(text)
 
 
 _Loader.add_constructor(_INT, _construct_int)
@@ -81,12 +89,18 @@ class Problem:
         return f"{self.file}:{self.line}:{self.column}: {self.message}"
 
 
+MAX_SHOWN = 100  # problems printed; the rest are counted
+
+
 class SourceError(Exception):
     """A file that cannot be used; carries every problem found, not only the first."""
 
     def __init__(self, problems: list[Problem]) -> None:
         self.problems = problems
-        super().__init__("\n".join(str(p) for p in problems))
+        shown = [str(p) for p in problems[:MAX_SHOWN]]
+        if len(problems) > MAX_SHOWN:
+            shown.append(f"... and {len(problems) - MAX_SHOWN} more problems")
+        super().__init__("\n".join(shown))
 
 
 @dataclass
@@ -112,17 +126,54 @@ def _mark(node: Node) -> Mark:
     return Mark(node.start_mark.line + 1, node.start_mark.column + 1)
 
 
+# Bounds on building the document, so that no file can take unbounded time or
+# memory: an alias or merge-key "bomb" repeats parts of a small file exponentially,
+# and a recursive alias (&r [*r]) never ends. A 100,000-point matrix written out
+# point by point has about 700,000 values, each built once, and a depth of 6.
+MAX_VALUES = 1_000_000
+MAX_REPEATS = 100_000  # values built again through an alias or a merge key
+MAX_DEPTH = 32
+MAX_INT_DIGITS = 30
+
+
+class _Bound(Exception):
+    """The document is beyond a bound: building stops at once."""
+
+    def __init__(self, problem: Problem) -> None:
+        self.problem = problem
+
+
 class _Builder:
     def __init__(self, loader: _Loader, doc: SourceDoc) -> None:
         self.loader = loader
         self.doc = doc
         self.problems: list[Problem] = []
+        self.values = 0
+        self.repeats = 0
+        self._seen: set[int] = set()
 
     def problem(self, node: Node, message: str) -> None:
         m = _mark(node)
         self.problems.append(Problem(self.doc.file, m.line, m.column, message))
 
     def build(self, node: Node, path: Path) -> Any:
+        self.values += 1
+        if id(node) in self._seen:
+            self.repeats += 1
+        else:
+            self._seen.add(id(node))
+        if self.values > MAX_VALUES or self.repeats > MAX_REPEATS:
+            m = _mark(node)
+            what = f"{MAX_VALUES:,} values" if self.values > MAX_VALUES else (
+                f"{MAX_REPEATS:,} repeated values")  # fmt: skip
+            raise _Bound(Problem(self.doc.file, m.line, m.column,
+                                 f"the document expands to more than {what} (aliases or merge "
+                                 "keys repeat parts of it): refused"))  # fmt: skip
+        if len(path) > MAX_DEPTH:
+            m = _mark(node)
+            raise _Bound(Problem(self.doc.file, m.line, m.column,
+                                 f"nested deeper than {MAX_DEPTH} levels (a recursive alias?): "
+                                 "refused"))  # fmt: skip
         self.doc.value_marks.setdefault(path, _mark(node))
         if isinstance(node, (MappingNode, SequenceNode)) and node.tag not in _PLAIN_TAGS:
             self.problem(node, f"tag {node.tag} is not allowed: plain YAML only")
@@ -201,6 +252,8 @@ def load_yaml(text: str, file: str) -> SourceDoc:
             raise SourceError([Problem(file, 1, 1, "the file is empty")])
         builder = _Builder(loader, doc)
         doc.data = builder.build(root, ())
+    except _Bound as exc:
+        raise SourceError([exc.problem]) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (1, 1)

@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from .files import MAX_CSV_BYTES, FileRefused, read_bounded_text
 from .source import Problem
 
 COLUMNS = ("x_mm", "y_mm", "alpha_deg")
@@ -29,6 +30,10 @@ def _fields(line: str) -> list[tuple[str, int]]:
     return fields
 
 
+# Problems listed per file: a person fixes the first ones and runs again.
+MAX_PROBLEMS = 50
+
+
 def read_trajectory(path: Path, shown: str, max_rows: int) -> tuple[list[CsvPose], list[Problem]]:
     """Poses of a trajectory file and every problem in it.
 
@@ -37,16 +42,23 @@ def read_trajectory(path: Path, shown: str, max_rows: int) -> tuple[list[CsvPose
     """
     problems: list[Problem] = []
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_bounded_text(path, MAX_CSV_BYTES)
     except FileNotFoundError:
         return [], [Problem(shown, 0, 0, "CSV file not found")]
+    except FileRefused as exc:
+        return [], [Problem(shown, 0, 0, f"CSV file {exc}")]
     except (OSError, UnicodeDecodeError) as exc:
         return [], [Problem(shown, 0, 0, f"cannot read CSV file: {exc}")]
 
     header: list[tuple[str, int]] | None = None
     index: dict[str, int] = {}
     poses: list[CsvPose] = []
+    rows = 0
     for number, line in enumerate(text.splitlines(), start=1):
+        if len(problems) >= MAX_PROBLEMS:
+            problems.append(Problem(shown, number, 1, f"more than {MAX_PROBLEMS} problems: "
+                                    "the rest of the file is not read"))  # fmt: skip
+            break
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         fields = _fields(line)
@@ -73,6 +85,10 @@ def read_trajectory(path: Path, shown: str, max_rows: int) -> tuple[list[CsvPose
                 return [], problems
             index = {name: names.index(name) for name in COLUMNS}
             continue
+        rows += 1
+        if rows > max_rows:  # valid or not: a huge file is refused from its size alone
+            problems.append(Problem(shown, number, 1, f"more than {max_rows:,} rows: refused"))
+            break
         if len(fields) != len(header):
             problems.append(
                 Problem(shown, number, 1, f"expected {len(header)} fields, found {len(fields)}")

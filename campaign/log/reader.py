@@ -20,6 +20,8 @@ from typing import Any
 
 import zstandard
 
+from schemas.files import regular_file
+
 MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
 _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END = 9, 12, 15
@@ -197,7 +199,12 @@ class _Walker:
 
 
 def read_log(path: Path) -> RawLog:
-    """Every complete record of a campaign log; never raises for a torn tail."""
+    """Every complete record of a campaign log; never raises for a torn tail.
+
+    Raises OSError (schemas.files.FileRefused for a FIFO, a device, a directory:
+    refused before reading) and LogFormatError for a file that is not MCAP.
+    """
+    regular_file(path)
     data = path.read_bytes()
     log = RawLog(path=path, bytes_total=len(data))
     if MAGIC.startswith(data):  # killed as the file was being created: nothing in it yet

@@ -1,0 +1,140 @@
+"""Bounded work on any input: bombs, special files, huge or odd files get one clear line and
+exit 2, within a memory and time bound (each run in a subprocess with resource limits)."""
+
+import os
+import resource
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+MEMORY_BYTES = 1 << 30  # 1 GiB of address space
+SECONDS = 20
+
+RUN = """\
+campaign: x
+runs:
+  - id: A
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    points:
+"""
+
+
+def _limits() -> None:
+    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_BYTES, MEMORY_BYTES))
+
+
+def cts(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "campaign", *args], capture_output=True, text=True,
+        timeout=SECONDS, preexec_fn=_limits, cwd=ROOT, check=False,
+    )  # fmt: skip
+
+
+def refused(done: subprocess.CompletedProcess, *words: str) -> None:
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert 1 <= len(lines) <= 101 and all(line.startswith("cts: ") for line in lines)
+    for word in words:
+        assert word in done.stderr
+
+
+def alias_bomb(levels: int = 9) -> str:
+    lines = ['a0: &a0 ["x", "x", "x", "x", "x", "x", "x", "x", "x"]']
+    for k in range(1, levels):
+        lines.append(f"a{k}: &a{k} [" + ", ".join([f"*a{k - 1}"] * 9) + "]")
+    return "\n".join(lines) + "\n"
+
+
+def merge_bomb(levels: int = 10) -> str:
+    lines = ["m0: &m0 {x: 1, y: 2}"]
+    for k in range(1, levels):
+        lines.append(f"m{k}: &m{k} {{<<: [" + ", ".join([f"*m{k - 1}"] * 8) + "]}")
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        (alias_bomb(), ("repeated values", "aliases or merge keys")),
+        (merge_bomb(), ("repeated values",)),
+        ("campaign: x\nruns: &r [*r]\n", ("nested deeper than",)),
+        ("[" * 5000 + "]" * 5000 + "\n", ("YAML",)),
+        (RUN + "      - {x_mm: " + "9" * 5000 + ", y_mm: 0, alpha_deg: 0}\n", ("5,000 digits",)),
+        (RUN + "      - grid: {x_mm: {start: 0, stop: 10, step: 1e-300}, y_mm: 0, alpha_deg: 0}\n",
+         ("about 10^301 points", "more than the limit")),
+    ],
+    ids=["alias-bomb", "merge-bomb", "recursive-alias", "deep-nesting", "huge-integer",
+         "tiny-grid-step"],
+)  # fmt: skip
+def test_a_matrix_beyond_a_bound_is_refused_quickly(tmp_path, text, words):
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(text)
+    refused(cts("validate", str(matrix)), *words)
+
+
+@pytest.mark.parametrize("command", ["validate", "plan", "envelope"])
+def test_a_special_file_as_the_matrix_is_refused_before_reading(tmp_path, command):
+    extra = ["--png", str(tmp_path / "e.png")] if command == "envelope" else []
+    refused(cts(command, "/dev/zero", *extra), "not a regular file (a character device)")
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)
+    refused(cts(command, str(fifo), *extra), "not a regular file (a FIFO)")
+
+
+def test_special_csvs_and_rig_files_are_refused(tmp_path):
+    (tmp_path / "loop1.csv").symlink_to(tmp_path / "loop2.csv")
+    (tmp_path / "loop2.csv").symlink_to(tmp_path / "loop1.csv")
+    (tmp_path / "zero.csv").symlink_to("/dev/zero")
+    for name, words in (("zero.csv", "a character device"), ("loop1.csv", "symbolic links")):
+        matrix = tmp_path / "m.yaml"
+        matrix.write_text(RUN + f"      - csv: {name}\n")
+        refused(cts("validate", str(matrix)), words)
+    matrix.write_text(RUN + "      - {x_mm: 0, y_mm: 0, alpha_deg: 0}\n")
+    refused(cts("validate", str(matrix), "--rig", "/dev/zero"), "rig file not a regular file")
+
+
+def test_a_huge_malformed_csv_is_cut_short_with_a_count(tmp_path):
+    with (tmp_path / "bad.csv").open("w") as f:
+        f.write("x_mm,y_mm,alpha_deg\n")
+        f.write("a,b\n" * 300_000)
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(RUN + "      - csv: bad.csv\n")
+    done = cts("validate", str(matrix))
+    refused(done, "more than 50 problems: the rest of the file is not read")
+    assert done.stderr.count("expected 3 fields") == 50
+
+
+def test_a_csv_with_more_rows_than_any_matrix_is_refused_from_its_rows(tmp_path):
+    with (tmp_path / "big.csv").open("w") as f:
+        f.write("x_mm,y_mm,alpha_deg\n")
+        f.write("0,0,0\n" * 100_002)
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(RUN + "      - csv: big.csv\n")
+    refused(cts("validate", str(matrix)), "more than 100,000 rows")
+
+
+def test_a_csv_with_a_byte_order_mark_is_read(tmp_path):
+    (tmp_path / "bom.csv").write_bytes(b"\xef\xbb\xbfx_mm,y_mm,alpha_deg\n0,0,0\n10,-5,0\n")
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(RUN + "      - csv: bom.csv\n")
+    done = cts("validate", str(matrix))
+    assert done.returncode == 0, done.stderr
+    assert "2 points" in done.stdout
+
+
+def test_special_files_as_logs_are_refused(tmp_path):
+    fifo = tmp_path / "fifo.mcap"
+    os.mkfifo(fifo)
+    for log, words in (("/dev/zero", "a character device"), (str(fifo), "a FIFO"),
+                       (str(tmp_path), "a directory")):  # fmt: skip
+        refused(cts("analyze", log), words)
+    resumed = cts("run", "examples/quick-demo.yaml", "--driver", "sim:inf", "--yes",
+                  "--log", str(tmp_path / "new.mcap"), "--resume", "/dev/zero")  # fmt: skip
+    refused(resumed, "a character device")
+    assert not (tmp_path / "new.mcap").exists()
