@@ -185,6 +185,34 @@ def test_resume_with_a_changed_matrix_is_refused_under_yes(tmp_path, capsys):
     assert "resume without --yes to decide" in err
 
 
+def test_resume_with_a_changed_trajectory_csv_is_refused_under_yes(tmp_path, capsys):
+    # The YAML stays byte for byte the same; only the CSV it names changes.
+    (tmp_path / "traj").mkdir()
+    csv = tmp_path / "traj" / "release.csv"
+    csv.write_text("x_mm,y_mm,alpha_deg\n0,-5,0\n10,-10,0\n")
+    matrix = write_matrix(tmp_path, MATRIX + """\
+  - id: T
+    mach: 0.9
+    pressure_bar: 1.0
+    theta_deg: 4
+    points:
+      - csv: traj/release.csv
+""")  # fmt: skip
+    first = tmp_path / "first.mcap"
+    code, _, err = run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes",
+                           "--log", str(first))  # fmt: skip
+    assert code == 0, err
+    resume = ("run", str(matrix), "--driver", "sim:inf", "--yes", "--resume", str(first))
+    code, _, err = run_cli(capsys, *resume, "--log", str(tmp_path / "same.mcap"))
+    assert code == 0 and "since the logged session" not in err  # nothing to confirm
+    csv.write_text("x_mm,y_mm,alpha_deg\n0,-5,0\n15,-10,0\n")
+    code, _, err = run_cli(capsys, *resume, "--log", str(tmp_path / "b.mcap"))
+    assert code == 2 and not (tmp_path / "b.mcap").exists()
+    assert "the trajectory CSV traj/release.csv changed since the logged session" in err
+    assert "-10,-10,0" in err and "+15,-10,0" in err
+    assert "resume without --yes to decide" in err
+
+
 def test_resume_of_another_campaign_is_refused(tmp_path, capsys):
     matrix = write_matrix(tmp_path)
     first = tmp_path / "first.mcap"

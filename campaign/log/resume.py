@@ -34,6 +34,7 @@ class Prior:
     rig_sha256: str = ""
     matrix_text: str = ""
     rig_text: str = ""
+    csv_texts: dict[str, str] = field(default_factory=dict)  # by path relative to the matrix
     done: set[tuple[str, int]] = field(default_factory=set)
     attempts: dict[tuple[str, int], int] = field(default_factory=dict)
     decisions: int = 0
@@ -77,6 +78,11 @@ def read_prior(path: Path) -> Prior:
     prior.rig_sha256 = newest.get("rig_sha256", "")
     prior.matrix_text = _attachment_text(chain[0], "matrix")
     prior.rig_text = _attachment_text(chain[0], "rig")
+    prior.csv_texts = {
+        name.removeprefix("csv/"): data.decode("utf-8", errors="replace")
+        for name, data in chain[0].attachments.items()
+        if name.startswith("csv/")
+    }
     for raw in reversed(chain):
         prior.logs.insert(0, raw.path)
         prior.notes.insert(0, f"{raw.path}: {raw.recovery_note}")
@@ -99,15 +105,26 @@ def _attachment_text(raw: RawLog, role: str) -> str:
 
 
 def describe_changes(
-    prior: Prior, matrix_text: str, rig_text: str, matrix_sha: str, rig_sha: str
+    prior: Prior,
+    matrix_text: str,
+    rig_text: str,
+    matrix_sha: str,
+    rig_sha: str,
+    csv_texts: dict[str, str] | None = None,
 ) -> list[str]:
-    """What differs between the logged inputs and today's, as lines for the operator."""
+    """What differs between the logged inputs and today's, as lines for the operator:
+    the run matrix, the rig file and every trajectory CSV the plan depends on."""
     changes = []
-    for what, old_sha, new_sha, old, new in (
-        ("run matrix", prior.matrix_sha256, matrix_sha, prior.matrix_text, matrix_text),
-        ("rig file", prior.rig_sha256, rig_sha, prior.rig_text, rig_text),
-    ):
-        if old_sha == new_sha:
+    compared = [
+        ("run matrix", prior.matrix_sha256 != matrix_sha, prior.matrix_text, matrix_text),
+        ("rig file", prior.rig_sha256 != rig_sha, prior.rig_text, rig_text),
+    ]
+    now = csv_texts or {}
+    for name in sorted(set(prior.csv_texts) | set(now)):
+        old, new = prior.csv_texts.get(name, ""), now.get(name, "")
+        compared.append((f"trajectory CSV {name}", old != new, old, new))
+    for what, changed, old, new in compared:
+        if not changed:
             continue
         changes.append(f"the {what} changed since the logged session:")
         diff = difflib.unified_diff(

@@ -53,7 +53,7 @@ def _prior(resume: Path | None, inputs: Inputs, operator: Operator, yes: bool) -
         )
     changes = describe_changes(
         prior, inputs.matrix.text, inputs.rig_text, sha256(inputs.matrix.text.encode()),
-        sha256(inputs.rig_text.encode()),
+        sha256(inputs.rig_text.encode()), _csv_texts(inputs),
     )  # fmt: skip
     for note in prior.notes:
         output.message(f"resume: {note}")
@@ -67,6 +67,22 @@ def _prior(resume: Path | None, inputs: Inputs, operator: Operator, yes: bool) -
         if not operator.confirm("Resume with the changed inputs?"):
             raise InvalidInput("resume declined: the inputs changed")
     return prior
+
+
+def _csv_bytes(inputs: Inputs) -> dict[str, bytes]:
+    """Every trajectory CSV the matrix uses, by its path relative to the matrix (as the
+    matrix names it, so that the plan can be rebuilt from the log's attachments)."""
+    base = inputs.matrix.file.parent.resolve()
+    return {
+        Path(os.path.relpath(path, base)).as_posix(): path.read_bytes()
+        for path in inputs.matrix.csv_files
+    }
+
+
+def _csv_texts(inputs: Inputs) -> dict[str, str]:
+    return {
+        name: data.decode("utf-8", errors="replace") for name, data in _csv_bytes(inputs).items()
+    }
 
 
 def _write_header(
@@ -111,11 +127,8 @@ def _write_header(
     log.metadata("cts", meta)
     log.attach(f"matrix/{inputs.matrix.file.name}", matrix_bytes)
     log.attach(f"rig/{inputs.rig_path.name}", rig_bytes)
-    base = inputs.matrix.file.parent.resolve()
-    for csv_path in inputs.matrix.csv_files:
-        # Relative to the matrix, as the matrix names it, so that the plan can be rebuilt.
-        name = Path(os.path.relpath(csv_path, base)).as_posix()
-        log.attach(f"csv/{name}", csv_path.read_bytes(), "text/csv")
+    for name, data in _csv_bytes(inputs).items():
+        log.attach(f"csv/{name}", data, "text/csv")
     log.flush(durable=True)
 
 
