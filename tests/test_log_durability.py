@@ -171,3 +171,32 @@ def test_a_log_killed_while_being_created_reads_as_empty(tmp_path, size):
     path.write_bytes(MAGIC[:size])
     raw = read_log(path)
     assert not raw.complete and raw.messages == {} and "opening magic" in raw.recovery_note
+
+
+def test_a_flipped_bit_in_an_attachment_is_found_and_said(tmp_path, capsys):
+    from campaign.cli import main
+
+    log = tmp_path / "log.mcap"
+    with pytest.raises(SystemExit):
+        main(["run", "examples/quick-demo.yaml", "--driver", "sim:inf", "--yes",
+              "--log", str(log)])  # fmt: skip
+    capsys.readouterr()
+    data = bytearray(log.read_bytes())
+    at = data.index(b"position_mm: 0.05")
+    data[at + len("position_mm: 0.0")] ^= 0x04  # '5' -> '1': tolerance 0.05 -> 0.01
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    raw = read_log(damaged)
+    assert raw.complete  # the file itself is whole: only the attachment's checks catch it
+    assert any("CRC does not match" in d for d in raw.damaged)
+    assert any("sha256 differs" in d for d in raw.damaged)
+    assert read_log(log).damaged == []
+    with pytest.raises(SystemExit) as info:
+        main(["analyze", str(damaged), "--format", "json"])
+    out, err = capsys.readouterr()
+    assert info.value.code in (0, None)
+    assert "warning:" in err and "DAMAGED attachment matrix/quick-demo.yaml" in err
+    summary = json.loads(out)
+    assert "the log is damaged" in summary["plan_note"]
+    # The damaged tolerance is not used: no point is newly out of tolerance.
+    assert summary["out_of_tolerance"] == []

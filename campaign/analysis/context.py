@@ -42,6 +42,8 @@ def _attached(raw: RawLog, role: str) -> list[tuple[str, bytes]]:
 def rebuild(raw: RawLog) -> Context:
     """Rig and plan from the attachments of one log (the newest of a campaign)."""
     rigs, matrices = _attached(raw, "rig"), _attached(raw, "matrix")
+    if raw.damaged:  # a flipped bit in the matrix would change every tolerance: never guess
+        return Context(None, None, f"the log is damaged: {raw.damaged[0]}")
     if not rigs:
         return Context(None, None, "the log has no rig attachment")
     meta = raw.metadata.get("cts", {})

@@ -54,6 +54,7 @@ class LogInfo:
     decisions: int
     samples: int
     start_time: str
+    damaged: tuple[str, ...] = ()  # attachments that failed their CRC or recorded hash
 
 
 @dataclass
@@ -181,6 +182,7 @@ def load(paths: Iterable[Path | str], plan: bool = True) -> CampaignData:
             decisions=int((points["session"] == k).sum()),
             samples=int((samples["session"] == k).sum()),
             start_time=raw.metadata["cts"].get("start_time", ""),
+            damaged=tuple(raw.damaged),
         )
         for k, raw in enumerate(raws)
     ]

@@ -330,6 +330,7 @@ def motion(data: CampaignData, plan_total_move_s: float | None) -> Motion | None
 
 def _warnings(data: CampaignData) -> list[str]:
     notes = [f"{log.path}: {log.recovery_note}" for log in data.logs if not log.complete]
+    notes += [f"{log.path}: DAMAGED {what}" for log in data.logs for what in log.damaged]
     notes += [f"earlier log named by 'resumes' but not given: {m}" for m in data.missing]
     return notes
 

@@ -33,7 +33,7 @@ def headline(s: Summary) -> list[str]:
     lines = [f"campaign '{s.campaign}': {len(s.logs)} log(s)"]
     lines += [f"{log.path}: {log.recovery_note}; {log.decisions} decisions, {log.samples:,} "
               "samples" for log in s.logs]  # fmt: skip
-    lines += [f"warning: {w}" for w in s.warnings if "named by 'resumes'" in w]
+    lines += [f"warning: {w}" for w in s.warnings if "named by 'resumes'" in w or "DAMAGED" in w]
     if s.plan_note:
         lines.append(f"plan not rebuilt: {s.plan_note}")
     return lines

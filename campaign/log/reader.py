@@ -11,6 +11,7 @@ message through the generic reader.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import struct
 import zlib
@@ -45,6 +46,7 @@ class RawLog:
     bytes_total: int = 0
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: dict[str, bytes] = field(default_factory=dict)
+    damaged: list[str] = field(default_factory=list)  # what failed its checksum or hash
     topics: dict[int, str] = field(default_factory=dict)
     # topic -> (log_time_ns, JSON payload) in file order
     messages: dict[str, list[tuple[int, bytes]]] = field(default_factory=dict)
@@ -159,7 +161,13 @@ class _Walker:
             c.u64(), c.u64()
             name = c.text()
             c.text()  # media type
-            self.log.attachments[name] = c.raw(c.u64())
+            data = c.raw(c.u64())
+            end = c.pos
+            crc = c.u32()
+            self.log.attachments[name] = data
+            # The CRC covers every field before it; 0 means "not computed".
+            if crc and zlib.crc32(body[:end]) != crc:
+                self.log.damaged.append(f"attachment {name}: its CRC does not match its bytes")
         # The footer is handled where records are walked: it must close the file.
 
     def message(self, body: memoryview) -> None:
@@ -224,4 +232,18 @@ def read_log(path: Path) -> RawLog:
         log.end_reason = ""
     elif not log.end_reason:
         log.end_reason = "the file ends after a complete record, without a summary"
+    _check_hashes(log)
     return log
+
+
+def _check_hashes(log: RawLog) -> None:
+    """The attached matrix and rig file against the sha256 the header recorded for them."""
+    meta = log.metadata.get("cts", {})
+    for role in ("matrix", "rig"):
+        recorded = meta.get(f"{role}_sha256", "")
+        for name, data in log.attachments.items():
+            if recorded and name.startswith(f"{role}/"):
+                if hashlib.sha256(data).hexdigest() != recorded:
+                    log.damaged.append(
+                        f"attachment {name}: its sha256 differs from the one the log recorded"
+                    )

@@ -86,6 +86,7 @@ def read_prior(path: Path) -> Prior:
     for raw in reversed(chain):
         prior.logs.insert(0, raw.path)
         prior.notes.insert(0, f"{raw.path}: {raw.recovery_note}")
+        prior.notes[1:1] = [f"{raw.path}: DAMAGED {what}" for what in raw.damaged]
         if raw.metadata["cts"].get("campaign", "") != prior.campaign:
             raise ResumeError(f"{raw.path}: belongs to another campaign")
         for d in raw.decode(POINT.topic):
