@@ -346,3 +346,51 @@ def test_sim_firmware_needs_a_virtual_can_driver_for_run(tmp_path, capsys):
         capsys, "run", str(matrix), "--sim-firmware", "--yes", "--log", str(tmp_path / "x.mcap")
     )
     assert code == 2 and "--sim-firmware needs --driver can:virtual:CHANNEL" in err
+
+
+def test_two_sessions_of_one_campaign_cannot_run_at_once(tmp_path, capsys):
+    from campaign.log import locked_chain
+
+    matrix = write_matrix(tmp_path)
+    first = tmp_path / "first.mcap"
+    run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--log", str(first),
+            "--operator", "x", "--yes")  # fmt: skip
+    resume = ("run", str(matrix), "--driver", "sim:inf", "--yes", "--resume", str(first))
+    # Another session is resuming the same log (or still writing it): it holds the lock.
+    with locked_chain([first]):
+        code, _, err = run_cli(capsys, *resume, "--log", str(tmp_path / "second.mcap"))
+    assert code == 2 and "in use by another cts session" in err and "nothing moved" in err
+    assert not (tmp_path / "second.mcap").exists()
+    code, _, err = run_cli(capsys, *resume, "--log", str(tmp_path / "third.mcap"))
+    assert code == 0, err  # the lock went with the other session
+
+
+def test_a_log_being_written_cannot_be_resumed(tmp_path):
+    from campaign.log import CampaignLocked, LogWriter, locked_chain
+
+    live = tmp_path / "live.mcap"
+    with LogWriter(live):
+        with pytest.raises(CampaignLocked):
+            with locked_chain([live]):
+                pass
+    with locked_chain([live]):  # finished: free
+        pass
+
+
+def test_analysis_refuses_a_log_given_twice_and_flags_points_accepted_twice(tmp_path, capsys):
+    matrix = write_matrix(tmp_path)
+    first = tmp_path / "first.mcap"
+    code, _, _ = run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes",
+                         "--log", str(first))  # fmt: skip
+    assert code == 0
+    code, _, err = run_cli(capsys, "analyze", str(first), str(tmp_path / "." / "first.mcap"))
+    assert code == 2 and "is given twice" in err
+    # Two whole sessions of one campaign (as two resumes of one log would leave): every
+    # point accepted twice, and the analysis says so.
+    second = tmp_path / "second.mcap"
+    code, _, err = run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes",
+                           "--log", str(second))  # fmt: skip
+    assert code == 0
+    code, out, err = run_cli(capsys, "analyze", str(first), str(second), "--format", "json")
+    warnings = json.loads(out)["warnings"]
+    assert any("was accepted 2 times" in w for w in warnings)

@@ -164,6 +164,11 @@ def load(paths: Iterable[Path | str], plan: bool = True) -> CampaignData:
     attachments, adding tolerance and planned-time columns to `points`.
     Raises AnalysisError for unreadable logs or logs of different campaigns.
     """
+    seen: dict[Path, Path] = {}
+    for p in map(Path, paths):
+        first = seen.setdefault(p.resolve(), p)
+        if first is not p:  # its decisions would count twice
+            raise AnalysisError(f"{p} is given twice (as {first} and {p})")
     raws = [_read(Path(p)) for p in paths]
     if not raws:
         raise AnalysisError("no log given")

@@ -11,6 +11,7 @@ Definitions (docs/analysis.md):
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 from dataclasses import asdict, dataclass, field
@@ -331,6 +332,17 @@ def motion(data: CampaignData, plan_total_move_s: float | None) -> Motion | None
 def _warnings(data: CampaignData) -> list[str]:
     notes = [f"{log.path}: {log.recovery_note}" for log in data.logs if not log.complete]
     notes += [f"{log.path}: DAMAGED {what}" for log in data.logs for what in log.damaged]
+    points = data.points
+    if len(points):
+        accepted = points[points["decision"] == "accepted"]
+        keys = list(zip(accepted["run"], accepted["index"], strict=True))
+        for (run, index), n in collections.Counter(keys).items():
+            if n < 2:
+                continue
+            notes.append(
+                f"run {run} point {index} was accepted {n} times: was the campaign resumed "
+                "twice from one log? (the last measurement counts)"
+            )
     notes += [f"earlier log named by 'resumes' but not given: {m}" for m in data.missing]
     return notes
 

@@ -25,6 +25,8 @@ EXPORTS = {
     "LogFormatError": "reader",
     "RawLog": "reader",
     "read_log": "reader",
+    "CampaignLocked": "lock",
+    "locked_chain": "lock",
     "Prior": "resume",
     "ResumeError": "resume",
     "describe_changes": "resume",
@@ -45,6 +47,7 @@ if TYPE_CHECKING:
         encode_pose,
         encode_sample,
     )
+    from campaign.log.lock import CampaignLocked, locked_chain
     from campaign.log.reader import LogFormatError, RawLog, read_log
     from campaign.log.resume import Prior, ResumeError, describe_changes, read_prior
     from campaign.log.writer import LogWriter, finite_or_none, sha256

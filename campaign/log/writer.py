@@ -26,6 +26,7 @@ from mcap.writer import CompressionType, Writer
 
 from campaign import __version__
 from campaign.log.channels import ALL_CHANNELS, EVENT, FOXGLOVE_LEVEL, FOXGLOVE_LOG, Channel
+from campaign.log.lock import lock_file
 
 PROFILE = "cts"
 _ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
@@ -46,6 +47,7 @@ class LogWriter:
         self.path = path
         self.flush_interval_s = flush_interval_s
         self._file: BinaryIO = open(path, "xb")  # never overwrite an earlier log
+        lock_file(self._file, path)  # held until closed: nobody resumes a live log
         self._writer = Writer(self._file, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
         self._writer.start(profile=PROFILE, library=f"cts {__version__}")
         self._channel_ids: dict[str, int] = {}

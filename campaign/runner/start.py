@@ -14,7 +14,16 @@ from pathlib import Path
 
 from campaign import __version__, output
 from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
-from campaign.log import LogWriter, Prior, ResumeError, describe_changes, read_prior, sha256
+from campaign.log import (
+    CampaignLocked,
+    LogWriter,
+    Prior,
+    ResumeError,
+    describe_changes,
+    locked_chain,
+    read_prior,
+    sha256,
+)
 from campaign.output import estimate
 from campaign.planning import (
     Approach,
@@ -174,6 +183,11 @@ def run_campaign(request: RunRequest) -> Outcome:
     done = prior.done if prior else set()
     path = request.log or default_log_path(inputs.matrix.campaign)
     with ExitStack() as stack:
+        if prior is not None:
+            try:
+                stack.enter_context(locked_chain(prior.logs))
+            except CampaignLocked as exc:
+                raise InvalidInput(f"{exc}; nothing moved") from None
         if request.sim_firmware:
             stack.enter_context(in_process_can_firmware(driver_spec, inputs.rig))
         return _session(request, inputs, plan, prior, done, path)
