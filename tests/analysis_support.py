@@ -108,6 +108,7 @@ def write_synthetic(
     log = LogWriter(path)
     log.metadata("cts", {"campaign": campaign, "resumes": resumes, "points": str(len(decisions)),
                          "order": "as-written"})  # fmt: skip
+    log.publish()  # the header durable, then the log under its name (as the runner does)
     t = t0_ns
     for d in decisions:
         commanded = {k: float(d.index * (j + 1)) for j, k in enumerate(FIELDS)}

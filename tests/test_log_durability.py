@@ -31,6 +31,7 @@ def write_campaign(path, decisions=12, samples_per_point=40):
     with LogWriter(path) as log:
         log.metadata("cts", {"campaign": "c"})
         log.attach("matrix.yaml", b"campaign: c\n")
+        log.publish()
         for k in range(1, decisions + 1):
             for i in range(samples_per_point):
                 log.write(SAMPLE, sample(i))
@@ -54,6 +55,27 @@ def test_finished_log_is_standard_mcap(tmp_path):
     assert len(raw.decode("/cts/samples")) == 480
     assert raw.metadata["cts"] == {"campaign": "c"}
     assert raw.attachments["matrix.yaml"] == b"campaign: c\n"
+
+
+def test_a_log_exists_under_its_name_only_once_its_header_is_on_disk(tmp_path):
+    path = tmp_path / "a.mcap"
+    log = LogWriter(path)
+    log.metadata("cts", {"campaign": "c", "resumes": "earlier.mcap"})
+    partial = tmp_path / "a.mcap.partial"
+    assert not path.exists() and partial.exists()  # killed now: nothing under the name
+    log.publish()
+    assert path.exists() and not partial.exists()
+    raw = read_log(path)  # still being written, as after a crash: the header is there
+    assert raw.metadata["cts"]["resumes"] == "earlier.mcap"
+    log.close()
+    assert read_log(path).complete
+
+
+def test_a_partial_log_left_by_a_kill_is_named_when_the_name_is_used_again(tmp_path):
+    path = tmp_path / "a.mcap"
+    (tmp_path / "a.mcap.partial").write_bytes(b"\x89MCAP0\r\n")
+    with pytest.raises(FileExistsError, match="killed while it started"):
+        LogWriter(path)
 
 
 def test_never_overwrites_an_earlier_log(tmp_path):
@@ -102,6 +124,7 @@ def test_corrupt_chunk_stops_reading_there(written, tmp_path):
 def test_samples_reach_the_disk_within_the_flush_interval(tmp_path):
     path = tmp_path / "s.mcap"
     log = LogWriter(path, flush_interval_s=0.0)  # every write flushes
+    log.publish()
     log.write(SAMPLE, sample(1))
     raw = read_log(path)  # the writer is still open: as after a crash
     assert [json.loads(d)["dx_counts"] for _, d in raw.messages["/cts/samples"]] == [2001]

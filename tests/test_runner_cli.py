@@ -369,7 +369,8 @@ def test_a_log_being_written_cannot_be_resumed(tmp_path):
     from campaign.log import CampaignLocked, LogWriter, locked_chain
 
     live = tmp_path / "live.mcap"
-    with LogWriter(live):
+    with LogWriter(live) as log:
+        log.publish()
         with pytest.raises(CampaignLocked):
             with locked_chain([live]):
                 pass

@@ -10,6 +10,10 @@ Durability, the reason this is more than `mcap.writer.Writer`:
 - After a crash (even kill -9) the file has no summary or footer, which the
   standard MCAP readers refuse; `campaign.log.reader` reads it record by record
   up to the last complete chunk. At most the samples of the last second are lost.
+- The log is written as `NAME.partial` until `publish()` (the runner calls it once
+  the header, metadata and attachments are fsynced), then linked to its name:
+  a log that exists under its name always says which campaign it is and which
+  log it resumes, however early the session was killed.
 """
 
 from __future__ import annotations
@@ -46,8 +50,18 @@ class LogWriter:
     def __init__(self, path: Path, flush_interval_s: float = 1.0) -> None:
         self.path = path
         self.flush_interval_s = flush_interval_s
-        self._file: BinaryIO = open(path, "xb")  # never overwrite an earlier log
+        if path.exists() or path.is_symlink():
+            raise FileExistsError(f"{path} exists")  # never overwrite an earlier log
+        self._partial = path.with_name(path.name + ".partial")
+        try:
+            self._file: BinaryIO = open(self._partial, "xb")
+        except FileExistsError:
+            raise FileExistsError(
+                f"{self._partial} exists: left by a session killed while it started (it holds "
+                "no decision); remove it"
+            ) from None
         lock_file(self._file, path)  # held until closed: nobody resumes a live log
+        self.published = False
         self._writer = Writer(self._file, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
         self._writer.start(profile=PROFILE, library=f"cts {__version__}")
         self._channel_ids: dict[str, int] = {}
@@ -123,6 +137,17 @@ class LogWriter:
             os.fsync(self._file.fileno())
         self._last_flush = time.monotonic()
 
+    def publish(self) -> None:
+        """Everything so far durable, then the log under its name (atomically, never over
+        another file). Raises FileExistsError if a file of that name appeared meanwhile."""
+        if self.published:
+            return
+        self.flush(durable=True)
+        os.link(self._partial, self.path)  # fails rather than replace an existing file
+        os.unlink(self._partial)
+        _fsync_dir(self.path.parent)
+        self.published = True
+
     def close(self) -> None:
         """Finish the file (summary, footer) so that every MCAP reader opens it."""
         if self._closed:
@@ -131,6 +156,7 @@ class LogWriter:
         self._writer.finish()
         self._file.flush()
         os.fsync(self._file.fileno())
+        self.publish()
         self._file.close()
 
     def __enter__(self) -> LogWriter:
@@ -138,6 +164,15 @@ class LogWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _fsync_dir(folder: Path) -> None:
+    """The directory entry itself durable (a rename or link is in the directory)."""
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def finite_or_none(value: float) -> float | None:

@@ -138,7 +138,7 @@ def _write_header(
     log.attach(f"rig/{inputs.rig_path.name}", rig_bytes)
     for name, data in _csv_bytes(inputs).items():
         log.attach(f"csv/{name}", data, "text/csv")
-    log.flush(durable=True)
+    log.publish()  # only now does the log exist under its name: with its header
 
 
 def _relative(path: Path, base: Path) -> str:
@@ -206,9 +206,12 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
     try:
         try:
             log = LogWriter(path)
-        except FileExistsError:
+        except FileExistsError as exc:
+            partial = ".partial" in str(exc)
             raise InvalidInput(
-                f"{path} exists: a log is never overwritten; choose another --log"
+                str(exc)
+                if partial
+                else f"{path} exists: a log is never overwritten; choose another --log"
             ) from None
         except OSError as exc:
             raise InvalidInput(f"cannot create log {path}: {exc}") from None
