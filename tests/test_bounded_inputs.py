@@ -138,3 +138,24 @@ def test_special_files_as_logs_are_refused(tmp_path):
                   "--log", str(tmp_path / "new.mcap"), "--resume", "/dev/zero")  # fmt: skip
     refused(resumed, "a character device")
     assert not (tmp_path / "new.mcap").exists()
+
+
+@pytest.mark.parametrize(
+    "payload", [b'{"index": 1}', b'{"run": "\xff\xfe", "index": 1}', b"not json at all"],
+    ids=["missing-keys", "bad-utf8", "not-json"],
+)  # fmt: skip
+def test_crafted_logs_get_one_line_from_analyze_and_resume(tmp_path, payload):
+    from campaign.log import POINT, LogWriter
+
+    log = tmp_path / "crafted.mcap"
+    with LogWriter(log) as writer:
+        writer.metadata("cts", {"campaign": "quick-demo", "resumes": ""})
+        writer.publish()
+        writer.write(POINT, payload)
+    analyzed = cts("analyze", str(log))
+    assert analyzed.returncode in (0, 2) and "Traceback" not in analyzed.stderr
+    resumed = cts("run", "examples/quick-demo.yaml", "--driver", "sim:inf", "--yes",
+                  "--log", str(tmp_path / "new.mcap"), "--resume", str(log))  # fmt: skip
+    refused(resumed, "a /cts/point decision is malformed", "damaged or was not written by cts")
+    if payload == b"not json at all":
+        refused(analyzed, "does not match its schema")

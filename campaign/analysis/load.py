@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 
 from campaign.analysis.context import Context, rebuild
 from campaign.analysis.frames import to_frame
@@ -127,7 +128,16 @@ def order_logs(raws: list[RawLog]) -> tuple[list[RawLog], list[str]]:
 def _frame(channel: Channel, raws: list[RawLog], t0_ns: int) -> pd.DataFrame:
     frames = []
     for session, raw in enumerate(raws):
-        frame = to_frame(channel, raw.messages.get(channel.topic, []))
+        messages = raw.messages.get(channel.topic, [])
+        try:
+            b"".join(data for _, data in messages).decode("utf-8")  # pandas fails later on it
+            frame = to_frame(channel, messages)
+        except (ValueError, pa.ArrowException) as exc:  # ArrowInvalid, JSON, UTF-8
+            raise AnalysisError(
+                f"{raw.path}: a {channel.topic} message does not match its schema "
+                f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}): "
+                "the log is damaged or was not written by cts"
+            ) from None
         frame.insert(1, "session", np.full(len(frame), session, dtype=np.int64))
         frames.append(frame)
     out = frames[0] if len(frames) == 1 else pd.concat(frames, ignore_index=True)

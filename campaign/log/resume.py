@@ -11,6 +11,7 @@ from __future__ import annotations
 import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from campaign.log.channels import POINT
 from campaign.log.reader import LogFormatError, RawLog, read_log
@@ -89,13 +90,27 @@ def read_prior(path: Path) -> Prior:
         prior.notes[1:1] = [f"{raw.path}: DAMAGED {what}" for what in raw.damaged]
         if raw.metadata["cts"].get("campaign", "") != prior.campaign:
             raise ResumeError(f"{raw.path}: belongs to another campaign")
-        for d in raw.decode(POINT.topic):
+        for d in _decisions(raw):
             key = (d["run"], int(d["index"]))
             prior.decisions += 1
             prior.attempts[key] = max(prior.attempts.get(key, 0), int(d["attempt"]))
             if d["decision"] in FINAL_DECISIONS:
                 prior.done.add(key)
     return prior
+
+
+def _decisions(raw: RawLog) -> list[dict[str, Any]]:
+    """The log's /cts/point decisions, each with the fields a resume needs, or ResumeError."""
+    try:
+        decisions = raw.decode(POINT.topic)
+        for d in decisions:
+            str(d["run"]), int(d["index"]), int(d["attempt"]), str(d["decision"])
+    except (KeyError, TypeError, ValueError) as exc:  # JSON and UTF-8 errors are ValueErrors
+        raise ResumeError(
+            f"{raw.path}: a /cts/point decision is malformed ({type(exc).__name__}: {exc}): "
+            "the log is damaged or was not written by cts"
+        ) from None
+    return decisions
 
 
 def _attachment_text(raw: RawLog, role: str) -> str:
