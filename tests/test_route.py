@@ -207,6 +207,18 @@ def test_the_run_commands_exactly_the_plans_legs_for_any_matrix(
 # --- unsafe approach legs and unsafe re-routes ---------------------------------------
 
 
+def rig_with_part(folder: Path, name: str, polygon_mm: list[tuple[float, float]]) -> Path:
+    """The ttp rig file with one more fixed part, a polygon called `name`."""
+    corners = ", ".join(f"[{x}, {y}]" for x, y in polygon_mm)
+    text = RIG_FILE.read_text().replace(
+        "  parent:                         # ASSUMED: generic fuselage and pylon above the store\n",
+        f"  parent:\n    - name: {name}\n      polygon_mm: [{corners}]\n",
+    )
+    path = folder / "rig.yaml"
+    path.write_text(text)
+    return path
+
+
 def plate_rig(folder: Path, x_mm: float, y_mm: float, gap_mm: float) -> Path:
     """The ttp rig with a plate `gap_mm` below the store at pose (x_mm, y_mm, 0) at theta 0."""
     gate = MoveGate(TTP)
@@ -215,16 +227,10 @@ def plate_rig(folder: Path, x_mm: float, y_mm: float, gap_mm: float) -> Path:
     assert gate.check_positions([(steps, 0.0)])[0].ok
     store = store_vertices(scene_for(TTP), np.array([[x_mm, y_mm]]), np.array([0.0]))
     top = float(store[0, :, 1].min()) - gap_mm
-    text = RIG_FILE.read_text().replace(
-        "  parent:                         # ASSUMED: generic fuselage and pylon above the store\n",
-        "  parent:\n"
-        f"    - name: test plate\n"
-        f"      polygon_mm: [[{x_mm - 150}, {top - 5}], [{x_mm + 60}, {top - 5}], "
-        f"[{x_mm + 60}, {top}], [{x_mm - 150}, {top}]]\n",
+    left, right = x_mm - 150, x_mm + 60
+    return rig_with_part(
+        folder, "test plate", [(left, top - 5), (right, top - 5), (right, top), (left, top)]
     )
-    path = folder / "plate.yaml"
-    path.write_text(text)
-    return path
 
 
 ONE_POINT = """\
@@ -447,14 +453,7 @@ runs:
 def test_a_point_the_reroute_refuses_is_put_to_the_operator_never_skipped_silently(tmp_path):
     # A block that the straight way from park down to the second point crosses, but the
     # planned way (level to the first point, straight down, up and back level) does not.
-    rig = tmp_path / "block.yaml"
-    rig.write_text(
-        RIG_FILE.read_text().replace(
-            "  parent:                         # ASSUMED: generic fuselage and pylon above the store\n",
-            "  parent:\n    - name: test block\n"
-            "      polygon_mm: [[250, -40], [270, -40], [270, -30], [250, -30]]\n",
-        )
-    )
+    rig = rig_with_part(tmp_path, "test block", [(250, -40), (270, -40), (270, -30), (250, -30)])
     inputs, driver, operator = session(tmp_path, rig, TWO_POINTS, recoveries=["skip", "skip"])
     driver.link.device.model.inject(StallAt("dx", 0.02))  # the first leg stops near park
     log = tmp_path / "log.mcap"

@@ -20,6 +20,7 @@ EXPORTS = {
     "encode_pose": "channels",
     "encode_sample": "channels",
     "LogWriter": "writer",
+    "PartialLogExists": "writer",
     "finite_or_none": "writer",
     "sha256": "writer",
     "LogFormatError": "reader",
@@ -50,4 +51,4 @@ if TYPE_CHECKING:
     from campaign.log.lock import CampaignLocked, locked_chain
     from campaign.log.reader import LogFormatError, RawLog, read_log
     from campaign.log.resume import Prior, ResumeError, describe_changes, read_prior
-    from campaign.log.writer import LogWriter, finite_or_none, sha256
+    from campaign.log.writer import LogWriter, PartialLogExists, finite_or_none, sha256

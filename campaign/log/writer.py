@@ -44,6 +44,10 @@ def now_ns() -> int:
     return time.time_ns()
 
 
+class PartialLogExists(FileExistsError):
+    """A `NAME.partial` left by a session killed while it started holds the name."""
+
+
 class LogWriter:
     """Writes one campaign log. Use as a context manager: the log is finished on every exit."""
 
@@ -56,7 +60,7 @@ class LogWriter:
         try:
             self._file: BinaryIO = open(self._partial, "xb")
         except FileExistsError:
-            raise FileExistsError(
+            raise PartialLogExists(
                 f"{self._partial} exists: left by a session killed while it started (it holds "
                 "no decision); remove it"
             ) from None

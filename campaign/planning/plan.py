@@ -15,7 +15,7 @@ from campaign.errors import InvalidInput
 from campaign.planning.approach import Approach
 from campaign.planning.inputs import Inputs
 from campaign.planning.ordering import shortest_sequence
-from campaign.planning.route import PARK_PURPOSES, Leg, Route, Stops, park_steps, plan_route
+from campaign.planning.route import Leg, Route, Stops, park_steps, plan_route
 from cts_core.gate import MoveCheck, MoveGate
 from cts_core.kinematics import Movers, Movers3, inverse
 from cts_core.limits import check_movers
@@ -116,7 +116,7 @@ class Plan:
 
     @property
     def park_legs(self) -> tuple[Leg, ...]:
-        return tuple(leg for leg in self.route.legs if leg.purpose in PARK_PURPOSES)
+        return self.route.park_legs
 
     @property
     def park_move_s(self) -> float:

@@ -45,7 +45,6 @@ from cts_core.steps import movers_to_step_rows, step_rows_to_movers
 
 Purpose = Literal["park", "point", "approach", "overshoot", "backoff", "detour", "theta-change"]
 PointKey = tuple[str, int]  # (run, index)
-PARK_PURPOSES = ("theta-change", "park")
 MAX_DETOUR_SEARCHES = 50  # a detour search costs tens of ms; enough to guide the engineer
 
 

@@ -229,7 +229,7 @@ class Session:
     def _walk(self) -> None:
         """Execute the route leg by leg; re-route wherever the movers are not where it starts."""
         i = 0
-        while i < len(self.route.legs) or self._next_refused() is not None:
+        while True:
             refused = self._next_refused()
             if refused is not None:
                 # A new route refused the next point: never skipped silently, the operator
@@ -237,6 +237,8 @@ class Session:
                 self._visit(refused)
                 i = self._index_after(_key(refused))
                 continue
+            if i >= len(self.route.legs):
+                return
             leg = self.route.legs[i]
             if leg.start_steps != self.executor.position_steps():
                 self._reroute(again=self._resumed_attempt())

@@ -17,6 +17,7 @@ from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
 from campaign.log import (
     CampaignLocked,
     LogWriter,
+    PartialLogExists,
     Prior,
     ResumeError,
     describe_changes,
@@ -49,7 +50,9 @@ def default_log_path(campaign: str) -> Path:
     return Path(f"{campaign}-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
 
 
-def _prior(resume: Path | None, inputs: Inputs, operator: Operator, yes: bool) -> Prior | None:
+def _prior(
+    resume: Path | None, inputs: Inputs, csvs: dict[str, bytes], operator: Operator, yes: bool
+) -> Prior | None:
     if resume is None:
         return None
     try:
@@ -62,7 +65,8 @@ def _prior(resume: Path | None, inputs: Inputs, operator: Operator, yes: bool) -
         )
     changes = describe_changes(
         prior, inputs.matrix.text, inputs.rig_text, sha256(inputs.matrix.text.encode()),
-        sha256(inputs.rig_text.encode()), _csv_texts(inputs),
+        sha256(inputs.rig_text.encode()),
+        {name: data.decode("utf-8", errors="replace") for name, data in csvs.items()},
     )  # fmt: skip
     for note in prior.notes:
         output.message(f"resume: {note}")
@@ -88,12 +92,6 @@ def _csv_bytes(inputs: Inputs) -> dict[str, bytes]:
     }
 
 
-def _csv_texts(inputs: Inputs) -> dict[str, str]:
-    return {
-        name: data.decode("utf-8", errors="replace") for name, data in _csv_bytes(inputs).items()
-    }
-
-
 def _write_header(
     log: LogWriter,
     inputs: Inputs,
@@ -106,6 +104,7 @@ def _write_header(
     log_path: Path,
     time_base: TimeBase,
     approach: Approach,
+    csvs: dict[str, bytes],
 ) -> None:
     matrix_bytes = inputs.matrix.text.encode()
     rig_bytes = inputs.rig_text.encode()
@@ -136,7 +135,7 @@ def _write_header(
     log.metadata("cts", meta)
     log.attach(f"matrix/{inputs.matrix.file.name}", matrix_bytes)
     log.attach(f"rig/{inputs.rig_path.name}", rig_bytes)
-    for name, data in _csv_bytes(inputs).items():
+    for name, data in csvs.items():
         log.attach(f"csv/{name}", data, "text/csv")
     log.publish()  # only now does the log exist under its name: with its header
 
@@ -179,7 +178,8 @@ def run_campaign(request: RunRequest) -> Outcome:
             f"{plan.refused} of {len(plan.points)} points refused: nothing moved "
             "(fix the matrix, or pass --skip-unsafe to log them as skipped)"
         )
-    prior = _prior(request.resume, inputs, operator, request.yes)
+    csvs = _csv_bytes(inputs)  # read once: compared on resume, then attached
+    prior = _prior(request.resume, inputs, csvs, operator, request.yes)
     done = prior.done if prior else set()
     path = request.log or default_log_path(inputs.matrix.campaign)
     with ExitStack() as stack:
@@ -190,11 +190,12 @@ def run_campaign(request: RunRequest) -> Outcome:
                 raise InvalidInput(f"{exc}; nothing moved") from None
         if request.sim_firmware:
             stack.enter_context(in_process_can_firmware(driver_spec, inputs.rig))
-        return _session(request, inputs, plan, prior, done, path)
+        return _session(request, inputs, plan, prior, done, path, csvs)
 
 
 def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | None,
-             done: set[tuple[str, int]], path: Path) -> Outcome:  # fmt: skip
+             done: set[tuple[str, int]], path: Path,
+             csvs: dict[str, bytes]) -> Outcome:  # fmt: skip
     matrix, operator, driver_spec = request.matrix, request.operator, request.driver
     try:
         driver = open_driver(driver_spec, inputs.rig)
@@ -206,12 +207,11 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
     try:
         try:
             log = LogWriter(path)
-        except FileExistsError as exc:
-            partial = ".partial" in str(exc)
+        except PartialLogExists as exc:
+            raise InvalidInput(str(exc)) from None
+        except FileExistsError:
             raise InvalidInput(
-                str(exc)
-                if partial
-                else f"{path} exists: a log is never overwritten; choose another --log"
+                f"{path} exists: a log is never overwritten; choose another --log"
             ) from None
         except OSError as exc:
             raise InvalidInput(f"cannot create log {path}: {exc}") from None
@@ -220,7 +220,7 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
             who = f"{identity.device} {identity.firmware_version}" if identity else "unknown"
             _write_header(
                 log, inputs, plan, operator, driver_spec, who, prior, request.resume, path,
-                driver.time_base, request.options.approach,
+                driver.time_base, request.options.approach, csvs,
             )  # fmt: skip
             log.event("started", f"campaign {inputs.matrix.campaign}, operator {operator.name}")
             session = Session(

@@ -250,10 +250,10 @@ class RigModel:
                 self.state = State.IDLE
 
     def move_elapsed_s(self) -> float | None:
-        """The last move's motion time so far on the rig's clock (None: no move yet)."""
+        """The last move's motion time on the rig's clock, as of the last `advance()`
+        (None: no move yet)."""
         if self._move_t0_s is None:
             return None
-        self.advance()
         end = self._move_end_s if self._move_end_s is not None else self.clock.now_s()
         return end - self._move_t0_s
 
