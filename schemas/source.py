@@ -136,6 +136,10 @@ MAX_DEPTH = 32
 MAX_INT_DIGITS = 30
 
 
+def _too_deep() -> str:
+    return f"nested deeper than {MAX_DEPTH} levels"
+
+
 class _Bound(Exception):
     """The document is beyond a bound: building stops at once."""
 
@@ -172,7 +176,7 @@ class _Builder:
         if len(path) > MAX_DEPTH:
             m = _mark(node)
             raise _Bound(Problem(self.doc.file, m.line, m.column,
-                                 f"nested deeper than {MAX_DEPTH} levels (a recursive alias?): "
+                                 f"{_too_deep()} (a recursive alias?): "
                                  "refused"))  # fmt: skip
         self.doc.value_marks.setdefault(path, _mark(node))
         if isinstance(node, (MappingNode, SequenceNode)) and node.tag not in _PLAIN_TAGS:
@@ -254,6 +258,8 @@ def load_yaml(text: str, file: str) -> SourceDoc:
         doc.data = builder.build(root, ())
     except _Bound as exc:
         raise SourceError([exc.problem]) from None
+    except RecursionError:  # PyYAML's pure-Python composer recurses once per level
+        raise SourceError([Problem(file, 1, 1, f"{_too_deep()}: refused")]) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (1, 1)

@@ -64,7 +64,8 @@ def merge_bomb(levels: int = 10) -> str:
         (alias_bomb(), ("repeated values", "aliases or merge keys")),
         (merge_bomb(), ("repeated values",)),
         ("campaign: x\nruns: &r [*r]\n", ("nested deeper than",)),
-        ("[" * 5000 + "]" * 5000 + "\n", ("YAML",)),
+        # libyaml >= 0.2.5 stops at its own depth of 1,000, older ones leave it to ours
+        ("[" * 5000 + "]" * 5000 + "\n", ("nest",)),
         (RUN + "      - {x_mm: " + "9" * 5000 + ", y_mm: 0, alpha_deg: 0}\n", ("5,000 digits",)),
         (RUN + "      - grid: {x_mm: {start: 0, stop: 10, step: 1e-300}, y_mm: 0, alpha_deg: 0}\n",
          ("about 10^301 points", "more than the limit")),
@@ -76,6 +77,32 @@ def test_a_matrix_beyond_a_bound_is_refused_quickly(tmp_path, text, words):
     matrix = tmp_path / "m.yaml"
     matrix.write_text(text)
     refused(cts("validate", str(matrix)), *words)
+
+
+PURE_PYTHON_LOAD = """
+import sys, yaml
+del yaml.CSafeLoader  # as on a machine whose PyYAML was built without libyaml
+from schemas.source import SourceError, load_yaml
+try:
+    load_yaml(sys.stdin.read(), "m.yaml")
+except SourceError as exc:
+    print(exc)
+"""
+
+
+@pytest.mark.parametrize("depth", [40, 5000])
+def test_deep_nesting_is_refused_without_libyaml_too(depth):
+    done = subprocess.run(
+        [sys.executable, "-c", PURE_PYTHON_LOAD],
+        input="[" * depth + "]" * depth,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=SECONDS,
+        check=False,
+    )
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
+    assert "nested deeper than 32 levels" in done.stdout
 
 
 @pytest.mark.parametrize("command", ["validate", "plan", "envelope"])
