@@ -75,6 +75,10 @@ class MatrixRun:
     repeat: int
     points: tuple[MatrixPoint, ...]
     origins: dict[str, Origin]  # of the run's id, mach, pressure_bar, theta_deg
+    # Point ranges [start, stop) within one pass that stay in the order written (CSV
+    # trajectories): `--order shortest` moves each as a whole, never into pieces.
+    blocks: tuple[tuple[int, int], ...] = ()
+    pinned: bool = False  # `order: as-written`: the run is never reordered
 
 
 @dataclass(frozen=True)
@@ -181,10 +185,12 @@ class _Expander:
             return count
         return len(self.csv_poses(item, path)[1])
 
-    def one_pass(self, run_index: int) -> list[PassPose]:
-        """The poses of one pass of a run, each with its settings and origin."""
+    def one_pass(self, run_index: int) -> tuple[list[PassPose], tuple[tuple[int, int], ...]]:
+        """The poses of one pass of a run, each with its settings and origin, and the
+        point ranges of its CSV trajectories."""
         run = self.matrix.runs[run_index]
         poses: list[PassPose] = []
+        blocks: list[tuple[int, int]] = []
         for i, item in enumerate(run.points):
             path = ("runs", run_index, "points", i)
             settings = self.settings(self.matrix.defaults, run, item)
@@ -200,11 +206,12 @@ class _Expander:
             else:
                 _, rows = self.csv_poses(item, path)
                 shown = str(self.base_dir / item.csv)
+                blocks.append((len(poses), len(poses) + len(rows)))
                 for row in rows:
                     poses.append(
                         (row.x_mm, row.y_mm, row.alpha_deg, settings, Origin(shown, row.line, 1))
                     )
-        return poses
+        return poses, tuple(blocks)
 
     def total_count(self) -> int:
         total = 0
@@ -247,7 +254,7 @@ class _Expander:
         runs: list[MatrixRun] = []
         seen_ids: dict[str, str] = {}
         for r, run in enumerate(self.matrix.runs):
-            poses = self.one_pass(r)
+            poses, blocks = self.one_pass(r)
             machs, pressures = _as_list(run.mach), _as_list(run.pressure_bar)
             origins = {
                 key: _origin(self.doc, ("runs", r, key))
@@ -279,6 +286,8 @@ class _Expander:
                             run.repeat,
                             poses,
                             origins,
+                            blocks,
+                            pinned=run.order == "as-written",
                         )
                     )
         return runs
@@ -302,6 +311,9 @@ def _make_run(
     repeat: int,
     poses: list[PassPose],
     origins: dict[str, Origin],
+    blocks: tuple[tuple[int, int], ...] = (),
+    *,
+    pinned: bool = False,
 ) -> MatrixRun:
     points = []
     n = len(poses)
@@ -334,6 +346,8 @@ def _make_run(
         repeat=repeat,
         points=tuple(points),
         origins=origins,
+        blocks=blocks,
+        pinned=pinned,
     )
 
 

@@ -7,7 +7,7 @@ the points against a rig is the planner's job.
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     Discriminator,
@@ -185,6 +185,10 @@ class Run(Overrides):
     pressure_bar: NumberOrList
     theta_deg: Number = Field(description="Sting tip angle, set by hand; fixed for the run")
     repeat: StrictInt = Field(default=1, ge=1, le=1000)
+    order: Literal["any", "as-written"] = Field(
+        default="any",
+        description="as-written: `--order shortest` leaves this run in the order written",
+    )
     points: list[PointItem] = Field(min_length=1)
 
 

@@ -6,14 +6,19 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from route_reference import expected_legs, plan_legs
 
 from campaign.cli import main
 from campaign.planning.approach import Approach
 from campaign.planning.inputs import open_inputs
+from campaign.planning.ordering import shortest_order
 from campaign.planning.plan import plan_matrix
 from cts_core import inverse
+from cts_core.motion import move_time_s
 from schemas.expand import load_matrix
 from schemas.matrix_schema import SCHEMA_PATH, run_matrix_schema
 from schemas.rig import load_rig
@@ -161,6 +166,69 @@ runs:
     assert sorted(order[:6]) == list(range(1, 7)) and order[:6] == order[6:]
     # The zigzag removed: from park (dx 275) the far points first, then the near ones.
     assert [p.point.x_mm for p in short.points[:6]] == [150, 140, 130, 20, 10, 0]
+
+
+ZIGZAG_WITH_TRAJECTORY = """\
+campaign: zigzag
+runs:
+  - id: Z
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    points:
+      - {x_mm: 150, y_mm: -40, alpha_deg: 0}
+      - {csv: release.csv}
+      - {x_mm: 140, y_mm: -40, alpha_deg: 0}
+      - grid: {x_mm: [130, 20], y_mm: [-40, 0], alpha_deg: 0}
+"""
+
+
+def test_shortest_order_keeps_a_trajectory_whole_and_in_its_order(tmp_path):
+    # A release trajectory written far-near-far: alone, its points would be sorted by x.
+    (tmp_path / "release.csv").write_text(
+        "x_mm,y_mm,alpha_deg\n" + "".join(f"{x},0,0\n" for x in (0, 100, 10, 90, 20))
+    )
+    inputs = open_inputs(write(tmp_path, ZIGZAG_WITH_TRAJECTORY), None)
+    written = plan_matrix(inputs.matrix, inputs.rig, "as-written")
+    short = plan_matrix(inputs.matrix, inputs.rig, "shortest")
+    assert short.total_move_s < written.total_move_s
+    order = [p.point.point for p in short.points]
+    start = order.index(2)
+    assert order[start : start + 5] == [2, 3, 4, 5, 6]  # rows 1-5 of the CSV, together
+    assert sorted(order) == list(range(1, 12))
+
+
+def test_a_run_written_as_written_is_never_reordered(tmp_path):
+    (tmp_path / "release.csv").write_text("x_mm,y_mm,alpha_deg\n0,0,0\n100,0,0\n")
+    text = ZIGZAG_WITH_TRAJECTORY.replace("theta_deg: 0\n", "theta_deg: 0\n    order: as-written\n")
+    inputs = open_inputs(write(tmp_path, text), None)
+    short = plan_matrix(inputs.matrix, inputs.rig, "shortest")
+    assert [p.point.point for p in short.points] == list(range(1, 9))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(st.tuples(st.integers(-40, 250), st.integers(-80, 80)), min_size=2, max_size=14),
+    st.data(),
+)
+def test_shortest_order_keeps_every_block_whole_and_never_costs_more(xy, data):
+    targets = np.array([(x, y, y) for x, y in xy], dtype=float)
+    cuts = sorted(data.draw(st.sets(st.integers(0, len(xy)), max_size=6)))
+    pairs = list(zip(cuts[::2], cuts[1::2], strict=False))  # an odd cut is left over
+    blocks = [(a, b) for a, b in pairs if b - a >= 2]
+    v, acc = np.full(3, 5.0), np.full(3, 20.0)
+    start = np.array([275.0, -10.0, -10.0])
+    order = shortest_order(start, targets, v, acc, budget_s=1.0, blocks=blocks)
+    assert sorted(order) == list(range(len(xy)))
+    for a, b in blocks:
+        at = order.index(a)
+        assert order[at : at + b - a] == list(range(a, b))
+
+    def cost(sequence):
+        path = np.vstack([start, targets[sequence]])
+        return float(move_time_s(np.diff(path, axis=0), v, acc).sum())
+
+    assert cost(order) <= cost(list(range(len(xy)))) + 1e-9
 
 
 def test_examples_are_valid(capsys):
