@@ -85,7 +85,7 @@ class QuietDisplay:
     def point_started(self, planned, attempt, done, total, left_s) -> None:
         pass
 
-    def sample(self, phase, pot_mm) -> None:
+    def sample(self, motion, pot_mm, elapsed_s) -> None:
         self.samples += 1
 
     def point_measured(self, result) -> None:

@@ -1,4 +1,5 @@
-"""`cts status`, `home`, `jog` and `firmware-sim` as a user runs them: output, exit codes."""
+"""`cts status`, `home`, `jog`, `park` and `firmware-sim` as a user runs them: output, exit
+codes."""
 
 import json
 import subprocess
@@ -7,6 +8,8 @@ import sys
 import pytest
 
 from campaign.cli import main
+from cts_core.kinematics import forward
+from schemas.rig import load_rig
 
 
 def run(capsys, *args):
@@ -22,31 +25,65 @@ def test_status_json_on_the_default_sim(capsys):
     data = json.loads(out)
     # The simulated rig powers up at the rig's park position, dx 275 mm.
     assert data["state"] == "UNREFERENCED" and data["dx_pot_counts"] == 10000 + 275 * 180
+    # The model pose from the potentiometers, at theta 0 and saying it was assumed.
+    pose = forward(275, -10, -10, 0, load_rig("ttp").geometry)
+    assert data["x_mm"] == pytest.approx(float(pose.x_mm), abs=1e-9)
+    assert data["y_mm"] == pytest.approx(float(pose.y_mm), abs=1e-9)
+    assert (data["theta_deg"], data["theta_assumed"]) == (0.0, True)
 
 
-def test_home_then_jog_moves_by_the_amount(capsys):
-    code, out, _ = run(
-        capsys, "jog", "--driver", "sim:inf", "--home", "--dx", "12.5", "--dym", "-2", "--json"
-    )
-    assert code in (0, None)
+def test_status_gives_the_pose_at_the_theta_given(capsys):
+    code, out, _ = run(capsys, "status", "--theta", "4", "--json")
     data = json.loads(out)
-    # From park (275, -10, -10).
-    assert (data["dx_mm"], data["dyf_mm"], data["dym_mm"]) == (287.5, -10.0, -12.0)
-    assert data["dx_pot_mm"] == pytest.approx(287.5, abs=0.03)
+    pose = forward(275, -10, -10, 4, load_rig("ttp").geometry)
+    assert code in (0, None) and (data["theta_deg"], data["theta_assumed"]) == (4.0, False)
+    assert data["alpha_deg"] == pytest.approx(float(pose.alpha_deg), abs=1e-9)
+
+
+def test_jog_never_assumes_a_theta(capsys):
+    code, out, err = run(capsys, "jog", "--driver", "sim:inf", "--home", "--dx", "1")
+    assert code == 2 and out == "" and "--theta" in err
+
+
+def test_park_goes_to_park_along_a_path_checked_at_every_theta(capsys):
+    code, out, err = run(capsys, "jog", "--theta", "0", "--driver", "sim:inf", "--home",
+                         "--dx", "-5", "--json")  # fmt: skip
+    assert code in (0, None)
+    # Each command is a new simulator at park: park from there is no move, but checked.
+    code, out, err = run(capsys, "park", "--driver", "sim:inf", "--home", "--json")
+    assert code in (0, None), err
+    assert "proven clear at every theta from -15 to 15 deg" in err
+    data = json.loads(out)
+    assert (data["dx_mm"], data["dyf_mm"], data["dym_mm"]) == (275.0, -10.0, -10.0)
 
 
 def test_jog_beyond_the_stroke_is_a_safety_refusal_with_no_motion(capsys):
-    code, out, err = run(capsys, "jog", "--driver", "sim:inf", "--home", "--dx", "30")
+    code, out, err = run(
+        capsys, "jog", "--theta", "0", "--driver", "sim:inf", "--home", "--dx", "30"
+    )
     assert code == 3 and out == ""
     assert err.strip() == (
-        "cts: refused, nothing moved: dx_mm=305.000 outside the X mover stroke [-50, 300] mm"
+        "cts: refused, nothing moved: dx_mm=305.000 outside the X mover stroke [-50, 300] mm "
+        "(theta 0 deg)"
     )
 
 
 def test_jog_into_the_parent_pylon_is_refused_with_no_motion(capsys):
     # From park (dx 275, y -10) to dx 25, y +30: the store ends up in the pylon.
     code, out, err = run(
-        capsys, "jog", "--driver", "sim:inf", "--home", "--dx", "-250", "--dyf", "40", "--dym", "40"
+        capsys,
+        "jog",
+        "--theta",
+        "0",
+        "--driver",
+        "sim:inf",
+        "--home",
+        "--dx",
+        "-250",
+        "--dyf",
+        "40",
+        "--dym",
+        "40",
     )
     assert code == 3 and out == ""
     assert "refused, nothing moved" in err and "collides with parent" in err
@@ -54,13 +91,23 @@ def test_jog_into_the_parent_pylon_is_refused_with_no_motion(capsys):
 
 def test_jog_beyond_the_rail_travel_is_refused(capsys):
     code, _, err = run(
-        capsys, "jog", "--driver", "sim:inf", "--home", "--dyf", "-60", "--dym", "60"
+        capsys,
+        "jog",
+        "--theta",
+        "0",
+        "--driver",
+        "sim:inf",
+        "--home",
+        "--dyf",
+        "-60",
+        "--dym",
+        "60",
     )
     assert code == 3 and "would slide" in err
 
 
 def test_jog_without_reference_fails_cleanly(capsys):
-    code, _, err = run(capsys, "jog", "--driver", "sim:inf", "--dx", "1")
+    code, _, err = run(capsys, "jog", "--theta", "0", "--driver", "sim:inf", "--dx", "1")
     assert code == 1 and "not referenced" in err and "Traceback" not in err
 
 

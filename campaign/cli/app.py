@@ -12,7 +12,7 @@ from typing import Annotated
 import typer
 
 from campaign import __version__
-from campaign.cli import analyze, hardware, kinematics, matrix, run
+from campaign.cli import analyze, hardware, kinematics, matrix, motion, run
 
 HELP = "Control and data logging for wind-tunnel Captive Trajectory Systems."
 
@@ -47,7 +47,8 @@ def build_app() -> typer.Typer:
         ("demo", run.demo),
         ("status", hardware.status),
         ("home", hardware.home),
-        ("jog", hardware.jog),
+        ("jog", motion.jog),
+        ("park", motion.park),
         ("firmware-sim", hardware.firmware_sim),
         ("analyze", analyze.analyze),
     )

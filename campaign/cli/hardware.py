@@ -1,4 +1,5 @@
-"""`cts status`, `cts home`, `cts jog` and `cts firmware-sim`: the rig through a driver."""
+"""`cts status`, `cts home` and `cts firmware-sim`: the rig through a driver (the moves,
+`cts jog` and `cts park`, are in `motion.py`)."""
 
 from __future__ import annotations
 
@@ -14,10 +15,9 @@ import typer
 from campaign import output
 from campaign.cli.common import open_rig
 from campaign.cli.options import DriverOption, JsonOption, RigOption, SimFirmwareOption
-from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
+from campaign.errors import InvalidInput, RunFailed
 
 if TYPE_CHECKING:
-    from cts_core.kinematics import Movers3
     from cts_core.rig import Rig
     from drivers.host import HostDriver
     from drivers.status import Status
@@ -51,23 +51,11 @@ def connected(spec: str, rig: Rig, sim_firmware: bool = False) -> Iterator[HostD
             raise RunFailed(f"{spec}: {exc}") from None
 
 
-def check_jog(rig: Rig, start_mm: Movers3, target_mm: Movers3, theta_deg: float) -> None:
-    """The guard every operator move passes before anything is sent.
-
-    The same gate as the campaign runner's: workspace limits, then the whole
-    straight path from where the movers are, proven clear of the collision
-    envelope (cts_core.gate). Raises SafetyRefusal naming the reason.
-    """
-    from cts_core.gate import check_move
-
-    check = check_move(rig, start_mm, target_mm, theta_deg)
-    if not check.ok:
-        reason = check.reason.removeprefix("move target refused: ")
-        raise SafetyRefusal(f"refused, nothing moved: {reason}")
-
-
-def _status_json(rig: Rig, st: Status) -> dict[str, object]:
+def _status_json(rig: Rig, st: Status, theta_deg: float | None) -> dict[str, object]:
+    from campaign.runner.measurement import measured_of
     from cts_core.rig import AXIS_NAMES as names
+
+    pose = measured_of(rig, st.pot_mm(rig), 0.0 if theta_deg is None else theta_deg)
 
     steps = (int(st.steps.dx_steps), int(st.steps.dyf_steps), int(st.steps.dym_steps))
     pots = (st.pot_counts.dx, st.pot_counts.dyf, st.pot_counts.dym)
@@ -82,13 +70,22 @@ def _status_json(rig: Rig, st: Status) -> dict[str, object]:
         **{f"{n}_pot_mm": v for n, v in zip(names, st.pot_mm(rig), strict=True)},
         "switches_tripped": st.switches.tripped(),
         "last_seq": st.last_seq,
+        # The model pose from the potentiometers, at the theta given (else 0, and it says so).
+        "x_mm": None if pose is None else pose.x_mm,
+        "y_mm": None if pose is None else pose.y_mm,
+        "alpha_deg": None if pose is None else pose.alpha_deg,
+        "theta_deg": 0.0 if theta_deg is None else theta_deg,
+        "theta_assumed": theta_deg is None,
     }
 
 
-def _print_status(title: str, rig: Rig, st: Status, as_json: bool) -> None:
+def print_status(
+    title: str, rig: Rig, st: Status, as_json: bool, theta_deg: float | None = None
+) -> None:
+    """The status as a table (or JSON), with the model pose the potentiometers give."""
     from cts_core.rig import AXIS_NAMES
 
-    d = _status_json(rig, st)
+    d = _status_json(rig, st, theta_deg)
     if as_json:
         output.print_json(d)
         return
@@ -101,19 +98,37 @@ def _print_status(title: str, rig: Rig, st: Status, as_json: bool) -> None:
         )
     rows.append(("switches tripped", ", ".join(st.switches.tripped()) or "none", ""))
     rows.append(("last acknowledged command", str(st.last_seq), "seq"))
+    theta_note = "deg (assumed: give --theta)" if d["theta_assumed"] else "deg (given)"
+    rows.append(("theta (sting tip)", f(d["theta_deg"], 2), theta_note))  # type: ignore[arg-type]
+    if d["x_mm"] is None:
+        rows.append(("model pose", "none", "the potentiometers give no reachable pose"))
+    else:
+        rows.append(("model x (potentiometers)", f(d["x_mm"], 3), "mm"))  # type: ignore[arg-type]
+        rows.append(("model y (potentiometers)", f(d["y_mm"], 3), "mm"))  # type: ignore[arg-type]
+        rows.append(("model alpha (potentiometers)", f(d["alpha_deg"], 3), "deg"))  # type: ignore[arg-type]
     output.stdout.print(output.key_value_table(f"{title} ({rig.name})", rows))
 
 
 def status(
+    theta: Annotated[
+        float | None,
+        typer.Option(
+            "--theta",
+            help="Sting tip angle mounted, deg, for the model pose (else 0, marked assumed).",
+            show_default=False,
+        ),
+    ] = None,
     driver: DriverOption = "sim",
     rig: RigOption = "ttp",
     sim_firmware: SimFirmwareOption = False,
     as_json: JsonOption = False,
 ) -> None:
-    """Print the rig's status: state, step counts, potentiometers, switches, fault."""
+    """Print the rig's status: state, step counts, potentiometers, model pose, switches."""
+    if theta is not None and not math.isfinite(theta):
+        raise InvalidInput("--theta must be finite")
     the_rig = open_rig(rig)
     with connected(driver, the_rig, sim_firmware) as drv:
-        _print_status("Status", the_rig, drv.status(), as_json)
+        print_status("Status", the_rig, drv.status(), as_json, theta)
 
 
 def home(
@@ -127,46 +142,7 @@ def home(
 
     the_rig = open_rig(rig)
     with connected(driver, the_rig, sim_firmware) as drv:
-        _print_status("Referenced", the_rig, drv.home().wait(HOME_TIMEOUT_S), as_json)
-
-
-def jog(
-    dx: Annotated[float, typer.Option("--dx", help="Relative X mover move, mm.")] = 0.0,
-    dyf: Annotated[float, typer.Option("--dyf", help="Relative fixed Y mover move, mm.")] = 0.0,
-    dym: Annotated[float, typer.Option("--dym", help="Relative mobile Y mover move, mm.")] = 0.0,
-    theta: Annotated[
-        float, typer.Option("--theta", help="Sting tip angle mounted, deg (for the checks).")
-    ] = 0.0,
-    reference: Annotated[
-        bool, typer.Option("--home", help="Reference on the potentiometers first if needed.")
-    ] = False,
-    driver: DriverOption = "sim",
-    rig: RigOption = "ttp",
-    sim_firmware: SimFirmwareOption = False,
-    as_json: JsonOption = False,
-) -> None:
-    """Move the movers by a relative amount, checked against the rig's limits first."""
-    from cts_core.motion import move_time_one_s
-    from cts_core.steps import movers_to_steps
-    from drivers.timeouts import HOME_TIMEOUT_S, move_timeout_s
-
-    deltas = (dx, dyf, dym)
-    if not all(math.isfinite(v) for v in deltas):
-        raise InvalidInput("refused, nothing moved: --dx, --dyf and --dym must be finite")
-    the_rig = open_rig(rig)
-    with connected(driver, the_rig, sim_firmware) as drv:
-        current = drv.status()
-        if reference and current.state.name == "UNREFERENCED":
-            current = drv.home().wait(HOME_TIMEOUT_S)
-        if current.state.name == "UNREFERENCED":
-            raise RunFailed("the movers are not referenced: run `cts home` or add --home")
-        start_mm = current.steps_mm(the_rig)
-        target_mm = (start_mm[0] + dx, start_mm[1] + dyf, start_mm[2] + dym)
-        check_jog(the_rig, start_mm, target_mm, theta)
-        target = movers_to_steps(target_mm, the_rig.steps_per_mm)
-        duration_s = move_time_one_s(deltas, the_rig.speed_limits_mm_s, the_rig.accel_limits_mm_s2)
-        final = drv.move_to(target).wait(timeout_s=move_timeout_s(duration_s))
-        _print_status("Jogged", the_rig, final, as_json)
+        print_status("Referenced", the_rig, drv.home().wait(HOME_TIMEOUT_S), as_json)
 
 
 def firmware_sim(

@@ -12,7 +12,9 @@ from rich.text import Text
 from campaign.output import duration
 from campaign.planning import PlannedPoint
 from campaign.runner.measurement import PointResult
+from campaign.runner.progress import Motion, progress_line
 from cts_core.kinematics import Movers3
+from cts_core.rig import Rig
 
 
 class Display(Protocol):
@@ -22,7 +24,9 @@ class Display(Protocol):
         self, planned: PlannedPoint, attempt: int, done: int, total: int, left_s: float
     ) -> None: ...
 
-    def sample(self, phase: str, pot_mm: Movers3) -> None: ...
+    def sample(self, motion: Motion, pot_mm: Movers3, elapsed_s: float) -> None:
+        """Every potentiometer sample of a motion (a leg, a settle): the live line."""
+        ...
 
     def point_measured(self, result: PointResult) -> None: ...
 
@@ -61,8 +65,9 @@ def result_table(result: PointResult) -> Table:
 class ConsoleDisplay:
     """Live progress on a terminal; plain lines otherwise (logs, CI, pipes)."""
 
-    def __init__(self, console: Console, live: bool | None = None) -> None:
+    def __init__(self, console: Console, rig: Rig, live: bool | None = None) -> None:
         self.console = console
+        self.rig = rig
         self.live_enabled = console.is_terminal if live is None else live
         self._live: Live | None = None
         self._header = ""
@@ -81,16 +86,14 @@ class ConsoleDisplay:
             f"alpha {p.alpha_deg:g} deg; about {duration(left_s)} left"
         )
         self.console.print(self._header, markup=False, highlight=False, soft_wrap=True)
-        if self.live_enabled:  # the potentiometers while the movers run, then gone
+
+    def sample(self, motion: Motion, pot_mm: Movers3, elapsed_s: float) -> None:
+        if not self.live_enabled:
+            return
+        if self._live is None:  # every motion gets the line, park legs too; gone after
             self._live = Live(Text(""), console=self.console, refresh_per_second=10, transient=True)
             self._live.start()
-
-    def sample(self, phase: str, pot_mm: Movers3) -> None:
-        if self._live is not None:
-            dx, dyf, dym = pot_mm
-            self._live.update(
-                Text(f"  {phase:6s} pots: dx {dx:9.3f}  dyf {dyf:9.3f}  dym {dym:9.3f} mm")
-            )
+        self._live.update(Text(progress_line(self.rig, motion, pot_mm, elapsed_s)))
 
     def point_measured(self, result: PointResult) -> None:
         self._stop_live()

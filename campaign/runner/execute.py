@@ -24,10 +24,11 @@ from dataclasses import dataclass
 from campaign.log import COMMAND, POSE_TRANSFORM, SAMPLE, LogWriter, encode_pose, encode_sample
 from campaign.planning import Leg
 from campaign.runner.measurement import measured_of
+from campaign.runner.progress import Motion
 from cts_core.gate import Steps3
 from cts_core.kinematics import Movers3
 from cts_core.rig import AXIS_NAMES, Rig
-from cts_core.steps import StepTargets
+from cts_core.steps import StepTargets, achieved_movers
 from drivers.base import Driver
 from drivers.errors import DriverTimeout, Stall
 from drivers.status import Status, steps_tuple
@@ -37,7 +38,9 @@ _CLOCK_EPS_S = 1e-6
 STALL_SAMPLES = 3
 # The pose for Foxglove's 3D panel is derived from the samples: 10 Hz is plenty.
 POSE_PERIOD_S = 0.1  # consecutive samples off by more than the threshold make a stall
-SampleHook = Callable[[str, Movers3], None]
+# Called with every sample: the motion under way, the potentiometers (mm), and the
+# rig-clock seconds since it began (the operator's live line, campaign.runner.progress).
+SampleHook = Callable[[Motion, Movers3, float], None]
 
 
 @dataclass
@@ -80,6 +83,8 @@ class Executor:
         # The step counts of the last status read with the movers still: nothing moves
         # them until the next command, so the next leg's start is known without asking.
         self._still_steps: Steps3 | None = None
+        self._motion: Motion | None = None
+        self._motion_start_s = 0.0
 
     def position_steps(self) -> Steps3:
         """Where the movers are by their step counts (what the next leg starts from)."""
@@ -105,9 +110,12 @@ class Executor:
         if now_s - self._last_pose_s >= POSE_PERIOD_S or phase != self._last_phase:
             self._log_pose(pot, at)
             self._last_pose_s, self._last_phase = now_s, phase
-        if self.on_sample is not None:
-            self.on_sample(phase, pot)
+        if self.on_sample is not None and self._motion is not None:
+            self.on_sample(self._motion, pot, now_s - self._motion_start_s)
         return status, pot
+
+    def _begin(self, motion: Motion) -> None:
+        self._motion, self._motion_start_s = motion, self.driver.now_s()
 
     def _log_pose(self, pot: Movers3, at: Attempt) -> None:
         pose = measured_of(self.rig, pot, at.theta_deg)
@@ -145,8 +153,11 @@ class Executor:
         outcome = "interrupted"
         status: Status | None = None
         self._still_steps = None
+        target = StepTargets(*leg.end_steps)
+        dx, dyf, dym = achieved_movers(target, self.rig.steps_per_mm)
+        self._begin(Motion(leg.purpose, (float(dx), float(dyf), float(dym)), at.theta_deg,
+                           leg.move_s))  # fmt: skip
         try:
-            target = StepTargets(*leg.end_steps)
             operation = self.driver.move_to(target)
             while True:
                 status, pot = self.sample("move", at)
@@ -193,6 +204,7 @@ class Executor:
     def settle(self, settle_s: float, at: Attempt) -> list[Movers3]:
         """Wait `settle_s`, sampling; at least one sample even for no settle time."""
         samples: list[Movers3] = []
+        self._begin(Motion("settle", None, at.theta_deg, settle_s))
         end = self.driver.now_s() + settle_s
         while True:
             status, pot = self.sample("settle", at)

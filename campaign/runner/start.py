@@ -203,7 +203,7 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
         raise InvalidInput(str(exc)) from None
     except DriverError as exc:
         raise RunFailed(f"cannot connect to the CTS ({driver_spec}): {exc}") from None
-    display = ConsoleDisplay(output.stdout)
+    display = ConsoleDisplay(output.stdout, inputs.rig)
     try:
         try:
             log = LogWriter(path)

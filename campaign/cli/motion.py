@@ -1,0 +1,165 @@
+"""`cts jog` and `cts park`: the operator's own moves, each path-checked before anything is
+sent and watched on the same live line as a campaign's legs."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from campaign import output
+from campaign.cli.common import open_rig
+from campaign.cli.hardware import connected, print_status
+from campaign.cli.options import DriverOption, JsonOption, RigOption, SimFirmwareOption
+from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
+
+if TYPE_CHECKING:
+    from campaign.runner.progress import Motion
+    from cts_core.kinematics import Movers3
+    from cts_core.rig import Rig
+    from drivers.host import HostDriver
+    from drivers.status import Status
+
+# Where no --theta is given, a park move is proven clear at the ends of the rig's theta
+# range and at every whole degree between (the park is chosen clear at every theta).
+_PARK_THETA_STEP_DEG = 1.0
+
+ThetaRequired = Annotated[
+    float,
+    typer.Option(
+        "--theta",
+        help="Sting tip angle mounted, deg: the collision check depends on it (required).",
+        show_default=False,
+    ),
+]
+HomeOption = Annotated[
+    bool, typer.Option("--home", help="Reference on the potentiometers first if needed.")
+]
+
+
+def check_path(rig: Rig, start_mm: Movers3, target_mm: Movers3, thetas_deg: list[float]) -> None:
+    """The guard every operator move passes before anything is sent.
+
+    The same gate as the campaign runner's: workspace limits, then the whole
+    straight path from where the movers are, proven clear of the collision
+    envelope (cts_core.gate), at every theta given. Raises SafetyRefusal.
+    """
+    from cts_core.gate import check_move
+
+    for theta in thetas_deg:
+        check = check_move(rig, start_mm, target_mm, theta)
+        if not check.ok:
+            reason = check.reason.removeprefix("move target refused: ")
+            raise SafetyRefusal(f"refused, nothing moved: {reason} (theta {theta:g} deg)")
+
+
+def _referenced(drv: HostDriver, reference: bool) -> Status:
+    from drivers.timeouts import HOME_TIMEOUT_S
+
+    current = drv.status()
+    if reference and current.state.name == "UNREFERENCED":
+        current = drv.home().wait(HOME_TIMEOUT_S)
+    if current.state.name == "UNREFERENCED":
+        raise RunFailed("the movers are not referenced: run `cts home` or add --home")
+    return current
+
+
+def _move(drv: HostDriver, rig: Rig, target_mm: Movers3, motion: Motion) -> Status:
+    """Send the move and show the live line until the movers are still."""
+    from rich.live import Live
+    from rich.text import Text
+
+    from campaign.runner.progress import progress_line
+    from cts_core.steps import movers_to_steps
+    from drivers.timeouts import move_timeout_s
+
+    operation = drv.move_to(movers_to_steps(target_mm, rig.steps_per_mm))
+    console = output.stderr
+    start_s = drv.now_s()
+    limit_s = move_timeout_s(motion.planned_s)
+    with Live(Text(""), console=console, transient=True, refresh_per_second=10) as live:
+        while not operation.done():
+            if drv.now_s() - start_s > limit_s:
+                return operation.wait(timeout_s=0.0)  # stops the movers and raises
+            if console.is_terminal:
+                pot = drv.status().pot_mm(rig)
+                live.update(Text(progress_line(rig, motion, pot, drv.now_s() - start_s)))
+            drv.sleep(drv.poll_s)
+    return operation.wait(timeout_s=limit_s)
+
+
+def jog(
+    theta: ThetaRequired,
+    dx: Annotated[float, typer.Option("--dx", help="Relative X mover move, mm.")] = 0.0,
+    dyf: Annotated[float, typer.Option("--dyf", help="Relative fixed Y mover move, mm.")] = 0.0,
+    dym: Annotated[float, typer.Option("--dym", help="Relative mobile Y mover move, mm.")] = 0.0,
+    reference: HomeOption = False,
+    driver: DriverOption = "sim",
+    rig: RigOption = "ttp",
+    sim_firmware: SimFirmwareOption = False,
+    as_json: JsonOption = False,
+) -> None:
+    """Move the movers by a relative amount along a path checked at the mounted theta."""
+    from campaign.runner.progress import Motion
+    from cts_core.motion import move_time_one_s
+
+    deltas = (dx, dyf, dym)
+    if not all(math.isfinite(v) for v in (*deltas, theta)):
+        raise InvalidInput("refused, nothing moved: --dx, --dyf, --dym and --theta must be finite")
+    the_rig = open_rig(rig)
+    with connected(driver, the_rig, sim_firmware) as drv:
+        start_mm = _referenced(drv, reference).steps_mm(the_rig)
+        target_mm = (start_mm[0] + dx, start_mm[1] + dyf, start_mm[2] + dym)
+        check_path(the_rig, start_mm, target_mm, [theta])
+        planned_s = move_time_one_s(deltas, the_rig.speed_limits_mm_s, the_rig.accel_limits_mm_s2)
+        final = _move(drv, the_rig, target_mm, Motion("jog", target_mm, theta, planned_s))
+        print_status("Jogged", the_rig, final, as_json, theta)
+
+
+def park(
+    theta: Annotated[
+        float | None,
+        typer.Option(
+            "--theta",
+            help="Sting tip angle mounted, deg. Without it the path is proven clear at "
+            "every theta the rig can mount.",
+            show_default=False,
+        ),
+    ] = None,
+    reference: HomeOption = False,
+    driver: DriverOption = "sim",
+    rig: RigOption = "ttp",
+    sim_firmware: SimFirmwareOption = False,
+    as_json: JsonOption = False,
+) -> None:
+    """Move to the rig's park position along a checked straight path, with progress."""
+    from campaign.runner.progress import Motion
+    from cts_core.motion import move_time_one_s
+
+    if theta is not None and not math.isfinite(theta):
+        raise InvalidInput("refused, nothing moved: --theta must be finite")
+    the_rig = open_rig(rig)
+    thetas = [theta] if theta is not None else _every_theta(the_rig)
+    with connected(driver, the_rig, sim_firmware) as drv:
+        start_mm = _referenced(drv, reference).steps_mm(the_rig)
+        target_mm = the_rig.park_mm
+        check_path(the_rig, start_mm, target_mm, thetas)
+        if theta is None:
+            output.message(
+                f"cts: path to park proven clear at every theta from {thetas[0]:g} to "
+                f"{thetas[-1]:g} deg ({_PARK_THETA_STEP_DEG:g}-degree steps and both ends)"
+            )
+        deltas = (
+            target_mm[0] - start_mm[0], target_mm[1] - start_mm[1], target_mm[2] - start_mm[2]
+        )  # fmt: skip
+        planned_s = move_time_one_s(deltas, the_rig.speed_limits_mm_s, the_rig.accel_limits_mm_s2)
+        shown_theta = thetas[0] if theta is None else theta
+        final = _move(drv, the_rig, target_mm, Motion("park", target_mm, shown_theta, planned_s))
+        print_status("Parked", the_rig, final, as_json, theta)
+
+
+def _every_theta(rig: Rig) -> list[float]:
+    low, high = rig.theta_deg.min, rig.theta_deg.max
+    inner = range(math.floor(low) + 1, math.ceil(high))
+    return [low, *(float(t) for t in inner if low < t < high), high]
