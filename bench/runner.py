@@ -1,9 +1,11 @@
-"""Runner overhead per point, and logger throughput.
+"""Runner overhead per point, in process and through the `cts` command, and logger throughput.
 
 Run: python bench/runner.py [POINTS]
 Targets (issue 6): with the simulator at zero motion time, --yes and logging
 on, the runner's own overhead per point is at most 1 ms; the logger sustains
-at least 100,000 sample messages per second.
+at least 100,000 sample messages per second. Issue 13: through the installed
+`cts run --yes` command, whole process, at most 1.5 ms per point, measured as
+the difference between a 1,000-point and a 10-point campaign.
 
 Zero motion time: the ttp rig with movers a million times faster and no
 settle time, on sim:inf, so what is timed is the runner itself: the path
@@ -15,6 +17,8 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -131,6 +135,29 @@ def runner_overhead(n: int, folder: Path, approach: int) -> tuple[float, float, 
     return elapsed / n_points, (elapsed - timed.inside_s) / n_points, outcome.accepted
 
 
+def fast_rig_text() -> str:
+    """The ttp rig file with movers that take no time, for the command-line measurement."""
+    from schemas.rig import BUILTIN_DIR
+
+    text = (BUILTIN_DIR / "ttp.yaml").read_text()
+    text = text.replace("max_speed_mm_s: 5 ", "max_speed_mm_s: 1000000 ")
+    return text.replace("max_accel_mm_s2: 20 ", "max_accel_mm_s2: 1000000000000 ")
+
+
+def cli_seconds(n: int, folder: Path) -> float:
+    """Wall time of a whole `cts run --yes` process on a zero-time rig, logging on."""
+    (folder / "fast.yaml").write_text(fast_rig_text())
+    matrix = folder / f"cli{n}.yaml"
+    header = "campaign: bench-runner\n"
+    matrix.write_text(matrix_text(n).replace(header, header + "rig: fast.yaml\n"))
+    log = folder / f"cli{n}-{time.monotonic_ns()}.mcap"
+    cts = shutil.which("cts") or "cts"
+    t0 = time.perf_counter()
+    subprocess.run([cts, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)],
+                   check=True, stdout=subprocess.DEVNULL)  # fmt: skip
+    return time.perf_counter() - t0
+
+
 def logger_rate(folder: Path, n: int = 200_000) -> float:
     with LogWriter(folder / "rate.mcap") as log:
         t0 = time.perf_counter()
@@ -157,6 +184,12 @@ def main(n: int = 400) -> None:
                 f"{FSYNC.per_call_s * 1e3:.3f} ms here) (target <= 1 ms: {verdict})"
             )
             FSYNC.reset()
+        small = min(cli_seconds(10, folder) for _ in range(3))
+        large = min(cli_seconds(1000, folder) for _ in range(2))
+        per_point = (large - small) / 990
+        print(f"cts run --yes through the command line: 10 points {small:.2f} s, 1,000 points "
+              f"{large:.2f} s, {per_point * 1e3:.2f} ms per point (target <= 1.5 ms: "
+              f"{'met' if per_point <= 1.5e-3 else 'NOT met'})")  # fmt: skip
         rate = logger_rate(folder)
         print(f"logger: {rate:,.0f} sample messages per second "
               f"(target >= 100,000: {'met' if rate >= 1e5 else 'NOT met'})")  # fmt: skip

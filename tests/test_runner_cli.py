@@ -35,6 +35,14 @@ def test_run_under_yes_logs_a_complete_campaign(tmp_path, capsys):
     )
     assert code == 0, err
     assert f"{POINTS} accepted (0 out of tolerance), 0 skipped, 0 repeated; log: {log}" in out
+    # Scripted: one compact line per point, no tables.
+    lines = [line for line in out.splitlines() if line.startswith("[")]
+    assert [line.split(":")[0] for line in lines] == [
+        "[1/5] R1 point 1, attempt 1", "[2/5] R1 point 2, attempt 1", "[3/5] R1 point 3, attempt 1",
+        "[4/5] R2 point 1, attempt 1", "[5/5] R2 point 2, attempt 1",
+    ]  # fmt: skip
+    assert all("in tolerance; error 0.0" in line and " mm, " in line for line in lines)
+    assert "┏" not in out and "commanded" not in out
     raw = read_log(log)
     assert raw.complete
     meta = raw.metadata["cts"]

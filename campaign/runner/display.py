@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Protocol
 
 from rich.console import Console
@@ -62,15 +63,41 @@ def result_table(result: PointResult) -> Table:
     return table
 
 
-class ConsoleDisplay:
-    """Live progress on a terminal; plain lines otherwise (logs, CI, pipes)."""
+def compact_line(result: PointResult, done: int, total: int) -> str:
+    """One attempt in one line, for scripted runs and pipes: where, verdict, errors, time."""
+    p = result.planned.point
+    verdict = "in tolerance" if result.in_tolerance else "OUT OF TOLERANCE"
+    e = result.error
+    errors = (
+        "no measured pose"
+        if e is None
+        else f"error {math.hypot(e.x_mm, e.y_mm):.4f} mm, {e.alpha_deg:+.5f} deg"
+    )
+    return (
+        f"[{done}/{total}] {p.run} point {p.index}, attempt {result.attempt}: {verdict}; "
+        f"{errors}; moved in {result.move_s:.1f} s"
+    )
 
-    def __init__(self, console: Console, rig: Rig, live: bool | None = None) -> None:
+
+class ConsoleDisplay:
+    """Live progress on a terminal; plain lines otherwise (logs, CI, pipes).
+
+    `compact` (under `--yes`, or when stdout is not a terminal) gives one line per
+    attempt instead of the header and the table: a scripted run's output stays
+    readable in a log file, and rendering a table per point would cost more than
+    the point itself on a fast rig.
+    """
+
+    def __init__(
+        self, console: Console, rig: Rig, live: bool | None = None, compact: bool | None = None
+    ) -> None:
         self.console = console
         self.rig = rig
         self.live_enabled = console.is_terminal if live is None else live
+        self.compact = not console.is_terminal if compact is None else compact
         self._live: Live | None = None
         self._header = ""
+        self._count = (0, 0)
 
     def message(self, text: str) -> None:
         self._stop_live()
@@ -79,6 +106,9 @@ class ConsoleDisplay:
     def point_started(
         self, planned: PlannedPoint, attempt: int, done: int, total: int, left_s: float
     ) -> None:
+        self._count = (done, total)
+        if self.compact:
+            return
         p = planned.point
         again = f" (attempt {attempt})" if attempt > 1 else ""
         self._header = (
@@ -97,6 +127,10 @@ class ConsoleDisplay:
 
     def point_measured(self, result: PointResult) -> None:
         self._stop_live()
+        if self.compact:  # plain text: rich's rendering would cost more than the point
+            self.console.file.write(compact_line(result, *self._count) + "\n")
+            self.console.file.flush()
+            return
         self.console.print(result_line(result), soft_wrap=True)
         self.console.print(result_table(result))
 

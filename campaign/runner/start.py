@@ -203,7 +203,9 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
         raise InvalidInput(str(exc)) from None
     except DriverError as exc:
         raise RunFailed(f"cannot connect to the CTS ({driver_spec}): {exc}") from None
-    display = ConsoleDisplay(output.stdout, inputs.rig)
+    display = ConsoleDisplay(
+        output.stdout, inputs.rig, compact=request.yes or not output.stdout.is_terminal
+    )
     try:
         try:
             log = LogWriter(path)
