@@ -2,7 +2,12 @@
 
 import numpy as np
 
-from campaign.planning.envelope_plot import PlannedPoints, plot_envelope, reachable_mask
+from campaign.planning.envelope_plot import (
+    PlannedPoints,
+    plot_envelope,
+    reachable_mask,
+    zoom_extent,
+)
 from cts_core import check_movers, forward
 from schemas.rig import load_rig
 
@@ -37,3 +42,19 @@ def test_plot_writes_a_png(tmp_path):
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     assert len(data) > 20_000
+
+
+def test_the_zoomed_panel_holds_every_point_with_a_margin():
+    from cts_core.scene import scene_for
+
+    q = np.array([[10.0, -10.0, -10.0], [40.0, -30.0, -35.0], [12.0, -12.0, -11.0]])
+    plan = PlannedPoints(q, 0.0, np.zeros(3), np.zeros(3, dtype=bool))
+    (x0, x1), (y0, y1) = zoom_extent(scene_for(RIG), plan, q)
+    p = forward(q[:, 0], q[:, 1], q[:, 2], 0.0)
+    x, y = np.asarray(p.x_mm), np.asarray(p.y_mm)
+    assert x0 < x.min() and x.max() < x1 and y0 < y.min() and y.max() < y1
+    # A tenth of the span at least on each side, and never narrower than 40 mm.
+    assert min(x.min() - x0, x1 - x.max()) >= 0.1 * (x.max() - x.min())
+    assert x1 - x0 >= 40 and (x1 - x0) < 0.2 * 1100  # far tighter than the section
+    one = zoom_extent(scene_for(RIG), plan, q[:1])
+    assert one[0][1] - one[0][0] == 40 and one[1][1] - one[1][0] == 30

@@ -15,6 +15,7 @@ from typing import TypedDict
 
 import numpy as np
 import numpy.typing as npt
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection
 from matplotlib.colors import Normalize
@@ -231,105 +232,156 @@ def _draw_paths(
 
 
 def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str = "") -> Path:
-    """Draw the envelope and the plan to a PNG; returns its path."""
+    """Draw the envelope and the plan to a PNG; returns its path.
+
+    Two panels: the whole test section, and the same drawing at the extent of the
+    points, labelled run and point where the labels fit (a campaign's points sit
+    in a few tens of millimetres of a section a metre long).
+    """
     scene = scene_for(rig)
     s = scene.model.section
     q = np.asarray(plan.movers_mm, dtype=np.float64).reshape(-1, 3)
     refused = np.asarray(plan.refused, dtype=bool).reshape(-1)
-    fig = Figure(figsize=(13, 6.5), dpi=110)  # savefig renders with Agg: no pyplot
-    ax = fig.subplots()
+    fig = Figure(figsize=(17, 6.8), dpi=110)  # savefig renders with Agg: no pyplot
+    full, zoom = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.7, 1.0]})
     xlim = (s.upstream_x_mm - 60, s.downstream_x_mm + 260)
     ylim = (s.floor_y_mm - 40, s.ceiling_y_mm + s.upper_wall_thickness_mm + 110)
-    _draw_reachable(ax, rig, plan.theta_deg, xlim, ylim)
-    draw_fixed_parts(ax, scene)
     clearance = np.asarray(plan.min_clearance_mm, dtype=np.float64)[~refused]
     top = max(20.0, float(np.nanpercentile(clearance, 95))) if clearance.size else 20.0
     norm = Normalize(vmin=0.0, vmax=top)
-    if len(q):
-        _draw_poses(ax, scene, q, plan.theta_deg, refused)
-        lines, ends, home_xy = _draw_paths(ax, scene, plan, refused, norm)
-        ax.scatter(ends[~refused, 0], ends[~refused, 1], s=9, color="black", zorder=7)
-        ax.scatter(
-            ends[refused, 0],
-            ends[refused, 1],
-            s=90,
-            marker="X",
-            color="#d62728",
-            edgecolor="white",
-            linewidth=0.8,
-            zorder=8,
-        )
-        if plan.labels is not None:
-            for i in np.flatnonzero(refused):
-                ax.annotate(
-                    str(plan.labels[int(i)]),
-                    ends[i],
-                    xytext=(5, -10),
-                    textcoords="offset points",
-                    fontsize=7,
-                    color="#d62728",
-                    zorder=9,
-                )
-        if home_xy is not None:
-            ax.scatter(*home_xy, s=80, marker="s", color="white", edgecolor="black", zorder=8)
-        bar = fig.colorbar(lines, ax=ax, fraction=0.03, pad=0.01, extend="max")
-        bar.set_label(
-            f"clearance along each leg of the route [mm] (red: margin {scene.margin_mm:g})"
-        )
-        bar.ax.axhline(scene.margin_mm, color="#d62728", linewidth=2)
+    lines = _draw_panel(full, rig, scene, plan, q, refused, norm, xlim, ylim)
     n_bad = int(refused.sum())
-    handles = [
-        Patch(facecolor="0.75", edgecolor="0.3", hatch="///", label="test-section walls"),
-        Patch(facecolor="#c9b79c", edgecolor="#6b5a3e", label="parent body"),
-        Patch(
-            facecolor="#9ecae1",
-            alpha=0.5,
-            edgecolor="#3182bd",
-            linestyle="--",
-            label=f"reachable P_M (any alpha, theta={plan.theta_deg:g} deg)",
-        ),
-        Line2D([], [], color="0.25", linewidth=0.8, label="store and sting at a planned point"),
-        Line2D([], [], color="#3b528b", linewidth=1.8, label="path of P_M along every leg"),
-        Line2D(
-            [],
-            [],
-            marker="X",
-            color="#d62728",
-            linestyle=":",
-            markersize=9,
-            label=f"refused point and its move, never made ({n_bad})",
-        ),
-        Line2D(
-            [],
-            [],
-            marker="s",
-            color="white",
-            markeredgecolor="black",
-            linestyle="none",
-            label="start and end (park)",
-        ),
-    ]
-    ax.legend(
-        handles=handles,
-        loc="upper center",
-        bbox_to_anchor=(0.5, -0.1),
-        ncol=3,
-        fontsize=8,
-        frameon=False,
-    )
-    ax.set_xlim(*xlim)
-    ax.set_ylim(*ylim)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [mm], downstream →  (model frame: origin at P_M at rest)")
-    ax.set_ylabel("y [mm], up")
     shown = min(len(q), MAX_OUTLINES) if len(q) else 0
-    ax.set_title(
+    full.set_title(
         title
         or f"{rig.name}: collision envelope, {len(q)} points, {n_bad} refused "
         f"(outlines: {shown} of {len(q)} + every refused point)",
         fontsize=10,
     )
-    ax.grid(True, color="0.9", linewidth=0.5, zorder=0)
+    if len(q):
+        zx, zy = zoom_extent(scene, plan, q)
+        _draw_panel(zoom, rig, scene, plan, q, refused, norm, zx, zy)
+        _label_points(zoom, scene, plan, q, refused, zx, zy)
+        box = Rectangle((zx[0], zy[0]), zx[1] - zx[0], zy[1] - zy[0], fill=False,
+                        edgecolor="black", linestyle="--", linewidth=1.0, zorder=10)  # fmt: skip
+        full.add_patch(box)
+        zoom.set_title(f"the points, zoomed (dashed box at left): {zx[1] - zx[0]:.0f} mm wide",
+                       fontsize=10)  # fmt: skip
+    else:
+        zoom.set_visible(False)
+    if lines is not None:
+        bar = fig.colorbar(lines, ax=zoom, fraction=0.06, pad=0.03, extend="max")
+        bar.set_label(
+            "clearance along each leg [mm]: dark is close, bright is far "
+            f"(red line: margin {scene.margin_mm:g})"
+        )
+        bar.ax.axhline(scene.margin_mm, color="#d62728", linewidth=2)
+    full.legend(
+        handles=_legend(plan.theta_deg, n_bad),
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.16),
+        ncol=3,
+        fontsize=8,
+        frameon=False,
+    )
     out = Path(out_png)
     fig.savefig(out, bbox_inches="tight")
     return out
+
+
+# Labels on the zoomed panel: every point up to this many, else one in every k.
+MAX_LABELS = 40
+
+
+def zoom_extent(
+    scene: Scene, plan: PlannedPoints, q: np.ndarray
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The zoomed panel's limits: every planned P_M, with a margin, at least 40 mm wide."""
+    p = forward(q[:, 0], q[:, 1], q[:, 2], plan.theta_deg, scene.geometry)
+    x, y = np.asarray(p.x_mm, dtype=float), np.asarray(p.y_mm, dtype=float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if not x.size:
+        return (-20.0, 20.0), (-20.0, 20.0)
+    cx, cy = (x.min() + x.max()) / 2, (y.min() + y.max()) / 2
+    half_x = max(20.0, 0.6 * (x.max() - x.min()))
+    half_y = max(15.0, 0.6 * (y.max() - y.min()))
+    return (cx - half_x, cx + half_x), (cy - half_y, cy + half_y)
+
+
+def _label_points(
+    ax: Axes,
+    scene: Scene,
+    plan: PlannedPoints,
+    q: np.ndarray,
+    refused: np.ndarray,
+    xlim: tuple[float, float],
+    ylim: tuple[float, float],
+) -> None:
+    if plan.labels is None:
+        return
+    p = forward(q[:, 0], q[:, 1], q[:, 2], plan.theta_deg, scene.geometry)
+    x, y = np.asarray(p.x_mm, dtype=float), np.asarray(p.y_mm, dtype=float)
+    # Points at one place (a grid repeated at several Mach numbers) share one label.
+    places: dict[tuple[float, float], list[int]] = {}
+    for i in range(len(q)):
+        if np.isfinite(x[i]) and np.isfinite(y[i]):
+            places.setdefault((round(x[i], 1), round(y[i], 1)), []).append(i)
+    every = max(1, int(np.ceil(len(places) / MAX_LABELS)))
+    for k, group in enumerate(places.values()):
+        i = next((j for j in group if refused[j]), group[0])
+        if k % every and not refused[i]:
+            continue
+        if not (xlim[0] <= x[i] <= xlim[1] and ylim[0] <= y[i] <= ylim[1]):
+            continue
+        more = f" +{len(group) - 1}" if len(group) > 1 else ""
+        ax.annotate(f"{plan.labels[i]}{more}", (x[i], y[i]), xytext=(4, 3),
+                    textcoords="offset points", fontsize=6.5, clip_on=True,
+                    color="#d62728" if refused[i] else "0.15", zorder=9)  # fmt: skip
+
+
+def _draw_panel(
+    ax: Axes,
+    rig: Rig,
+    scene: Scene,
+    plan: PlannedPoints,
+    q: np.ndarray,
+    refused: np.ndarray,
+    norm: Normalize,
+    xlim: tuple[float, float],
+    ylim: tuple[float, float],
+) -> LineCollection | None:
+    """One panel: reachable region, walls, parent, poses and paths, within the limits."""
+    _draw_reachable(ax, rig, plan.theta_deg, xlim, ylim)
+    draw_fixed_parts(ax, scene)
+    lines = None
+    if len(q):
+        _draw_poses(ax, scene, q, plan.theta_deg, refused)
+        lines, ends, home_xy = _draw_paths(ax, scene, plan, refused, norm)
+        ax.scatter(ends[~refused, 0], ends[~refused, 1], s=9, color="black", zorder=7)
+        ax.scatter(ends[refused, 0], ends[refused, 1], s=90, marker="X", color="#d62728",
+                   edgecolor="white", linewidth=0.8, zorder=8)  # fmt: skip
+        if home_xy is not None:
+            ax.scatter(*home_xy, s=80, marker="s", color="white", edgecolor="black", zorder=8)
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm], downstream →  (model frame: origin at P_M at rest)")
+    ax.set_ylabel("y [mm], up")
+    ax.grid(True, color="0.9", linewidth=0.5, zorder=0)
+    return lines
+
+
+def _legend(theta_deg: float, n_bad: int) -> list[Artist]:
+    return [
+        Patch(facecolor="0.75", edgecolor="0.3", hatch="///", label="test-section walls"),
+        Patch(facecolor="#c9b79c", edgecolor="#6b5a3e", label="parent body"),
+        Patch(facecolor="#9ecae1", alpha=0.5, edgecolor="#3182bd", linestyle="--",
+              label=f"reachable P_M (any alpha, theta={theta_deg:g} deg)"),
+        Line2D([], [], color="0.25", linewidth=0.8, label="store and sting at a planned point"),
+        Line2D([], [], color="#3b528b", linewidth=1.8, label="path of P_M along every leg"),
+        Line2D([], [], marker="X", color="#d62728", linestyle=":", markersize=9,
+               label=f"refused point and its move, never made ({n_bad})"),
+        Line2D([], [], marker="s", color="white", markeredgecolor="black", linestyle="none",
+               label="start and end (park)"),
+    ]  # fmt: skip
