@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 
 from campaign.analysis import AnalysisError, load, summarize
 from campaign.analysis.stats import error_stats, final_mask
+from campaign.analysis.tables import timing_table
 from campaign.cli import main
 from campaign.log.reader import read_log
 from schemas.rig import load_rig
@@ -114,6 +115,13 @@ def test_times_against_the_plan(gain, gain_data):
     plan = gain_data.plan
     assert t.planned_move_s == pytest.approx(sum(p.move_s for p in plan.points))
     assert t.mean_move_excess_s is not None and t.max_move_excess_s >= t.mean_move_excess_s
+    # The table: one column per quantity (no header twice), difference signed, never "-0.0".
+    table = timing_table(summary)
+    assert table.columns == ("", "actual", "planned", "actual - planned")
+    move = table.rows[0]
+    assert move[0] == "move, all attempts"
+    expected = round(t.actual_move_s - t.planned_move_s, 1) + 0.0
+    assert move[3] == f"{expected:+.1f} s" and move[3] != "-0.0 s"
 
 
 def test_frames_equal_the_messages(gain, gain_data):

@@ -91,26 +91,34 @@ def repeatability_table(s: Summary) -> TextTable:
     )  # fmt: skip
 
 
+def _seconds(value_s: float) -> str:
+    """`42.5 s`, or `1 min 07 s` from a minute on (to the second: the difference column
+    keeps the tenths)."""
+    return duration(value_s) if abs(value_s) >= 60 else f"{value_s:.1f} s"
+
+
+def _time_row(what: str, actual_s: float, planned_s: float | None) -> tuple[str, ...]:
+    """One row of the times table: actual, planned and their difference."""
+    if planned_s is None:
+        return (what, _seconds(actual_s), "-", "-")
+    difference_s = round(actual_s - planned_s, 1) + 0.0  # + 0.0: never "-0.0 s"
+    return (what, _seconds(actual_s), _seconds(planned_s), f"{difference_s:+.1f} s")
+
+
 def timing_table(s: Summary) -> TextTable:
     t = s.timing
-    rows = [("move, all attempts", f"{t.actual_move_s:.1f}",
-             "-" if t.planned_move_s is None else f"{t.planned_move_s:.1f}",
-             duration(t.actual_move_s)),
-            ("settle, all attempts", f"{t.actual_settle_s:.1f}",
-             "-" if t.planned_settle_s is None else f"{t.planned_settle_s:.1f}",
-             duration(t.actual_settle_s))]  # fmt: skip
+    rows = [_time_row("move, all attempts", t.actual_move_s, t.planned_move_s),
+            _time_row("settle, all attempts", t.actual_settle_s, t.planned_settle_s)]  # fmt: skip
     note = t.note
     if t.mean_move_excess_s is not None:
         note += (f"; per point, actual - planned move: mean {t.mean_move_excess_s:+.2f} s, "
                  f"max {t.max_move_excess_s:+.2f} s ({t.worst_run} #{t.worst_index})")  # fmt: skip
     m = t.motion
     if m is not None:
-        planned = "-" if m.planned_move_s is None else f"{m.planned_move_s:.1f}"
-        rows.append((f"rig motion, all {m.legs} legs ({m.clock} clock)", f"{m.rig_move_s:.1f}",
-                     planned, duration(m.rig_move_s)))  # fmt: skip
+        rows.append(_time_row(f"rig motion, all {m.legs} legs ({m.clock} clock)", m.rig_move_s,
+                              m.planned_move_s))  # fmt: skip
         if m.host_overhead_s is not None:
-            rows.append(("host overhead at the points", f"{m.host_overhead_s:.1f}", "-",
-                         duration(max(m.host_overhead_s, 0.0))))  # fmt: skip
+            rows.append(_time_row("host overhead at the points", m.host_overhead_s, None))
         note += (
             "; rig motion: every leg commanded (park and approach legs, interrupted and "
             "repeated attempts included) against the plan's whole route; host overhead: "
@@ -118,7 +126,7 @@ def timing_table(s: Summary) -> TextTable:
         )
         note += "".join(f"; {w}" for w in m.warnings)
     return TextTable(f"Times of the {t.points} accepted points",
-                     ("", "actual [s]", "planned [s]", "actual [h:min:s]"), rows, note)  # fmt: skip
+                     ("", "actual", "planned", "actual - planned"), rows, note)  # fmt: skip
 
 
 def all_tables(s: Summary) -> list[TextTable]:
