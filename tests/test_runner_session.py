@@ -90,6 +90,10 @@ def test_every_operator_answer_is_logged(tmp_path):
     raw = read_log(rig.log_path)
     assert [p["attempt"] for p in raw.decode("/cts/point")] == [1, 2, 1, 1]
     assert [p["note"] for p in raw.decode("/cts/point")][:2] == ["scripted r", "scripted a"]
+    # The skipped point was measured, but a skip has no measurement and no verdict.
+    skipped = raw.decode("/cts/point")[2]
+    assert (skipped["measured"], skipped["error"], skipped["in_tolerance"]) == (None, None, None)
+    assert raw.decode("/cts/point")[1]["in_tolerance"] is True
     # Nothing moved after the abort.
     assert moves(rig.log_path) == [("R1", 1), ("R1", 1), ("R1", 2), ("R1", 3)]
     assert events(rig.log_path)[-1][0] == "aborted"

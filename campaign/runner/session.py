@@ -432,7 +432,10 @@ class Session:
         tally: Tally | None = None,
     ) -> None:
         p = planned.point
-        error = None if result is None or result.error is None else result.error.as_json()
+        # A skipped point has no measurement to analyse and no verdict: null, never 0 or true
+        # (its samples stay on /cts/samples).
+        verdict = None if answer.decision is Decision.SKIPPED else result
+        error = None if verdict is None or verdict.error is None else verdict.error.as_json()
         moved = tally or Tally()
         self.log.write_durable(
             POINT,
@@ -441,9 +444,9 @@ class Session:
                 "attempt": attempt, "decision": answer.decision.value,
                 "mach": p.mach, "pressure_bar": p.pressure_bar, "theta_deg": p.theta_deg,
                 "commanded": _finite(commanded_of(planned).as_json()),
-                "measured": _measured(result),
+                "measured": _measured(verdict),
                 "error": error,
-                "in_tolerance": None if result is None else result.in_tolerance,
+                "in_tolerance": None if verdict is None else verdict.in_tolerance,
                 "note": answer.note, "operator": self.operator.name, "reason": planned.reason,
                 "move_s": moved.move_s,
                 "wall_s": moved.wall_s if result is None else result.wall_s,
