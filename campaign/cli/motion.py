@@ -4,6 +4,8 @@ sent and watched on the same live line as a campaign's legs."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Annotated
 
 import typer
@@ -101,20 +103,14 @@ def jog(
     as_json: JsonOption = False,
 ) -> None:
     """Move the movers by a relative amount along a path checked at the mounted theta."""
-    from campaign.runner.progress import Motion
-    from cts_core.motion import move_time_one_s
-
-    deltas = (dx, dyf, dym)
-    if not all(math.isfinite(v) for v in (*deltas, theta)):
+    if not all(math.isfinite(v) for v in (dx, dyf, dym, theta)):
         raise InvalidInput("refused, nothing moved: --dx, --dyf, --dym and --theta must be finite")
-    the_rig = open_rig(rig)
-    with connected(driver, the_rig, sim_firmware) as drv:
-        start_mm = _referenced(drv, reference).steps_mm(the_rig)
-        target_mm = (start_mm[0] + dx, start_mm[1] + dyf, start_mm[2] + dym)
-        check_path(the_rig, start_mm, target_mm, [theta])
-        planned_s = move_time_one_s(deltas, the_rig.speed_limits_mm_s, the_rig.accel_limits_mm_s2)
-        final = _move(drv, the_rig, target_mm, Motion("jog", target_mm, theta, planned_s))
-        print_status("Jogged", the_rig, final, as_json, theta)
+
+    def by_the_amount(start_mm: Movers3) -> Movers3:
+        return (start_mm[0] + dx, start_mm[1] + dyf, start_mm[2] + dym)
+
+    _checked_move(OperatorMove("jog", "Jogged", by_the_amount, [theta], theta),
+                  driver, open_rig(rig), sim_firmware, reference, as_json)  # fmt: skip
 
 
 def park(
@@ -134,29 +130,47 @@ def park(
     as_json: JsonOption = False,
 ) -> None:
     """Move to the rig's park position along a checked straight path, with progress."""
-    from campaign.runner.progress import Motion
-    from cts_core.motion import move_time_one_s
-
     if theta is not None and not math.isfinite(theta):
         raise InvalidInput("refused, nothing moved: --theta must be finite")
     the_rig = open_rig(rig)
     thetas = [theta] if theta is not None else _every_theta(the_rig)
-    with connected(driver, the_rig, sim_firmware) as drv:
-        start_mm = _referenced(drv, reference).steps_mm(the_rig)
-        target_mm = the_rig.park_mm
-        check_path(the_rig, start_mm, target_mm, thetas)
-        if theta is None:
-            output.message(
-                f"cts: path to park proven clear at every theta from {thetas[0]:g} to "
-                f"{thetas[-1]:g} deg ({_PARK_THETA_STEP_DEG:g}-degree steps and both ends)"
-            )
+    move = OperatorMove("park", "Parked", lambda _start: the_rig.park_mm, thetas, theta)
+    _checked_move(move, driver, the_rig, sim_firmware, reference, as_json)
+    if theta is None:
+        output.message(
+            f"cts: the path to park was proven clear at every theta from {thetas[0]:g} to "
+            f"{thetas[-1]:g} deg ({_PARK_THETA_STEP_DEG:g}-degree steps and both ends)"
+        )
+
+
+@dataclass(frozen=True)
+class OperatorMove:
+    """A move an operator asks for by hand: where to, and at which thetas to prove it."""
+
+    what: str  # the live line's name for it
+    title: str  # the status table's, after it
+    target_of: Callable[[Movers3], Movers3]  # from where the movers are
+    thetas_deg: list[float]  # the path must be clear at every one
+    theta_deg: float | None  # the theta given, for the pose shown (None: not given)
+
+
+def _checked_move(
+    move: OperatorMove, spec: str, rig: Rig, sim_firmware: bool, reference: bool, as_json: bool
+) -> None:
+    from campaign.runner.progress import Motion
+    from cts_core.motion import move_time_one_s
+
+    with connected(spec, rig, sim_firmware) as drv:
+        start_mm = _referenced(drv, reference).steps_mm(rig)
+        target_mm = move.target_of(start_mm)
+        check_path(rig, start_mm, target_mm, move.thetas_deg)
         deltas = (
             target_mm[0] - start_mm[0], target_mm[1] - start_mm[1], target_mm[2] - start_mm[2]
         )  # fmt: skip
-        planned_s = move_time_one_s(deltas, the_rig.speed_limits_mm_s, the_rig.accel_limits_mm_s2)
-        shown_theta = thetas[0] if theta is None else theta
-        final = _move(drv, the_rig, target_mm, Motion("park", target_mm, shown_theta, planned_s))
-        print_status("Parked", the_rig, final, as_json, theta)
+        planned_s = move_time_one_s(deltas, rig.speed_limits_mm_s, rig.accel_limits_mm_s2)
+        shown = move.thetas_deg[0] if move.theta_deg is None else move.theta_deg
+        final = _move(drv, rig, target_mm, Motion(move.what, target_mm, shown, planned_s))
+        print_status(move.title, rig, final, as_json, move.theta_deg)
 
 
 def _every_theta(rig: Rig) -> list[float]:
