@@ -29,13 +29,22 @@ class CtsGeometry:
     sting_sx_mm: float = 299.141
     sting_sy_mm: float = 332.0
     sting_tip_mm: float = 182.109
+    # The sting tip's mounting error: the angle really mounted is theta + this.
+    # Not in the paper (0 there); measured by `cts calibrate geometry`.
+    theta_offset_deg: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("support_length_mm", "sting_tip_mm"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite length, got {value!r}")
-        for name in ("p02_offset_x_mm", "p02_offset_y_mm", "sting_sx_mm", "sting_sy_mm"):
+        for name in (
+            "p02_offset_x_mm",
+            "p02_offset_y_mm",
+            "sting_sx_mm",
+            "sting_sy_mm",
+            "theta_offset_deg",
+        ):
             value = getattr(self, name)
             if not math.isfinite(value):
                 raise ValueError(f"{name} must be finite, got {value!r}")

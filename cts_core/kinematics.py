@@ -3,7 +3,8 @@
 Symbols follow the seed paper: dx, dyf, dym are the displacements of the X,
 fixed-Y and mobile-Y torpedoes (D_XT, D_YFT, D_YMT); theta is the sting tip
 angle; beta the support's angle, beta = asin((dym - dyf) / L) (eq. 17);
-alpha = theta - beta (eq. 33). With s = sin(beta), c = cos(beta) and
+alpha = theta - beta (eq. 33), where theta is the angle really mounted: the
+nominal one plus the geometry's `theta_offset_deg` (0 unless calibrated). With s = sin(beta), c = cos(beta) and
 h = L / 2 the node chain of eqs. 5-30, moved to the model frame, reduces to
 
     x = dx + (h - S_X) c + S_Y s - S_T cos(alpha) + (S_X + S_T - h)
@@ -177,7 +178,7 @@ def forward(
             raise KinematicsError(_reach_reason(dym - dyf, length))
         c = math.sqrt(1.0 - s * s)
         beta = math.asin(s)
-        th = theta * _DEG
+        th = (theta + g.theta_offset_deg) * _DEG
         st, ct = math.sin(th), math.cos(th)
     else:
         dx, dyf, dym, theta = np.broadcast_arrays(
@@ -193,7 +194,7 @@ def forward(
             raise KinematicsError(_reach_reason(float(shown), length), i)
         c = np.sqrt(1.0 - s * s)
         beta = np.arcsin(s)
-        th_rad = theta * _DEG
+        th_rad = (theta + g.theta_offset_deg) * _DEG
         st, ct = np.sin(th_rad), np.cos(th_rad)
     # alpha = theta - beta; the sum formulas avoid two more trig calls.
     cos_a = ct * c + st * s
@@ -203,7 +204,8 @@ def forward(
     y = 0.5 * (dyf + dym) - g.sting_sy_mm * c - g.sting_sx_mm * s
     y = y + g.sting_tip_mm * sin_a + g.model_origin_offset_y_mm
     beta_deg = beta * _RAD
-    return Pose(x_mm=x, y_mm=y, alpha_deg=theta - beta_deg, beta_deg=beta_deg)
+    alpha_deg = theta + g.theta_offset_deg - beta_deg
+    return Pose(x_mm=x, y_mm=y, alpha_deg=alpha_deg, beta_deg=beta_deg)
 
 
 def inverse(
@@ -232,20 +234,20 @@ def inverse(
     if scalars is not None:
         x, y, alpha, theta = scalars
         _require_finite_scalars(x_mm=x, y_mm=y, alpha_deg=alpha, theta_deg=theta)
-        a, th = alpha * _DEG, theta * _DEG
+        a, th = alpha * _DEG, (theta + g.theta_offset_deg) * _DEG
         sa, ca = math.sin(a), math.cos(a)
         st, ct = math.sin(th), math.cos(th)
-        if not abs(theta - alpha) < 90.0:
-            raise KinematicsError(_beta_reason(theta - alpha))
+        if not abs(theta + g.theta_offset_deg - alpha) < 90.0:
+            raise KinematicsError(_beta_reason(theta + g.theta_offset_deg - alpha))
     else:
         x, y, alpha, theta = np.broadcast_arrays(
             *(_asarray(v) for v in (x_mm, y_mm, alpha_deg, theta_deg))
         )
         _require_finite_arrays(x_mm=x, y_mm=y, alpha_deg=alpha, theta_deg=theta)
-        a_rad, th_rad = alpha * _DEG, theta * _DEG
+        a_rad, th_rad = alpha * _DEG, (theta + g.theta_offset_deg) * _DEG
         sa, ca = np.sin(a_rad), np.cos(a_rad)
         st, ct = np.sin(th_rad), np.cos(th_rad)
-        beta_deg = theta - alpha
+        beta_deg = theta + g.theta_offset_deg - alpha
         bad = ~(np.abs(beta_deg) < 90.0)
         if bad.any():
             i = _first_bad(bad)
@@ -258,7 +260,7 @@ def inverse(
     dym = dyf + g.support_length_mm * s
     dx = x + (g.sting_sx_mm - h) * c - g.sting_sy_mm * s + g.sting_tip_mm * ca
     dx = dx - g.model_origin_offset_x_mm
-    return Movers(dx_mm=dx, dyf_mm=dyf, dym_mm=dym, beta_deg=theta - alpha)
+    return Movers(dx_mm=dx, dyf_mm=dyf, dym_mm=dym, beta_deg=theta + g.theta_offset_deg - alpha)
 
 
 def nodes(
@@ -290,7 +292,7 @@ def nodes(
     p1_y = fixed_y + (mobile_y - fixed_y) / 2.0  # eq. 16
     p2_x = p1_x - g.sting_sx_mm * c + g.sting_sy_mm * s  # eq. 24
     p2_y = p1_y - g.sting_sy_mm * c - g.sting_sx_mm * s  # eq. 25
-    tip = beta - theta * _DEG
+    tip = beta - (theta + g.theta_offset_deg) * _DEG
     pm_x = p2_x - g.sting_tip_mm * np.cos(tip)  # eq. 28
     pm_y = p2_y - g.sting_tip_mm * np.sin(tip)  # eq. 29
     return Nodes(

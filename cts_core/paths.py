@@ -112,7 +112,7 @@ def speed_bound_mm(
     w = np.abs(d[:, 2] - d[:, 1]) / (g.support_length_mm * c_min)
     v1 = np.hypot(np.abs(d[:, 0]) + g.half_support_mm * s_max * w, np.abs(d[:, 1] + d[:, 2]) / 2)
     # Every moving point is p = P1 + R(beta) r, r = P2 offset + R(-theta)(tip + v).
-    th = np.radians(np.asarray(theta_deg, dtype=np.float64))
+    th = np.radians(np.asarray(theta_deg, dtype=np.float64) + g.theta_offset_deg)
     body = np.vstack(([0.0, 0.0], scene.store.vertices_mm))  # P_M, then the store
     bx = body[:, 0][None, :] - g.sting_tip_mm
     by = body[:, 1][None, :]

@@ -29,6 +29,10 @@ class GeometrySpec(Strict):
     sting_sx_mm: float
     sting_sy_mm: float
     sting_tip_mm: PositiveFloat
+    theta_offset_deg: float = Field(
+        default=0.0,
+        description="Sting tip mounting error: the angle mounted is theta + this (calibrated)",
+    )
 
 
 class PotSpec(Strict):

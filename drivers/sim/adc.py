@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,15 +24,27 @@ class AdcParams:
 class Adc:
     """Counts = clip(round(gain * ideal + offset + noise), 0, 2**bits - 1)."""
 
-    def __init__(self, calibration: PotCalibration, params: AdcParams, seed: int) -> None:
+    def __init__(
+        self,
+        calibration: PotCalibration,
+        params: AdcParams,
+        seed: int,
+        transfer: Callable[[float], float] | None = None,
+    ) -> None:
+        """`transfer`: the potentiometer's real counts for a position (a `SimTruth`'s),
+        instead of the rig file's calibration; gain and offset then still apply."""
         self.calibration = calibration
+        self.transfer = transfer
         self.params = params
         self._full_scale = (1 << calibration.adc_bits) - 1
         self._rng = np.random.default_rng(seed)
 
     def sample(self, position_mm: float) -> int:
         p = self.params
-        ideal = self.calibration.mm_to_counts(position_mm)
+        if self.transfer is not None:
+            ideal = self.transfer(position_mm)
+        else:
+            ideal = self.calibration.mm_to_counts(position_mm)
         value = p.gain * ideal + p.offset_counts
         if p.noise_counts_rms > 0:
             value += self._rng.normal(0.0, p.noise_counts_rms)

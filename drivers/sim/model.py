@@ -13,19 +13,20 @@ while its step count runs on, which is how the firmware detects the stall.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from cts_core.kinematics import Movers3
 from cts_core.motion import sync_profile
-from cts_core.rig import AXIS_NAMES, Rig
+from cts_core.rig import AXIS_NAMES, AxisConfig, Rig
 
 from ..status import SWITCH_NAMES, Fault, PotCounts, State, Switches
 from .adc import Adc, AdcParams
 from .clock import Clock
 from .faults import StallAt, SwitchAt
 from .timing import Timing
+from .truth import PotTransfer, SimTruth
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,9 @@ class SimParams:
     initial_mm: Movers3 = (0.0, 0.0, 0.0)  # carriages at power-up
     adc: AdcParams = field(default_factory=AdcParams)
     seed: int = 0
+    # How the rig really is where it differs from the rig file (drivers/sim/truth.py);
+    # None: exactly the rig file.
+    truth: SimTruth | None = None
 
 
 @dataclass
@@ -73,10 +77,15 @@ class RigModel:
         self.steps_per_mm = np.array([a.steps_per_mm for a in axes])
         self._vmax = np.array(rig.speed_limits_mm_s)
         self._amax = np.array(rig.accel_limits_mm_s2)
-        self._half_backlash = np.array([a.backlash_mm for a in axes]) / 2.0
+        truth = params.truth
+        backlash = [a.backlash_mm for a in axes] if truth is None else truth.true_backlash_mm(rig)
+        self._half_backlash = np.array(backlash) / 2.0
         self.switch_min_mm = np.array([a.stroke_mm.min for a in axes]) - params.switch_margin_mm
         self.switch_max_mm = np.array([a.stroke_mm.max for a in axes]) + params.switch_margin_mm
-        self._adcs = [Adc(a.pot, params.adc, seed=params.seed + i) for i, a in enumerate(axes)]
+        if truth is None:
+            self._adcs = [Adc(a.pot, params.adc, seed=params.seed + i) for i, a in enumerate(axes)]
+        else:
+            self._adcs = [_true_adc(truth, a, params, i) for i, a in enumerate(axes)]
         initial = np.array(params.initial_mm, dtype=np.float64)
         # At rest: step counts (whole), nut offsets, carriages.
         self._steps = np.zeros(3)
@@ -316,3 +325,21 @@ class RigModel:
     @property
     def moving(self) -> bool:
         return self._move is not None
+
+    def true_pose(self, theta_deg: float) -> tuple[float, float, float]:
+        """Where the model really is now (x_mm, y_mm, alpha_deg): the truth's kinematics of
+        the carriages, for tests that measure against the truth (the rig file's without one)."""
+        truth = self.params.truth or SimTruth()
+        pose = truth.pose(self.rig, self.carriage_mm(), theta_deg)
+        return float(pose.x_mm), float(pose.y_mm), float(pose.alpha_deg)
+
+
+def _true_adc(truth: SimTruth, axis: AxisConfig, params: SimParams, i: int) -> Adc:
+    pot = truth.pots[i]
+    adc = (
+        params.adc
+        if pot.noise_counts is None
+        else replace(params.adc, noise_counts_rms=pot.noise_counts)
+    )
+    transfer = PotTransfer(pot, axis.pot, (axis.stroke_mm.min, axis.stroke_mm.max))
+    return Adc(axis.pot, adc, seed=params.seed + i, transfer=transfer)
