@@ -158,6 +158,7 @@ COMMAND = Channel(
                     "backoff",
                     "detour",
                     "theta-change",
+                    "calibration",
                 ]
             },
             "seq": _INT,
@@ -244,6 +245,54 @@ POSE_TRANSFORM = Channel(
         ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"],
     ),
 )
+
+CALIBRATION_POINT = Channel(
+    "/cts/calibration/point",
+    "cts.CalibrationPoint",
+    _object(
+        "One settled position of a potentiometer calibration sweep",
+        {
+            "axis": {"enum": list(AXIS_NAMES)},
+            "index": _INT,
+            "direction": {"enum": [1, -1]},
+            "steps": _INT,
+            "position_mm": _NUMBER,
+            "counts_mean": _NUMBER,
+            "counts_std": _NUMBER,
+            "samples": _INT,
+        },
+        ["axis", "index", "direction", "steps", "position_mm", "counts_mean", "counts_std",
+         "samples"],
+    ),
+)  # fmt: skip
+
+CALIBRATION_FIT = Channel(
+    "/cts/calibration/fit",
+    "cts.CalibrationFit",
+    _object(
+        "One axis's fitted potentiometer calibration and backlash",
+        {
+            "axis": {"enum": list(AXIS_NAMES)},
+            "counts_at_zero": _NUMBER,
+            "counts_per_mm": _NUMBER,
+            "backlash_mm": _NUMBER,
+            "inl_max_mm": _NUMBER,
+            "inl_rms_mm": _NUMBER,
+            "noise_counts": _NUMBER,
+            "previous_counts_at_zero": _NUMBER,
+            "previous_counts_per_mm": _NUMBER,
+            "previous_backlash_mm": _NUMBER,
+            "clear_min_mm": _NUMBER,
+            "clear_max_mm": _NUMBER,
+            "accepted": {"type": "boolean"},
+            "reason": _TEXT,
+        },
+        ["axis", "counts_at_zero", "counts_per_mm", "backlash_mm", "inl_max_mm", "inl_rms_mm",
+         "noise_counts", "accepted"],
+    ),
+)  # fmt: skip
+
+CALIBRATION_CHANNELS = (CALIBRATION_POINT, CALIBRATION_FIT)
 
 ALL_CHANNELS = (POINT, SAMPLE, COMMAND, CONDITIONS, EVENT, FOXGLOVE_LOG, POSE_TRANSFORM)
 

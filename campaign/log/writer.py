@@ -51,7 +51,9 @@ class PartialLogExists(FileExistsError):
 class LogWriter:
     """Writes one campaign log. Use as a context manager: the log is finished on every exit."""
 
-    def __init__(self, path: Path, flush_interval_s: float = 1.0) -> None:
+    def __init__(
+        self, path: Path, flush_interval_s: float = 1.0, extra_channels: tuple[Channel, ...] = ()
+    ) -> None:
         self.path = path
         self.flush_interval_s = flush_interval_s
         if path.exists() or path.is_symlink():
@@ -72,7 +74,7 @@ class LogWriter:
         self._sequence = 0
         self._last_flush = time.monotonic()
         self._closed = False
-        for channel in ALL_CHANNELS:
+        for channel in (*ALL_CHANNELS, *extra_channels):  # extra: e.g. the calibration's
             self._register(channel)
         self.flush(durable=True)
 

@@ -326,6 +326,12 @@ class RigModel:
     def moving(self) -> bool:
         return self._move is not None
 
+    def nut_offset_mm(self) -> tuple[float, float, float]:
+        """Each nut's position minus its step count's (mm): the frame the step counts
+        were referenced in, relative to the carriages' own (for tests of the truth)."""
+        o = self._offset_mm
+        return float(o[0]), float(o[1]), float(o[2])
+
     def true_pose(self, theta_deg: float) -> tuple[float, float, float]:
         """Where the model really is now (x_mm, y_mm, alpha_deg): the truth's kinematics of
         the carriages, for tests that measure against the truth (the rig file's without one)."""

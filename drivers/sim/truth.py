@@ -36,19 +36,22 @@ class PotTruth:
 
     counts = counts_at_zero + offset_counts
              + counts_per_mm * (1 + gain_error) * mm
-             + inl_fraction * span_counts * P3(u)  (u: -1..1 over the stroke)
+             + inl_fraction * span_counts * shape(u)  (u: -1..1 over the stroke)
              + normal(0, noise_counts)
 
-    P3(u) = (5 u^3 - 3 u) / 2 is the cubic Legendre polynomial: |P3| <= 1 on the
-    stroke and orthogonal to a straight line there, so the INL does not change
-    which straight line fits best and `gain_error`, `offset_counts` stay the
-    truth a fit is measured against.
+    shape(u), |shape| <= 1, is the INL's form: with `inl_periods` 0 the cubic
+    Legendre polynomial P3(u) = (5 u^3 - 3 u) / 2, a bow over the whole stroke,
+    orthogonal to a straight line over the whole stroke (not over a part of
+    it); otherwise sin(pi * inl_periods * (u + 1)), a ripple of that many
+    periods (a wire-wound track's), which leaks little into a line fitted over
+    any long part of the stroke.
     """
 
     gain_error: float = 0.0  # fractional: 0.01 is 1 % more counts per mm
     offset_counts: float = 0.0
     inl_fraction: float = 0.0  # peak INL as a fraction of the stroke's span in counts
     noise_counts: float | None = None  # None: the ADC's own noise (AdcParams)
+    inl_periods: float = 0.0  # 0: a cubic bow; else a ripple of this many periods
 
     def calibration(self, file: PotCalibration) -> PotCalibration:
         """The straight line the potentiometer really follows."""
@@ -99,18 +102,24 @@ class PotTransfer:
         self.lo, self.hi = stroke
         span_counts = abs(file.counts_per_mm) * (self.hi - self.lo)
         self.inl_peak = truth.inl_fraction * span_counts
+        self.periods = truth.inl_periods
 
     def __call__(self, mm: float) -> float:
         counts = self.line.mm_to_counts(mm)
         if self.inl_peak:
             u = (2.0 * mm - self.lo - self.hi) / (self.hi - self.lo)
-            counts += self.inl_peak * (5.0 * u**3 - 3.0 * u) / 2.0
+            if self.periods:
+                counts += self.inl_peak * math.sin(math.pi * self.periods * (u + 1.0))
+            else:
+                counts += self.inl_peak * (5.0 * u**3 - 3.0 * u) / 2.0
         return counts
 
 
 def targets_example() -> SimTruth:
     """The truth the tests and docs use: the issue's targets (docs/calibration.md)."""
-    pot = PotTruth(gain_error=0.01, offset_counts=50.0, inl_fraction=0.0005, noise_counts=2.0)
+    pot = PotTruth(
+        gain_error=0.01, offset_counts=50.0, inl_fraction=0.0005, noise_counts=2.0, inl_periods=5.5
+    )
     return SimTruth(pots=(pot, pot, pot), backlash_mm=(0.03, 0.025, 0.035))
 
 
@@ -125,7 +134,7 @@ _GEOMETRY_ERRORS = (
     "sting_tip_mm",
     "theta_offset_deg",
 )
-_POT_KEYS = ("gain_error", "offset_counts", "inl_fraction", "noise_counts")
+_POT_KEYS = ("gain_error", "offset_counts", "inl_fraction", "noise_counts", "inl_periods")
 
 
 def _number(where: str, value: object) -> float:
