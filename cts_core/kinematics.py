@@ -4,7 +4,8 @@ Symbols follow the seed paper: dx, dyf, dym are the displacements of the X,
 fixed-Y and mobile-Y torpedoes (D_XT, D_YFT, D_YMT); theta is the sting tip
 angle; beta the support's angle, beta = asin((dym - dyf) / L) (eq. 17);
 alpha = theta - beta (eq. 33), where theta is the angle really mounted: the
-nominal one plus the geometry's `theta_offset_deg` (0 unless calibrated). With s = sin(beta), c = cos(beta) and
+nominal one plus the geometry's `theta_offset_deg` (0 unless calibrated). With
+s = sin(beta), c = cos(beta) and
 h = L / 2 the node chain of eqs. 5-30, moved to the model frame, reduces to
 
     x = dx + (h - S_X) c + S_Y s - S_T cos(alpha) + (S_X + S_T - h)

@@ -14,7 +14,8 @@ ROOMS = {  # within campaign: the rooms each room may import
     "log": set(),
     "runner": {"planning", "log"},
     "analysis": {"planning", "log"},
-    "cli": {"planning", "log", "runner", "analysis"},
+    "calibration": {"planning", "log"},
+    "cli": {"planning", "log", "runner", "analysis", "calibration"},
 }
 
 
@@ -57,7 +58,7 @@ def test_the_cli_loads_nothing_heavy_at_import():
     assert done.stdout.strip() == ""
 
 
-@pytest.mark.parametrize("room", ["planning", "runner", "log", "analysis"])
+@pytest.mark.parametrize("room", ["planning", "runner", "log", "analysis", "calibration"])
 def test_every_name_a_room_exposes_resolves_to_what_it_names(room):
     import importlib
     import types

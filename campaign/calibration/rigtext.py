@@ -28,8 +28,10 @@ class Change:
 
 def number(value: float) -> str:
     """A value as written in the file: as short as it stays exact to 1e-6 relative."""
+    if value == int(value) and abs(value) < 1e15:
+        return str(int(value))
     for digits in range(1, 17):
-        text = f"{value:.{digits}g}"
+        text = f"{value:.{digits}f}".rstrip("0")
         if abs(float(text) - value) <= 1e-9 * max(1.0, abs(value)):
             return text
     return repr(value)

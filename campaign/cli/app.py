@@ -12,7 +12,7 @@ from typing import Annotated
 import typer
 
 from campaign import __version__
-from campaign.cli import analyze, hardware, kinematics, matrix, run
+from campaign.cli import analyze, calibrate, hardware, kinematics, matrix, run
 
 HELP = "Control and data logging for wind-tunnel Captive Trajectory Systems."
 
@@ -53,4 +53,16 @@ def build_app() -> typer.Typer:
     )
     for name, function in commands:
         app.command(name)(function)
+    calibration = typer.Typer(
+        help="Measure what the rig file only assumes: potentiometers, backlash, geometry.",
+        no_args_is_help=True,
+        rich_markup_mode=None,
+    )
+    for name, function in (
+        ("pots", calibrate.pots),
+        ("geometry", calibrate.geometry),
+        ("plan-geometry", calibrate.plan_geometry),
+    ):
+        calibration.command(name)(function)
+    app.add_typer(calibration, name="calibrate")
     return app

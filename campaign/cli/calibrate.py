@@ -1,0 +1,202 @@
+"""`cts calibrate pots|geometry|plan-geometry`: measure what the rig file only assumes.
+
+The procedure, the plots and how to read the reports: docs/calibration.md.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from campaign import output
+from campaign.cli.options import DriverOption, JsonOption, RigOption
+from campaign.errors import InvalidInput
+
+
+class AxisChoice(StrEnum):
+    dx = "dx"
+    dyf = "dyf"
+    dym = "dym"
+    all = "all"
+
+
+class CriterionChoice(StrEnum):
+    I = "I"  # noqa: E741 (the design criterion's name)
+    D = "D"
+
+
+OutOption = Annotated[
+    Path | None, typer.Option("--out", help="Write the calibrated rig file here.")
+]
+
+
+def pots(
+    driver: DriverOption = "sim",
+    rig: RigOption = "ttp",
+    axis: Annotated[AxisChoice, typer.Option("--axis", help="The axis to sweep.")] = AxisChoice.all,
+    points: Annotated[int, typer.Option("--points", help="Positions per direction.")] = 11,
+    samples: Annotated[int, typer.Option("--samples", help="Samples at each position.")] = 20,
+    settle_s: Annotated[
+        float, typer.Option("--settle-s", help="Settling before sampling, s.")
+    ] = 0.5,
+    theta: Annotated[float, typer.Option("--theta", help="Sting tip mounted, deg.")] = 0.0,
+    end_margin_mm: Annotated[
+        float, typer.Option("--end-margin-mm", help="Kept clear of each stroke end, mm.")
+    ] = 5.0,
+    max_rms_mm: Annotated[
+        float, typer.Option("--max-rms-mm", help="Refuse a fit whose residual RMS is above.")
+    ] = 0.2,
+    out: OutOption = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Residuals PNG.")] = None,
+    log: Annotated[Path | None, typer.Option("--log", help="The procedure's MCAP log.")] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Write the rig file even if a fit is refused.")
+    ] = False,
+    sim_truth: Annotated[
+        Path | None,
+        typer.Option("--sim-truth", help="Simulator only: how the simulated rig really is (YAML)."),
+    ] = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Calibrate the potentiometers and measure the backlash against the step counts."""
+    from campaign.calibration import PotsRequest, calibrate_pots
+    from campaign.calibration.pots import report_rows
+    from campaign.cli.common import open_rig
+
+    the_rig = open_rig(rig)
+    truth = None
+    if sim_truth is not None:
+        from drivers.sim.truth import load_truth
+        from schemas.source import SourceError
+
+        try:
+            truth = load_truth(sim_truth, the_rig)
+        except (SourceError, ValueError, OSError) as exc:
+            raise InvalidInput(f"{sim_truth}: {exc}") from None
+    request = PotsRequest(
+        rig=rig,
+        driver=driver,
+        axes=("dx", "dyf", "dym") if axis is AxisChoice.all else (axis.value,),
+        points=points,
+        samples=samples,
+        settle_s=settle_s,
+        theta_deg=theta,
+        end_margin_mm=end_margin_mm,
+        max_rms_mm=max_rms_mm,
+        force=force,
+        out=out,
+        plot=plot,
+        log=log,
+        truth=truth,
+    )
+    result = calibrate_pots(request)
+    if as_json:
+        output.print_json(
+            {
+                "axes": {
+                    s.axis: {
+                        "clear_mm": list(s.clear_mm),
+                        "accepted": s.accepted,
+                        "problems": s.problems,
+                        **(
+                            {}
+                            if s.fit is None
+                            else {
+                                "counts_at_zero": s.fit.counts_at_zero,
+                                "counts_per_mm": s.fit.counts_per_mm,
+                                "backlash_mm": s.fit.backlash_mm,
+                                "inl_max_mm": s.fit.inl_max_mm,
+                                "inl_rms_mm": s.fit.inl_rms_mm,
+                                "noise_counts": s.fit.noise_counts,
+                            }
+                        ),
+                    }
+                    for s in result.sweeps
+                },
+                "rig_file": None if result.written is None else str(result.written),
+                "plot": None if result.plot is None else str(result.plot),
+                "log": str(result.log),
+            }
+        )
+    else:
+        for sweep in result.sweeps:
+            title = f"Potentiometer {sweep.axis} on rig '{the_rig.name}'"
+            output.stdout.print(output.key_value_table(title, report_rows(sweep, the_rig)))
+    written = f"rig file {result.written}, " if result.written else "no rig file (no --out), "
+    output.message(f"cts: {written}plot {result.plot}, log {result.log}")
+
+
+def geometry(
+    measurements: Annotated[
+        Path, typer.Argument(help="CSV: dx_mm,dyf_mm,dym_mm,theta_deg,x_mm,y_mm,alpha_deg.")
+    ],
+    rig: RigOption = "ttp",
+    out: OutOption = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Residuals PNG.")] = None,
+    sigma_mm: Annotated[
+        float, typer.Option("--sigma-mm", help="The instrument's position noise, mm.")
+    ] = 0.02,
+    sigma_deg: Annotated[
+        float, typer.Option("--sigma-deg", help="The instrument's angle noise, deg.")
+    ] = 0.005,
+    as_json: JsonOption = False,
+) -> None:
+    """Fit the rig's kinematic geometry to externally measured poses."""
+    from campaign.calibration import GeometryRequest, calibrate_geometry
+    from campaign.calibration.geometry import geometry_report
+    from cts_core.calibration import PARAM_NAMES
+
+    if not (sigma_mm > 0 and sigma_deg > 0):
+        raise InvalidInput("--sigma-mm and --sigma-deg must be positive")
+    request = GeometryRequest(measurements, rig, out, plot, (sigma_mm, sigma_mm, sigma_deg))
+    result = calibrate_geometry(request)
+    fit = result.fit
+    if as_json:
+        output.print_json(
+            {
+                "rank": fit.identifiability.rank,
+                "held": [PARAM_NAMES[k] for k in fit.identifiability.held],
+                "not_identifiable": fit.identifiability.describe(),
+                "params": {n: float(v) for n, v in zip(PARAM_NAMES, fit.params, strict=True)},
+                "standard_error": {
+                    n: (None if v != v else float(v))
+                    for n, v in zip(PARAM_NAMES, fit.standard_error, strict=True)
+                },
+                "data_rms_before": list(result.data_rms_before),
+                "data_rms_after": list(result.data_rms_after),
+                "workspace_change": list(result.workspace_change),
+                "workspace_sigma": list(result.workspace_sigma),
+                "rig_file": None if result.written is None else str(result.written),
+                "plot": str(result.plot),
+            }
+        )
+    else:
+        output.stdout.print(output.key_value_table("Geometry fit", geometry_report(result)))
+    written = f"rig file {result.written}, " if result.written else "no rig file (no --out), "
+    output.message(f"cts: {written}plot {result.plot}")
+
+
+def plan_geometry(
+    rig: RigOption = "ttp",
+    count: Annotated[int, typer.Option("--count", help="Poses to measure.")] = 30,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Write the run matrix here (else stdout).")
+    ] = None,
+    criterion: Annotated[
+        CriterionChoice,
+        typer.Option("--criterion", help="I: least pose variance over the workspace; D: det."),
+    ] = CriterionChoice.I,
+) -> None:
+    """Propose the mover positions to measure for `cts calibrate geometry` (a run matrix)."""
+    from campaign.calibration import PlanRequest, plan_geometry
+    from campaign.calibration.geometry import print_plan
+
+    if count < 1:
+        raise InvalidInput("--count must be positive")
+    result = plan_geometry(PlanRequest(rig=rig, count=count, out=out, criterion=criterion.value))
+    if out is None:
+        output.stdout.print(result.matrix_text, end="", markup=False, highlight=False)
+    print_plan(result)
