@@ -251,7 +251,9 @@ def identifiability(
         held.append(free[int(order[0])])
         free.remove(free[int(order[0])])
     scaled_all = j[:, free] / np.linalg.norm(j[:, free], axis=0) if free else j[:, :0]
-    sv_all = np.linalg.svd(scaled_all, compute_uv=False) if free else np.zeros(0)
+    sv_all: FloatArray = (
+        np.linalg.svd(scaled_all, compute_uv=False) if free else np.zeros(0)
+    ).astype(np.float64)
     return Identifiability(
         rank=len(free),
         singular_values=sv_all,
@@ -376,7 +378,8 @@ def optimal_design(
             sign, value = np.linalg.slogdet(infos + ridge)
             return np.where(sign > 0, value, -np.inf)
         inv = np.linalg.inv(infos + ridge)
-        return -np.einsum("ij,...ji->...", a_mean, inv)
+        trace: FloatArray = -np.einsum("ij,...ji->...", a_mean, inv)
+        return trace
 
     chosen: list[int] = []
     total = ridge.copy()

@@ -171,7 +171,7 @@ def test_a_gain_far_off_is_refused_without_force(tmp_path, monkeypatch):
 
     pot = PotTruth(gain_error=0.08, noise_counts=1.0)
     truth = SimTruth(pots=(pot, pot, pot))
-    with pytest.raises(SafetyRefusal, match="gain .* off the rig file"):
+    with pytest.raises(SafetyRefusal, match=r"gain .* off the rig file"):
         _run_pots(tmp_path, truth, ("dyf",), monkeypatch, end_margin_mm=12.0)
     assert not (tmp_path / "cal.yaml").exists()
 

@@ -135,7 +135,11 @@ class _Mover:
         target = movers_to_steps(target_mm, self.rig.steps_per_mm)
         start_steps = (start.dx_steps, start.dyf_steps, start.dym_steps)
         target_steps = (target.dx_steps, target.dyf_steps, target.dym_steps)
-        delta = tuple(b - a for a, b in zip(start_mm, target_mm, strict=True))
+        delta = (
+            target_mm[0] - start_mm[0],
+            target_mm[1] - start_mm[1],
+            target_mm[2] - start_mm[2],
+        )
         expected = move_time_one_s(delta, self.rig.speed_limits_mm_s, self.rig.accel_limits_mm_s2)
         t0 = self.driver.now_s()
         operation = self.driver.move_to(target)

@@ -85,7 +85,7 @@ def apply_changes(text: str, changes: list[Change], stamp: str) -> tuple[str, di
     previous: dict[str, str] = {}
     for change in changes:
         paths = _paths(lines)
-        where = None
+        where: tuple[int, re.Match[str] | None, str | None] | None = None
         for i, (path, m) in enumerate(paths):
             if path == change.path:
                 where = (i, m, None)

@@ -7,6 +7,7 @@ pandas, matplotlib or the drivers.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Annotated
 
 import typer
@@ -58,11 +59,12 @@ def build_app() -> typer.Typer:
         no_args_is_help=True,
         rich_markup_mode=None,
     )
-    for name, function in (
+    calibrate_commands: tuple[tuple[str, Callable[..., None]], ...] = (
         ("pots", calibrate.pots),
         ("geometry", calibrate.geometry),
         ("plan-geometry", calibrate.plan_geometry),
-    ):
+    )
+    for name, function in calibrate_commands:
         calibration.command(name)(function)
     app.add_typer(calibration, name="calibrate")
     return app

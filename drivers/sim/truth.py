@@ -171,7 +171,7 @@ def truth_from_doc(doc: object, rig: Rig) -> SimTruth:
         for source in ("all", axis):
             entry = _keys(f"truth.pots.{source}", pots_doc.get(source), _POT_KEYS)
             values |= {k: _number(f"truth.pots.{source}.{k}", v) for k, v in entry.items()}
-        pots.append(PotTruth(**values))  # type: ignore[arg-type]
+        pots.append(PotTruth(**values))
 
     def movers(name: str) -> Movers3 | None:
         if top.get(name) is None:
