@@ -58,6 +58,8 @@ def draw_geometry_residuals(
         ax.axhline(0.0, color="0.4", lw=0.8)
         ax.set_ylabel(f"residual {unit}")
         ax.set_yscale("symlog", linthresh=0.01 if k < 2 else 0.002)
+        top = 1.5 * float(max(np.abs(before[:, k]).max(), np.abs(after[:, k]).max(), 1e-3))
+        ax.set_ylim(-top, top)
         ax.grid(True, lw=0.3)
     axes[0].legend(fontsize=7)
     axes[0].set_title("measured minus model pose per measurement", fontsize=9)
