@@ -7,12 +7,13 @@ pandas, matplotlib or the drivers.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Annotated
 
 import typer
 
 from campaign import __version__
-from campaign.cli import analyze, hardware, kinematics, matrix, motion, run
+from campaign.cli import analyze, calibrate, hardware, kinematics, matrix, motion, run
 
 HELP = "Control and data logging for wind-tunnel Captive Trajectory Systems."
 
@@ -54,4 +55,17 @@ def build_app() -> typer.Typer:
     )
     for name, function in commands:
         app.command(name)(function)
+    calibration = typer.Typer(
+        help="Measure what the rig file only assumes: potentiometers, backlash, geometry.",
+        no_args_is_help=True,
+        rich_markup_mode=None,
+    )
+    calibrate_commands: tuple[tuple[str, Callable[..., None]], ...] = (
+        ("pots", calibrate.pots),
+        ("geometry", calibrate.geometry),
+        ("plan-geometry", calibrate.plan_geometry),
+    )
+    for name, function in calibrate_commands:
+        calibration.command(name)(function)
+    app.add_typer(calibration, name="calibrate")
     return app
