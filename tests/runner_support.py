@@ -63,6 +63,10 @@ class ScriptedOperator:
         self.asked.append(instruction)
         return True
 
+    def permit(self, action, situation: str) -> bool:
+        self.asked.append(f"{action}: {situation}")
+        return True
+
     def review(self, result) -> Answer:
         code = self.reviews.pop(0) if self.reviews else "a"
         decision = {"a": Decision.ACCEPTED, "r": Decision.REPEATED, "s": Decision.SKIPPED,

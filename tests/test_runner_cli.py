@@ -125,7 +125,7 @@ def test_resume_runs_only_what_is_left_and_names_the_earlier_log(tmp_path, capsy
     matrix = write_matrix(tmp_path)
     first = tmp_path / "first.mcap"
     # A first session that the operator aborted at the third point.
-    stdin = "y\n" + "\n" + "a\n" + "s\n" + "b\n"  # home? conditions, then three points
+    stdin = "home\n" + "go\n" + "a\n" + "s\n" + "b\n"  # home, conditions, then three points
     proc = subprocess.run(
         [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf", "--log", str(first),
          "--operator", "alice"],

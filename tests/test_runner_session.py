@@ -122,7 +122,19 @@ def test_stall_then_retry_completes_the_campaign(tmp_path):
     assert not outcome.aborted and outcome.accepted == POINTS
     assert decisions(rig.log_path)[:2] == [("R1", 1, "repeated"), ("R1", 1, "accepted")]
     assert any("Stall" in q for q in operator.asked)
-    assert ("home", "referencing again after the fault") in events(rig.log_path)
+    # The stall faulted the CTS: reset and homed again, each asked and logged.
+    assert [q for q in operator.asked if q.startswith(("reset", "home"))] == [
+        "home: The movers are not referenced.",
+        "reset: The CTS reports FAULT (STALL).",
+        "home: The movers are not referenced.",
+    ]
+    assert [e for e in events(rig.log_path) if e[0] in ("reset", "home")] == [
+        ("home", "referencing the movers on the potentiometers before the campaign "
+                 "(decided by script)"),
+        ("reset", "resetting the CTS from FAULT (STALL) after the fault (decided by script)"),
+        ("home", "referencing the movers on the potentiometers again after the fault "
+                 "(decided by script)"),
+    ]  # fmt: skip
 
 
 def test_limit_switch_then_skip_goes_on_from_where_it_stopped(tmp_path):

@@ -1,5 +1,6 @@
 """A scripted operator at a real terminal (a pseudo-terminal) answers every prompt of `cts run`."""
 
+import io
 import os
 import pty
 import select
@@ -7,9 +8,11 @@ import subprocess
 import sys
 import time
 
+import pytest
 from runner_support import write_matrix
 
 from campaign.log.reader import read_log
+from campaign.runner.operator import Action, TerminalOperator
 
 
 class Terminal:
@@ -56,10 +59,10 @@ def test_operator_answers_every_prompt_on_a_terminal(tmp_path):
          "--operator", "alice"],
         cwd=tmp_path,
     )  # fmt: skip
-    term.expect("Home them now? [y/n]")
-    term.send("y")
-    term.expect("Press Enter when done")  # R1: mount theta 0, set Mach 0.8
-    term.send("")
+    term.expect("Type 'home' to reference them, or 'abort':")
+    term.send("home")
+    term.expect("Type 'go' when done, or 'abort':")  # R1: mount theta 0, set Mach 0.8
+    term.send("go")
     term.expect("[a]ccept (Enter), [r]epeat, [s]kip, [n]ote, a[b]ort?")  # R1 point 1
     term.send("n")
     term.expect("note:")
@@ -76,7 +79,8 @@ def test_operator_answers_every_prompt_on_a_terminal(tmp_path):
     term.expect("'maybe' is not one of a, r, s, n, b")
     term.send("s")
     term.expect("Stop the tunnel and change the sting tip at theta = 4 deg")
-    term.send("")
+    term.expect("Type 'go' when done")
+    term.send("go")
     term.expect("a[b]ort?")  # R2 point 1
     term.send("b")
     assert term.wait() == 1
@@ -94,3 +98,74 @@ def test_operator_answers_every_prompt_on_a_terminal(tmp_path):
         ("R2", 4.0, "alice"),
     ]
     assert read_log(log).complete
+
+
+def test_typed_ahead_input_never_answers_the_next_conditions_prompt(tmp_path):
+    """A double Enter (and even a 'go' typed ahead) at run R1's last accept prompt must not
+    set run R2's tunnel: it is thrown away before R2's prompt; a bare Enter asks again."""
+    matrix = write_matrix(tmp_path)
+    log = tmp_path / "session.mcap"
+    term = Terminal(
+        [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf", "--log", str(log),
+         "--operator", "bob"],
+        cwd=tmp_path,
+    )  # fmt: skip
+    term.expect("Type 'home' to reference them, or 'abort':")
+    term.send("")  # a bare Enter homes nothing
+    term.expect("type 'home' to go on, or 'abort'")
+    term.send("y")  # nor does the old yes
+    term.expect("type 'home' to go on, or 'abort'")
+    term.send("home")
+    term.expect("Type 'go' when done, or 'abort':")  # R1
+    term.send("")  # a bare Enter sets no tunnel
+    term.expect("type 'go' to go on, or 'abort'")
+    term.send("go")
+    for _ in range(2):  # R1 points 1 and 2
+        term.expect("a[b]ort?")
+        term.send("a")
+    term.expect("a[b]ort?")  # R1 point 3, the last of the run
+    os.write(term.master, b"\n\ngo\n")  # accept, then keys that ran ahead of the screen
+    term.expect("Stop the tunnel and change the sting tip at theta = 4 deg")
+    term.expect("Type 'go' when done, or 'abort':")  # R2: still waiting for a person
+    term.send("abort")
+    assert term.wait() == 1
+
+    raw = read_log(log)
+    assert [(c["run"], c["operator"]) for c in raw.decode("/cts/conditions")] == [("R1", "bob")]
+    assert [(p["run"], p["index"], p["decision"]) for p in raw.decode("/cts/point")] == [
+        ("R1", 1, "accepted"), ("R1", 2, "accepted"), ("R1", 3, "accepted"),
+    ]  # fmt: skip
+    # Nothing moved for R2: the last leg is the park leg before its sting change.
+    commands = raw.decode("/cts/command")
+    assert not [c for c in commands if c["run"] == "R2"]
+    assert commands[-1]["purpose"] == "theta-change"
+    assert [e["kind"] for e in raw.decode("/cts/event")][-1] == "aborted"
+
+
+def operator_typing(text):
+    out = io.StringIO()
+    return TerminalOperator("carol", stdin=io.StringIO(text), stdout=out), out
+
+
+@pytest.mark.parametrize(
+    ("action", "typed", "granted", "asked"),
+    [
+        (Action.RESET, "\ny\nyes\nreset\n", True, 4),
+        (Action.RESET, "\nRESET\n", True, 2),
+        (Action.HOME, "\nreset\nhome\n", True, 3),
+        (Action.RESET, "\n\nabort\n", False, 3),
+        (Action.HOME, "\n", False, 2),  # then end of input: nobody is there
+    ],
+)
+def test_reset_and_home_take_the_word_itself(action, typed, granted, asked):
+    operator, out = operator_typing(typed)
+    assert operator.permit(action, "The CTS reports ESTOP (ESTOP).") is granted
+    assert out.getvalue().count(f"Type '{action}'") == asked
+
+
+def test_the_tunnel_is_set_on_go_only():
+    operator, out = operator_typing("\nok\ngo\n")
+    assert operator.set_conditions("Run R1: Set the tunnel to Mach 0.8 at 1 bar.") is True
+    assert out.getvalue().count("Type 'go' when done") == 3
+    operator, _ = operator_typing("\n")
+    assert operator.set_conditions("Run R1: ...") is False  # end of input: abort

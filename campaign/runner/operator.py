@@ -2,11 +2,18 @@
 
 `TerminalOperator` asks a person at the terminal; `AutoOperator` (`--yes`)
 answers for scripted and simulated runs. The runner logs every answer.
+
+What precedes motion under new conditions (the tunnel set, the sting changed, a
+fault reset, the movers homed) takes a typed word, never a bare Enter, and
+whatever was typed before a question was on the screen is thrown away: a key
+pressed twice at one prompt must not answer the next one.
 """
 
 from __future__ import annotations
 
+import io
 import sys
+import termios
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Protocol, TextIO
@@ -31,6 +38,19 @@ class Recovery(StrEnum):
     ABORT = "abort"
 
 
+class Action(StrEnum):
+    """What the runner does to the rig only on a person's deliberate word (the word itself)."""
+
+    RESET = "reset"  # clear a fault or an e-stop
+    HOME = "home"  # reference the movers on the potentiometers
+
+
+_ACTION_PROMPT = {
+    Action.RESET: "Type 'reset' to reset it, or 'abort': ",
+    Action.HOME: "Type 'home' to reference them, or 'abort': ",
+}
+
+
 @dataclass(frozen=True)
 class Answer:
     decision: Decision
@@ -42,11 +62,15 @@ class Operator(Protocol):
     interactive: bool  # a person answers: the runner writes everything out before asking
 
     def confirm(self, question: str) -> bool:
-        """A yes/no question (home the rig? resume with a changed matrix?)."""
+        """A yes/no question (resume with a changed matrix?)."""
         ...
 
     def set_conditions(self, instruction: str) -> bool:
         """Ask for tunnel conditions or a sting change; False means abort."""
+        ...
+
+    def permit(self, action: Action, situation: str) -> bool:
+        """Whether the runner may reset the CTS or home the movers now; False means abort."""
         ...
 
     def review(self, result: PointResult) -> Answer:
@@ -74,6 +98,9 @@ class AutoOperator:
     def set_conditions(self, instruction: str) -> bool:
         return True
 
+    def permit(self, action: Action, situation: str) -> bool:
+        return True
+
     def review(self, result: PointResult) -> Answer:
         if result.in_tolerance:
             return Answer(Decision.ACCEPTED)
@@ -96,12 +123,40 @@ class TerminalOperator:
         self.stdout = stdout or sys.stdout
 
     def _ask(self, prompt: str) -> str | None:
+        self._discard_typed_ahead()
         self.stdout.write(prompt)
         self.stdout.flush()
+        # On a terminal (canonical mode) one read returns one line, so nothing typed
+        # after it waits in Python's buffer: the next _ask's flush reaches all of it.
         line = self.stdin.readline()
         if not line:  # end of input: nobody is there to answer
             return None
         return line.strip()
+
+    def _discard_typed_ahead(self) -> None:
+        """Throw away what was typed before this question was on the screen: it answered
+        an earlier one (a double Enter) or nothing at all. Piped input is a script: kept."""
+        try:
+            if not self.stdin.isatty():
+                return
+            fd = self.stdin.fileno()
+        except (AttributeError, ValueError, OSError, io.UnsupportedOperation):
+            return
+        termios.tcflush(fd, termios.TCIFLUSH)
+
+    def _word(self, prompt: str, word: str) -> bool:
+        """True once the operator types `word`; 'abort' or end of input is False. A bare
+        Enter, or anything else, asks again: it is too easily pressed by mistake."""
+        while True:
+            answer = self._ask(prompt)
+            if answer is None:
+                return False
+            choice = answer.lower()
+            if choice == word:
+                return True
+            if choice in ("abort", "q"):
+                return False
+            self.stdout.write(f"  type '{word}' to go on, or 'abort'\n")
 
     def confirm(self, question: str) -> bool:
         while True:
@@ -115,8 +170,10 @@ class TerminalOperator:
 
     def set_conditions(self, instruction: str) -> bool:
         # The instruction itself is already on the screen (the runner shows it).
-        answer = self._ask("  Press Enter when done, or type 'abort': ")
-        return answer is not None and answer.lower() not in ("abort", "q")
+        return self._word("  Type 'go' when done, or 'abort': ", "go")
+
+    def permit(self, action: Action, situation: str) -> bool:
+        return self._word(f"{situation} {_ACTION_PROMPT[action]}", action.value)
 
     def review(self, result: PointResult) -> Answer:
         note = ""

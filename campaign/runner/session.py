@@ -36,11 +36,11 @@ from campaign.planning import (
 from campaign.runner.display import Display
 from campaign.runner.execute import Attempt, Executor, Tally
 from campaign.runner.measurement import PointResult, commanded_of, evaluate
-from campaign.runner.operator import Answer, Decision, Operator, Recovery
+from campaign.runner.operator import Action, Answer, Decision, Operator, Recovery
 from cts_core.gate import MoveGate
 from drivers.base import Driver
 from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
-from drivers.status import State
+from drivers.status import State, Status
 from drivers.timeouts import HOME_TIMEOUT_S
 
 _UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed)
@@ -171,15 +171,9 @@ class Session:
     def _prepare(self) -> None:
         status = self.driver.status()
         if status.state in (State.FAULT, State.ESTOP):
-            if not self.operator.confirm(f"The CTS reports {status.fault.name}. Reset it?"):
-                raise Aborted(f"the CTS is in {status.state.name} and was not reset")
-            self.driver.reset_fault()
-            status = self.driver.status()
+            status = self._reset(status, "before the campaign")
         if status.state is State.UNREFERENCED:
-            if not self.operator.confirm("The movers are not referenced. Home them now?"):
-                raise Aborted("the movers are not referenced")
-            self.log.event("home", "referencing the movers on the potentiometers")
-            self.driver.home().wait(timeout_s=HOME_TIMEOUT_S)
+            self._home("before the campaign")
 
     def _skip_refused(self) -> None:
         """Points the plan refused (only with --skip-unsafe): logged as skipped, never moved to."""
@@ -399,8 +393,8 @@ class Session:
         choice = self.operator.recover(problem)
         if choice is Recovery.ABORT:
             answer = Answer(Decision.ABORTED, problem)
-        elif not self._recover_driver():
-            answer = Answer(Decision.ABORTED, f"{problem} The CTS could not be reset.")
+        elif failed := self._recover_driver():
+            answer = Answer(Decision.ABORTED, f"{problem} {failed}")
         elif choice is Recovery.RETRY:
             answer = Answer(Decision.REPEATED, f"retried after: {problem}")
         else:
@@ -474,18 +468,56 @@ class Session:
             except DriverError:
                 pass
 
-    def _recover_driver(self) -> bool:
-        """Clear the fault (and the host's latch) and reference again if the rig lost it."""
+    def _recover_driver(self) -> str:
+        """Clear the fault (and the host's latch) and reference again if the rig lost it,
+        each on the operator's word; '' once done, else why the CTS is not recovered."""
         self.executor.forget_position()
         try:
-            status = self.driver.reset_fault()
+            status = self.driver.status()
+            if status.state in (State.FAULT, State.ESTOP):
+                status = self._reset(status, "after the fault")
+            else:  # a controlled stop: only the host's latch, if any, to clear
+                self.log.event("reset", f"clearing the host's latch ({self._decided()})")
+                status = self.driver.reset_fault()
             if status.state is State.UNREFERENCED:
-                self.log.event("home", "referencing again after the fault")
-                self.driver.home().wait(timeout_s=HOME_TIMEOUT_S)
-            return True
+                self._home("again after the fault")
+            return ""
+        except Aborted as exc:
+            return f"{exc}."
         except DriverError as exc:
             self.log.event("fault", f"reset failed: {exc}", "error")
-            return False
+            return "The CTS could not be reset."
+
+    def _reset(self, status: Status, when: str) -> Status:
+        """Reset a fault or an e-stop on the operator's deliberate word, logged first with
+        who decided it (the log holds the decision even if the reset fails)."""
+        what = f"{status.state.name} ({status.fault.name})"
+        if not self.operator.permit(Action.RESET, f"The CTS reports {what}."):
+            raise Aborted(self._refusal(f"the CTS is in {what} and was not reset", Action.RESET))
+        self.log.event("reset", f"resetting the CTS from {what} {when} ({self._decided()})")
+        return self.driver.reset_fault()
+
+    def _home(self, when: str) -> None:
+        """Reference the movers on the operator's deliberate word, logged with who decided."""
+        if not self.operator.permit(Action.HOME, "The movers are not referenced."):
+            raise Aborted(self._refusal("the movers are not referenced", Action.HOME))
+        self.log.event(
+            "home", f"referencing the movers on the potentiometers {when} ({self._decided()})"
+        )
+        self.driver.home().wait(timeout_s=HOME_TIMEOUT_S)
+
+    def _decided(self) -> str:
+        return f"decided by {self.operator.name}"
+
+    def _refusal(self, what: str, action: Action) -> str:
+        """Why the session stops; under --yes, also how a person does what it would not."""
+        if self.operator.interactive:
+            return what
+        how = {
+            Action.RESET: "reset it at the terminal: cts run without --yes, and type 'reset'",
+            Action.HOME: "home them with cts home, or cts run without --yes and type 'home'",
+        }[action]
+        return f"{what}: --yes never does that without a person; {how}"
 
 
 def _key(planned: PlannedPoint) -> tuple[str, int]:
