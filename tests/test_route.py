@@ -418,7 +418,7 @@ def test_after_a_resume_the_banner_counts_only_what_is_left_and_it_is_what_happe
         run_campaign(RunRequest(matrix, None, "sim:inf", first,
                                 ScriptedOperator(reviews=["a", "a", "b"]), yes=True))  # fmt: skip
     capsys.readouterr()
-    run_campaign(RunRequest(matrix, None, "sim:inf", second, AutoOperator(), yes=True,
+    run_campaign(RunRequest(matrix, None, "sim:inf", second, AutoOperator(simulator=True), yes=True,
                             resume=first))  # fmt: skip
     out = capsys.readouterr().out
     banner = next(line for line in out.splitlines() if "to go;" in line)

@@ -116,8 +116,9 @@ def test_never_overwrites_a_log(tmp_path, capsys):
 def test_bad_driver(tmp_path, capsys, driver, code, text):
     matrix = write_matrix(tmp_path)
     got, _, err = run_cli(
-        capsys, "run", str(matrix), "--driver", driver, "--yes", "--log", str(tmp_path / "l.mcap")
-    )
+        capsys, "run", str(matrix), "--driver", driver, "--yes", "--yes-on-real-hardware",
+        "--log", str(tmp_path / "l.mcap"),
+    )  # fmt: skip
     assert got == code and text in err and "Traceback" not in err
 
 

@@ -38,7 +38,7 @@ def events(path):
 
 def test_whole_campaign_accepted_within_tolerance(tmp_path):
     rig = sim_session(tmp_path)
-    outcome = rig.run(AutoOperator())
+    outcome = rig.run(AutoOperator(simulator=True))
     assert not outcome.aborted and outcome.accepted == POINTS
     raw = read_log(rig.log_path)
     points = raw.decode("/cts/point")
@@ -106,7 +106,7 @@ def test_every_operator_answer_is_logged(tmp_path):
 def test_motion_faults_stop_log_and_abort_under_yes(tmp_path, fault, error):
     rig = sim_session(tmp_path)
     rig.driver.link.device.model.inject(fault)
-    outcome = rig.run(AutoOperator())
+    outcome = rig.run(AutoOperator(simulator=True))
     assert outcome.aborted and outcome.accepted == 0
     assert decisions(rig.log_path) == [("R1", 1, "aborted")]
     assert moves(rig.log_path) == [("R1", 1)]  # no further motion command

@@ -30,7 +30,11 @@ def run(
     ] = None,
     yes: Annotated[
         bool,
-        typer.Option("--yes", help="Accept every point automatically (simulation, scripted runs)."),
+        typer.Option(
+            "--yes",
+            help="Accept every point automatically (simulation, scripted runs; a serial or "
+            "CAN rig also needs --yes-on-real-hardware).",
+        ),
     ] = False,
     resume: Annotated[
         Path | None, typer.Option("--resume", help="Continue the campaign of this earlier log.")
@@ -49,6 +53,15 @@ def run(
     ] = 50.0,
     approach: ApproachOption = ApproachChoice.positive,
     sim_firmware: SimFirmwareOption = False,
+    yes_on_real_hardware: Annotated[
+        bool,
+        typer.Option(
+            "--yes-on-real-hardware",
+            help="Let --yes drive a serial or CAN rig with nobody deciding at the terminal "
+            "(refused without it). It still never resets a fault or an e-stop and never "
+            "homes: a person does that first.",
+        ),
+    ] = False,
 ) -> None:
     """Walk the CTS through a run matrix, point by point, operator in control."""
     import getpass
@@ -61,10 +74,13 @@ def run(
         RunRequest,
         TerminalOperator,
         run_campaign,
+        simulated_driver,
     )
 
     name = operator or getpass.getuser()
-    who: Operator = AutoOperator() if yes else TerminalOperator(name)
+    # Only on a simulator may --yes reset and home the rig (nobody is at risk there).
+    robot = AutoOperator(simulator=simulated_driver(driver, sim_firmware))
+    who: Operator = robot if yes else TerminalOperator(name)
     options = RunOptions(sample_hz=sample_hz, approach=Approach(APPROACH_DIRECTION[approach]))
     run_campaign(
         RunRequest(
@@ -79,6 +95,7 @@ def run(
             order.value,
             options,
             sim_firmware,
+            yes_on_real_hardware,
         )
     )
 
@@ -88,6 +105,18 @@ def demo(
     log: Annotated[Path | None, typer.Option("--log", help="MCAP log to write.")] = None,
 ) -> None:
     """A short campaign on the built-in simulator, accepted automatically (--yes)."""
-    from campaign.runner import DEMO_MATRIX, AutoOperator, RunRequest, run_campaign
+    from campaign.errors import InvalidInput
+    from campaign.runner import (
+        DEMO_MATRIX,
+        AutoOperator,
+        RunRequest,
+        run_campaign,
+        simulated_driver,
+    )
 
-    run_campaign(RunRequest(DEMO_MATRIX, None, driver, log, AutoOperator(), yes=True))
+    if not simulated_driver(driver):
+        raise InvalidInput(
+            f"cts demo runs on the simulator only (--driver sim, sim:SCALE or sim:inf), not "
+            f"{driver}; on a real rig use cts run"
+        )
+    run_campaign(RunRequest(DEMO_MATRIX, None, driver, log, AutoOperator(simulator=True), yes=True))

@@ -23,6 +23,8 @@ EXPORTS = {
     "Recovery": "operator",
     "TerminalOperator": "operator",
     "in_process_can_firmware": "sim_firmware",
+    "YES_ON_REAL_HARDWARE": "unattended",
+    "simulated_driver": "unattended",
 }
 __getattr__ = lazy_exports(__name__, EXPORTS)
 __all__ = sorted(EXPORTS)
@@ -39,3 +41,4 @@ if TYPE_CHECKING:
     from campaign.runner.session import Outcome, RunOptions, Session
     from campaign.runner.sim_firmware import in_process_can_firmware
     from campaign.runner.start import DEMO_MATRIX, RunRequest, run_campaign
+    from campaign.runner.unattended import YES_ON_REAL_HARDWARE, simulated_driver

@@ -86,11 +86,15 @@ class Operator(Protocol):
 class AutoOperator:
     """`--yes`: accepts every point; a point out of tolerance is repeated once, then
     accepted with a note saying so. Faults and interrupts abort: nothing is retried
-    without a person deciding it."""
+    without a person deciding it.
+
+    It resets a fault or homes the movers only on a simulated rig (`simulator`, which
+    the caller sets from the driver): on anything else that takes a person."""
 
     name: str = "auto (--yes)"
     repeats_out_of_tolerance: int = 1
     interactive: bool = False
+    simulator: bool = False
 
     def confirm(self, question: str) -> bool:
         return True
@@ -99,7 +103,7 @@ class AutoOperator:
         return True
 
     def permit(self, action: Action, situation: str) -> bool:
-        return True
+        return self.simulator
 
     def review(self, result: PointResult) -> Answer:
         if result.in_tolerance:

@@ -39,6 +39,7 @@ from campaign.runner.display import ConsoleDisplay
 from campaign.runner.operator import Operator
 from campaign.runner.session import Outcome, RunOptions, Session
 from campaign.runner.sim_firmware import in_process_can_firmware
+from campaign.runner.unattended import refuse_unattended_hardware
 from drivers.errors import DriverError, InvalidDriverSpec
 from drivers.status import TimeBase
 from drivers.uri import open_driver
@@ -162,11 +163,15 @@ class RunRequest:
     order: Order = "as-written"
     options: RunOptions = field(default_factory=RunOptions)
     sim_firmware: bool = False  # start the CAN firmware simulator for can:virtual:CHANNEL
+    yes_on_real_hardware: bool = False  # --yes may drive a serial or CAN rig (never resets it)
 
 
 def run_campaign(request: RunRequest) -> Outcome:
     """Everything `cts run` does, in order; raises CliFailure subclasses for the exit code."""
     matrix, operator, driver_spec = request.matrix, request.operator, request.driver
+    refuse_unattended_hardware(
+        driver_spec, request.sim_firmware, request.yes, request.yes_on_real_hardware, operator
+    )
     inputs = open_inputs_or_exit(matrix, request.rig)
     plan = plan_or_exit(inputs, request.order, request.options.approach)
     if plan.park_problems:
