@@ -137,6 +137,25 @@ def test_stall_then_retry_completes_the_campaign(tmp_path):
     ]  # fmt: skip
 
 
+class NoReset(ScriptedOperator):
+    def permit(self, action, situation):
+        super().permit(action, situation)
+        return action != "reset"  # the operator types 'abort' at the reset question
+
+
+def test_a_fault_is_reset_only_on_the_operators_word(tmp_path):
+    rig = sim_session(tmp_path)
+    rig.driver.link.device.model.inject(StallAt("dx", 0.5))
+    outcome = rig.run(NoReset(recoveries=["retry"]))
+    assert outcome.aborted and outcome.accepted == 0
+    assert decisions(rig.log_path) == [("R1", 1, "aborted")]
+    note = read_log(rig.log_path).decode("/cts/point")[0]["note"]
+    assert note.endswith("The movers are stopped. The CTS is in FAULT (STALL) and was not reset.")
+    assert rig.driver.link.device.model.state is State.FAULT  # nothing reset it
+    assert [k for k, _ in events(rig.log_path)] == ["home", "fault", "aborted"]
+    assert moves(rig.log_path) == [("R1", 1)]
+
+
 def test_limit_switch_then_skip_goes_on_from_where_it_stopped(tmp_path):
     rig = sim_session(tmp_path)
     rig.driver.link.device.model.inject(SwitchAt("dx_min", 0.5))

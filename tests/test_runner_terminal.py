@@ -42,6 +42,7 @@ class Terminal:
         self.seen = self.seen[self.seen.index(text) + len(text) :]
 
     def send(self, line):
+        # Only after the prompt is on the screen: cts throws away what was typed before it.
         os.write(self.master, (line + "\n").encode())
 
     def wait(self, timeout_s=60.0):
@@ -77,6 +78,7 @@ def test_operator_answers_every_prompt_on_a_terminal(tmp_path):
     term.expect("a[b]ort?")  # R1 point 3
     term.send("maybe")
     term.expect("'maybe' is not one of a, r, s, n, b")
+    term.expect("a[b]ort?")  # asked again (what is typed before a prompt is thrown away)
     term.send("s")
     term.expect("Stop the tunnel and change the sting tip at theta = 4 deg")
     term.expect("Type 'go' when done")
@@ -113,12 +115,15 @@ def test_typed_ahead_input_never_answers_the_next_conditions_prompt(tmp_path):
     term.expect("Type 'home' to reference them, or 'abort':")
     term.send("")  # a bare Enter homes nothing
     term.expect("type 'home' to go on, or 'abort'")
+    term.expect("Type 'home' to reference them")
     term.send("y")  # nor does the old yes
     term.expect("type 'home' to go on, or 'abort'")
+    term.expect("Type 'home' to reference them")
     term.send("home")
     term.expect("Type 'go' when done, or 'abort':")  # R1
     term.send("")  # a bare Enter sets no tunnel
     term.expect("type 'go' to go on, or 'abort'")
+    term.expect("Type 'go' when done")
     term.send("go")
     for _ in range(2):  # R1 points 1 and 2
         term.expect("a[b]ort?")

@@ -141,12 +141,10 @@ class TerminalOperator:
         """Throw away what was typed before this question was on the screen: it answered
         an earlier one (a double Enter) or nothing at all. Piped input is a script: kept."""
         try:
-            if not self.stdin.isatty():
-                return
-            fd = self.stdin.fileno()
-        except (AttributeError, ValueError, OSError, io.UnsupportedOperation):
-            return
-        termios.tcflush(fd, termios.TCIFLUSH)
+            if self.stdin.isatty():
+                termios.tcflush(self.stdin.fileno(), termios.TCIFLUSH)
+        except (AttributeError, ValueError, OSError, io.UnsupportedOperation, termios.error):
+            pass  # no terminal to flush (closed, or a stream without a file): nothing queued
 
     def _word(self, prompt: str, word: str) -> bool:
         """True once the operator types `word`; 'abort' or end of input is False. A bare

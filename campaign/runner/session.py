@@ -482,8 +482,9 @@ class Session:
             if status.state is State.UNREFERENCED:
                 self._home("again after the fault")
             return ""
-        except Aborted as exc:
-            return f"{exc}."
+        except Aborted as exc:  # the operator would not: a sentence after the problem's
+            reason = str(exc)
+            return f"{reason[:1].upper()}{reason[1:]}."
         except DriverError as exc:
             self.log.event("fault", f"reset failed: {exc}", "error")
             return "The CTS could not be reset."
