@@ -124,8 +124,9 @@ def test_never_overwrites_a_log(tmp_path, capsys):
 def test_bad_driver(tmp_path, capsys, driver, code, text):
     matrix = write_matrix(tmp_path)
     got, _, err = run_cli(
-        capsys, "run", str(matrix), "--driver", driver, "--yes", "--log", str(tmp_path / "l.mcap")
-    )
+        capsys, "run", str(matrix), "--driver", driver, "--yes", "--yes-on-real-hardware",
+        "--log", str(tmp_path / "l.mcap"),
+    )  # fmt: skip
     assert got == code and text in err and "Traceback" not in err
 
 
@@ -133,7 +134,7 @@ def test_resume_runs_only_what_is_left_and_names_the_earlier_log(tmp_path, capsy
     matrix = write_matrix(tmp_path)
     first = tmp_path / "first.mcap"
     # A first session that the operator aborted at the third point.
-    stdin = "y\n" + "\n" + "a\n" + "s\n" + "b\n"  # home? conditions, then three points
+    stdin = "home\n" + "go\n" + "a\n" + "s\n" + "b\n"  # home, conditions, then three points
     proc = subprocess.run(
         [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf", "--log", str(first),
          "--operator", "alice"],

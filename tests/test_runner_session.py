@@ -38,7 +38,7 @@ def events(path):
 
 def test_whole_campaign_accepted_within_tolerance(tmp_path):
     rig = sim_session(tmp_path)
-    outcome = rig.run(AutoOperator())
+    outcome = rig.run(AutoOperator(simulator=True))
     assert not outcome.aborted and outcome.accepted == POINTS
     raw = read_log(rig.log_path)
     points = raw.decode("/cts/point")
@@ -110,7 +110,7 @@ def test_every_operator_answer_is_logged(tmp_path):
 def test_motion_faults_stop_log_and_abort_under_yes(tmp_path, fault, error):
     rig = sim_session(tmp_path)
     rig.driver.link.device.model.inject(fault)
-    outcome = rig.run(AutoOperator())
+    outcome = rig.run(AutoOperator(simulator=True))
     assert outcome.aborted and outcome.accepted == 0
     assert decisions(rig.log_path) == [("R1", 1, "aborted")]
     assert moves(rig.log_path) == [("R1", 1)]  # no further motion command
@@ -126,7 +126,38 @@ def test_stall_then_retry_completes_the_campaign(tmp_path):
     assert not outcome.aborted and outcome.accepted == POINTS
     assert decisions(rig.log_path)[:2] == [("R1", 1, "repeated"), ("R1", 1, "accepted")]
     assert any("Stall" in q for q in operator.asked)
-    assert ("home", "referencing again after the fault") in events(rig.log_path)
+    # The stall faulted the CTS: reset and homed again, each asked and logged.
+    assert [q for q in operator.asked if q.startswith(("reset", "home"))] == [
+        "home: The movers are not referenced.",
+        "reset: The CTS reports FAULT (STALL).",
+        "home: The movers are not referenced.",
+    ]
+    assert [e for e in events(rig.log_path) if e[0] in ("reset", "home")] == [
+        ("home", "referencing the movers on the potentiometers before the campaign "
+                 "(decided by script)"),
+        ("reset", "resetting the CTS from FAULT (STALL) after the fault (decided by script)"),
+        ("home", "referencing the movers on the potentiometers again after the fault "
+                 "(decided by script)"),
+    ]  # fmt: skip
+
+
+class NoReset(ScriptedOperator):
+    def permit(self, action, situation):
+        super().permit(action, situation)
+        return action != "reset"  # the operator types 'abort' at the reset question
+
+
+def test_a_fault_is_reset_only_on_the_operators_word(tmp_path):
+    rig = sim_session(tmp_path)
+    rig.driver.link.device.model.inject(StallAt("dx", 0.5))
+    outcome = rig.run(NoReset(recoveries=["retry"]))
+    assert outcome.aborted and outcome.accepted == 0
+    assert decisions(rig.log_path) == [("R1", 1, "aborted")]
+    note = read_log(rig.log_path).decode("/cts/point")[0]["note"]
+    assert note.endswith("The movers are stopped. The CTS is in FAULT (STALL) and was not reset.")
+    assert rig.driver.link.device.model.state is State.FAULT  # nothing reset it
+    assert [k for k, _ in events(rig.log_path)] == ["home", "fault", "aborted"]
+    assert moves(rig.log_path) == [("R1", 1)]
 
 
 def test_limit_switch_then_skip_goes_on_from_where_it_stopped(tmp_path):
