@@ -1,0 +1,212 @@
+"""Ctrl-C and SIGTERM during a campaign: a small state machine (docs/runner.md, "Signals").
+
+Python's own SIGINT handler raises KeyboardInterrupt wherever the main thread
+happens to be, even halfway through a log record (the chunk then holds half a
+message under a valid CRC) or through the stop command of a first Ctrl-C. So
+while a campaign runs, the handlers here only *record* a signal and move the
+state machine; the exception it calls for is raised where the runner can take
+it safely:
+
+- at a `checkpoint()`: each sample of a move or of settling (the movers are then
+  stopped by the runner), and before the session is declared finished;
+- at once while the runner `waiting()` for a person or for the device (an
+  operator prompt, homing), where nothing is half done;
+- never inside `shielded()`: a log write, stopping the movers, deciding, aborting.
+  A signal there is delivered when the section ends (at the next checkpoint, or
+  at once if the section was inside a wait).
+
+States and transitions (a signal is SIGINT or SIGTERM):
+
+| state | SIGINT | SIGTERM |
+|---|---|---|
+| `idle` (no campaign: Python's defaults) | KeyboardInterrupt anywhere | default |
+| `starting` (planning, before the log exists) | KeyboardInterrupt at once | same |
+| `running` | `interrupted`: KeyboardInterrupt (stop, ask) | `aborting`: AbortSignal |
+| `interrupted` (stopping and asking) | `aborting`: AbortSignal | `aborting`: AbortSignal |
+| `aborting` (abort requested or under way) | ignored | ignored |
+| `finishing` (the session is over: log, driver) | ignored | ignored |
+
+`interrupted` goes back to `running` when the operator answers retry or skip
+(`handled()`). Whatever pair of signals lands wherever, the session ends by
+writing its `aborted` (or `finished`) event and the log is closed: the signals
+that could have stopped that are ignored by then.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from enum import StrEnum
+from types import FrameType
+from typing import Any
+
+# A Python signal handler runs in the main thread between two bytecodes: while it changes
+# the state nothing else runs, so the machine needs no lock.
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_NAMES = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
+
+
+class State(StrEnum):
+    IDLE = "idle"
+    STARTING = "starting"
+    RUNNING = "running"
+    INTERRUPTED = "interrupted"
+    ABORTING = "aborting"
+    FINISHING = "finishing"
+
+
+class AbortSignal(BaseException):
+    """A second Ctrl-C, or SIGTERM: the campaign aborts (not a KeyboardInterrupt, so that
+    nothing mistakes it for a first Ctrl-C and asks the operator)."""
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+        super().__init__(reason)
+
+
+@dataclass
+class Machine:
+    """The process's one signal state (signals are per process); see the module's table."""
+
+    state: State = State.IDLE
+    reason: str = ""  # why the campaign aborts, once `aborting`
+    received: list[str] = field(default_factory=list)  # every signal, in order (for the log)
+    ignored: int = 0  # signals that arrived while aborting or finishing
+    _pending: BaseException | None = None
+    _asking: bool = False  # a first Ctrl-C is being handled: stopping, then asking
+    _shield: int = 0
+    _waiting: int = 0
+    _installs: int = 0
+    _previous: dict[int, Any] = field(default_factory=dict)
+
+    # --- the handler: records, and raises only where that is safe -----------------
+
+    def on_signal(self, signum: int, frame: FrameType | None = None) -> None:
+        name = _NAMES.get(signal.Signals(signum), signal.Signals(signum).name)
+        self.received.append(name)
+        if self.state is State.STARTING:
+            raise KeyboardInterrupt  # nothing is written yet: stop at once
+        if self.state in (State.ABORTING, State.FINISHING, State.IDLE):
+            self.ignored += 1
+            return
+        if signum == signal.SIGINT and self.state is State.RUNNING:
+            self.state = State.INTERRUPTED
+            self._pending = KeyboardInterrupt()
+        else:
+            second = signum == signal.SIGINT
+            self._abort("second Ctrl-C: aborted by the operator" if second else f"{name}: aborted")
+        if self._waiting and not self._shield:
+            self._deliver()
+
+    def _abort(self, reason: str) -> None:
+        self.state = State.ABORTING
+        self.reason = reason
+        self._pending = AbortSignal(reason)
+
+    def _deliver(self) -> None:
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            raise pending
+
+    # --- what the runner calls ---------------------------------------------------
+
+    def checkpoint(self) -> None:
+        """A safe point: raise the exception a signal called for, if any."""
+        if not self._shield:
+            self._deliver()
+
+    @contextmanager
+    def shielded(self) -> Iterator[None]:
+        """No signal interrupts this block (a log write, a stop): it is delivered after it."""
+        self._shield += 1
+        try:
+            yield
+        finally:
+            self._shield -= 1
+        if self._waiting and not self._shield:
+            self._deliver()
+
+    @contextmanager
+    def waiting(self) -> Iterator[None]:
+        """The runner waits for a person or the device: a signal interrupts it at once."""
+        self.checkpoint()
+        self._waiting += 1
+        try:
+            yield
+        finally:
+            self._waiting -= 1
+
+    def interrupted(self) -> None:
+        """A KeyboardInterrupt is being handled (from a signal, or raised by other code):
+        stopping and asking, where another Ctrl-C aborts."""
+        self._asking = True
+        if self.state is State.RUNNING:
+            self.state = State.INTERRUPTED
+
+    def handled(self) -> None:
+        """The operator answered retry or skip: the next Ctrl-C is a first one again."""
+        self._asking = False
+        if self.state is State.INTERRUPTED:
+            self.state = State.RUNNING
+            self._pending = None
+
+    def aborting(self, reason: str) -> None:
+        """The session aborts (for whatever reason): later signals are ignored."""
+        if self.state is not State.ABORTING:
+            self.state = State.ABORTING
+            self.reason = self.reason or reason
+        self._pending = None
+
+    def abort_reason(self, default: str) -> str:
+        """Why a KeyboardInterrupt or AbortSignal ended the session."""
+        if self.state is State.ABORTING and self.reason:
+            return self.reason
+        if self._asking:  # a KeyboardInterrupt while a first one was being handled
+            return "second Ctrl-C: aborted by the operator"
+        return default
+
+    def enter(self, state: State) -> None:
+        """Enter a phase of `cts run`: `running` once the log is being created, `finishing`
+        once the session is over (a signal still pending then has nothing left to stop)."""
+        if not self._installs:
+            return  # not installed: Python's own handlers rule
+        if state is State.FINISHING:
+            self._pending = None
+        if state is not State.RUNNING or self.state is State.STARTING:
+            self.state = state
+
+    # --- installing -----------------------------------------------------------------
+
+    @contextmanager
+    def installed(self, state: State = State.RUNNING) -> Iterator[Machine]:
+        """The handlers for this block (re-entrant; only in the main thread, where Python
+        runs signal handlers; elsewhere the block runs under the handlers it has)."""
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+        outer = self._installs > 0
+        if not outer:
+            self._previous = {s: signal.getsignal(s) for s in _SIGNALS}
+            self.reason, self.received, self.ignored, self._pending = "", [], 0, None
+            self._asking = False
+            self.state = state
+            for s in _SIGNALS:
+                signal.signal(s, self.on_signal)
+        self._installs += 1
+        try:
+            yield self
+        finally:
+            self._installs -= 1
+            if not outer:
+                for signum, handler in self._previous.items():
+                    signal.signal(signum, handler)
+                self.state, self._pending, self._shield, self._waiting = State.IDLE, None, 0, 0
+
+
+MACHINE = Machine()
+checkpoint = MACHINE.checkpoint
+shielded = MACHINE.shielded
+waiting = MACHINE.waiting
