@@ -19,6 +19,7 @@ EXPORTS = {
     "Channel": "channels",
     "encode_pose": "channels",
     "encode_sample": "channels",
+    "LogFailed": "writer",
     "LogWriter": "writer",
     "PartialLogExists": "writer",
     "finite_or_none": "writer",
@@ -51,4 +52,10 @@ if TYPE_CHECKING:
     from campaign.log.lock import CampaignLocked, locked_chain
     from campaign.log.reader import LogFormatError, RawLog, read_log
     from campaign.log.resume import Prior, ResumeError, describe_changes, read_prior
-    from campaign.log.writer import LogWriter, PartialLogExists, finite_or_none, sha256
+    from campaign.log.writer import (
+        LogFailed,
+        LogWriter,
+        PartialLogExists,
+        finite_or_none,
+        sha256,
+    )

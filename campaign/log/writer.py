@@ -14,21 +14,29 @@ Durability, the reason this is more than `mcap.writer.Writer`:
   the header, metadata and attachments are fsynced), then linked to its name:
   a log that exists under its name always says which campaign it is and which
   log it resumes, however early the session was killed.
+- Every append is whole: a signal never lands inside one (each write is
+  `campaign.interrupts.shielded`), and a write the disk refuses (full, over a
+  size limit) is cut off at the last complete write and ends the log
+  (`LogFailed`): nothing is ever appended after a torn record.
 """
 
 from __future__ import annotations
 
+import errno
+import functools
 import hashlib
 import json
 import math
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import IO, Any, BinaryIO, ParamSpec, TypeVar, cast
 
 from mcap.writer import CompressionType, Writer
 
 from campaign import __version__
+from campaign.interrupts import shielded
 from campaign.log.channels import ALL_CHANNELS, EVENT, FOXGLOVE_LEVEL, FOXGLOVE_LOG, Channel
 from campaign.log.lock import lock_file
 
@@ -48,6 +56,71 @@ class PartialLogExists(FileExistsError):
     """A `NAME.partial` left by a session killed while it started holds the name."""
 
 
+class LogFailed(Exception):
+    """The disk refused a write of the log (full, over a size limit, gone): the log ends at
+    its last complete write, and nothing more is written to it."""
+
+    def __init__(self, path: Path, cause: OSError, published: bool) -> None:
+        self.path = path
+        self.cause = cause
+        self.published = published  # False: only NAME.partial existed; it was removed
+        super().__init__(f"{path}: {cause.strerror or cause}")
+
+
+class _LogFile:
+    """The log's file, unbuffered, every write whole or an OSError (a short write, which a
+    raw file may make on a full disk, is continued; nothing is left in a buffer)."""
+
+    def __init__(self, path: Path) -> None:
+        self._raw = open(path, "xb", buffering=0)
+        self.size = 0
+
+    def write(self, data: bytes) -> int:
+        view = memoryview(data)
+        while view:
+            n = self._raw.write(view)
+            if not n:  # a regular file writes something or raises; never loop forever
+                raise OSError(errno.EIO, "the log's file accepted no bytes")
+            self.size += n
+            view = view[n:]
+        return len(data)
+
+    def tell(self) -> int:
+        return self.size
+
+    def flush(self) -> None:
+        """Nothing buffered here (the MCAP writer calls it)."""
+
+    def fileno(self) -> int:
+        return self._raw.fileno()
+
+    def close(self) -> None:
+        self._raw.close()
+
+
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
+
+
+def _whole(method: Callable[_P, _R]) -> Callable[_P, _R]:
+    """One append of the log, whole: no signal inside it, and a refused write ends the log."""
+
+    @functools.wraps(method)
+    def guarded(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        log = cast("LogWriter", args[0])
+        with shielded():
+            if log.failed is not None:
+                raise log.failed
+            try:
+                return method(*args, **kwargs)
+            except OSError as exc:
+                if isinstance(exc, FileExistsError):  # publish(): the name was taken
+                    raise
+                raise log.fail(exc) from exc
+
+    return guarded
+
+
 class LogWriter:
     """Writes one campaign log. Use as a context manager: the log is finished on every exit."""
 
@@ -58,23 +131,47 @@ class LogWriter:
             raise FileExistsError(f"{path} exists")  # never overwrite an earlier log
         self._partial = path.with_name(path.name + ".partial")
         try:
-            self._file: BinaryIO = open(self._partial, "xb")
+            self._file = _LogFile(self._partial)
         except FileExistsError:
             raise PartialLogExists(
                 f"{self._partial} exists: left by a session killed while it started (it holds "
                 "no decision); remove it"
             ) from None
-        lock_file(self._file, path)  # held until closed: nobody resumes a live log
+        lock_file(cast(BinaryIO, self._file), path)  # held until closed: nobody resumes a live log
         self.published = False
-        self._writer = Writer(self._file, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
-        self._writer.start(profile=PROFILE, library=f"cts {__version__}")
+        self.failed: LogFailed | None = None
+        self._good_size = 0  # the file up to here is whole records (after a flush)
+        self._writer = Writer(
+            cast(IO[Any], self._file), compression=CompressionType.ZSTD, chunk_size=256 * 1024
+        )
         self._channel_ids: dict[str, int] = {}
         self._sequence = 0
         self._last_flush = time.monotonic()
         self._closed = False
+        try:
+            self._start()
+        except LogFailed:
+            self.close()  # removes the NAME.partial: it holds nothing
+            raise
+
+    @_whole
+    def _start(self) -> None:
+        self._writer.start(profile=PROFILE, library=f"cts {__version__}")
         for channel in ALL_CHANNELS:
             self._register(channel)
         self.flush(durable=True)
+
+    def fail(self, cause: OSError) -> LogFailed:
+        """The disk refused a write: cut the file back to its last complete write (the torn
+        tail would hide from a reader whatever came after it) and write nothing more."""
+        if self.failed is None:
+            try:
+                os.ftruncate(self._file.fileno(), self._good_size)
+                os.fsync(self._file.fileno())
+            except OSError:
+                pass  # the reader stops at a torn record anyway
+            self.failed = LogFailed(self.path, cause, self.published)
+        return self.failed
 
     def _register(self, channel: Channel) -> None:
         schema_id = self._writer.register_schema(
@@ -86,15 +183,18 @@ class LogWriter:
             topic=channel.topic, message_encoding="json", schema_id=schema_id
         )
 
+    @_whole
     def metadata(self, name: str, values: dict[str, str]) -> None:
         self._writer.add_metadata(name, values)
 
+    @_whole
     def attach(self, name: str, data: bytes, media_type: str = "application/yaml") -> None:
         t = now_ns()
         self._writer.add_attachment(
             create_time=t, log_time=t, name=name, media_type=media_type, data=data
         )
 
+    @_whole
     def write(
         self, channel: Channel, payload: dict[str, Any] | bytes, log_time_ns: int | None = None
     ) -> None:
@@ -111,11 +211,13 @@ class LogWriter:
         if time.monotonic() - self._last_flush >= self.flush_interval_s:
             self.flush()
 
+    @_whole
     def write_durable(self, channel: Channel, payload: dict[str, Any]) -> None:
         """Write one message and return only once it is on disk (flushed and fsynced)."""
         self.write(channel, payload)
         self.flush(durable=True)
 
+    @_whole
     def event(self, kind: str, message: str, level: str = "info") -> None:
         """A campaign event, durable, also as a foxglove.Log line for Foxglove's Log panel."""
         t = now_ns()
@@ -134,13 +236,16 @@ class LogWriter:
         )
         self.flush(durable=True)
 
+    @_whole
     def flush(self, durable: bool = False) -> None:
         """Write the chunk in progress; with durable, also fsync."""
         self._writer.flush()
+        self._good_size = self._file.size
         if durable:
             os.fsync(self._file.fileno())
         self._last_flush = time.monotonic()
 
+    @_whole
     def publish(self) -> None:
         """Everything so far durable, then the log under its name (atomically, never over
         another file). Raises FileExistsError if a file of that name appeared meanwhile."""
@@ -153,15 +258,25 @@ class LogWriter:
         self.published = True
 
     def close(self) -> None:
-        """Finish the file (summary, footer) so that every MCAP reader opens it."""
+        """Finish the file (summary, footer) so that every MCAP reader opens it; a log whose
+        disk failed is left as it was cut (a NAME.partial, holding no decision, removed)."""
         if self._closed:
             return
-        self._closed = True
+        with shielded():  # a log half finished is neither finished nor recoverable as cut
+            self._closed = True
+            try:
+                if self.failed is None:
+                    self._finish()
+            finally:
+                self._file.close()
+                if self.failed is not None and not self.published:
+                    self._partial.unlink(missing_ok=True)
+
+    @_whole
+    def _finish(self) -> None:
         self._writer.finish()
-        self._file.flush()
         os.fsync(self._file.fileno())
         self.publish()
-        self._file.close()
 
     def __enter__(self) -> LogWriter:
         return self
