@@ -16,9 +16,9 @@ def main(argv: list[str] | None = None) -> None:
 
     Usage errors (unknown option, bad number) are Typer's own, exit code 2.
     """
-    from campaign.cli.app import build_app
-
     try:
+        from campaign.cli.app import build_app  # a Ctrl-C while loading is one line too
+
         build_app()(args=argv, prog_name="cts")
     except CliFailure as exc:
         for line in exc.message.splitlines():

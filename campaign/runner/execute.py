@@ -21,6 +21,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from campaign.interrupts import checkpoint
 from campaign.log import COMMAND, POSE_TRANSFORM, SAMPLE, LogWriter, encode_pose, encode_sample
 from campaign.planning import Leg
 from campaign.runner.measurement import measured_of
@@ -139,6 +140,7 @@ class Executor:
         Raises the driver's typed error if anything stops it; a leg that takes
         far longer than planned is stopped and raises DriverTimeout.
         """
+        checkpoint()  # a Ctrl-C that came since the last move: before this one is sent
         limit_s = move_timeout_s(leg.move_s)
         self._off_count = [0, 0, 0]
         start_s, start_wall = self.driver.now_s(), time.monotonic()
@@ -150,6 +152,7 @@ class Executor:
             operation = self.driver.move_to(target)
             while True:
                 status, pot = self.sample("move", at)
+                checkpoint()  # Ctrl-C is taken here: the session stops the movers
                 self._check_following(status, pot)
                 if not status.moving:
                     break
@@ -196,6 +199,7 @@ class Executor:
         end = self.driver.now_s() + settle_s
         while True:
             status, pot = self.sample("settle", at)
+            checkpoint()
             self.driver.raise_for_fault(status)
             samples.append(pot)
             left_s = end - self.driver.now_s()

@@ -20,7 +20,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from campaign.log import CONDITIONS, POINT, LogWriter, finite_or_none
+from campaign.interrupts import MACHINE, AbortSignal, checkpoint, shielded, waiting
+from campaign.log import CONDITIONS, POINT, LogFailed, LogWriter, finite_or_none
 from campaign.output import estimate, wall_time_s
 from campaign.planning import (
     Approach,
@@ -62,6 +63,9 @@ class Outcome:
     aborted: bool = False
     refused: bool = False  # the route from where the movers were was unsafe: nothing moved
     reason: str = ""
+    log_failed: LogFailed | None = None  # the disk refused a log write: the session stopped
+    saved: int = 0  # decisions written durably by this session
+    last_saved: str = ""  # the last of them ("R1 point 2: accepted")
 
 
 class Aborted(Exception):
@@ -127,15 +131,34 @@ class Session:
 
     def run(self, announce: Callable[[Session], None] | None = None) -> Outcome:
         """The whole session; `announce` is called once the route from the real position
-        is made and checked, before anything moves (the banner with the time to go)."""
+        is made and checked, before anything moves (the banner with the time to go).
+
+        Ctrl-C and SIGTERM follow campaign.interrupts: whatever pair of them lands
+        wherever, the session ends with its `aborted` or `finished` event written.
+        """
+        with MACHINE.installed():
+            try:
+                self._run(announce)
+            except LogFailed as exc:
+                # Nothing more can be logged: stop, and let the caller say what was saved.
+                MACHINE.aborting("the log could not be written")
+                self._stop_motion()
+                self.outcome.aborted = True
+                self.outcome.log_failed = exc
+                self.outcome.reason = f"the log could not be written: {exc.cause.strerror or exc}"
+        return self.outcome
+
+    def _run(self, announce: Callable[[Session], None] | None) -> None:
         try:
-            self._prepare()
+            with waiting():  # a reset or homing may take long: Ctrl-C stops it at once
+                self._prepare()
             self._skip_refused()
             self._reroute(again=self._resumed_attempt())
             self._refuse_unsafe_start()
             if announce is not None:
                 announce(self)
             self._walk()
+            checkpoint()  # a signal that came after the last move still ends the session
             self.log.event("finished", self._summary())
         except RouteRefused as exc:
             self.outcome.refused = True
@@ -145,10 +168,9 @@ class Session:
         except DriverError as exc:  # outside a point: referencing, the reset of a fault
             self._stop_motion()
             self._abort(f"CTS fault ({type(exc).__name__}): {exc}; resume with --resume")
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, AbortSignal):
             self._stop_motion()
-            self._abort("second Ctrl-C: aborted by the operator")
-        return self.outcome
+            self._abort(MACHINE.abort_reason("Ctrl-C: aborted by the operator"))
 
     def left_s(self) -> float:
         """Rig time still to come: every leg of the route from here, and every settle."""
@@ -159,6 +181,7 @@ class Session:
         return f"{o.accepted} accepted, {o.skipped} skipped, {o.repeated} repeated"
 
     def _abort(self, reason: str) -> None:
+        MACHINE.aborting(reason)  # from here every signal is ignored: the log gets its end
         self.outcome.aborted = True
         self.outcome.reason = reason
         current = self.progress.current
@@ -322,7 +345,9 @@ class Session:
         instruction = f"Run {p.run}: " + " ".join(steps)
         self.display.message(instruction)
         self.log.flush()
-        if not self.operator.set_conditions(instruction):
+        with waiting():
+            answered = self.operator.set_conditions(instruction)
+        if not answered:
             raise Aborted(f"the operator aborted at the conditions of run {p.run}")
         self.progress.theta_deg = p.theta_deg
         self.progress.run = p.run
@@ -362,6 +387,7 @@ class Session:
         try:
             result = self._measure(planned, attempt, tally)
         except KeyboardInterrupt:
+            MACHINE.interrupted()  # from here a second Ctrl-C aborts
             self._stop_motion()
             self.log.event("interrupt", f"Ctrl-C at {where}: movers stopped", "warning")
             problem = "Interrupted: the movers are stopped (Ctrl-C again aborts)."
@@ -385,7 +411,8 @@ class Session:
         self.display.point_measured(result)
         if self.operator.interactive:
             self.log.flush()  # the samples are on disk before we wait for a person
-        answer = self.operator.review(result)
+        with waiting():
+            answer = self.operator.review(result)
         if answer.decision is Decision.ACCEPTED and not result.in_tolerance:
             self.outcome.out_of_tolerance_accepted += 1
         self._decide(planned, attempt, answer, result, tally)
@@ -396,16 +423,19 @@ class Session:
     ) -> Answer:
         """Retry, skip or abort; retrying or going on first resets the CTS (and homes it)."""
         self.display.message(problem)
-        choice = self.operator.recover(problem)
+        with waiting():
+            choice = self.operator.recover(problem)
         if choice is Recovery.ABORT:
             answer = Answer(Decision.ABORTED, problem)
-        elif not self._recover_driver():
+        elif not self._recover():
             answer = Answer(Decision.ABORTED, f"{problem} The CTS could not be reset.")
         elif choice is Recovery.RETRY:
             answer = Answer(Decision.REPEATED, f"retried after: {problem}")
         else:
             answer = Answer(Decision.SKIPPED, problem)
         self._decide(planned, attempt, answer, None, tally)
+        if answer.decision is not Decision.ABORTED:
+            MACHINE.handled()  # the operator answered: the next Ctrl-C is a first one
         return answer
 
     def _measure(self, planned: PlannedPoint, attempt: int, tally: Tally) -> PointResult:
@@ -431,6 +461,18 @@ class Session:
         result: PointResult | None,
         tally: Tally | None = None,
     ) -> None:
+        # Whole or not at all: a decision logged but not counted would be logged again.
+        with shielded():
+            self._record(planned, attempt, answer, result, tally)
+
+    def _record(
+        self,
+        planned: PlannedPoint,
+        attempt: int,
+        answer: Answer,
+        result: PointResult | None,
+        tally: Tally | None,
+    ) -> None:
         p = planned.point
         error = None if result is None or result.error is None else result.error.as_json()
         moved = tally or Tally()
@@ -450,6 +492,8 @@ class Session:
                 "settle_s": 0.0 if result is None else result.settle_s,
             },
         )  # fmt: skip
+        self.outcome.saved += 1
+        self.outcome.last_saved = f"{p.run} point {p.index}: {answer.decision.value}"
         if answer.decision is Decision.ACCEPTED:
             self.outcome.accepted += 1
         elif answer.decision is Decision.SKIPPED:
@@ -464,15 +508,22 @@ class Session:
     # --- stopping and recovering --------------------------------------------------------
 
     def _stop_motion(self) -> None:
-        """Controlled stop; if even that fails, the emergency stop."""
+        """Controlled stop; if even that fails, the emergency stop. No signal cuts it short:
+        a second Ctrl-C during the stop aborts once the movers are stopped."""
         self.executor.forget_position()
-        try:
-            self.driver.stop()
-        except (DriverError, KeyboardInterrupt):
+        with shielded():
             try:
-                self.driver.estop()
-            except DriverError:
-                pass
+                self.driver.stop()
+            except (DriverError, KeyboardInterrupt):  # KeyboardInterrupt: no handler installed
+                try:
+                    self.driver.estop()
+                except DriverError:
+                    pass
+
+    def _recover(self) -> bool:
+        """The reset (and homing) after a problem; Ctrl-C there aborts at once."""
+        with waiting():
+            return self._recover_driver()
 
     def _recover_driver(self) -> bool:
         """Clear the fault (and the host's latch) and reference again if the rig lost it."""

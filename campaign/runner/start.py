@@ -14,8 +14,10 @@ from pathlib import Path
 
 from campaign import __version__, output
 from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
+from campaign.interrupts import MACHINE, AbortSignal, State
 from campaign.log import (
     CampaignLocked,
+    LogFailed,
     LogWriter,
     PartialLogExists,
     Prior,
@@ -165,7 +167,19 @@ class RunRequest:
 
 
 def run_campaign(request: RunRequest) -> Outcome:
-    """Everything `cts run` does, in order; raises CliFailure subclasses for the exit code."""
+    """Everything `cts run` does, in order; raises CliFailure subclasses for the exit code.
+
+    Ctrl-C and SIGTERM are campaign.interrupts' from here: before the log exists they
+    stop at once (exit 1, nothing moved); from then on the session takes them.
+    """
+    try:
+        with MACHINE.installed(State.STARTING):
+            return _run_campaign(request)
+    except (KeyboardInterrupt, AbortSignal):
+        raise RunFailed("interrupted before the session started: nothing moved") from None
+
+
+def _run_campaign(request: RunRequest) -> Outcome:
     matrix, operator, driver_spec = request.matrix, request.operator, request.driver
     inputs = open_inputs_or_exit(matrix, request.rig)
     plan = plan_or_exit(inputs, request.order, request.options.approach)
@@ -205,6 +219,7 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
         raise RunFailed(f"cannot connect to the CTS ({driver_spec}): {exc}") from None
     display = ConsoleDisplay(output.stdout)
     try:
+        MACHINE.enter(State.RUNNING)  # from the log's first byte, no signal cuts a write
         try:
             log = LogWriter(path)
         except PartialLogExists as exc:
@@ -213,7 +228,7 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
             raise InvalidInput(
                 f"{path} exists: a log is never overwritten; choose another --log"
             ) from None
-        except OSError as exc:
+        except (OSError, LogFailed) as exc:
             raise InvalidInput(f"cannot create log {path}: {exc}") from None
         with log:
             identity = driver.identity
@@ -237,6 +252,9 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
                 )
 
             outcome = session.run(announce)
+            MACHINE.enter(State.FINISHING)  # the session has ended: nothing interrupts the close
+    except LogFailed as exc:  # the header or the first event: before anything moved
+        raise RunFailed(_log_failed(exc, matrix, None)) from None
     finally:
         display.close()
         driver.close()
@@ -245,8 +263,29 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
         f"{o.accepted} accepted ({o.out_of_tolerance_accepted} out of tolerance), "
         f"{o.skipped} skipped, {o.repeated} repeated; log: {path}"
     )
+    if o.log_failed is not None:
+        raise RunFailed(_log_failed(o.log_failed, matrix, o))
     if o.refused:
         raise SafetyRefusal(o.reason)
     if o.aborted:
         raise RunFailed(f"aborted: {o.reason}; continue with: cts run {matrix} --resume {path}")
     return o
+
+
+def _log_failed(exc: LogFailed, matrix: Path, outcome: Outcome | None) -> str:
+    """One line: the disk refused the log; what it keeps, and how to go on on another disk."""
+    path, why = exc.path, exc.cause.strerror or str(exc.cause)
+    if not exc.published:
+        return (
+            f"cannot write the log {path} ({why}): nothing moved and nothing was saved; "
+            f"run again with --log on another disk"
+        )
+    if outcome is None or not outcome.saved:
+        kept = f"{path} keeps its header and no decision of this session"
+    else:
+        kept = f"{path} keeps this session's {outcome.saved} decisions up to {outcome.last_saved}"
+    moved = "the movers are stopped; " if outcome is not None else "nothing moved; "
+    return (
+        f"the log could not be written ({why}): {moved}{kept}; continue on another disk "
+        f"with: cts run {matrix} --resume {path} --log OTHER_DISK/{path.name}"
+    )
