@@ -218,6 +218,7 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
     except DriverError as exc:
         raise RunFailed(f"cannot connect to the CTS ({driver_spec}): {exc}") from None
     display = ConsoleDisplay(output.stdout)
+    outcome: Outcome | None = None
     try:
         MACHINE.enter(State.RUNNING)  # from the log's first byte, no signal cuts a write
         try:
@@ -253,8 +254,8 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
 
             outcome = session.run(announce)
             MACHINE.enter(State.FINISHING)  # the session has ended: nothing interrupts the close
-    except LogFailed as exc:  # the header or the first event: before anything moved
-        raise RunFailed(_log_failed(exc, matrix, None)) from None
+    except LogFailed as exc:  # the header, the first event, or the log's end
+        raise RunFailed(_log_failed(exc, matrix, outcome)) from None
     finally:
         display.close()
         driver.close()
@@ -280,10 +281,18 @@ def _log_failed(exc: LogFailed, matrix: Path, outcome: Outcome | None) -> str:
             f"cannot write the log {path} ({why}): nothing moved and nothing was saved; "
             f"run again with --log on another disk"
         )
+    if outcome is not None and not outcome.aborted:
+        return (
+            f"the campaign is done but its log could not be finished ({why}): {path} keeps "
+            f"every decision ({outcome.saved}) and reads as cut off; copy it to another disk"
+        )
     if outcome is None or not outcome.saved:
         kept = f"{path} keeps its header and no decision of this session"
     else:
-        kept = f"{path} keeps this session's {outcome.saved} decisions up to {outcome.last_saved}"
+        many = "s" if outcome.saved > 1 else ""
+        kept = (
+            f"{path} keeps this session's {outcome.saved} decision{many} up to {outcome.last_saved}"
+        )
     moved = "the movers are stopped; " if outcome is not None else "nothing moved; "
     return (
         f"the log could not be written ({why}): {moved}{kept}; continue on another disk "
