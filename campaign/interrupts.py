@@ -73,7 +73,6 @@ class Machine:
 
     state: State = State.IDLE
     reason: str = ""  # why the campaign aborts, once `aborting`
-    received: list[str] = field(default_factory=list)  # every signal, in order (for the log)
     ignored: int = 0  # signals that arrived while aborting or finishing
     _pending: BaseException | None = None
     _asking: bool = False  # a first Ctrl-C is being handled: stopping, then asking
@@ -86,7 +85,6 @@ class Machine:
 
     def on_signal(self, signum: int, frame: FrameType | None = None) -> None:
         name = _NAMES.get(signal.Signals(signum), signal.Signals(signum).name)
-        self.received.append(name)
         if self.state is State.STARTING:
             raise KeyboardInterrupt  # nothing is written yet: stop at once
         if self.state in (State.ABORTING, State.FINISHING, State.IDLE):
@@ -190,7 +188,7 @@ class Machine:
         outer = self._installs > 0
         if not outer:
             self._previous = {s: signal.getsignal(s) for s in _SIGNALS}
-            self.reason, self.received, self.ignored, self._pending = "", [], 0, None
+            self.reason, self.ignored, self._pending = "", 0, None
             self._asking = False
             self.state = state
             for s in _SIGNALS:
