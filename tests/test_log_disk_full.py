@@ -218,8 +218,8 @@ def test_a_disk_full_at_the_logs_end_says_the_campaign_is_done(tmp_path, monkeyp
     assert code == 1
     assert err == (
         "cts: the campaign is done but its log could not be finished (No space left on "
-        f"device): {log} keeps every decision (3) and reads as cut off; copy it to another "
-        "disk\n"
+        f"device): {log} keeps all 3 decisions of this session and reads as cut off by a "
+        "crash\n"
     )
     raw = read_log(log)
     assert not raw.complete and accepted(log) == POINTS

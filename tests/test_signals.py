@@ -304,3 +304,17 @@ def test_two_signals_under_yes_exit_1_with_one_line_and_a_finished_log(
         return
     assert code == 1
     assert err == (f"cts: aborted: {reason}; continue with: cts run {matrix} --resume {log}\n")
+
+
+def test_a_ctrl_c_in_any_other_command_is_one_line_and_exit_1(monkeypatch, capsys):
+    """Typer makes a KeyboardInterrupt in a command a silent exit 130."""
+    import schemas.matrix_schema
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(schemas.matrix_schema, "run_matrix_schema", interrupted)
+    with pytest.raises(SystemExit) as info:
+        main(["schema"])
+    assert info.value.code == 1
+    assert capsys.readouterr().err == "cts: interrupted\n"

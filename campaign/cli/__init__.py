@@ -10,6 +10,8 @@ import sys
 from campaign import output
 from campaign.errors import EXIT_FAILED, CliFailure
 
+_TYPER_INTERRUPTED = 130
+
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point: every failure a user can cause is one stderr line and an exit code.
@@ -24,6 +26,12 @@ def main(argv: list[str] | None = None) -> None:
         for line in exc.message.splitlines():
             output.message(f"cts: {line}")
         sys.exit(exc.code)
+    except SystemExit as exc:
+        if exc.code != _TYPER_INTERRUPTED:
+            raise
+        # Typer turns a Ctrl-C in a command into a silent exit 130; ours is a line and 1.
+        output.message("cts: interrupted")
+        sys.exit(EXIT_FAILED)
     except KeyboardInterrupt:
         output.message("cts: interrupted")
         sys.exit(EXIT_FAILED)

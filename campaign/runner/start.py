@@ -284,7 +284,7 @@ def _log_failed(exc: LogFailed, matrix: Path, outcome: Outcome | None) -> str:
     if outcome is not None and not outcome.aborted:
         return (
             f"the campaign is done but its log could not be finished ({why}): {path} keeps "
-            f"every decision ({outcome.saved}) and reads as cut off; copy it to another disk"
+            f"all {outcome.saved} decisions of this session and reads as cut off by a crash"
         )
     if outcome is None or not outcome.saved:
         kept = f"{path} keeps its header and no decision of this session"
