@@ -10,20 +10,28 @@ import sys
 from campaign import output
 from campaign.errors import EXIT_FAILED, CliFailure
 
+_TYPER_INTERRUPTED = 130
+
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point: every failure a user can cause is one stderr line and an exit code.
 
     Usage errors (unknown option, bad number) are Typer's own, exit code 2.
     """
-    from campaign.cli.app import build_app
-
     try:
+        from campaign.cli.app import build_app  # a Ctrl-C while loading is one line too
+
         build_app()(args=argv, prog_name="cts")
     except CliFailure as exc:
         for line in exc.message.splitlines():
             output.message(f"cts: {line}")
         sys.exit(exc.code)
+    except SystemExit as exc:
+        if exc.code != _TYPER_INTERRUPTED:
+            raise
+        # Typer turns a Ctrl-C in a command into a silent exit 130; ours is a line and 1.
+        output.message("cts: interrupted")
+        sys.exit(EXIT_FAILED)
     except KeyboardInterrupt:
         output.message("cts: interrupted")
         sys.exit(EXIT_FAILED)
