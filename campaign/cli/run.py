@@ -79,7 +79,7 @@ def run(
 
     name = operator or getpass.getuser()
     # Only on a simulator may --yes reset and home the rig (nobody is at risk there).
-    robot = AutoOperator(simulator=simulated_driver(driver, sim_firmware))
+    robot = AutoOperator(name=name, simulator=simulated_driver(driver, sim_firmware))
     who: Operator = robot if yes else TerminalOperator(name)
     options = RunOptions(sample_hz=sample_hz, approach=Approach(APPROACH_DIRECTION[approach]))
     run_campaign(

@@ -68,9 +68,10 @@ POINT = Channel(
             "measured": _NULLABLE_POSE,
             "error": _NULLABLE_POSE,
             "in_tolerance": {"type": ["boolean", "null"]},
-            "note": _TEXT,
-            "operator": _TEXT,
-            "reason": _TEXT,
+            "note": _TEXT,  # only what the operator typed
+            "operator": _TEXT,  # as named with --operator (else the login name), --yes too
+            "mode": {"enum": ["interactive", "auto"]},  # auto: decided by --yes, not a person
+            "reason": _TEXT,  # the cause: a skip's reason, why it aborted, what --yes decided
             "move_s": _NUMBER,  # the attempt's motion on the driver's clock (cts.time_base)
             "wall_s": _NUMBER,  # the attempt on the host's clock, operator waits excluded
             "settle_s": _NUMBER,

@@ -35,7 +35,8 @@ class Recovery(StrEnum):
 
     RETRY = "retry"
     SKIP = "skip"
-    ABORT = "abort"
+    ABORT = "abort"  # the movers stay where they stopped
+    ABORT_AND_PARK = "abort-and-park"  # a checked move to park first, then abort
 
 
 class Action(StrEnum):
@@ -53,8 +54,13 @@ _ACTION_PROMPT = {
 
 @dataclass(frozen=True)
 class Answer:
+    """A decision at one point. `note` is only what the operator typed; `reason` is the
+    cause (a skip's reason, why the campaign aborted, what --yes decided)."""
+
     decision: Decision
     note: str = ""
+    reason: str = ""
+    park: bool = False  # an abort that moves to park (checked) before the session ends
 
 
 class Operator(Protocol):
@@ -109,8 +115,8 @@ class AutoOperator:
         if result.in_tolerance:
             return Answer(Decision.ACCEPTED)
         if result.attempt <= self.repeats_out_of_tolerance:
-            return Answer(Decision.REPEATED, "out of tolerance: repeated by --yes")
-        return Answer(Decision.ACCEPTED, "out of tolerance: accepted by --yes")
+            return Answer(Decision.REPEATED, reason="out of tolerance: repeated by --yes")
+        return Answer(Decision.ACCEPTED, reason="out of tolerance: accepted by --yes")
 
     def recover(self, problem: str) -> Recovery:
         return Recovery.ABORT
@@ -179,24 +185,59 @@ class TerminalOperator:
 
     def review(self, result: PointResult) -> Answer:
         note = ""
+        p = result.planned.point
+        where = f"{p.run} point {p.index}, attempt {result.attempt}"
         while True:
             answer = self._ask("  [a]ccept (Enter), [r]epeat, [s]kip, [n]ote, a[b]ort? ")
             if answer is None:
-                return Answer(Decision.ABORTED, note or "end of operator input")
+                return Answer(Decision.ABORTED, note, "end of operator input")
             choice = answer.lower()
             if choice in ("", "a", "accept"):
+                self._said(f"accepted {where}")
                 return Answer(Decision.ACCEPTED, note)
             if choice in ("r", "repeat"):
-                return Answer(Decision.REPEATED, note)
+                self._said(f"repeating {p.run} point {p.index}: backing off and moving again")
+                return Answer(Decision.REPEATED, note, "repeated by the operator")
             if choice in ("s", "skip"):
-                return Answer(Decision.SKIPPED, note)
+                why = self._ask("  reason for skipping (Enter for none): ")
+                self._said(f"skipped {where}" + (f": {why}" if why else ""))
+                return Answer(Decision.SKIPPED, note, why or "skipped by the operator")
             if choice in ("b", "abort"):
-                return Answer(Decision.ABORTED, note)
+                park = self._abort_choice()
+                if park is None:
+                    continue
+                return Answer(Decision.ABORTED, note, "aborted by the operator", park=park)
             if choice in ("n", "note"):
                 text = self._ask("  note: ")
                 note = (f"{note}; {text}" if note else text) if text else note
                 continue
             self.stdout.write(f"  '{answer}' is not one of a, r, s, n, b\n")
+
+    def _said(self, text: str) -> None:
+        """One line confirming what was decided, before anything moves on."""
+        self.stdout.write(f"  -> {text}\n")
+        self.stdout.flush()
+
+    def _abort_choice(self) -> bool | None:
+        """Abort is final: confirm it, and choose where the movers end. True: park (a
+        checked move), False: stay, None: not aborting after all."""
+        while True:
+            answer = self._ask(
+                "  Abort the campaign? [p]ark the movers (checked move), [s]tay where they "
+                "are, or [c]ancel: "
+            )
+            if answer is None:
+                return False  # nobody there: abort, and move nothing more
+            choice = answer.lower()
+            if choice in ("p", "park"):
+                self._said("aborting: the movers go to park")
+                return True
+            if choice in ("s", "stay"):
+                self._said("aborting: the movers stay where they are")
+                return False
+            if choice in ("c", "cancel"):
+                return None
+            self.stdout.write(f"  '{answer}' is not one of p, s, c\n")
 
     def recover(self, problem: str) -> Recovery:
         while True:
@@ -210,4 +251,7 @@ class TerminalOperator:
             if choice in ("s", "skip"):
                 return Recovery.SKIP
             if choice in ("b", "abort"):
-                return Recovery.ABORT
+                park = self._abort_choice()
+                if park is None:
+                    continue
+                return Recovery.ABORT_AND_PARK if park else Recovery.ABORT

@@ -38,10 +38,11 @@ from campaign.runner.display import Display
 from campaign.runner.execute import Attempt, Executor, Tally
 from campaign.runner.measurement import PointResult, commanded_of, evaluate
 from campaign.runner.operator import Action, Answer, Decision, Operator, Recovery
+from campaign.runner.progress import pose_text
 from cts_core.gate import MoveGate
 from drivers.base import Driver
 from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
-from drivers.status import State, Status
+from drivers.status import State, Status, steps_tuple
 from drivers.timeouts import HOME_TIMEOUT_S
 
 _UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed)
@@ -69,7 +70,12 @@ class Outcome:
 
 
 class Aborted(Exception):
-    """The campaign stops here; the reason is logged and shown."""
+    """The campaign stops here; the reason is logged and shown. `park`: the operator
+    chose to end with the movers at park (a checked move) rather than where they are."""
+
+    def __init__(self, reason: str, park: bool = False) -> None:
+        super().__init__(reason)
+        self.park = park
 
 
 class RouteRefused(Aborted):
@@ -164,6 +170,8 @@ class Session:
             self.outcome.refused = True
             self._abort(str(exc))
         except Aborted as exc:
+            if exc.park:
+                self._park_on_abort()
             self._abort(str(exc))
         except DriverError as exc:  # outside a point: referencing, the reset of a fault
             self._stop_motion()
@@ -186,7 +194,8 @@ class Session:
         self.outcome.reason = reason
         current = self.progress.current
         if current is not None and _key(current) not in self.done:
-            self._decide(current, self.progress.attempt, Answer(Decision.ABORTED, reason), None)
+            answer = Answer(Decision.ABORTED, reason=reason)
+            self._decide(current, self.progress.attempt, answer, None)
         self.log.event("aborted", reason, "error")
 
     # --- before any motion ------------------------------------------------------------
@@ -202,7 +211,7 @@ class Session:
         """Points the plan refused (only with --skip-unsafe): logged as skipped, never moved to."""
         for p in self.plan.points:
             if not p.ok and _key(p) not in self.done:
-                answer = Answer(Decision.SKIPPED, f"refused by the plan: {p.reason}")
+                answer = Answer(Decision.SKIPPED, reason=f"refused by the plan: {p.reason}")
                 self._decide(p, self._next_attempt(p), answer, None)
 
     def _refuse_unsafe_start(self) -> None:
@@ -369,7 +378,7 @@ class Session:
                 continue
             if answer.decision is Decision.ABORTED:  # already logged for this point
                 self.progress.current = None
-                raise Aborted(answer.note or "aborted by the operator")
+                raise Aborted(answer.reason or "aborted by the operator", park=answer.park)
             break
         self.progress.current = None
         self.progress.done += 1
@@ -397,8 +406,9 @@ class Session:
             problem = f"FAULT ({kind}): {exc}. The movers are stopped."
             if isinstance(exc, _UNRECOVERABLE):
                 # Nothing more can be sent on this link: no question, the campaign stops here.
-                answer = Answer(Decision.ABORTED, f"{problem} Resume the campaign with --resume.")
-                self.display.message(answer.note)
+                answer = Answer(Decision.ABORTED,
+                                reason=f"{problem} Resume the campaign with --resume.")  # fmt: skip
+                self.display.message(answer.reason)
                 self._decide(planned, attempt, answer, None, tally)
                 return answer
             return self._after_problem(planned, attempt, problem, tally)
@@ -417,16 +427,18 @@ class Session:
     ) -> Answer:
         """Retry, skip or abort; retrying or going on first resets the CTS (and homes it)."""
         self.display.message(problem)
+        self.display.message(self._where(planned.point.theta_deg))
         with waiting():
             choice = self.operator.recover(problem)
-        if choice is Recovery.ABORT:
-            answer = Answer(Decision.ABORTED, problem)
+        if choice in (Recovery.ABORT, Recovery.ABORT_AND_PARK):
+            park = choice is Recovery.ABORT_AND_PARK
+            answer = Answer(Decision.ABORTED, reason=problem, park=park)
         elif failed := self._recover():
-            answer = Answer(Decision.ABORTED, f"{problem} {failed}")
+            answer = Answer(Decision.ABORTED, reason=f"{problem} {failed}")
         elif choice is Recovery.RETRY:
-            answer = Answer(Decision.REPEATED, f"retried after: {problem}")
+            answer = Answer(Decision.REPEATED, reason=f"retried after: {problem}")
         else:
-            answer = Answer(Decision.SKIPPED, problem)
+            answer = Answer(Decision.SKIPPED, reason=problem)
         self._decide(planned, attempt, answer, None, tally)
         if answer.decision is not Decision.ABORTED:
             MACHINE.handled()  # the operator answered: the next Ctrl-C is a first one
@@ -483,7 +495,9 @@ class Session:
                 "measured": _measured(verdict),
                 "error": error,
                 "in_tolerance": None if verdict is None else verdict.in_tolerance,
-                "note": answer.note, "operator": self.operator.name, "reason": planned.reason,
+                "note": answer.note, "operator": self.operator.name,
+                "mode": "interactive" if self.operator.interactive else "auto",
+                "reason": answer.reason or planned.reason,
                 "move_s": moved.move_s,
                 "wall_s": moved.wall_s if result is None else result.wall_s,
                 "settle_s": 0.0 if result is None else result.settle_s,
@@ -516,6 +530,41 @@ class Session:
                     self.driver.estop()
                 except DriverError:
                     pass
+
+    def _where(self, theta_deg: float) -> str:
+        """Where the rig is now, for the operator before a question after a stop: the pose
+        the potentiometers give and the clearance of the standing pose to the nearest part."""
+        try:
+            status = self.driver.status()
+        except DriverError as exc:
+            return f"Where the rig is cannot be read: {exc}"
+        pose = pose_text(self.rig, status.pot_mm(self.rig), theta_deg)
+        check = self.gate.check_positions([(steps_tuple(status.steps), theta_deg)])[0]
+        clear = (f"{check.min_clearance_mm:.1f} mm clear of the nearest part ({check.nearest})"
+                 if check.ok else check.reason)  # fmt: skip
+        return f"The rig is at {pose} (potentiometers); {clear}."
+
+    def _park_on_abort(self) -> None:
+        """The operator aborted choosing park: one checked route from where the movers are
+        to park, no point on it. A refusal or a fault leaves them where they are."""
+        try:
+            start = self.executor.position_steps()
+            empty = Stops.build(keys=[], theta_deg=[], target_mm=[], allowed=[])
+            route = plan_route(empty, self.rig, self.options.approach, start,
+                               self.progress.theta_deg, self.gate)  # fmt: skip
+            legs = [leg for leg in route.legs if leg.point is None]
+            if route.problems or not legs:
+                why = "; ".join(route.problems) or "no route to park"
+                self.log.event("refused", f"park after the abort refused: {why}", "error")
+                self.display.message(f"Park refused ({why}): the movers stay where they are.")
+                return
+            self.log.event("park", f"to park after the abort ({self._decided()})")
+            for leg in legs:
+                self._move(leg, Attempt("park", 0, 0, leg.theta_deg), Tally())
+        except (DriverError, UnsafeMove, KeyboardInterrupt, AbortSignal) as exc:
+            self._stop_motion()
+            self.log.event("fault", f"park after the abort stopped: {exc}", "error")
+            self.display.message(f"The move to park stopped ({exc}); the movers are stopped.")
 
     def _recover(self) -> str:
         """The reset (and homing) after a problem, '' once done, else why not; Ctrl-C there
@@ -563,7 +612,8 @@ class Session:
         self.driver.home().wait(timeout_s=HOME_TIMEOUT_S)
 
     def _decided(self) -> str:
-        return f"decided by {self.operator.name}"
+        auto = "" if self.operator.interactive else " (automatically, --yes)"
+        return f"decided by {self.operator.name}{auto}"
 
     def _refusal(self, what: str, action: Action) -> str:
         """Why the session stops; under --yes, also how a person does what it would not."""

@@ -115,6 +115,7 @@ def _write_header(
         "software": f"cts {__version__}",
         "campaign": inputs.matrix.campaign,
         "operator": operator.name,
+        "operator_mode": "interactive" if operator.interactive else "auto",
         "start_time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "matrix_file": str(inputs.matrix.file),
         "matrix_sha256": sha256(matrix_bytes),
