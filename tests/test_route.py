@@ -461,7 +461,7 @@ def test_a_point_the_reroute_refuses_is_put_to_the_operator_never_skipped_silent
     assert plan.safe
     decisions = read_log(log).decode("/cts/point")
     assert [(d["index"], d["decision"]) for d in decisions[:2]] == [(1, "skipped"), (2, "skipped")]
-    assert "MOVE REFUSED: approach leg: path hits test block" in decisions[1]["note"]
+    assert "MOVE REFUSED: approach leg: path hits test block" in decisions[1]["reason"]
     # Nothing moved towards the refused point: the stalled leg, then the third point.
     commands = read_log(log).decode("/cts/command")
     assert all(c["index"] != 2 for c in commands)

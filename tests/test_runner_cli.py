@@ -1,5 +1,6 @@
 """`cts run` and `cts demo` as a user runs them: exit codes, logs, resume."""
 
+import getpass
 import hashlib
 import json
 import os
@@ -46,7 +47,9 @@ def test_run_under_yes_logs_a_complete_campaign(tmp_path, capsys):
     raw = read_log(log)
     assert raw.complete
     meta = raw.metadata["cts"]
-    assert meta["campaign"] == "runner-test" and meta["operator"] == "auto (--yes)"
+    # No --operator: the login name, and the decisions say they were automatic.
+    assert meta["campaign"] == "runner-test" and meta["operator"] == getpass.getuser()
+    assert meta["operator_mode"] == "auto"
     assert meta["matrix_sha256"] == hashlib.sha256(matrix.read_bytes()).hexdigest()
     rig_text = (REPO / "schemas/rigs/ttp.yaml").read_bytes()
     assert meta["rig_sha256"] == hashlib.sha256(rig_text).hexdigest()
@@ -100,7 +103,7 @@ def test_skip_unsafe_logs_the_refused_point_as_skipped(tmp_path, capsys):
     points = read_log(log).decode("/cts/point")
     skipped = [p for p in points if p["decision"] == "skipped"]
     assert [(p["run"], p["index"]) for p in skipped] == [("R2", 2)]
-    assert skipped[0]["note"].startswith("refused by the plan:") and skipped[0]["measured"] is None
+    assert skipped[0]["reason"].startswith("refused by the plan:") and skipped[0]["measured"] is None
     # It was never moved to.
     moves = [(c["run"], c["index"]) for c in read_log(log).decode("/cts/command")]
     assert ("R2", 2) not in moves

@@ -153,7 +153,7 @@ def test_a_fault_is_reset_only_on_the_operators_word(tmp_path):
     outcome = rig.run(NoReset(recoveries=["retry"]))
     assert outcome.aborted and outcome.accepted == 0
     assert decisions(rig.log_path) == [("R1", 1, "aborted")]
-    note = read_log(rig.log_path).decode("/cts/point")[0]["note"]
+    note = read_log(rig.log_path).decode("/cts/point")[0]["reason"]
     assert note.endswith("The movers are stopped. The CTS is in FAULT (STALL) and was not reset.")
     assert rig.driver.link.device.model.state is State.FAULT  # nothing reset it
     assert [k for k, _ in events(rig.log_path)] == ["home", "fault", "aborted"]
@@ -217,7 +217,7 @@ def test_link_faults_abort_with_the_movers_stopped(tmp_path, setup, error, devic
     assert any(kind == "fault" and error in msg for kind, msg in events(rig.log_path))
     last = read_log(rig.log_path).decode("/cts/point")[-1]
     assert (last["run"], last["index"], last["decision"]) == ("R1", 2, "aborted")
-    assert "--resume" in last["note"]
+    assert "--resume" in last["reason"] and last["note"] == ""
     # Nothing sent after the failure (it struck before or during the move into point 2).
     assert moves(rig.log_path) in ([("R1", 1)], [("R1", 1), ("R1", 2)])
     if device_hears_estop:  # the host e-stopped the movers on the real-time path

@@ -80,20 +80,39 @@ def test_operator_answers_every_prompt_on_a_terminal(tmp_path):
     term.expect("'maybe' is not one of a, r, s, n, b")
     term.expect("a[b]ort?")  # asked again (what is typed before a prompt is thrown away)
     term.send("s")
+    term.expect("reason for skipping (Enter for none):")
+    term.send("too close to the pylon")
+    term.expect("-> skipped R1 point 3, attempt 1: too close to the pylon")
     term.expect("Stop the tunnel and change the sting tip at theta = 4 deg")
     term.expect("Type 'go' when done")
     term.send("go")
     term.expect("a[b]ort?")  # R2 point 1
     term.send("b")
+    term.expect("Abort the campaign? [p]ark the movers (checked move), [s]tay")
+    term.send("c")  # not after all: asked again
+    term.expect("a[b]ort?")
+    term.send("b")
+    term.expect("Abort the campaign?")
+    term.send("p")
+    term.expect("-> aborting: the movers go to park")
     assert term.wait() == 1
 
-    points = read_log(log).decode("/cts/point")
+    raw = read_log(log)
+    points = raw.decode("/cts/point")
     assert [(p["run"], p["index"], p["decision"]) for p in points] == [
         ("R1", 1, "accepted"), ("R1", 2, "repeated"), ("R1", 2, "accepted"),
         ("R1", 3, "skipped"), ("R2", 1, "aborted"),
     ]  # fmt: skip
     assert points[0]["note"] == "transition looked rough"
+    # What the operator typed is the note; the cause is the reason.
+    assert (points[3]["note"], points[3]["reason"]) == ("", "too close to the pylon")
+    assert (points[4]["note"], points[4]["reason"]) == ("", "aborted by the operator")
     assert {p["operator"] for p in points} == {"alice"}
+    assert {p["mode"] for p in points} == {"interactive"}
+    # The abort chose park: one checked move there, logged, after R2 point 1.
+    assert [e["kind"] for e in raw.decode("/cts/event")][-2:] == ["park", "aborted"]
+    last = raw.decode("/cts/command")[-1]
+    assert (last["purpose"], last["outcome"]) == ("park", "done")
     conditions = read_log(log).decode("/cts/conditions")
     assert [(c["run"], c["theta_deg"], c["operator"]) for c in conditions] == [
         ("R1", 0.0, "alice"),

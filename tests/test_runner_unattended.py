@@ -132,11 +132,14 @@ def test_a_real_rig_homed_by_a_person_runs_under_yes(tmp_path, capsys, serial_ri
     matrix = write_matrix(tmp_path, NEAR_PARK)
     log = tmp_path / "run.mcap"
     code, _, err = run_cli(capsys, "run", str(matrix), "--driver", driver, "--yes",
-                           "--yes-on-real-hardware", "--log", str(log))  # fmt: skip
+                           "--yes-on-real-hardware", "--operator", "nick", "--log", str(log))  # fmt: skip
     assert code == 0, err
     raw = read_log(log)
     assert [p["decision"] for p in raw.decode("/cts/point")] == ["accepted", "accepted"]
-    assert raw.metadata["cts"]["operator"] == "auto (--yes)"
+    # The operator named is kept under --yes; that the decisions were automatic is its own field.
+    assert raw.metadata["cts"]["operator"] == "nick"
+    assert raw.metadata["cts"]["operator_mode"] == "auto"
+    assert {(p["operator"], p["mode"]) for p in raw.decode("/cts/point")} == {("nick", "auto")}
     assert not any(kind in ("reset", "home") for kind, _ in events(log))
     assert device.model.state is State.IDLE  # parked at the end, as referenced by the person
 
@@ -161,7 +164,10 @@ def test_the_auto_operator_resets_nothing_unless_told_it_is_a_simulator(tmp_path
 
 @pytest.mark.parametrize(
     ("operator", "who"),
-    [(AutoOperator(simulator=True), "auto (--yes)"), (ScriptedOperator(name="dana"), "dana")],
+    [
+        (AutoOperator(name="erin", simulator=True), "erin (--yes)"),
+        (ScriptedOperator(name="dana"), "dana"),
+    ],
 )
 def test_every_reset_and_homing_is_logged_with_who_decided(tmp_path, operator, who):
     rig = sim_session(tmp_path, text=NEAR_PARK)

@@ -97,7 +97,7 @@ class AutoOperator:
     It resets a fault or homes the movers only on a simulated rig (`simulator`, which
     the caller sets from the driver): on anything else that takes a person."""
 
-    name: str = "auto (--yes)"
+    name: str = "auto"  # cts run --yes names the operator given (or the login name)
     repeats_out_of_tolerance: int = 1
     interactive: bool = False
     simulator: bool = False

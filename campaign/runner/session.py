@@ -612,7 +612,7 @@ class Session:
         self.driver.home().wait(timeout_s=HOME_TIMEOUT_S)
 
     def _decided(self) -> str:
-        auto = "" if self.operator.interactive else " (automatically, --yes)"
+        auto = "" if self.operator.interactive else " (--yes)"
         return f"decided by {self.operator.name}{auto}"
 
     def _refusal(self, what: str, action: Action) -> str:
