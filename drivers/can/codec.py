@@ -7,6 +7,7 @@ of CAN's own CRC, against gateways, buggy stacks and misrouted frames.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import can
@@ -44,6 +45,9 @@ REPLY_IDS = tuple(
 STEPS_LIMIT = (1 << 23) - 1  # 24-bit signed step fields
 POT_LIMIT = (1 << 16) - 1  # 16-bit potentiometer fields
 _STATUS_PARTS = ("CTS_Status", "CTS_StepsA", "CTS_StepsB", "CTS_Pots")
+_HOST_FRAMES = ("CTS_Command", "CTS_MoveA", "CTS_MoveB")
+HEARTBEAT_TIMEOUT_UNIT_MS = 10  # Id_HeartbeatTimeout's scale in cts.dbc
+HEARTBEAT_TIMEOUT_MAX_S = 255 * HEARTBEAT_TIMEOUT_UNIT_MS / 1000
 
 
 def _crc_input(frame_id: int, data: bytes) -> bytes:
@@ -73,29 +77,39 @@ def decode(msg: can.Message) -> tuple[str, dict[str, int]]:
     if crc8(_crc_input(message.frame_id, data)) != data[7]:
         raise FrameError(f"{message.name}: CRC mismatch", Nak.CRC)
     try:
-        signals = message.decode(data, decode_choices=False, scaling=False)
+        signals = message.decode(data, decode_choices=False)
     except Exception as exc:  # cantools raises several types; all mean "not decodable"
         raise FrameError(f"{message.name}: {exc}") from None
     if not isinstance(signals, dict):  # a container message: none in cts.dbc
         raise FrameError(f"{message.name}: not a plain frame")
     values: dict[str, int] = {}
     for name, value in signals.items():
-        if not isinstance(value, int | float):  # raw values (no scaling, no choices): numbers
-            raise FrameError(f"{message.name}: {name} is not a number")
+        if not isinstance(value, int | float) or value != int(value):  # no choices: numbers
+            raise FrameError(f"{message.name}: {name} is not a whole number")
         values[name] = int(value)
     return message.name, values
 
 
 def estop_frame() -> can.Message:
+    """The e-stop the host sends: standard identifier 0x001, one data byte 0x01."""
     return can.Message(arbitration_id=ESTOP_ID, data=b"\x01", is_extended_id=False)
+
+
+def is_estop(msg: can.Message) -> bool:
+    """Any standard (11-bit) frame with identifier 0x001, data or remote, of any length.
+
+    No CRC and no length check (fail safe: a damaged e-stop still stops). Extended
+    (29-bit) frames are not part of the protocol, whatever their identifier, and error
+    frames carry no identifier at all.
+    """
+    return msg.arbitration_id == ESTOP_ID and not msg.is_extended_id and not msg.is_error_frame
 
 
 # --- host -> device ---------------------------------------------------------------------
 
 
 def encode_command(seq: int, command: Command) -> list[can.Message]:
-    if command.op is Op.HEARTBEAT:
-        return [encode("CTS_Heartbeat", {"Hb_Seq": seq})]
+    """The frames of one command: one CTS_Command, or CTS_MoveA then CTS_MoveB for a MOVE."""
     if command.op is Op.MOVE:
         assert command.target is not None
         dx, dyf, dym = command.target
@@ -106,42 +120,85 @@ def encode_command(seq: int, command: Command) -> list[can.Message]:
     return [encode("CTS_Command", {"Cmd_Seq": seq, "Cmd_Opcode": int(command.op)})]
 
 
+PAIR_TIMEOUT_S = 0.05
+"""How long the device holds a MoveA waiting for its MoveB (the host sends them back to
+back: a MoveB later than this belongs to a pair that was broken on the way)."""
+
+
+@dataclass(frozen=True)
+class LoneMoveB:
+    """A MoveB with no held MoveA of its Seq: a resend of a move's second half, or a pair
+    broken on the way. The firmware decides which (the duplicate rule needs the device's
+    memory of its last acting command)."""
+
+    seq: int
+    dym: int
+
+
+Assembled = tuple[int, int, Command | Nak | LoneMoveB]
+"""(Seq, opcode to echo, what to do: a command, a NAK to answer, or a lone MoveB)."""
+
+
 class CommandAssembler:
-    """Device side: frames to commands (a move is two frames with one Seq)."""
+    """Device side: frames to commands (a move is two frames with one Seq).
+
+    Pure: the arrival time of each frame is given (`now_s`, any monotonic clock in
+    seconds), so the pair rule is testable without sleeping.
+    """
 
     def __init__(self) -> None:
-        self._move_a: tuple[int, int, int] | None = None  # seq, dx, dyf
+        self._move_a: tuple[int, int, int, float] | None = None  # seq, dx, dyf, arrival
 
-    def feed(self, msg: can.Message) -> tuple[int, int, Command | Nak] | None:
-        """(seq, opcode, command or NAK to answer), or None; raises FrameError."""
+    def drop_pending(self) -> None:
+        """Forget a held MoveA (the e-stop does: no half-move survives it)."""
+        self._move_a = None
+
+    def feed(self, msg: can.Message, now_s: float) -> Assembled | None:
+        """What the frame asks for, or None (a MoveA now held); raises FrameError."""
         name, s = decode(msg)
-        if name == "CTS_Heartbeat":
-            return s["Hb_Seq"], int(Op.HEARTBEAT), Command(Op.HEARTBEAT)
+        if name not in _HOST_FRAMES:
+            raise FrameError(f"{name} is not a host frame")
+        held, self._move_a = self._move_a, None  # any command frame drops a held MoveA
         if name == "CTS_Command":
             seq, code = s["Cmd_Seq"], s["Cmd_Opcode"]
             if code not in Op._value2member_map_ or code == Op.MOVE:
-                return seq, code, Nak.UNKNOWN
+                return seq, code, Nak.UNKNOWN  # MOVE travels as MoveA+MoveB only
             return seq, code, Command(Op(code))
         if name == "CTS_MoveA":
-            self._move_a = (s["MoveA_Seq"], s["MoveA_DX"], s["MoveA_DYF"])
+            self._move_a = (s["MoveA_Seq"], s["MoveA_DX"], s["MoveA_DYF"], now_s)
             return None
         if name == "CTS_MoveB":
-            first, self._move_a = self._move_a, None
-            seq = s["MoveB_Seq"]
-            if first is None or first[0] != seq:
-                return seq, int(Op.MOVE), Nak.SEQUENCE
-            return seq, int(Op.MOVE), Command(Op.MOVE, (first[1], first[2], s["MoveB_DYM"]))
-        raise FrameError(f"{name} is not a host frame")
+            seq, dym = s["MoveB_Seq"], s["MoveB_DYM"]
+            if held is None or held[0] != seq or now_s - held[3] > PAIR_TIMEOUT_S:
+                return seq, int(Op.MOVE), LoneMoveB(seq, dym)
+            return seq, int(Op.MOVE), Command(Op.MOVE, (held[1], held[2], dym))
+        return None  # unreachable: _HOST_FRAMES are the three above
 
 
 # --- device -> host ---------------------------------------------------------------------
 
 
+def heartbeat_timeout_ms(timeout_s: float | None) -> int:
+    """Id_HeartbeatTimeout in ms (0: no watchdog); ValueError unless it is a whole number of
+    10 ms units up to 2550 ms (the device must never announce another timeout than its own)."""
+    if timeout_s is None:
+        return 0
+    ms = round(timeout_s * 1000)
+    if not (0 < ms <= HEARTBEAT_TIMEOUT_MAX_S * 1000) or ms % HEARTBEAT_TIMEOUT_UNIT_MS:
+        raise ValueError(
+            f"a heartbeat timeout of {timeout_s} s cannot be announced on CAN: "
+            f"give a multiple of {HEARTBEAT_TIMEOUT_UNIT_MS} ms up to {HEARTBEAT_TIMEOUT_MAX_S} s"
+        )
+    return ms
+
+
 def encode_reply(seq: int, op: int, reply: Reply) -> list[can.Message]:
+    """The frames answering command `seq` (opcode `op`): Ident, the four status frames,
+    or one Ack echoing Seq and opcode."""
     if reply.identity is not None:
         i = reply.identity
         major, minor, patch = (int(p) for p in (i.firmware_version.split(".") + ["0"] * 3)[:3])
-        hb_ms = 0 if i.heartbeat_timeout_s is None else round(i.heartbeat_timeout_s * 1000)
+        hb_ms = heartbeat_timeout_ms(i.heartbeat_timeout_s)
         return [
             encode(
                 "CTS_Ident",
@@ -152,6 +209,7 @@ def encode_reply(seq: int, op: int, reply: Reply) -> list[can.Message]:
                     "Id_FwMinor": minor,
                     "Id_FwPatch": patch,
                     "Id_HeartbeatTimeout": hb_ms,
+                    "Id_Next": i.next_seq,
                 },
             )
         ]
@@ -194,23 +252,36 @@ class ReplyAssembler:
         self._parts: dict[str, dict[str, int]] = {}
 
     def feed(self, msg: can.Message) -> Reply | None:
+        """The reply once complete, None meanwhile or for another command's frame."""
         name, s = decode(msg)
         seq = next(v for k, v in s.items() if k.endswith("_Seq"))
         if seq != self.seq:
             return None  # a late answer to an earlier command
         if name == "CTS_Ack":
-            if s["Ack_Opcode"] != int(self.op) or s["Ack_Result"] not in (
-                0,
-                *Nak._value2member_map_,
-            ):
-                raise FrameError("acknowledgement for another command")
+            if s["Ack_Opcode"] != int(self.op):
+                # A late Ack with this Seq to another command (a STATUS probe carries the
+                # number of the acting command it checks on): never this one's answer.
+                return None
+            if s["Ack_Result"] not in (0, *Nak._value2member_map_):
+                raise FrameError(f"unknown Ack_Result {s['Ack_Result']}")
             return ACK if s["Ack_Result"] == 0 else Reply(nak=Nak(s["Ack_Result"]))
         if name == "CTS_Ident":
+            if self.op is not Op.HELLO:
+                return None  # answers a HELLO, not this command
             hb = s["Id_HeartbeatTimeout"]
             version = f"{s['Id_FwMajor']}.{s['Id_FwMinor']}.{s['Id_FwPatch']}"
-            identity = Identity("cts-can", version, s["Id_Protocol"], hb / 1000 if hb else None)
+            identity = Identity(
+                "cts-can",
+                version,
+                s["Id_Protocol"],
+                hb / 1000 if hb else None,
+                next_seq=s["Id_Next"],
+                role="CONTROLLER",  # one bus, one host: CAN has no observers on the wire
+            )
             return Reply(identity=identity)
         if name in _STATUS_PARTS:
+            if self.op is not Op.STATUS:
+                return None  # answers a STATUS, not this command
             self._parts[name] = s
             if len(self._parts) == len(_STATUS_PARTS):
                 return Reply(status=self._status())

@@ -3,42 +3,59 @@
 from __future__ import annotations
 
 import threading
+import time
 from typing import Any
 
 import can
 
-from ..messages import FrameError, Nak, Reply
+from ..messages import Command, FrameError, Nak, Op, Reply
 from ..sim.device import DeviceCore
-from .codec import ESTOP_ID, CommandAssembler, encode_reply
+from .codec import CommandAssembler, LoneMoveB, encode_reply, heartbeat_timeout_ms, is_estop
 
 _TICK_S = 0.002
+CONNECTION = 0
+"""The CAN bus is one connection to the device core: it cannot tell hosts apart."""
+_ACTING = (Op.HOME, Op.MOVE, Op.STOP, Op.RESET)
 
 
 class CanFirmware:
-    """Frames in, frames out (pure, so it can be fuzzed). Bad-CRC frames are ignored."""
+    """Frames in, frames out (pure, so it can be fuzzed). Invalid frames are ignored.
+
+    `feed` takes each frame's arrival time (`now_s`, seconds on any monotonic clock;
+    the device's wall clock when not given) for the MoveA/MoveB pair timeout.
+    """
 
     def __init__(self, device: DeviceCore) -> None:
+        heartbeat_timeout_ms(device.heartbeat_timeout_s)  # refuse one Ident cannot announce
         self.device = device
         self._assembler = CommandAssembler()
+        # The last acting command the device accepted from the bus (fresh or duplicate):
+        # what a lone MoveB may be the resend of.
+        self._last_acting: tuple[int, Command] | None = None
 
-    def feed(self, msg: can.Message) -> list[can.Message]:
+    def feed(self, msg: can.Message, now_s: float | None = None) -> list[can.Message]:
+        """The device's answer to one received frame (often none)."""
         faults = self.device.link_faults
         if faults.link_dead:
             return []
-        if msg.arbitration_id == ESTOP_ID and not msg.is_extended_id:
-            self.device.estop()  # any frame on this identifier, whatever it holds
+        if is_estop(msg):
+            self._assembler.drop_pending()  # no half of a move survives an e-stop
+            self.device.estop()  # whatever the frame holds, from whoever sent it
             return []
         try:
-            result = self._assembler.feed(msg)
+            result = self._assembler.feed(msg, time.monotonic() if now_s is None else now_s)
         except FrameError:
-            return []  # not for us, or damaged: never acted on
+            return []  # not for us, or damaged: never acted on, does not feed the watchdog
+        # A frame on 0x101-0x103 of the right length with a good CRC feeds the watchdog,
+        # whatever its answer (a held MoveA included).
+        self.device.heard(CONNECTION)
         if result is None:
             return []
         seq, opcode, what = result
         faults.count_command()
         if faults.link_dead:
             return []
-        reply = Reply(nak=what) if isinstance(what, Nak) else self.device.handle(seq, what)
+        reply = self._answer(seq, what)
         if faults.take_drop():
             return []
         frames = encode_reply(seq, opcode, reply)
@@ -49,6 +66,22 @@ class CanFirmware:
                 arbitration_id=frames[0].arbitration_id, data=bytes(damaged), is_extended_id=False
             )
         return frames
+
+    def _answer(self, seq: int, what: Command | Nak | LoneMoveB) -> Reply:
+        if isinstance(what, Nak):
+            return Reply(nak=what)
+        if isinstance(what, LoneMoveB):
+            last = self._last_acting
+            if last is None or last[0] != seq or last[1].op is not Op.MOVE:
+                return Reply(nak=Nak.SEQUENCE)
+            target = last[1].target
+            if target is None or target[2] != what.dym:
+                return Reply(nak=Nak.SEQUENCE)
+            what = last[1]  # the resent second half of the last move: the device's duplicate
+        reply = self.device.handle(seq, what, CONNECTION)
+        if what.op in _ACTING and reply.nak not in (Nak.STALE, Nak.CONTROLLER):
+            self._last_acting = (seq, what)
+        return reply
 
 
 class CanFirmwareServer:
@@ -80,7 +113,7 @@ class CanFirmwareServer:
                 return
             if msg is None:
                 continue
-            for out in self.firmware.feed(msg):
+            for out in self.firmware.feed(msg, time.monotonic()):
                 try:
                     self.bus.send(out)
                 except (can.CanError, OSError):
