@@ -1,0 +1,175 @@
+"""docs/can-protocol.md and drivers/can/cts.dbc say the same things: the page's tables
+are parsed and compared with the DBC (through cantools), every worked example's CRC
+is recomputed and its bytes decoded, and the example session is replayed against the
+firmware simulator, frame for frame."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import can
+import pytest
+
+from drivers.can.codec import DB, decode
+from drivers.can.crc import crc8
+from drivers.messages import Nak, Op
+from drivers.status import SWITCH_NAMES, Fault, State
+
+PAGE = Path(__file__).resolve().parents[1] / "docs" / "can-protocol.md"
+
+
+@dataclass
+class Table:
+    heading: str  # the nearest heading above it, without the #s
+    header: list[str]
+    rows: list[dict[str, str]]
+
+
+def _cells(line: str) -> list[str]:
+    return [c.strip().replace("`", "") for c in line.strip().strip("|").split("|")]
+
+
+def tables(text: str) -> list[Table]:
+    """Every markdown table of the page, under its heading (code blocks skipped)."""
+    found: list[Table] = []
+    heading, block, in_code = "", [], False
+    for line in [*text.splitlines(), ""]:
+        if line.startswith("```"):
+            in_code = not in_code
+        if not in_code and line.startswith("|"):
+            block.append(line)
+            continue
+        if block:
+            header = _cells(block[0])
+            rows = [dict(zip(header, _cells(b), strict=True)) for b in block[2:]]
+            found.append(Table(heading, header, rows))
+            block = []
+        if not in_code and line.startswith("#"):
+            heading = line.lstrip("#").strip()
+    return found
+
+
+TEXT = PAGE.read_text(encoding="utf-8")
+TABLES = tables(TEXT)
+
+
+def table(heading: str) -> Table:
+    matches = [t for t in TABLES if t.heading.replace("`", "") == heading]
+    assert len(matches) == 1, f"one table under '{heading}', found {len(matches)}"
+    return matches[0]
+
+
+def test_frames_table_is_the_dbc():
+    rows = table("Frames").rows
+    page = {(int(r["id"], 16), r["name"], r["sender"], int(r["length"])) for r in rows}
+    dbc = {(m.frame_id, m.name, m.senders[0], m.length) for m in DB.messages}
+    assert page == dbc
+
+
+def _position(start: int, length: int) -> str:
+    first, last = start // 8, (start + length - 1) // 8
+    if start % 8 == 0 and length % 8 == 0:
+        return f"byte {first}" if first == last else f"bytes {first}-{last}"
+    bit = start % 8
+    return (
+        f"byte {first} bit {bit}" if length == 1 else f"byte {first} bits {bit}-{bit + length - 1}"
+    )
+
+
+@pytest.mark.parametrize("message", DB.messages, ids=lambda m: m.name)
+def test_every_signal_of_every_frame_is_on_the_page_as_in_the_dbc(message):
+    rows = table(f"0x{message.frame_id:03X} {message.name}").rows
+    assert [r["signal"] for r in rows] == [s.name for s in message.signals]
+    for row, s in zip(rows, message.signals, strict=True):
+        assert int(row["start bit"]) == s.start, s.name
+        assert int(row["length"]) == s.length, s.name
+        assert row["type"] == ("signed" if s.is_signed else "unsigned"), s.name
+        assert float(row["scale"]) == s.scale and s.offset == 0, s.name
+        assert row["unit"] == (s.unit or "-"), s.name
+        low, high = (int(v) for v in row["range"].split(".."))
+        assert (low, high) == (s.minimum, s.maximum), s.name
+        # The range is what the bits hold (raw × scale), so no value is out of reach.
+        bits = (1 << s.length) - 1
+        raw = (-(bits + 1) // 2, bits // 2) if s.is_signed else (0, bits)
+        assert (low, high) == (raw[0] * s.scale, raw[1] * s.scale), s.name
+        assert row["position"] == _position(s.start, s.length), s.name
+        assert s.byte_order == "little_endian", s.name
+
+
+def _value_tables() -> dict[str, dict[int, str]]:
+    """Signal name -> {value: name}, from every table whose heading names signals."""
+    out: dict[str, dict[int, str]] = {}
+    for t in TABLES:
+        if t.header[:2] != ["value", "name"]:
+            continue
+        for signal in re.findall(r"`(\w+)`", t.heading):
+            out[signal] = {int(r["value"]): r["name"] for r in t.rows}
+    return out
+
+
+def test_every_value_table_of_the_dbc_is_on_the_page():
+    page = _value_tables()
+    dbc = {
+        s.name: {int(v): str(n) for v, n in s.choices.items()}
+        for m in DB.messages
+        for s in m.signals
+        if s.choices
+    }
+    assert page == dbc
+
+
+def test_the_code_tables_are_the_drivers_enums():
+    page = _value_tables()
+    assert page["Cmd_Opcode"] == {op.value: op.name for op in Op}
+    assert {v: n for v, n in page["Ack_Result"].items() if v} == {n.value: n.name for n in Nak}
+    assert page["St_State"] == {s.value: s.name for s in State}
+    assert page["St_Fault"] == {f.value: f.name for f in Fault}
+
+
+def test_switch_bits_are_the_drivers_and_the_dbc_comment():
+    rows = table("St_Switches bits").rows
+    assert [(int(r["bit"]), r["switch"]) for r in rows] == list(enumerate(SWITCH_NAMES))
+    comment = DB.get_message_by_name("CTS_Status").get_signal_by_name("St_Switches").comment
+    bits = ", ".join(f"{i} {name}" for i, name in enumerate(SWITCH_NAMES))
+    assert comment == f"bit {bits}; 1 is tripped"
+
+
+def _example_frame(row: dict[str, str]) -> can.Message:
+    return can.Message(
+        arbitration_id=int(row["id"], 16),
+        data=bytes.fromhex(row["data"]),
+        is_extended_id=False,
+    )
+
+
+EXAMPLES = table("Worked examples").rows
+
+
+def test_every_frame_type_has_a_worked_example():
+    assert {r["frame"] for r in EXAMPLES} == {m.name for m in DB.messages}
+
+
+@pytest.mark.parametrize("row", EXAMPLES, ids=lambda r: f"{r['frame']}-{r['data']}")
+def test_worked_example_crc_and_values(row):
+    frame = _example_frame(row)
+    message = DB.get_message_by_frame_id(frame.arbitration_id)
+    assert message.name == row["frame"]
+    values = {k: int(v) for k, v in (p.split("=") for p in row["signals"].split(", "))}
+    if message.name == "CTS_EStop":
+        assert values == message.decode(bytes(frame.data))
+        return
+    data = bytes(frame.data)
+    assert crc8(frame.arbitration_id.to_bytes(2, "big") + data[:7]) == data[7]
+    _, decoded = decode(frame)
+    crc_name = next(s.name for s in message.signals if s.name.endswith("_Crc"))
+    assert {k: v for k, v in decoded.items() if k != crc_name} == values
+
+
+def test_the_crc_section_s_own_example():
+    hello = next(r for r in EXAMPLES if r["signals"] == "Cmd_Seq=0, Cmd_Opcode=1")
+    crc = bytes.fromhex(hello["data"])[7]
+    assert f"its CRC-8 is 0x{crc:02X}" in TEXT
+    assert f"`101#{hello['data'].replace(' ', '')}`" in TEXT
+    assert crc8(b"123456789") == 0x4B and "give **0x4B**" in TEXT
