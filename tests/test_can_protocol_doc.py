@@ -173,3 +173,53 @@ def test_the_crc_section_s_own_example():
     assert f"its CRC-8 is 0x{crc:02X}" in TEXT
     assert f"`101#{hello['data'].replace(' ', '')}`" in TEXT
     assert crc8(b"123456789") == 0x4B and "give **0x4B**" in TEXT
+
+
+_LINE = re.compile(
+    r"^\((\d+\.\d+)\)\s+vcan0\s+([0-9A-F]{3})\s+\[(\d)\]\s+((?:[0-9A-F]{2} )*[0-9A-F]{2})"
+    r"\s+; (host|device): .+$"
+)
+
+
+def _session() -> list[tuple[float, can.Message, str]]:
+    block = TEXT.split("## An example session", 1)[1].split("```", 2)[1]
+    out = []
+    for line in block.strip().splitlines():
+        m = _LINE.match(line)
+        assert m, f"not a session line: {line!r}"
+        data = bytes.fromhex(m[4])
+        assert int(m[3]) == len(data), line
+        frame = can.Message(arbitration_id=int(m[2], 16), data=data, is_extended_id=False)
+        out.append((float(m[1]), frame, m[5]))
+    return out
+
+
+def test_example_session_frames_are_valid():
+    for _, frame, who in _session():
+        if frame.arbitration_id == 0x001:
+            assert who == "host"
+            continue
+        name, _ = decode(frame)  # length and CRC
+        assert DB.get_message_by_name(name).senders == ["HOST" if who == "host" else "CTS"]
+
+
+def test_example_session_is_what_the_firmware_simulator_answers():
+    from drivers.can.firmware import CanFirmware
+    from drivers.sim.clock import VirtualClock
+    from drivers.sim.device import DeviceCore
+    from drivers.sim.model import RigModel, SimParams
+    from schemas.rig import load_rig
+
+    clock, wall = VirtualClock(), [0.0]
+    model = RigModel(load_rig("ttp"), clock, SimParams(initial_mm=(10.0, 0.0, 0.0)))
+    firmware = CanFirmware(DeviceCore(model, heartbeat_timeout_s=0.5, wall_s=lambda: wall[0]))
+    answered: list[tuple[int, bytes]] = []
+    listed: list[tuple[int, bytes]] = []
+    for t, frame, who in _session():
+        if who == "device":
+            listed.append((frame.arbitration_id, bytes(frame.data)))
+            continue
+        clock.sleep(t - clock.now_s())
+        wall[0] = t
+        answered += [(f.arbitration_id, bytes(f.data)) for f in firmware.feed(frame, t)]
+    assert answered == listed
