@@ -33,7 +33,9 @@ def check_rig_fits(rig: Rig) -> None:
 
 
 class CanLink(RetryingLink[can.Message, can.Message]):
-    """Sequence numbers, CRC-8 and bounded retries (`RetryingLink`'s loop) on a python-can bus.
+    """Protocol 2 on a python-can bus: the frames of docs/can-protocol.md; the numbering
+    (NEXT from `Id_Next`), the LAST check before a resend and the bounded retries are
+    `RetryingLink`'s, shared with the serial link.
 
     `can.Bus(interface=..., channel=...)` reads python-can's own configuration
     (config file, CAN_* environment variables) for everything not given here.
@@ -76,6 +78,8 @@ class CanLink(RetryingLink[can.Message, can.Message]):
     # --- the wire, for RetryingLink -----------------------------------------------------
 
     def _encode(self, seq: int, command: Command) -> list[can.Message]:
+        # A MOVE is MoveA then MoveB, always both: the device holds a MoveA 50 ms at
+        # most, so a resend of only the second half could not complete a lost first.
         return encode_command(seq, command)
 
     def _send(self, frame: can.Message) -> None:
@@ -98,9 +102,13 @@ class CanLink(RetryingLink[can.Message, can.Message]):
         assembler = ReplyAssembler(seq, command.op, self.now_s())
 
         def read(msg: can.Message) -> Reply | Resend | None:
+            # Only frames with this Seq and, for an Ack, this command's opcode: a late
+            # Ack to another command with the same number is never taken for this one.
             reply = assembler.feed(msg)
             if reply is not None and reply.nak in (Nak.CRC, Nak.SEQUENCE):
-                return RESEND  # the device received our frames damaged or split
+                # SEQUENCE: the MoveB found no MoveA of its pair (lost, or later than
+                # 50 ms): nothing was done, so both halves go again at once.
+                return RESEND
             return reply
 
         return read
