@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import can
 import pytest
 
+from cts_core.steps import StepTargets
 from drivers.can.codec import (
     PAIR_TIMEOUT_S,
     ReplyAssembler,
@@ -372,3 +373,21 @@ def test_a_heartbeat_timeout_ident_cannot_carry_is_refused():
     device = DeviceCore(RigModel(RIG, VirtualClock(), SimParams()), heartbeat_timeout_s=3.0)
     with pytest.raises(ValueError, match="cannot be announced on CAN"):
         CanFirmware(device)
+
+
+# --- the host over a bus ---------------------------------------------------------------------
+
+
+def test_the_host_recovers_a_lost_move_ack_through_last_without_resending():
+    from backends import start
+
+    rigged = start("can", reply_timeout_s=0.1)
+    try:
+        rigged.device.link_faults.drop_replies = 1  # the MOVE's Ack
+        mark = len(rigged.sent)
+        rigged.driver.move_to(StepTargets(*FAR))
+        assert rigged.ops_since(mark)[:2] == [Op.MOVE, Op.STATUS]  # asked, not resent
+        assert rigged.ops_since(mark).count(Op.MOVE) == 1
+        assert rigged.device.model.moves_started == [FAR]
+    finally:
+        rigged.close()
