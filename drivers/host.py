@@ -25,11 +25,11 @@ from .errors import (
     Stall,
 )
 from .link import Link, ReplyTimeout, TransportClosed
-from .messages import Command, Op, Reply
+from .messages import ACTING, Command, Nak, Op, Reply
 from .operation import Operation
-from .status import Fault, Identity, State, Status, TimeBase, steps_tuple
+from .status import OBSERVER, Fault, Identity, State, Status, TimeBase, steps_tuple
 
-HOST_PROTOCOL_VERSION = 1
+HOST_PROTOCOL_VERSION = 2
 
 _NAK_TEXT = {
     "RANGE": "a target is outside the device's stroke limits",
@@ -176,11 +176,14 @@ class HostDriver:
         if identity is None:
             raise DeviceFault(f"{self.link.name} did not identify itself")
         if identity.protocol_version != HOST_PROTOCOL_VERSION:
-            self.close()
+            self._refuse_device()
             raise DeviceFault(
                 f"{self.link.name} speaks protocol {identity.protocol_version}, "
-                f"this host speaks {HOST_PROTOCOL_VERSION}"
+                f"this host speaks {HOST_PROTOCOL_VERSION}: update the firmware or cts"
             )
+        if identity.role == OBSERVER:
+            self._refuse_device()
+            raise DeviceFault(f"another host controls {self.link.name}; nothing sent")
         self.identity = identity
         if self.link.heartbeat_period_s is not None and self._heartbeat is None:
             self._heartbeat = threading.Thread(
@@ -340,7 +343,30 @@ class HostDriver:
             except ReplyTimeout as exc:
                 raise self._fail(self._classify_timeout(command, exc), by_heartbeat) from None
             self._state.note_traffic()
+            if reply.nak in (Nak.STALE, Nak.CONTROLLER) and command.op in ACTING | {Op.HEARTBEAT}:
+                raise self._out_of_step(command, reply.nak, by_heartbeat)
             return reply
+
+    def _out_of_step(self, command: Command, nak: Nak, by_heartbeat: bool) -> DriverError:
+        """The device refused a command for its number or its connection: nothing of it
+        was executed and the host cannot go on without a new HELLO (reconnect)."""
+        op = command.op.name
+        if nak is Nak.CONTROLLER:
+            error = DeviceFault(f"{op} refused: another host controls {self.link.name}")
+        else:
+            error = DeviceFault(f"{op} refused: sequence out of step with {self.link.name}")
+        self._state.latch_link_failure(error, by_heartbeat=by_heartbeat)
+        if command.op is Op.STOP:
+            self.link.send_estop()  # the stop was not taken: the movers must still stop
+        return error
+
+    def _refuse_device(self) -> None:
+        """Close the link after a refused handshake, sending nothing more."""
+        self._closing.set()
+        try:
+            self.link.close()
+        except Exception:  # the refusal is the error to report
+            pass
 
     def _classify_timeout(self, command: Command, exc: ReplyTimeout) -> DriverError:
         # Whatever the cause, the host can no longer supervise motion: e-stop first.

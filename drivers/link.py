@@ -12,8 +12,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Final, Generic, Protocol, TypeVar
 
-from .messages import Command, FrameError, Reply
-from .status import TimeBase
+from .messages import ACK, ACTING, Command, FrameError, Nak, Op, Reply, SequenceNumbers
+from .status import State, Status, TimeBase
 
 HOST_TIME = TimeBase("host", 1.0)
 """The time base of every link that times with the host's wall clock (serial, CAN)."""
@@ -97,6 +97,38 @@ RESEND: Final = Resend()
 """Returned by a reply reader when the device says it received our command damaged."""
 
 
+class _TimedOut:
+    def __repr__(self) -> str:
+        return "TIMED_OUT"
+
+
+_TIMED_OUT: Final = _TimedOut()
+
+
+_MOTION = (Op.HOME, Op.MOVE)
+
+
+def resend_allowed(command: Command, estop_sent: bool) -> bool:
+    """A MOVE or HOME is never resent once the host sent the e-stop during its exchange."""
+    return not (estop_sent and command.op in _MOTION)
+
+
+def settled_by_status(seq: int, command: Command, status: Status) -> Reply | None:
+    """After a lost reply to acting command `seq`: what a STATUS says about it.
+
+    LAST == seq: the device took it (OK). A MOVE or HOME with the device in ESTOP or
+    FAULT: its state's NAK, without resending. None: resend the same frame (the device
+    answers a duplicate from memory, or takes it fresh if it never arrived).
+    """
+    if status.last_seq == seq:
+        return ACK
+    if command.op in _MOTION and status.state is State.ESTOP:
+        return Reply(nak=Nak.ESTOP)
+    if command.op in _MOTION and status.state is State.FAULT:
+        return Reply(nak=Nak.FAULT)
+    return None
+
+
 class RetryingLink(WallClock, Generic[TxFrame, RxFrame]):
     """The retry loop and the e-stop path shared by the wired links (serial, CAN).
 
@@ -127,43 +159,78 @@ class RetryingLink(WallClock, Generic[TxFrame, RxFrame]):
         self.retries = retries
         self.heartbeat_period_s = heartbeat_period_s
         self._tx_lock = threading.Lock()
-        self._seq = 0
+        self._numbers = SequenceNumbers()
+        self._estops = 0  # e-stops sent so far, from any thread (under _tx_lock)
 
     def transact(self, command: Command) -> Reply:
-        self._seq = (self._seq + 1) % 256
-        seq = self._seq
+        seq = self._numbers.number(command)
+        reply = self._exchange(seq, command)
+        self._numbers.settle(command, reply)
+        return reply
+
+    def _exchange(self, seq: int, command: Command) -> Reply:
+        """Send `command` as `seq` until a reply; before resending an acting command,
+        ask STATUS whether its reply was lost after the device took it."""
+        with self._tx_lock:
+            estops_before = self._estops
         frames = self._encode(seq, command)
         corrupt = 0
-        for _ in range(1 + self.retries):
-            for frame in frames:
-                self._send(frame)
-            read = self._reply_reader(seq, command)
-            deadline = time.monotonic() + self.reply_timeout_s
-            while True:
-                received = self._receive(deadline)
-                if received is None:
-                    break  # timed out: resend
-                try:
-                    reply = read(received)
-                except FrameError as exc:
-                    if exc.crc:
-                        corrupt += 1
-                        break  # our reply was damaged: ask again at once
-                    continue
-                if isinstance(reply, Reply):
-                    return reply
-                if reply is RESEND:
-                    break  # the device received our command damaged: send it again
-                # None: not the reply (a late answer, a notice) or not complete yet
+        timed_out = False  # the previous attempt got no reply: it may have been lost
+        for attempt in range(1 + self.retries):
+            if attempt and command.op in ACTING:
+                with self._tx_lock:
+                    estop_sent = self._estops != estops_before
+                if not resend_allowed(command, estop_sent):
+                    return Reply(nak=Nak.ESTOP)
+            if timed_out and command.op in ACTING:
+                probe = Command(Op.STATUS)
+                answer, damaged = self._attempt(seq, probe, self._encode(seq, probe))
+                corrupt += damaged
+                if isinstance(answer, Reply) and answer.status is not None:
+                    settled = settled_by_status(seq, command, answer.status)
+                    if settled is not None:
+                        return settled
+            answer, damaged = self._attempt(seq, command, frames)
+            corrupt += damaged
+            if isinstance(answer, Reply):
+                return answer
+            timed_out = answer is _TIMED_OUT
         raise ReplyTimeout(
             f"no valid reply to {command.op.name} from {self.name} "
             f"after {1 + self.retries} attempts",
             corrupt,
         )
 
+    def _attempt(
+        self, seq: int, command: Command, frames: Sequence[TxFrame]
+    ) -> tuple[Reply | Resend | _TimedOut, int]:
+        """Send the frames once and read until the reply. Returns it, RESEND (damaged on
+        either side: send again at once) or _TIMED_OUT; and the replies that failed their
+        CRC meanwhile."""
+        for frame in frames:
+            self._send(frame)
+        read = self._reply_reader(seq, command)
+        deadline = time.monotonic() + self.reply_timeout_s
+        while True:
+            received = self._receive(deadline)
+            if received is None:
+                return _TIMED_OUT, 0
+            try:
+                reply = read(received)
+            except FrameError as exc:
+                if exc.crc:
+                    return RESEND, 1  # our reply was damaged: ask again at once
+                continue
+            if isinstance(reply, Reply):
+                return reply, 0
+            if reply is RESEND:
+                return RESEND, 0  # the device received our command damaged
+            # None: not the reply (a late answer, a notice) or not complete yet
+
     def send_estop(self) -> None:
         try:
             with self._tx_lock:
+                self._estops += 1  # first: a MOVE in flight is never resent after this
                 self._send_estop_frame()
         except Exception:  # the e-stop is best effort on a failing port or bus; never raise
             pass

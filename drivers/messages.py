@@ -20,6 +20,11 @@ class Op(IntEnum):
     RESET = 7  # clear a fault or e-stop once its cause is gone
 
 
+# Commands that change the device, numbered by the sequence rule (protocol 2); HELLO,
+# HEARTBEAT and STATUS are read-only: answered whatever their number.
+ACTING = frozenset((Op.HOME, Op.MOVE, Op.STOP, Op.RESET))
+
+
 class Nak(IntEnum):
     """Negative acknowledgement codes (wire codes of both protocols)."""
 
@@ -33,6 +38,8 @@ class Nak(IntEnum):
     ESTOP = 8  # e-stopped: reset first
     SWITCH = 9  # a switch is still tripped (reset, or a move into a tripped switch)
     SEQUENCE = 10  # CAN: second half of a move without its first half
+    STALE = 11  # an acting command whose number is neither NEXT nor a duplicate: not executed
+    CONTROLLER = 12  # from a connection that is not the controller: never executed
 
 
 @dataclass(frozen=True)
@@ -57,6 +64,29 @@ class Reply:
 
 
 ACK = Reply()
+
+
+class SequenceNumbers:
+    """The host's side of the sequence rule: which number each command carries.
+
+    HELLO carries 0 and its reply gives NEXT. An acting command carries NEXT;
+    once its exchange ends with a reply other than NAK STALE or NAK CONTROLLER
+    (the device accepted it: OK or a refusal of its own), NEXT advances by one,
+    0xFF to 0x00. Read-only commands carry NEXT without consuming it.
+    """
+
+    def __init__(self) -> None:
+        self.next = 1  # NEXT at the device's power-up, until a HELLO says otherwise
+
+    def number(self, command: Command) -> int:
+        return 0 if command.op is Op.HELLO else self.next
+
+    def settle(self, command: Command, reply: Reply) -> None:
+        """The exchange of `command` ended with `reply`: adopt or consume NEXT."""
+        if reply.identity is not None:
+            self.next = reply.identity.next_seq % 256
+        elif command.op in ACTING and reply.nak not in (Nak.STALE, Nak.CONTROLLER):
+            self.next = (self.next + 1) % 256
 
 
 class FrameError(ValueError):

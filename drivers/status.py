@@ -71,6 +71,10 @@ class PotCounts:
     dym: int
 
 
+CONTROLLER = "CONTROLLER"  # the connection whose commands the device executes
+OBSERVER = "OBSERVER"  # any other connection: HELLO and STATUS only (and the e-stop)
+
+
 @dataclass(frozen=True)
 class Identity:
     """What the device said in the handshake."""
@@ -79,6 +83,10 @@ class Identity:
     firmware_version: str  # e.g. "1.0.0"
     protocol_version: int
     heartbeat_timeout_s: float | None  # the device stops when the host is silent this long
+    # The number the next fresh acting command must carry (protocol 2). The default is
+    # its power-up value, for a wire that does not carry it.
+    next_seq: int = 1
+    role: str = CONTROLLER  # this connection's role: CONTROLLER or OBSERVER
 
 
 @dataclass(frozen=True)
@@ -110,8 +118,9 @@ class Status:
 
     `steps` are the motor step counts (meaningful once referenced); `pot_counts`
     the raw potentiometers (absolute, always meaningful); `last_seq` the sequence
-    number of the last command the device acknowledged (-1 for none, or for the
-    in-process simulator); `time_s` when the host received it, on the driver's clock.
+    number of the last acting command (HOME, MOVE, STOP, RESET) the device
+    answered OK (-1 for none since power-up); `time_s` when the host received it,
+    on the driver's clock.
     """
 
     state: State

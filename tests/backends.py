@@ -108,9 +108,9 @@ def start(
         link = SimLink(device, clock)
         original = device.handle
 
-        def handle(seq, command):
+        def handle(seq, command, connection=0):
             sent.append(command)
-            return original(seq, command)
+            return original(seq, command, connection)
 
         device.handle = handle  # type: ignore[method-assign]
         driver = HostDriver(link, RIG)

@@ -87,17 +87,18 @@ def test_lost_replies_to_a_move_raise_timeout_and_e_stop(request):
     for kind in BACKENDS:
         rigged = start(kind, scale=1.0)
         request.addfinalizer(rigged.close)
-        rigged.device.link_faults.drop_replies = 4  # the first try and all three retries
+        # The first try, and all three retries with the STATUS asked before each.
+        rigged.device.link_faults.drop_replies = 7
         mark = len(rigged.sent)
         with pytest.raises(DriverTimeout):
             rigged.driver.move_to(FAR)
         # The device got the move (the ack was lost), resends were not re-executed,
         # and the host's e-stop halted it.
-        assert rigged.ops_since(mark) == [Op.MOVE] * 4 + [Op.HEARTBEAT]
+        assert rigged.ops_since(mark) == [Op.MOVE] + [Op.STATUS, Op.MOVE] * 3 + [Op.HEARTBEAT]
         assert rigged.device.model.moves_started[-1] == (12000, 2000, 4000)
         assert len(rigged.device.model.moves_started) == 1
         wait_until(lambda r=rigged: r.device.model.state is State.ESTOP, what="e-stop")
-        assert_latched_and_silent(rigged, mark + 4)  # after the resends
+        assert_latched_and_silent(rigged, mark + 7)  # after the resends
 
 
 def test_corrupted_replies_raise_corrupt_link_and_e_stop(backend):

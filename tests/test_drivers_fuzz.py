@@ -40,7 +40,8 @@ HOST_IDS = [m.frame_id for m in can_codec.DB.messages if m.frame_id < 0x180 and 
 
 def referenced_device():
     device = sim_device(RIG, VirtualClock())
-    device.handle(0, Command(Op.HOME))
+    device.handle(0, Command(Op.HELLO))
+    device.handle(device.next_seq, Command(Op.HOME))
     device.model.clock.sleep(1.0)
     device.tick()
     assert device.model.state is State.IDLE

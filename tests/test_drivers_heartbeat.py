@@ -85,7 +85,7 @@ class GatedLink:
             if gate is not None:
                 gate.pass_through()
             if command.op is Op.HELLO:
-                return Reply(identity=Identity("gated", "1.0.0", 1, 0.3))
+                return Reply(identity=Identity("gated", "2.0.0", 2, 0.3))
             if command.op is Op.STATUS:
                 return Reply(status=IDLE)
             return ACK

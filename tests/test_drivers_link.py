@@ -73,11 +73,11 @@ def test_a_bad_crc_or_a_resend_request_resends_at_once():
 def test_silence_after_every_retry_raises_reply_timeout_with_the_corrupt_count():
     link = ScriptedLink([[BAD_CRC], [], [BAD_CRC, ACK], [ACK]], retries=2)
     with pytest.raises(ReplyTimeout) as info:
-        link.transact(Command(Op.STOP))
+        link.transact(Command(Op.STATUS))
     assert info.value.corrupt_frames == 2
     assert len(link.sent) == 6  # three attempts
-    assert link.transact(Command(Op.STOP)) is ACK  # the next command: a new sequence number
-    assert link.sent[-1] == "2:STOP:b"
+    assert link.transact(Command(Op.STOP)) is ACK  # read-only: NEXT was not consumed
+    assert link.sent[-1] == "1:STOP:b"
 
 
 def test_the_e_stop_never_raises():

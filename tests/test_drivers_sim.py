@@ -184,6 +184,7 @@ def test_the_device_enforces_its_own_stroke_limits():
     device = sim_device(RIG, VirtualClock())
     from drivers.messages import Command, Nak, Op
 
+    device.handle(0, Command(Op.HELLO))
     device.handle(1, Command(Op.HOME))
     device.model.clock.sleep(1)
     assert device.handle(2, Command(Op.MOVE, (60001, 0, 0))).nak is Nak.RANGE

@@ -62,6 +62,7 @@ def test_serial_replies_round_trip(reply):
 def test_serial_firmware_naks_a_damaged_line_and_never_executes_it():
     device = sim_device(RIG, VirtualClock())
     fw = SerialFirmware(device)
+    fw.feed(serial_codec.encode_command(0, Command(Op.HELLO)))
     good = serial_codec.encode_command(1, Command(Op.HOME))
     damaged = good.replace(b"HOME", b"HOMF")
     assert fw.feed(damaged) == serial_codec.encode_reply(None, Reply(nak=Nak.CRC))
@@ -118,7 +119,7 @@ def wired(request):
 
 def test_end_to_end_handshake_home_move_status(wired):
     drv = wired.driver
-    assert drv.identity is not None and drv.identity.protocol_version == 1
+    assert drv.identity is not None and drv.identity.protocol_version == 2
     assert drv.identity.heartbeat_timeout_s == 3.0
     st = drv.status()
     assert st.state is State.IDLE

@@ -10,29 +10,47 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from cts_core.rig import AXIS_NAMES
 from cts_core.steps import StepTargets
 
-from ..messages import ACK, Command, Nak, Op, Reply
-from ..status import Fault, Identity, State, Status
+from ..messages import ACK, ACTING, Command, Nak, Op, Reply
+from ..status import CONTROLLER, OBSERVER, Fault, Identity, State, Status
 from .faults import LinkFaults
 from .model import RigModel
 
-FIRMWARE_VERSION = "1.0.0"
-PROTOCOL_VERSION = 1
+FIRMWARE_VERSION = "2.0.0"
+PROTOCOL_VERSION = 2
+IDLE_TIMEOUT_S = 5.0  # a connection silent this long loses the controller role (TCP: closed)
 
-# Commands whose effect must not be repeated when a lost ack makes the host resend.
-_DEDUPLICATED = (Op.HOME, Op.MOVE, Op.STOP, Op.RESET)
+# A stored OK of these is never answered again once the device was e-stopped or faulted.
+_MOTION = (Op.HOME, Op.MOVE)
+_UPSET_STATES = (State.FAULT, State.ESTOP)
+
+
+@dataclass
+class _Accepted:
+    """The last acting command accepted: its number, itself, its reply, and whether the
+    device has entered ESTOP or FAULT since (then its OK is never repeated)."""
+
+    seq: int
+    command: Command
+    reply: Reply
+    upset: bool = False
 
 
 class DeviceCore:
     """One simulated controller: the model, its command handling and its heartbeat watchdog.
 
-    `heartbeat_timeout_s` is wall time (the link is real even when the rig's clock
-    is scaled); None disables the watchdog (in-process use).
+    The protocol-2 rules live here, shared by every wire: the sequence rule
+    (N, NEXT, LAST, duplicates, stale commands), the controller role per
+    connection (`connection` is the wire's connection id; a pty, a serial
+    line and a CAN bus are connection 0) and the watchdog. `heartbeat_timeout_s`
+    and `idle_timeout_s` are wall time (the link is real even when the rig's
+    clock is scaled); None disables them (in-process use).
     """
 
     def __init__(
@@ -41,29 +59,95 @@ class DeviceCore:
         heartbeat_timeout_s: float | None = None,
         wall_s: Callable[[], float] = time.monotonic,
         name: str = "cts-sim",
+        idle_timeout_s: float | None = IDLE_TIMEOUT_S,
     ) -> None:
         self.model = model
         self.heartbeat_timeout_s = heartbeat_timeout_s
+        self.idle_timeout_s = idle_timeout_s
         self.name = name
         self.link_faults = LinkFaults()
         self.lock = threading.RLock()
-        self.received: list[Command] = []  # every command accepted from the wire
+        self.received: list[Command] = []  # every acting command executed (fresh)
         self._wall_s = wall_s
-        self._last_heard_s: float | None = None
-        self._last: tuple[int, Command, Reply] | None = None
-        self._last_ack_seq = -1
+        self._last_heard_s: float | None = None  # the controller's last valid frame
+        self._heard_s: dict[int, float] = {}  # every connection's last valid frame (or open)
+        self._controller: int | None = None
+        self._n = 0  # the number of the last acting command accepted (0 at power-up)
+        self._accepted: _Accepted | None = None
+        self._last_ok = -1  # LAST: the last acting command answered OK, -1 for none
         lo = [a.stroke_mm.min * a.steps_per_mm for a in model.rig.axes]
         hi = [a.stroke_mm.max * a.steps_per_mm for a in model.rig.axes]
         self._min_steps = np.ceil(np.array(lo) - 1e-9)
         self._max_steps = np.floor(np.array(hi) + 1e-9)
 
+    # --- sessions ------------------------------------------------------------------------
+
+    @property
+    def next_seq(self) -> int:
+        """NEXT: the number the next fresh acting command must carry."""
+        with self.lock:
+            return (self._n + 1) % 256
+
+    @property
+    def controller(self) -> int | None:
+        """The connection holding the controller role, or None."""
+        with self.lock:
+            self._expire_controller()
+            return self._controller
+
+    def identity_for(self, connection: int = 0) -> Identity:
+        """The HELLO reply's identity as `connection` sees it (its role)."""
+        with self.lock:
+            role = CONTROLLER if self.controller == connection else OBSERVER
+            return Identity(
+                self.name,
+                FIRMWARE_VERSION,
+                PROTOCOL_VERSION,
+                self.heartbeat_timeout_s,
+                next_seq=self.next_seq,
+                role=role,
+            )
+
     @property
     def identity(self) -> Identity:
-        return Identity(self.name, FIRMWARE_VERSION, PROTOCOL_VERSION, self.heartbeat_timeout_s)
+        return self.identity_for(0)
 
-    def heard(self) -> None:
-        """Any valid frame from the host feeds the watchdog."""
-        self._last_heard_s = self._wall_s()
+    def connection_opened(self, connection: int) -> None:
+        """A new connection (TCP): an observer, its idle time counted from now."""
+        with self.lock:
+            self._heard_s[connection] = self._wall_s()
+
+    def connection_closed(self, connection: int) -> None:
+        """The connection is gone: it releases the controller role if it held it."""
+        with self.lock:
+            self._heard_s.pop(connection, None)
+            if self._controller == connection:
+                self._controller = None
+
+    def idle_s(self, connection: int = 0) -> float:
+        """Wall seconds since `connection` sent a valid frame (or opened)."""
+        with self.lock:
+            heard = self._heard_s.get(connection)
+            return 0.0 if heard is None else self._wall_s() - heard
+
+    def heard(self, connection: int = 0) -> None:
+        """A frame that passed its CRC arrived from `connection`: it is not idle, and if it
+        is the controller, the watchdog is fed. The firmware calls this for every such
+        frame (a wire-level refusal too); `handle` calls it for decoded commands."""
+        with self.lock:
+            now = self._wall_s()
+            self._heard_s[connection] = now
+            if self._controller == connection:
+                self._last_heard_s = now
+
+    def _expire_controller(self) -> None:
+        controller = self._controller
+        if controller is None or self.idle_timeout_s is None:
+            return
+        if self.idle_s(controller) > self.idle_timeout_s:
+            self._controller = None
+
+    # --- the loop ------------------------------------------------------------------------
 
     def tick(self) -> None:
         """Called often by the firmware loop: watchdog, presence sensor, the model's events."""
@@ -79,11 +163,19 @@ class DeviceCore:
                 and m.state in (State.MOVING, State.REFERENCING)
             ):
                 m.stop(Fault.HEARTBEAT)
+            self._note_upset()
+
+    def _note_upset(self) -> None:
+        accepted = self._accepted
+        if accepted is not None and self.model.state in _UPSET_STATES:
+            accepted.upset = True
 
     def estop(self) -> None:
-        """The real-time e-stop: acted on before anything else, whatever the state."""
+        """The real-time e-stop: acted on before anything else, whatever the state and
+        whichever connection sent it."""
         with self.lock:
             self.model.halt(Fault.ESTOP, state=State.ESTOP)
+            self._note_upset()
 
     def status(self) -> Status:
         with self.lock:
@@ -96,36 +188,58 @@ class DeviceCore:
                 switches=m.switches(),
                 fault=m.fault,
                 fault_axis=m.fault_axis,
-                last_seq=self._last_ack_seq,
+                last_seq=self._last_ok,
                 time_s=m.clock.now_s(),
                 move_s=m.move_elapsed_s(),
             )
 
-    def handle(self, seq: int, command: Command) -> Reply:
-        """Execute one command (sequence number `seq`, 0-255) and return its reply."""
+    # --- commands ------------------------------------------------------------------------
+
+    def handle(self, seq: int, command: Command, connection: int = 0) -> Reply:
+        """Answer one decoded command (sequence number `seq`, 0-255) from `connection`."""
         with self.lock:
-            self.heard()
+            op = command.op
+            if op is Op.HELLO and self.controller is None:
+                self._controller = connection  # the first HELLO takes the role
+            self.heard(connection)  # before tick: the frame that feeds the watchdog counts
             self.tick()
-            last = self._last
-            if last is not None and last[0] == seq and last[1] == command:
-                return last[2]  # a resend after a lost reply: answer again, do not redo
+            if op is Op.HELLO:
+                return Reply(identity=self.identity_for(connection))
+            if op is Op.STATUS:
+                return Reply(status=self.status())
+            if self.controller != connection:
+                return Reply(nak=Nak.CONTROLLER)  # refused now, so never executed later
+            if op not in ACTING:
+                return ACK  # HEARTBEAT
+            return self._sequenced(seq, command)
+
+    def _sequenced(self, seq: int, command: Command) -> Reply:
+        """The sequence rule: fresh, duplicate or stale."""
+        if seq == (self._n + 1) % 256:
             self.received.append(command)
             reply = self._execute(command)
+            self._n = seq
+            self._accepted = _Accepted(seq, command, reply)
             if reply.ok:
-                self._last_ack_seq = seq
-            if command.op in _DEDUPLICATED:
-                self._last = (seq, command, reply)
-            if command.op is Op.STATUS:
-                reply = Reply(status=self.status())
+                self._last_ok = seq
+            self._note_upset()
             return reply
+        accepted = self._accepted
+        if accepted is None or seq != self._n or accepted.command != command:
+            return Reply(nak=Nak.STALE)
+        if accepted.reply.ok and command.op in _MOTION and accepted.upset:
+            # Never the stored OK of a motion the e-stop or a fault has cut short.
+            state = self.model.state
+            if state is State.ESTOP:
+                return Reply(nak=Nak.ESTOP)
+            if state is State.FAULT:
+                return Reply(nak=Nak.FAULT)
+            return Reply(nak=Nak.STALE)
+        return accepted.reply
 
     def _execute(self, command: Command) -> Reply:
         m = self.model
         op = command.op
-        if op is Op.HELLO:
-            return Reply(identity=self.identity)
-        if op in (Op.HEARTBEAT, Op.STATUS):
-            return ACK
         if op is Op.STOP:
             if m.state in (State.MOVING, State.STOPPING):
                 m.stop()
