@@ -80,7 +80,7 @@ def _record_can(driver: HostDriver, sent: list[Command]) -> None:
     assembler = CommandAssembler()
 
     def send(frame: can.Message) -> None:
-        result = assembler.feed(frame)
+        result = assembler.feed(frame, time.monotonic())
         if result is not None and isinstance(result[2], Command):
             sent.append(result[2])
         original(frame)
@@ -92,7 +92,7 @@ def start(
     kind: str,
     *,
     scale: float = 200.0,
-    heartbeat_timeout_s: float = 3.0,
+    heartbeat_timeout_s: float = 2.5,  # CAN announces at most 2.55 s
     initial_mm: tuple[float, float, float] = (10.0, 0.0, 0.0),
     reply_timeout_s: float = 0.2,
     home: bool = True,

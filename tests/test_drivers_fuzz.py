@@ -99,7 +99,7 @@ def test_can_decoders_raise_only_frame_errors(frame):
     except can_codec.FrameError:
         pass
     try:
-        can_codec.CommandAssembler().feed(frame)
+        can_codec.CommandAssembler().feed(frame, 0.0)
     except can_codec.FrameError:
         pass
     try:

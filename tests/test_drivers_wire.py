@@ -91,7 +91,7 @@ def test_dbc_puts_the_e_stop_on_the_highest_priority_identifier():
 @pytest.mark.parametrize("command", ALL_COMMANDS)
 def test_can_commands_round_trip(command):
     assembler = can_codec.CommandAssembler()
-    results = [assembler.feed(f) for f in can_codec.encode_command(9, command)]
+    results = [assembler.feed(f, 0.0) for f in can_codec.encode_command(9, command)]
     assert results[-1] == (9, int(command.op), command)
 
 
@@ -120,7 +120,7 @@ def wired(request):
 def test_end_to_end_handshake_home_move_status(wired):
     drv = wired.driver
     assert drv.identity is not None and drv.identity.protocol_version == 2
-    assert drv.identity.heartbeat_timeout_s == 3.0
+    assert drv.identity.heartbeat_timeout_s == 2.5
     st = drv.status()
     assert st.state is State.IDLE
     assert st.steps_mm(RIG) == pytest.approx((12.5, -3.0, 4.0), abs=0.01)  # homed on the pots
