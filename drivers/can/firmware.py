@@ -8,21 +8,20 @@ from typing import Any
 
 import can
 
-from ..messages import Command, FrameError, Nak, Op, Reply
+from ..messages import ACTING, Command, FrameError, Nak, Op, Reply
 from ..sim.device import DeviceCore
 from .codec import CommandAssembler, LoneMoveB, encode_reply, heartbeat_timeout_ms, is_estop
 
 _TICK_S = 0.002
 CONNECTION = 0
 """The CAN bus is one connection to the device core: it cannot tell hosts apart."""
-_ACTING = (Op.HOME, Op.MOVE, Op.STOP, Op.RESET)
 
 
 class CanFirmware:
     """Frames in, frames out (pure, so it can be fuzzed). Invalid frames are ignored.
 
     `feed` takes each frame's arrival time (`now_s`, seconds on any monotonic clock;
-    the device's wall clock when not given) for the MoveA/MoveB pair timeout.
+    `time.monotonic()` when not given) for the MoveA/MoveB pair timeout.
     """
 
     def __init__(self, device: DeviceCore) -> None:
@@ -79,7 +78,7 @@ class CanFirmware:
                 return Reply(nak=Nak.SEQUENCE)
             what = last[1]  # the resent second half of the last move: the device's duplicate
         reply = self.device.handle(seq, what, CONNECTION)
-        if what.op in _ACTING and reply.nak not in (Nak.STALE, Nak.CONTROLLER):
+        if what.op in ACTING and reply.nak not in (Nak.STALE, Nak.CONTROLLER):
             self._last_acting = (seq, what)
         return reply
 
