@@ -67,7 +67,7 @@ def test_serial_firmware_naks_a_damaged_line_and_never_executes_it():
     damaged = good.replace(b"HOME", b"HOMF")
     assert fw.feed(damaged) == serial_codec.encode_reply(None, Reply(nak=Nak.CRC))
     assert device.received == []
-    assert fw.feed(good) == serial_codec.encode_reply(1, ACK)
+    assert fw.feed(good) == serial_codec.encode_reply(1, ACK, Op.HOME) == b"01 OK HOME*67DA\n"
 
 
 def test_serial_e_stop_byte_acts_inside_a_line_and_the_line_survives():

@@ -10,7 +10,7 @@ import serial
 
 from ..link import RESEND, Resend, RetryingLink, TransportClosed
 from ..messages import Command, Nak, Reply
-from .codec import ESTOP_BYTE, MAX_LINE_BYTES, decode_reply, encode_command
+from .codec import ESTOP_BYTE, MAX_LINE_BYTES, decode_answer, encode_command
 
 _READ_SLICE_S = 0.005  # each read blocks at most this long; reconfiguring it costs a syscall
 
@@ -73,12 +73,12 @@ class SerialLink(RetryingLink[bytes, bytes]):
 
     def _reply_reader(self, seq: int, command: Command) -> Callable[[bytes], Reply | Resend | None]:
         def read(line: bytes) -> Reply | Resend | None:
-            rseq, reply = decode_reply(line, self.now_s())
-            if rseq is None and reply.nak is Nak.CRC:
-                return RESEND  # the device received our frame damaged
-            if rseq != seq:
-                return None  # a late reply to an earlier attempt, or a notice
-            return reply
+            answer = decode_answer(line, self.now_s())
+            if answer.seq is None and answer.reply.nak in (Nak.CRC, Nak.SYNTAX):
+                return RESEND  # the device received our line damaged
+            if not answer.answers(seq, command.op):
+                return None  # a late answer to another command or attempt, or a notice
+            return answer.reply
 
         return read
 

@@ -2,25 +2,27 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import select
 import socket
 import threading
 import tty
+from dataclasses import dataclass
 from typing import Self
 
-from ..sim.device import DeviceCore
+from ..sim.device import IDLE_TIMEOUT_S, DeviceCore
 from .firmware import SerialFirmware
 
-_TICK_S = 0.002  # the firmware loop's period: watchdog and events at least this often
+_TICK_S = 0.002  # the firmware loop's period: watchdog, line timeouts, events this often
+_SEND_TIMEOUT_S = 1.0  # a client that does not read its replies this long is dropped
 
 
 class _Server:
-    """A firmware loop on a thread: read, feed, write, tick."""
+    """A firmware loop on a thread."""
 
     def __init__(self, device: DeviceCore) -> None:
         self.device = device
-        self.firmware = SerialFirmware(device)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=type(self).__name__, daemon=True)
 
@@ -51,30 +53,6 @@ class _Server:
     def _close_fds(self) -> None:
         raise NotImplementedError
 
-    def _serve_fd(self, fd: int) -> bool:
-        """Serve one readable fd until it closes; False when the server is stopping."""
-        while not self._stop.is_set():
-            self.device.tick()
-            try:
-                ready, _, _ = select.select([fd], [], [], _TICK_S)
-            except (OSError, ValueError):
-                return False
-            if not ready:
-                continue
-            try:
-                data = os.read(fd, 4096)
-            except OSError:
-                return True
-            if not data:
-                return True
-            reply = self.firmware.feed(data)
-            if reply:
-                try:
-                    _write_all(fd, reply)
-                except OSError:
-                    return True
-        return False
-
 
 def _write_all(fd: int, data: bytes) -> None:
     while data:
@@ -83,10 +61,14 @@ def _write_all(fd: int, data: bytes) -> None:
 
 
 class PtyServer(_Server):
-    """The firmware on the master side of a pseudo-terminal; `device_path` is the slave."""
+    """The firmware on the master side of a pseudo-terminal; `device_path` is the slave.
+    A pty is one connection (id 0)."""
 
     def __init__(self, device: DeviceCore) -> None:
         super().__init__(device)
+        self.firmware = SerialFirmware(device, connection=0)
+        self._master: int | None
+        self._slave: int | None
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
         self.device_path = os.ttyname(self._slave)
@@ -97,9 +79,22 @@ class PtyServer(_Server):
 
     def _run(self) -> None:
         if self._master is not None:
-            self._serve_fd(self._master)
+            self._serve(self._master)
+        self.device.connection_closed(0)
         while not self._stop.wait(_TICK_S):  # unplugged: the watchdog still runs
             self.device.tick()
+
+    def _serve(self, fd: int) -> None:
+        """Serve the master until it fails or the server stops."""
+        while not self._stop.is_set():
+            self.device.tick()
+            try:
+                ready, _, _ = select.select([fd], [], [], _TICK_S)
+                reply = self.firmware.feed(os.read(fd, 4096)) if ready else self.firmware.poll()
+                if reply:
+                    _write_all(fd, reply)
+            except (OSError, ValueError):
+                return
 
     def _close_fds(self) -> None:
         for name in ("_master", "_slave"):
@@ -112,45 +107,127 @@ class PtyServer(_Server):
                     pass
 
 
-class TcpServer(_Server):
-    """The firmware on 127.0.0.1:PORT for `serial:socket://127.0.0.1:PORT`; one client at a time."""
+@dataclass
+class _Client:
+    """One TCP connection: its socket, its connection id and its own line assembly."""
 
-    def __init__(self, device: DeviceCore, port: int, host: str = "127.0.0.1") -> None:
+    sock: socket.socket
+    connection: int
+    firmware: SerialFirmware
+
+
+class TcpServer(_Server):
+    """The firmware on 127.0.0.1:PORT for `serial:socket://127.0.0.1:PORT`.
+
+    Every connection is served at once (one select over all sockets), so nothing
+    a connection sends waits in a kernel buffer to be executed later: an
+    observer's command is refused `NAK CONTROLLER` when it arrives, and its
+    e-stop byte acts at once. A connection silent for `idle_timeout_s` (no
+    frame passing its CRC) is closed; closing releases the controller role.
+    """
+
+    def __init__(
+        self,
+        device: DeviceCore,
+        port: int,
+        host: str = "127.0.0.1",
+        idle_timeout_s: float = IDLE_TIMEOUT_S,
+    ) -> None:
         super().__init__(device)
+        self.idle_timeout_s = idle_timeout_s
         self._listener: socket.socket | None = socket.create_server((host, port))
         self.port = self._listener.getsockname()[1]
-        self._client: socket.socket | None = None
+        self._clients: dict[socket.socket, _Client] = {}
+        self._ids = itertools.count(1)  # 0 is the single-connection wires' id
+        self._lock = threading.Lock()  # the client table, shared with disconnect()
+
+    @property
+    def connections(self) -> int:
+        """How many clients are connected now."""
+        with self._lock:
+            return len(self._clients)
 
     def disconnect(self) -> None:
-        """Drop the current client (a pulled cable); the server keeps listening."""
-        client = self._client
-        if client is not None:
+        """Drop every client (a pulled cable); the server keeps listening."""
+        with self._lock:
+            clients = list(self._clients.values())
+        for client in clients:
             try:
-                client.shutdown(socket.SHUT_RDWR)
+                client.sock.shutdown(socket.SHUT_RDWR)
             except OSError:
                 pass
 
     def _run(self) -> None:
-        while not self._stop.is_set():
-            listener = self._listener
-            if listener is None:
-                return
-            self.device.tick()
-            try:
-                ready, _, _ = select.select([listener], [], [], 0.05)
-            except (OSError, ValueError):
-                return
-            if not ready:
+        try:
+            while not self._stop.is_set() and self._listener is not None:
+                self._step(self._listener)
+        finally:
+            with self._lock:
+                clients = list(self._clients.values())
+            for client in clients:
+                self._drop(client)
+
+    def _step(self, listener: socket.socket) -> None:
+        self.device.tick()
+        with self._lock:
+            socks = list(self._clients)
+        try:
+            ready, _, _ = select.select([listener, *socks], [], [], _TICK_S)
+        except (OSError, ValueError):
+            self._stop.set()
+            return
+        for sock in ready:
+            if sock is listener:
+                self._accept(listener)
                 continue
-            client, _ = listener.accept()
-            client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self._client = client
-            self.firmware = SerialFirmware(self.device)  # a fresh line buffer per client
+            client = self._clients.get(sock)
+            if client is None:
+                continue
             try:
-                self._serve_fd(client.fileno())
-            finally:
-                self._client = None
-                client.close()
+                data = sock.recv(4096)
+            except OSError:
+                data = b""
+            if not data:
+                self._drop(client)
+                continue
+            self._reply(client, client.firmware.feed(data))
+        with self._lock:
+            clients = list(self._clients.values())
+        for client in clients:
+            self._reply(client, client.firmware.poll())
+            if self.device.idle_s(client.connection) > self.idle_timeout_s:
+                self._drop(client)  # silent too long: it loses the controller role too
+
+    def _accept(self, listener: socket.socket) -> None:
+        try:
+            sock, _ = listener.accept()
+        except OSError:
+            return
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sock.settimeout(_SEND_TIMEOUT_S)
+        connection = next(self._ids)
+        client = _Client(sock, connection, SerialFirmware(self.device, connection))
+        self.device.connection_opened(connection)
+        with self._lock:
+            self._clients[sock] = client
+
+    def _reply(self, client: _Client, data: bytes) -> None:
+        if not data:
+            return
+        try:
+            client.sock.sendall(data)
+        except OSError:
+            self._drop(client)
+
+    def _drop(self, client: _Client) -> None:
+        with self._lock:
+            if self._clients.pop(client.sock, None) is None:
+                return
+        self.device.connection_closed(client.connection)
+        try:
+            client.sock.close()
+        except OSError:
+            pass
 
     def _close_fds(self) -> None:
         self.disconnect()
