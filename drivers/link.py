@@ -132,20 +132,25 @@ def settled_by_status(seq: int, command: Command, status: Status) -> Reply | Non
 class RetryingLink(WallClock, Generic[TxFrame, RxFrame]):
     """The retry loop and the e-stop path shared by the wired links (serial, CAN).
 
-    One command is one exchange: take the next sequence number, send the
-    command's frames, then read frames until the reply or `reply_timeout_s`;
-    resend up to `retries` times (every target is absolute and the device
-    answers a resend without redoing it, so a resend is harmless). While
-    reading, a frame failing its CRC (`FrameError.crc`) makes the link resend
-    at once and is counted in `ReplyTimeout.corrupt_frames`; any other invalid
-    frame is ignored, and so is a frame that is not the reply (a late answer
-    to an earlier attempt, a notice).
+    One command is one exchange, numbered by protocol 2's host rules
+    (`SequenceNumbers`: HELLO 0, acting commands NEXT and consume it, read-only
+    commands carry it). Send the command's frames, then read frames until the
+    reply or `reply_timeout_s`. While reading, a frame failing its CRC
+    (`FrameError.crc`) or a reader's RESEND (the device got our frame damaged)
+    makes the link resend at once, counted in `ReplyTimeout.corrupt_frames`
+    for the former; any other invalid frame is ignored, and so is a frame that
+    is not the reply (a late answer, a notice). After a timeout, an acting
+    command is not resent blindly: STATUS (same number) first, and LAST equal
+    to the number means it was taken (`settled_by_status`); a MOVE or HOME is
+    never resent once `send_estop` ran during its exchange (`resend_allowed`).
+    At most `retries` resends.
 
     A subclass gives the wire: `_encode`, `_send` (one frame), `_receive`
     (one frame before a deadline, or None), `_reply_reader` (frames of one
-    attempt to a Reply, RESEND or None) and `_send_estop_frame`. Frames go out
-    under `_tx_lock`, held for one frame only, so `send_estop` never waits for
-    a transaction in progress.
+    attempt to a Reply, RESEND or None; it must accept only the reply to that
+    command, which the probe STATUS shares the number with) and
+    `_send_estop_frame`. Frames go out under `_tx_lock`, held for one frame
+    only, so `send_estop` never waits for a transaction in progress.
     """
 
     heartbeat_period_s: float | None

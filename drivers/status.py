@@ -133,7 +133,7 @@ class Status:
     time_s: float
     # The rig's own time since the last move started, stopping when it ended: its motion
     # time as the device reports it. None where the wire does not carry it (serial and
-    # CAN, protocol 1): the host then times the move on its own clock.
+    # CAN): the host then times the move on its own clock.
     move_s: float | None = None
 
     @property

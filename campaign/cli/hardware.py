@@ -100,7 +100,7 @@ def _print_status(title: str, rig: Rig, st: Status, as_json: bool) -> None:
             (f"{n} potentiometer", str(d[f"{n}_pot_counts"]), f"counts = {f(d[f'{n}_pot_mm'])} mm")  # type: ignore[arg-type]
         )
     rows.append(("switches tripped", ", ".join(st.switches.tripped()) or "none", ""))
-    rows.append(("last acknowledged command", str(st.last_seq), "seq"))
+    rows.append(("last acting command answered OK", str(st.last_seq), "seq (LAST)"))
     output.stdout.print(output.key_value_table(f"{title} ({rig.name})", rows))
 
 
@@ -196,6 +196,7 @@ def firmware_sim(
         raise InvalidInput(f"--tcp {tcp}: not a TCP port")
     from drivers.errors import DriverError
     from drivers.sim.clock import ScaledClock
+    from drivers.sim.device import PROTOCOL_VERSION
     from drivers.sim.local import sim_device
     from drivers.sim.model import SimParams
 
@@ -213,7 +214,10 @@ def firmware_sim(
     _interrupt_on_signals()
     sys.stdout.write(where + "\n")
     sys.stdout.flush()
-    output.message(f"cts: firmware simulator for rig '{the_rig.name}' on {where}; Ctrl-C stops")
+    output.message(
+        f"cts: firmware simulator (protocol {PROTOCOL_VERSION}) for rig '{the_rig.name}' "
+        f"on {where}; Ctrl-C stops"
+    )
     try:
         server.wait()
     except KeyboardInterrupt:
