@@ -183,7 +183,7 @@ class HostDriver:
             )
         if identity.role == OBSERVER:
             self._refuse_device()
-            raise DeviceFault(f"another host controls {self.link.name}; nothing sent")
+            raise DeviceFault(f"another host controls {identity.device}; nothing sent")
         self.identity = identity
         if self.link.heartbeat_period_s is not None and self._heartbeat is None:
             self._heartbeat = threading.Thread(
@@ -352,7 +352,8 @@ class HostDriver:
         was executed and the host cannot go on without a new HELLO (reconnect)."""
         op = command.op.name
         if nak is Nak.CONTROLLER:
-            error = DeviceFault(f"{op} refused: another host controls {self.link.name}")
+            device = self.identity.device if self.identity else self.link.name
+            error = DeviceFault(f"{op} refused: another host controls {device}")
         else:
             error = DeviceFault(f"{op} refused: sequence out of step with {self.link.name}")
         self._state.latch_link_failure(error, by_heartbeat=by_heartbeat)

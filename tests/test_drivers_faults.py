@@ -87,6 +87,9 @@ def test_lost_replies_to_a_move_raise_timeout_and_e_stop(request):
     for kind in BACKENDS:
         rigged = start(kind, scale=1.0)
         request.addfinalizer(rigged.close)
+        # No heartbeat meanwhile: its reply would take one of the drops (the probes and
+        # resends feed the device's 3 s watchdog).
+        rigged.driver.heartbeat_enabled = False
         # The first try, and all three retries with the STATUS asked before each.
         rigged.device.link_faults.drop_replies = 7
         mark = len(rigged.sent)

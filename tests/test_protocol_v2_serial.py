@@ -165,6 +165,8 @@ class SequenceMachine(RuleBasedStateMachine):
         self.expected_moves = 0
         self.fw.feed(encode_command(0, Command(Op.HELLO)), 0.0)
         self.observer.feed(encode_command(0, Command(Op.HELLO)), 0.0)
+        self._deliver(1, Command(Op.HOME))  # referenced, so fresh MOVEs can start
+        self.time_passes(1.0)
 
     def _deliver(self, seq: int, command: Command) -> bytes:
         before = len(self.device.model.moves_started)
@@ -228,7 +230,10 @@ class SequenceMachine(RuleBasedStateMachine):
 
 
 TestSequenceMachine = SequenceMachine.TestCase
-TestSequenceMachine.settings = settings(max_examples=40, stateful_step_count=30, deadline=None)
+# A third of the profile's examples (dev: 33, ci: 100), 30 steps each: a few seconds.
+TestSequenceMachine.settings = settings(
+    max_examples=max(10, settings().max_examples // 3), stateful_step_count=30, deadline=None
+)
 
 
 # --- lost replies and replays end to end ---------------------------------------------------
