@@ -90,7 +90,10 @@ class PtyServer(_Server):
             self.device.tick()
             try:
                 ready, _, _ = select.select([fd], [], [], _TICK_S)
-                reply = self.firmware.feed(os.read(fd, 4096)) if ready else self.firmware.poll()
+                data = os.read(fd, 4096) if ready else None
+                if data == b"":
+                    return  # the other side is gone
+                reply = self.firmware.poll() if data is None else self.firmware.feed(data)
                 if reply:
                     _write_all(fd, reply)
             except (OSError, ValueError):
