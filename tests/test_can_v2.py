@@ -391,3 +391,15 @@ def test_the_host_recovers_a_lost_move_ack_through_last_without_resending():
         assert rigged.device.model.moves_started == [FAR]
     finally:
         rigged.close()
+
+
+def test_a_protocol_1_ident_decodes_as_protocol_1_so_the_host_refuses_it():
+    # v1 Ident: Id_HeartbeatTimeout was 16 bits of ms at bytes 5-6 (500 = F4 01).
+    data = bytearray([0, 1, 1, 0, 0, 0xF4, 0x01, 0])
+    from drivers.can.crc import crc8
+
+    data[7] = crc8((0x186).to_bytes(2, "big") + bytes(data[:7]))
+    frame = can.Message(arbitration_id=0x186, data=bytes(data), is_extended_id=False)
+    reply = ReplyAssembler(0, Op.HELLO).feed(frame)
+    assert reply is not None and reply.identity is not None
+    assert reply.identity.protocol_version == 1  # HostDriver.connect refuses anything but 2
