@@ -146,6 +146,7 @@ def test_which_lines_feed_the_watchdog():
 
 TARGETS = st.tuples(st.integers(0, 30000), st.integers(-5000, 5000), st.integers(-5000, 5000))
 ACTING_OPS = st.sampled_from([Op.HOME, Op.STOP, Op.RESET])
+LOST = st.sampled_from([False, False, False, True])  # a command lost on the way, 1 in 4
 
 
 class SequenceMachine(RuleBasedStateMachine):
@@ -182,14 +183,14 @@ class SequenceMachine(RuleBasedStateMachine):
             assert started == 1
         return out
 
-    @rule(steps=TARGETS, lost=st.booleans())
+    @rule(steps=TARGETS, lost=LOST)
     def fresh_move(self, steps: tuple[int, int, int], lost: bool) -> None:
         command = Command(Op.MOVE, steps)
         self.history.append((self.next, command))
         if not lost:  # a command lost on the way never reaches the device
             self._deliver(self.next, command)
 
-    @rule(op=ACTING_OPS, lost=st.booleans())
+    @rule(op=ACTING_OPS, lost=LOST)
     def fresh_other(self, op: Op, lost: bool) -> None:
         self.history.append((self.next, Command(op)))
         if not lost:
@@ -206,8 +207,12 @@ class SequenceMachine(RuleBasedStateMachine):
     def observers_move(self, seq: int, steps: tuple[int, int, int]) -> None:
         before = len(self.device.model.moves_started)
         out = self.observer.feed(encode_command(seq, Command(Op.MOVE, steps)), 0.0)
-        assert out == frame(f"{seq:02X} NAK CONTROLLER MOVE")
+        assert out in (b"", frame(f"{seq:02X} NAK CONTROLLER MOVE"))  # b"": a lost reply
         assert len(self.device.model.moves_started) == before
+
+    @rule()
+    def lose_the_next_reply(self) -> None:
+        self.device.link_faults.drop_replies += 1  # executed, but the host never hears
 
     @rule()
     def estop(self) -> None:
@@ -216,8 +221,9 @@ class SequenceMachine(RuleBasedStateMachine):
     @rule()
     def hello_again(self) -> None:
         out = self.fw.feed(encode_command(0, Command(Op.HELLO)), 0.0)
-        ident = codec.decode_answer(out.rstrip(b"\n")).reply.identity
-        assert ident is not None and ident.next_seq == self.next
+        if out:  # else its reply was lost
+            ident = codec.decode_answer(out.rstrip(b"\n")).reply.identity
+            assert ident is not None and ident.next_seq == self.next
 
     @rule(seconds=st.sampled_from([0.01, 0.5, 5.0]))
     def time_passes(self, seconds: float) -> None:
