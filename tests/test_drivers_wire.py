@@ -62,11 +62,12 @@ def test_serial_replies_round_trip(reply):
 def test_serial_firmware_naks_a_damaged_line_and_never_executes_it():
     device = sim_device(RIG, VirtualClock())
     fw = SerialFirmware(device)
+    fw.feed(serial_codec.encode_command(0, Command(Op.HELLO)))
     good = serial_codec.encode_command(1, Command(Op.HOME))
     damaged = good.replace(b"HOME", b"HOMF")
     assert fw.feed(damaged) == serial_codec.encode_reply(None, Reply(nak=Nak.CRC))
     assert device.received == []
-    assert fw.feed(good) == serial_codec.encode_reply(1, ACK)
+    assert fw.feed(good) == serial_codec.encode_reply(1, ACK, Op.HOME) == b"01 OK HOME*67DA\n"
 
 
 def test_serial_e_stop_byte_acts_inside_a_line_and_the_line_survives():
@@ -90,7 +91,7 @@ def test_dbc_puts_the_e_stop_on_the_highest_priority_identifier():
 @pytest.mark.parametrize("command", ALL_COMMANDS)
 def test_can_commands_round_trip(command):
     assembler = can_codec.CommandAssembler()
-    results = [assembler.feed(f) for f in can_codec.encode_command(9, command)]
+    results = [assembler.feed(f, 0.0) for f in can_codec.encode_command(9, command)]
     assert results[-1] == (9, int(command.op), command)
 
 
@@ -118,8 +119,8 @@ def wired(request):
 
 def test_end_to_end_handshake_home_move_status(wired):
     drv = wired.driver
-    assert drv.identity is not None and drv.identity.protocol_version == 1
-    assert drv.identity.heartbeat_timeout_s == 3.0
+    assert drv.identity is not None and drv.identity.protocol_version == 2
+    assert drv.identity.heartbeat_timeout_s == 2.5
     st = drv.status()
     assert st.state is State.IDLE
     assert st.steps_mm(RIG) == pytest.approx((12.5, -3.0, 4.0), abs=0.01)  # homed on the pots
