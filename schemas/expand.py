@@ -8,15 +8,17 @@ fastest), a CSV row by row; then the whole pass again for each `repeat`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+import shutil
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from cts_core.rig import Rig
 
 from .files import MAX_YAML_BYTES, FileRefused, read_bounded_text
-from .matrix import AxisRange, CsvPoints, GridPoints, Overrides, PosePoint, RunMatrix
-from .source import Problem, SourceDoc, SourceError, load_yaml
+from .matrix import AxisRange, CsvPoints, GridPoints, Overrides, PosePoint, RunMatrix, Step
+from .source import Problem, SourceDoc, SourceError, join_path, load_yaml
 from .trajectory_csv import CsvPose, read_trajectory
 from .validation import validate_doc
 
@@ -24,6 +26,8 @@ MAX_POINTS = 100_000  # a whole entry is hundreds to a few thousand points
 DEFAULT_SETTLE_S = 1.0
 DEFAULT_TOLERANCE_POSITION_MM = 0.05
 DEFAULT_TOLERANCE_ALPHA_DEG = 0.01
+DEFAULT_CONDITIONS_MACH = 0.005
+DEFAULT_CONDITIONS_PRESSURE_BAR = 0.01
 
 
 @dataclass(frozen=True)
@@ -41,8 +45,34 @@ class Origin:
         return Problem(self.file, self.line, self.column, message)
 
 
-# settle_s, tolerance_position_mm, tolerance_alpha_deg of a point.
-Settings = tuple[float, float, float]
+@dataclass(frozen=True)
+class StepSpec:
+    """An `acquire` or `conditions` step as the matrix gives it (docs/acquisition.md)."""
+
+    kind: str  # "acquire" or "conditions"
+    command: tuple[str, ...]  # empty for a TCP step
+    tcp: str  # HOST:PORT; empty for a program
+    timeout_s: float
+    when: str  # "every-attempt" or "accepted-only"
+    attach: bool
+    folder: Path  # the matrix's folder: the program runs there, relative paths start there
+    origin: Origin  # where the step was written
+
+
+@dataclass(frozen=True)
+class PointSteps:
+    """What the tunnel does at a point once it is settled: read the conditions, take the data."""
+
+    acquire: StepSpec | None = None
+    conditions: StepSpec | None = None
+    tolerance_mach: float = DEFAULT_CONDITIONS_MACH
+    tolerance_pressure_bar: float = DEFAULT_CONDITIONS_PRESSURE_BAR
+
+
+NO_STEPS = PointSteps()
+
+# settle_s, tolerance_position_mm, tolerance_alpha_deg, the steps of a point.
+Settings = tuple[float, float, float, PointSteps]
 # x_mm, y_mm, alpha_deg, settings and origin of one pose of a pass.
 PassPose = tuple[float, float, float, Settings, Origin]
 
@@ -63,6 +93,7 @@ class MatrixPoint:
     tolerance_position_mm: float
     tolerance_alpha_deg: float
     origin: Origin
+    steps: PointSteps = field(default=NO_STEPS, compare=False)
 
 
 @dataclass(frozen=True)
@@ -107,6 +138,17 @@ def load_matrix(path: Path) -> ExpandedMatrix:
     return expand(matrix, doc, path, text)
 
 
+def resolve_program(program: str, folder: Path) -> str | None:
+    """The program a step runs, as the runner starts it: a path (relative to the matrix's
+    folder) when it holds a slash, else looked up on PATH; None when there is no such
+    executable file."""
+    if "/" in program:
+        path = Path(program) if os.path.isabs(program) else folder / program
+        ok = path.is_file() and os.access(path, os.X_OK)
+        return str(path) if ok else None
+    return shutil.which(program)
+
+
 def _origin(doc: SourceDoc, path: tuple[Any, ...], key: bool = False) -> Origin:
     mark = doc.mark_for(path, key=key)
     return Origin(doc.file, mark.line, mark.column)
@@ -137,8 +179,53 @@ class _Expander:
         self.base_dir = file.parent
         self.problems: list[Problem] = []
         self.csv_cache: dict[Path, list[CsvPose]] = {}
+        self.step_cache: dict[tuple[Any, ...], StepSpec] = {}
 
-    def settings(self, *layers: Overrides) -> Settings:
+    def step(self, kind: str, step: Step, path: tuple[Any, ...]) -> StepSpec:
+        """One step, made (and its program checked) once where it was written."""
+        if path in self.step_cache:
+            return self.step_cache[path]
+        spec = StepSpec(
+            kind=kind,
+            command=tuple(step.command or ()),
+            tcp=step.tcp or "",
+            timeout_s=float(step.timeout_s),
+            when=step.when,
+            attach=step.attach,
+            folder=self.base_dir,
+            origin=_origin(self.doc, path),
+        )
+        if spec.command and resolve_program(spec.command[0], self.base_dir) is None:
+            where = "in the matrix's folder" if "/" in spec.command[0] else "on PATH"
+            self.problems.append(
+                _origin(self.doc, (*path, "command", 0)).problem(
+                    f"{join_path(path)}.command: no executable program "
+                    f"'{spec.command[0]}' {where}"
+                )
+            )
+        self.step_cache[path] = spec
+        return spec
+
+    def steps(self, *layers: tuple[Overrides, tuple[Any, ...]]) -> PointSteps:
+        """acquire, conditions and conditions_tolerance: the innermost layer setting one wins."""
+        acquire = conditions = None
+        mach, pressure = DEFAULT_CONDITIONS_MACH, DEFAULT_CONDITIONS_PRESSURE_BAR
+        for layer, path in layers:  # outermost first
+            if layer.acquire is not None:
+                acquire = self.step("acquire", layer.acquire, (*path, "acquire"))
+            if layer.conditions is not None:
+                conditions = self.step("conditions", layer.conditions, (*path, "conditions"))
+            tol = layer.conditions_tolerance
+            if tol is not None:
+                mach = float(tol.mach) if tol.mach is not None else mach
+                pressure = float(tol.pressure_bar) if tol.pressure_bar is not None else pressure
+        if acquire is None and conditions is None and (mach, pressure) == (
+            DEFAULT_CONDITIONS_MACH, DEFAULT_CONDITIONS_PRESSURE_BAR
+        ):  # fmt: skip
+            return NO_STEPS
+        return PointSteps(acquire, conditions, mach, pressure)
+
+    def settings(self, *layers: Overrides, steps: PointSteps = NO_STEPS) -> Settings:
         """settle_s and tolerances: the innermost layer that sets a value wins."""
         settle, position, alpha = (
             DEFAULT_SETTLE_S,
@@ -153,7 +240,7 @@ class _Expander:
                     position = float(layer.tolerance.position_mm)
                 if layer.tolerance.alpha_deg is not None:
                     alpha = float(layer.tolerance.alpha_deg)
-        return settle, position, alpha
+        return settle, position, alpha, steps
 
     def csv_poses(self, item: CsvPoints, path: tuple[Any, ...]) -> tuple[Path, list[CsvPose]]:
         try:
@@ -187,7 +274,10 @@ class _Expander:
         poses: list[PassPose] = []
         for i, item in enumerate(run.points):
             path = ("runs", run_index, "points", i)
-            settings = self.settings(self.matrix.defaults, run, item)
+            steps = self.steps(
+                (self.matrix.defaults, ("defaults",)), (run, ("runs", run_index)), (item, path)
+            )
+            settings = self.settings(self.matrix.defaults, run, item, steps=steps)
             if isinstance(item, PosePoint):
                 origin = _origin(self.doc, path)
                 poses.append(
@@ -306,7 +396,9 @@ def _make_run(
     points = []
     n = len(poses)
     for rep in range(1, repeat + 1):
-        for k, (x, y, alpha, (settle, tol_pos, tol_alpha), origin) in enumerate(poses, start=1):
+        for k, (x, y, alpha, (settle, tol_pos, tol_alpha, steps), origin) in enumerate(
+            poses, start=1
+        ):
             points.append(
                 MatrixPoint(
                     run=run_id,
@@ -323,6 +415,7 @@ def _make_run(
                     tolerance_position_mm=tol_pos,
                     tolerance_alpha_deg=tol_alpha,
                     origin=origin,
+                    steps=steps,
                 )
             )
     return MatrixRun(

@@ -7,7 +7,7 @@ the points against a rig is the planner's job.
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     Discriminator,
@@ -58,11 +58,51 @@ class Tolerance(Strict):
     alpha_deg: Positive | None = None
 
 
+HOST_PORT_PATTERN = r"^(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):[0-9]{1,5}$"
+MAX_STEP_TIMEOUT_S = 3600.0
+
+
+class Step(Strict):
+    """A program (or a TCP service) of the tunnel run at a point: the data acquisition
+    (`acquire`) or the reading of the tunnel conditions (`conditions`); docs/acquisition.md."""
+
+    command: list[Annotated[str, Field(min_length=1, max_length=4096)]] | None = Field(
+        default=None,
+        min_length=1,
+        max_length=256,
+        description="The program and its arguments (no shell); run in the matrix's folder",
+    )
+    tcp: str | None = Field(
+        default=None, pattern=HOST_PORT_PATTERN, description="HOST:PORT: one JSON line each way"
+    )
+    timeout_s: Annotated[Number, Field(gt=0, le=MAX_STEP_TIMEOUT_S)] = 30.0
+    when: Literal["every-attempt", "accepted-only"] = "every-attempt"
+    attach: bool = Field(default=False, description="Attach the files the reply names to the log")
+
+    @model_validator(mode="after")
+    def _one_way(self) -> Step:
+        if (self.command is None) == (self.tcp is None):
+            raise ValueError("give exactly one of 'command' (a program) or 'tcp' (HOST:PORT)")
+        if self.tcp is not None and not 0 < int(self.tcp.rsplit(":", 1)[1]) < 65536:
+            raise ValueError(f"tcp: port of '{self.tcp}' is not 1 to 65535")
+        return self
+
+
+class ConditionsTolerance(Strict):
+    """How far the tunnel's measured conditions may be from the requested ones."""
+
+    mach: Positive | None = None
+    pressure_bar: Positive | None = None
+
+
 class Overrides(Strict):
     """Settings that the campaign defaults give and any run or point may override."""
 
     settle_s: NonNegative | None = None
     tolerance: Tolerance | None = None
+    acquire: Step | None = None
+    conditions: Step | None = None
+    conditions_tolerance: ConditionsTolerance | None = None
 
 
 class Defaults(Overrides):
