@@ -12,9 +12,10 @@ LAYERS = ["cts_core", "schemas", "drivers", "campaign"]  # each may import only 
 ROOMS = {  # within campaign: the rooms each room may import
     "planning": set(),
     "log": set(),
-    "runner": {"planning", "log"},
+    "daq": set(),
+    "runner": {"planning", "log", "daq"},
     "analysis": {"planning", "log"},
-    "cli": {"planning", "log", "runner", "analysis"},
+    "cli": {"planning", "log", "runner", "analysis", "daq"},
 }
 
 
@@ -57,7 +58,7 @@ def test_the_cli_loads_nothing_heavy_at_import():
     assert done.stdout.strip() == ""
 
 
-@pytest.mark.parametrize("room", ["planning", "runner", "log", "analysis"])
+@pytest.mark.parametrize("room", ["planning", "runner", "log", "analysis", "daq"])
 def test_every_name_a_room_exposes_resolves_to_what_it_names(room):
     import importlib
     import types
