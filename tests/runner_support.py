@@ -9,7 +9,7 @@ from pathlib import Path
 from campaign.log.writer import LogWriter
 from campaign.planning.inputs import Inputs, open_inputs
 from campaign.planning.plan import plan_matrix
-from campaign.runner.operator import Answer, Decision, Recovery
+from campaign.runner.operator import Answer, ConditionsChoice, Decision, Recovery
 from campaign.runner.session import Outcome, RunOptions, Session
 from drivers.host import HostDriver
 from drivers.sim.local import sim_link
@@ -51,6 +51,8 @@ class ScriptedOperator:
 
     reviews: list[str] = field(default_factory=list)  # "a", "r", "s", "b"
     recoveries: list[str] = field(default_factory=list)  # "retry", "skip", "abort"
+    step_failures: list[str] = field(default_factory=list)  # "retry", "skip", "abort"
+    conditions: list[str] = field(default_factory=list)  # "wait", "accept", "skip", "abort"
     name: str = "script"
     asked: list[str] = field(default_factory=list)
     interactive: bool = True
@@ -72,6 +74,16 @@ class ScriptedOperator:
     def recover(self, problem: str) -> Recovery:
         self.asked.append(problem)
         return Recovery(self.recoveries.pop(0)) if self.recoveries else Recovery.ABORT
+
+    def step_failed(self, problem: str) -> Recovery:
+        self.asked.append(problem)
+        return Recovery(self.step_failures.pop(0)) if self.step_failures else Recovery.ABORT
+
+    def conditions_out(self, problem: str) -> ConditionsChoice:
+        self.asked.append(problem)
+        return ConditionsChoice(self.conditions.pop(0)) if self.conditions else (
+            ConditionsChoice.ABORT
+        )  # fmt: skip
 
 
 class QuietDisplay:

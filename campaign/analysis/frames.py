@@ -39,9 +39,16 @@ def arrow_type(schema: dict[str, Any]) -> pa.DataType:
     return _SCALARS[kind]
 
 
+def _tabular(schema: dict[str, Any]) -> bool:
+    """A node that makes columns: not a list, not an object of open names (`values`)."""
+    kind = schema.get("type")
+    return kind != "array" and not (kind == "object" and "properties" not in schema)
+
+
 def arrow_schema(channel: Channel) -> pa.Schema:
+    """Columns of the channel's fields; lists and open objects are read from the JSON."""
     props = channel.schema["properties"]
-    return pa.schema([pa.field(k, arrow_type(v)) for k, v in props.items()])
+    return pa.schema([pa.field(k, arrow_type(v)) for k, v in props.items() if _tabular(v)])
 
 
 def _empty(schema: pa.Schema) -> pa.Table:

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from campaign._exports import lazy_exports
 
 EXPORTS = {
+    "ACQUISITION": "channels",
     "COMMAND": "channels",
     "CONDITIONS": "channels",
     "EVENT": "channels",
@@ -38,6 +39,7 @@ __all__ = sorted(EXPORTS)
 
 if TYPE_CHECKING:
     from campaign.log.channels import (
+        ACQUISITION,
         COMMAND,
         CONDITIONS,
         EVENT,

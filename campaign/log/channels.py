@@ -175,19 +175,99 @@ COMMAND = Channel(
     ),
 )
 
+_NAMED_NUMBERS = {"type": "object", "additionalProperties": _NUMBER}
+_NULLABLE_INT = {"type": ["integer", "null"]}
+_STEP_RUN = {  # how a step of the tunnel's side went (campaign.daq.step.StepOutcome)
+    "ok": {"type": ["boolean", "null"]},
+    "problem": _TEXT,
+    "exit_code": _NULLABLE_INT,
+    "connection_error": _TEXT,
+    "duration_s": _NUMBER,
+    "stderr_tail": _TEXT,
+    "output_bytes": _INT,
+    "output_head": _TEXT,
+    "timed_out": {"type": "boolean"},
+    "interrupted": {"type": "boolean"},
+}
+
 CONDITIONS = Channel(
     "/cts/conditions",
     "cts.TunnelConditions",
     _object(
-        "Tunnel conditions acknowledged by the operator for a run",
+        "Tunnel conditions: acknowledged by the operator for a run (kind absent or "
+        "'acknowledged'), or read from the tunnel at a point (kind 'measured')",
         {
             "run": _TEXT,
             "mach": _NUMBER,
             "pressure_bar": _NUMBER,
             "theta_deg": _NUMBER,
             "operator": _TEXT,
+            "kind": {"enum": ["acknowledged", "measured"]},
+            "index": _INT,
+            "attempt": _INT,
+            "reading": _INT,
+            "measured_mach": {"type": ["number", "null"]},
+            "measured_pressure_bar": {"type": ["number", "null"]},
+            "tolerance_mach": _NUMBER,
+            "tolerance_pressure_bar": _NUMBER,
+            "in_tolerance": {"type": ["boolean", "null"]},
+            "values": _NAMED_NUMBERS,
+            "message": _TEXT,
+            **_STEP_RUN,
         },
         ["run", "mach", "pressure_bar", "theta_deg"],
+    ),
+)
+
+ACQUISITION = Channel(
+    "/cts/acquisition",
+    "cts.Acquisition",
+    _object(
+        "One data acquisition of the tunnel's DAQ at a point: a durable 'started' record, "
+        "then one 'done' record with the request, the reply and how the DAQ ran",
+        {
+            "phase": {"enum": ["started", "done"]},
+            "run": _TEXT,
+            "index": _INT,
+            "repeat": _INT,
+            "point": _INT,
+            "attempt": _INT,
+            "acquisition": _INT,  # 1-based, per point, across every log of the campaign
+            "retry_of": _NULLABLE_INT,  # the acquisition this one runs again
+            "resumed": {"type": "boolean"},  # it repeats one a killed session left undecided
+            "when": {"enum": ["every-attempt", "accepted-only"]},
+            "daq": _TEXT,  # the command line or HOST:PORT
+            "request": {"type": "object"},
+            "reply": {
+                "anyOf": [
+                    {
+                        "type": "object",
+                        "properties": {
+                            "status": {"enum": ["ok", "error"]},
+                            "values": _NAMED_NUMBERS,
+                            "files": {"type": "array", "items": _TEXT},
+                            "message": _TEXT,
+                        },
+                    },
+                    {"type": "null"},
+                ]
+            },
+            "files": {
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "properties": {
+                        "path": _TEXT,
+                        "size": _NULLABLE_INT,
+                        "sha256": _TEXT,
+                        "error": _TEXT,
+                        "attachment": _TEXT,
+                    },
+                },
+            },
+            **_STEP_RUN,
+        },
+        ["phase", "run", "index", "attempt", "acquisition"],
     ),
 )
 
@@ -245,6 +325,7 @@ POSE_TRANSFORM = Channel(
     ),
 )
 
-ALL_CHANNELS = (POINT, SAMPLE, COMMAND, CONDITIONS, EVENT, FOXGLOVE_LOG, POSE_TRANSFORM)
+ALL_CHANNELS = (POINT, SAMPLE, COMMAND, CONDITIONS, ACQUISITION, EVENT, FOXGLOVE_LOG,
+                POSE_TRANSFORM)  # fmt: skip
 
 FOXGLOVE_LEVEL = {"info": 2, "warning": 3, "error": 4}

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from campaign.log.channels import POINT
+from campaign.log.channels import ACQUISITION, POINT
 from campaign.log.reader import LogFormatError, RawLog, read_log
 
 FINAL_DECISIONS = ("accepted", "skipped")
@@ -39,6 +39,9 @@ class Prior:
     done: set[tuple[str, int]] = field(default_factory=set)
     attempts: dict[tuple[str, int], int] = field(default_factory=dict)
     decisions: int = 0
+    # Per point: the acquisitions started in any log, and whether the last one was left
+    # without a decision (the session was killed during it or before the operator answered).
+    acquired: dict[tuple[str, int], tuple[int, bool]] = field(default_factory=dict)
 
 
 def _open(path: Path) -> RawLog:
@@ -96,7 +99,30 @@ def read_prior(path: Path) -> Prior:
             prior.attempts[key] = max(prior.attempts.get(key, 0), int(d["attempt"]))
             if d["decision"] in FINAL_DECISIONS:
                 prior.done.add(key)
+    prior.acquired = _acquired(chain, prior.attempts)
     return prior
+
+
+def _acquired(
+    chain: list[RawLog], attempts: dict[tuple[str, int], int]
+) -> dict[tuple[str, int], tuple[int, bool]]:
+    """How many acquisitions each point had, and whether the last one has no decision."""
+    counts: dict[tuple[str, int], int] = {}
+    last_attempt: dict[tuple[str, int], int] = {}
+    for raw in reversed(chain):
+        try:
+            for a in raw.decode(ACQUISITION.topic):
+                if a.get("phase") != "started":
+                    continue
+                key = (str(a["run"]), int(a["index"]))
+                counts[key] = max(counts.get(key, 0), int(a["acquisition"]))
+                last_attempt[key] = int(a["attempt"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ResumeError(
+                f"{raw.path}: a /cts/acquisition message is malformed ({type(exc).__name__}: "
+                f"{exc}): the log is damaged or was not written by cts"
+            ) from None
+    return {k: (n, last_attempt[k] > attempts.get(k, 0)) for k, n in counts.items()}
 
 
 def _decisions(raw: RawLog) -> list[dict[str, Any]]:

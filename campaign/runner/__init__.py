@@ -18,6 +18,7 @@ EXPORTS = {
     "Session": "session",
     "Answer": "operator",
     "AutoOperator": "operator",
+    "ConditionsChoice": "operator",
     "Decision": "operator",
     "Operator": "operator",
     "Recovery": "operator",
@@ -31,6 +32,7 @@ if TYPE_CHECKING:
     from campaign.runner.operator import (
         Answer,
         AutoOperator,
+        ConditionsChoice,
         Decision,
         Operator,
         Recovery,

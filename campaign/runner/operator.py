@@ -31,6 +31,15 @@ class Recovery(StrEnum):
     ABORT = "abort"
 
 
+class ConditionsChoice(StrEnum):
+    """What to do when the tunnel's measured conditions are out of tolerance at a point."""
+
+    WAIT = "wait"  # wait for the tunnel, then read the conditions again
+    ACCEPT = "accept"  # take the data at these conditions
+    SKIP = "skip"
+    ABORT = "abort"
+
+
 @dataclass(frozen=True)
 class Answer:
     decision: Decision
@@ -55,6 +64,16 @@ class Operator(Protocol):
 
     def recover(self, problem: str) -> Recovery:
         """After a fault or Ctrl-C: retry the point, skip it, or abort the campaign."""
+        ...
+
+    def step_failed(self, problem: str) -> Recovery:
+        """After a failed, timed-out, malformed or interrupted acquisition (or conditions
+        reading): run it again at the same pose, skip the point, or abort."""
+        ...
+
+    def conditions_out(self, problem: str) -> ConditionsChoice:
+        """The tunnel's measured conditions are out of tolerance: wait and read again,
+        accept them, skip the point, or abort."""
         ...
 
 
@@ -83,6 +102,12 @@ class AutoOperator:
 
     def recover(self, problem: str) -> Recovery:
         return Recovery.ABORT
+
+    def step_failed(self, problem: str) -> Recovery:
+        return Recovery.ABORT  # no data is taken, and nothing retried, without a person
+
+    def conditions_out(self, problem: str) -> ConditionsChoice:
+        return ConditionsChoice.ABORT
 
 
 class TerminalOperator:
@@ -152,3 +177,34 @@ class TerminalOperator:
                 return Recovery.SKIP
             if choice in ("b", "abort"):
                 return Recovery.ABORT
+
+    def step_failed(self, problem: str) -> Recovery:
+        while True:
+            # The problem itself is already on the screen (the runner shows it).
+            answer = self._ask("  [r]un it again, [s]kip the point, or a[b]ort? ")
+            if answer is None:
+                return Recovery.ABORT
+            choice = answer.lower()
+            if choice in ("r", "retry", "run"):
+                return Recovery.RETRY
+            if choice in ("s", "skip"):
+                return Recovery.SKIP
+            if choice in ("b", "abort"):
+                return Recovery.ABORT
+
+    def conditions_out(self, problem: str) -> ConditionsChoice:
+        while True:
+            answer = self._ask(
+                "  [w]ait and read again (Enter), [a]ccept these conditions, [s]kip, a[b]ort? "
+            )
+            if answer is None:
+                return ConditionsChoice.ABORT
+            choice = answer.lower()
+            if choice in ("", "w", "wait"):
+                return ConditionsChoice.WAIT
+            if choice in ("a", "accept"):
+                return ConditionsChoice.ACCEPT
+            if choice in ("s", "skip"):
+                return ConditionsChoice.SKIP
+            if choice in ("b", "abort"):
+                return ConditionsChoice.ABORT

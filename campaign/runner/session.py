@@ -37,6 +37,7 @@ from campaign.runner.display import Display
 from campaign.runner.execute import Attempt, Executor, Tally
 from campaign.runner.measurement import PointResult, commanded_of, evaluate
 from campaign.runner.operator import Answer, Decision, Operator, Recovery
+from campaign.runner.tunnel import TunnelSteps
 from cts_core.gate import MoveGate
 from drivers.base import Driver
 from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
@@ -99,6 +100,7 @@ class Session:
         done: set[tuple[str, int]] | None = None,
         attempts: dict[tuple[str, int], int] | None = None,
         gate: MoveGate | None = None,
+        acquired: dict[tuple[str, int], tuple[int, bool]] | None = None,
     ) -> None:
         self.inputs = inputs
         self.rig = inputs.rig
@@ -122,6 +124,8 @@ class Session:
         self.route = Route(legs=())
         self._left_move_s: list[float] = [0.0]  # move time from leg i of the route to its end
         self.progress = _Progress(total=len(self._pending))
+        # The tunnel's side at each settled point: its conditions and its data acquisition.
+        self.tunnel = TunnelSteps(inputs.matrix.campaign, log, operator, display, acquired)
 
     # --- the whole session ------------------------------------------------------------
 
@@ -383,9 +387,15 @@ class Session:
                 return answer
             return self._after_problem(planned, attempt, problem, tally)
         self.display.point_measured(result)
+        ended = self.tunnel.at_point(result, "every-attempt")  # before the operator decides
+        if ended is not None:
+            self._decide(planned, attempt, ended, result, tally)
+            return ended
         if self.operator.interactive:
             self.log.flush()  # the samples are on disk before we wait for a person
         answer = self.operator.review(result)
+        if answer.decision is Decision.ACCEPTED:
+            answer = self.tunnel.at_point(result, "accepted-only") or answer
         if answer.decision is Decision.ACCEPTED and not result.in_tolerance:
             self.outcome.out_of_tolerance_accepted += 1
         self._decide(planned, attempt, answer, result, tally)

@@ -226,6 +226,7 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
             session = Session(
                 inputs, plan, driver, log, operator, display, request.options,
                 done=done, attempts=prior.attempts if prior else None,
+                acquired=prior.acquired if prior else None,
             )  # fmt: skip
 
             def announce(routed: Session) -> None:
