@@ -34,7 +34,7 @@ def spec(folder, command=(), tcp="", timeout_s=5.0, attach=False):
 
 def script(folder, body, name="daq.py"):
     path = Path(folder) / name
-    path.write_text(f"#!{sys.executable}\nimport sys, json, os, time\n{body}\n")
+    path.write_text(f"#!{sys.executable} -S\nimport sys, json, os, time\n{body}\n")
     path.chmod(0o755)
     return f"./{name}"
 

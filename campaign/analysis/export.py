@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from campaign.analysis.load import CampaignData
-from campaign.analysis.plots import plot_errors, plot_traces, plot_xy
+from campaign.analysis.plots import plot_acquisition, plot_errors, plot_traces, plot_xy
 from campaign.analysis.report import write_report
 from campaign.analysis.stats import Summary, final_mask
 
@@ -20,6 +20,8 @@ POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")
 POINT_TAIL = ("error_position_mm", "in_tolerance", "tolerance_position_mm", "tolerance_alpha_deg",
               "move_s", "planned_move_s", "settle_s", "planned_settle_s", "final", "note",
               "operator", "reason")  # fmt: skip
+# The tunnel's side, joined per attempt (campaign.analysis.acquisition).
+TUNNEL_PREFIXES = ("acquisition", "value_", "conditions_")
 
 
 @dataclass(frozen=True)
@@ -36,7 +38,8 @@ def points_table(data: CampaignData) -> pd.DataFrame:
     side_by_side = [
         f"{kind}_{f}" for f in POSE_FIELDS for kind in ("commanded", "measured", "error")
     ]
-    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL]
+    tunnel = [c for c in p.columns if c.startswith(TUNNEL_PREFIXES)]
+    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL, *tunnel]
     return p[[c for c in columns if c in p.columns]]
 
 
@@ -72,6 +75,10 @@ def write_plots(data: CampaignData, summary: Summary, table: pd.DataFrame, out: 
                  f"{worst['index']} attempt {worst['attempt']} "
                  f"(position error {worst['error_position_mm']:.4f} mm)")  # fmt: skip
         plots["Potentiometer traces"] = plot_traces(data.samples, worst, out / "traces.png", title)
+    if any(c.startswith("value_") for c in final.columns):
+        plots["Acquisition values against the pose"] = plot_acquisition(
+            final, out / "acquisition.png", f"{name}: the DAQ's values at the final measurements"
+        )
     return plots
 
 

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
+from campaign.analysis.acquisition import acquisitions_frame, conditions_readings, join_tunnel
 from campaign.analysis.context import Context, rebuild
 from campaign.analysis.frames import to_frame
 from campaign.log import (
@@ -82,6 +83,8 @@ class CampaignData:
     conditions: pd.DataFrame
     commands: pd.DataFrame
     context: Context = field(repr=False, default_factory=lambda: Context(None, None, "not built"))
+    # One row per finished acquisition of the tunnel's DAQ (campaign.analysis.acquisition).
+    acquisitions: pd.DataFrame = field(default_factory=pd.DataFrame)
 
     @property
     def rig(self) -> Rig | None:
@@ -201,15 +204,20 @@ def load(paths: Iterable[Path | str], plan: bool = True) -> CampaignData:
         )
         for k, raw in enumerate(raws)
     ]
+    acquisitions = acquisitions_frame(raws, t0)
+    tunnel_points = join_tunnel(
+        _plan_columns(points, context.plan), acquisitions, conditions_readings(raws, t0)
+    )
     return CampaignData(
         campaign=raws[-1].metadata["cts"].get("campaign", ""),
         logs=logs,
         missing=missing,
         metadata=dict(raws[-1].metadata["cts"]),
-        points=_plan_columns(points, context.plan),
+        points=tunnel_points,
         samples=samples,
         events=_frame(EVENT, raws, t0),
         conditions=_frame(CONDITIONS, raws, t0),
         commands=_frame(COMMAND, raws, t0),
         context=context,
+        acquisitions=acquisitions,
     )

@@ -228,3 +228,39 @@ def plot_traces(samples: pd.DataFrame, row: pd.Series, out_png: Path, title: str
     fig.tight_layout()
     fig.savefig(out_png)
     return out_png
+
+
+MAX_VALUE_ROWS = 6
+_POSE_AXES = (("x_mm", "x [mm]"), ("y_mm", "y [mm]"), ("alpha_deg", "alpha [deg]"))
+
+
+def plot_acquisition(final: pd.DataFrame, out_png: Path, title: str) -> Path:
+    """Each value the DAQ returned (a row, the first six) against the measured pose (x, y,
+    alpha: the columns), at the final measurement of every point; one colour per run."""
+    names = [c for c in final.columns if c.startswith("value_")][:MAX_VALUE_ROWS]
+    runs = list(dict.fromkeys(final["run"].tolist()))
+    colours = {run: f"C{k % 10}" for k, run in enumerate(runs)}
+    fig = Figure(figsize=(13, 2.3 * len(names) + 1.2), dpi=100)  # Agg on savefig: no pyplot
+    axes = fig.subplots(len(names), 3, sharex="col", squeeze=False)
+    for r, name in enumerate(names):
+        values = final[name].to_numpy(float)
+        for c, (axis, label) in enumerate(_POSE_AXES):
+            ax = axes[r][c]
+            pose = final[f"measured_{axis}"].to_numpy(float)
+            for run in runs:
+                mine = (final["run"] == run).to_numpy()
+                ax.scatter(pose[mine], values[mine], s=18, color=colours[run], label=run)
+            ax.grid(True, color="0.9", linewidth=0.5)
+            if c == 0:
+                ax.set_ylabel(name.removeprefix("value_"), fontsize=9)
+            if r == len(names) - 1:
+                ax.set_xlabel(f"measured {label}")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper right", fontsize=8, title="run", title_fontsize=8)
+    more = len([c for c in final.columns if c.startswith("value_")]) - len(names)
+    note = f" (first {len(names)} values; {more} more in points.csv)" if more > 0 else ""
+    fig.suptitle(f"{title}\n{len(final)} accepted points, value against each pose axis{note}",
+                 fontsize=11)  # fmt: skip
+    fig.tight_layout(rect=(0, 0, 0.93, 1))
+    fig.savefig(out_png)
+    return out_png

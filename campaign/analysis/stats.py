@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from campaign.analysis.acquisition import FailedAcquisition, failed_acquisitions
 from campaign.analysis.load import CampaignData, LogInfo
 
 ERROR_QUANTITIES = ("dx_mm", "dyf_mm", "dym_mm", "x_mm", "y_mm", "alpha_deg", "position_mm")
@@ -131,6 +132,8 @@ class Summary:
     repeatability: list[Spread]
     timing: Timing
     warnings: list[str] = field(default_factory=list)
+    acquisitions: int = 0  # finished acquisitions of the tunnel's DAQ, failed ones included
+    failed_acquisitions: list[FailedAcquisition] = field(default_factory=list)
 
     def error(self, quantity: str) -> ErrorStats:
         return next(e for e in self.errors if e.quantity == quantity)
@@ -372,4 +375,6 @@ def summarize(data: CampaignData) -> Summary:
         repeatability=repeatability(points, final),
         timing=times,
         warnings=_warnings(data) + clock_warnings,
+        acquisitions=len(data.acquisitions),
+        failed_acquisitions=failed_acquisitions(data.acquisitions),
     )

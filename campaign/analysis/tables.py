@@ -121,6 +121,22 @@ def timing_table(s: Summary) -> TextTable:
                      ("", "actual [s]", "planned [s]", "actual [h:min:s]"), rows, note)  # fmt: skip
 
 
+def acquisitions_table(s: Summary) -> TextTable:
+    rows = [(str(f.session), f.run, str(f.index), str(f.attempt), str(f.acquisition),
+             "yes" if f.resumed else "", f.problem) for f in s.failed_acquisitions]  # fmt: skip
+    return TextTable(
+        f"Failed acquisitions: {len(rows)} of {s.acquisitions}",
+        ("log", "run", "index", "attempt", "acquisition", "after a resume", "problem"),
+        rows,
+        "every acquisition of the tunnel's DAQ that failed, timed out, was malformed or "
+        "interrupted (/cts/acquisition); the values of the last one of each attempt are in "
+        "the points table as value_<name>",
+    )
+
+
 def all_tables(s: Summary) -> list[TextTable]:
-    return [counts_table(s), errors_table(s), tolerance_table(s), repeatability_table(s),
-            timing_table(s)]  # fmt: skip
+    tables = [counts_table(s), errors_table(s), tolerance_table(s), repeatability_table(s),
+              timing_table(s)]  # fmt: skip
+    if s.acquisitions:
+        tables.append(acquisitions_table(s))
+    return tables

@@ -1,0 +1,329 @@
+"""The acquire and conditions steps in a campaign session on the simulated rig: the data and
+the tunnel's conditions at every point, every failure asked about and logged, kill and resume."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from runner_support import QuietDisplay, ScriptedOperator, sim_session
+
+from campaign.cli import main
+from campaign.daq.sim import serve_tcp
+from campaign.log.reader import read_log
+from campaign.runner.operator import AutoOperator
+
+REPO = Path(__file__).resolve().parent.parent
+
+MATRIX = """\
+campaign: daq-test
+defaults:
+  settle_s: 0
+{steps}
+runs:
+  - id: R1
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    points:
+      - {{x_mm: 10, y_mm: -5, alpha_deg: 0.5}}
+      - {{x_mm: 20, y_mm: -10, alpha_deg: 1}}
+"""
+
+# A DAQ whose behaviour a test writes: `body` runs with `req` (the request) and must print.
+DAQ = f"""#!{sys.executable} -S
+import json, os, sys, time
+req = json.load(sys.stdin)
+def count(name):
+    n = int(open(name).read()) + 1 if os.path.exists(name) else 1
+    open(name, "w").write(str(n))
+    return n
+"""
+
+
+def daq(folder, body, name="daq.py"):
+    path = Path(folder) / name
+    path.write_text(DAQ + body + "\n")
+    path.chmod(0o755)
+    return f"./{name}"
+
+
+def loads_body(extra=""):
+    return extra + (
+        "print(json.dumps({'values': {'normal_force_N': 100 * req['measured']['alpha_deg'],"
+        " 'index': req['index']}, 'message': 'balance ok'}))"
+    )
+
+
+def session(tmp_path, acquire=None, conditions=None, tolerance=None):
+    steps = ""
+    if acquire:
+        steps += f"  acquire: {json.dumps(acquire)}\n"
+    if conditions:
+        steps += f"  conditions: {json.dumps(conditions)}\n"
+    if tolerance:
+        steps += f"  conditions_tolerance: {json.dumps(tolerance)}\n"
+    return sim_session(tmp_path, text=MATRIX.format(steps=steps.rstrip("\n")))
+
+
+def log_of(rig):
+    raw = read_log(rig.log_path)
+    done = [a for a in raw.decode("/cts/acquisition") if a["phase"] == "done"]
+    started = [a for a in raw.decode("/cts/acquisition") if a["phase"] == "started"]
+    points = [(p["index"], p["attempt"], p["decision"]) for p in raw.decode("/cts/point")]
+    return raw, started, done, points
+
+
+def test_every_point_gets_its_acquisition_before_the_decision(tmp_path):
+    rig = session(tmp_path, acquire={"command": [daq(tmp_path, loads_body())], "timeout_s": 10})
+    display = QuietDisplay()
+    outcome = rig.run(AutoOperator(), display=display)
+    assert outcome.accepted == 2 and not outcome.aborted
+    raw, started, done, points = log_of(rig)
+    assert points == [(1, 1, "accepted"), (2, 1, "accepted")]
+    assert [(a["index"], a["acquisition"], a["ok"]) for a in done] == [(1, 1, True), (2, 1, True)]
+    first = done[0]
+    assert first["reply"]["values"]["index"] == 1.0
+    measured_alpha = first["request"]["measured"]["alpha_deg"]
+    assert measured_alpha == pytest.approx(0.5, abs=0.01)
+    assert measured_alpha == raw.decode("/cts/point")[0]["measured"]["alpha_deg"]
+    assert first["reply"]["values"]["normal_force_N"] == pytest.approx(100 * measured_alpha)
+    assert first["exit_code"] == 0 and first["retry_of"] is None and first["resumed"] is False
+    assert len(started) == 2
+    # the acquisition comes between the measurement and the decision, in log order
+    kinds = [k for _, k in sorted(
+        [(t, "acq") for t, _ in raw.messages["/cts/acquisition"]]
+        + [(t, "point") for t, _ in raw.messages["/cts/point"]]
+    )]  # fmt: skip
+    assert kinds == ["acq", "acq", "point", "acq", "acq", "point"]
+    assert any("DAQ acquisition 1: ok" in m and "balance ok" in m for m in display.messages)
+    assert any(f"normal_force_N {100 * measured_alpha:.6g}" in m for m in display.messages)
+
+
+@pytest.mark.parametrize(
+    "body, problem",
+    [
+        ("sys.exit(3)", "exited with code 3"),
+        ("print('not json')", "malformed reply"),
+        ("time.sleep(30)", "no answer within 0.5 s"),
+        # 100 MB, cut at 1 MiB
+        (
+            "for _ in range(1600): sys.stdout.write('x' * 65536)",
+            "printed more than 1,048,576 bytes",
+        ),
+        ("os.kill(os.getpid(), 9)", "killed by SIGKILL"),
+    ],
+)
+def test_a_failed_acquisition_aborts_under_yes_and_is_logged(tmp_path, body, problem):
+    timeout = 0.5 if "sleep" in body else 10
+    rig = session(tmp_path, acquire={"command": [daq(tmp_path, body)], "timeout_s": timeout})
+    outcome = rig.run(AutoOperator())
+    assert outcome.aborted and problem in outcome.reason and "--yes aborts" in outcome.reason
+    _raw, _started, done, points = log_of(rig)
+    assert points == [(1, 1, "aborted")]  # the decision is not lost
+    assert len(done) == 1 and done[0]["ok"] is False and problem in done[0]["problem"]
+    assert read_log(rig.log_path).decode("/cts/command")[-1]["index"] == 1  # nothing moved on
+
+
+def test_retry_then_skip_after_failures(tmp_path):
+    # fails the first time at each point, answers after
+    body = "if count(f'n{req[\"index\"]}') == 1: sys.exit(2)\n" + loads_body()
+    rig = session(tmp_path, acquire={"command": [daq(tmp_path, body)], "timeout_s": 10})
+    operator = ScriptedOperator(step_failures=["retry", "skip"])
+    outcome = rig.run(operator)
+    assert outcome.accepted == 1 and outcome.skipped == 1
+    raw, _started, done, points = log_of(rig)
+    assert points == [(1, 1, "accepted"), (2, 1, "skipped")]
+    assert [(a["index"], a["acquisition"], a["retry_of"], a["ok"]) for a in done] == [
+        (1, 1, None, False), (1, 2, 1, True), (2, 1, None, False)
+    ]  # fmt: skip
+    assert sum("ACQUISITION FAILED: exited with code 2" in q for q in operator.asked) == 2
+    skipped = raw.decode("/cts/point")[1]
+    assert skipped["note"].startswith("acquisition 1: exited with code 2")
+    assert skipped["measured"] is not None  # the pose was measured: it stays in the log
+
+
+def test_accepted_only_acquires_once_the_operator_accepts(tmp_path):
+    acquire = {"command": [daq(tmp_path, loads_body())], "when": "accepted-only"}
+    rig = session(tmp_path, acquire=acquire)
+    rig.run(ScriptedOperator(reviews=["r", "a", "a"]))
+    _raw, _started, done, points = log_of(rig)
+    assert points == [(1, 1, "repeated"), (1, 2, "accepted"), (2, 1, "accepted")]
+    assert [(a["index"], a["attempt"], a["when"]) for a in done] == [
+        (1, 2, "accepted-only"), (2, 1, "accepted-only")
+    ]  # fmt: skip
+
+
+def test_ctrl_c_during_an_acquisition_stops_the_daq_and_asks(tmp_path):
+    body = (
+        "if req['index'] == 1:\n    open('pid', 'w').write(str(os.getpid())); time.sleep(30)\n"
+        + loads_body()
+    )
+    rig = session(tmp_path, acquire={"command": [daq(tmp_path, body)], "timeout_s": 60})
+
+    def interrupt_once_started():
+        for _ in range(500):
+            if (tmp_path / "pid").exists():
+                break
+            time.sleep(0.01)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=interrupt_once_started, daemon=True).start()
+    operator = ScriptedOperator(step_failures=["skip"])
+    t0 = time.monotonic()
+    outcome = rig.run(operator)
+    assert time.monotonic() - t0 < 20
+    raw, _started, done, points = log_of(rig)
+    assert done[0]["interrupted"] is True and "Ctrl-C" in done[0]["problem"]
+    assert points[0] == (1, 1, "skipped")
+    assert any(e["kind"] == "interrupt" and "DAQ was stopped" in e["message"]
+               for e in raw.decode("/cts/event"))  # fmt: skip
+    pid = int((tmp_path / "pid").read_text())
+    with pytest.raises(ProcessLookupError):
+        for _ in range(100):
+            os.kill(pid, 0)
+            if "zombie" in Path(f"/proc/{pid}/status").read_text():
+                raise ProcessLookupError
+            time.sleep(0.02)
+    assert outcome.skipped == 1 and outcome.accepted == 1 and not outcome.aborted
+    assert any("ACQUISITION FAILED: interrupted by Ctrl-C" in q for q in operator.asked)
+
+
+CONDITIONS_BODY = (
+    "n = count('reads')\n"
+    "off = 0.02 if n == 1 else 0.001\n"
+    "print(json.dumps({'values': {'mach': req['mach'] + off, 'pressure_bar': "
+    "req['pressure_bar'], 'total_temperature_K': 290.0}}))"
+)
+
+
+def test_conditions_out_of_tolerance_wait_and_read_again(tmp_path):
+    rig = session(tmp_path, conditions={"command": [daq(tmp_path, CONDITIONS_BODY)]},
+                  tolerance={"mach": 0.005})  # fmt: skip
+    operator = ScriptedOperator(conditions=["wait"])
+    outcome = rig.run(operator)
+    assert outcome.accepted == 2
+    raw = read_log(rig.log_path)
+    measured = [c for c in raw.decode("/cts/conditions") if c.get("kind") == "measured"]
+    assert [(c["index"], c["reading"], c["in_tolerance"]) for c in measured] == [
+        (1, 1, False), (1, 2, True), (2, 1, True)
+    ]  # fmt: skip
+    assert measured[0]["measured_mach"] == pytest.approx(0.82)
+    assert measured[0]["values"]["total_temperature_K"] == 290.0
+    assert measured[0]["mach"] == 0.8 and measured[0]["tolerance_mach"] == 0.005
+    assert "OUT OF TOLERANCE: Mach 0.82, requested 0.8 (tolerance 0.005)" in operator.asked[-1]
+    acknowledged = [c for c in raw.decode("/cts/conditions") if "kind" not in c]
+    assert [(c["run"], c["mach"]) for c in acknowledged] == [("R1", 0.8)]  # as before
+
+
+def test_conditions_out_of_tolerance_abort_under_yes(tmp_path):
+    rig = session(tmp_path, conditions={"command": [daq(tmp_path, CONDITIONS_BODY)]})
+    outcome = rig.run(AutoOperator())
+    assert outcome.aborted and "OUT OF TOLERANCE: Mach 0.82" in outcome.reason
+    assert log_of(rig)[3] == [(1, 1, "aborted")]
+
+
+def test_tcp_steps_served_by_cts(tmp_path):
+    server, where = serve_tcp()
+    try:
+        rig = session(tmp_path, acquire={"tcp": where}, conditions={"tcp": where})
+        outcome = rig.run(AutoOperator())
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert outcome.accepted == 2
+    raw, _started, done, _points = log_of(rig)
+    assert [a["daq"] for a in done] == [where, where]
+    assert done[1]["reply"]["values"]["normal_force_N"] != done[0]["reply"]["values"][
+        "normal_force_N"]  # fmt: skip
+    measured = [c for c in raw.decode("/cts/conditions") if c.get("kind") == "measured"]
+    assert [c["measured_mach"] for c in measured] == [0.8012, 0.8012]
+
+
+def test_validate_refuses_a_missing_program_with_file_line(tmp_path, capsys):
+    path = tmp_path / "m.yaml"
+    path.write_text(MATRIX.format(steps="  acquire: {command: [./no-daq.py]}"))
+    with pytest.raises(SystemExit) as info:
+        main(["validate", str(path)])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"{path}:4:23: defaults.acquire.command: no executable program './no-daq.py'" in err
+
+
+def cts(*args, cwd, **kw):
+    return subprocess.Popen([sys.executable, "-m", "campaign", *args], cwd=cwd,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            **kw)  # fmt: skip
+
+
+def test_kill_9_during_an_acquisition_then_resume_acquires_it_once_more(tmp_path):
+    # point 2's first acquisition hangs (the session is killed during it); afterwards it answers
+    body = (
+        "if req['index'] == 2 and count('hang') == 1:\n"
+        "    open('hanging', 'w').write('1'); time.sleep(60)\n" + loads_body()
+    )
+    matrix = tmp_path / "matrix.yaml"
+    matrix.write_text(MATRIX.format(steps=f"  acquire: {{command: [{daq(tmp_path, body)}]}}"))
+    first = cts("run", str(matrix), "--driver", "sim:inf", "--yes", "--log", "a.mcap",
+                cwd=tmp_path)  # fmt: skip
+    deadline = time.monotonic() + 60
+    while not (tmp_path / "hanging").exists() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    os.kill(first.pid, signal.SIGKILL)
+    first.communicate(timeout=30)
+    killed = read_log(tmp_path / "a.mcap")
+    assert not killed.complete
+    second = cts("run", str(matrix), "--driver", "sim:inf", "--yes", "--resume", "a.mcap",
+                 "--log", "b.mcap", cwd=tmp_path)  # fmt: skip
+    out, err = second.communicate(timeout=120)
+    assert second.returncode == 0, err
+    assert "DAQ acquisition 2 (again: the session before stopped during it)" in out
+    a = [x for x in killed.decode("/cts/acquisition") if x["phase"] == "started"]
+    resumed = read_log(tmp_path / "b.mcap")
+    b = resumed.decode("/cts/acquisition")
+    assert [(x["index"], x["acquisition"]) for x in a] == [(1, 1), (2, 1)]
+    assert [(x["phase"], x["index"], x["attempt"], x["acquisition"], x["retry_of"],
+             x["resumed"]) for x in b] == [
+        ("started", 2, 1, 2, 1, True), ("done", 2, 1, 2, 1, True)
+    ]  # fmt: skip
+    assert [(p["index"], p["decision"]) for p in resumed.decode("/cts/point")] == [(2, "accepted")]
+
+
+def example_copy(tmp_path):
+    text = (REPO / "examples/acquisition.yaml").read_text()
+    (tmp_path / "acquisition.yaml").write_text(text.replace("python3", f"{sys.executable}, -S"))
+    (tmp_path / "sim_daq.py").write_text((REPO / "examples/sim_daq.py").read_text())
+    return tmp_path / "acquisition.yaml"
+
+
+def test_the_example_end_to_end_under_yes_then_analyzed(tmp_path, capsys):
+    matrix = example_copy(tmp_path)
+    log = tmp_path / "acq.mcap"
+    with pytest.raises(SystemExit) as info:
+        main(["run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)])
+    out, err = capsys.readouterr()
+    assert info.value.code in (0, None), err
+    assert "10 accepted" in out and "Tunnel conditions: Mach 0.8012" in out
+    raw = read_log(log)
+    assert not raw.damaged
+    done = [a for a in raw.decode("/cts/acquisition") if a["phase"] == "done"]
+    assert len(done) == 10 and all(a["ok"] for a in done)
+    (record,) = done[0]["files"]
+    data = raw.attachments[record["attachment"]]
+    assert len(data) == record["size"] and data.startswith(b"tap,cp\n")
+    assert (tmp_path / record["path"]).read_bytes() == data
+    out_dir = tmp_path / "report"
+    with pytest.raises(SystemExit) as info:
+        main(["analyze", str(log), "--out", str(out_dir), "--format", "csv"])
+    out, err = capsys.readouterr()
+    assert info.value.code in (0, None), err
+    header = out.splitlines()[0].split(",")
+    for column in ("value_normal_force_N", "value_axial_force_N", "conditions_mach",
+                   "conditions_pressure_bar", "acquisition_status"):  # fmt: skip
+        assert column in header
+    assert (out_dir / "acquisition.png").stat().st_size > 10_000
