@@ -5,6 +5,7 @@ import hashlib
 import json
 import os
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -185,3 +186,17 @@ def test_parse_reply_refuses_nan_and_accepts_the_minimum():
     assert parse_reply(b'{"values": {"a": NaN}}')[0] is None
     assert parse_reply(b"\xff")[1] == "not UTF-8"
     assert environment({"run": "R", "measured": None})["CTS_RUN"] == "R"
+
+
+def test_cts_serves_the_simulated_daq_over_tcp(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "campaign", "daq-sim", "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        line = proc.stdout.readline()
+        where = line.split("listening on ")[1].split()[0]
+        out = run_step(spec(tmp_path, tcp=where), REQUEST)
+        assert out.ok, (out.problem, line)
+        assert out.reply.values == simulated_reply(REQUEST)["values"]
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=10)

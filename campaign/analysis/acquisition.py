@@ -92,9 +92,9 @@ def join_tunnel(
 def failed_acquisitions(acquisitions: pd.DataFrame) -> list[FailedAcquisition]:
     if not len(acquisitions):
         return []
-    failed = acquisitions[~acquisitions["ok"]]
+    failed = acquisitions[~acquisitions["ok"]].to_dict("records")
     return [
-        FailedAcquisition(int(r.session), str(r.run), int(r.index), int(r.attempt),
-                          int(r.acquisition), str(r.problem), bool(r.resumed))
-        for r in failed.itertuples()
+        FailedAcquisition(int(r["session"]), str(r["run"]), int(r["index"]), int(r["attempt"]),
+                          int(r["acquisition"]), str(r["problem"]), bool(r["resumed"]))
+        for r in failed
     ]  # fmt: skip

@@ -12,7 +12,7 @@ from typing import Annotated
 import typer
 
 from campaign import __version__
-from campaign.cli import analyze, hardware, kinematics, matrix, run
+from campaign.cli import analyze, daq, hardware, kinematics, matrix, run
 
 HELP = "Control and data logging for wind-tunnel Captive Trajectory Systems."
 
@@ -49,6 +49,7 @@ def build_app() -> typer.Typer:
         ("home", hardware.home),
         ("jog", hardware.jog),
         ("firmware-sim", hardware.firmware_sim),
+        ("daq-sim", daq.daq_sim),
         ("analyze", analyze.analyze),
     )
     for name, function in commands:

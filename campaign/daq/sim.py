@@ -84,4 +84,5 @@ def serve_tcp(host: str = "127.0.0.1", port: int = 0, responder: Responder = sim
     server.responder, server.delay_s, server.served = responder, delay_s, 0
     threading.Thread(target=server.serve_forever, args=(0.05,), daemon=True, name="daq-sim").start()
     bound_host, bound_port = server.server_address[:2]
-    return server, f"{bound_host}:{bound_port}"
+    text = bound_host.decode() if isinstance(bound_host, bytes) else str(bound_host)
+    return server, f"{text}:{bound_port}"

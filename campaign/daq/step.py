@@ -239,7 +239,7 @@ class _Exchange:
     def outcome(self, spec: StepSpec, started: float) -> StepOutcome:
         duration = time.monotonic() - started
         stderr = self.stderr.decode("utf-8", errors="replace")
-        common = {"exit_code": self.exit_code, "duration_s": duration, "stderr_tail": stderr,
+        common: dict[str, Any] = {"exit_code": self.exit_code, "duration_s": duration, "stderr_tail": stderr,
                   "output_bytes": len(self.stdout), "timed_out": self.timed_out,
                   "interrupted": self.interrupted}  # fmt: skip
         problem = ""
@@ -309,7 +309,7 @@ def _run_tcp(spec: StepSpec, request: dict[str, Any]) -> StepOutcome:
         error = f"no answer within {spec.timeout_s:g} s"
     except OSError as exc:
         error = f"{type(exc).__name__}: {exc}"
-    common = {"duration_s": time.monotonic() - started, "output_bytes": len(received),
+    common: dict[str, Any] = {"duration_s": time.monotonic() - started, "output_bytes": len(received),
               "interrupted": interrupted, "timed_out": error.startswith("no answer")}  # fmt: skip
     if interrupted:
         return StepOutcome(False, "interrupted by Ctrl-C: the connection was closed", None,
