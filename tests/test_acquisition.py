@@ -327,3 +327,23 @@ def test_the_example_end_to_end_under_yes_then_analyzed(tmp_path, capsys):
                    "conditions_pressure_bar", "acquisition_status"):  # fmt: skip
         assert column in header
     assert (out_dir / "acquisition.png").stat().st_size > 10_000
+
+
+def test_the_terminal_asks_after_a_failed_step_and_out_of_tolerance_conditions():
+    import io
+
+    from campaign.runner.operator import ConditionsChoice, Recovery, TerminalOperator
+
+    def answers(text):
+        out = io.StringIO()
+        return TerminalOperator("me", io.StringIO(text), out), out
+
+    op, out = answers("x\nr\n")
+    assert op.step_failed("ACQUISITION FAILED: exited with code 3") is Recovery.RETRY
+    assert out.getvalue().count("[r]un it again, [s]kip the point, or a[b]ort?") == 2
+    assert answers("s\n")[0].step_failed("") is Recovery.SKIP
+    assert answers("")[0].step_failed("") is Recovery.ABORT  # nobody there: abort
+    for text, choice in (("\n", ConditionsChoice.WAIT), ("a\n", ConditionsChoice.ACCEPT),
+                         ("s\n", ConditionsChoice.SKIP), ("b\n", ConditionsChoice.ABORT),
+                         ("", ConditionsChoice.ABORT)):  # fmt: skip
+        assert answers(text)[0].conditions_out("OUT OF TOLERANCE") is choice

@@ -20,7 +20,7 @@ from collections.abc import Callable
 from typing import Any
 
 from campaign.daq import FileRecord, StepOutcome, run_step
-from campaign.log import ACQUISITION, CONDITIONS, LogWriter
+from campaign.log import ACQUISITION, CONDITIONS, Channel, LogWriter
 from campaign.runner.display import Display
 from campaign.runner.measurement import PointResult
 from campaign.runner.operator import Answer, ConditionsChoice, Decision, Operator, Recovery
@@ -76,7 +76,7 @@ class TunnelSteps:
             outcome = self.run_step(spec, request)
             verdict = _conditions_verdict(p, outcome)
             problem, in_tolerance, measured = verdict
-            self.log.write_durable(CONDITIONS, {
+            self._record(CONDITIONS, {
                 "kind": "measured", "run": p.run, "index": p.index, "attempt": result.attempt,
                 "reading": self.readings[key], "mach": p.mach, "pressure_bar": p.pressure_bar,
                 "theta_deg": p.theta_deg, "operator": self.operator.name,
@@ -130,12 +130,12 @@ class TunnelSteps:
                 "attempt": result.attempt, "acquisition": number, "retry_of": retry_of,
                 "resumed": resumed, "when": spec.when, "daq": _daq(spec),
             }  # fmt: skip
-            # On disk before the DAQ starts: a kill during it is known on resume.
-            self.log.write_durable(ACQUISITION, {"phase": "started", **head, "request": request})
+            # Written out before the DAQ starts: a kill during it is known on resume.
+            self._record(ACQUISITION, {"phase": "started", **head, "request": request})
             outcome = self.run_step(spec, request)
             files = [self._attach(p, number, f) if spec.attach else _file_json(f, "")
                      for f in outcome.files]  # fmt: skip
-            self.log.write_durable(ACQUISITION, {
+            self._record(ACQUISITION, {
                 "phase": "done", **head, "request": request,
                 "reply": outcome.reply.as_json() if outcome.reply else None,
                 "files": files, **_run_fields(outcome, outcome.problem),
@@ -150,6 +150,13 @@ class TunnelSteps:
             if recovery is not Recovery.RETRY:
                 return _end(recovery, f"acquisition {number}: {outcome.problem}", self.operator)
             retry_of = number
+
+    def _record(self, channel: Channel, payload: dict[str, Any]) -> None:
+        """Written out at once: in the kernel's hands (a kill -9 of cts loses nothing), and
+        fsynced too when a person may be asked next. Under --yes nobody is asked: the
+        decision that follows at once is fsynced, and this record with it."""
+        self.log.write(channel, payload)
+        self.log.flush(durable=self.operator.interactive)
 
     def _attach(self, p: MatrixPoint, number: int, f: FileRecord) -> dict[str, Any]:
         if f.data is None:
