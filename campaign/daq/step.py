@@ -88,7 +88,7 @@ def environment(request: dict[str, Any]) -> dict[str, str]:
     """The cleaned environment of a program: a few host variables and the point as CTS_*."""
     env = {k: os.environ[k] for k in KEPT_ENV if k in os.environ}
     env.setdefault("PATH", os.defpath)
-    for key in ("campaign", "run", "index", "repeat", "point", "attempt", "acquisition",
+    for key in ("campaign", "run", "index", "repeat", "point", "attempt", "acquisition", "reading",
                 "step", "mach", "pressure_bar", "theta_deg"):  # fmt: skip
         if key in request:
             env[f"CTS_{key.upper()}"] = _env_text(request[key])
@@ -239,9 +239,11 @@ class _Exchange:
     def outcome(self, spec: StepSpec, started: float) -> StepOutcome:
         duration = time.monotonic() - started
         stderr = self.stderr.decode("utf-8", errors="replace")
-        common: dict[str, Any] = {"exit_code": self.exit_code, "duration_s": duration, "stderr_tail": stderr,
-                  "output_bytes": len(self.stdout), "timed_out": self.timed_out,
-                  "interrupted": self.interrupted}  # fmt: skip
+        common: dict[str, Any] = {
+            "exit_code": self.exit_code, "duration_s": duration, "stderr_tail": stderr,
+            "output_bytes": len(self.stdout), "timed_out": self.timed_out,
+            "interrupted": self.interrupted,
+        }  # fmt: skip
         problem = ""
         if self.interrupted:
             problem = "interrupted by Ctrl-C: the program was stopped"
@@ -309,8 +311,10 @@ def _run_tcp(spec: StepSpec, request: dict[str, Any]) -> StepOutcome:
         error = f"no answer within {spec.timeout_s:g} s"
     except OSError as exc:
         error = f"{type(exc).__name__}: {exc}"
-    common: dict[str, Any] = {"duration_s": time.monotonic() - started, "output_bytes": len(received),
-              "interrupted": interrupted, "timed_out": error.startswith("no answer")}  # fmt: skip
+    common: dict[str, Any] = {
+        "duration_s": time.monotonic() - started, "output_bytes": len(received),
+        "interrupted": interrupted, "timed_out": error.startswith("no answer"),
+    }  # fmt: skip
     if interrupted:
         return StepOutcome(False, "interrupted by Ctrl-C: the connection was closed", None,
                            connection_error="interrupted", **common)  # fmt: skip
