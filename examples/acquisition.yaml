@@ -26,10 +26,10 @@ runs:
     pressure_bar: 1.0
     theta_deg: 0
     points:
-      - grid: {x_mm: [0, 20, 40], y_mm: [-10, -30], alpha_deg: 0}
+      - grid: {x_mm: [0, 40], y_mm: [-10, -30], alpha_deg: 0}
   - id: A02
     mach: 0.8
     pressure_bar: 1.0
     theta_deg: 0
     points:
-      - grid: {x_mm: 20, y_mm: -20, alpha_deg: [-2, 0, 2, 4]}
+      - grid: {x_mm: 20, y_mm: -20, alpha_deg: [-2, 2, 4]}

@@ -117,6 +117,8 @@ def test_every_point_gets_its_acquisition_before_the_decision(tmp_path):
             "printed more than 1,048,576 bytes",
         ),
         ("os.kill(os.getpid(), 9)", "killed by SIGKILL"),
+        # waits for a person on its stdin: it gets end-of-input at once, not a hang
+        ("input('really? '); print('{}')", "exited with code 1"),
     ],
 )
 def test_a_failed_acquisition_aborts_under_yes_and_is_logged(tmp_path, body, problem):
@@ -302,31 +304,41 @@ def example_copy(tmp_path):
 
 
 def test_the_example_end_to_end_under_yes_then_analyzed(tmp_path, capsys):
+    from campaign.analysis import load, points_table, summarize
+    from campaign.analysis.plots import plot_acquisition
+
     matrix = example_copy(tmp_path)
     log = tmp_path / "acq.mcap"
     with pytest.raises(SystemExit) as info:
         main(["run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)])
     out, err = capsys.readouterr()
     assert info.value.code in (0, None), err
-    assert "10 accepted" in out and "Tunnel conditions: Mach 0.8012" in out
+    assert "7 accepted" in out and "Tunnel conditions: Mach 0.8012" in out
     raw = read_log(log)
     assert not raw.damaged
     done = [a for a in raw.decode("/cts/acquisition") if a["phase"] == "done"]
-    assert len(done) == 10 and all(a["ok"] for a in done)
+    assert len(done) == 7 and all(a["ok"] for a in done)
     (record,) = done[0]["files"]
     data = raw.attachments[record["attachment"]]
     assert len(data) == record["size"] and data.startswith(b"tap,cp\n")
     assert (tmp_path / record["path"]).read_bytes() == data
-    out_dir = tmp_path / "report"
-    with pytest.raises(SystemExit) as info:
-        main(["analyze", str(log), "--out", str(out_dir), "--format", "csv"])
-    out, err = capsys.readouterr()
-    assert info.value.code in (0, None), err
-    header = out.splitlines()[0].split(",")
-    for column in ("value_normal_force_N", "value_axial_force_N", "conditions_mach",
-                   "conditions_pressure_bar", "acquisition_status"):  # fmt: skip
-        assert column in header
-    assert (out_dir / "acquisition.png").stat().st_size > 10_000
+    # cts analyze: the values and the measured conditions in the points table, and the plot
+    campaign = load([log])
+    summary = summarize(campaign)
+    assert summary.acquisitions == 7 and summary.failed_acquisitions == []
+    table = points_table(campaign)
+    assert len(table) == 7 and (table["acquisition_status"] == "ok").all()
+    by_request = {(a["run"], a["index"]): a["reply"]["values"] for a in done}
+    for row in table.itertuples():
+        values = by_request[(row.run, row.index)]
+        assert row.value_normal_force_N == values["normal_force_N"]
+        assert row.value_pitching_moment_Nm == values["pitching_moment_Nm"]
+    assert (table["conditions_mach"] == 0.8012).all()
+    assert (table["conditions_pressure_bar"] == 0.9969).all()
+    alpha_sweep = table[table["run"] == "A02"].sort_values("commanded_alpha_deg")
+    assert alpha_sweep["value_normal_force_N"].is_monotonic_increasing  # the lift slope
+    png = plot_acquisition(table, tmp_path / "acquisition.png", "example")
+    assert png.stat().st_size > 10_000
 
 
 def test_the_terminal_asks_after_a_failed_step_and_out_of_tolerance_conditions():

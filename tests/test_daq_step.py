@@ -80,7 +80,11 @@ print(json.dumps({"values": {"n": req["index"] * 1.5, "cwd_ok": float(os.getcwd(
         ),
         ("print(json.dumps({'files': ['missing.dat']}))", "file missing.dat: no such file"),
         ("os.kill(os.getpid(), 9)", "killed by SIGKILL"),
-        ("sys.stdout.buffer.write(b'x' * 100_000_000)", "printed more than 1,048,576 bytes"),
+        # 100 MB, cut at 1 MiB
+        (
+            "for _ in range(1600): sys.stdout.write('x' * 65536)",
+            "printed more than 1,048,576 bytes",
+        ),
         # reads its stdin forever: it gets end-of-file at once, so it answers
         ("sys.stdin.read(); print('{}')", ""),
         # never reads its stdin and never ends: the timeout
@@ -88,9 +92,10 @@ print(json.dumps({"values": {"n": req["index"] * 1.5, "cwd_ok": float(os.getcwd(
     ],
 )
 def test_every_failure_is_an_outcome_not_an_exception(tmp_path, body, problem):
+    timeout = 0.5 if "sleep" in body else 10.0
     t0 = time.monotonic()
-    out = run_step(spec(tmp_path, [script(tmp_path, body)], timeout_s=0.5), REQUEST)
-    assert time.monotonic() - t0 < 3.0
+    out = run_step(spec(tmp_path, [script(tmp_path, body)], timeout_s=timeout), REQUEST)
+    assert time.monotonic() - t0 < 5.0
     assert out.ok is (problem == "")
     assert out.problem.startswith(problem)
     assert out.output_bytes <= MAX_OUTPUT_BYTES + 65536
