@@ -145,7 +145,8 @@ def resolve_program(program: str, folder: Path) -> str | None:
     if "/" in program:
         path = Path(program) if os.path.isabs(program) else folder / program
         ok = path.is_file() and os.access(path, os.X_OK)
-        return str(path) if ok else None
+        # Absolute: a relative name without its "./" would be looked up on PATH by exec.
+        return os.path.abspath(path) if ok else None
     return shutil.which(program)
 
 
@@ -192,15 +193,14 @@ class _Expander:
             timeout_s=float(step.timeout_s),
             when=step.when,
             attach=step.attach,
-            folder=self.base_dir,
+            folder=Path(os.path.abspath(self.base_dir)),
             origin=_origin(self.doc, path),
         )
         if spec.command and resolve_program(spec.command[0], self.base_dir) is None:
             where = "in the matrix's folder" if "/" in spec.command[0] else "on PATH"
             self.problems.append(
                 _origin(self.doc, (*path, "command", 0)).problem(
-                    f"{join_path(path)}.command: no executable program "
-                    f"'{spec.command[0]}' {where}"
+                    f"{join_path(path)}.command: no executable program '{spec.command[0]}' {where}"
                 )
             )
         self.step_cache[path] = spec

@@ -15,7 +15,7 @@ import pytest
 
 from campaign.daq.sim import serve_tcp, simulated_reply
 from campaign.daq.step import MAX_OUTPUT_BYTES, environment, parse_reply, run_step
-from schemas.expand import Origin, StepSpec
+from schemas.expand import Origin, StepSpec, resolve_program
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 REQUEST = {
@@ -184,6 +184,14 @@ def test_the_loads_vary_with_the_pose():
 
     assert normal(-5, 2) > normal(-5, 0)  # lift slope
     assert normal(-60, 0) > normal(-5, 0)  # the parent's interference fades below it
+
+
+def test_a_program_next_to_a_matrix_named_relatively_is_found(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    prog = script(tmp_path, "print(json.dumps({'message': sys.stdin.read()[:1]}))")
+    assert resolve_program(prog, Path(".")) == str(tmp_path / "daq.py")
+    out = run_step(spec(Path("."), [prog]), REQUEST)  # not looked up on PATH
+    assert out.ok and out.reply.message == "{"
 
 
 def test_parse_reply_refuses_nan_and_accepts_the_minimum():

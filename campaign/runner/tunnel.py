@@ -243,11 +243,18 @@ def _values_text(values: dict[str, float], limit: int = 8) -> str:
     return ", ".join(shown) + more
 
 
+def _stderr_hint(outcome: StepOutcome) -> str:
+    """The last line the program wrote on stderr: usually why it failed."""
+    lines = [line for line in outcome.stderr_tail.splitlines() if line.strip()]
+    return f" (stderr: {lines[-1][:200]})" if lines else ""
+
+
 def _acquisition_line(number: int, outcome: StepOutcome, resumed: bool) -> str:
     again = " (again: the session before stopped during it)" if resumed else ""
     took = f"{outcome.duration_s:.2f} s"
     if not outcome.ok:
-        return f"  DAQ acquisition {number}{again}: FAILED after {took}: {outcome.problem}"
+        return (f"  DAQ acquisition {number}{again}: FAILED after {took}: {outcome.problem}"
+                f"{_stderr_hint(outcome)}")  # fmt: skip
     reply = outcome.reply
     assert reply is not None
     message = f": {reply.message}" if reply.message else ""
@@ -259,7 +266,7 @@ def _acquisition_line(number: int, outcome: StepOutcome, resumed: bool) -> str:
 def _conditions_line(p: MatrixPoint, outcome: StepOutcome, problem: str,
                      in_tolerance: bool | None, values: dict[str, float]) -> str:  # fmt: skip
     if in_tolerance is None:
-        return f"  Tunnel conditions: reading FAILED: {problem}"
+        return f"  Tunnel conditions: reading FAILED: {problem}{_stderr_hint(outcome)}"
     verdict = "in tolerance" if in_tolerance else "OUT OF TOLERANCE"
     return (
         f"  Tunnel conditions: Mach {values['mach']:.4f} (requested {p.mach:g}), "
