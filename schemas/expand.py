@@ -197,10 +197,12 @@ class _Expander:
             origin=_origin(self.doc, path),
         )
         if spec.command and resolve_program(spec.command[0], self.base_dir) is None:
-            where = "in the matrix's folder" if "/" in spec.command[0] else "on PATH"
+            program = spec.command[0]
+            where = ("" if os.path.isabs(program) else
+                     " in the matrix's folder" if "/" in program else " on PATH")  # fmt: skip
             self.problems.append(
                 _origin(self.doc, (*path, "command", 0)).problem(
-                    f"{join_path(path)}.command: no executable program '{spec.command[0]}' {where}"
+                    f"{join_path(path)}.command: no executable program '{spec.command[0]}'{where}"
                 )
             )
         self.step_cache[path] = spec

@@ -7,6 +7,7 @@ the points against a rig is the planner's job.
 
 from __future__ import annotations
 
+import re
 from typing import Annotated, Any, Literal
 
 from pydantic import (
@@ -73,7 +74,10 @@ class Step(Strict):
         description="The program and its arguments (no shell); run in the matrix's folder",
     )
     tcp: str | None = Field(
-        default=None, pattern=HOST_PORT_PATTERN, description="HOST:PORT: one JSON line each way"
+        default=None,
+        max_length=300,
+        description="HOST:PORT: one JSON line each way",
+        json_schema_extra={"pattern": HOST_PORT_PATTERN},
     )
     timeout_s: Annotated[Number, Field(gt=0, le=MAX_STEP_TIMEOUT_S)] = 30.0
     when: Literal["every-attempt", "accepted-only"] = "every-attempt"
@@ -83,6 +87,8 @@ class Step(Strict):
     def _one_way(self) -> Step:
         if (self.command is None) == (self.tcp is None):
             raise ValueError("give exactly one of 'command' (a program) or 'tcp' (HOST:PORT)")
+        if self.tcp is not None and not re.match(HOST_PORT_PATTERN, self.tcp):
+            raise ValueError(f"tcp: expected HOST:PORT (e.g. daq-host:7600), got '{self.tcp}'")
         if self.tcp is not None and not 0 < int(self.tcp.rsplit(":", 1)[1]) < 65536:
             raise ValueError(f"tcp: port of '{self.tcp}' is not 1 to 65535")
         return self

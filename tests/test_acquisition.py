@@ -359,3 +359,48 @@ def test_the_terminal_asks_after_a_failed_step_and_out_of_tolerance_conditions()
                          ("s\n", ConditionsChoice.SKIP), ("b\n", ConditionsChoice.ABORT),
                          ("", ConditionsChoice.ABORT)):  # fmt: skip
         assert answers(text)[0].conditions_out("OUT OF TOLERANCE") is choice
+
+
+@pytest.mark.parametrize(
+    "steps, message",
+    [
+        ("  acquire: {command: [echo], tcp: 'h:1'}", "4:12: defaults.acquire: give exactly one"),
+        ("  acquire: {}", "4:12: defaults.acquire: give exactly one"),
+        ("  acquire: {tcp: 'daq:70000'}", "port of 'daq:70000' is not 1 to 65535"),
+        ("  acquire: {tcp: 'no port'}", "4:12: defaults.acquire: tcp: expected HOST:PORT (e.g. daq-host:7600), got 'no port'"),
+        ("  acquire: {command: [echo], timeout_s: 0}", "defaults.acquire.timeout_s: Input should"),
+        ("  acquire: {command: [echo], when: always}", "defaults.acquire.when: Input should be"),
+        ("  acquire: {command: [echo], atach: true}", "unknown key 'atach'; did you mean 'attach'"),
+        ("  conditions: {command: [/no/such/daq]}",
+         "4:26: defaults.conditions.command: no executable program '/no/such/daq'"),
+        ("  conditions_tolerance: {mach: -1}", "defaults.conditions_tolerance.mach: Input should"),
+    ],
+)  # fmt: skip
+def test_a_wrong_step_is_refused_where_it_is_written(tmp_path, steps, message):
+    from schemas.expand import load_matrix
+    from schemas.source import SourceError
+
+    path = tmp_path / "m.yaml"
+    path.write_text(MATRIX.format(steps=steps))
+    with pytest.raises(SourceError) as info:
+        load_matrix(path)
+    assert message in str(info.value)
+    assert str(info.value).startswith(f"{path}:4:")
+
+
+def test_steps_are_inherited_and_the_innermost_wins(tmp_path):
+    from schemas.expand import load_matrix
+
+    text = MATRIX.format(steps="  acquire: {command: [echo, a]}\n"
+                               "  conditions_tolerance: {mach: 0.02}")  # fmt: skip
+    text = text.replace("      - {x_mm: 20, y_mm: -10, alpha_deg: 1}",
+                        "      - {x_mm: 20, y_mm: -10, alpha_deg: 1, acquire: {tcp: 'h:9'},"
+                        " conditions_tolerance: {pressure_bar: 0.5}}")  # fmt: skip
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    first, second = load_matrix(path).points
+    assert first.steps.acquire.command == ("echo", "a") and first.steps.conditions is None
+    assert (first.steps.tolerance_mach, first.steps.tolerance_pressure_bar) == (0.02, 0.01)
+    assert second.steps.acquire.tcp == "h:9" and not second.steps.acquire.command
+    assert (second.steps.tolerance_mach, second.steps.tolerance_pressure_bar) == (0.02, 0.5)
+    assert first.steps.acquire.folder == tmp_path
