@@ -267,17 +267,20 @@ def test_kill_9_during_an_acquisition_then_resume_acquires_it_once_more(tmp_path
     # point 2's first acquisition hangs (the session is killed during it); afterwards it answers
     body = (
         "if req['index'] == 2 and count('hang') == 1:\n"
-        "    open('hanging', 'w').write('1'); time.sleep(60)\n" + loads_body()
+        "    open('hanging', 'w').write(str(os.getpid())); time.sleep(60)\n" + loads_body()
     )
     matrix = tmp_path / "matrix.yaml"
     matrix.write_text(MATRIX.format(steps=f"  acquire: {{command: [{daq(tmp_path, body)}]}}"))
     first = cts("run", str(matrix), "--driver", "sim:inf", "--yes", "--log", "a.mcap",
                 cwd=tmp_path)  # fmt: skip
     deadline = time.monotonic() + 60
-    while not (tmp_path / "hanging").exists() and time.monotonic() < deadline:
+    hanging = tmp_path / "hanging"
+    while not (hanging.exists() and hanging.read_text()) and time.monotonic() < deadline:
         time.sleep(0.02)
     os.kill(first.pid, signal.SIGKILL)
     first.communicate(timeout=30)
+    # The DAQ outlives a kill -9 of cts (docs/acquisition.md): the test stops it itself.
+    os.kill(int(hanging.read_text()), signal.SIGKILL)
     killed = read_log(tmp_path / "a.mcap")
     assert not killed.complete
     second = cts("run", str(matrix), "--driver", "sim:inf", "--yes", "--resume", "a.mcap",
