@@ -1,6 +1,6 @@
 """What an acquisition costs per point, with a DAQ that answers at once.
 
-Run: python bench/acquisition.py [POINTS] [REPEATS]
+Run: python bench/acquisition.py [POINTS] [REPEATS]   (default 225 points, 5 runs each)
 Target (issue 15): an acquisition that answers at once adds at most 5 ms per
 point (a process start).
 
@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 from campaign.daq import run_step
+from campaign.log import read_log
 from schemas.expand import Origin, StepSpec
 
 REPLY = '{"status": "ok", "values": {"normal_force_N": 1.5}, "message": "instant"}'
@@ -92,7 +93,7 @@ def step_alone_s(folder: Path, calls: int = 200) -> tuple[float, float]:
     return statistics.median(times), min(times)
 
 
-def main(n: int = 49, repeats: int = 7) -> None:
+def main(n: int = 225, repeats: int = 5) -> None:
     points = points_of(n)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
@@ -103,6 +104,8 @@ def main(n: int = 49, repeats: int = 7) -> None:
                 runs[acquire].append(cli_run_s(folder, acquire, n, k))
         best = {acquire: min(times) for acquire, times in runs.items()}
         alone, alone_min = step_alone_s(folder)
+        logged = [a["duration_s"] for a in read_log(folder / "run-True-0.mcap").decode(
+            "/cts/acquisition") if a["phase"] == "done"]  # fmt: skip
     added = (best[True] - best[False]) / points
     verdict = "met" if added <= 5e-3 else "NOT met"
     print(f"cts run --yes, {points} points on sim:inf, best of {repeats}: "
@@ -110,7 +113,8 @@ def main(n: int = 49, repeats: int = 7) -> None:
           f"{best[True] * 1e3 / points:.2f} ms with (whole process, start-up incl.)")  # fmt: skip
     print(f"an instant acquisition adds {added * 1e3:.2f} ms per point "
           f"(target <= 5 ms: {verdict}); run_step alone (process start, request, reply): "
-          f"{alone * 1e3:.2f} ms median, {alone_min * 1e3:.2f} ms best")  # fmt: skip
+          f"{alone * 1e3:.2f} ms median, {alone_min * 1e3:.2f} ms best; in the log, "
+          f"{statistics.median(logged) * 1e3:.2f} ms median per acquisition")  # fmt: skip
 
 
 if __name__ == "__main__":

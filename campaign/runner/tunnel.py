@@ -131,7 +131,7 @@ class TunnelSteps:
                 "resumed": resumed, "when": spec.when, "daq": _daq(spec),
             }  # fmt: skip
             # Written out before the DAQ starts: a kill during it is known on resume.
-            self._record(ACQUISITION, {"phase": "started", **head, "request": request})
+            self._record(ACQUISITION, {"phase": "started", **head, "request": request}, True)
             outcome = self.run_step(spec, request)
             files = [self._attach(p, number, f) if spec.attach else _file_json(f, "")
                      for f in outcome.files]  # fmt: skip
@@ -151,12 +151,14 @@ class TunnelSteps:
                 return _end(recovery, f"acquisition {number}: {outcome.problem}", self.operator)
             retry_of = number
 
-    def _record(self, channel: Channel, payload: dict[str, Any]) -> None:
-        """Written out at once: in the kernel's hands (a kill -9 of cts loses nothing), and
-        fsynced too when a person may be asked next. Under --yes nobody is asked: the
-        decision that follows at once is fsynced, and this record with it."""
+    def _record(self, channel: Channel, payload: dict[str, Any], started: bool = False) -> None:
+        """With a person at the console: fsynced at once (they may be asked next). Under
+        --yes nobody is asked: a `started` record is written out before the DAQ starts (a
+        kill -9 of cts then loses nothing), any other is fsynced with what comes next at
+        once: the decision, or the started record of the acquisition."""
         self.log.write(channel, payload)
-        self.log.flush(durable=self.operator.interactive)
+        if self.operator.interactive or started:
+            self.log.flush(durable=self.operator.interactive)
 
     def _attach(self, p: MatrixPoint, number: int, f: FileRecord) -> dict[str, Any]:
         if f.data is None:
