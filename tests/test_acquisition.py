@@ -2,6 +2,7 @@
 the tunnel's conditions at every point, every failure asked about and logged, kill and resume."""
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -148,6 +149,13 @@ def test_retry_then_skip_after_failures(tmp_path):
     skipped = raw.decode("/cts/point")[1]
     assert skipped["note"].startswith("acquisition 1: exited with code 2")
     assert skipped["measured"] is not None  # the pose was measured: it stays in the log
+    # cts analyze lists both failures (the log here has no header: read its acquisitions)
+    from campaign.analysis.acquisition import acquisitions_frame, failed_acquisitions
+
+    frame = acquisitions_frame([raw], 0)
+    failed = [(f.index, f.acquisition, f.problem) for f in failed_acquisitions(frame)]
+    assert failed == [(1, 1, "exited with code 2"), (2, 1, "exited with code 2")]
+    assert frame["value_index"].tolist()[1] == 1.0 and math.isnan(frame["value_index"][0])
 
 
 def test_accepted_only_acquires_once_the_operator_accepts(tmp_path):
@@ -297,6 +305,12 @@ def test_kill_9_during_an_acquisition_then_resume_acquires_it_once_more(tmp_path
         ("started", 2, 1, 2, 1, True), ("done", 2, 1, 2, 1, True)
     ]  # fmt: skip
     assert [(p["index"], p["decision"]) for p in resumed.decode("/cts/point")] == [(2, "accepted")]
+    from campaign.analysis import load, points_table
+
+    table = points_table(load([tmp_path / "a.mcap", tmp_path / "b.mcap"]))
+    assert table[["session", "index", "acquisition_status"]].values.tolist() == [
+        [0, 1, "ok"], [1, 2, "ok"]
+    ]  # fmt: skip
 
 
 def example_copy(tmp_path):
