@@ -12,10 +12,11 @@ LAYERS = ["cts_core", "schemas", "drivers", "campaign"]  # each may import only 
 ROOMS = {  # within campaign: the rooms each room may import
     "planning": set(),
     "log": set(),
-    "runner": {"planning", "log"},
+    "daq": set(),
+    "runner": {"planning", "log", "daq"},
     "analysis": {"planning", "log"},
     "calibration": {"planning", "log"},
-    "cli": {"planning", "log", "runner", "analysis", "calibration"},
+    "cli": {"planning", "log", "runner", "analysis", "calibration", "daq"},
 }
 
 
@@ -58,7 +59,7 @@ def test_the_cli_loads_nothing_heavy_at_import():
     assert done.stdout.strip() == ""
 
 
-@pytest.mark.parametrize("room", ["planning", "runner", "log", "analysis", "calibration"])
+@pytest.mark.parametrize("room", ["planning", "runner", "log", "analysis", "calibration", "daq"])
 def test_every_name_a_room_exposes_resolves_to_what_it_names(room):
     import importlib
     import types

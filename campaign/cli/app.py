@@ -13,7 +13,7 @@ from typing import Annotated
 import typer
 
 from campaign import __version__
-from campaign.cli import analyze, calibrate, hardware, kinematics, matrix, motion, run
+from campaign.cli import analyze, calibrate, daq, hardware, kinematics, matrix, motion, run
 
 HELP = "Control and data logging for wind-tunnel Captive Trajectory Systems."
 
@@ -51,6 +51,7 @@ def build_app() -> typer.Typer:
         ("jog", motion.jog),
         ("park", motion.park),
         ("firmware-sim", hardware.firmware_sim),
+        ("daq-sim", daq.daq_sim),
         ("analyze", analyze.analyze),
     )
     for name, function in commands:
