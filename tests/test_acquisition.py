@@ -83,7 +83,7 @@ def log_of(rig):
 def test_every_point_gets_its_acquisition_before_the_decision(tmp_path):
     rig = session(tmp_path, acquire={"command": [daq(tmp_path, loads_body())], "timeout_s": 10})
     display = QuietDisplay()
-    outcome = rig.run(AutoOperator(), display=display)
+    outcome = rig.run(AutoOperator(simulator=True), display=display)
     assert outcome.accepted == 2 and not outcome.aborted
     raw, started, done, points = log_of(rig)
     assert points == [(1, 1, "accepted"), (2, 1, "accepted")]
@@ -125,7 +125,7 @@ def test_every_point_gets_its_acquisition_before_the_decision(tmp_path):
 def test_a_failed_acquisition_aborts_under_yes_and_is_logged(tmp_path, body, problem):
     timeout = 0.5 if "sleep" in body else 10
     rig = session(tmp_path, acquire={"command": [daq(tmp_path, body)], "timeout_s": timeout})
-    outcome = rig.run(AutoOperator())
+    outcome = rig.run(AutoOperator(simulator=True))
     assert outcome.aborted and problem in outcome.reason and "--yes aborts" in outcome.reason
     _raw, _started, done, points = log_of(rig)
     assert points == [(1, 1, "aborted")]  # the decision is not lost
@@ -148,7 +148,7 @@ def test_retry_then_skip_after_failures(tmp_path):
     assert sum("ACQUISITION FAILED: exited with code 2" in q for q in operator.asked) == 2
     skipped = raw.decode("/cts/point")[1]
     assert skipped["reason"].startswith("acquisition 1: exited with code 2")
-    assert skipped["measured"] is not None  # the pose was measured: it stays in the log
+    assert skipped["measured"] is None  # a skip has no measurement and no verdict (issue 13)
     # cts analyze lists both failures (the log here has no header: read its acquisitions)
     from campaign.analysis.acquisition import acquisitions_frame, failed_acquisitions
 
@@ -233,7 +233,7 @@ def test_conditions_out_of_tolerance_wait_and_read_again(tmp_path):
 
 def test_conditions_out_of_tolerance_abort_under_yes(tmp_path):
     rig = session(tmp_path, conditions={"command": [daq(tmp_path, CONDITIONS_BODY)]})
-    outcome = rig.run(AutoOperator())
+    outcome = rig.run(AutoOperator(simulator=True))
     assert outcome.aborted and "OUT OF TOLERANCE: Mach 0.82" in outcome.reason
     assert log_of(rig)[3] == [(1, 1, "aborted")]
 
@@ -242,7 +242,7 @@ def test_tcp_steps_served_by_cts(tmp_path):
     server, where = serve_tcp()
     try:
         rig = session(tmp_path, acquire={"tcp": where}, conditions={"tcp": where})
-        outcome = rig.run(AutoOperator())
+        outcome = rig.run(AutoOperator(simulator=True))
     finally:
         server.shutdown()
         server.server_close()

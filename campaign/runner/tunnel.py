@@ -20,6 +20,7 @@ from collections.abc import Callable
 from typing import Any
 
 from campaign.daq import FileRecord, StepOutcome, run_step
+from campaign.interrupts import MACHINE, waiting
 from campaign.log import ACQUISITION, CONDITIONS, Channel, LogWriter
 from campaign.runner.display import Display
 from campaign.runner.measurement import PointResult
@@ -73,7 +74,7 @@ class TunnelSteps:
         while True:
             self.readings[key] = self.readings.get(key, 0) + 1
             request = self._request("conditions", result, reading=self.readings[key])
-            outcome = self.run_step(spec, request)
+            outcome = self._run(spec, request)
             verdict = _conditions_verdict(p, outcome)
             problem, in_tolerance, measured = verdict
             self._record(CONDITIONS, {
@@ -109,7 +110,8 @@ class TunnelSteps:
     def _ask_conditions(self, problem: str) -> ConditionsChoice:
         if self.operator.interactive:
             self.log.flush()
-        return self.operator.conditions_out(problem)
+        with waiting():
+            return self.operator.conditions_out(problem)
 
     # --- the acquisition ------------------------------------------------------------------
 
@@ -132,7 +134,7 @@ class TunnelSteps:
             }  # fmt: skip
             # Written out before the DAQ starts: a kill during it is known on resume.
             self._record(ACQUISITION, {"phase": "started", **head, "request": request}, True)
-            outcome = self.run_step(spec, request)
+            outcome = self._run(spec, request)
             files = [self._attach(p, number, f) if spec.attach else _file_json(f, "")
                      for f in outcome.files]  # fmt: skip
             self._record(ACQUISITION, {
@@ -150,6 +152,12 @@ class TunnelSteps:
             if recovery is not Recovery.RETRY:
                 return _end(recovery, f"acquisition {number}: {outcome.problem}", self.operator)
             retry_of = number
+
+    def _run(self, spec: StepSpec, request: dict[str, Any]) -> StepOutcome:
+        """The step, where a Ctrl-C is taken at once (campaign.interrupts): the DAQ is
+        stopped and the operator asked; a SIGTERM or a second Ctrl-C aborts."""
+        with waiting():
+            return self.run_step(spec, request)
 
     def _record(self, channel: Channel, payload: dict[str, Any], started: bool = False) -> None:
         """With a person at the console: fsynced at once (they may be asked next). Under
@@ -171,7 +179,11 @@ class TunnelSteps:
         self.display.message(problem)
         if self.operator.interactive:
             self.log.flush()
-        return self.operator.step_failed(problem)
+        with waiting():
+            recovery = self.operator.step_failed(problem)
+        if recovery is not Recovery.ABORT:
+            MACHINE.handled()  # answered: the next Ctrl-C is a first one again
+        return recovery
 
     def _request(self, step: str, result: PointResult, **number: int) -> dict[str, Any]:
         p = result.planned.point
