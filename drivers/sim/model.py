@@ -85,7 +85,10 @@ class RigModel:
         if truth is None:
             self._adcs = [Adc(a.pot, params.adc, seed=params.seed + i) for i, a in enumerate(axes)]
         else:
-            self._adcs = [_true_adc(truth, a, params, i) for i, a in enumerate(axes)]
+            # The truth's potentiometers are the base rig's (its file as it was before any
+            # calibration); the referencing below reads them with `rig`'s calibration.
+            built = list(truth.physical(rig).axes)
+            self._adcs = [_true_adc(truth, a, params, i) for i, a in enumerate(built)]
         initial = np.array(params.initial_mm, dtype=np.float64)
         # At rest: step counts (whole), nut offsets, carriages.
         self._steps = np.zeros(3)

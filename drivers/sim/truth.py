@@ -11,7 +11,11 @@ A `SimTruth` makes the simulator differ from the rig file it is given, so that
   the carriage at `q` mm (in the simulator's own frame) is really at
   `q + zero_offset` for the kinematics.
 
-Without a truth (`SimParams.truth is None`) the simulator is exactly the rig
+The errors are relative to a base rig file (`SimTruth.base`, `rig:` in YAML), the
+rig as built: the simulator given a calibrated rig file keeps the base's real
+potentiometers and reads them with the calibrated file's calibration, as a real
+rig would. Without a base the truth is relative to the file the simulator is
+given. Without a truth (`SimParams.truth is None`) the simulator is exactly the rig
 file, as before. The truth reads from YAML (`load_truth`) for
 `cts calibrate pots --sim-truth FILE` (docs/calibration.md).
 """
@@ -70,14 +74,23 @@ class SimTruth:
     backlash_mm: Movers3 | None = None  # None: the rig file's
     geometry: CtsGeometry | None = None  # None: the rig file's
     zero_offset_mm: Movers3 = (0.0, 0.0, 0.0)
+    # The rig file the errors above are relative to (the rig as built, whatever it is
+    # calibrated to later). None: the rig file the simulator is given. A truth must not move
+    # with the file: after `cts calibrate` the simulator is given the calibrated file, and its
+    # potentiometers must still be the ones the calibration measured.
+    base: Rig | None = None
+
+    def physical(self, rig: Rig) -> Rig:
+        """The rig file the truth is relative to, for a simulator given `rig`."""
+        return rig if self.base is None else self.base
 
     def true_geometry(self, rig: Rig) -> CtsGeometry:
-        return rig.geometry if self.geometry is None else self.geometry
+        return self.physical(rig).geometry if self.geometry is None else self.geometry
 
     def true_backlash_mm(self, rig: Rig) -> Movers3:
         if self.backlash_mm is not None:
             return self.backlash_mm
-        dx, dyf, dym = (a.backlash_mm for a in rig.axes)
+        dx, dyf, dym = (a.backlash_mm for a in self.physical(rig).axes)
         return (dx, dyf, dym)
 
     def pose(self, rig: Rig, carriage_mm: Any, theta_deg: Any) -> Pose:
@@ -154,16 +167,31 @@ def _keys(where: str, doc: object, allowed: tuple[str, ...]) -> dict[str, Any]:
     return doc
 
 
-def truth_from_doc(doc: object, rig: Rig) -> SimTruth:
+def truth_from_doc(doc: object, rig: Rig, base_dir: Path | None = None) -> SimTruth:
     """A truth from its YAML form::
 
+    rig: ttp                  # optional: the rig file the errors are relative to
     pots:                     # per axis, or `all:` for the three
       all: {gain_error: 0.01, offset_counts: 50, inl_fraction: 0.0005, noise_counts: 2}
     backlash_mm: {dx: 0.03, dyf: 0.025, dym: 0.035}
     geometry_error: {support_length_mm: 1.5, theta_offset_deg: 0.2}   # added to the rig's
     zero_offset_mm: {dx: 0.4, dyf: -0.3, dym: 0.2}
+
+    Without `rig:` the errors are relative to `rig`, the rig file the simulator is given;
+    name the uncalibrated file there to run the calibrated one on the same truth. A
+    relative path is relative to `base_dir` (the truth file's folder).
     """
-    top = _keys("truth", doc, ("pots", "backlash_mm", "geometry_error", "zero_offset_mm"))
+    top = _keys(
+        "truth", doc, ("rig", "pots", "backlash_mm", "geometry_error", "zero_offset_mm")
+    )
+    base = None
+    if top.get("rig") is not None:
+        from schemas.rig import load_rig
+
+        if not isinstance(top["rig"], str):
+            raise ValueError("truth.rig: must be a rig name or a rig file's path")
+        base = load_rig(top["rig"], base_dir)
+        rig = base
     pots_doc = _keys("truth.pots", top.get("pots"), ("all", *AXIS_NAMES))
     pots: list[PotTruth] = []
     for axis in AXIS_NAMES:
@@ -199,6 +227,7 @@ def truth_from_doc(doc: object, rig: Rig) -> SimTruth:
         backlash_mm=backlash,
         geometry=geometry,
         zero_offset_mm=movers("zero_offset_mm") or (0.0, 0.0, 0.0),
+        base=base,
     )
 
 
@@ -208,4 +237,4 @@ def load_truth(path: Path, rig: Rig) -> SimTruth:
     from schemas.source import load_yaml
 
     doc = load_yaml(read_bounded_text(path, MAX_YAML_BYTES), str(path))
-    return truth_from_doc(doc.data, rig)
+    return truth_from_doc(doc.data, rig, path.parent)
