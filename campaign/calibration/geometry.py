@@ -83,10 +83,16 @@ def write_measurements(path: Path, m: Measurements) -> None:
             w.writerow([f"{v:.6f}" for v in (*q, t, *p)])
 
 
-def workspace_grid(rig: Rig, per_axis: int = 7, thetas: int = 3) -> tuple[np.ndarray, np.ndarray]:
-    """Mover rows and thetas over the workspace (strokes, rail, theta range), limits-checked."""
+def workspace_grid(
+    rig: Rig, per_axis: int = 7, thetas: int = 3, end_margin_mm: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mover rows and thetas over the workspace (strokes less `end_margin_mm` at each end,
+    rail, theta range), limits-checked."""
     axes = list(rig.axes)
-    grids = [np.linspace(a.stroke_mm.min, a.stroke_mm.max, per_axis) for a in axes]
+    grids = [
+        np.linspace(a.stroke_mm.min + end_margin_mm, a.stroke_mm.max - end_margin_mm, per_axis)
+        for a in axes
+    ]
     th = np.linspace(rig.theta_deg.min, rig.theta_deg.max, thetas)
     q = np.array(np.meshgrid(*grids, th, indexing="ij")).reshape(4, -1).T
     refusals = check_movers(rig.workspace, q[:, 0], q[:, 1], q[:, 2], q[:, 3])
@@ -94,9 +100,11 @@ def workspace_grid(rig: Rig, per_axis: int = 7, thetas: int = 3) -> tuple[np.nda
     return q[keep, :3], q[keep, 3]
 
 
-def clear_candidates(rig: Rig, per_axis: int, thetas: int) -> tuple[np.ndarray, np.ndarray]:
+def clear_candidates(
+    rig: Rig, per_axis: int, thetas: int, end_margin_mm: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Workspace poses clear of the collision envelope (each checked where it stands)."""
-    q, th = workspace_grid(rig, per_axis, thetas)
+    q, th = workspace_grid(rig, per_axis, thetas, end_margin_mm)
     checks = check_moves(rig, q, q, th)
     keep = np.array([c.ok for c in checks])
     return q[keep], th[keep]
@@ -254,6 +262,11 @@ class PlanRequest:
     per_axis: int = 9
     thetas: int = 3
     sigma: tuple[float, float, float] = SIGMA
+    # Kept from each stroke end, as `cts calibrate pots` does: before the geometry fit a
+    # mover's zero can be mm off (a pot's gain 1 % off, referenced 275 mm from zero, is 2.75
+    # mm), which at a stroke end runs the carriage onto its limit switch; and `cts run`'s
+    # backlash approach overshoots the target, which at the end is outside the stroke.
+    end_margin_mm: float = 5.0
 
 
 @dataclass
@@ -275,28 +288,70 @@ def plan_geometry(request: PlanRequest) -> PlanResult:
     except SourceError as exc:
         raise InvalidInput(str(exc)) from None
     rig = spec.to_rig()
-    q, th = clear_candidates(rig, request.per_axis, request.thetas)
+    q, th = clear_candidates(rig, request.per_axis, request.thetas, request.end_margin_mm)
     prior = params_of(rig.geometry)
-    try:
-        chosen = optimal_design(prior, q, th, request.count, request.criterion, request.sigma)
-    except ValueError as exc:
-        raise InvalidInput(f"cannot plan: {exc}") from None
-    order = np.lexsort((q[chosen, 0], th[chosen]))
-    chosen = chosen[order]
-    pose = forward(q[chosen, 0], q[chosen, 1], q[chosen, 2], th[chosen], rig.geometry)
-    poses = np.column_stack((pose.x_mm, pose.y_mm, pose.alpha_deg))
+    # The matrix names its rig: a built-in by name, a file by its absolute path.
+    rig_ref = request.rig if rig_path.parent == BUILTIN_DIR else str(rig_path.resolve())
+    # Each candidate is clear where it stands, but `cts run` goes from one pose to the next
+    # along checked straight paths (and the backlash approach before each): a plan it would
+    # refuse is no plan. So the campaign's own planner checks the matrix, and the poses it
+    # refuses leave the candidates for the next choice, until it refuses none.
+    pool = np.ones(len(q), dtype=bool)
+    for _ in range(PLAN_ROUNDS):
+        try:
+            chosen = np.flatnonzero(pool)[
+                optimal_design(
+                    prior, q[pool], th[pool], request.count, request.criterion, request.sigma
+                )
+            ]
+        except ValueError as exc:
+            raise InvalidInput(f"cannot plan: {exc}") from None
+        chosen = chosen[np.lexsort((q[chosen, 0], th[chosen]))]
+        pose = forward(q[chosen, 0], q[chosen, 1], q[chosen, 2], th[chosen], rig.geometry)
+        poses = np.column_stack((pose.x_mm, pose.y_mm, pose.alpha_deg))
+        text = _matrix(rig, rig_ref, q[chosen], th[chosen], poses, request)
+        refused = _refused_rows(text, rig)
+        if not refused:
+            break
+        pool[chosen[refused]] = False
+    else:
+        raise InvalidInput(
+            f"cannot plan: after {PLAN_ROUNDS} choices `cts run` still refuses some paths "
+            "between the poses; ask for fewer (--count) or change the park position"
+        )
     from cts_core.calibration import identifiability
 
     jac = pose_jacobian(prior, q[chosen], th[chosen]).reshape(-1, len(prior))
     held = tuple(PARAM_NAMES[k] for k in identifiability(jac).held)
-    # The matrix names its rig: a built-in by name, a file by its absolute path.
-    rig_ref = request.rig if rig_path.parent == BUILTIN_DIR else str(rig_path.resolve())
-    text = _matrix(rig, rig_ref, q[chosen], th[chosen], poses, request)
     result = PlanResult(q[chosen], th[chosen], poses, text, None, held)
     if request.out is not None:
         request.out.write_text(text)
         result.written = request.out
     return result
+
+
+PLAN_ROUNDS = 25  # choices of poses before plan-geometry gives up on a plan `cts run` takes
+
+
+def _refused_rows(text: str, rig: Rig) -> list[int]:
+    """The rows (in the matrix's order) that `cts run` would refuse: points it cannot reach
+    along checked paths, and the last point of a run whose way back to park is unsafe."""
+    import re
+    import tempfile
+
+    from campaign.planning.plan import plan_matrix
+    from schemas.expand import load_matrix
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "poses.yaml"
+        path.write_text(text)
+        plan = plan_matrix(load_matrix(path), rig)
+    refused = [k for k, p in enumerate(plan.points) if not p.ok]
+    for problem in plan.park_problems:
+        m = re.match(r"run (\S+),", problem)
+        runs = [k for k, p in enumerate(plan.points) if m and p.point.run == m.group(1)]
+        refused += runs[-1:]
+    return sorted(set(refused))
 
 
 def _matrix(
