@@ -1,0 +1,204 @@
+"""Issue 16's end-to-end target: a campaign on the perturbed simulator, measured against the
+simulator's truth, has pose errors at least 10 times smaller once the calibrated rig file is
+used (docs/calibration.md, "A campaign before and after").
+
+The procedure is the one an operator follows, in process on `sim:inf`: the campaign with the
+rig file as assumed; `cts calibrate pots`; `cts calibrate plan-geometry`; the plan visited by
+`cts run` with the external instrument simulated from the truth (its noise 0.02 mm /
+0.005 deg); `cts calibrate geometry`; the campaign again with the calibrated rig file. The
+simulator's truth is the issue's: each potentiometer's gain 1 % off, its offset 50 counts,
+its INL 0.05 % of the span, its noise 2 counts; every geometry parameter and mover zero off
+by up to 2 mm, the sting tip by 0.2 deg.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from runner_support import QuietDisplay
+
+from campaign.calibration.geometry import (
+    GeometryRequest,
+    Measurements,
+    PlanRequest,
+    calibrate_geometry,
+    plan_geometry,
+    write_measurements,
+)
+from campaign.calibration.pots import PotsRequest, calibrate_pots
+from campaign.log.reader import read_log
+from campaign.log.writer import LogWriter
+from campaign.planning.inputs import open_inputs
+from campaign.planning.plan import plan_matrix
+from campaign.runner.measurement import PointResult
+from campaign.runner.operator import AutoOperator
+from campaign.runner.session import RunOptions, Session
+from drivers.host import HostDriver
+from drivers.sim.local import sim_link
+from drivers.sim.model import SimParams
+from drivers.sim.truth import SimTruth, targets_example
+from schemas.rig import load_rig
+
+RIG = load_rig("ttp")
+SIGMA = (0.02, 0.02, 0.005)  # the external instrument's noise: x, y (mm), alpha (deg)
+
+# A small campaign at two sting tips, within 60 mm of park on every mover: the potentiometers'
+# gain, 1 % off before the calibration, puts them 1 mm off the step counts 100 mm from where
+# the movers were referenced (at park), and the runner e-stops that as a stall.
+CAMPAIGN = """\
+campaign: calibration-check
+defaults:
+  settle_s: 0.2
+  tolerance: {position_mm: 5, alpha_deg: 1}  # every point accepted: the truth judges them
+runs:
+  - id: A
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    points:
+      - {x_mm: 230, y_mm: -5, alpha_deg: 0.5}
+      - {x_mm: 260, y_mm: -40, alpha_deg: 2}
+      - {x_mm: 285, y_mm: 10, alpha_deg: -3}
+  - id: B
+    mach: 0.9
+    pressure_bar: 1.0
+    theta_deg: 4
+    points:
+      - {x_mm: 240, y_mm: -30, alpha_deg: 4}
+      - {x_mm: 265, y_mm: -20, alpha_deg: 5}
+"""
+
+
+def issue_truth(seed: int = 16) -> SimTruth:
+    """The issue's targets: the pots of `targets_example`, every geometry parameter and mover
+    zero off by up to 2 mm (uniform, this seed), the sting tip by 0.2 deg."""
+    rng = np.random.default_rng(seed)
+    g = RIG.geometry
+    e = rng.uniform(-2.0, 2.0, 9)
+    geometry = replace(
+        g,
+        support_length_mm=g.support_length_mm + e[0],
+        p02_offset_x_mm=g.p02_offset_x_mm + e[1],
+        p02_offset_y_mm=g.p02_offset_y_mm + e[2],
+        sting_sx_mm=g.sting_sx_mm + e[3],
+        sting_sy_mm=g.sting_sy_mm + e[4],
+        sting_tip_mm=g.sting_tip_mm + e[5],
+        theta_offset_deg=g.theta_offset_deg + 0.2,
+    )
+    # The base: the truth stays the as-built rig's when the simulator is given a calibrated file.
+    zero = (float(e[6]), float(e[7]), float(e[8]))
+    return replace(targets_example(), geometry=geometry, zero_offset_mm=zero, base=RIG)
+
+
+@dataclass
+class Visit:
+    """One point of a campaign: what the log says was commanded, where the model really was."""
+
+    commanded: tuple[float, float, float]  # /cts/point's commanded x_mm, y_mm, alpha_deg
+    movers_mm: tuple[float, float, float]  # /cts/point's commanded movers
+    theta_deg: float
+    true: tuple[float, float, float]  # the truth's pose with the movers settled there
+
+
+class TruthDisplay(QuietDisplay):
+    """Takes the truth's pose where each point is measured: the movers are settled there."""
+
+    def __init__(self, driver: HostDriver) -> None:
+        super().__init__()
+        self.model = driver.link.device.model  # type: ignore[attr-defined]
+        self.true: list[tuple[float, float, float]] = []
+
+    def point_measured(self, result: PointResult) -> None:
+        self.true.append(self.model.true_pose(result.planned.point.theta_deg))
+
+
+def run_on_truth(folder: Path, matrix: Path, rig: str | None, truth: SimTruth) -> list[Visit]:
+    """The campaign of `matrix` on a simulator of this truth, powered up at park and
+    referenced by the session (as `cts run --sim-truth` does), every point accepted."""
+    folder.mkdir()
+    inputs = open_inputs(matrix, rig)
+    plan = plan_matrix(inputs.matrix, inputs.rig)
+    assert not plan.refused
+    params = SimParams(initial_mm=inputs.rig.park_mm, truth=truth)
+    driver = HostDriver(sim_link(inputs.rig, math.inf, params), inputs.rig)
+    driver.connect()
+    display = TruthDisplay(driver)
+    log_path = folder / "log.mcap"
+    try:
+        with LogWriter(log_path) as log:
+            # 10 Hz is plenty for the stall check, and keeps the test fast.
+            options = RunOptions(sample_hz=10.0)
+            session = Session(inputs, plan, driver, log, AutoOperator(), display, options)
+            outcome = session.run()
+    finally:
+        driver.close()
+    assert outcome.accepted == len(plan.points) and not outcome.aborted
+    points = read_log(log_path).decode("/cts/point")
+    assert len(points) == len(display.true)
+    visits = []
+    for p, true in zip(points, display.true, strict=True):
+        c = p["commanded"]
+        visits.append(
+            Visit(
+                (c["x_mm"], c["y_mm"], c["alpha_deg"]),
+                (c["dx_mm"], c["dyf_mm"], c["dym_mm"]),
+                p["theta_deg"],
+                true,
+            )
+        )
+    return visits
+
+
+def pose_errors(visits: list[Visit]) -> tuple[float, float]:
+    """RMS over the points of the truth's pose minus the commanded one: the distance in the
+    plane (mm) and alpha (deg)."""
+    d = np.array([np.subtract(v.true, v.commanded) for v in visits])
+    return float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))), float(
+        np.sqrt(np.mean(d[:, 2] ** 2))
+    )
+
+
+def test_a_campaign_on_the_perturbed_rig_is_ten_times_better_calibrated(tmp_path):
+    truth = issue_truth()
+    matrix = tmp_path / "campaign.yaml"
+    matrix.write_text(CAMPAIGN)
+    before = pose_errors(run_on_truth(tmp_path / "before", matrix, "ttp", truth))
+
+    pots = calibrate_pots(
+        PotsRequest(
+            driver="sim:inf", truth=truth, points=7, samples=8, settle_s=0.1,
+            out=tmp_path / "rig-pots.yaml", log=tmp_path / "pots.mcap",
+        )
+    )  # fmt: skip
+    assert pots.written is not None
+    plan = plan_geometry(
+        PlanRequest(
+            rig=str(pots.written), count=12, per_axis=5, out=tmp_path / "poses.yaml"
+        )
+    )
+    visits = run_on_truth(tmp_path / "measure", tmp_path / "poses.yaml", None, truth)
+    rng = np.random.default_rng(2026)
+    measured = np.array([v.true for v in visits]) + rng.normal(0, 1, (len(visits), 3)) * SIGMA
+    csv = tmp_path / "measured.csv"
+    write_measurements(
+        csv,
+        Measurements(
+            np.array([v.movers_mm for v in visits]),
+            np.array([v.theta_deg for v in visits]),
+            measured,
+        ),
+    )
+    geometry = calibrate_geometry(
+        GeometryRequest(csv, rig=str(pots.written), out=tmp_path / "rig-cal.yaml")
+    )
+    assert geometry.written is not None
+    after = pose_errors(run_on_truth(tmp_path / "after", matrix, str(geometry.written), truth))
+    assert plan.held == ("p02_offset_x_mm", "p02_offset_y_mm")  # never seen in the model frame
+    # Measured on this truth (docs/calibration.md): 7.5 mm / 0.82 deg before, 0.008 mm /
+    # 0.0014 deg after. The issue's target is the ratio; the bounds say what it rests on.
+    assert before[0] > 2.0 and before[1] > 0.2
+    assert after[0] < 0.05 and after[1] < 0.005
+    assert after[0] * 10 <= before[0] and after[1] * 10 <= before[1]
