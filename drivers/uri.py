@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from cts_core.rig import Rig
@@ -11,6 +12,9 @@ from cts_core.rig import Rig
 from .errors import InvalidDriverSpec
 from .host import HostDriver
 from .spec_help import DRIVER_HELP
+
+if TYPE_CHECKING:
+    from .sim.truth import SimTruth
 
 
 @dataclass(frozen=True)
@@ -56,15 +60,31 @@ def parse_driver_spec(spec: str) -> DriverSpec:
     raise InvalidDriverSpec(f"driver {spec!r} is not one of: {DRIVER_HELP}")
 
 
-def make_driver(spec: str | DriverSpec, rig: Rig, **options: object) -> HostDriver:
-    """A driver for `spec`, not yet connected. `options` go to the backend's link."""
+def make_driver(
+    spec: str | DriverSpec,
+    rig: Rig,
+    sim_truth: SimTruth | Path | None = None,
+    **options: object,
+) -> HostDriver:
+    """A driver for `spec`, not yet connected. `options` go to the backend's link.
+
+    `sim_truth` (`--sim-truth`: a truth, or its YAML file) makes a simulator differ from
+    `rig` the way drivers/sim/truth.py describes; every command's simulator is built here,
+    so that they all take it the same way. Raises InvalidDriverSpec for a truth given to
+    another driver, or a truth file that does not load.
+    """
     parsed = parse_driver_spec(spec) if isinstance(spec, str) else spec
+    if sim_truth is not None and parsed.kind != "sim":
+        raise InvalidDriverSpec(
+            f"driver {parsed.kind!r}: --sim-truth is for the simulator only (--driver sim...)"
+        )
     if parsed.kind == "sim":
         from .sim.local import sim_link
         from .sim.model import SimParams
 
+        truth = _load_truth(sim_truth, rig) if isinstance(sim_truth, Path) else sim_truth
         # The simulated rig powers up where a real one is left: at the park position.
-        options.setdefault("params", SimParams(initial_mm=rig.park_mm))
+        options.setdefault("params", SimParams(initial_mm=rig.park_mm, truth=truth))
         return HostDriver(sim_link(rig, parsed.time_scale, **options), rig)  # type: ignore[arg-type]
     if parsed.kind == "serial":
         from .serial.link import SerialLink
@@ -75,9 +95,22 @@ def make_driver(spec: str | DriverSpec, rig: Rig, **options: object) -> HostDriv
     return HostDriver(CanLink(parsed.interface, parsed.channel or None, rig, **options), rig)  # type: ignore[arg-type]
 
 
-def open_driver(spec: str | DriverSpec, rig: Rig, **options: object) -> HostDriver:
+def _load_truth(path: Path, rig: Rig) -> SimTruth:
+    from schemas.source import SourceError
+
+    from .sim.truth import load_truth
+
+    try:
+        return load_truth(path, rig)
+    except (SourceError, ValueError, OSError) as exc:
+        raise InvalidDriverSpec(f"--sim-truth {path}: {exc}") from None
+
+
+def open_driver(
+    spec: str | DriverSpec, rig: Rig, sim_truth: SimTruth | Path | None = None, **options: object
+) -> HostDriver:
     """A connected driver for `spec` (handshake done); use it as a context manager."""
-    driver = make_driver(spec, rig, **options)
+    driver = make_driver(spec, rig, sim_truth, **options)
     try:
         driver.connect()
     except BaseException:

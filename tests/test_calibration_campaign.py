@@ -13,11 +13,13 @@ by up to 2 mm, the sting tip by 0.2 deg.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 from runner_support import QuietDisplay
 
 from campaign.calibration.geometry import (
@@ -175,9 +177,7 @@ def test_a_campaign_on_the_perturbed_rig_is_ten_times_better_calibrated(tmp_path
     )  # fmt: skip
     assert pots.written is not None
     plan = plan_geometry(
-        PlanRequest(
-            rig=str(pots.written), count=12, per_axis=5, out=tmp_path / "poses.yaml"
-        )
+        PlanRequest(rig=str(pots.written), count=12, per_axis=5, out=tmp_path / "poses.yaml")
     )
     visits = run_on_truth(tmp_path / "measure", tmp_path / "poses.yaml", None, truth)
     rng = np.random.default_rng(2026)
@@ -202,3 +202,76 @@ def test_a_campaign_on_the_perturbed_rig_is_ten_times_better_calibrated(tmp_path
     assert before[0] > 2.0 and before[1] > 0.2
     assert after[0] < 0.05 and after[1] < 0.005
     assert after[0] * 10 <= before[0] and after[1] * 10 <= before[1]
+
+
+# --- `--sim-truth` on `cts run`, `cts status` -------------------------------------------------
+
+TRUTH_YAML = """\
+rig: ttp
+pots:
+  all: {gain_error: 0.002, offset_counts: 50, noise_counts: 1}
+"""
+
+
+def run_cli(capsys, *args: str) -> tuple[int, str, str]:
+    from campaign.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(list(args))
+    out, err = capsys.readouterr()
+    return int(info.value.code or 0), out, err
+
+
+def test_cts_run_takes_the_simulators_truth(tmp_path, capsys):
+    """The pots 0.2 % off: 265 mm from park, where they were referenced, the campaign log's
+    measured pose is half a millimetre off the commanded one (0.0 without the truth), out of
+    the matrix's tolerance: --yes repeats each point once, then accepts it."""
+    from runner_support import POINTS, write_matrix
+
+    truth = tmp_path / "truth.yaml"
+    truth.write_text(TRUTH_YAML)
+    matrix, log = write_matrix(tmp_path), tmp_path / "run.mcap"
+    code, _, err = run_cli(
+        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log),
+        "--sim-truth", str(truth),
+    )  # fmt: skip
+    assert code == 0, err
+    points = read_log(log).decode("/cts/point")
+    assert [p["decision"] for p in points] == ["repeated", "accepted"] * POINTS
+    assert not any(p["in_tolerance"] for p in points)
+    assert max(abs(p["error"]["x_mm"]) for p in points) > 0.3
+
+
+def test_cts_status_takes_the_simulators_truth(tmp_path, capsys):
+    truth = tmp_path / "truth.yaml"
+    truth.write_text(TRUTH_YAML)
+    code, out, err = run_cli(
+        capsys, "status", "--driver", "sim:inf", "--json", "--sim-truth", str(truth)
+    )
+    assert code == 0, err
+    # Unreferenced at park (275 mm): the pot reads 50 counts and 0.2 % more than the file's line.
+    expected = 275 * 1.002 + 50 / 180
+    assert json.loads(out)["dx_pot_mm"] == pytest.approx(expected, abs=0.02)
+
+
+@pytest.mark.parametrize(
+    ("text", "driver", "message"),
+    [
+        (TRUTH_YAML, "serial:/dev/null", "--sim-truth is for the simulator only"),
+        ("pots: {all: {gain: 1}}\n", "sim:inf", "unknown keys ['gain']"),
+        ("rig: no-such-rig\n", "sim:inf", "no-such-rig"),
+    ],
+)
+def test_a_truth_that_cannot_be_used_is_refused_before_anything_moves(
+    tmp_path, capsys, text, driver, message
+):
+    truth = tmp_path / "truth.yaml"
+    truth.write_text(text)
+    from runner_support import write_matrix
+
+    code, _, err = run_cli(
+        capsys, "run", str(write_matrix(tmp_path)), "--driver", driver, "--yes",
+        "--log", str(tmp_path / "run.mcap"), "--sim-truth", str(truth),
+    )  # fmt: skip
+    assert code == 2 and message in err
+    assert not (tmp_path / "run.mcap").exists()

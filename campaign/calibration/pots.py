@@ -292,7 +292,7 @@ def stamp(command: str) -> str:
 
 
 def calibrate_pots(request: PotsRequest) -> PotsResult:
-    from drivers.errors import DriverError
+    from drivers.errors import DriverError, InvalidDriverSpec
     from drivers.uri import make_driver, parse_driver_spec
     from schemas.rig import load_rig_file
     from schemas.source import SourceError
@@ -307,18 +307,14 @@ def calibrate_pots(request: PotsRequest) -> PotsResult:
     except SourceError as exc:
         raise InvalidInput(str(exc)) from None
     rig = spec.to_rig()
-    parsed = parse_driver_spec(request.driver)
-    options: dict[str, object] = {}
-    if request.truth is not None:
-        if parsed.kind != "sim":
-            raise InvalidInput("--sim-truth is for the simulator only (--driver sim...)")
-        from drivers.sim.model import SimParams
-
-        options["params"] = SimParams(initial_mm=rig.park_mm, truth=request.truth)
+    try:
+        parsed = parse_driver_spec(request.driver)
+        driver = make_driver(parsed, rig, sim_truth=request.truth)
+    except InvalidDriverSpec as exc:
+        raise InvalidInput(str(exc)) from None
     stamp_now = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     log_path = request.log or Path(f"calibrate-pots-{stamp_now}.mcap")
     sweeps: list[AxisSweep] = []
-    driver = make_driver(parsed, rig, **options)
     try:
         with LogWriter(log_path, extra_channels=CALIBRATION_CHANNELS) as log:
             log.metadata(

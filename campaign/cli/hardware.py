@@ -8,13 +8,20 @@ import signal
 import sys
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from campaign import output
 from campaign.cli.common import open_rig
-from campaign.cli.options import DriverOption, JsonOption, RigOption, SimFirmwareOption
+from campaign.cli.options import (
+    DriverOption,
+    JsonOption,
+    RigOption,
+    SimFirmwareOption,
+    SimTruthOption,
+)
 from campaign.errors import InvalidInput, RunFailed
 
 if TYPE_CHECKING:
@@ -24,7 +31,9 @@ if TYPE_CHECKING:
 
 
 @contextmanager
-def connected(spec: str, rig: Rig, sim_firmware: bool = False) -> Iterator[HostDriver]:
+def connected(
+    spec: str, rig: Rig, sim_firmware: bool = False, sim_truth: Path | None = None
+) -> Iterator[HostDriver]:
     """A connected driver for `--driver`; every driver failure becomes one stderr line."""
     from drivers.errors import DriverError, InvalidDriverSpec
     from drivers.uri import make_driver, parse_driver_spec
@@ -40,7 +49,7 @@ def connected(spec: str, rig: Rig, sim_firmware: bool = False) -> Iterator[HostD
 
             stack.enter_context(in_process_can_firmware(spec, rig))
         try:
-            driver = make_driver(parsed, rig)
+            driver = make_driver(parsed, rig, sim_truth)
         except InvalidDriverSpec as exc:
             raise InvalidInput(str(exc)) from None
         stack.callback(driver.close)
@@ -121,13 +130,14 @@ def status(
     driver: DriverOption = "sim",
     rig: RigOption = "ttp",
     sim_firmware: SimFirmwareOption = False,
+    sim_truth: SimTruthOption = None,
     as_json: JsonOption = False,
 ) -> None:
     """Print the rig's status: state, step counts, potentiometers, model pose, switches."""
     if theta is not None and not math.isfinite(theta):
         raise InvalidInput("--theta must be finite")
     the_rig = open_rig(rig)
-    with connected(driver, the_rig, sim_firmware) as drv:
+    with connected(driver, the_rig, sim_firmware, sim_truth) as drv:
         print_status("Status", the_rig, drv.status(), as_json, theta)
 
 
@@ -135,13 +145,14 @@ def home(
     driver: DriverOption = "sim",
     rig: RigOption = "ttp",
     sim_firmware: SimFirmwareOption = False,
+    sim_truth: SimTruthOption = None,
     as_json: JsonOption = False,
 ) -> None:
     """Reference the step counts on the potentiometers (nothing moves)."""
     from drivers.timeouts import HOME_TIMEOUT_S
 
     the_rig = open_rig(rig)
-    with connected(driver, the_rig, sim_firmware) as drv:
+    with connected(driver, the_rig, sim_firmware, sim_truth) as drv:
         print_status("Referenced", the_rig, drv.home().wait(HOME_TIMEOUT_S), as_json)
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
@@ -13,7 +14,13 @@ import typer
 from campaign import output
 from campaign.cli.common import open_rig
 from campaign.cli.hardware import connected, print_status
-from campaign.cli.options import DriverOption, JsonOption, RigOption, SimFirmwareOption
+from campaign.cli.options import (
+    DriverOption,
+    JsonOption,
+    RigOption,
+    SimFirmwareOption,
+    SimTruthOption,
+)
 from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
 
 if TYPE_CHECKING:
@@ -100,6 +107,7 @@ def jog(
     driver: DriverOption = "sim",
     rig: RigOption = "ttp",
     sim_firmware: SimFirmwareOption = False,
+    sim_truth: SimTruthOption = None,
     as_json: JsonOption = False,
 ) -> None:
     """Move the movers by a relative amount along a path checked at the mounted theta."""
@@ -110,7 +118,7 @@ def jog(
         return (start_mm[0] + dx, start_mm[1] + dyf, start_mm[2] + dym)
 
     _checked_move(OperatorMove("jog", "Jogged", by_the_amount, [theta], theta),
-                  driver, open_rig(rig), sim_firmware, reference, as_json)  # fmt: skip
+                  driver, open_rig(rig), sim_firmware, reference, as_json, sim_truth)  # fmt: skip
 
 
 def park(
@@ -127,6 +135,7 @@ def park(
     driver: DriverOption = "sim",
     rig: RigOption = "ttp",
     sim_firmware: SimFirmwareOption = False,
+    sim_truth: SimTruthOption = None,
     as_json: JsonOption = False,
 ) -> None:
     """Move to the rig's park position along a checked straight path, with progress."""
@@ -135,7 +144,7 @@ def park(
     the_rig = open_rig(rig)
     thetas = [theta] if theta is not None else _every_theta(the_rig)
     move = OperatorMove("park", "Parked", lambda _start: the_rig.park_mm, thetas, theta)
-    _checked_move(move, driver, the_rig, sim_firmware, reference, as_json)
+    _checked_move(move, driver, the_rig, sim_firmware, reference, as_json, sim_truth)
     if theta is None:
         output.message(
             f"cts: the path to park was proven clear at every theta from {thetas[0]:g} to "
@@ -155,12 +164,18 @@ class OperatorMove:
 
 
 def _checked_move(
-    move: OperatorMove, spec: str, rig: Rig, sim_firmware: bool, reference: bool, as_json: bool
+    move: OperatorMove,
+    spec: str,
+    rig: Rig,
+    sim_firmware: bool,
+    reference: bool,
+    as_json: bool,
+    sim_truth: Path | None = None,
 ) -> None:
     from campaign.runner.progress import Motion
     from cts_core.motion import move_time_one_s
 
-    with connected(spec, rig, sim_firmware) as drv:
+    with connected(spec, rig, sim_firmware, sim_truth) as drv:
         start_mm = _referenced(drv, reference).steps_mm(rig)
         target_mm = move.target_of(start_mm)
         check_path(rig, start_mm, target_mm, move.thetas_deg)

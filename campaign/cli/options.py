@@ -62,6 +62,14 @@ ApproachOption = Annotated[
     ),
 ]
 DriverOption = Annotated[str, typer.Option("--driver", help=DRIVER_HELP)]
+SimTruthOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--sim-truth",
+        help="Simulator only: how the simulated rig really is, a YAML file (docs/calibration.md).",
+        show_default=False,
+    ),
+]
 SimFirmwareOption = Annotated[
     bool,
     typer.Option(

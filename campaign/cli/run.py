@@ -15,6 +15,7 @@ from campaign.cli.options import (
     MatrixRigOption,
     OrderChoice,
     SimFirmwareOption,
+    SimTruthOption,
 )
 
 
@@ -49,6 +50,7 @@ def run(
     ] = 50.0,
     approach: ApproachOption = ApproachChoice.positive,
     sim_firmware: SimFirmwareOption = False,
+    sim_truth: SimTruthOption = None,
 ) -> None:
     """Walk the CTS through a run matrix, point by point, operator in control."""
     import getpass
@@ -79,6 +81,7 @@ def run(
             order.value,
             options,
             sim_firmware,
+            sim_truth=sim_truth,
         )
     )
 

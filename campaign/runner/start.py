@@ -162,6 +162,7 @@ class RunRequest:
     order: Order = "as-written"
     options: RunOptions = field(default_factory=RunOptions)
     sim_firmware: bool = False  # start the CAN firmware simulator for can:virtual:CHANNEL
+    sim_truth: Path | None = None  # the simulator's truth (YAML), drivers/sim/truth.py
 
 
 def run_campaign(request: RunRequest) -> Outcome:
@@ -198,7 +199,7 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
              csvs: dict[str, bytes]) -> Outcome:  # fmt: skip
     matrix, operator, driver_spec = request.matrix, request.operator, request.driver
     try:
-        driver = open_driver(driver_spec, inputs.rig)
+        driver = open_driver(driver_spec, inputs.rig, request.sim_truth)
     except InvalidDriverSpec as exc:
         raise InvalidInput(str(exc)) from None
     except DriverError as exc:

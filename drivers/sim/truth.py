@@ -181,9 +181,7 @@ def truth_from_doc(doc: object, rig: Rig, base_dir: Path | None = None) -> SimTr
     name the uncalibrated file there to run the calibrated one on the same truth. A
     relative path is relative to `base_dir` (the truth file's folder).
     """
-    top = _keys(
-        "truth", doc, ("rig", "pots", "backlash_mm", "geometry_error", "zero_offset_mm")
-    )
+    top = _keys("truth", doc, ("rig", "pots", "backlash_mm", "geometry_error", "zero_offset_mm"))
     base = None
     if top.get("rig") is not None:
         from schemas.rig import load_rig
