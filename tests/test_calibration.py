@@ -18,7 +18,7 @@ from campaign.calibration.geometry import (
     write_measurements,
 )
 from campaign.calibration.pots import PotsRequest, calibrate_pots
-from campaign.calibration.rigtext import Change, apply_changes
+from campaign.calibration.rigtext import Change, _split_comment, apply_changes
 from cts_core.calibration import (
     PARAM_NAMES,
     fit_geometry,
@@ -212,3 +212,151 @@ def load_matrix_ok(path):
     from schemas.expand import load_matrix
 
     return load_matrix(path) is not None
+
+
+# --- the rig-file editor on other layouts than ttp.yaml's -----------------------------------
+
+# Each layout holds the same values; the editor must change exactly the values asked for in
+# every one of them, whatever the style, the order of the keys or where the comments are.
+LAYOUTS = {
+    "block, comments on their own lines": """\
+# A rig written out in block style.
+name: other   # the rig's name
+axes:
+  # The X mover first.
+  dx:
+    backlash_mm: 0.02
+    pot:
+      # calibrated in 2020, by hand
+      counts_per_mm: 180   # old calibration
+      counts_at_zero: 10000
+      adc_bits: 16
+  dyf:
+    pot:
+      counts_at_zero: 32768
+      counts_per_mm: 300
+    # measured with a dial gauge
+    backlash_mm: 0.025
+geometry:
+  # from the drawings
+  sting_tip_mm: 182.109
+  support_length_mm: 300   # L
+""",
+    "flow mappings, keys in another order": """\
+geometry: {support_length_mm: 300, sting_tip_mm: 182.109}   # L and S_T
+name: other
+axes:
+  dyf:
+    backlash_mm: 0.025  # dial gauge
+    pot: { counts_per_mm: 300 , counts_at_zero: 32768 }
+  # The X mover last.
+  dx:
+    pot: {adc_bits: 16, counts_at_zero: 10000, counts_per_mm: 180}  # old calibration
+    backlash_mm: 0.02
+""",
+    "quotes, hashes in strings, blank lines": """\
+name: "other # not a comment"
+
+axes:
+
+  dx:
+    pot: {counts_at_zero: 10000, counts_per_mm: 180, adc_bits: 16}
+    backlash_mm: 0.02   # 'quoted # in a comment'
+  dyf:
+    pot:
+      counts_per_mm: 300
+      counts_at_zero: 32768
+    backlash_mm: 0.025
+# between blocks
+geometry:
+  support_length_mm: 300
+  sting_tip_mm: 182.109
+""",
+}
+EDITABLE = (
+    ("axes", "dx", "pot", "counts_at_zero"),
+    ("axes", "dx", "pot", "counts_per_mm"),
+    ("axes", "dx", "backlash_mm"),
+    ("axes", "dyf", "pot", "counts_at_zero"),
+    ("axes", "dyf", "pot", "counts_per_mm"),
+    ("axes", "dyf", "backlash_mm"),
+    ("geometry", "support_length_mm"),
+    ("geometry", "sting_tip_mm"),
+)
+
+
+def _flat(doc, path=()):
+    """A document's leaves by path; a string leaf as its length (approx compares numbers)."""
+    if isinstance(doc, dict):
+        return {k: v for key, value in doc.items() for k, v in _flat(value, (*path, key)).items()}
+    return {".".join(path): len(doc) if isinstance(doc, str) else doc}
+
+
+def _set(doc, path, value):
+    for key in path[:-1]:
+        doc = doc[key]
+    doc[path[-1]] = value
+
+
+@pytest.mark.parametrize("layout", sorted(LAYOUTS))
+@settings(max_examples=30, deadline=None)
+@given(
+    picks=st.lists(st.sampled_from(EDITABLE), min_size=1, max_size=len(EDITABLE), unique=True),
+    values=st.lists(
+        st.floats(-1e6, 1e6, allow_nan=False).map(lambda v: round(v, 4)),
+        min_size=len(EDITABLE),
+        max_size=len(EDITABLE),
+    ),
+)
+def test_the_rig_text_editor_changes_exactly_the_values_asked_for_in_any_layout(
+    layout, picks, values
+):
+    import yaml
+
+    text = LAYOUTS[layout]
+    changes = [Change(path, v, "a note") for path, v in zip(picks, values, strict=False)]
+    new, previous = apply_changes(text, changes, "CALIBRATED 2026-01-01")
+    expected = yaml.safe_load(text)
+    for change in changes:
+        old = expected
+        for key in change.path:
+            old = old[key]
+        assert float(previous[".".join(change.path)]) == old
+        _set(expected, change.path, change.value)
+    # The values asked for (written to 1e-9 relative, `rigtext.number`), and nothing else.
+    assert _flat(yaml.safe_load(new)) == pytest.approx(_flat(expected), rel=1e-9)
+    # Every line not changed is as it was, in its place: the comments on their own lines
+    # and those of the values not changed are all still there. A changed line's comment is
+    # the calibration's (docs/calibration.md), naming the value it replaced.
+    old_lines, new_lines = text.splitlines(), new.splitlines()
+    assert len(new_lines) == len(old_lines)
+    changed = [k for k, (a, b) in enumerate(zip(old_lines, new_lines, strict=True)) if a != b]
+    assert len(changed) <= len(changes)
+    for k in changed:
+        assert new_lines[k].count("# CALIBRATED 2026-01-01: ") == 1
+        assert _split_comment(new_lines[k])[0].rstrip().startswith(old_lines[k].split(":")[0])
+    stamped = "".join(new_lines[k] for k in changed)
+    for change in changes:
+        assert f"{change.path[-1]} was {previous['.'.join(change.path)]}, a note" in stamped
+
+
+def test_a_value_the_file_does_not_have_is_added_at_the_end_of_its_block():
+    import yaml
+
+    text = LAYOUTS["block, comments on their own lines"]
+    new, previous = apply_changes(
+        text, [Change(("geometry", "theta_offset_deg"), 0.2, "se 0.001 deg")], "CALIBRATED x"
+    )
+    assert previous == {"geometry.theta_offset_deg": "absent"}
+    assert yaml.safe_load(new)["geometry"]["theta_offset_deg"] == 0.2
+    lines = new.splitlines()
+    assert lines[-1].startswith(
+        "  theta_offset_deg: 0.2  # CALIBRATED x: theta_offset_deg was absent"
+    )
+    assert lines[:-1] == text.splitlines()
+
+
+def test_a_key_missing_from_a_flow_mapping_is_refused_not_guessed():
+    text = "axes:\n  dx:\n    pot: {counts_at_zero: 10000, adc_bits: 16}\n"
+    with pytest.raises(KeyError, match=r"axes\.dx\.pot\.counts_per_mm"):
+        apply_changes(text, [Change(("axes", "dx", "pot", "counts_per_mm"), 180.5, "")], "C")
