@@ -64,7 +64,7 @@ def gain_log(
     driver = HostDriver(sim_link(rig, math.inf, params), rig)
     log = folder / name
     real_open = cli_run.open_driver
-    cli_run.open_driver = lambda spec, rig: driver  # the sim with our parameters
+    cli_run.open_driver = lambda spec, rig, sim_truth=None: driver  # the sim with our parameters
     try:
         cli_run.run_campaign(cli_run.RunRequest(matrix, None, "sim:inf", log,
                                                 ScriptedOperator(reviews=list(reviews or [])),

@@ -14,7 +14,6 @@ by up to 2 mm, the sting tip by 0.2 deg.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -39,9 +38,8 @@ from campaign.runner.measurement import PointResult
 from campaign.runner.operator import AutoOperator
 from campaign.runner.session import RunOptions, Session
 from drivers.host import HostDriver
-from drivers.sim.local import sim_link
-from drivers.sim.model import SimParams
 from drivers.sim.truth import SimTruth, targets_example
+from drivers.uri import open_driver
 from schemas.rig import load_rig
 
 RIG = load_rig("ttp")
@@ -124,9 +122,7 @@ def run_on_truth(folder: Path, matrix: Path, rig: str | None, truth: SimTruth) -
     inputs = open_inputs(matrix, rig)
     plan = plan_matrix(inputs.matrix, inputs.rig)
     assert not plan.refused
-    params = SimParams(initial_mm=inputs.rig.park_mm, truth=truth)
-    driver = HostDriver(sim_link(inputs.rig, math.inf, params), inputs.rig)
-    driver.connect()
+    driver = open_driver("sim:inf", inputs.rig, truth)  # where `cts run --sim-truth` builds it
     display = TruthDisplay(driver)
     log_path = folder / "log.mcap"
     try:
