@@ -330,7 +330,7 @@ def plan_geometry(request: PlanRequest) -> PlanResult:
     return result
 
 
-PLAN_ROUNDS = 25  # choices of poses before plan-geometry gives up on a plan `cts run` takes
+PLAN_ROUNDS = 40  # choices of poses before plan-geometry gives up on a plan `cts run` takes
 
 
 def _refused_rows(text: str, rig: Rig) -> list[int]:
