@@ -15,6 +15,7 @@ from campaign.cli.options import (
     MatrixRigOption,
     OrderChoice,
     SimFirmwareOption,
+    SimTruthOption,
 )
 
 
@@ -62,6 +63,7 @@ def run(
             "homes: a person does that first.",
         ),
     ] = False,
+    sim_truth: SimTruthOption = None,
 ) -> None:
     """Walk the CTS through a run matrix, point by point, operator in control."""
     import getpass
@@ -96,6 +98,7 @@ def run(
             options,
             sim_firmware,
             yes_on_real_hardware,
+            sim_truth=sim_truth,
         )
     )
 

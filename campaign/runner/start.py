@@ -167,6 +167,7 @@ class RunRequest:
     options: RunOptions = field(default_factory=RunOptions)
     sim_firmware: bool = False  # start the CAN firmware simulator for can:virtual:CHANNEL
     yes_on_real_hardware: bool = False  # --yes may drive a serial or CAN rig (never resets it)
+    sim_truth: Path | None = None  # the simulator's truth (YAML), drivers/sim/truth.py
 
 
 def run_campaign(request: RunRequest) -> Outcome:
@@ -218,7 +219,7 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
              csvs: dict[str, bytes]) -> Outcome:  # fmt: skip
     matrix, operator, driver_spec = request.matrix, request.operator, request.driver
     try:
-        driver = open_driver(driver_spec, inputs.rig)
+        driver = open_driver(driver_spec, inputs.rig, request.sim_truth)
     except InvalidDriverSpec as exc:
         raise InvalidInput(str(exc)) from None
     except DriverError as exc:
