@@ -129,7 +129,7 @@ def run_on_truth(folder: Path, matrix: Path, rig: str | None, truth: SimTruth) -
         with LogWriter(log_path) as log:
             # 10 Hz is plenty for the stall check, and keeps the test fast.
             options = RunOptions(sample_hz=10.0)
-            session = Session(inputs, plan, driver, log, AutoOperator(), display, options)
+            session = Session(inputs, plan, driver, log, AutoOperator(simulator=True), display, options)
             outcome = session.run()
     finally:
         driver.close()
@@ -265,8 +265,9 @@ def test_a_truth_that_cannot_be_used_is_refused_before_anything_moves(
     truth.write_text(text)
     from runner_support import write_matrix
 
+    real = [] if driver.startswith("sim") else ["--yes-on-real-hardware"]  # past that check
     code, _, err = run_cli(
-        capsys, "run", str(write_matrix(tmp_path)), "--driver", driver, "--yes",
+        capsys, "run", str(write_matrix(tmp_path)), "--driver", driver, "--yes", *real,
         "--log", str(tmp_path / "run.mcap"), "--sim-truth", str(truth),
     )  # fmt: skip
     assert code == 2 and message in err
