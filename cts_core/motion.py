@@ -27,7 +27,7 @@ from .kinematics import FloatArray, Movers3, Number
 
 # Below a nanometre a mover counts as still (and its limit as none), which
 # also keeps 1/d finite.
-_STILL_MM = 1e-6
+STILL_MM = 1e-6
 
 # Progress rates: one float for one move, or an array of them for many.
 Rate = TypeVar("Rate", float, FloatArray)
@@ -75,7 +75,7 @@ def _rates(
 ) -> tuple[FloatArray, FloatArray]:
     """U_max and A_max of many moves (rows of delta_mm, movers last); inf where nothing moves."""
     d = np.abs(delta_mm)
-    moving = d > _STILL_MM
+    moving = d > STILL_MM
     safe_d = np.where(moving, d, 1.0)
     u_speed = np.min(np.where(moving, max_speed_mm_s / safe_d, np.inf), axis=-1)
     u_accel = np.min(np.where(moving, max_accel_mm_s2 / safe_d, np.inf), axis=-1)
@@ -89,7 +89,7 @@ def _rates_one(
     u_speed = u_accel = math.inf
     for d, v, a in zip(delta_mm, max_speed_mm_s, max_accel_mm_s2, strict=True):
         d = abs(float(d))
-        if d > _STILL_MM:
+        if d > STILL_MM:
             u_speed = min(u_speed, float(v) / d)
             u_accel = min(u_accel, float(a) / d)
     return u_speed, u_accel

@@ -4,10 +4,10 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
-from cts_core.motion import move_time_one_s, move_time_s, sync_profile
+from cts_core.motion import STILL_MM, move_time_one_s, move_time_s, sync_profile
 
 
 def single_axis_time(d, v, a):
@@ -29,6 +29,7 @@ accels = st.lists(st.floats(1, 100), min_size=3, max_size=3)
 moves = st.tuples(deltas, speeds, accels)
 
 
+@example(([0.0, 2.9108214552347206e-07, 5.806659089615638e-06], [1.0] * 3, [1.0, 1.0, 20.0]))
 @given(moves)
 def test_profile_respects_every_movers_limits(move):
     delta, v, a = (np.array(x) for x in move)
@@ -38,11 +39,13 @@ def test_profile_respects_every_movers_limits(move):
     assert u[0] == 0.0 or prof.duration_s == 0.0
     assert u[-1] == pytest.approx(1.0)
     assert np.all(np.diff(u) >= -1e-12)  # never goes backwards
+    # The limits bind the movers that move: one below STILL_MM (a fraction of a nanometre,
+    # never a commanded step) does not shape the profile, and its rate means nothing.
+    moving = np.abs(delta) > STILL_MM
     speed = np.abs(delta)[None, :] * prof.rate(t)[:, None]
-    assert np.all(speed <= v * (1 + 1e-9) + 1e-12)
-    assert prof.u_accel * np.abs(delta) == pytest.approx(
-        np.minimum(prof.u_accel * np.abs(delta), a)
-    )
+    assert np.all(speed[:, moving] <= v[moving] * (1 + 1e-9) + 1e-12)
+    accel = prof.u_accel * np.abs(delta)
+    assert accel[moving] == pytest.approx(np.minimum(accel, a)[moving])
     # No mover could do its own part faster than the whole synchronised move.
     own = max(single_axis_time(d, vi, ai) for d, vi, ai in zip(delta, v, a, strict=True))
     assert prof.duration_s >= own - 1e-9
