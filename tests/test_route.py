@@ -369,7 +369,9 @@ def test_time_on_two_clocks_is_recorded_per_leg_and_per_point(tmp_path):
     for c, leg in zip(commands, plan.route.legs, strict=True):
         assert c["planned_move_s"] == pytest.approx(leg.move_s)
         assert c["move_s"] == pytest.approx(leg.move_s, abs=0.1)  # one 50 Hz sample late at most
-        assert c["wall_s"] == pytest.approx(c["move_s"] / 10, rel=0.2, abs=0.02)
+        # The host's clock: never less than the rig's time scaled back; more under load
+        # (a busy machine delays the host's polling), so only bounded generously above.
+        assert c["move_s"] / 10 * 0.9 - 0.02 <= c["wall_s"] <= c["move_s"] / 10 + 2.0
     point = read_log(log).decode("/cts/point")[0]
     assert point["move_s"] == pytest.approx(sum(c["move_s"] for c in commands[:-1]))
     assert point["wall_s"] >= (point["move_s"] + point["settle_s"]) / 10 * 0.9
