@@ -46,6 +46,7 @@ def test_run_under_yes_logs_a_complete_campaign(tmp_path, capsys):
     assert "┏" not in out and "commanded" not in out
     raw = read_log(log)
     assert raw.complete
+    assert raw.ending == f"completed ({POINTS} accepted, 0 skipped, 0 not done)"
     meta = raw.metadata["cts"]
     # No --operator: the login name, and the decisions say they were automatic.
     assert meta["campaign"] == "runner-test" and meta["operator"] == getpass.getuser()

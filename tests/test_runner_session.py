@@ -97,6 +97,12 @@ def test_every_operator_answer_is_logged(tmp_path):
     # Nothing moved after the abort.
     assert moves(rig.log_path) == [("R1", 1), ("R1", 1), ("R1", 2), ("R1", 3)]
     assert events(rig.log_path)[-1][0] == "aborted"
+    # The closing record says how it ended and what is left (R1 3 aborted, R2 not started).
+    assert raw.metadata["cts.outcome"] == {
+        "ended": "aborted", "cause": "aborted by the operator", "accepted": "1", "skipped": "1",
+        "repeated": "1", "not_done": "3",
+    }  # fmt: skip
+    assert raw.ending == "aborted: aborted by the operator (1 accepted, 1 skipped, 3 not done)"
 
 
 @pytest.mark.parametrize(

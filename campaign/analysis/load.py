@@ -52,6 +52,7 @@ class LogInfo:
     session: int  # 0 for the earliest log given, in campaign order
     complete: bool
     recovery_note: str  # RawLog.recovery_note: finished cleanly, or what was recovered
+    ending: str  # RawLog.ending: how the session said it ended (completed, aborted: why)
     resumes: str  # the earlier log it names, relative to its folder ("" for a first session)
     decisions: int
     samples: int
@@ -196,6 +197,7 @@ def load(paths: Iterable[Path | str], plan: bool = True) -> CampaignData:
             session=k,
             complete=raw.complete,
             recovery_note=raw.recovery_note,
+            ending=raw.ending,
             resumes=raw.metadata["cts"].get("resumes", ""),
             decisions=int((points["session"] == k).sum()),
             samples=int((samples["session"] == k).sum()),

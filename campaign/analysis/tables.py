@@ -32,7 +32,7 @@ def headline(s: Summary) -> list[str]:
     """The lines a person reads first: what was read, and how it ended."""
     lines = [f"campaign '{s.campaign}': {len(s.logs)} log(s)"]
     lines += [f"{log.path}: {log.recovery_note}; {log.decisions} decisions, {log.samples:,} "
-              "samples" for log in s.logs]  # fmt: skip
+              f"samples; ended {log.ending}" for log in s.logs]  # fmt: skip
     lines += [f"warning: {w}" for w in s.warnings if "named by 'resumes'" in w or "DAMAGED" in w]
     if s.plan_note:
         lines.append(f"plan not rebuilt: {s.plan_note}")

@@ -375,6 +375,10 @@ CALIBRATION_FIT = Channel(
 
 CALIBRATION_CHANNELS = (CALIBRATION_POINT, CALIBRATION_FIT)
 
+# The closing record of a session (MCAP metadata, written when it ends, fsynced):
+# ended (completed, aborted), cause, and the counts accepted, skipped, repeated, not_done.
+OUTCOME_METADATA = "cts.outcome"
+
 ALL_CHANNELS = (POINT, SAMPLE, COMMAND, CONDITIONS, ACQUISITION, EVENT, FOXGLOVE_LOG,
                 POSE_TRANSFORM)  # fmt: skip
 

@@ -21,6 +21,7 @@ from typing import Any
 
 import zstandard
 
+from campaign.log.channels import OUTCOME_METADATA
 from schemas.files import regular_file
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -61,6 +62,19 @@ class RawLog:
             return []
         messages: list[dict[str, Any]] = json.loads(b"[" + b",".join(payloads) + b"]")
         return messages
+
+    @property
+    def ending(self) -> str:
+        """How the session said it ended (its `cts.outcome` record), or that it did not."""
+        o = self.metadata.get(OUTCOME_METADATA)
+        if o is None:
+            return "no closing record (the session did not end: killed, or the log cut off)"
+        how = o.get("ended", "?")
+        if o.get("cause"):
+            how += f": {o['cause']}"
+        counts = ", ".join(f"{o[k]} {k.replace('_', ' ')}" for k in
+                           ("accepted", "skipped", "not_done") if k in o)  # fmt: skip
+        return f"{how} ({counts})" if counts else how
 
     @property
     def recovery_note(self) -> str:

@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from campaign.interrupts import MACHINE, AbortSignal, checkpoint, shielded, waiting
-from campaign.log import CONDITIONS, POINT, LogFailed, LogWriter, finite_or_none
+from campaign.log import CONDITIONS, OUTCOME_METADATA, POINT, LogFailed, LogWriter, finite_or_none
 from campaign.output import estimate, wall_time_s
 from campaign.planning import (
     Approach,
@@ -170,6 +170,7 @@ class Session:
             self._walk()
             checkpoint()  # a signal that came after the last move still ends the session
             self.log.event("finished", self._summary())
+            self._ended("completed", "")
         except RouteRefused as exc:
             self.outcome.refused = True
             self._abort(str(exc))
@@ -201,6 +202,19 @@ class Session:
             answer = Answer(Decision.ABORTED, reason=reason)
             self._decide(current, self.progress.attempt, answer, None)
         self.log.event("aborted", reason, "error")
+        self._ended("aborted", reason)
+
+    def _ended(self, how: str, cause: str) -> None:
+        """The log's closing record (MCAP metadata `cts.outcome`): how the session ended
+        and what is left, fsynced, so that a reader never has to infer it."""
+        o = self.outcome
+        with shielded():
+            self.log.metadata(OUTCOME_METADATA, {
+                "ended": how, "cause": cause, "accepted": str(o.accepted),
+                "skipped": str(o.skipped), "repeated": str(o.repeated),
+                "not_done": str(len(self._pending)),
+            })  # fmt: skip
+            self.log.flush(durable=True)
 
     # --- before any motion ------------------------------------------------------------
 
