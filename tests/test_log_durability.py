@@ -172,7 +172,7 @@ def test_fast_pose_encoding_is_a_foxglove_frame_transform(t, x, y, alpha):
         "parent_frame_id": "cts_model_frame",
         "child_frame_id": "store",
         "translation": {"x": x / 1000, "y": y / 1000, "z": 0.0},
-        "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)},
+        "rotation": {"x": 0.0, "y": 0.0, "z": -math.sin(half), "w": math.cos(half)},
     }
 
 

@@ -49,6 +49,15 @@ def run(
     ] = 50.0,
     approach: ApproachOption = ApproachChoice.positive,
     sim_firmware: SimFirmwareOption = False,
+    live: Annotated[
+        str | None,
+        typer.Option(
+            "--live",
+            metavar="[HOST:]PORT",
+            help="Serve the log's channels to Foxglove while the campaign runs (read-only; "
+            "127.0.0.1 unless a host is given).",
+        ),
+    ] = None,
 ) -> None:
     """Walk the CTS through a run matrix, point by point, operator in control."""
     import getpass
@@ -79,6 +88,7 @@ def run(
             order.value,
             options,
             sim_firmware,
+            live,
         )
     )
 

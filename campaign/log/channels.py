@@ -1,8 +1,10 @@
 """The channels of a campaign log and the JSON Schema of each (docs/log-format.md).
 
 Every channel is JSON-encoded with a JSON Schema, so Foxglove shows the log as
-it is; `/foxglove/log` and `/cts/pose` use Foxglove's well-known schemas
-(foxglove.Log, foxglove.FrameTransform) for its Log and 3D panels.
+it is; `/foxglove/log`, `/cts/pose`, `/cts/pose/commanded`, `/cts/frame`,
+`/cts/scene` and `/cts/markers` use Foxglove's well-known schemas
+(foxglove.Log, foxglove.FrameTransform, foxglove.SceneUpdate) for its Log and
+3D panels, as Foxglove publishes them (`foxglove_schemas/`, vendored).
 """
 
 from __future__ import annotations
@@ -10,7 +12,8 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache, lru_cache
+from pathlib import Path
 from typing import Any
 
 from cts_core.kinematics import Movers3
@@ -25,11 +28,6 @@ _POSE_MOVERS = {
     "required": ["x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm"],
 }
 _NULLABLE_POSE = {"anyOf": [_POSE_MOVERS, {"type": "null"}]}
-_TIME = {
-    "type": "object",
-    "properties": {"sec": _INT, "nsec": _INT},
-    "required": ["sec", "nsec"],
-}
 
 
 @dataclass(frozen=True)
@@ -37,6 +35,16 @@ class Channel:
     topic: str
     schema_name: str
     schema: dict[str, Any]
+
+
+_FOXGLOVE_SCHEMAS = Path(__file__).with_name("foxglove_schemas")
+
+
+@cache
+def foxglove_schema(name: str) -> dict[str, Any]:
+    """One of Foxglove's published JSON Schemas (`foxglove_schemas/NAME.json`, vendored)."""
+    schema: dict[str, Any] = json.loads((_FOXGLOVE_SCHEMAS / f"{name}.json").read_text())
+    return schema
 
 
 def _object(title: str, properties: dict[str, Any], required: list[str]) -> dict[str, Any]:
@@ -127,19 +135,12 @@ def encode_sample(
 
 
 def encode_pose(time_ns: int, x_mm: float, y_mm: float, alpha_deg: float) -> bytes:
-    """A /cts/pose foxglove.FrameTransform as JSON, written directly (the hot path):
-    translation in metres, rotation about z by alpha."""
-    values = (x_mm, y_mm, alpha_deg)
-    if not all(math.isfinite(v) for v in values):
-        raise ValueError(f"non-finite pose {values}")
-    half = math.radians(alpha_deg) / 2.0
-    sec, nsec = divmod(int(time_ns), 1_000_000_000)
-    return (
-        f'{{"timestamp":{{"sec":{sec},"nsec":{nsec}}},"parent_frame_id":"cts_model_frame",'
-        f'"child_frame_id":"store","translation":{{"x":{x_mm / 1000.0!r},'
-        f'"y":{y_mm / 1000.0!r},"z":0.0}},"rotation":{{"x":0.0,"y":0.0,'
-        f'"z":{math.sin(half)!r},"w":{math.cos(half)!r}}}}}'
-    ).encode()
+    """A /cts/pose foxglove.FrameTransform as JSON, written directly (the hot path): frame
+    `store` at P_M, in metres, turned about the model's z by -alpha (nose up for alpha > 0,
+    as in cts_core.scene; campaign.log.foxglove_scene)."""
+    from campaign.log.foxglove_scene import STORE_FRAME, encode_pose_frame
+
+    return encode_pose_frame(time_ns, STORE_FRAME, x_mm, y_mm, alpha_deg)
 
 
 COMMAND = Channel(
@@ -202,49 +203,23 @@ EVENT = Channel(
     ),
 )
 
-FOXGLOVE_LOG = Channel(
-    "/foxglove/log",
-    "foxglove.Log",
-    _object(
-        "foxglove.Log",
-        {
-            "timestamp": _TIME,
-            "level": {"type": "integer", "enum": [0, 1, 2, 3, 4, 5]},
-            "message": _TEXT,
-            "name": _TEXT,
-            "file": _TEXT,
-            "line": _INT,
-        },
-        ["timestamp", "level", "message", "name", "file", "line"],
-    ),
-)
-
-_VECTOR3 = {
-    "type": "object",
-    "properties": {"x": _NUMBER, "y": _NUMBER, "z": _NUMBER},
-    "required": ["x", "y", "z"],
-}
-_QUATERNION = {
-    "type": "object",
-    "properties": {"x": _NUMBER, "y": _NUMBER, "z": _NUMBER, "w": _NUMBER},
-    "required": ["x", "y", "z", "w"],
-}
+FOXGLOVE_LOG = Channel("/foxglove/log", "foxglove.Log", foxglove_schema("Log"))
 
 POSE_TRANSFORM = Channel(
-    "/cts/pose",
-    "foxglove.FrameTransform",
-    _object(
-        "foxglove.FrameTransform",
-        {
-            "timestamp": _TIME,
-            "parent_frame_id": _TEXT,
-            "child_frame_id": _TEXT,
-            "translation": _VECTOR3,
-            "rotation": _QUATERNION,
-        },
-        ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"],
-    ),
-)
+    "/cts/pose", "foxglove.FrameTransform", foxglove_schema("FrameTransform")
+)  # the measured pose: frame `store` (at most 10 Hz)
+POSE_COMMANDED = Channel(
+    "/cts/pose/commanded", "foxglove.FrameTransform", foxglove_schema("FrameTransform")
+)  # where the leg under way goes: frame `store_commanded` (one per leg)
+FRAME = Channel(
+    "/cts/frame", "foxglove.FrameTransform", foxglove_schema("FrameTransform")
+)  # world -> cts_model_frame: the pitch plane upright in Foxglove's z-up view
+SCENE = Channel(
+    "/cts/scene", "foxglove.SceneUpdate", foxglove_schema("SceneUpdate")
+)  # walls, access hole, parent, store and sting (cts_core.scene)
+MARKERS = Channel(
+    "/cts/markers", "foxglove.SceneUpdate", foxglove_schema("SceneUpdate")
+)  # one marker per point decision, coloured by its tolerance verdict
 
 CALIBRATION_POINT = Channel(
     "/cts/calibration/point",
@@ -294,6 +269,7 @@ CALIBRATION_FIT = Channel(
 
 CALIBRATION_CHANNELS = (CALIBRATION_POINT, CALIBRATION_FIT)
 
-ALL_CHANNELS = (POINT, SAMPLE, COMMAND, CONDITIONS, EVENT, FOXGLOVE_LOG, POSE_TRANSFORM)
+ALL_CHANNELS = (POINT, SAMPLE, COMMAND, CONDITIONS, EVENT, FOXGLOVE_LOG, POSE_TRANSFORM,
+                POSE_COMMANDED, FRAME, SCENE, MARKERS)  # fmt: skip
 
 FOXGLOVE_LEVEL = {"info": 2, "warning": 3, "error": 4}

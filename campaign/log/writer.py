@@ -14,6 +14,10 @@ Durability, the reason this is more than `mcap.writer.Writer`:
   the header, metadata and attachments are fsynced), then linked to its name:
   a log that exists under its name always says which campaign it is and which
   log it resumes, however early the session was killed.
+
+Every message also goes to the live view when there is one (`cts run --live`,
+`campaign.log.live`): handed over without waiting, never able to delay the log.
+Each `/cts/point` decision also writes its marker on `/cts/markers`.
 """
 
 from __future__ import annotations
@@ -24,12 +28,21 @@ import math
 import os
 import time
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, Protocol
 
 from mcap.writer import CompressionType, Writer
 
 from campaign import __version__
-from campaign.log.channels import ALL_CHANNELS, EVENT, FOXGLOVE_LEVEL, FOXGLOVE_LOG, Channel
+from campaign.log.channels import (
+    ALL_CHANNELS,
+    EVENT,
+    FOXGLOVE_LEVEL,
+    FOXGLOVE_LOG,
+    MARKERS,
+    POINT,
+    Channel,
+)
+from campaign.log.foxglove_scene import point_marker
 from campaign.log.lock import lock_file
 
 PROFILE = "cts"
@@ -48,13 +61,26 @@ class PartialLogExists(FileExistsError):
     """A `NAME.partial` left by a session killed while it started holds the name."""
 
 
+class LiveSink(Protocol):
+    """Where a live view takes the log's messages (campaign.log.live.LiveView): `offer`
+    must return at once, whatever the viewers do."""
+
+    def register(self, channel: Channel) -> None: ...
+    def offer(self, topic: str, data: bytes, log_time_ns: int) -> None: ...
+
+
 class LogWriter:
     """Writes one campaign log. Use as a context manager: the log is finished on every exit."""
 
     def __init__(
-        self, path: Path, flush_interval_s: float = 1.0, extra_channels: tuple[Channel, ...] = ()
+        self,
+        path: Path,
+        flush_interval_s: float = 1.0,
+        extra_channels: tuple[Channel, ...] = (),
+        live: LiveSink | None = None,
     ) -> None:
         self.path = path
+        self.live = live
         self.flush_interval_s = flush_interval_s
         if path.exists() or path.is_symlink():
             raise FileExistsError(f"{path} exists")  # never overwrite an earlier log
@@ -87,6 +113,8 @@ class LogWriter:
         self._channel_ids[channel.topic] = self._writer.register_channel(
             topic=channel.topic, message_encoding="json", schema_id=schema_id
         )
+        if self.live is not None:
+            self.live.register(channel)
 
     def metadata(self, name: str, values: dict[str, str]) -> None:
         self._writer.add_metadata(name, values)
@@ -103,19 +131,25 @@ class LogWriter:
         """Buffer one message (a dict, or JSON already encoded); on disk within flush_interval_s."""
         t = now_ns() if log_time_ns is None else log_time_ns
         self._sequence += 1
+        data = payload if isinstance(payload, bytes) else _ENCODE(payload).encode()
         self._writer.add_message(
             channel_id=self._channel_ids[channel.topic],
             log_time=t,
-            data=payload if isinstance(payload, bytes) else _ENCODE(payload).encode(),
+            data=data,
             publish_time=t,
             sequence=self._sequence,
         )
+        if self.live is not None:
+            self.live.offer(channel.topic, data, t)
         if time.monotonic() - self._last_flush >= self.flush_interval_s:
             self.flush()
 
     def write_durable(self, channel: Channel, payload: dict[str, Any]) -> None:
         """Write one message and return only once it is on disk (flushed and fsynced)."""
-        self.write(channel, payload)
+        t = now_ns()
+        self.write(channel, payload, t)
+        if channel.topic == POINT.topic:
+            self.write(MARKERS, point_marker(payload, t), t)
         self.flush(durable=True)
 
     def event(self, kind: str, message: str, level: str = "info") -> None:

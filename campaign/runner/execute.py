@@ -2,8 +2,13 @@
 
 Samples are taken on the driver's clock at `sample_hz` while the movers run and
 while they settle, logged to /cts/samples (raw counts and mm) and /cts/pose, and
-shown live. A mover whose potentiometer stops following its step count by more
-than `stall_threshold_mm` for three samples in a row is a stall: the movers are
+shown live. Each leg's target is the commanded frame (/cts/pose/commanded), and
+the scene (/cts/scene: walls, parent, store and sting) is written with the first
+pose, whenever theta changes (the sting's shape in the store's frame depends on
+it) and every SCENE_PERIOD_S, so that a viewer that seeks or joins late has it.
+
+A mover whose potentiometer stops following its step count by more than
+`stall_threshold_mm` for three samples in a row is a stall: the movers are
 e-stopped at once.
 
 Every leg is timed on two clocks: `move_s`, the rig's motion time as the device
@@ -21,13 +26,30 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from campaign.log import COMMAND, POSE_TRANSFORM, SAMPLE, LogWriter, encode_pose, encode_sample
+from campaign.log import (
+    COMMAND,
+    FRAME,
+    POSE_COMMANDED,
+    POSE_TRANSFORM,
+    SAMPLE,
+    SCENE,
+    LogWriter,
+    encode_pose,
+    encode_sample,
+)
+from campaign.log.foxglove_scene import (
+    COMMANDED_FRAME,
+    encode_pose_frame,
+    scene_update,
+    upright_frame,
+)
 from campaign.planning import Leg
 from campaign.runner.measurement import measured_of
 from campaign.runner.progress import Motion
 from cts_core.gate import Steps3
 from cts_core.kinematics import Movers3
 from cts_core.rig import AXIS_NAMES, Rig
+from cts_core.scene import scene_for
 from cts_core.steps import StepTargets, achieved_movers
 from drivers.base import Driver
 from drivers.errors import DriverTimeout, Stall
@@ -38,6 +60,7 @@ _CLOCK_EPS_S = 1e-6
 STALL_SAMPLES = 3
 # The pose for Foxglove's 3D panel is derived from the samples: 10 Hz is plenty.
 POSE_PERIOD_S = 0.1  # consecutive samples off by more than the threshold make a stall
+SCENE_PERIOD_S = 30.0  # host seconds between two /cts/scene messages at one theta
 # Called with every sample: the motion under way, the potentiometers (mm), and the
 # rig-clock seconds since it began (the operator's live line, campaign.runner.progress).
 SampleHook = Callable[[Motion, Movers3, float], None]
@@ -79,6 +102,9 @@ class Executor:
         self.on_sample = on_sample
         self._last_pose_s = -math.inf
         self._last_phase = ""
+        self._scene = scene_for(rig) if rig.collision is not None else None
+        self._scene_theta: float | None = None
+        self._scene_at = -math.inf
         self._off_count = [0, 0, 0]
         # The step counts of the last status read with the movers still: nothing moves
         # them until the next command, so the next leg's start is known without asking.
@@ -122,7 +148,27 @@ class Executor:
         if pose is None:
             return
         t = time.time_ns()
+        self._log_scene(at.theta_deg, t)
         self.log.write(POSE_TRANSFORM, encode_pose(t, pose.x_mm, pose.y_mm, pose.alpha_deg), t)
+
+    def _log_scene(self, theta_deg: float, t: int) -> None:
+        if self._scene is None:
+            return
+        now = time.monotonic()
+        if theta_deg == self._scene_theta and now - self._scene_at < SCENE_PERIOD_S:
+            return
+        self._scene_theta, self._scene_at = theta_deg, now
+        self.log.write(FRAME, upright_frame(t), t)
+        self.log.write(SCENE, scene_update(self._scene, theta_deg, t), t)
+
+    def _log_commanded(self, movers: Movers3, at: Attempt) -> None:
+        pose = measured_of(self.rig, movers, at.theta_deg)
+        if pose is None:
+            return
+        t = time.time_ns()
+        self._log_scene(at.theta_deg, t)
+        frame = encode_pose_frame(t, COMMANDED_FRAME, pose.x_mm, pose.y_mm, pose.alpha_deg)
+        self.log.write(POSE_COMMANDED, frame, t)
 
     def _check_following(self, status: Status, pot: Movers3) -> None:
         """A stall is a potentiometer off its motor's position for STALL_SAMPLES samples
@@ -155,8 +201,9 @@ class Executor:
         self._still_steps = None
         target = StepTargets(*leg.end_steps)
         dx, dyf, dym = achieved_movers(target, self.rig.steps_per_mm)
-        self._begin(Motion(leg.purpose, (float(dx), float(dyf), float(dym)), at.theta_deg,
-                           leg.move_s))  # fmt: skip
+        goal = (float(dx), float(dyf), float(dym))
+        self._begin(Motion(leg.purpose, goal, at.theta_deg, leg.move_s))
+        self._log_commanded(goal, at)
         try:
             operation = self.driver.move_to(target)
             while True:

@@ -11,6 +11,7 @@ import time
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from campaign import __version__, output
 from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
@@ -42,6 +43,9 @@ from campaign.runner.sim_firmware import in_process_can_firmware
 from drivers.errors import DriverError, InvalidDriverSpec
 from drivers.status import TimeBase
 from drivers.uri import open_driver
+
+if TYPE_CHECKING:
+    from campaign.log.live import LiveView
 
 DEMO_MATRIX = Path(__file__).resolve().parent.parent / "demo" / "quick-demo.yaml"
 
@@ -162,6 +166,7 @@ class RunRequest:
     order: Order = "as-written"
     options: RunOptions = field(default_factory=RunOptions)
     sim_firmware: bool = False  # start the CAN firmware simulator for can:virtual:CHANNEL
+    live: str | None = None  # [HOST:]PORT: serve the log's channels to Foxglove while it runs
 
 
 def run_campaign(request: RunRequest) -> Outcome:
@@ -190,12 +195,31 @@ def run_campaign(request: RunRequest) -> Outcome:
                 raise InvalidInput(f"{exc}; nothing moved") from None
         if request.sim_firmware:
             stack.enter_context(in_process_can_firmware(driver_spec, inputs.rig))
-        return _session(request, inputs, plan, prior, done, path, csvs)
+        live = None if request.live is None else stack.enter_context(_live_view(request.live))
+        return _session(request, inputs, plan, prior, done, path, csvs, live)
+
+
+def _live_view(address: str) -> LiveView:
+    """The live view's server, started before anything moves (docs/log-format.md)."""
+    from campaign.log.live import LiveAddressError, LiveView, is_loopback, parse_address
+
+    try:
+        host, port = parse_address(address)
+        view = LiveView(host, port)
+    except LiveAddressError as exc:
+        raise InvalidInput(str(exc)) from None
+    except Exception as exc:  # the SDK's own error: the port is taken, the host is not ours
+        raise InvalidInput(
+            f"cannot serve the live view on {address}: {exc}; nothing moved"
+        ) from None
+    reach = "this computer only" if is_loopback(host) else "THE NETWORK"
+    output.message(f"cts: live view (read-only) on {view.url}, open to {reach}")
+    return view
 
 
 def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | None,
              done: set[tuple[str, int]], path: Path,
-             csvs: dict[str, bytes]) -> Outcome:  # fmt: skip
+             csvs: dict[str, bytes], live: LiveView | None = None) -> Outcome:  # fmt: skip
     matrix, operator, driver_spec = request.matrix, request.operator, request.driver
     try:
         driver = open_driver(driver_spec, inputs.rig)
@@ -208,7 +232,7 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
     )
     try:
         try:
-            log = LogWriter(path)
+            log = LogWriter(path, live=live)
         except PartialLogExists as exc:
             raise InvalidInput(str(exc)) from None
         except FileExistsError:
