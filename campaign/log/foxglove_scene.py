@@ -259,7 +259,7 @@ def _fixed_entities(scene: Scene) -> str:
     texts = [_text((hole.x_min_mm + hole.x_max_mm) / 2, top + 15, "access hole", STING_COLOUR)]
     walls = entity("walls", MODEL_FRAME, 0, cubes=cubes, texts=texts)
     parents = [
-        entity(f"parent {body.name}", MODEL_FRAME, 0,
+        entity(body.name, MODEL_FRAME, 0,
                triangles=[extruded(outline.vertices_mm, _depth_mm(outline.vertices_mm),
                                    PARENT_COLOUR)])
         for body, outline in zip(scene.model.parent, scene.fixed[2:], strict=True)

@@ -6,38 +6,62 @@ Rules (docs/log-format.md, "Live view"):
   `--live 0.0.0.0:8765` is what it says;
 - it is read-only: the server advertises no capability (no client publishing,
   no services, no parameters), so no client can send anything to the rig;
-- no viewer can delay the campaign: the log writer hands each message over
-  with one append to a bounded queue (the oldest is dropped when it is full)
-  and a thread of its own feeds the SDK, whose per-client queues drop in
-  their turn; nothing on the runner's side ever waits for a socket.
+- `/cts/samples` goes to the viewers at most 10 Hz (the log has every one:
+  `campaign.log.writer`);
+- no viewer can delay the campaign. The server runs in a process of its own
+  (`python -m campaign.log.live`), so neither its sockets nor its locks nor
+  its interpreter lock are the runner's, and there is no thread in the
+  runner's process. The log writer collects the messages and hands them over
+  five times a second as one batch (`send`: one marshal, one non-blocking write
+  to the server's pipe); while the server has not taken the last batch, the
+  next is dropped whole. The SDK's per-client queues drop in their turn, so a
+  stalled viewer costs the others nothing either.
 
-A viewer that connects late still gets the scene: the last `/cts/frame` and
-`/cts/scene` and every `/cts/markers` message are sent again when a client
-subscribes to them.
+A viewer that connects late still gets the scene: the server sends the last
+`/cts/frame` and `/cts/scene` and every `/cts/markers` message again when a
+client subscribes to them.
 
-The Foxglove SDK is imported here only, and this module only by `cts run --live`.
+The Foxglove SDK is imported only in the server's process.
 """
 
 from __future__ import annotations
 
 import collections
+import contextlib
 import ipaddress
 import json
-import threading
-from typing import Any
+import marshal
+import os
+import select
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, BinaryIO
 
 from campaign.log.channels import FRAME, MARKERS, SCENE, Channel
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
-QUEUE_MESSAGES = 4096  # messages held for the SDK before the oldest is dropped
-PUMP_PERIOD_S = 0.02  # the feeding thread wakes this often
+START_TIMEOUT_S = 20.0
+READ_PERIOD_S = 0.05  # the server reads the pipe this often
+_PIPE_BYTES = 1 << 20  # the pipe's buffer where the system allows (Linux F_SETPIPE_SZ)
 _LAST = (FRAME.topic, SCENE.topic)  # sent again to a late subscriber: the last one
 _ALL = (MARKERS.topic,)  # ... every one
+
+# The pipe's records: a channel (kind C: length, JSON of its topic and schema) or a batch
+# of messages (kind B: length, marshal of a list of (topic, JSON, log time ns)).
+_CHANNEL = struct.Struct("<cI")
+_BATCH = struct.Struct("<cI")
 
 
 class LiveAddressError(ValueError):
     """A --live address that is not [HOST:]PORT."""
+
+
+class LiveViewError(RuntimeError):
+    """The live view's server did not start (port taken, host not ours, SDK missing)."""
 
 
 def parse_address(text: str) -> tuple[str, int]:
@@ -67,94 +91,99 @@ def is_loopback(host: str) -> bool:
 
 
 class LiveView:
-    """A Foxglove WebSocket server fed from the log writer (`LogWriter(live=...)`)."""
+    """The runner's side of the live view: a server process fed from the log writer
+    (`LogWriter(live=...)`) without ever waiting for it."""
 
-    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
-                 queue_messages: int = QUEUE_MESSAGES) -> None:  # fmt: skip
-        import foxglove  # the SDK only when a live view is asked for
-
-        self._foxglove = foxglove
+    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> None:
         self.host = host
-        self._context = foxglove.Context()
-        self._queue: collections.deque[tuple[str, bytes, int]] = collections.deque(
-            maxlen=queue_messages
+        root = str(Path(__file__).resolve().parents[2])  # this very campaign package
+        path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "campaign.log.live", host, str(port)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            env={**os.environ, "PYTHONPATH": path},
         )
-        self._channels: dict[str, Any] = {}
-        self._latched: dict[str, list[tuple[bytes, int]]] = {t: [] for t in (*_LAST, *_ALL)}
-        self._resend: collections.deque[str] = collections.deque()
-        self.offered = 0
-        self.sent = 0
-        self._stop = threading.Event()
-        self._server = foxglove.start_server(
-            name="cts",
-            host=host,
-            port=port,
-            capabilities=[],  # read-only: nothing a client could send is accepted
-            server_listener=_listener(foxglove, self._resend),
-            context=self._context,
-        )
-        self.port: int = self._server.port
-        self._thread = threading.Thread(target=self._pump, name="cts-live", daemon=True)
-        self._thread.start()
+        assert self._proc.stdin is not None and self._proc.stdout is not None
+        self._pipe: BinaryIO = self._proc.stdin
+        self.port = self._started(self._proc.stdout)
+        self._fd = fd = self._pipe.fileno()
+        with contextlib.suppress(AttributeError, OSError):  # a larger pipe where it can be had
+            import fcntl
+
+            fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), _PIPE_BYTES)
+        os.set_blocking(fd, False)
+        self._ids: dict[str, int] = {}
+        self._pending = memoryview(b"")  # the part of a batch the pipe did not take yet
+        self.sent = 0  # messages written to the server's pipe
+        self.dropped = 0  # messages dropped because the server was behind
+        self.send_s = 0.0  # the runner's time in send(), on its thread's CPU clock
+
+    def _started(self, out: BinaryIO) -> int:
+        ready, _, _ = select.select([out], [], [], START_TIMEOUT_S)
+        line = out.readline().decode(errors="replace").strip() if ready else ""
+        word, _, rest = line.partition(" ")
+        if word == "ok" and rest.isdigit():
+            return int(rest)
+        self._proc.kill()
+        self._proc.wait()
+        raise LiveViewError(rest or line or "the server did not start")
 
     @property
     def url(self) -> str:
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"ws://{host}:{self.port}"
 
-    @property
-    def dropped(self) -> int:
-        """Messages the queue dropped because the feeding thread was behind."""
-        return self.offered - self.sent - len(self._queue)
-
     def register(self, channel: Channel) -> None:
-        if channel.topic in self._channels:
+        if channel.topic in self._ids:
             return
-        schema = self._foxglove.Schema(
-            name=channel.schema_name,
-            encoding="jsonschema",
-            data=json.dumps(channel.schema).encode(),
-        )
-        self._channels[channel.topic] = self._foxglove.Channel(
-            channel.topic, schema=schema, message_encoding="json", context=self._context
-        )
+        self._ids[channel.topic] = len(self._ids) + 1
+        doc = json.dumps(
+            {"topic": channel.topic, "schema_name": channel.schema_name, "schema": channel.schema}
+        ).encode()
+        self._write(_CHANNEL.pack(b"C", len(doc)) + doc, force=True)
 
-    def offer(self, topic: str, data: bytes, log_time_ns: int) -> None:
-        """Hand one message over; returns at once (a full queue drops its oldest)."""
-        self.offered += 1
-        self._queue.append((topic, data, log_time_ns))
+    def send(self, messages: list[tuple[str, bytes, int]]) -> None:
+        """Hand a batch of (topic, JSON, log time ns) over; returns at once. The batch is
+        dropped whole when the server has not taken the last one yet."""
+        start = time.thread_time()
+        if messages:
+            if self._flush():
+                blob = marshal.dumps(messages)
+                self._write(_BATCH.pack(b"B", len(blob)) + blob)
+                self.sent += len(messages)
+            else:
+                self.dropped += len(messages)
+        self.send_s += time.thread_time() - start
 
-    def _pump(self) -> None:
-        while not self._stop.is_set():
-            self._drain()
-            self._stop.wait(PUMP_PERIOD_S)
-        self._drain()
+    def _flush(self) -> bool:
+        """Write what is left of the last batch; True when it all went."""
+        if self._pending:
+            try:
+                n = os.write(self._fd, self._pending)
+            except (BlockingIOError, BrokenPipeError, OSError):
+                return False  # full (or gone): the viewers wait, never the campaign
+            self._pending = self._pending[n:]
+        return not self._pending
 
-    def _drain(self) -> None:
-        while self._resend:
-            topic = self._resend.popleft()
-            for data, t in list(self._latched.get(topic, ())):
-                self._log(topic, data, t)
-        while self._queue:
-            topic, data, t = self._queue.popleft()
-            self.sent += 1
-            kept = self._latched.get(topic)
-            if kept is not None:
-                if topic in _LAST:
-                    kept.clear()
-                kept.append((data, t))
-            self._log(topic, data, t)
-
-    def _log(self, topic: str, data: bytes, t: int) -> None:
-        channel = self._channels.get(topic)
-        if channel is not None:
-            channel.log(data, log_time=t)
+    def _write(self, record: bytes, force: bool = False) -> None:
+        if self._pending and force:  # a channel's record is not dropped: it goes after
+            self._pending = memoryview(bytes(self._pending) + record)
+            return
+        self._pending = memoryview(record)
+        self._flush()
 
     def close(self) -> None:
-        """Send what is queued, then stop the server."""
-        self._stop.set()
-        self._thread.join(timeout=2.0)
-        self._server.stop()
+        """Send what is left (if the server takes it now), then stop the server."""
+        self._flush()
+        with contextlib.suppress(OSError):
+            self._pipe.close()
+        try:
+            self._proc.wait(timeout=3.0)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
 
     def __enter__(self) -> LiveView:
         return self
@@ -163,12 +192,90 @@ class LiveView:
         self.close()
 
 
-def _listener(foxglove: Any, resend: collections.deque[str]) -> Any:
-    """The SDK's server listener: notes a subscription to a latched topic, nothing else."""
+# --- the server's process -------------------------------------------------------------------
 
-    class Listener(foxglove.websocket.ServerListener):  # type: ignore[misc]
-        def on_subscribe(self, client: Any, channel: Any) -> None:
-            if channel.topic in (*_LAST, *_ALL):
-                resend.append(channel.topic)
 
-    return Listener()
+class _PolledPipe:
+    """The server's end of the pipe, read every READ_PERIOD_S: the runner's writes then
+    land in the pipe's buffer without waking this process each time."""
+
+    def __init__(self, stream: BinaryIO) -> None:
+        self._fd = stream.fileno()
+        os.set_blocking(self._fd, False)
+        self._buffer = bytearray()
+        self._ended = False
+
+    def read(self, n: int) -> bytes | None:
+        """Exactly n bytes, waiting for them; None at the end of the stream."""
+        while len(self._buffer) < n:
+            if self._ended:
+                return None
+            try:
+                chunk = os.read(self._fd, _PIPE_BYTES)
+            except BlockingIOError:
+                time.sleep(READ_PERIOD_S)
+                continue
+            if not chunk:
+                self._ended = True
+            self._buffer += chunk
+        data = bytes(self._buffer[:n])
+        del self._buffer[:n]
+        return data
+
+
+def serve(host: str, port: int, stream: BinaryIO, out: Any) -> int:
+    """Serve the records read from `stream` until it ends; `ok PORT` on `out` once listening."""
+    try:
+        import foxglove
+
+        resend: collections.deque[str] = collections.deque()
+
+        class Listener(foxglove.websocket.ServerListener):  # type: ignore[misc]
+            def on_subscribe(self, client: Any, channel: Any) -> None:
+                if channel.topic in (*_LAST, *_ALL):
+                    resend.append(channel.topic)
+
+        context = foxglove.Context()
+        server = foxglove.start_server(name="cts", host=host, port=port, capabilities=[],
+                                       server_listener=Listener(), context=context)  # fmt: skip
+    except Exception as exc:  # the SDK's error: the port is taken, the host is not ours
+        print(f"error {exc}", file=out, flush=True)
+        return 1
+    print(f"ok {server.port}", file=out, flush=True)
+    pipe = _PolledPipe(stream)
+    channels: dict[str, Any] = {}
+    latched: dict[str, list[tuple[bytes, int]]] = {t: [] for t in (*_LAST, *_ALL)}
+    try:
+        while (head := pipe.read(_CHANNEL.size)) is not None:
+            kind, n = _CHANNEL.unpack(head)
+            body = pipe.read(n)
+            if body is None:
+                break
+            while resend:
+                topic = resend.popleft()
+                for data, t in list(latched[topic]):
+                    channels[topic].log(data, log_time=t)
+            if kind == b"C":
+                doc = json.loads(body)
+                schema = foxglove.Schema(name=doc["schema_name"], encoding="jsonschema",
+                                         data=json.dumps(doc["schema"]).encode())  # fmt: skip
+                channels[doc["topic"]] = foxglove.Channel(
+                    doc["topic"], schema=schema, message_encoding="json", context=context
+                )
+                continue
+            for topic, data, t in marshal.loads(body):
+                kept = latched.get(topic)
+                if kept is not None:
+                    if topic in _LAST:
+                        kept.clear()
+                    kept.append((data, t))
+                channel = channels.get(topic)
+                if channel is not None:
+                    channel.log(data, log_time=t)
+    finally:
+        server.stop()
+    return 0
+
+
+if __name__ == "__main__":  # python -m campaign.log.live HOST PORT (started by LiveView)
+    sys.exit(serve(sys.argv[1], int(sys.argv[2]), sys.stdin.buffer, sys.stdout))

@@ -16,7 +16,8 @@ Durability, the reason this is more than `mcap.writer.Writer`:
   log it resumes, however early the session was killed.
 
 Every message also goes to the live view when there is one (`cts run --live`,
-`campaign.log.live`): handed over without waiting, never able to delay the log.
+`campaign.log.live`): collected and handed over five times a second as one batch,
+without waiting, never able to delay the log; `/cts/samples` at most 10 Hz.
 Each `/cts/point` decision also writes its marker on `/cts/markers`.
 """
 
@@ -40,12 +41,15 @@ from campaign.log.channels import (
     FOXGLOVE_LOG,
     MARKERS,
     POINT,
+    SAMPLE,
     Channel,
 )
 from campaign.log.foxglove_scene import point_marker
 from campaign.log.lock import lock_file
 
 PROFILE = "cts"
+LIVE_PERIOD_NS = 200_000_000  # the live view gets its messages five times a second
+LIVE_SAMPLE_PERIOD_NS = 100_000_000  # ... and /cts/samples at most 10 Hz (the log: all)
 _ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
 
 
@@ -62,11 +66,11 @@ class PartialLogExists(FileExistsError):
 
 
 class LiveSink(Protocol):
-    """Where a live view takes the log's messages (campaign.log.live.LiveView): `offer`
+    """Where a live view takes the log's messages (campaign.log.live.LiveView): `send`
     must return at once, whatever the viewers do."""
 
     def register(self, channel: Channel) -> None: ...
-    def offer(self, topic: str, data: bytes, log_time_ns: int) -> None: ...
+    def send(self, messages: list[tuple[str, bytes, int]]) -> None: ...
 
 
 class LogWriter:
@@ -81,6 +85,9 @@ class LogWriter:
     ) -> None:
         self.path = path
         self.live = live
+        # The live view's batch: (topic, JSON, log time ns), handed over every LIVE_PERIOD_NS.
+        self._live: list[tuple[str, bytes, int]] | None = None if live is None else []
+        self._live_due_ns = self._live_sample_ns = 0
         self.flush_interval_s = flush_interval_s
         if path.exists() or path.is_symlink():
             raise FileExistsError(f"{path} exists")  # never overwrite an earlier log
@@ -139,10 +146,21 @@ class LogWriter:
             publish_time=t,
             sequence=self._sequence,
         )
-        if self.live is not None:
-            self.live.offer(channel.topic, data, t)
+        if self._live is not None:
+            if channel.topic != SAMPLE.topic or t >= self._live_sample_ns:
+                self._live.append((channel.topic, data, t))
+                if channel.topic == SAMPLE.topic:  # a viewer's plot needs no 50 Hz
+                    self._live_sample_ns = t + LIVE_SAMPLE_PERIOD_NS
+            if t >= self._live_due_ns:
+                self._send_live(t)
         if time.monotonic() - self._last_flush >= self.flush_interval_s:
             self.flush()
+
+    def _send_live(self, t: int) -> None:
+        if self.live is not None and self._live is not None:
+            batch, self._live = self._live, []
+            self._live_due_ns = t + LIVE_PERIOD_NS
+            self.live.send(batch)
 
     def write_durable(self, channel: Channel, payload: dict[str, Any]) -> None:
         """Write one message and return only once it is on disk (flushed and fsynced)."""
@@ -171,7 +189,10 @@ class LogWriter:
         self.flush(durable=True)
 
     def flush(self, durable: bool = False) -> None:
-        """Write the chunk in progress; with durable, also fsync."""
+        """Write the chunk in progress; with durable, also fsync. The live view gets what
+        it has not had yet (the runner flushes before it waits)."""
+        if self._live:
+            self._send_live(now_ns())
         self._writer.flush()
         if durable:
             os.fsync(self._file.fileno())

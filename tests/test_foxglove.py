@@ -1,0 +1,247 @@
+"""The rig in Foxglove: the scene and frames in every log, valid against Foxglove's published
+JSON Schemas, and the live view over the Foxglove WebSocket protocol during a --yes run."""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+from runner_support import POINTS, write_matrix
+
+from campaign.log.channels import foxglove_schema
+from campaign.log.foxglove_scene import scene_update, sting_points_mm, triangulate
+from campaign.log.live import LiveAddressError, parse_address
+from campaign.log.reader import read_log
+from campaign.runner import AutoOperator, RunRequest, run_campaign
+from cts_core.clearance import store_vertices
+from cts_core.kinematics import inverse, nodes
+from cts_core.scene import scene_for
+from schemas.rig import load_rig
+
+REPO = Path(__file__).parent.parent
+SCHEMA_OF = {
+    "foxglove.SceneUpdate": "SceneUpdate",
+    "foxglove.FrameTransform": "FrameTransform",
+    "foxglove.Log": "Log",
+}
+
+
+@pytest.fixture(scope="module")
+def logged(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("fox")
+    path = folder / "run.mcap"
+    run_campaign(RunRequest(write_matrix(folder), None, "sim:inf", path, AutoOperator(), yes=True))
+    return read_log(path)
+
+
+def _quat_rotate(q: dict, v: np.ndarray) -> np.ndarray:
+    w, u = q["w"], np.array([q["x"], q["y"], q["z"]])
+    return v + 2 * w * np.cross(u, v) + 2 * np.cross(u, np.cross(u, v))
+
+
+def test_every_foxglove_message_is_valid_against_the_published_schema(logged):
+    validators = {
+        name: jsonschema.Draft202012Validator(foxglove_schema(file))
+        for name, file in SCHEMA_OF.items()
+    }
+    for schema in validators.values():
+        jsonschema.Draft202012Validator.check_schema(schema.schema)
+    counted = {}
+    for topic in ("/cts/scene", "/cts/markers", "/cts/frame", "/cts/pose",
+                  "/cts/pose/commanded", "/foxglove/log"):  # fmt: skip
+        messages = logged.decode(topic)
+        assert messages, topic
+        kind = {"/cts/scene": "foxglove.SceneUpdate", "/cts/markers": "foxglove.SceneUpdate",
+                "/foxglove/log": "foxglove.Log"}.get(topic, "foxglove.FrameTransform")  # fmt: skip
+        for message in messages:
+            validators[kind].validate(message)
+        counted[topic] = len(messages)
+    assert counted["/cts/markers"] == POINTS  # one per decision, all accepted
+    assert counted["/cts/scene"] == counted["/cts/frame"] >= 2  # at least once per theta
+    assert counted["/cts/pose/commanded"] == len(logged.decode("/cts/command"))  # one per leg
+
+
+def test_the_log_registers_the_published_schemas_for_the_foxglove_channels(logged):
+    from mcap.reader import make_reader
+
+    with open(logged.path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    by_topic = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
+    for topic in ("/cts/scene", "/cts/markers", "/cts/frame", "/cts/pose", "/cts/pose/commanded"):
+        schema = by_topic[topic]
+        assert json.loads(schema.data) == foxglove_schema(SCHEMA_OF[schema.name]), topic
+    assert by_topic["/cts/point"].name == "cts.PointDecision"
+
+
+def test_the_pitch_plane_stands_upright_model_y_is_world_z(logged):
+    frame = logged.decode("/cts/frame")[0]
+    assert (frame["parent_frame_id"], frame["child_frame_id"]) == ("world", "cts_model_frame")
+    q = frame["rotation"]
+    np.testing.assert_allclose(_quat_rotate(q, np.array([1.0, 0, 0])), [1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(_quat_rotate(q, np.array([0, 1.0, 0])), [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(_quat_rotate(q, np.array([0, 0, 1.0])), [0, -1, 0], atol=1e-12)
+
+
+def test_the_store_frame_puts_the_outline_where_the_collision_check_does():
+    rig = load_rig("ttp")
+    scene = scene_for(rig)
+    x, y, alpha = 40.0, -25.0, 6.0
+    from campaign.log.foxglove_scene import encode_pose_frame
+
+    frame = json.loads(encode_pose_frame(0, "store", x, y, alpha))
+    body = np.c_[scene.store.vertices_mm, np.zeros(len(scene.store.vertices_mm))] / 1000
+    t = frame["translation"]
+    offset = np.array([t["x"], t["y"], t["z"]])
+    drawn = np.array([_quat_rotate(frame["rotation"], v) for v in body]) + offset
+    checked = store_vertices(scene, np.array([[x, y]]), np.array([alpha]))[0] / 1000
+    np.testing.assert_allclose(drawn[:, :2], checked, atol=1e-9)
+    assert np.all(drawn[:, 2] == 0)
+
+
+@pytest.mark.parametrize("theta", [0.0, 4.0, -6.0])
+def test_the_sting_drawn_in_the_store_frame_meets_p2_and_p1_of_the_kinematics(theta):
+    rig = load_rig("ttp")
+    scene = scene_for(rig)
+    x, y, alpha = 30.0, -30.0, 3.0
+    m = inverse(x, y, alpha, theta, rig.geometry)
+    n = nodes(m.dx_mm, m.dyf_mm, m.dym_mm, theta, rig.geometry)
+    a = math.radians(alpha)
+    rot = np.array([[math.cos(a), math.sin(a)], [-math.sin(a), math.cos(a)]])  # body -> model
+    pm, p2, p1 = (np.array([x, y]) + rot @ np.array(p) for p in sting_points_mm(scene, theta))
+    np.testing.assert_allclose(pm, [float(n.pm_x_mm), float(n.pm_y_mm)], atol=1e-6)
+    np.testing.assert_allclose(p2, [float(n.p2_x_mm), float(n.p2_y_mm)], atol=1e-6)
+    np.testing.assert_allclose(p1, [float(n.p1_x_mm), float(n.p1_y_mm)], atol=1e-6)
+
+
+def test_the_scene_holds_walls_parent_store_sting_and_the_commanded_outline():
+    rig = load_rig("ttp")
+    scene = scene_for(rig)
+    update = scene_update(scene, 0.0, 123)
+    ids = {e["id"]: e for e in update["entities"]}
+    assert set(ids) == {"walls", *(b.name for b in scene.model.parent), "store", "sting",
+                        "store commanded"}  # fmt: skip
+    walls = ids["walls"]["cubes"]
+    s, hole = scene.model.section, scene.model.access_hole
+    assert len(walls) == 3  # the floor and the two plates either side of the access hole
+    upper = sorted(walls[1:], key=lambda c: c["pose"]["position"]["x"])
+    up_end = upper[0]["pose"]["position"]["x"] + upper[0]["size"]["x"] / 2
+    down_start = upper[1]["pose"]["position"]["x"] - upper[1]["size"]["x"] / 2
+    assert (up_end, down_start) == pytest.approx((hole.x_min_mm / 1000, hole.x_max_mm / 1000))
+    floor_top = walls[0]["pose"]["position"]["y"] + walls[0]["size"]["y"] / 2
+    assert floor_top == pytest.approx(s.floor_y_mm / 1000)
+    assert ids["store"]["frame_id"] == "store" and ids["store"]["frame_locked"]
+    assert ids["store commanded"]["frame_id"] == "store_commanded"
+    mesh = ids["store"]["triangles"][0]
+    k = len(scene.store.vertices_mm)
+    # A closed solid: faces (2 (k - 2) triangles, fewer where vertices are collinear) and
+    # 2 k side triangles, every index a vertex of the top or bottom outline.
+    assert len(mesh["points"]) == 2 * k and max(mesh["indices"]) == 2 * k - 1
+    assert len(mesh["indices"]) % 3 == 0 and len(mesh["indices"]) // 3 <= 2 * (k - 2) + 2 * k
+
+
+def test_ear_clipping_covers_a_concave_polygon_exactly():
+    v = np.array([(0, 0), (4, 0), (4, 4), (2, 1), (0, 4)], dtype=float)  # a notch at the top
+    triangles = triangulate(v)
+    area = sum(abs(np.cross(v[b] - v[a], v[c] - v[a])) / 2 for a, b, c in triangles)
+    assert len(triangles) == 3 and area == pytest.approx(16 - 6)
+    assert sorted(triangulate(v[::-1])) != []  # clockwise works too
+
+
+def test_the_markers_say_the_verdict_of_each_point(logged):
+    points = logged.decode("/cts/point")
+    markers = logged.decode("/cts/markers")
+    for point, marker in zip(points, markers, strict=True):
+        (e,) = marker["entities"]
+        assert e["id"] == f"point {point['run']} {point['index']}"
+        assert e["spheres"][0]["color"]["g"] > e["spheres"][0]["color"]["r"]  # in tolerance
+        assert e["spheres"][0]["pose"]["position"]["x"] == pytest.approx(
+            point["measured"]["x_mm"] / 1000, abs=1e-6
+        )
+        assert e["texts"][0]["text"] == f"{point['run']}/{point['index']}"
+
+
+@pytest.mark.parametrize(
+    ("text", "address"),
+    [("8765", ("127.0.0.1", 8765)), ("0.0.0.0:9000", ("0.0.0.0", 9000)),
+     ("[::1]:8765", ("::1", 8765)), ("localhost:0", ("localhost", 0))],
+)  # fmt: skip
+def test_the_live_address_binds_to_loopback_unless_a_host_is_given(text, address):
+    assert parse_address(text) == address
+
+
+@pytest.mark.parametrize("text", ["", "x", ":8765", "::1:8765", "1.2.3.4:99999", "h:-1"])
+def test_a_bad_live_address_is_refused(text):
+    with pytest.raises(LiveAddressError):
+        parse_address(text)
+
+
+# --- the live view ------------------------------------------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_nothing(
+    tmp_path, monkeypatch, capsys
+):
+    """The clients are a process of their own (tests/live_client.py): one receives, one
+    subscribes and never reads. What the runner pays for the live view is timed on its
+    thread's CPU clock (the machine's other load is not the live view's); there is no other
+    thread in its process."""
+    from campaign.log import live
+
+    views = []
+    init = live.LiveView.__init__
+
+    def keep(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        views.append(self)
+
+    monkeypatch.setattr(live.LiveView, "__init__", keep)
+    port = _free_port()
+    client = subprocess.Popen([sys.executable, str(Path(__file__).with_name("live_client.py")),
+                               str(port)], stdout=subprocess.PIPE, text=True)  # fmt: skip
+    request = RunRequest(write_matrix(tmp_path), None, "sim:inf", tmp_path / "run.mcap",
+                         AutoOperator(), yes=True, live=f"127.0.0.1:{port}")  # fmt: skip
+    run_campaign(request)
+    out, _ = client.communicate(timeout=60)
+    report = json.loads(out.strip().splitlines()[-1])
+    received = report["received"]
+    assert report["capabilities"] == []  # read-only: no publishing, services or parameters
+    assert received.get("/cts/point") == POINTS
+    assert received.get("/cts/pose", 0) > 100 and received.get("/cts/scene", 0) >= 1
+    assert received.get("/cts/markers") == POINTS
+    assert report["pose"]["child_frame_id"] == "store"
+    view = views[0]
+    logged = read_log(tmp_path / "run.mcap")
+    messages = sum(len(m) for m in logged.messages.values())
+    samples = len(logged.messages["/cts/samples"])
+    # Every message but the samples beyond 10 Hz (the log has 50 Hz), none dropped.
+    assert messages - samples < view.sent < messages - 0.7 * samples and view.dropped == 0
+    # What the runner paid, on its thread's CPU clock: every batch handed over (collecting
+    # the messages is one list append each in the writer, timed apart here).
+    batch: list = []
+    item = ("/cts/samples", b"x" * 200, 0)
+    start = time.thread_time()
+    for _ in range(20000):
+        batch.append(item)
+    append_s = (time.thread_time() - start) / 20000
+    per_point_ms = (messages * append_s + view.send_s) / POINTS * 1e3
+    with capsys.disabled():
+        print(
+            f"\nlive view with a stalled client: {messages} messages ({messages // POINTS} a "
+            f"point), handed over in {view.send_s * 1e3:.2f} ms: {per_point_ms:.3f} ms a point"
+        )
+    assert per_point_ms < 1.0, f"the live view cost {per_point_ms:.3f} ms per point"
+    assert logged.decode("/cts/point")[-1]["decision"] == "accepted"
