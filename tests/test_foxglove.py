@@ -34,12 +34,42 @@ SCHEMA_OF = {
 }
 
 
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 @pytest.fixture(scope="module")
-def logged(tmp_path_factory):
+def live_run(tmp_path_factory):
+    """One --yes campaign on sim:inf served live to the clients of tests/live_client.py, a
+    process of their own: one receives, one subscribes and never reads."""
+    from campaign.log import live
+
     folder = tmp_path_factory.mktemp("fox")
-    path = folder / "run.mcap"
-    run_campaign(RunRequest(write_matrix(folder), None, "sim:inf", path, AutoOperator(), yes=True))
-    return read_log(path)
+    views = []
+    init = live.LiveView.__init__
+
+    def keep(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        views.append(self)
+
+    port = _free_port()
+    client = subprocess.Popen([sys.executable, str(Path(__file__).with_name("live_client.py")),
+                               str(port)], stdout=subprocess.PIPE, text=True)  # fmt: skip
+    request = RunRequest(write_matrix(folder), None, "sim:inf", folder / "run.mcap",
+                         AutoOperator(), yes=True, live=f"127.0.0.1:{port}")  # fmt: skip
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(live.LiveView, "__init__", keep)
+        run_campaign(request)
+    out, _ = client.communicate(timeout=60)
+    report = json.loads(out.strip().splitlines()[-1])
+    return read_log(folder / "run.mcap"), report, views[0]
+
+
+@pytest.fixture(scope="module")
+def logged(live_run):
+    return live_run[0]
 
 
 def _quat_rotate(q: dict, v: np.ndarray) -> np.ndarray:
@@ -186,45 +216,18 @@ def test_a_bad_live_address_is_refused(text):
 # --- the live view ------------------------------------------------------------------------
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_nothing(
-    tmp_path, monkeypatch, capsys
+    live_run, capsys
 ):
-    """The clients are a process of their own (tests/live_client.py): one receives, one
-    subscribes and never reads. What the runner pays for the live view is timed on its
-    thread's CPU clock (the machine's other load is not the live view's); there is no other
-    thread in its process."""
-    from campaign.log import live
-
-    views = []
-    init = live.LiveView.__init__
-
-    def keep(self, *args, **kwargs):
-        init(self, *args, **kwargs)
-        views.append(self)
-
-    monkeypatch.setattr(live.LiveView, "__init__", keep)
-    port = _free_port()
-    client = subprocess.Popen([sys.executable, str(Path(__file__).with_name("live_client.py")),
-                               str(port)], stdout=subprocess.PIPE, text=True)  # fmt: skip
-    request = RunRequest(write_matrix(tmp_path), None, "sim:inf", tmp_path / "run.mcap",
-                         AutoOperator(), yes=True, live=f"127.0.0.1:{port}")  # fmt: skip
-    run_campaign(request)
-    out, _ = client.communicate(timeout=60)
-    report = json.loads(out.strip().splitlines()[-1])
+    """What the runner pays for the live view is timed on its thread's CPU clock (the
+    machine's other load is not the live view's); there is no other thread in its process."""
+    logged, report, view = live_run
     received = report["received"]
     assert report["capabilities"] == []  # read-only: no publishing, services or parameters
     assert received.get("/cts/point") == POINTS
     assert received.get("/cts/pose", 0) > 100 and received.get("/cts/scene", 0) >= 1
     assert received.get("/cts/markers") == POINTS
     assert report["pose"]["child_frame_id"] == "store"
-    view = views[0]
-    logged = read_log(tmp_path / "run.mcap")
     messages = sum(len(m) for m in logged.messages.values())
     samples = len(logged.messages["/cts/samples"])
     # Every message but the samples beyond 10 Hz (the log has 50 Hz), none dropped.

@@ -19,10 +19,11 @@ class AdcParams:
     noise_counts_rms: float = 0.5
     spike_probability: float = 0.0  # per sample: an injected noise spike
     spike_counts: float = 2000.0
+    drift_counts_per_h: float = 0.0  # slow drift of the offset with the rig's time
 
 
 class Adc:
-    """Counts = clip(round(gain * ideal + offset + noise), 0, 2**bits - 1)."""
+    """Counts = clip(round(gain * ideal + offset + drift * t + noise), 0, 2**bits - 1)."""
 
     def __init__(
         self,
@@ -39,13 +40,14 @@ class Adc:
         self._full_scale = (1 << calibration.adc_bits) - 1
         self._rng = np.random.default_rng(seed)
 
-    def sample(self, position_mm: float) -> int:
+    def sample(self, position_mm: float, time_s: float = 0.0) -> int:
+        """One reading at a position; `time_s` (the rig's clock) for the drift."""
         p = self.params
         if self.transfer is not None:
             ideal = self.transfer(position_mm)
         else:
             ideal = self.calibration.mm_to_counts(position_mm)
-        value = p.gain * ideal + p.offset_counts
+        value = p.gain * ideal + p.offset_counts + p.drift_counts_per_h * time_s / 3600.0
         if p.noise_counts_rms > 0:
             value += self._rng.normal(0.0, p.noise_counts_rms)
         if p.spike_probability > 0 and self._rng.random() < p.spike_probability:

@@ -9,6 +9,14 @@ Each mover's nut follows its step count (`nut_mm = steps / steps_per_mm +
 offset_mm`); the carriage, which the potentiometer reads and the switches
 see, follows the nut through a backlash dead band. A stalled mover's nut stops
 while its step count runs on, which is how the firmware detects the stall.
+
+Repeatability is real, and seeded (`SimParams.seed`): every move ends with the
+carriage of each mover that moved off by a normal scatter
+(`positioning_scatter_mm`), the dead band differs a little from one approach
+to the next (`backlash_variation_mm`), and the potentiometers have noise
+(`AdcParams.noise_counts_rms`), an integral nonlinearity (`pot_inl_fraction`)
+and a slow drift (`pot_drift_counts_per_h`). The defaults are docs/drivers.md's
+"Simulated repeatability"; zero turns each off.
 """
 
 from __future__ import annotations
@@ -26,7 +34,7 @@ from .adc import Adc, AdcParams
 from .clock import Clock
 from .faults import StallAt, SwitchAt
 from .timing import Timing
-from .truth import PotTransfer, SimTruth
+from .truth import PotTransfer, PotTruth, SimTruth
 
 
 @dataclass(frozen=True)
@@ -43,6 +51,18 @@ class SimParams:
     # How the rig really is where it differs from the rig file (drivers/sim/truth.py);
     # None: exactly the rig file.
     truth: SimTruth | None = None
+    # Repeatability (docs/drivers.md): a few micrometres, as a good lead-screw mover has.
+    positioning_scatter_mm: float = 0.002  # sigma of where a carriage ends a move, per axis
+    backlash_variation_mm: float = 0.002  # sigma of the dead band, drawn at every move
+    pot_inl_fraction: float = 1e-5  # peak INL over the stroke, fraction of its span (no truth)
+    pot_drift_counts_per_h: float = 0.5  # potentiometer offset drift with the rig's time
+
+    def __post_init__(self) -> None:
+        for name in ("positioning_scatter_mm", "backlash_variation_mm", "pot_inl_fraction",
+                     "pot_drift_counts_per_h"):  # fmt: skip
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"SimParams.{name} must be a finite number >= 0, got {value!r}")
 
 
 @dataclass
@@ -61,6 +81,7 @@ class _Move:
     start_carriage_mm: np.ndarray
     timing: Timing
     events: list[_Event]
+    half_backlash: np.ndarray
     end_state: State = State.IDLE
     end_fault: Fault = Fault.NONE
     stalled_at: dict[int, float] = field(default_factory=dict)
@@ -82,10 +103,8 @@ class RigModel:
         self._half_backlash = np.array(backlash) / 2.0
         self.switch_min_mm = np.array([a.stroke_mm.min for a in axes]) - params.switch_margin_mm
         self.switch_max_mm = np.array([a.stroke_mm.max for a in axes]) + params.switch_margin_mm
-        if truth is None:
-            self._adcs = [Adc(a.pot, params.adc, seed=params.seed + i) for i, a in enumerate(axes)]
-        else:
-            self._adcs = [_true_adc(truth, a, params, i) for i, a in enumerate(axes)]
+        self._adcs = [_adc(truth, a, params, i) for i, a in enumerate(axes)]
+        self._rng = np.random.default_rng([params.seed, 14])  # the mechanics' own stream
         initial = np.array(params.initial_mm, dtype=np.float64)
         # At rest: step counts (whole), nut offsets, carriages.
         self._steps = np.zeros(3)
@@ -127,7 +146,7 @@ class RigModel:
         nut = self._nut_at(move, u)
         direction = np.sign(move.target_steps - move.start_steps)
         c0 = move.start_carriage_mm
-        pushed = nut - direction * self._half_backlash
+        pushed = nut - direction * move.half_backlash
         return np.where(
             direction > 0,
             np.maximum(c0, pushed),
@@ -161,7 +180,7 @@ class RigModel:
             if d == 0:
                 continue
             switch_mm = self.switch_max_mm[axis] if d > 0 else self.switch_min_mm[axis]
-            nut_needed = switch_mm + np.sign(d) * self._half_backlash[axis]
+            nut_needed = switch_mm + np.sign(d) * move.half_backlash[axis]
             u = (nut_needed - move.start_nut_mm[axis]) / d
             if 0.0 <= u <= 1.0:
                 name = f"{AXIS_NAMES[axis]}_{'max' if d > 0 else 'min'}"
@@ -175,6 +194,10 @@ class RigModel:
         target = np.array(target_steps, dtype=np.float64)
         delta_mm = (target - self._steps) / self.steps_per_mm
         profile = sync_profile(delta_mm, self._vmax, self._amax)
+        variation = self.params.backlash_variation_mm
+        half = self._half_backlash
+        if variation > 0:  # this approach's dead band
+            half = np.maximum(half + self._rng.normal(0.0, variation / 2.0, 3), 0.0)
         move = _Move(
             start_steps=self._steps.copy(),
             target_steps=target,
@@ -182,6 +205,7 @@ class RigModel:
             start_carriage_mm=self._carriage_mm.copy(),
             timing=Timing(t0_s=now, u0=0.0, profile=profile),
             events=[],
+            half_backlash=half,
         )
         move.events = self._events_for(move)
         self._move = move
@@ -253,6 +277,7 @@ class RigModel:
             return
         if now >= move.timing.t_end_s:
             self._settle(move, move.timing.u_end, move.timing.t_end_s)
+            self._scatter(move)
             if move.end_fault is not Fault.NONE:
                 self._enter_fault(move.end_fault, None, State.FAULT)
             else:
@@ -276,6 +301,16 @@ class RigModel:
         self._offset_mm = nut - steps / self.steps_per_mm
         self._move = None
 
+    def _scatter(self, move: _Move) -> None:
+        """Where a finished move really leaves each carriage that moved: a few micrometres
+        off, as no two approaches end alike (the nut, and so the step count, stays)."""
+        sigma = self.params.positioning_scatter_mm
+        moved = move.target_steps != move.start_steps
+        if sigma > 0 and moved.any():
+            self._carriage_mm = self._carriage_mm + np.where(
+                moved, self._rng.normal(0.0, sigma, 3), 0.0
+            )
+
     def _enter_fault(self, fault: Fault, axis: str | None, state: State) -> None:
         self.state, self.fault, self.fault_axis = state, fault, axis
 
@@ -285,7 +320,8 @@ class RigModel:
         n = self.params.reference_samples
         for i, (adc, axis) in enumerate(zip(self._adcs, self.rig.axes, strict=True)):
             # The median, not the mean: one noise spike must not shift the reference.
-            counts = float(np.median([adc.sample(carriage[i]) for _ in range(n)]))
+            now = self.clock.now_s()
+            counts = float(np.median([adc.sample(carriage[i], now) for _ in range(n)]))
             self._steps[i] = round(axis.pot.counts_to_mm(counts) * self.steps_per_mm[i])
         self._offset_mm = nut - self._steps / self.steps_per_mm
         self._reference_end_s = None
@@ -308,7 +344,8 @@ class RigModel:
 
     def pot_counts(self) -> PotCounts:
         c = self.carriage_mm()
-        return PotCounts(*(adc.sample(float(c[i])) for i, adc in enumerate(self._adcs)))
+        now = self.clock.now_s()
+        return PotCounts(*(adc.sample(float(c[i]), now) for i, adc in enumerate(self._adcs)))
 
     def switches(self) -> Switches:
         c = self.carriage_mm()
@@ -340,12 +377,18 @@ class RigModel:
         return float(pose.x_mm), float(pose.y_mm), float(pose.alpha_deg)
 
 
-def _true_adc(truth: SimTruth, axis: AxisConfig, params: SimParams, i: int) -> Adc:
+def _adc(truth: SimTruth | None, axis: AxisConfig, params: SimParams, i: int) -> Adc:
+    """Axis i's ADC: the truth's potentiometer where there is one, else the rig file's
+    calibration with the parameters' INL; the drift always."""
+    adc = replace(params.adc, drift_counts_per_h=params.pot_drift_counts_per_h)
+    stroke = (axis.stroke_mm.min, axis.stroke_mm.max)
+    if truth is None:
+        if params.pot_inl_fraction == 0:
+            return Adc(axis.pot, adc, seed=params.seed + i)
+        pot = PotTruth(inl_fraction=params.pot_inl_fraction)
+        return Adc(axis.pot, adc, seed=params.seed + i, transfer=PotTransfer(pot, axis.pot, stroke))
     pot = truth.pots[i]
-    adc = (
-        params.adc
-        if pot.noise_counts is None
-        else replace(params.adc, noise_counts_rms=pot.noise_counts)
-    )
-    transfer = PotTransfer(pot, axis.pot, (axis.stroke_mm.min, axis.stroke_mm.max))
+    if pot.noise_counts is not None:
+        adc = replace(adc, noise_counts_rms=pot.noise_counts)
+    transfer = PotTransfer(pot, axis.pot, stroke)
     return Adc(axis.pot, adc, seed=params.seed + i, transfer=transfer)
