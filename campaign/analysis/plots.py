@@ -11,11 +11,14 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from matplotlib import colormaps
 from matplotlib.artist import Artist
 from matplotlib.axes import Axes
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Circle, Patch
+from matplotlib.patches import Circle, Patch, Rectangle
 
 from campaign.planning import draw_fixed_parts  # the test section and parent, drawn one way only )
 from cts_core.rig import Rig
@@ -24,6 +27,9 @@ from cts_core.scene import scene_for
 _AXIS_COLOURS = {"dx": "#1f77b4", "dyf": "#ff7f0e", "dym": "#2ca02c"}
 _BAD = "#d62728"
 _BAND = "#2ca02c"
+# One colour convention with the envelope's clearance bar (campaign.planning.envelope_plot):
+# viridis, dark is close (here: to the commanded point), bright is far.
+ERROR_CMAP = colormaps["viridis"]
 
 
 def _run_separators(ax: Axes, runs: list[str], label: bool) -> None:
@@ -111,39 +117,114 @@ def _gain(final: pd.DataFrame, span_mm: float) -> float:
     return float(max(m * decade for m in (1, 2, 5) if m * decade <= raw))
 
 
+def _zoom_extent(x: np.ndarray, y: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The zoomed panel's limits: every point with a margin, at least 40 by 30 mm (as the
+    envelope's zoomed panel)."""
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if not x.size:
+        return (-20.0, 20.0), (-15.0, 15.0)
+    cx, cy = (x.min() + x.max()) / 2, (y.min() + y.max()) / 2
+    half_x = max(20.0, 0.6 * float(np.ptp(x)))
+    half_y = max(15.0, 0.6 * float(np.ptp(y)))
+    return (cx - half_x, cx + half_x), (cy - half_y, cy + half_y)
+
+
+MAX_LABELS = 40  # labels on the zoomed panel: every point up to this many, else one in k
+
+
+def _label_points(ax: Axes, final: pd.DataFrame, x: np.ndarray, y: np.ndarray,
+                  outside: np.ndarray) -> None:  # fmt: skip
+    """Run and index beside each point where the labels fit; points at one place (repeat
+    passes) share one label, +N."""
+    places: dict[tuple[float, float], list[int]] = {}
+    for i in range(len(x)):
+        if np.isfinite(x[i]) and np.isfinite(y[i]):
+            places.setdefault((round(float(x[i]), 1), round(float(y[i]), 1)), []).append(i)
+    every = max(1, int(np.ceil(len(places) / MAX_LABELS)))
+    runs, index = final["run"].tolist(), final["index"].tolist()
+    for k, group in enumerate(places.values()):
+        i = next((j for j in group if outside[j]), group[0])
+        if k % every and not outside[i]:
+            continue
+        more = f" +{len(group) - 1}" if len(group) > 1 else ""
+        ax.annotate(f"{runs[i]}/{index[i]}{more}", (x[i], y[i]), xytext=(5, 4),
+                    textcoords="offset points", fontsize=6.5, clip_on=True,
+                    color=_BAD if outside[i] else "0.15", zorder=9)  # fmt: skip
+
+
+def _error_norm(final: pd.DataFrame) -> Normalize:
+    """One scale for the colour of the position error on every panel: 0 (dark, close to the
+    commanded point) to the largest tolerance or error (bright, far)."""
+    tol, _ = _tolerances(final)
+    err = final["error_position_mm"].to_numpy(float)
+    top = float(np.nanmax(np.r_[tol, err, 1e-6]))
+    return Normalize(vmin=0.0, vmax=top)
+
+
+def _draw_points(ax: Axes, final: pd.DataFrame, outside: np.ndarray, gain: float,
+                 norm: Normalize) -> ScalarMappable:  # fmt: skip
+    cx, cy = final["commanded_x_mm"].to_numpy(float), final["commanded_y_mm"].to_numpy(float)
+    mx, my = final["measured_x_mm"].to_numpy(float), final["measured_y_mm"].to_numpy(float)
+    err = final["error_position_mm"].to_numpy(float)
+    colours = ERROR_CMAP(norm(err))
+    ax.scatter(cx, cy, s=30, facecolor="none", edgecolor="black", linewidth=0.8, zorder=6)
+    ax.quiver(cx, cy, (mx - cx) * gain, (my - cy) * gain, angles="xy", scale_units="xy",
+              scale=1, color=colours, width=0.0025, zorder=8)  # fmt: skip
+    ax.scatter(mx, my, s=16, marker="o", c=colours, edgecolor="none", zorder=7)
+    if outside.any():
+        ax.scatter(mx[outside], my[outside], s=60, facecolor="none", edgecolor=_BAD,
+                   linewidth=1.4, zorder=9)  # fmt: skip
+    return ScalarMappable(norm=norm, cmap=ERROR_CMAP)
+
+
 def plot_xy(final: pd.DataFrame, outside: np.ndarray, rig: Rig | None, out_png: Path,
             title: str) -> Path:  # fmt: skip
     """Commanded and measured P_M over the test section and parent, error vectors magnified;
-    beside it the error plane (x error against y error) with the tolerance circles."""
-    fig = Figure(figsize=(15, 5.6), dpi=100)  # savefig renders with Agg: no pyplot
-    ax, err = fig.subplots(1, 2, gridspec_kw={"width_ratios": [2.1, 1]})
+    beside it the same at the extent of the points, labelled run/index, and the error plane
+    (x error against y error) with the tolerance circles. The colour of a point is its
+    position error, on one scale (viridis: dark is close to the commanded point, as dark is
+    close on the envelope's clearance bar)."""
+    fig = Figure(figsize=(20, 6.2), dpi=100)  # savefig renders with Agg: no pyplot
+    ax, zoom, err = fig.subplots(1, 3, gridspec_kw={"width_ratios": [2.1, 1.25, 1]})
     cx, cy = final["commanded_x_mm"].to_numpy(float), final["commanded_y_mm"].to_numpy(float)
     mx, my = final["measured_x_mm"].to_numpy(float), final["measured_y_mm"].to_numpy(float)
+    zx, zy = _zoom_extent(np.r_[cx, mx], np.r_[cy, my])
     if rig is not None:
         scene = scene_for(rig)
         s = scene.model.section
-        draw_fixed_parts(ax, scene)
+        for panel in (ax, zoom):
+            draw_fixed_parts(panel, scene)
         ax.set_xlim(s.upstream_x_mm - 60, s.downstream_x_mm + 260)
         ax.set_ylim(s.floor_y_mm - 40, s.ceiling_y_mm + s.upper_wall_thickness_mm + 110)
         span = s.length_mm
     else:
         span = max(float(np.ptp(cx)) if len(cx) else 1.0, 1.0)
+    norm = _error_norm(final)
     gain = _gain(final, span)
-    ax.scatter(cx, cy, s=30, facecolor="none", edgecolor="black", linewidth=0.8, zorder=6)
-    ax.scatter(mx, my, s=12, marker="+", color="#1f77b4", linewidth=0.8, zorder=7)
-    colours = np.where(outside, _BAD, "#1f77b4")
-    ax.quiver(cx, cy, (mx - cx) * gain, (my - cy) * gain, angles="xy", scale_units="xy",
-              scale=1, color=colours, width=0.0025, zorder=8)  # fmt: skip
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [mm], downstream →  (model frame: origin at P_M at rest)")
+    _draw_points(ax, final, outside, gain, norm)
+    zoom_gain = _gain(final, zx[1] - zx[0])
+    mappable = _draw_points(zoom, final, outside, zoom_gain, norm)
+    _label_points(zoom, final, mx, my, outside)
+    box = Rectangle((zx[0], zy[0]), zx[1] - zx[0], zy[1] - zy[0], fill=False,
+                    edgecolor="black", linestyle="--", linewidth=1.0, zorder=10)  # fmt: skip
+    ax.add_patch(box)
+    zoom.set_xlim(*zx)
+    zoom.set_ylim(*zy)
+    for panel in (ax, zoom):
+        panel.set_aspect("equal")
+        panel.set_xlabel("x [mm], downstream →  (model frame: origin at P_M at rest)")
+        panel.grid(True, color="0.9", linewidth=0.5, zorder=0)
     ax.set_ylabel("y [mm], up")
-    ax.grid(True, color="0.9", linewidth=0.5, zorder=0)
     handles: list[Artist] = [
         Line2D([], [], marker="o", markerfacecolor="none", markeredgecolor="black",
                linestyle="none", label="commanded P_M"),
-        Line2D([], [], marker="+", color="#1f77b4", linestyle="none", label="measured P_M"),
-        Line2D([], [], color="#1f77b4", label=f"error vector × {gain:g}"),
-        Line2D([], [], color=_BAD, label="outside tolerance"),
+        Line2D([], [], marker="o", color=ERROR_CMAP(0.2), linestyle="none",
+               label="measured P_M (colour: position error)"),
+        Line2D([], [], color=ERROR_CMAP(0.2),
+               label=f"error vector × {gain:g} (zoomed: × {zoom_gain:g})"),
+        Line2D([], [], marker="o", markerfacecolor="none", markeredgecolor=_BAD,
+               linestyle="none", label="outside tolerance"),
     ]  # fmt: skip
     if rig is not None:
         handles += [
@@ -153,22 +234,27 @@ def plot_xy(final: pd.DataFrame, outside: np.ndarray, rig: Rig | None, out_png: 
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3,
               fontsize=8, frameon=False)  # fmt: skip
     ax.set_title("commanded and measured pose in the X-Y plane", fontsize=10)
-    _error_plane(err, final, outside)
+    zoom.set_title(f"the points, zoomed (dashed box at left): {zx[1] - zx[0]:.0f} mm wide",
+                   fontsize=10)  # fmt: skip
+    _error_plane(err, final, outside, norm)
+    bar = fig.colorbar(mappable, ax=[zoom, err], fraction=0.03, pad=0.02, shrink=0.8)
+    bar.set_label("position error [mm]: dark is close to the commanded point, bright is far")
     fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
     fig.savefig(out_png, bbox_inches="tight")
     return out_png
 
 
-def _error_plane(ax: Axes, final: pd.DataFrame, outside: np.ndarray) -> None:
+def _error_plane(ax: Axes, final: pd.DataFrame, outside: np.ndarray, norm: Normalize) -> None:
     ex, ey = final["error_x_mm"].to_numpy(float), final["error_y_mm"].to_numpy(float)
     tol_pos, _ = _tolerances(final)
     for tol in sorted({float(t) for t in tol_pos if np.isfinite(t)}):
         ax.add_patch(Circle((0, 0), tol, fill=False, color=_BAND, linewidth=1.2,
                             label=f"position tolerance {tol:g} mm"))  # fmt: skip
-    ax.scatter(ex[~outside], ey[~outside], s=14, color="#1f77b4", label="accepted point")
+    colours = ERROR_CMAP(norm(final["error_position_mm"].to_numpy(float)))
+    ax.scatter(ex, ey, s=16, c=colours, edgecolor="none", label="accepted point")
     if outside.any():
-        ax.scatter(ex[outside], ey[outside], s=30, color=_BAD, label="outside tolerance")
+        ax.scatter(ex[outside], ey[outside], s=60, facecolor="none", edgecolor=_BAD,
+                   linewidth=1.4, label="outside tolerance")  # fmt: skip
     reach = max(float(np.nanmax(np.abs(np.r_[ex, ey, tol_pos]), initial=0.0)), 1e-6) * 1.15
     ax.set_xlim(-reach, reach)
     ax.set_ylim(-reach, reach)
@@ -182,32 +268,38 @@ def _error_plane(ax: Axes, final: pd.DataFrame, outside: np.ndarray) -> None:
     ax.grid(True, color="0.9", linewidth=0.5)
 
 
+def _signed(value: float) -> str:
+    """+0.0043, never -0.0000."""
+    return f"{round(float(value), 4) + 0.0:+.4f}"
+
+
 def plot_traces(samples: pd.DataFrame, row: pd.Series, out_png: Path, title: str) -> Path:
     """The potentiometer traces of one attempt (move, then settle) against its commanded
-    mover targets; below, the settle phase as the deviation from the target."""
+    mover targets; below, the settle phase on its own time axis, as the deviation from the
+    target (a 1 s settle after a 49 s move is otherwise a sliver)."""
     same = [samples[k] == row[k] for k in ("session", "run", "index", "attempt")]
     mine = samples[same[0] & same[1] & same[2] & same[3]]
     fig = Figure(figsize=(12, 8), dpi=100)  # savefig renders with Agg: no pyplot
-    top, low = fig.subplots(2, 1, sharex=True)
+    top, low = fig.subplots(2, 1)
     if len(mine) == 0:
         top.text(0.5, 0.5, "no samples of this attempt in the log", ha="center",
                  transform=top.transAxes)  # fmt: skip
     t = mine["t_s"].to_numpy(float) - (mine["t_s"].iloc[0] if len(mine) else 0.0)
     settle = (mine["phase"] == "settle").to_numpy()
-    for ax in (top, low):
-        if settle.any():
-            ax.axvspan(t[settle][0], t[settle][-1], color="0.92", zorder=0)
+    t_settle = t[settle] - (t[settle][0] if settle.any() else 0.0)
+    if settle.any():
+        top.axvspan(t[settle][0], t[settle][-1], color="0.92", zorder=0)
     for axis, colour in _AXIS_COLOURS.items():
         values = mine[f"{axis}_mm"].to_numpy(float)
         target = float(row[f"commanded_{axis}_mm"])
         top.plot(t, values, color=colour, linewidth=1.2, label=f"{axis} potentiometer")
         top.axhline(target, color=colour, linewidth=0.8, linestyle="--")
-        low.plot(t[settle], values[settle] - target, color=colour, marker=".", markersize=4,
-                 linewidth=0.8, label=f"{axis}: measured {row[f'measured_{axis}_mm'] - target:+.4f}"
-                 " mm")  # fmt: skip
+        measured = _signed(row[f"measured_{axis}_mm"] - target)
+        low.plot(t_settle, values[settle] - target, color=colour, marker=".", markersize=4,
+                 linewidth=0.8, label=f"{axis}: measured {measured} mm")  # fmt: skip
     handles = top.get_legend_handles_labels()[0] + [
         Line2D([], [], color="0.3", linestyle="--", label="commanded target (dashed)"),
-        Patch(color="0.92", label="settle phase (grey)"),
+        Patch(color="0.92", label="settle phase (grey; drawn below on its own time axis)"),
     ]
     top.legend(handles=handles, loc="best", fontsize=8, ncol=2)
     top.set_ylabel("mover position [mm]")
@@ -215,11 +307,9 @@ def plot_traces(samples: pd.DataFrame, row: pd.Series, out_png: Path, title: str
     low.set_ylabel("settle: potentiometer - target [mm]")
     planned_s = float(row["move_s"]) + float(row["settle_s"])
     fast = len(t) > 1 and t[-1] < 0.5 * planned_s  # a simulator run faster than real time
-    low.set_xlabel(
-        "time since the first sample of the attempt [s] (host clock"
-        + ("; this log ran faster than real time: a simulator" if fast else "")
-        + ")"
-    )
+    clock = "host clock" + ("; this log ran faster than real time: a simulator" if fast else "")
+    top.set_xlabel(f"time since the first sample of the attempt [s] ({clock})")
+    low.set_xlabel(f"time since the settle phase began [s] ({clock})")
     low.legend(loc="best", fontsize=8, title="measured = median of the second half",
                title_fontsize=7)  # fmt: skip
     for ax in (top, low):
