@@ -248,3 +248,38 @@ def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_not
         )
     assert per_point_ms < 1.0, f"the live view cost {per_point_ms:.3f} ms per point"
     assert logged.decode("/cts/point")[-1]["decision"] == "accepted"
+
+
+def test_the_foxglove_layout_shows_only_what_the_log_has():
+    """docs/foxglove-layout.json: the 3D scene, a plot per mover, the error per point, the
+    log panel; every topic and field it names is a channel of the log and its schema's."""
+    from campaign.log.channels import ALL_CHANNELS
+
+    layout = json.loads((REPO / "docs" / "foxglove-layout.json").read_text())
+    panels = layout["configById"]
+    kinds = sorted(name.split("!")[0] for name in panels)
+    assert kinds == ["3D", "Plot", "Plot", "Plot", "Plot", "RosOut"]
+    schemas = {c.topic: c.schema for c in ALL_CHANNELS}
+
+    def has(schema, path):
+        for key in path:
+            options = schema.get("anyOf", [schema])
+            schema = next(
+                (o["properties"][key] for o in options if key in o.get("properties", {})), None
+            )
+            if schema is None:
+                return False
+        return True
+
+    for name, config in panels.items():
+        for series in config.get("paths", []):
+            topic, *fields = series["value"].split(".")
+            assert topic in schemas and has(schemas[topic], fields), (name, series["value"])
+        for topic in config.get("topics", {}):
+            assert topic in schemas, (name, topic)
+    assert panels["RosOut!log"]["topicToRender"] == "/foxglove/log"
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    assert sorted(leaves(layout["layout"])) == sorted(panels)
