@@ -185,14 +185,15 @@ def _cube(x0: float, x1: float, y0: float, y1: float, depth_mm: float) -> dict[s
 
 def _line(
     points_mm: Sequence[tuple[float, float]], thickness_mm: float,
-    rgba: tuple[float, float, float, float], kind: int = 0,
+    rgba: tuple[float, float, float, float], kind: int = 0, pixels: float | None = None,
 ) -> dict[str, Any]:  # fmt: skip
-    """A foxglove.LinePrimitive in the model plane (kind 0 strip, 1 loop)."""
+    """A foxglove.LinePrimitive in the model plane (kind 0 strip, 1 loop), `thickness_mm`
+    thick, or `pixels` wide on the screen whatever the zoom."""
     return {
         "type": kind,
         "pose": _ORIGIN,
-        "thickness": thickness_mm * _MM,
-        "scale_invariant": False,
+        "thickness": thickness_mm * _MM if pixels is None else pixels,
+        "scale_invariant": pixels is not None,
         "points": [_vec(x * _MM, y * _MM, 0.0) for x, y in points_mm],
         "color": _colour(rgba),
         "colors": [],
@@ -283,7 +284,8 @@ def scene_update(scene: Scene, theta_deg: float, time_ns: int) -> dict[str, Any]
                triangles=[extruded(store, _depth_mm(store), STORE_COLOUR)]),
         entity("sting", STORE_FRAME, time_ns, frame_locked=True, lines=[tip_line, sting_line]),
         entity("store commanded", COMMANDED_FRAME, time_ns, frame_locked=True,
-               lines=[_line([tuple(p) for p in store], 1.0, COMMANDED_COLOUR, kind=1)]),
+               lines=[_line([tuple(p) for p in store], 1.0, COMMANDED_COLOUR, kind=1,
+                            pixels=2.0)]),
     ]  # fmt: skip
     return {"deletions": [], "entities": [*fixed, *moving]}
 

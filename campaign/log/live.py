@@ -38,7 +38,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import IO, Any, BinaryIO
 
 from campaign.log.channels import FRAME, MARKERS, SCENE, Channel
 
@@ -104,9 +104,10 @@ class LiveView:
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
             env={**os.environ, "PYTHONPATH": path},
+            start_new_session=True,  # the operator's Ctrl-C is the runner's, not the server's
         )
         assert self._proc.stdin is not None and self._proc.stdout is not None
-        self._pipe: BinaryIO = self._proc.stdin
+        self._pipe: IO[bytes] = self._proc.stdin
         self.port = self._started(self._proc.stdout)
         self._fd = fd = self._pipe.fileno()
         with contextlib.suppress(AttributeError, OSError):  # a larger pipe where it can be had
@@ -120,7 +121,7 @@ class LiveView:
         self.dropped = 0  # messages dropped because the server was behind
         self.send_s = 0.0  # the runner's time in send(), on its thread's CPU clock
 
-    def _started(self, out: BinaryIO) -> int:
+    def _started(self, out: IO[bytes]) -> int:
         ready, _, _ = select.select([out], [], [], START_TIMEOUT_S)
         line = out.readline().decode(errors="replace").strip() if ready else ""
         word, _, rest = line.partition(" ")
@@ -230,7 +231,7 @@ def serve(host: str, port: int, stream: BinaryIO, out: Any) -> int:
 
         resend: collections.deque[str] = collections.deque()
 
-        class Listener(foxglove.websocket.ServerListener):  # type: ignore[misc]
+        class Listener(foxglove.websocket.ServerListener):
             def on_subscribe(self, client: Any, channel: Any) -> None:
                 if channel.topic in (*_LAST, *_ALL):
                     resend.append(channel.topic)
