@@ -25,7 +25,10 @@ from drivers.uri import DriverSpec, open_driver, parse_driver_spec
 from schemas.rig import load_rig
 
 RIG = load_rig("ttp")
-QUIET = SimParams(initial_mm=(10.0, 5.0, -5.0), adc=AdcParams(noise_counts_rms=0.0))
+# The exact model: no noise, and none of the simulated repeatability (docs/drivers.md).
+QUIET = SimParams(initial_mm=(10.0, 5.0, -5.0), adc=AdcParams(noise_counts_rms=0.0),
+                  positioning_scatter_mm=0.0, backlash_variation_mm=0.0, pot_inl_fraction=0.0,
+                  pot_drift_counts_per_h=0.0)  # fmt: skip
 
 
 def referenced_model(params=QUIET):

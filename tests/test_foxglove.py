@@ -180,8 +180,12 @@ def test_the_scene_holds_walls_parent_store_sting_and_the_commanded_outline():
 def test_ear_clipping_covers_a_concave_polygon_exactly():
     v = np.array([(0, 0), (4, 0), (4, 4), (2, 1), (0, 4)], dtype=float)  # a notch at the top
     triangles = triangulate(v)
-    area = sum(abs(np.cross(v[b] - v[a], v[c] - v[a])) / 2 for a, b, c in triangles)
-    assert len(triangles) == 3 and area == pytest.approx(16 - 6)
+    def area(a, b, c):
+        (ux, uy), (wx, wy) = v[b] - v[a], v[c] - v[a]
+        return abs(ux * wy - uy * wx) / 2
+
+    total = sum(area(*tri) for tri in triangles)
+    assert len(triangles) == 3 and total == pytest.approx(16 - 6)
     assert sorted(triangulate(v[::-1])) != []  # clockwise works too
 
 
@@ -225,13 +229,13 @@ def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_not
     received = report["received"]
     assert report["capabilities"] == []  # read-only: no publishing, services or parameters
     assert received.get("/cts/point") == POINTS
-    assert received.get("/cts/pose", 0) > 100 and received.get("/cts/scene", 0) >= 1
+    assert received.get("/cts/pose", 0) > 10 and received.get("/cts/scene", 0) >= 1
     assert received.get("/cts/markers") == POINTS
     assert report["pose"]["child_frame_id"] == "store"
     messages = sum(len(m) for m in logged.messages.values())
-    samples = len(logged.messages["/cts/samples"])
-    # Every message but the samples beyond 10 Hz (the log has 50 Hz), none dropped.
-    assert messages - samples < view.sent < messages - 0.7 * samples and view.dropped == 0
+    thinned = len(logged.messages["/cts/samples"]) + len(logged.messages["/cts/pose"])
+    # Every message but the samples and poses beyond 10 Hz of the host's clock, none dropped.
+    assert messages - thinned < view.sent < messages - 0.5 * thinned and view.dropped == 0
     # What the runner paid, on its thread's CPU clock: every batch handed over (collecting
     # the messages is one list append each in the writer, timed apart here).
     batch: list = []

@@ -6,8 +6,8 @@ Rules (docs/log-format.md, "Live view"):
   `--live 0.0.0.0:8765` is what it says;
 - it is read-only: the server advertises no capability (no client publishing,
   no services, no parameters), so no client can send anything to the rig;
-- `/cts/samples` goes to the viewers at most 10 Hz (the log has every one:
-  `campaign.log.writer`);
+- `/cts/samples` and `/cts/pose` go to the viewers at most 10 Hz of the
+  host's clock (the log has every one: `campaign.log.writer`);
 - no viewer can delay the campaign. The server runs in a process of its own
   (`python -m campaign.log.live`), so neither its sockets nor its locks nor
   its interpreter lock are the runner's, and there is no thread in the

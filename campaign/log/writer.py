@@ -17,7 +17,8 @@ Durability, the reason this is more than `mcap.writer.Writer`:
 
 Every message also goes to the live view when there is one (`cts run --live`,
 `campaign.log.live`): collected and handed over five times a second as one batch,
-without waiting, never able to delay the log; `/cts/samples` at most 10 Hz.
+without waiting, never able to delay the log; `/cts/samples` and `/cts/pose` at
+most 10 Hz of the host's clock.
 Each `/cts/point` decision also writes its marker on `/cts/markers`.
 """
 
@@ -41,6 +42,7 @@ from campaign.log.channels import (
     FOXGLOVE_LOG,
     MARKERS,
     POINT,
+    POSE_TRANSFORM,
     SAMPLE,
     Channel,
 )
@@ -49,7 +51,7 @@ from campaign.log.lock import lock_file
 
 PROFILE = "cts"
 LIVE_PERIOD_NS = 200_000_000  # the live view gets its messages five times a second
-LIVE_SAMPLE_PERIOD_NS = 100_000_000  # ... and /cts/samples at most 10 Hz (the log: all)
+LIVE_THINNED_PERIOD_NS = 100_000_000  # ... /cts/samples and /cts/pose at most 10 Hz
 _ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
 
 
@@ -87,7 +89,8 @@ class LogWriter:
         self.live = live
         # The live view's batch: (topic, JSON, log time ns), handed over every LIVE_PERIOD_NS.
         self._live: list[tuple[str, bytes, int]] | None = None if live is None else []
-        self._live_due_ns = self._live_sample_ns = 0
+        self._live_due_ns = 0
+        self._live_next_ns = {SAMPLE.topic: 0, POSE_TRANSFORM.topic: 0}
         self.flush_interval_s = flush_interval_s
         if path.exists() or path.is_symlink():
             raise FileExistsError(f"{path} exists")  # never overwrite an earlier log
@@ -147,10 +150,13 @@ class LogWriter:
             sequence=self._sequence,
         )
         if self._live is not None:
-            if channel.topic != SAMPLE.topic or t >= self._live_sample_ns:
+            # Samples and poses at most 10 Hz of the host's clock (a viewer needs no more;
+            # under a fast simulator the rig's clock gives far more), everything else all.
+            thinned = self._live_next_ns.get(channel.topic)
+            if thinned is None or t >= thinned:
                 self._live.append((channel.topic, data, t))
-                if channel.topic == SAMPLE.topic:  # a viewer's plot needs no 50 Hz
-                    self._live_sample_ns = t + LIVE_SAMPLE_PERIOD_NS
+                if thinned is not None:
+                    self._live_next_ns[channel.topic] = t + LIVE_THINNED_PERIOD_NS
             if t >= self._live_due_ns:
                 self._send_live(t)
         if time.monotonic() - self._last_flush >= self.flush_interval_s:
