@@ -98,6 +98,7 @@ class ConsoleDisplay:
         self._live: Live | None = None
         self._header = ""
         self._count = (0, 0)
+        self._shown_motion: Motion | None = None
 
     def message(self, text: str) -> None:
         self._stop_live()
@@ -123,7 +124,11 @@ class ConsoleDisplay:
         if self._live is None:  # every motion gets the line, park legs too; gone after
             self._live = Live(Text(""), console=self.console, refresh_per_second=10, transient=True)
             self._live.start()
-        self._live.update(Text(progress_line(self.rig, motion, pot_mm, elapsed_s)))
+        # Drawn at once when a motion begins: a short leg (a point leg under a fast
+        # simulator) may end before the 10 Hz refresh comes round.
+        first = motion is not self._shown_motion
+        self._shown_motion = motion
+        self._live.update(Text(progress_line(self.rig, motion, pot_mm, elapsed_s)), refresh=first)
 
     def point_measured(self, result: PointResult) -> None:
         self._stop_live()
