@@ -64,6 +64,15 @@ def run(
         ),
     ] = False,
     sim_truth: SimTruthOption = None,
+    live: Annotated[
+        str | None,
+        typer.Option(
+            "--live",
+            metavar="[HOST:]PORT",
+            help="Serve the log's channels to Foxglove while the campaign runs (read-only; "
+            "127.0.0.1 unless a host is given).",
+        ),
+    ] = None,
 ) -> None:
     """Walk the CTS through a run matrix, point by point, operator in control."""
     import getpass
@@ -99,6 +108,7 @@ def run(
             sim_firmware,
             yes_on_real_hardware,
             sim_truth=sim_truth,
+            live=live,
         )
     )
 

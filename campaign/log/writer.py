@@ -18,6 +18,12 @@ Durability, the reason this is more than `mcap.writer.Writer`:
   `campaign.interrupts.shielded`), and a write the disk refuses (full, over a
   size limit) is cut off at the last complete write and ends the log
   (`LogFailed`): nothing is ever appended after a torn record.
+
+Every message also goes to the live view when there is one (`cts run --live`,
+`campaign.log.live`): collected and handed over five times a second as one batch,
+without waiting, never able to delay the log; `/cts/samples` and `/cts/pose` at
+most 10 Hz of the host's clock.
+Each `/cts/point` decision also writes its marker on `/cts/markers`.
 """
 
 from __future__ import annotations
@@ -31,16 +37,29 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any, BinaryIO, ParamSpec, TypeVar, cast
+from typing import IO, Any, BinaryIO, ParamSpec, Protocol, TypeVar, cast
 
 from mcap.writer import CompressionType, Writer
 
 from campaign import __version__
 from campaign.interrupts import shielded
-from campaign.log.channels import ALL_CHANNELS, EVENT, FOXGLOVE_LEVEL, FOXGLOVE_LOG, Channel
+from campaign.log.channels import (
+    ALL_CHANNELS,
+    EVENT,
+    FOXGLOVE_LEVEL,
+    FOXGLOVE_LOG,
+    MARKERS,
+    POINT,
+    POSE_TRANSFORM,
+    SAMPLE,
+    Channel,
+)
+from campaign.log.foxglove_scene import point_marker
 from campaign.log.lock import lock_file
 
 PROFILE = "cts"
+LIVE_PERIOD_NS = 200_000_000  # the live view gets its messages five times a second
+LIVE_THINNED_PERIOD_NS = 100_000_000  # ... /cts/samples and /cts/pose at most 10 Hz
 _ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
 
 
@@ -121,13 +140,30 @@ def _whole(method: Callable[_P, _R]) -> Callable[_P, _R]:
     return guarded
 
 
+class LiveSink(Protocol):
+    """Where a live view takes the log's messages (campaign.log.live.LiveView): `send`
+    must return at once, whatever the viewers do."""
+
+    def register(self, channel: Channel) -> None: ...
+    def send(self, messages: list[tuple[str, bytes, int]]) -> None: ...
+
+
 class LogWriter:
     """Writes one campaign log. Use as a context manager: the log is finished on every exit."""
 
     def __init__(
-        self, path: Path, flush_interval_s: float = 1.0, extra_channels: tuple[Channel, ...] = ()
+        self,
+        path: Path,
+        flush_interval_s: float = 1.0,
+        extra_channels: tuple[Channel, ...] = (),
+        live: LiveSink | None = None,
     ) -> None:
         self.path = path
+        self.live = live
+        # The live view's batch: (topic, JSON, log time ns), handed over every LIVE_PERIOD_NS.
+        self._live: list[tuple[str, bytes, int]] | None = None if live is None else []
+        self._live_due_ns = 0
+        self._live_next_ns = {SAMPLE.topic: 0, POSE_TRANSFORM.topic: 0}
         self.flush_interval_s = flush_interval_s
         if path.exists() or path.is_symlink():
             raise FileExistsError(f"{path} exists")  # never overwrite an earlier log
@@ -184,6 +220,8 @@ class LogWriter:
         self._channel_ids[channel.topic] = self._writer.register_channel(
             topic=channel.topic, message_encoding="json", schema_id=schema_id
         )
+        if self.live is not None:
+            self.live.register(channel)
 
     @_whole
     def metadata(self, name: str, values: dict[str, str]) -> None:
@@ -203,20 +241,40 @@ class LogWriter:
         """Buffer one message (a dict, or JSON already encoded); on disk within flush_interval_s."""
         t = now_ns() if log_time_ns is None else log_time_ns
         self._sequence += 1
+        data = payload if isinstance(payload, bytes) else _ENCODE(payload).encode()
         self._writer.add_message(
             channel_id=self._channel_ids[channel.topic],
             log_time=t,
-            data=payload if isinstance(payload, bytes) else _ENCODE(payload).encode(),
+            data=data,
             publish_time=t,
             sequence=self._sequence,
         )
+        if self._live is not None:
+            # Samples and poses at most 10 Hz of the host's clock (a viewer needs no more;
+            # under a fast simulator the rig's clock gives far more), everything else all.
+            thinned = self._live_next_ns.get(channel.topic)
+            if thinned is None or t >= thinned:
+                self._live.append((channel.topic, data, t))
+                if thinned is not None:
+                    self._live_next_ns[channel.topic] = t + LIVE_THINNED_PERIOD_NS
+            if t >= self._live_due_ns:
+                self._send_live(t)
         if time.monotonic() - self._last_flush >= self.flush_interval_s:
             self.flush()
+
+    def _send_live(self, t: int) -> None:
+        if self.live is not None and self._live is not None:
+            batch, self._live = self._live, []
+            self._live_due_ns = t + LIVE_PERIOD_NS
+            self.live.send(batch)
 
     @_whole
     def write_durable(self, channel: Channel, payload: dict[str, Any]) -> None:
         """Write one message and return only once it is on disk (flushed and fsynced)."""
-        self.write(channel, payload)
+        t = now_ns()
+        self.write(channel, payload, t)
+        if channel.topic == POINT.topic:
+            self.write(MARKERS, point_marker(payload, t), t)
         self.flush(durable=True)
 
     @_whole
@@ -240,7 +298,10 @@ class LogWriter:
 
     @_whole
     def flush(self, durable: bool = False) -> None:
-        """Write the chunk in progress; with durable, also fsync."""
+        """Write the chunk in progress; with durable, also fsync. The live view gets what
+        it has not had yet (the runner flushes before it waits)."""
+        if self._live:
+            self._send_live(now_ns())
         self._writer.flush()
         self._good_size = self._file.size
         if durable:

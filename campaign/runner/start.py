@@ -11,6 +11,7 @@ import time
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from campaign import __version__, output
 from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
@@ -45,6 +46,9 @@ from campaign.runner.unattended import refuse_unattended_hardware
 from drivers.errors import DriverError, InvalidDriverSpec
 from drivers.status import TimeBase
 from drivers.uri import open_driver
+
+if TYPE_CHECKING:
+    from campaign.log.live import LiveView
 
 DEMO_MATRIX = Path(__file__).resolve().parent.parent / "demo" / "quick-demo.yaml"
 
@@ -168,6 +172,7 @@ class RunRequest:
     sim_firmware: bool = False  # start the CAN firmware simulator for can:virtual:CHANNEL
     yes_on_real_hardware: bool = False  # --yes may drive a serial or CAN rig (never resets it)
     sim_truth: Path | None = None  # the simulator's truth (YAML), drivers/sim/truth.py
+    live: str | None = None  # [HOST:]PORT: serve the log's channels to Foxglove while it runs
 
 
 def run_campaign(request: RunRequest) -> Outcome:
@@ -211,12 +216,31 @@ def _run_campaign(request: RunRequest) -> Outcome:
                 raise InvalidInput(f"{exc}; nothing moved") from None
         if request.sim_firmware:
             stack.enter_context(in_process_can_firmware(driver_spec, inputs.rig))
-        return _session(request, inputs, plan, prior, done, path, csvs)
+        live = None if request.live is None else stack.enter_context(_live_view(request.live))
+        return _session(request, inputs, plan, prior, done, path, csvs, live)
+
+
+def _live_view(address: str) -> LiveView:
+    """The live view's server, started before anything moves (docs/log-format.md)."""
+    from campaign.log.live import LiveAddressError, LiveView, is_loopback, parse_address
+
+    try:
+        host, port = parse_address(address)
+        view = LiveView(host, port)
+    except LiveAddressError as exc:
+        raise InvalidInput(str(exc)) from None
+    except Exception as exc:  # the SDK's own error: the port is taken, the host is not ours
+        raise InvalidInput(
+            f"cannot serve the live view on {address}: {exc}; nothing moved"
+        ) from None
+    reach = "this computer only" if is_loopback(host) else "THE NETWORK"
+    output.message(f"cts: live view (read-only) on {view.url}, open to {reach}")
+    return view
 
 
 def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | None,
              done: set[tuple[str, int]], path: Path,
-             csvs: dict[str, bytes]) -> Outcome:  # fmt: skip
+             csvs: dict[str, bytes], live: LiveView | None = None) -> Outcome:  # fmt: skip
     matrix, operator, driver_spec = request.matrix, request.operator, request.driver
     try:
         driver = open_driver(driver_spec, inputs.rig, request.sim_truth)
@@ -231,7 +255,7 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
     try:
         MACHINE.enter(State.RUNNING)  # from the log's first byte, no signal cuts a write
         try:
-            log = LogWriter(path)
+            log = LogWriter(path, live=live)
         except PartialLogExists as exc:
             raise InvalidInput(str(exc)) from None
         except FileExistsError:
