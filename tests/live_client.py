@@ -17,6 +17,8 @@ import time
 
 from websockets.sync.client import connect
 
+from campaign.log.channels import ALL_CHANNELS
+
 PROTOCOL = "foxglove.sdk.v1"
 
 
@@ -52,7 +54,7 @@ def main(port: int) -> None:
     with ws:
         info = json.loads(ws.recv(timeout=5))
         channels: dict[int, str] = {}
-        while len(channels) < 11:
+        while len(channels) < len(ALL_CHANNELS):  # every channel the log has
             message = json.loads(ws.recv(timeout=5))
             if message["op"] == "advertise":
                 channels |= {c["id"]: c["topic"] for c in message["channels"]}

@@ -58,7 +58,7 @@ def live_run(tmp_path_factory):
     client = subprocess.Popen([sys.executable, str(Path(__file__).with_name("live_client.py")),
                                str(port)], stdout=subprocess.PIPE, text=True)  # fmt: skip
     request = RunRequest(write_matrix(folder), None, "sim:inf", folder / "run.mcap",
-                         AutoOperator(), yes=True, live=f"127.0.0.1:{port}")  # fmt: skip
+                         AutoOperator(simulator=True), yes=True, live=f"127.0.0.1:{port}")  # fmt: skip
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(live.LiveView, "__init__", keep)
         run_campaign(request)

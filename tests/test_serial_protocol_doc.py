@@ -64,7 +64,19 @@ def session_lines(text: str) -> list[str]:
 
 def test_the_example_session_is_what_the_firmware_answers():
     clock = VirtualClock()
-    device = sim_device(RIG, clock, SimParams(initial_mm=(10.0, 0.0, 0.0)), heartbeat_timeout_s=0.5)
+    device = sim_device(
+        RIG,
+        clock,
+        SimParams(
+            initial_mm=(10.0, 0.0, 0.0),
+            # The page was written from the simulator as an ideal rig: no repeatability scatter.
+            positioning_scatter_mm=0.0,
+            backlash_variation_mm=0.0,
+            pot_inl_fraction=0.0,
+            pot_drift_counts_per_h=0.0,
+        ),
+        heartbeat_timeout_s=0.5,
+    )
     device._wall_s = clock.now_s  # the watchdog on the session's own time
     fw = SerialFirmware(device, clock=clock.now_s)
     expected: list[str] = []

@@ -71,10 +71,10 @@ def test_analyze_recovers_the_injected_positioning_scatter(tmp_path, capsys):
     driver = HostDriver(sim_link(rig, math.inf, params), rig)
     log = tmp_path / "rep.mcap"
     real_open = cli_run.open_driver
-    cli_run.open_driver = lambda spec, rig: driver  # the sim with our parameters
+    cli_run.open_driver = lambda spec, rig, *_: driver  # the sim with our parameters
     try:
         options = RunOptions(sample_hz=10.0)  # fewer samples: a faster test, same statistics
-        cli_run.run_campaign(cli_run.RunRequest(matrix, None, "sim:inf", log, AutoOperator(),
+        cli_run.run_campaign(cli_run.RunRequest(matrix, None, "sim:inf", log, AutoOperator(simulator=True),
                                                 yes=True, options=options))  # fmt: skip
     finally:
         cli_run.open_driver = real_open
