@@ -229,8 +229,10 @@ def test_a_second_signal_at_every_phase_after_a_first_ctrl_c(
         if n0 < n < finished_at(once):
             later.setdefault(phase, n)
     assert {"stop", "prompt:recover", "/cts/command", "/cts/event"} <= set(later)
-    # The answer (retry) counts once it is logged: until then a second signal aborts.
-    before_the_answer = once.index("/cts/point", once.index("prompt:recover")) + 1
+    # The answer (retry) counts once it is logged, whole: its /cts/point and the marker that
+    # goes with it (one durable write). Until then a second signal aborts.
+    point_at = once.index("/cts/point", once.index("prompt:recover")) + 1
+    before_the_answer = point_at + (once[point_at] == "/cts/markers")
     for phase, n in later.items():
         folder = tmp_path / str(n)
         folder.mkdir()
@@ -239,7 +241,7 @@ def test_a_second_signal_at_every_phase_after_a_first_ctrl_c(
             assert outcome.aborted, phase
             assert outcome.reason == (SECOND if second == INT else SIGTERM), phase
             # The retry being logged is logged whole; it is never carried out.
-            assert (outcome.repeated, outcome.accepted) == (int(n == before_the_answer), 0), phase
+            assert (outcome.repeated, outcome.accepted) == (int(n >= point_at), 0), phase
         elif second == TERM:
             assert outcome.aborted and outcome.reason == SIGTERM, phase
         else:  # after the answer (retry): a first Ctrl-C again, retried or at a question
