@@ -45,8 +45,10 @@ from typing import Any
 
 # A Python signal handler runs in the main thread between two bytecodes: while it changes
 # the state nothing else runs, so the machine needs no lock.
-_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_NAMES = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
+# SIGHUP (the terminal closed, the ssh session dropped) is taken as SIGTERM: abort.
+_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+_NAMES = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM",
+          signal.SIGHUP: "SIGHUP (the terminal closed)"}  # fmt: skip
 
 
 class State(StrEnum):

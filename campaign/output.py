@@ -7,6 +7,7 @@ one-line error never need it.
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import sys
@@ -28,9 +29,16 @@ def __getattr__(name: str) -> Any:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     from rich.console import Console
 
+    class _Console(Console):
+        def on_broken_pipe(self) -> None:
+            # rich would exit the process (SystemExit) wherever it is: a campaign must
+            # instead stop the movers and log why, so the caller gets an OSError.
+            self.quiet = True
+            raise BrokenPipeError(errno.EPIPE, "stdout was closed")
+
     consoles = globals()
-    consoles.setdefault("stdout", Console(highlight=False))
-    consoles.setdefault("stderr", Console(stderr=True, highlight=False, soft_wrap=True))
+    consoles.setdefault("stdout", _Console(highlight=False))
+    consoles.setdefault("stderr", _Console(stderr=True, highlight=False, soft_wrap=True))
     return consoles[name]
 
 

@@ -104,10 +104,40 @@ def test_skip_unsafe_logs_the_refused_point_as_skipped(tmp_path, capsys):
     points = read_log(log).decode("/cts/point")
     skipped = [p for p in points if p["decision"] == "skipped"]
     assert [(p["run"], p["index"]) for p in skipped] == [("R2", 2)]
-    assert skipped[0]["reason"].startswith("refused by the plan:") and skipped[0]["measured"] is None
+    assert (
+        skipped[0]["reason"].startswith("refused by the plan:") and skipped[0]["measured"] is None
+    )
     # It was never moved to.
     moves = [(c["run"], c["index"]) for c in read_log(log).decode("/cts/command")]
     assert ("R2", 2) not in moves
+
+
+def test_resume_with_redo_skipped_runs_the_skipped_points_again(tmp_path, capsys):
+    text = MATRIX.replace(
+        "{x_mm: 60, y_mm: -40, alpha_deg: 2}", "{x_mm: 60, y_mm: 30, alpha_deg: 2}"
+    )
+    matrix = write_matrix(tmp_path, text)
+    first, second, third = (tmp_path / f"{k}.mcap" for k in ("first", "second", "third"))
+    run = ("run", str(matrix), "--driver", "sim:inf", "--yes", "--skip-unsafe")
+    assert run_cli(capsys, *run, "--log", str(first))[0] == 0
+    # Plain resume: the skipped point is done, nothing is left.
+    code, out, _ = run_cli(capsys, *run, "--resume", str(first), "--log", str(second))
+    assert code == 0 and [d["decision"] for d in read_log(second).decode("/cts/point")] == []
+    # --redo-skipped: it is to do again (still refused by the plan, so skipped again).
+    code, out, err = run_cli(capsys, *run, "--resume", str(first), "--redo-skipped",
+                             "--log", str(third))  # fmt: skip
+    assert code == 0, err
+    again = read_log(third).decode("/cts/point")
+    assert [(d["run"], d["index"], d["decision"], d["attempt"]) for d in again] == [
+        ("R2", 2, "skipped", 2)
+    ]
+    assert "0 accepted (0 out of tolerance), 1 skipped" in out
+
+
+def test_redo_skipped_needs_a_resume(tmp_path, capsys):
+    code, _, err = run_cli(capsys, "run", str(write_matrix(tmp_path)), "--driver", "sim:inf",
+                           "--yes", "--redo-skipped", "--log", str(tmp_path / "x.mcap"))  # fmt: skip
+    assert code == 2 and "--redo-skipped continues a campaign: give --resume LOG" in err
 
 
 def test_never_overwrites_a_log(tmp_path, capsys):

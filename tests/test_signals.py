@@ -320,3 +320,40 @@ def test_a_ctrl_c_in_any_other_command_is_one_line_and_exit_1(monkeypatch, capsy
         main(["schema"])
     assert info.value.code == 1
     assert capsys.readouterr().err == "cts: interrupted\n"
+
+
+def test_a_closed_terminal_sighup_during_a_move_stops_and_logs_why(tmp_path, monkeypatch):
+    """SIGHUP (the terminal closed, ssh dropped): taken as SIGTERM, the cause in the log."""
+    outcome, injector = session(tmp_path, monkeypatch, {})
+    n = injector.first("/cts/samples:move")
+    folder = tmp_path / "hup"
+    folder.mkdir()
+    outcome, injector = session(folder, monkeypatch, {n: [signal.SIGHUP]})
+    assert outcome.aborted and outcome.reason == "SIGHUP (the terminal closed): aborted"
+    assert our_decisions(folder / "log.mcap") == [("R1", 1, "aborted")]
+    raw = read_log(folder / "log.mcap")
+    assert raw.ending.startswith("aborted: SIGHUP (the terminal closed): aborted")
+
+
+def test_stdout_closed_under_a_run_stops_the_movers_and_logs_it(tmp_path):
+    """`cts run ... | head -1`: the pipe closes after the first line; the campaign must not
+    end silently (rich would exit the process), nor go on unseen."""
+    import subprocess
+    import sys
+
+    matrix = write_matrix(tmp_path)
+    log = tmp_path / "run.mcap"
+    run = subprocess.Popen(
+        [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf", "--yes",
+         "--log", str(log)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path,
+    )  # fmt: skip
+    assert run.stdout is not None
+    run.stdout.readline()
+    run.stdout.close()  # what `head -1` does
+    _, err = run.communicate(timeout=60)
+    assert run.returncode == 1 and b"Traceback" not in err
+    raw = read_log(log)
+    assert raw.complete and raw.ending.startswith("aborted: the terminal or stdout was lost")
+    kinds = [e["kind"] for e in raw.decode("/cts/event")]
+    assert kinds[-1] == "aborted"

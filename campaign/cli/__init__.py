@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 
 from campaign import output
@@ -34,4 +35,10 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(EXIT_FAILED)
     except KeyboardInterrupt:
         output.message("cts: interrupted")
+        sys.exit(EXIT_FAILED)
+    except BrokenPipeError:
+        # stdout was closed (piped into `head`): what is left goes nowhere, quietly, and
+        # the run (if any) has already stopped the movers and logged why.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        output.message("cts: stdout was closed (broken pipe)")
         sys.exit(EXIT_FAILED)

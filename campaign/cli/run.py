@@ -40,6 +40,10 @@ def run(
     resume: Annotated[
         Path | None, typer.Option("--resume", help="Continue the campaign of this earlier log.")
     ] = None,
+    redo_skipped: Annotated[
+        bool,
+        typer.Option("--redo-skipped", help="With --resume: run the points skipped before again."),
+    ] = False,
     skip_unsafe: Annotated[
         bool,
         typer.Option(
@@ -109,6 +113,7 @@ def run(
             yes_on_real_hardware,
             sim_truth=sim_truth,
             live=live,
+            redo_skipped=redo_skipped,
         )
     )
 

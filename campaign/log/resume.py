@@ -37,6 +37,7 @@ class Prior:
     rig_text: str = ""
     csv_texts: dict[str, str] = field(default_factory=dict)  # by path relative to the matrix
     done: set[tuple[str, int]] = field(default_factory=set)
+    accepted: set[tuple[str, int]] = field(default_factory=set)  # done, less the skipped
     attempts: dict[tuple[str, int], int] = field(default_factory=dict)
     decisions: int = 0
     # Per point: the acquisitions started in any log, and whether the last one was left
@@ -99,6 +100,8 @@ def read_prior(path: Path) -> Prior:
             prior.attempts[key] = max(prior.attempts.get(key, 0), int(d["attempt"]))
             if d["decision"] in FINAL_DECISIONS:
                 prior.done.add(key)
+            if d["decision"] == "accepted":
+                prior.accepted.add(key)
     prior.acquired = _acquired(chain, prior.attempts)
     return prior
 

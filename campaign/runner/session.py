@@ -184,6 +184,9 @@ class Session:
         except (KeyboardInterrupt, AbortSignal):
             self._stop_motion()
             self._abort(MACHINE.abort_reason("Ctrl-C: aborted by the operator"))
+        except OSError as exc:  # the terminal or stdout is gone (EPIPE, EIO): nobody sees it
+            self._stop_motion()
+            self._abort(f"the terminal or stdout was lost ({exc.strerror or exc}): aborted")
 
     def left_s(self) -> float:
         """Rig time still to come: every leg of the route from here, and every settle."""

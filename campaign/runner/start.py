@@ -173,6 +173,7 @@ class RunRequest:
     yes_on_real_hardware: bool = False  # --yes may drive a serial or CAN rig (never resets it)
     sim_truth: Path | None = None  # the simulator's truth (YAML), drivers/sim/truth.py
     live: str | None = None  # [HOST:]PORT: serve the log's channels to Foxglove while it runs
+    redo_skipped: bool = False  # with resume: the skipped points are to do again
 
 
 def run_campaign(request: RunRequest) -> Outcome:
@@ -206,7 +207,10 @@ def _run_campaign(request: RunRequest) -> Outcome:
         )
     csvs = _csv_bytes(inputs)  # read once: compared on resume, then attached
     prior = _prior(request.resume, inputs, csvs, operator, request.yes)
-    done = prior.done if prior else set()
+    if request.redo_skipped and prior is None:
+        raise InvalidInput("--redo-skipped continues a campaign: give --resume LOG")
+    # --redo-skipped: the points skipped before are to do again; only accepted ones are done.
+    done = (prior.accepted if request.redo_skipped else prior.done) if prior else set()
     path = request.log or default_log_path(inputs.matrix.campaign)
     with ExitStack() as stack:
         if prior is not None:
