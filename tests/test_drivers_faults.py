@@ -38,7 +38,8 @@ def assert_latched_and_silent(rigged, mark):
     before = len(rigged.sent)
     with pytest.raises(DriverFailed):
         rigged.driver.move_to(SHORT)
-    assert rigged.sent[before:] == []
+    # Nothing from the refused call: only the heartbeat thread may have spoken meanwhile.
+    assert [c for c in rigged.sent[before:] if c.op is not Op.HEARTBEAT] == []
     assert device_still(rigged.device)
 
 
