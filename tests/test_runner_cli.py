@@ -302,7 +302,8 @@ def test_kill_9_at_random_moments_then_resume_loses_nothing(tmp_path):
     matrix = write_matrix(tmp_path)
     rng = random.Random(11)
     cut_mid_campaign = 0
-    for n in range(8):
+    # Every k of 0-4 decisions before the kill once; CI (the soak) goes round again.
+    for n in range(8 if os.environ.get("CI") else 5):
         after_decisions, extra_s = n % 5, rng.uniform(0.0, 0.4)
         log = tmp_path / f"killed-{n}.mcap"
         proc = subprocess.Popen(
