@@ -1,6 +1,8 @@
 """Fault scenarios on every backend: each raises its typed error, leaves the movers
 stopped, and is followed by no further motion command on the wire."""
 
+import time
+
 import pytest
 from backends import BACKENDS, WIRED, device_still, start, wait_until
 
@@ -91,6 +93,9 @@ def test_lost_replies_to_a_move_raise_timeout_and_e_stop(request):
         # No heartbeat meanwhile: its reply would take one of the drops (the probes and
         # resends feed the device's 3 s watchdog).
         rigged.driver.heartbeat_enabled = False
+        with rigged.driver._io_lock:  # a heartbeat already on its way is answered first
+            pass
+        time.sleep(0.3)  # and one that had passed its check before the switch, too
         # The first try, and all three retries with the STATUS asked before each.
         rigged.device.link_faults.drop_replies = 7
         mark = len(rigged.sent)
