@@ -8,7 +8,6 @@ import math
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import jsonschema
@@ -180,6 +179,7 @@ def test_the_scene_holds_walls_parent_store_sting_and_the_commanded_outline():
 def test_ear_clipping_covers_a_concave_polygon_exactly():
     v = np.array([(0, 0), (4, 0), (4, 4), (2, 1), (0, 4)], dtype=float)  # a notch at the top
     triangles = triangulate(v)
+
     def area(a, b, c):
         (ux, uy), (wx, wy) = v[b] - v[a], v[c] - v[a]
         return abs(ux * wy - uy * wx) / 2
@@ -223,8 +223,7 @@ def test_a_bad_live_address_is_refused(text):
 def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_nothing(
     live_run, capsys
 ):
-    """What the runner pays for the live view is timed on its thread's CPU clock (the
-    machine's other load is not the live view's); there is no other thread in its process."""
+    """A real client gets the run; a stalled one blocks nothing (no batch dropped)."""
     logged, report, view = live_run
     received = report["received"]
     assert report["capabilities"] == []  # read-only: no publishing, services or parameters
@@ -236,21 +235,7 @@ def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_not
     thinned = len(logged.messages["/cts/samples"]) + len(logged.messages["/cts/pose"])
     # Every message but the samples and poses beyond 10 Hz of the host's clock, none dropped.
     assert messages - thinned < view.sent < messages - 0.5 * thinned and view.dropped == 0
-    # What the runner paid, on its thread's CPU clock: every batch handed over (collecting
-    # the messages is one list append each in the writer, timed apart here).
-    batch: list = []
-    item = ("/cts/samples", b"x" * 200, 0)
-    start = time.thread_time()
-    for _ in range(20000):
-        batch.append(item)
-    append_s = (time.thread_time() - start) / 20000
-    per_point_ms = (messages * append_s + view.send_s) / POINTS * 1e3
-    with capsys.disabled():
-        print(
-            f"\nlive view with a stalled client: {messages} messages ({messages // POINTS} a "
-            f"point), handed over in {view.send_s * 1e3:.2f} ms: {per_point_ms:.3f} ms a point"
-        )
-    assert per_point_ms < 1.0, f"the live view cost {per_point_ms:.3f} ms per point"
+    # What it costs the campaign is bench/live_view.py's figure, not a timed test.
     assert logged.decode("/cts/point")[-1]["decision"] == "accepted"
 
 
