@@ -23,7 +23,7 @@ file, as before. The truth reads from YAML (`load_truth`) for
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -138,15 +138,8 @@ def targets_example() -> SimTruth:
 
 # --- YAML ---------------------------------------------------------------------------------
 
-_GEOMETRY_ERRORS = (
-    "support_length_mm",
-    "p02_offset_x_mm",
-    "p02_offset_y_mm",
-    "sting_sx_mm",
-    "sting_sy_mm",
-    "sting_tip_mm",
-    "theta_offset_deg",
-)
+# Every geometry parameter can be off: the names are the geometry's own fields.
+_GEOMETRY_ERRORS = tuple(f.name for f in fields(CtsGeometry))
 _POT_KEYS = ("gain_error", "offset_counts", "inl_fraction", "noise_counts", "inl_periods")
 
 
