@@ -48,18 +48,26 @@ class Profile:
 
     def progress(self, t_s: Number) -> Number:
         """u(t): 0 before the move, 1 after it, continuous with continuous speed."""
+        if isinstance(t_s, (float, int)):  # one time (the simulator's path): no arrays
+            if self.duration_s == 0.0:
+                return 1.0
+            return min(max(self._piece(min(max(float(t_s), 0.0), self.duration_s)), 0.0), 1.0)
         t = np.clip(np.asarray(t_s, dtype=np.float64), 0.0, self.duration_s)
+        u = np.ones_like(t) if self.duration_s == 0.0 else np.clip(self._piece(t), 0.0, 1.0)
+        return float(u) if u.ndim == 0 else u
+
+    def _piece(self, t: Number) -> Number:
+        """The trapezoid's three pieces, ramp up, cruise and ramp down, at t within the move
+        (a float, or an array of times)."""
         ta, tc = self.t_accel_s, self.t_cruise_s
         a, v = self.u_accel, self.u_speed
         ramp_up = 0.5 * a * t * t
         cruise = 0.5 * a * ta * ta + v * (t - ta)
         t_left = self.duration_s - t
         ramp_down = 1.0 - 0.5 * a * t_left * t_left
-        u = np.where(t < ta, ramp_up, np.where(t <= ta + tc, cruise, ramp_down))
-        if self.duration_s == 0.0:
-            u = np.ones_like(t)
-        u = np.clip(u, 0.0, 1.0)
-        return float(u) if u.ndim == 0 else u
+        if isinstance(t, float):
+            return ramp_up if t < ta else cruise if t <= ta + tc else ramp_down
+        return np.where(t < ta, ramp_up, np.where(t <= ta + tc, cruise, ramp_down))
 
     def rate(self, t_s: Number) -> Number:
         """du/dt, the progress rate."""

@@ -16,10 +16,12 @@ _BUSY = (State.MOVING, State.STOPPING, State.REFERENCING)
 class Operation:
     """Returned by `Driver.move_to` and `Driver.home`; the device is already executing it.
 
-    `done()` polls the status once (cheap); `wait(timeout_s)` polls until the
-    operation ends and returns the final status, or raises the typed error of
-    whatever stopped it. A wait that runs out stops the movers (controlled
-    stop) before raising DriverTimeout: nothing keeps moving unwatched.
+    `done()` polls the status once (cheap); `observe(status)` judges a status the
+    caller read itself (a runner that samples anyway need not ask twice);
+    `wait(timeout_s)` polls until the operation ends and returns the final status,
+    or raises the typed error of whatever stopped it. A wait that runs out stops
+    the movers (controlled stop) before raising DriverTimeout: nothing keeps
+    moving unwatched.
     """
 
     def __init__(self, driver: HostDriver, kind: str, target: tuple[int, int, int] | None):
@@ -32,14 +34,14 @@ class Operation:
         """True once the operation has ended (raises its error if it ended badly)."""
         if self.final is not None:
             return True
-        return self._check(self.driver.status())
+        return self.observe(self.driver.status())
 
     def wait(self, timeout_s: float, poll_s: float | None = None) -> Status:
         """Block until the operation ends; `timeout_s` on the driver's clock (rig time)."""
         poll = poll_s if poll_s is not None else self.driver.poll_s
         deadline = self.driver.now_s() + timeout_s
         while self.final is None:
-            if self._check(self.driver.status()):
+            if self.observe(self.driver.status()):
                 break
             if self.driver.now_s() >= deadline:
                 self.driver.stop()
@@ -48,7 +50,11 @@ class Operation:
         assert self.final is not None
         return self.final
 
-    def _check(self, status: Status) -> bool:
+    def observe(self, status: Status) -> bool:
+        """Judge a status read after this operation began: True once it shows the end
+        (then `final`), raising the typed error if it ended badly; False while busy."""
+        if self.final is not None:
+            return True
         if status.state in _BUSY:
             return False
         self.driver.raise_for_fault(status)

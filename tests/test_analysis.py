@@ -70,13 +70,21 @@ def test_mover_errors_follow_the_injected_adc_gain(gain, gain_data):
     at T + (GAIN - 1) (T - m(park)), m(park) being the pot's reading at park."""
     rig = load_rig("ttp")
     final = gain_data.points[final_mask(gain_data.points)]
+    residuals = []
     for k, axis in enumerate(("dx", "dyf", "dym")):
         cal = list(rig.axes)[k].pot
         reading = (GAIN - 1) * cal.counts_at_zero / cal.counts_per_mm + GAIN * rig.park_mm[k]
         target = final[f"commanded_{axis}_mm"].to_numpy()
         expected = (GAIN - 1) * (target - reading)
-        # Noise (2 counts rms, median of the settle tail), whole steps (0.005 mm).
-        assert final[f"error_{axis}_mm"].to_numpy() == pytest.approx(expected, abs=0.012)
+        residuals.extend(final[f"error_{axis}_mm"].to_numpy() - expected)
+    # What is left is noise: the ADC's 2 counts rms (0.011 mm on X) through the median of
+    # the settle tail (about 6 samples), whole steps, the simulator's few-micrometre
+    # scatter and INL, about 0.007 mm rms together. Judged as a whole, not point by point:
+    # 27 values against a 2-sigma bound each would fail for some seeds.
+    rms = float(np.sqrt(np.mean(np.square(residuals))))
+    assert len(residuals) == 27
+    assert rms < 0.012  # 0.0035-0.006 for seeds 7-10; the gain model left out: 0.042
+    assert max(abs(r) for r in residuals) < 0.035  # five sigma
     assert summarize(gain_data).error("dx_mm").mean < -0.05  # a real bias, well above the noise
 
 

@@ -19,6 +19,7 @@ from campaign.log.channels import foxglove_schema
 from campaign.log.foxglove_scene import scene_update, sting_points_mm, triangulate
 from campaign.log.live import LiveAddressError, parse_address
 from campaign.log.reader import read_log
+from campaign.log.writer import LIVE_THINNED_PERIOD_NS
 from campaign.runner import AutoOperator, RunRequest, run_campaign
 from cts_core.clearance import store_vertices
 from cts_core.kinematics import inverse, nodes
@@ -228,7 +229,14 @@ def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_not
     received = report["received"]
     assert report["capabilities"] == []  # read-only: no publishing, services or parameters
     assert received.get("/cts/point") == POINTS
-    assert received.get("/cts/pose", 0) > 10 and received.get("/cts/scene", 0) >= 1
+    # The poses the writer's 10 Hz thinning lets through, replayed on the logged times
+    # (how many depends on how long the run took, not on a guess of it).
+    due, expected = 0, 0
+    for t, _ in logged.messages["/cts/pose"]:
+        if t >= due:
+            expected, due = expected + 1, t + LIVE_THINNED_PERIOD_NS
+    assert expected >= 2 and received.get("/cts/pose", 0) == expected
+    assert received.get("/cts/scene", 0) >= 1
     assert received.get("/cts/markers") == POINTS
     assert report["pose"]["child_frame_id"] == "store"
     messages = sum(len(m) for m in logged.messages.values())

@@ -64,6 +64,19 @@ def test_profile_vectorised_and_scalar_times_agree(batch, v, a):
         assert one == pytest.approx(t, rel=1e-12, abs=1e-12)
 
 
+@given(deltas, speeds, accels, st.lists(st.floats(-0.5, 1.5), min_size=1, max_size=20))
+def test_progress_of_one_time_is_the_arrays_progress(delta, v, a, fractions):
+    """The simulator's scalar path through the profile is the planner's array path."""
+    profile = sync_profile(np.array(delta), np.array(v), np.array(a))
+    times = [f * profile.duration_s for f in fractions]
+    along = profile.progress(np.array(times))
+    for t, u in zip(times, along, strict=True):
+        one = profile.progress(t)
+        assert isinstance(one, float)
+        assert one == pytest.approx(float(u), rel=0, abs=1e-15)
+        assert 0.0 <= one <= 1.0
+
+
 def driven_move_time(delta, v, a, steps=4000):
     """How long the movers take along the line when driven step by step, as hard as each
     mover's own limits allow: a numerical integration that knows no trapezoid formula.

@@ -135,9 +135,8 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
         return data
     if compression == "zstd":
         return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-    if compression == "lz4":
-        # Optional, only for logs written by other tools; lz4 ships no type information.
-        import lz4.frame
+    if compression == "lz4":  # what cts writes; zstd from older logs and other tools
+        import lz4.frame  # an mcap dependency; it ships no type information
 
         decompressed: bytes = lz4.frame.decompress(data)
         return decompressed

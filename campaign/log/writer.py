@@ -179,8 +179,10 @@ class LogWriter:
         self.published = False
         self.failed: LogFailed | None = None
         self._good_size = 0  # the file up to here is whole records (after a flush)
+        # LZ4: every decision closes a small chunk, and mcap's zstd path builds a new
+        # compressor for each chunk (25 us, against LZ4's 1 us for a decision's chunk).
         self._writer = Writer(
-            cast(IO[Any], self._file), compression=CompressionType.ZSTD, chunk_size=256 * 1024
+            cast(IO[Any], self._file), compression=CompressionType.LZ4, chunk_size=256 * 1024
         )
         self._channel_ids: dict[str, int] = {}
         self._sequence = 0

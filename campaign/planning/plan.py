@@ -216,7 +216,7 @@ def plan_matrix(
     written_s = route.total_move_s
     if order == "shortest":
         written_s = plan_route(
-            _stops(points, written, targets, ok), rig, approach, start
+            _stops(points, written, targets, ok), rig, approach, start, None, gate
         ).total_move_s
         if route.total_move_s > written_s:
             # The reordering minimises the moves between points; the legs it does not see
@@ -275,12 +275,15 @@ def _stops(
     )
 
 
-def plan_or_exit(inputs: Inputs, order: Order, approach: Approach | None = None) -> Plan:
-    """`plan_matrix` for a command: a rig the checks cannot use is invalid input (exit 2)."""
+def plan_or_exit(
+    inputs: Inputs, order: Order, approach: Approach | None = None, gate: MoveGate | None = None
+) -> Plan:
+    """`plan_matrix` for a command: a rig the checks cannot use is invalid input (exit 2).
+    `gate`: the one the runner will ask too, so that it answers the plan's legs from memory."""
     from cts_core.errors import CtsCoreError
 
     try:
-        return plan_matrix(inputs.matrix, inputs.rig, order, approach)
+        return plan_matrix(inputs.matrix, inputs.rig, order, approach, gate)
     except CtsCoreError as exc:  # e.g. a rig without a collision envelope
         raise InvalidInput(f"{inputs.rig_path}: {exc}") from None
 

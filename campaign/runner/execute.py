@@ -209,18 +209,19 @@ class Executor:
         try:
             operation = self.driver.move_to(target)
             while True:
+                # A sample period first: at the start the movers are where the last
+                # settle measured them, so a sample there would tell nothing new.
+                self.driver.sleep(self.period_s)
                 status, pot = self.sample("move", at)
                 checkpoint()  # Ctrl-C is taken here: the session stops the movers
                 self._check_following(status, pot)
-                if not status.moving:
+                if operation.observe(status):  # ended: its final status is this sample
                     break
                 if self.driver.now_s() - start_s > limit_s:
                     self.driver.stop()
                     raise DriverTimeout(
                         f"move took over {limit_s:.1f} s (planned {leg.move_s:.1f} s)"
                     )
-                self.driver.sleep(self.period_s)
-            operation.wait(timeout_s=limit_s)  # raises the typed error of a fault
             outcome = "done"
         except BaseException:
             self._still_steps = None  # stopped somewhere: the device says where

@@ -43,6 +43,7 @@ from campaign.runner.operator import Operator
 from campaign.runner.session import Outcome, RunOptions, Session
 from campaign.runner.sim_firmware import in_process_can_firmware
 from campaign.runner.unattended import refuse_unattended_hardware
+from cts_core.gate import MoveGate
 from drivers.errors import DriverError, InvalidDriverSpec
 from drivers.status import TimeBase
 from drivers.uri import open_driver
@@ -195,7 +196,8 @@ def _run_campaign(request: RunRequest) -> Outcome:
         driver_spec, request.sim_firmware, request.yes, request.yes_on_real_hardware, operator
     )
     inputs = open_inputs_or_exit(matrix, request.rig)
-    plan = plan_or_exit(inputs, request.order, request.options.approach)
+    gate = MoveGate(inputs.rig)  # the plan's and the runner's: one verdict per move
+    plan = plan_or_exit(inputs, request.order, request.options.approach, gate)
     if plan.park_problems:
         raise SafetyRefusal(f"{plan.park_problems[0]}; nothing moved")
     if plan.refused and not request.skip_unsafe:
@@ -221,7 +223,7 @@ def _run_campaign(request: RunRequest) -> Outcome:
         if request.sim_firmware:
             stack.enter_context(in_process_can_firmware(driver_spec, inputs.rig))
         live = None if request.live is None else stack.enter_context(_live_view(request.live))
-        return _session(request, inputs, plan, prior, done, path, csvs, live)
+        return _session(request, inputs, plan, prior, done, path, csvs, live, gate)
 
 
 def _live_view(address: str) -> LiveView:
@@ -243,8 +245,8 @@ def _live_view(address: str) -> LiveView:
 
 
 def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | None,
-             done: set[tuple[str, int]], path: Path,
-             csvs: dict[str, bytes], live: LiveView | None = None) -> Outcome:  # fmt: skip
+             done: set[tuple[str, int]], path: Path, csvs: dict[str, bytes],
+             live: LiveView | None, gate: MoveGate) -> Outcome:  # fmt: skip
     matrix, operator, driver_spec = request.matrix, request.operator, request.driver
     try:
         driver = open_driver(driver_spec, inputs.rig, request.sim_truth)
@@ -279,7 +281,7 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
             session = Session(
                 inputs, plan, driver, log, operator, display, request.options,
                 done=done, attempts=prior.attempts if prior else None,
-                acquired=prior.acquired if prior else None,
+                gate=gate, acquired=prior.acquired if prior else None,
             )  # fmt: skip
 
             def announce(routed: Session) -> None:

@@ -180,18 +180,24 @@ class DeviceCore:
     def status(self) -> Status:
         with self.lock:
             self.tick()
-            m = self.model
-            return Status(
-                state=m.state,
-                steps=_targets(m.steps()),
-                pot_counts=m.pot_counts(),
-                switches=m.switches(),
-                fault=m.fault,
-                fault_axis=m.fault_axis,
-                last_seq=self._last_ok,
-                time_s=m.clock.now_s(),
-                move_s=m.move_elapsed_s(),
-            )
+            return self._report()
+
+    def _report(self) -> Status:
+        """The status as of the last tick (the move's progress computed once for it all)."""
+        m = self.model
+        u = m.progress_now()
+        carriage = m.carriage_mm(u)
+        return Status(
+            state=m.state,
+            steps=_targets(m.steps(u)),
+            pot_counts=m.pot_counts(carriage),
+            switches=m.switches(carriage),
+            fault=m.fault,
+            fault_axis=m.fault_axis,
+            last_seq=self._last_ok,
+            time_s=m.clock.now_s(),
+            move_s=m.move_elapsed_s(),
+        )
 
     # --- commands ------------------------------------------------------------------------
 
@@ -206,7 +212,7 @@ class DeviceCore:
             if op is Op.HELLO:
                 return Reply(identity=self.identity_for(connection))
             if op is Op.STATUS:
-                return Reply(status=self.status())
+                return Reply(status=self._report())  # ticked just now
             if self.controller != connection:
                 return Reply(nak=Nak.CONTROLLER)  # refused now, so never executed later
             if op not in ACTING:

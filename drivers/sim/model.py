@@ -36,6 +36,8 @@ from .faults import StallAt, SwitchAt
 from .timing import Timing
 from .truth import PotTransfer, PotTruth, SimTruth
 
+_NO_SWITCHES = Switches()  # frozen: one value for the usual answer
+
 
 @dataclass(frozen=True)
 class SimParams:
@@ -339,22 +341,37 @@ class RigModel:
         assert self._move is not None
         return self._move.timing.u_at(self.clock.now_s())
 
-    def steps(self) -> tuple[int, int, int]:
-        s = self._steps if self._move is None else self._steps_at(self._move, self._u_now())
+    def steps(self, u: float | None = None) -> tuple[int, int, int]:
+        """The step counts now (at progress `u` of the move, when the caller has it)."""
+        move = self._move
+        if move is None:
+            s = self._steps
+        else:
+            s = self._steps_at(move, self._u_now() if u is None else u)
         return int(s[0]), int(s[1]), int(s[2])
 
-    def carriage_mm(self) -> np.ndarray:
-        if self._move is None:
+    def carriage_mm(self, u: float | None = None) -> np.ndarray:
+        """Where the carriages are now (at progress `u` of the move, when the caller has it)."""
+        move = self._move
+        if move is None:
             return self._carriage_mm.copy()
-        return self._carriage_at(self._move, self._u_now())
+        return self._carriage_at(move, self._u_now() if u is None else u)
 
-    def pot_counts(self) -> PotCounts:
-        c = self.carriage_mm()
+    def progress_now(self) -> float | None:
+        """The current move's progress now; None when nothing moves."""
+        return None if self._move is None else self._u_now()
+
+    def pot_counts(self, carriage_mm: np.ndarray | None = None) -> PotCounts:
+        """The three ADC readings now (of `carriage_mm` when the caller has it already)."""
+        c = self.carriage_mm() if carriage_mm is None else carriage_mm
         now = self.clock.now_s()
-        return PotCounts(*(adc.sample(float(c[i]), now) for i, adc in enumerate(self._adcs)))
+        a, b, d = self._adcs
+        return PotCounts(a.sample(float(c[0]), now), b.sample(float(c[1]), now),
+                         d.sample(float(c[2]), now))  # fmt: skip
 
-    def switches(self) -> Switches:
-        c = self.carriage_mm()
+    def switches(self, carriage_mm: np.ndarray | None = None) -> Switches:
+        """The switches now (of `carriage_mm` when the caller has it already)."""
+        c = self.carriage_mm() if carriage_mm is None else carriage_mm
         tripped = set(self._forced)
         for i, name in enumerate(AXIS_NAMES):
             if c[i] <= self.switch_min_mm[i]:
@@ -363,7 +380,7 @@ class RigModel:
                 tripped.add(f"{name}_max")
         if self.presence:
             tripped.add("presence")
-        return Switches(**{name: True for name in tripped})
+        return Switches(**{name: True for name in tripped}) if tripped else _NO_SWITCHES
 
     @property
     def moving(self) -> bool:
