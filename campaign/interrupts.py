@@ -118,16 +118,9 @@ class Machine:
         if not self._shield:
             self._deliver()
 
-    @contextmanager
-    def shielded(self) -> Iterator[None]:
+    def shielded(self) -> _Shield:
         """No signal interrupts this block (a log write, a stop): it is delivered after it."""
-        self._shield += 1
-        try:
-            yield
-        finally:
-            self._shield -= 1
-        if self._waiting and not self._shield:
-            self._deliver()
+        return _Shield(self)
 
     @contextmanager
     def waiting(self) -> Iterator[None]:
@@ -204,6 +197,25 @@ class Machine:
                 for signum, handler in self._previous.items():
                     signal.signal(signum, handler)
                 self.state, self._pending, self._shield, self._waiting = State.IDLE, None, 0, 0
+
+
+class _Shield:
+    """`Machine.shielded()`'s block: a class, not a generator, as every log append enters
+    one (thirteen a point)."""
+
+    __slots__ = ("_machine",)
+
+    def __init__(self, machine: Machine) -> None:
+        self._machine = machine
+
+    def __enter__(self) -> None:
+        self._machine._shield += 1
+
+    def __exit__(self, exc_type: type[BaseException] | None, *rest: object) -> None:
+        m = self._machine
+        m._shield -= 1
+        if exc_type is None and m._waiting and not m._shield:
+            m._deliver()  # a signal that came inside the block, once outside every one
 
 
 MACHINE = Machine()

@@ -7,12 +7,11 @@ firmware's own (it never trusts the host): stroke limits, reference, switches.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-
-import numpy as np
 
 from cts_core.rig import AXIS_NAMES
 from cts_core.steps import StepTargets
@@ -77,8 +76,8 @@ class DeviceCore:
         self._last_ok = -1  # LAST: the last acting command answered OK, -1 for none
         lo = [a.stroke_mm.min * a.steps_per_mm for a in model.rig.axes]
         hi = [a.stroke_mm.max * a.steps_per_mm for a in model.rig.axes]
-        self._min_steps = np.ceil(np.array(lo) - 1e-9)
-        self._max_steps = np.floor(np.array(hi) + 1e-9)
+        self._min_steps = tuple(math.ceil(v - 1e-9) for v in lo)
+        self._max_steps = tuple(math.floor(v + 1e-9) for v in hi)
 
     # --- sessions ------------------------------------------------------------------------
 
@@ -266,8 +265,9 @@ class DeviceCore:
         if op is Op.MOVE and command.target is not None:
             if m.state is State.UNREFERENCED:
                 return Reply(nak=Nak.NOT_REFERENCED)
-            target = np.array(command.target, dtype=np.float64)
-            if np.any(target < self._min_steps) or np.any(target > self._max_steps):
+            target = command.target
+            lo, hi = self._min_steps, self._max_steps
+            if any(not lo[i] <= target[i] <= hi[i] for i in range(3)):
                 return Reply(nak=Nak.RANGE)
             if m.presence or self._into_tripped_switch(target):
                 return Reply(nak=Nak.SWITCH)
@@ -285,8 +285,8 @@ class DeviceCore:
             return Nak.ESTOP
         return None
 
-    def _into_tripped_switch(self, target: np.ndarray) -> bool:
-        current = np.array(self.model.steps(), dtype=np.float64)
+    def _into_tripped_switch(self, target: tuple[int, int, int]) -> bool:
+        current = self.model.steps()
         switches = self.model.switches()
         for i, name in enumerate(AXIS_NAMES):
             if getattr(switches, f"{name}_min") and target[i] < current[i]:
