@@ -383,9 +383,12 @@ def test_the_host_recovers_a_lost_move_ack_through_last_without_resending():
 
     rigged = start("can", reply_timeout_s=0.1)
     try:
-        rigged.device.link_faults.drop_replies = 1  # the MOVE's Ack
-        mark = len(rigged.sent)
-        rigged.driver.move_to(StepTargets(*FAR))
+        # The link held from before the fault to the MOVE's ack: no heartbeat goes between
+        # them to take the lost Ack (this thread can be held up that long on a loaded machine).
+        with rigged.driver._io_lock:
+            rigged.device.link_faults.drop_replies = 1  # the MOVE's Ack
+            mark = len(rigged.sent)
+            rigged.driver.move_to(StepTargets(*FAR))
         assert rigged.ops_since(mark)[:2] == [Op.MOVE, Op.STATUS]  # asked, not resent
         assert rigged.ops_since(mark).count(Op.MOVE) == 1
         assert rigged.device.model.moves_started == [FAR]

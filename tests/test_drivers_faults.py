@@ -1,8 +1,6 @@
 """Fault scenarios on every backend: each raises its typed error, leaves the movers
 stopped, and is followed by no further motion command on the wire."""
 
-import time
-
 import pytest
 from backends import BACKENDS, WIRED, device_still, start, wait_until
 
@@ -86,28 +84,31 @@ def test_presence_sensor_halts_the_move(backend):
     assert_latched_and_silent(backend, mark)
 
 
-def test_lost_replies_to_a_move_raise_timeout_and_e_stop(request):
-    for kind in BACKENDS:
-        rigged = start(kind, scale=1.0)
-        request.addfinalizer(rigged.close)
+@pytest.mark.parametrize("kind", BACKENDS)
+def test_lost_replies_to_a_move_raise_timeout_and_e_stop(kind):
+    rigged = start(kind, scale=1.0)
+    try:
         # No heartbeat meanwhile: its reply would take one of the drops (the probes and
         # resends feed the device's 3 s watchdog).
         rigged.driver.heartbeat_enabled = False
-        with rigged.driver._io_lock:  # a heartbeat already on its way is answered first
-            pass
-        time.sleep(0.3)  # and one that had passed its check before the switch, too
-        # The first try, and all three retries with the STATUS asked before each.
-        rigged.device.link_faults.drop_replies = 7
-        mark = len(rigged.sent)
-        with pytest.raises(DriverTimeout):
-            rigged.driver.move_to(FAR)
+        # The link held from before the fault to the end of the move's retries: a heartbeat
+        # already on its way is answered first, and one that had passed its check before the
+        # switch finds the link failed when it gets its turn, so it never goes on the wire.
+        with rigged.driver._io_lock:
+            # The first try, and all three retries with the STATUS asked before each.
+            rigged.device.link_faults.drop_replies = 7
+            mark = len(rigged.sent)
+            with pytest.raises(DriverTimeout):
+                rigged.driver.move_to(FAR)
         # The device got the move (the ack was lost), resends were not re-executed,
         # and the host's e-stop halted it.
         assert rigged.ops_since(mark) == [Op.MOVE] + [Op.STATUS, Op.MOVE] * 3 + [Op.HEARTBEAT]
         assert rigged.device.model.moves_started[-1] == (12000, 2000, 4000)
         assert len(rigged.device.model.moves_started) == 1
-        wait_until(lambda r=rigged: r.device.model.state is State.ESTOP, what="e-stop")
+        wait_until(lambda: rigged.device.model.state is State.ESTOP, what="e-stop")
         assert_latched_and_silent(rigged, mark + 7)  # after the resends
+    finally:
+        rigged.close()
 
 
 def test_corrupted_replies_raise_corrupt_link_and_e_stop(backend):

@@ -248,9 +248,13 @@ TestSequenceMachine.settings = settings(
 def test_a_lost_ok_is_recovered_through_last_without_a_double_move():
     rigged = start("serial-pty")
     try:
-        mark = len(rigged.sent)
-        rigged.device.link_faults.drop_replies = 1
-        op = rigged.driver.move_to(StepTargets(8000, 0, 0))
+        # The link held from before the fault to the MOVE's ack: no heartbeat goes between
+        # them to take the lost reply (on a loaded machine this thread can be held up for
+        # longer than a heartbeat period right here).
+        with rigged.driver._io_lock:
+            mark = len(rigged.sent)
+            rigged.device.link_faults.drop_replies = 1
+            op = rigged.driver.move_to(StepTargets(8000, 0, 0))
         # Asked before any resend. (LAST says it was taken; were the STATUS's reply late
         # on a loaded machine, the resend would be a duplicate: answered, never redone.)
         assert rigged.ops_since(mark)[:2] == [Op.MOVE, Op.STATUS]
