@@ -177,9 +177,8 @@ def test_ctrl_c_during_an_acquisition_stops_the_daq_and_asks(tmp_path):
     rig = session(tmp_path, acquire={"command": [daq(tmp_path, body)], "timeout_s": 60})
 
     def interrupt_once_started():
-        for _ in range(500):
-            if (tmp_path / "pid").exists():
-                break
+        deadline = time.monotonic() + 60  # generous: the first point comes late when loaded
+        while not (tmp_path / "pid").exists() and time.monotonic() < deadline:
             time.sleep(0.01)
         os.kill(os.getpid(), signal.SIGINT)
 

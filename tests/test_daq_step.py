@@ -134,9 +134,17 @@ def test_stderr_keeps_its_tail(tmp_path):
 
 
 def test_ctrl_c_stops_the_program(tmp_path):
-    prog = script(tmp_path, "time.sleep(30)")
-    timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
-    timer.start()
+    prog = script(tmp_path, "open('started', 'w').close()\ntime.sleep(30)")
+
+    def interrupt_once_started():
+        # Ctrl-C once the program runs (not after a fixed delay, which on a loaded machine
+        # can come before cts has even started it).
+        deadline = time.monotonic() + 60
+        while not (tmp_path / "started").exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=interrupt_once_started, daemon=True).start()
     t0 = time.monotonic()
     out = run_step(spec(tmp_path, [prog], timeout_s=20), REQUEST)
     assert time.monotonic() - t0 < 3
