@@ -1,9 +1,10 @@
 """A Foxglove WebSocket client for the live view's test, run as a process of its own so that
 its work is not the campaign's: `python live_client.py PORT` connects (retrying until the
-server listens), opens a second connection that subscribes to everything and then never reads
-(a stalled viewer), subscribes to everything itself, tries to advertise a channel of its own
-(a read-only server refuses), and prints one JSON line when the server closes: the messages
-received per topic, the first /cts/pose, the server's capabilities."""
+server listens; `-` for PORT: the first line of its stdin gives the port), opens a second
+connection that subscribes to everything and then never reads (a stalled viewer), subscribes
+to everything itself, tries to advertise a channel of its own (a read-only server refuses),
+and prints one JSON line when the server closes: the messages received per topic, the first
+/cts/pose, the server's capabilities."""
 
 from __future__ import annotations
 
@@ -100,4 +101,4 @@ def main(port: int) -> None:
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]))
+    main(int(sys.stdin.readline() if sys.argv[1] == "-" else sys.argv[1]))

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -33,12 +32,6 @@ SCHEMA_OF = {
 }
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def live_run(tmp_path_factory):
     """One --yes campaign on sim:inf served live to the clients of tests/live_client.py, a
@@ -48,20 +41,31 @@ def live_run(tmp_path_factory):
     folder = tmp_path_factory.mktemp("fox")
     views = []
     init = live.LiveView.__init__
+    # The client starts with the campaign, as before, and learns the port the server got
+    # (port 0: the system's choice) the moment it listens: no port picked beforehand that
+    # another test's socket could take meanwhile.
+    client = subprocess.Popen([sys.executable, str(Path(__file__).with_name("live_client.py")),
+                               "-"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              text=True)  # fmt: skip
+    assert client.stdin is not None
 
     def keep(self, *args, **kwargs):
         init(self, *args, **kwargs)
         views.append(self)
+        client.stdin.write(f"{self.port}\n")
+        client.stdin.flush()
 
-    port = _free_port()
-    client = subprocess.Popen([sys.executable, str(Path(__file__).with_name("live_client.py")),
-                               str(port)], stdout=subprocess.PIPE, text=True)  # fmt: skip
     request = RunRequest(write_matrix(folder), None, "sim:inf", folder / "run.mcap",
-                         AutoOperator(simulator=True), yes=True, live=f"127.0.0.1:{port}")  # fmt: skip
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(live.LiveView, "__init__", keep)
-        run_campaign(request)
-    out, _ = client.communicate(timeout=60)
+                         AutoOperator(simulator=True), yes=True, live="127.0.0.1:0")  # fmt: skip
+    try:
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(live.LiveView, "__init__", keep)
+            run_campaign(request)
+        out, _ = client.communicate(timeout=60)
+    finally:
+        if client.poll() is None:  # the run failed before the client could finish
+            client.kill()
+            client.wait()
     report = json.loads(out.strip().splitlines()[-1])
     return read_log(folder / "run.mcap"), report, views[0]
 
@@ -220,6 +224,17 @@ def test_a_bad_live_address_is_refused(text):
 # --- the live view ------------------------------------------------------------------------
 
 
+def live_thinned(messages, period_ns=100_000_000):
+    """The log times of the messages a viewer gets of a thinned channel: the first, then
+    each one at least `period_ns` after the last one taken."""
+    taken, due = [], 0
+    for t, _ in messages:
+        if t >= due:
+            taken.append(t)
+            due = t + period_ns
+    return taken
+
+
 def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_nothing(
     live_run, capsys
 ):
@@ -228,7 +243,16 @@ def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_not
     received = report["received"]
     assert report["capabilities"] == []  # read-only: no publishing, services or parameters
     assert received.get("/cts/point") == POINTS
-    assert received.get("/cts/pose", 0) > 10 and received.get("/cts/scene", 0) >= 1
+    assert received.get("/cts/scene", 0) >= 1
+    # /cts/pose reaches viewers at most 10 Hz of the host's clock (docs/log-format.md): the
+    # client got every pose that rule passes from its first one on, but for the last batch
+    # (the server may stop before sending it). A fixed count would be a bound on the
+    # machine's speed: the poses are as many as the tenths of a second the campaign lasts.
+    first = report["pose"]["timestamp"]
+    since_first = [t for t in live_thinned(logged.messages["/cts/pose"])
+                   if t >= first["sec"] * 10**9 + first["nsec"]]  # fmt: skip
+    assert len(since_first) - 3 <= received.get("/cts/pose", 0) <= len(since_first)
+    assert len(since_first) >= 2  # more than the first: a stream
     assert received.get("/cts/markers") == POINTS
     assert report["pose"]["child_frame_id"] == "store"
     messages = sum(len(m) for m in logged.messages.values())
