@@ -176,6 +176,7 @@ def test_a_gain_far_off_is_refused_without_force(tmp_path, monkeypatch):
     assert not (tmp_path / "cal.yaml").exists()
 
 
+@pytest.mark.long_running
 def test_geometry_meets_the_targets_on_the_planned_poses(tmp_path):
     """Every parameter off by up to 2 mm, theta by 0.2 deg; 30 planned poses measured with
     0.02 mm / 0.005 deg of noise: the workspace error after is below 0.01 mm / 0.003 deg."""

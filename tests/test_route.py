@@ -83,6 +83,7 @@ def plan_then_run(capsys, matrix: Path, log: Path, *options: str):
     return plan, commanded(log)
 
 
+@pytest.mark.long_running
 @pytest.mark.parametrize("name", ["quick-demo.yaml", "store-separation.yaml"])
 @pytest.mark.parametrize("order", ["as-written", "shortest"])
 def test_the_run_commands_exactly_the_plans_legs_for_the_examples(tmp_path, capsys, name, order):
@@ -168,6 +169,7 @@ runs:
 
 # capsys is read (and so emptied) on every call: sharing it between examples is harmless.
 # Each example is a whole campaign: a dozen here, more in CI.
+@pytest.mark.long_running
 @settings(
     max_examples=60 if os.environ.get("CI") else 12,
     suppress_health_check=[HealthCheck.function_scoped_fixture],

@@ -292,6 +292,7 @@ def _accepted(log):
     ]
 
 
+@pytest.mark.long_running
 def test_kill_9_at_random_moments_then_resume_loses_nothing(tmp_path):
     """kill -9 during a real-time run, then resume from the cut-off log; repeated.
 
