@@ -18,6 +18,7 @@ from campaign.log.channels import foxglove_schema
 from campaign.log.foxglove_scene import scene_update, sting_points_mm, triangulate
 from campaign.log.live import LiveAddressError, parse_address
 from campaign.log.reader import read_log
+from campaign.log.writer import LIVE_THINNED_PERIOD_NS
 from campaign.runner import AutoOperator, RunRequest, run_campaign
 from cts_core.clearance import store_vertices
 from cts_core.kinematics import inverse, nodes
@@ -224,7 +225,7 @@ def test_a_bad_live_address_is_refused(text):
 # --- the live view ------------------------------------------------------------------------
 
 
-def live_thinned(messages, period_ns=100_000_000):
+def live_thinned(messages, period_ns=LIVE_THINNED_PERIOD_NS):
     """The log times of the messages a viewer gets of a thinned channel: the first, then
     each one at least `period_ns` after the last one taken."""
     taken, due = [], 0
