@@ -74,14 +74,22 @@ def test_stall_is_detected_and_loses_the_reference(backend):
     assert backend.driver.reset_fault().state is State.UNREFERENCED
 
 
-def test_presence_sensor_halts_the_move(backend):
-    op = backend.driver.move_to(FAR)
-    mark = len(backend.sent)
-    backend.device.model.presence = True
-    with pytest.raises(PresenceTripped):
-        op.wait(timeout_s=60)
-    assert backend.device.status().fault is Fault.PRESENCE
-    assert_latched_and_silent(backend, mark)
+@pytest.mark.parametrize("kind", BACKENDS)
+def test_presence_sensor_halts_the_move(kind):
+    # The sensor is set from the test's thread while the move runs: at a tenth of the
+    # usual speed-up the move lasts over half a second of wall time, so a loaded machine cannot let
+    # it end before the sensor is set (the test ends as soon as it trips).
+    backend = start(kind, scale=20.0)
+    try:
+        op = backend.driver.move_to(FAR)
+        mark = len(backend.sent)
+        backend.device.model.presence = True
+        with pytest.raises(PresenceTripped):
+            op.wait(timeout_s=60)
+        assert backend.device.status().fault is Fault.PRESENCE
+        assert_latched_and_silent(backend, mark)
+    finally:
+        backend.close()
 
 
 @pytest.mark.parametrize("kind", BACKENDS)
