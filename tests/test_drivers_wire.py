@@ -133,19 +133,26 @@ def test_end_to_end_handshake_home_move_status(wired):
     assert moves == [Command(Op.MOVE, (10000, 2000, -3000))]
 
 
-def test_end_to_end_stop_and_e_stop_mid_move(wired):
-    drv = wired.driver
-    op = drv.move_to(StepTargets(40000, 0, 0))
-    while drv.status().steps.dx_steps < 3000:
-        drv.sleep(0.002)
-    st = drv.stop()
-    assert st.state is State.IDLE and 3000 <= st.steps.dx_steps < 40000
-    with pytest.raises(Exception, match="short of its target"):
-        op.wait(timeout_s=10)
-    drv.move_to(StepTargets(40000, 0, 0))
-    drv.estop()
-    assert drv.status().state is State.ESTOP
-    assert not wired.device.model.moving
+@pytest.mark.parametrize("kind", WIRED)
+def test_end_to_end_stop_and_e_stop_mid_move(kind):
+    # 20 times real time: the move lasts about 2 s, so the stop comes mid-way however late
+    # this thread gets to it (at 200 times it lasts 0.2 s, a stall of this thread long).
+    wired = start(kind, scale=20.0, initial_mm=(12.5, -3.0, 4.0))
+    try:
+        drv = wired.driver
+        op = drv.move_to(StepTargets(40000, 0, 0))
+        while drv.status().steps.dx_steps < 3000:
+            drv.sleep(0.002)
+        st = drv.stop()
+        assert st.state is State.IDLE and 3000 <= st.steps.dx_steps < 40000
+        with pytest.raises(Exception, match="short of its target"):
+            op.wait(timeout_s=10)
+        drv.move_to(StepTargets(40000, 0, 0))
+        drv.estop()
+        assert drv.status().state is State.ESTOP
+        assert not wired.device.model.moving
+    finally:
+        wired.close()
 
 
 def test_device_refusal_reaches_the_host_as_command_refused(wired):
