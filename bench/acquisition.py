@@ -66,10 +66,23 @@ def cli_run_s(folder: Path, acquire: bool, n: int, k: int) -> float:
     log = folder / f"run-{acquire}-{k}.mcap"
     t0 = time.perf_counter()
     done = subprocess.run(
-        [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf", "--yes",
-         "--log", str(log)],
-        capture_output=True, text=True, check=False, cwd=folder,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "campaign",
+            "run",
+            str(matrix),
+            "--driver",
+            "sim:inf",
+            "--yes",
+            "--log",
+            str(log),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+        cwd=folder,
+    )
     elapsed = time.perf_counter() - t0
     if done.returncode != 0:
         raise SystemExit(f"cts run failed: {done.stderr}")
@@ -81,8 +94,9 @@ def points_of(n: int) -> int:
 
 
 def step_alone_s(folder: Path, calls: int = 200) -> tuple[float, float]:
-    spec = StepSpec("acquire", ("echo", REPLY), "", 5.0, "every-attempt", False, folder,
-                    Origin("bench", 1, 1))  # fmt: skip
+    spec = StepSpec(
+        "acquire", ("echo", REPLY), "", 5.0, "every-attempt", False, folder, Origin("bench", 1, 1)
+    )
     request = {"run": "B", "index": 1, "attempt": 1, "mach": 0.8, "pressure_bar": 1.0}
     times = []
     for _ in range(calls):
@@ -104,17 +118,24 @@ def main(n: int = 225, repeats: int = 5) -> None:
                 runs[acquire].append(cli_run_s(folder, acquire, n, k))
         best = {acquire: min(times) for acquire, times in runs.items()}
         alone, alone_min = step_alone_s(folder)
-        logged = [a["duration_s"] for a in read_log(folder / "run-True-0.mcap").decode(
-            "/cts/acquisition") if a["phase"] == "done"]  # fmt: skip
+        logged = [
+            a["duration_s"]
+            for a in read_log(folder / "run-True-0.mcap").decode("/cts/acquisition")
+            if a["phase"] == "done"
+        ]
     added = (best[True] - best[False]) / points
     verdict = "met" if added <= 5e-3 else "NOT met"
-    print(f"cts run --yes, {points} points on sim:inf, best of {repeats}: "
-          f"{best[False] * 1e3 / points:.2f} ms per point without acquire, "
-          f"{best[True] * 1e3 / points:.2f} ms with (whole process, start-up incl.)")  # fmt: skip
-    print(f"an instant acquisition adds {added * 1e3:.2f} ms per point "
-          f"(target <= 5 ms: {verdict}); run_step alone (process start, request, reply): "
-          f"{alone * 1e3:.2f} ms median, {alone_min * 1e3:.2f} ms best; in the log, "
-          f"{statistics.median(logged) * 1e3:.2f} ms median per acquisition")  # fmt: skip
+    print(
+        f"cts run --yes, {points} points on sim:inf, best of {repeats}: "
+        f"{best[False] * 1e3 / points:.2f} ms per point without acquire, "
+        f"{best[True] * 1e3 / points:.2f} ms with (whole process, start-up incl.)"
+    )
+    print(
+        f"an instant acquisition adds {added * 1e3:.2f} ms per point "
+        f"(target <= 5 ms: {verdict}); run_step alone (process start, request, reply): "
+        f"{alone * 1e3:.2f} ms median, {alone_min * 1e3:.2f} ms best; in the log, "
+        f"{statistics.median(logged) * 1e3:.2f} ms median per acquisition"
+    )
 
 
 if __name__ == "__main__":

@@ -55,40 +55,90 @@ def write_hour_log(path: Path) -> int:
     period_ns = int(1e9 / SAMPLE_HZ)
     t = 1_800_000_000 * 10**9
     with LogWriter(path) as log:
-        log.metadata("cts", {"campaign": "bench-hour", "points": str(POINTS), "resumes": "",
-                             "order": "as-written", "rig": "ttp"})  # fmt: skip
+        log.metadata(
+            "cts",
+            {
+                "campaign": "bench-hour",
+                "points": str(POINTS),
+                "resumes": "",
+                "order": "as-written",
+                "rig": "ttp",
+            },
+        )
         log.attach("matrix/bench.yaml", MATRIX.encode())
         log.attach(f"rig/{rig_path.name}", rig_text.encode())
         for i in range(1, POINTS + 1):
             x, y, a = 10.0 * ((i - 1) // 100), -10.0 * (((i - 1) // 10) % 10), 0.5 * (i % 10) - 2
-            log.write(COMMAND, {"kind": "move", "run": "G", "index": i, "attempt": 1,
-                                "dx_steps": i, "dyf_steps": -i, "dym_steps": i}, t)  # fmt: skip
+            log.write(
+                COMMAND,
+                {
+                    "kind": "move",
+                    "run": "G",
+                    "index": i,
+                    "attempt": 1,
+                    "dx_steps": i,
+                    "dyf_steps": -i,
+                    "dym_steps": i,
+                },
+                t,
+            )
             for k in range(per_point):
                 t += period_ns
                 mm = (x + 0.001 * k, y - 0.001 * k, y + 0.002 * k)
-                log.write(SAMPLE, {"run": "G", "index": i, "attempt": 1,
-                                   "phase": "move" if k < per_point // 2 else "settle",
-                                   "dx_counts": 2000 + round(mm[0] * 200),
-                                   "dyf_counts": 32768 + round(mm[1] * 300),
-                                   "dym_counts": 32768 + round(mm[2] * 300),
-                                   "dx_mm": mm[0], "dyf_mm": mm[1],
-                                   "dym_mm": mm[2]}, t)  # fmt: skip
+                log.write(
+                    SAMPLE,
+                    {
+                        "run": "G",
+                        "index": i,
+                        "attempt": 1,
+                        "phase": "move" if k < per_point // 2 else "settle",
+                        "dx_counts": 2000 + round(mm[0] * 200),
+                        "dyf_counts": 32768 + round(mm[1] * 300),
+                        "dym_counts": 32768 + round(mm[2] * 300),
+                        "dx_mm": mm[0],
+                        "dyf_mm": mm[1],
+                        "dym_mm": mm[2],
+                    },
+                    t,
+                )
                 half = math.radians(a) / 2
-                log.write(POSE_TRANSFORM, {
-                    "timestamp": {"sec": t // 10**9, "nsec": t % 10**9},
-                    "parent_frame_id": "cts_model_frame", "child_frame_id": "store",
-                    "translation": {"x": x / 1000, "y": y / 1000, "z": 0.0},
-                    "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)},
-                }, t)  # fmt: skip
+                log.write(
+                    POSE_TRANSFORM,
+                    {
+                        "timestamp": {"sec": t // 10**9, "nsec": t % 10**9},
+                        "parent_frame_id": "cts_model_frame",
+                        "child_frame_id": "store",
+                        "translation": {"x": x / 1000, "y": y / 1000, "z": 0.0},
+                        "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)},
+                    },
+                    t,
+                )
             pose = {"x_mm": x, "y_mm": y, "alpha_deg": a, "dx_mm": x, "dyf_mm": y, "dym_mm": y}
             measured = {k: v + 0.001 for k, v in pose.items()}
-            log.write(POINT, {
-                "run": "G", "index": i, "repeat": 1, "point": i, "attempt": 1,
-                "decision": "accepted", "mach": 0.8, "pressure_bar": 1.0, "theta_deg": 0.0,
-                "commanded": pose, "measured": measured,
-                "error": {k: measured[k] - pose[k] for k in pose}, "in_tolerance": True,
-                "note": "", "operator": "bench", "reason": "", "move_s": 1.8, "settle_s": 1.5,
-            }, t)  # fmt: skip
+            log.write(
+                POINT,
+                {
+                    "run": "G",
+                    "index": i,
+                    "repeat": 1,
+                    "point": i,
+                    "attempt": 1,
+                    "decision": "accepted",
+                    "mach": 0.8,
+                    "pressure_bar": 1.0,
+                    "theta_deg": 0.0,
+                    "commanded": pose,
+                    "measured": measured,
+                    "error": {k: measured[k] - pose[k] for k in pose},
+                    "in_tolerance": True,
+                    "note": "",
+                    "operator": "bench",
+                    "reason": "",
+                    "move_s": 1.8,
+                    "settle_s": 1.5,
+                },
+                t,
+            )
     return POINTS * per_point
 
 
@@ -123,13 +173,23 @@ def peak_rss_mb() -> float:
 
 def _peak_mb(method: str, path: Path) -> tuple[float, float]:
     """Peak resident memory of a fresh process doing one load, and its part over the imports."""
-    call = f"b.load([Path({str(path)!r})])" if method == "loader" else (
-        f"b.plain_load(Path({str(path)!r}))")  # fmt: skip
-    code = ("import sys; from pathlib import Path; sys.path.insert(0, 'bench');"
-            "import analyze as b; before = b.peak_rss_mb();"
-            f"{call}; print(b.peak_rss_mb(), before)")  # fmt: skip
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         cwd=Path(__file__).parent.parent)  # fmt: skip
+    call = (
+        f"b.load([Path({str(path)!r})])"
+        if method == "loader"
+        else (f"b.plain_load(Path({str(path)!r}))")
+    )
+    code = (
+        "import sys; from pathlib import Path; sys.path.insert(0, 'bench');"
+        "import analyze as b; before = b.peak_rss_mb();"
+        f"{call}; print(b.peak_rss_mb(), before)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=Path(__file__).parent.parent,
+    )
     peak, before = (float(v) for v in out.stdout.split())
     return peak, peak - before
 
@@ -162,13 +222,14 @@ def main() -> None:
         plain_s = _best_of(2, lambda: plain_load(path))
         peak_mb, added_mb = _peak_mb("loader", path)
         plain_peak_mb, plain_added_mb = _peak_mb("plain", path)
-    print(f"campaign.analysis.load (frames and the plan rebuilt): {mine_s:.2f} s "
-          f"(target <= 2 s)")  # fmt: skip
+    print(f"campaign.analysis.load (frames and the plan rebuilt): {mine_s:.2f} s (target <= 2 s)")
     print(f"plain way (mcap reader, json.loads each, DataFrame): {plain_s:.2f} s")
     print(f"speed-up: {plain_s / mine_s:.1f}x (target >= 2x)")
-    print(f"peak memory of a process loading the log: {peak_mb:.0f} MB ({added_mb:.0f} MB over "
-          f"its imports; target < 500 MB); the plain way {plain_peak_mb:.0f} MB "
-          f"({plain_added_mb:.0f} MB)")  # fmt: skip
+    print(
+        f"peak memory of a process loading the log: {peak_mb:.0f} MB ({added_mb:.0f} MB over "
+        f"its imports; target < 500 MB); the plain way {plain_peak_mb:.0f} MB "
+        f"({plain_added_mb:.0f} MB)"
+    )
     ok = mine_s <= 2.0 and plain_s / mine_s >= 2.0 and peak_mb < 500
     print("targets met" if ok else "TARGETS MISSED")
 

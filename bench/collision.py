@@ -64,9 +64,11 @@ def main(n: int = 10_000) -> None:
             route = plan_route(stops, rig, approach, park_steps(rig), None, MoveGate(rig))
             best = min(best, time.perf_counter() - t0)
         ok = [leg.min_clearance_mm for leg in route.legs]
-        print(f"whole route, {label:18s} {best * 1e3:8.1f} ms  (best of 3): {len(route.legs)} "
-              f"legs, {len(route.refused)} refused, lowest clearance {min(ok):.2f} mm; "
-              f"target (<= 2 s): {'met' if best <= 2.0 else 'NOT met'}")  # fmt: skip
+        print(
+            f"whole route, {label:18s} {best * 1e3:8.1f} ms  (best of 3): {len(route.legs)} "
+            f"legs, {len(route.refused)} refused, lowest clearance {min(ok):.2f} mm; "
+            f"target (<= 2 s): {'met' if best <= 2.0 else 'NOT met'}"
+        )
 
 
 if __name__ == "__main__":

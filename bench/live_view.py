@@ -35,8 +35,9 @@ def run_s(folder: Path, n: int, live: bool) -> float:
     client = None
     if live:
         port = free_port()
-        client = subprocess.Popen([sys.executable, str(CLIENT), str(port)],
-                                  stdout=subprocess.DEVNULL)  # fmt: skip
+        client = subprocess.Popen(
+            [sys.executable, str(CLIENT), str(port)], stdout=subprocess.DEVNULL
+        )
         extra = ["--live", f"127.0.0.1:{port}"]
     t0 = time.perf_counter()
     command = [cts, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)]

@@ -43,8 +43,13 @@ def scattered_matrix(n: int, seed: int = 3, runs: int = 1) -> str:
     lines = [f"campaign: bench-{n}", "runs:"]
     for r in range(runs):
         theta = [0, 2, 4, -2, 6][r % 5]
-        lines += [f"  - id: S{r}", "    mach: 0.8", "    pressure_bar: 1.0",
-                  f"    theta_deg: {theta}", "    points:"]  # fmt: skip
+        lines += [
+            f"  - id: S{r}",
+            "    mach: 0.8",
+            "    pressure_bar: 1.0",
+            f"    theta_deg: {theta}",
+            "    points:",
+        ]
         k = n // runs
         for x, y, a in zip(
             rng.uniform(0, 150, k), rng.uniform(-80, 0, k), rng.uniform(-3, 3, k), strict=True
@@ -59,17 +64,22 @@ def plan_10k(path: Path, label: str) -> None:
     total = t_load + t_plan
     legs = len(plan.route.legs)
     distinct = len({leg.key for leg in plan.route.legs})
-    print(f"{label}: {len(plan.points)} points, {plan.refused} refused, {legs} legs "
-          f"({distinct} distinct) checked")  # fmt: skip
+    print(
+        f"{label}: {len(plan.points)} points, {plan.refused} refused, {legs} legs "
+        f"({distinct} distinct) checked"
+    )
     print(f"  read + validate + expand  {t_load * 1e3:8.1f} ms")
     print(f"  plan (IK, limits, every leg's path, steps, times) {t_plan * 1e3:8.1f} ms")
-    print(f"  total in process          {total * 1e3:8.1f} ms  (target <= 2000 ms: "
-          f"{'met' if total <= 2 else 'NOT met'})")  # fmt: skip
+    print(
+        f"  total in process          {total * 1e3:8.1f} ms  (target <= 2000 ms: "
+        f"{'met' if total <= 2 else 'NOT met'})"
+    )
     cts = Path(sys.executable).with_name("cts")
     if cts.exists():
         t0 = time.perf_counter()
-        done = subprocess.run([str(cts), "plan", str(path), "--format", "json"],
-                              capture_output=True, check=False)  # fmt: skip
+        done = subprocess.run(
+            [str(cts), "plan", str(path), "--format", "json"], capture_output=True, check=False
+        )
         t_cli = time.perf_counter() - t0
         print(
             f"  `cts plan --format json`, whole process {t_cli * 1e3:8.1f} ms "

@@ -37,8 +37,9 @@ def cts() -> str:
 
 
 def planned_total_s(matrix: Path) -> tuple[float, float]:
-    out = subprocess.run([cts(), "plan", str(matrix), "--format", "json"],
-                         capture_output=True, text=True, check=True).stdout  # fmt: skip
+    out = subprocess.run(
+        [cts(), "plan", str(matrix), "--format", "json"], capture_output=True, text=True, check=True
+    ).stdout
     plan = json.loads(out)
     return plan["total_move_s"], plan["total_s"]
 
@@ -46,8 +47,10 @@ def planned_total_s(matrix: Path) -> tuple[float, float]:
 def run(matrix: Path, scale: str, log: Path) -> str:
     done = subprocess.run(
         [cts(), "run", str(matrix), "--driver", f"sim:{scale}", "--yes", "--log", str(log)],
-        capture_output=True, text=True, check=False,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     if done.returncode != 0:
         sys.exit(f"cts run failed ({done.returncode}): {done.stderr.strip()}")
     return done.stdout + done.stderr
@@ -72,8 +75,10 @@ def motion_check(scales: list[str]) -> None:
         rig_s = sum(c["move_s"] for c in commands)
         off = 100 * (rig_s - planned_move_s) / planned_move_s
         verdict = "met" if abs(off) <= 1 else "NOT met"
-        print(f"  sim:{scale:>4}: rig motion {rig_s:8.1f} s over {len(commands)} legs, "
-              f"{off:+.2f} % of the plan (target within 1 %: {verdict})")  # fmt: skip
+        print(
+            f"  sim:{scale:>4}: rig motion {rig_s:8.1f} s over {len(commands)} legs, "
+            f"{off:+.2f} % of the plan (target within 1 %: {verdict})"
+        )
 
 
 def countdown_check(matrix: Path) -> None:
@@ -89,8 +94,10 @@ def countdown_check(matrix: Path) -> None:
     wall_s = (commands[-1][0] - start_ns) / 1e9
     off = 100 * (shown - wall_s) / wall_s
     verdict = "met" if abs(off) <= 2 else "NOT met"
-    print(f"{matrix.name} on sim:10: the banner said about {shown:.1f} s to go; the motion "
-          f"took {wall_s:.1f} s of wall time, first leg to last")  # fmt: skip
+    print(
+        f"{matrix.name} on sim:10: the banner said about {shown:.1f} s to go; the motion "
+        f"took {wall_s:.1f} s of wall time, first leg to last"
+    )
     print(f"  shown - actual: {off:+.2f} % (target within 2 %: {verdict})")
 
 

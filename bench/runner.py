@@ -160,8 +160,11 @@ def cli_seconds(n: int, folder: Path) -> tuple[float, float]:
     cts = shutil.which("cts") or "cts"
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run([cts, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)],
-                   check=True, stdout=subprocess.DEVNULL)  # fmt: skip
+    subprocess.run(
+        [cts, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -178,10 +181,12 @@ def cli_per_point(folder: Path, rounds: int = 5) -> None:
             best[n] = (min(best[n][0], wall), min(best[n][1], cpu))
     wall_pt = (best[1000][0] - best[10][0]) / 990
     cpu_pt = (best[1000][1] - best[10][1]) / 990
-    print(f"cts run --yes through the command line: 10 points {best[10][0]:.2f} s, 1,000 points "
-          f"{best[1000][0]:.2f} s, {wall_pt * 1e3:.2f} ms per point (target <= 1.5 ms: "
-          f"{'met' if wall_pt <= 1.5e-3 else 'NOT met'}); of it CPU {cpu_pt * 1e3:.2f} ms, "
-          f"the rest mostly the fsync of each decision")  # fmt: skip
+    print(
+        f"cts run --yes through the command line: 10 points {best[10][0]:.2f} s, 1,000 points "
+        f"{best[1000][0]:.2f} s, {wall_pt * 1e3:.2f} ms per point (target <= 1.5 ms: "
+        f"{'met' if wall_pt <= 1.5e-3 else 'NOT met'}); of it CPU {cpu_pt * 1e3:.2f} ms, "
+        f"the rest mostly the fsync of each decision"
+    )
 
 
 def logger_rate(folder: Path, n: int = 200_000) -> tuple[float, float]:
@@ -204,8 +209,7 @@ def logger_rate(folder: Path, n: int = 200_000) -> tuple[float, float]:
         t0 = time.perf_counter()
         for i in range(n):
             t = time.time_ns()
-            plain.add_message(channel, log_time=t, data=data[i % 1000], publish_time=t,
-                              sequence=i)  # fmt: skip
+            plain.add_message(channel, log_time=t, data=data[i % 1000], publish_time=t, sequence=i)
         peer = n / (time.perf_counter() - t0)
         plain.finish()
     return ours, peer
@@ -215,8 +219,10 @@ def main(n: int = 400) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for approach, label in ((1, "with backlash compensation"), (0, "straight moves")):
-            best = min((runner_overhead(n, folder / f"{approach}-{k}", approach)
-                        for k in range(3)), key=lambda r: r[1])  # fmt: skip
+            best = min(
+                (runner_overhead(n, folder / f"{approach}-{k}", approach) for k in range(3)),
+                key=lambda r: r[1],
+            )
             total, own, accepted = best
             verdict = "met" if own <= 1e-3 else "NOT met"
             print(
@@ -228,9 +234,11 @@ def main(n: int = 400) -> None:
             FSYNC.reset()
         cli_per_point(folder)
         rate, peer = logger_rate(folder)
-        print(f"logger: {rate:,.0f} sample messages per second "
-              f"(target >= 100,000: {'met' if rate >= 1e5 else 'NOT met'}); the plain mcap "
-              f"Writer {peer:,.0f} per second, {rate / peer:.2f}x of it")  # fmt: skip
+        print(
+            f"logger: {rate:,.0f} sample messages per second "
+            f"(target >= 100,000: {'met' if rate >= 1e5 else 'NOT met'}); the plain mcap "
+            f"Writer {peer:,.0f} per second, {rate / peer:.2f}x of it"
+        )
 
 
 if __name__ == "__main__":

@@ -47,8 +47,11 @@ from typing import Any
 # the state nothing else runs, so the machine needs no lock.
 # SIGHUP (the terminal closed, the ssh session dropped) is taken as SIGTERM: abort.
 _SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-_NAMES = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM",
-          signal.SIGHUP: "SIGHUP (the terminal closed)"}  # fmt: skip
+_NAMES = {
+    signal.SIGINT: "Ctrl-C",
+    signal.SIGTERM: "SIGTERM",
+    signal.SIGHUP: "SIGHUP (the terminal closed)",
+}
 
 
 class State(StrEnum):

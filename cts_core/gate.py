@@ -119,8 +119,14 @@ class MoveGate:
                 results.append(MoveCheck(False, f"move target refused: {refusal.reason}"))
                 continue
             reason = pose.reason(i)
-            results.append(MoveCheck(not reason, f"end point: {reason}" if reason else "",
-                                     float(pose.clearance_mm[i]), pose.nearest(i)))  # fmt: skip
+            results.append(
+                MoveCheck(
+                    not reason,
+                    f"end point: {reason}" if reason else "",
+                    float(pose.clearance_mm[i]),
+                    pose.nearest(i),
+                )
+            )
         return results
 
     def check(self, start_steps: Steps3, end_steps: Steps3, theta_deg: float) -> MoveCheck:

@@ -32,10 +32,12 @@ def planned(rig, poses: np.ndarray, theta_deg: float) -> PlannedPoints:
         why = route.refused[keys[i]].reason if inside[i] else limits[i].reason
         print(f"point {i} {poses[i].round(1).tolist()}: refused: {why}")
     legs = route.legs
-    clearance = np.array([
-        min((leg.min_clearance_mm for leg in route.by_point.get(k, ())), default=np.nan)
-        for k in keys
-    ])  # fmt: skip
+    clearance = np.array(
+        [
+            min((leg.min_clearance_mm for leg in route.by_point.get(k, ())), default=np.nan)
+            for k in keys
+        ]
+    )
     return PlannedPoints(
         q,
         theta_deg,

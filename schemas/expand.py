@@ -202,8 +202,13 @@ class _Expander:
         )
         if spec.command and resolve_program(spec.command[0], self.base_dir) is None:
             program = spec.command[0]
-            where = ("" if os.path.isabs(program) else
-                     " in the matrix's folder" if "/" in program else " on PATH")  # fmt: skip
+            where = (
+                ""
+                if os.path.isabs(program)
+                else " in the matrix's folder"
+                if "/" in program
+                else " on PATH"
+            )
             self.problems.append(
                 _origin(self.doc, (*path, "command", 0)).problem(
                     f"{join_path(path)}.command: no executable program '{spec.command[0]}'{where}"
@@ -225,9 +230,11 @@ class _Expander:
             if tol is not None:
                 mach = float(tol.mach) if tol.mach is not None else mach
                 pressure = float(tol.pressure_bar) if tol.pressure_bar is not None else pressure
-        if acquire is None and conditions is None and (mach, pressure) == (
-            DEFAULT_CONDITIONS_MACH, DEFAULT_CONDITIONS_PRESSURE_BAR
-        ):  # fmt: skip
+        if (
+            acquire is None
+            and conditions is None
+            and (mach, pressure) == (DEFAULT_CONDITIONS_MACH, DEFAULT_CONDITIONS_PRESSURE_BAR)
+        ):
             return NO_STEPS
         return PointSteps(acquire, conditions, mach, pressure)
 

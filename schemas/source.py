@@ -168,16 +168,27 @@ class _Builder:
             self._seen.add(id(node))
         if self.values > MAX_VALUES or self.repeats > MAX_REPEATS:
             m = _mark(node)
-            what = f"{MAX_VALUES:,} values" if self.values > MAX_VALUES else (
-                f"{MAX_REPEATS:,} repeated values")  # fmt: skip
-            raise _Bound(Problem(self.doc.file, m.line, m.column,
-                                 f"the document expands to more than {what} (aliases or merge "
-                                 "keys repeat parts of it): refused"))  # fmt: skip
+            what = (
+                f"{MAX_VALUES:,} values"
+                if self.values > MAX_VALUES
+                else (f"{MAX_REPEATS:,} repeated values")
+            )
+            raise _Bound(
+                Problem(
+                    self.doc.file,
+                    m.line,
+                    m.column,
+                    f"the document expands to more than {what} (aliases or merge "
+                    "keys repeat parts of it): refused",
+                )
+            )
         if len(path) > MAX_DEPTH:
             m = _mark(node)
-            raise _Bound(Problem(self.doc.file, m.line, m.column,
-                                 f"{_too_deep()} (a recursive alias?): "
-                                 "refused"))  # fmt: skip
+            raise _Bound(
+                Problem(
+                    self.doc.file, m.line, m.column, f"{_too_deep()} (a recursive alias?): refused"
+                )
+            )
         self.doc.value_marks.setdefault(path, _mark(node))
         if isinstance(node, (MappingNode, SequenceNode)) and node.tag not in _PLAIN_TAGS:
             self.problem(node, f"tag {node.tag} is not allowed: plain YAML only")

@@ -56,8 +56,14 @@ def read_trajectory(path: Path, shown: str, max_rows: int) -> tuple[list[CsvPose
     rows = 0
     for number, line in enumerate(text.splitlines(), start=1):
         if len(problems) >= MAX_PROBLEMS:
-            problems.append(Problem(shown, number, 1, f"more than {MAX_PROBLEMS} problems: "
-                                    "the rest of the file is not read"))  # fmt: skip
+            problems.append(
+                Problem(
+                    shown,
+                    number,
+                    1,
+                    f"more than {MAX_PROBLEMS} problems: the rest of the file is not read",
+                )
+            )
             break
         if not line.strip() or line.lstrip().startswith("#"):
             continue

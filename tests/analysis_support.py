@@ -59,16 +59,27 @@ def gain_log(
     (sim:inf) whose ADCs have a known gain error."""
     matrix = write_matrix(folder, MATRIX)
     rig = open_inputs(matrix, None).rig
-    params = SimParams(initial_mm=rig.park_mm, seed=seed,
-                       adc=AdcParams(gain=GAIN, noise_counts_rms=NOISE_COUNTS_RMS))  # fmt: skip
+    params = SimParams(
+        initial_mm=rig.park_mm,
+        seed=seed,
+        adc=AdcParams(gain=GAIN, noise_counts_rms=NOISE_COUNTS_RMS),
+    )
     driver = HostDriver(sim_link(rig, math.inf, params), rig)
     log = folder / name
     real_open = cli_run.open_driver
     cli_run.open_driver = lambda spec, rig, sim_truth=None: driver  # the sim with our parameters
     try:
-        cli_run.run_campaign(cli_run.RunRequest(matrix, None, "sim:inf", log,
-                                                ScriptedOperator(reviews=list(reviews or [])),
-                                                yes=True, resume=resume))  # fmt: skip
+        cli_run.run_campaign(
+            cli_run.RunRequest(
+                matrix,
+                None,
+                "sim:inf",
+                log,
+                ScriptedOperator(reviews=list(reviews or [])),
+                yes=True,
+                resume=resume,
+            )
+        )
     except RunFailed:
         pass  # an aborted session still leaves its log
     finally:
@@ -106,8 +117,15 @@ def write_synthetic(
     """A log with exactly these decisions (commanded pose from run/index, measured = commanded
     + error); without finish, the file is left as a crash leaves it (no summary, no footer)."""
     log = LogWriter(path)
-    log.metadata("cts", {"campaign": campaign, "resumes": resumes, "points": str(len(decisions)),
-                         "order": "as-written"})  # fmt: skip
+    log.metadata(
+        "cts",
+        {
+            "campaign": campaign,
+            "resumes": resumes,
+            "points": str(len(decisions)),
+            "order": "as-written",
+        },
+    )
     log.publish()  # the header durable, then the log under its name (as the runner does)
     t = t0_ns
     for d in decisions:
@@ -117,19 +135,48 @@ def write_synthetic(
             measured = {k: commanded[k] + e for k, e in zip(FIELDS, d.error, strict=True)}
         for s in range(samples_per_point):
             t += 20_000_000
-            log.write(SAMPLE, {"run": d.run, "index": d.index, "attempt": d.attempt,
-                               "phase": "settle", "dx_counts": s, "dyf_counts": s,
-                               "dym_counts": s, "dx_mm": 0.1 * s, "dyf_mm": 0.2 * s,
-                               "dym_mm": 0.3 * s}, t)  # fmt: skip
+            log.write(
+                SAMPLE,
+                {
+                    "run": d.run,
+                    "index": d.index,
+                    "attempt": d.attempt,
+                    "phase": "settle",
+                    "dx_counts": s,
+                    "dyf_counts": s,
+                    "dym_counts": s,
+                    "dx_mm": 0.1 * s,
+                    "dyf_mm": 0.2 * s,
+                    "dym_mm": 0.3 * s,
+                },
+                t,
+            )
         t += 1_000_000
         error = None if measured is None else {k: measured[k] - commanded[k] for k in FIELDS}
-        log.write(POINT, {
-            "run": d.run, "index": d.index, "repeat": d.repeat, "point": d.point or d.index,
-            "attempt": d.attempt, "decision": d.decision, "mach": 0.8, "pressure_bar": 1.0,
-            "theta_deg": 0.0, "commanded": commanded, "measured": measured, "error": error,
-            "in_tolerance": None if measured is None else math.hypot(*d.error[:2]) <= 0.05,
-            "note": "", "operator": "test", "reason": "", "move_s": d.move_s,
-            "settle_s": d.settle_s}, t)  # fmt: skip
+        log.write(
+            POINT,
+            {
+                "run": d.run,
+                "index": d.index,
+                "repeat": d.repeat,
+                "point": d.point or d.index,
+                "attempt": d.attempt,
+                "decision": d.decision,
+                "mach": 0.8,
+                "pressure_bar": 1.0,
+                "theta_deg": 0.0,
+                "commanded": commanded,
+                "measured": measured,
+                "error": error,
+                "in_tolerance": None if measured is None else math.hypot(*d.error[:2]) <= 0.05,
+                "note": "",
+                "operator": "test",
+                "reason": "",
+                "move_s": d.move_s,
+                "settle_s": d.settle_s,
+            },
+            t,
+        )
         log.flush(durable=True)
     if finish:
         log.close()

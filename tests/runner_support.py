@@ -71,8 +71,12 @@ class ScriptedOperator:
 
     def review(self, result) -> Answer:
         code = self.reviews.pop(0) if self.reviews else "a"
-        decision = {"a": Decision.ACCEPTED, "r": Decision.REPEATED, "s": Decision.SKIPPED,
-                    "b": Decision.ABORTED}[code]  # fmt: skip
+        decision = {
+            "a": Decision.ACCEPTED,
+            "r": Decision.REPEATED,
+            "s": Decision.SKIPPED,
+            "b": Decision.ABORTED,
+        }[code]
         return Answer(decision, f"scripted {code}")
 
     def recover(self, problem: str) -> Recovery:
@@ -85,9 +89,11 @@ class ScriptedOperator:
 
     def conditions_out(self, problem: str) -> ConditionsChoice:
         self.asked.append(problem)
-        return ConditionsChoice(self.conditions.pop(0)) if self.conditions else (
-            ConditionsChoice.ABORT
-        )  # fmt: skip
+        return (
+            ConditionsChoice(self.conditions.pop(0))
+            if self.conditions
+            else (ConditionsChoice.ABORT)
+        )
 
 
 class QuietDisplay:
@@ -122,9 +128,17 @@ class Rig:
     def run(self, operator, display=None, done=None, attempts=None, options=None) -> Outcome:
         plan = plan_matrix(self.inputs.matrix, self.inputs.rig)
         with LogWriter(self.log_path) as log:
-            session = Session(self.inputs, plan, self.driver, log, operator,
-                              display or QuietDisplay(), options or RunOptions(), done,
-                              attempts)  # fmt: skip
+            session = Session(
+                self.inputs,
+                plan,
+                self.driver,
+                log,
+                operator,
+                display or QuietDisplay(),
+                options or RunOptions(),
+                done,
+                attempts,
+            )
             return session.run()
 
 

@@ -97,10 +97,13 @@ def test_every_point_gets_its_acquisition_before_the_decision(tmp_path):
     assert first["exit_code"] == 0 and first["retry_of"] is None and first["resumed"] is False
     assert len(started) == 2
     # the acquisition comes between the measurement and the decision, in log order
-    kinds = [k for _, k in sorted(
-        [(t, "acq") for t, _ in raw.messages["/cts/acquisition"]]
-        + [(t, "point") for t, _ in raw.messages["/cts/point"]]
-    )]  # fmt: skip
+    kinds = [
+        k
+        for _, k in sorted(
+            [(t, "acq") for t, _ in raw.messages["/cts/acquisition"]]
+            + [(t, "point") for t, _ in raw.messages["/cts/point"]]
+        )
+    ]
     assert kinds == ["acq", "acq", "point", "acq", "acq", "point"]
     assert any("DAQ acquisition 1: ok" in m and "balance ok" in m for m in display.messages)
     assert any(f"normal_force_N {100 * measured_alpha:.6g}" in m for m in display.messages)
@@ -143,8 +146,10 @@ def test_retry_then_skip_after_failures(tmp_path):
     raw, _started, done, points = log_of(rig)
     assert points == [(1, 1, "accepted"), (2, 1, "skipped")]
     assert [(a["index"], a["acquisition"], a["retry_of"], a["ok"]) for a in done] == [
-        (1, 1, None, False), (1, 2, 1, True), (2, 1, None, False)
-    ]  # fmt: skip
+        (1, 1, None, False),
+        (1, 2, 1, True),
+        (2, 1, None, False),
+    ]
     assert sum("ACQUISITION FAILED: exited with code 2" in q for q in operator.asked) == 2
     skipped = raw.decode("/cts/point")[1]
     assert skipped["reason"].startswith("acquisition 1: exited with code 2")
@@ -165,8 +170,9 @@ def test_accepted_only_acquires_once_the_operator_accepts(tmp_path):
     _raw, _started, done, points = log_of(rig)
     assert points == [(1, 1, "repeated"), (1, 2, "accepted"), (2, 1, "accepted")]
     assert [(a["index"], a["attempt"], a["when"]) for a in done] == [
-        (1, 2, "accepted-only"), (2, 1, "accepted-only")
-    ]  # fmt: skip
+        (1, 2, "accepted-only"),
+        (2, 1, "accepted-only"),
+    ]
 
 
 def test_ctrl_c_during_an_acquisition_stops_the_daq_and_asks(tmp_path):
@@ -190,8 +196,10 @@ def test_ctrl_c_during_an_acquisition_stops_the_daq_and_asks(tmp_path):
     raw, _started, done, points = log_of(rig)
     assert done[0]["interrupted"] is True and "Ctrl-C" in done[0]["problem"]
     assert points[0] == (1, 1, "skipped")
-    assert any(e["kind"] == "interrupt" and "DAQ was stopped" in e["message"]
-               for e in raw.decode("/cts/event"))  # fmt: skip
+    assert any(
+        e["kind"] == "interrupt" and "DAQ was stopped" in e["message"]
+        for e in raw.decode("/cts/event")
+    )
     pid = int((tmp_path / "pid").read_text())
     with pytest.raises(ProcessLookupError):
         for _ in range(100):
@@ -212,16 +220,21 @@ CONDITIONS_BODY = (
 
 
 def test_conditions_out_of_tolerance_wait_and_read_again(tmp_path):
-    rig = session(tmp_path, conditions={"command": [daq(tmp_path, CONDITIONS_BODY)]},
-                  tolerance={"mach": 0.005})  # fmt: skip
+    rig = session(
+        tmp_path,
+        conditions={"command": [daq(tmp_path, CONDITIONS_BODY)]},
+        tolerance={"mach": 0.005},
+    )
     operator = ScriptedOperator(conditions=["wait"])
     outcome = rig.run(operator)
     assert outcome.accepted == 2
     raw = read_log(rig.log_path)
     measured = [c for c in raw.decode("/cts/conditions") if c.get("kind") == "measured"]
     assert [(c["index"], c["reading"], c["in_tolerance"]) for c in measured] == [
-        (1, 1, False), (1, 2, True), (2, 1, True)
-    ]  # fmt: skip
+        (1, 1, False),
+        (1, 2, True),
+        (2, 1, True),
+    ]
     assert measured[0]["measured_mach"] == pytest.approx(0.82)
     assert measured[0]["values"]["total_temperature_K"] == 290.0
     assert measured[0]["mach"] == 0.8 and measured[0]["tolerance_mach"] == 0.005
@@ -248,8 +261,9 @@ def test_tcp_steps_served_by_cts(tmp_path):
     assert outcome.accepted == 2
     raw, _started, done, _points = log_of(rig)
     assert [a["daq"] for a in done] == [where, where]
-    assert done[1]["reply"]["values"]["normal_force_N"] != done[0]["reply"]["values"][
-        "normal_force_N"]  # fmt: skip
+    assert (
+        done[1]["reply"]["values"]["normal_force_N"] != done[0]["reply"]["values"]["normal_force_N"]
+    )
     measured = [c for c in raw.decode("/cts/conditions") if c.get("kind") == "measured"]
     assert [c["measured_mach"] for c in measured] == [0.8012, 0.8012]
 
@@ -265,9 +279,14 @@ def test_validate_refuses_a_missing_program_with_file_line(tmp_path, capsys):
 
 
 def cts(*args, cwd, **kw):
-    return subprocess.Popen([sys.executable, "-m", "campaign", *args], cwd=cwd,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            **kw)  # fmt: skip
+    return subprocess.Popen(
+        [sys.executable, "-m", "campaign", *args],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 def test_kill_9_during_an_acquisition_then_resume_acquires_it_once_more(tmp_path):
@@ -278,8 +297,7 @@ def test_kill_9_during_an_acquisition_then_resume_acquires_it_once_more(tmp_path
     )
     matrix = tmp_path / "matrix.yaml"
     matrix.write_text(MATRIX.format(steps=f"  acquire: {{command: [{daq(tmp_path, body)}]}}"))
-    first = cts("run", str(matrix), "--driver", "sim:inf", "--yes", "--log", "a.mcap",
-                cwd=tmp_path)  # fmt: skip
+    first = cts("run", str(matrix), "--driver", "sim:inf", "--yes", "--log", "a.mcap", cwd=tmp_path)
     deadline = time.monotonic() + 60
     hanging = tmp_path / "hanging"
     while not (hanging.exists() and hanging.read_text()) and time.monotonic() < deadline:
@@ -290,8 +308,18 @@ def test_kill_9_during_an_acquisition_then_resume_acquires_it_once_more(tmp_path
     os.kill(int(hanging.read_text()), signal.SIGKILL)
     killed = read_log(tmp_path / "a.mcap")
     assert not killed.complete
-    second = cts("run", str(matrix), "--driver", "sim:inf", "--yes", "--resume", "a.mcap",
-                 "--log", "b.mcap", cwd=tmp_path)  # fmt: skip
+    second = cts(
+        "run",
+        str(matrix),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--resume",
+        "a.mcap",
+        "--log",
+        "b.mcap",
+        cwd=tmp_path,
+    )
     out, err = second.communicate(timeout=120)
     assert second.returncode == 0, err
     assert "DAQ acquisition 2 (again: the session before stopped during it)" in out
@@ -299,17 +327,18 @@ def test_kill_9_during_an_acquisition_then_resume_acquires_it_once_more(tmp_path
     resumed = read_log(tmp_path / "b.mcap")
     b = resumed.decode("/cts/acquisition")
     assert [(x["index"], x["acquisition"]) for x in a] == [(1, 1), (2, 1)]
-    assert [(x["phase"], x["index"], x["attempt"], x["acquisition"], x["retry_of"],
-             x["resumed"]) for x in b] == [
-        ("started", 2, 1, 2, 1, True), ("done", 2, 1, 2, 1, True)
-    ]  # fmt: skip
+    assert [
+        (x["phase"], x["index"], x["attempt"], x["acquisition"], x["retry_of"], x["resumed"])
+        for x in b
+    ] == [("started", 2, 1, 2, 1, True), ("done", 2, 1, 2, 1, True)]
     assert [(p["index"], p["decision"]) for p in resumed.decode("/cts/point")] == [(2, "accepted")]
     from campaign.analysis import load, points_table
 
     table = points_table(load([tmp_path / "a.mcap", tmp_path / "b.mcap"]))
     assert table[["session", "index", "acquisition_status"]].values.tolist() == [
-        [0, 1, "ok"], [1, 2, "ok"]
-    ]  # fmt: skip
+        [0, 1, "ok"],
+        [1, 2, "ok"],
+    ]
 
 
 def example_copy(tmp_path):
@@ -371,9 +400,13 @@ def test_the_terminal_asks_after_a_failed_step_and_out_of_tolerance_conditions()
     assert out.getvalue().count("[r]un it again, [s]kip the point, or a[b]ort?") == 2
     assert answers("s\n")[0].step_failed("") is Recovery.SKIP
     assert answers("")[0].step_failed("") is Recovery.ABORT  # nobody there: abort
-    for text, choice in (("\n", ConditionsChoice.WAIT), ("a\n", ConditionsChoice.ACCEPT),
-                         ("s\n", ConditionsChoice.SKIP), ("b\n", ConditionsChoice.ABORT),
-                         ("", ConditionsChoice.ABORT)):  # fmt: skip
+    for text, choice in (
+        ("\n", ConditionsChoice.WAIT),
+        ("a\n", ConditionsChoice.ACCEPT),
+        ("s\n", ConditionsChoice.SKIP),
+        ("b\n", ConditionsChoice.ABORT),
+        ("", ConditionsChoice.ABORT),
+    ):
         assert answers(text)[0].conditions_out("OUT OF TOLERANCE") is choice
 
 
@@ -383,15 +416,20 @@ def test_the_terminal_asks_after_a_failed_step_and_out_of_tolerance_conditions()
         ("  acquire: {command: [echo], tcp: 'h:1'}", "4:12: defaults.acquire: give exactly one"),
         ("  acquire: {}", "4:12: defaults.acquire: give exactly one"),
         ("  acquire: {tcp: 'daq:70000'}", "port of 'daq:70000' is not 1 to 65535"),
-        ("  acquire: {tcp: 'no port'}", "4:12: defaults.acquire: tcp: expected HOST:PORT (e.g. daq-host:7600), got 'no port'"),
+        (
+            "  acquire: {tcp: 'no port'}",
+            "4:12: defaults.acquire: tcp: expected HOST:PORT (e.g. daq-host:7600), got 'no port'",
+        ),
         ("  acquire: {command: [echo], timeout_s: 0}", "defaults.acquire.timeout_s: Input should"),
         ("  acquire: {command: [echo], when: always}", "defaults.acquire.when: Input should be"),
         ("  acquire: {command: [echo], atach: true}", "unknown key 'atach'; did you mean 'attach'"),
-        ("  conditions: {command: [/no/such/daq]}",
-         "4:26: defaults.conditions.command: no executable program '/no/such/daq'"),
+        (
+            "  conditions: {command: [/no/such/daq]}",
+            "4:26: defaults.conditions.command: no executable program '/no/such/daq'",
+        ),
         ("  conditions_tolerance: {mach: -1}", "defaults.conditions_tolerance.mach: Input should"),
     ],
-)  # fmt: skip
+)
 def test_a_wrong_step_is_refused_where_it_is_written(tmp_path, steps, message):
     from schemas.expand import load_matrix
     from schemas.source import SourceError
@@ -407,11 +445,14 @@ def test_a_wrong_step_is_refused_where_it_is_written(tmp_path, steps, message):
 def test_steps_are_inherited_and_the_innermost_wins(tmp_path):
     from schemas.expand import load_matrix
 
-    text = MATRIX.format(steps="  acquire: {command: [echo, a]}\n"
-                               "  conditions_tolerance: {mach: 0.02}")  # fmt: skip
-    text = text.replace("      - {x_mm: 20, y_mm: -10, alpha_deg: 1}",
-                        "      - {x_mm: 20, y_mm: -10, alpha_deg: 1, acquire: {tcp: 'h:9'},"
-                        " conditions_tolerance: {pressure_bar: 0.5}}")  # fmt: skip
+    text = MATRIX.format(
+        steps="  acquire: {command: [echo, a]}\n  conditions_tolerance: {mach: 0.02}"
+    )
+    text = text.replace(
+        "      - {x_mm: 20, y_mm: -10, alpha_deg: 1}",
+        "      - {x_mm: 20, y_mm: -10, alpha_deg: 1, acquire: {tcp: 'h:9'},"
+        " conditions_tolerance: {pressure_bar: 0.5}}",
+    )
     path = tmp_path / "m.yaml"
     path.write_text(text)
     first, second = load_matrix(path).points

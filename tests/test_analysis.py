@@ -94,10 +94,11 @@ def test_counts_tolerance_and_repeatability(gain, gain_data):
     assert (c.accepted, c.skipped, c.repeated, c.aborted, c.not_done) == (9, 0, 1, 0, 0)
     finals = finals_by_hand(gain)
     outside = sorted(
-        key for key, d in finals.items()
+        key
+        for key, d in finals.items()
         if math.hypot(d["error"]["x_mm"], d["error"]["y_mm"]) > TOL[key[0]][0]
         or abs(d["error"]["alpha_deg"]) > TOL[key[0]][1]
-    )  # fmt: skip
+    )
     assert sorted((o.run, o.index) for o in summary.out_of_tolerance) == outside
     assert all(o.logged_in_tolerance is False for o in summary.out_of_tolerance)
     assert {d["in_tolerance"] for k, d in finals.items() if k not in outside} <= {True}
@@ -153,13 +154,16 @@ def test_frames_equal_the_messages(gain, gain_data):
 
 def test_synthetic_known_errors(tmp_path):
     """Chosen errors, repeated / skipped / aborted decisions: the counted values exactly."""
-    log = write_synthetic(tmp_path / "s.mcap", [
-        Decision("R", 1, "repeated", attempt=1, error=(9, 9, 9, 9, 9, 9)),  # not counted
-        Decision("R", 1, "accepted", attempt=2, error=(0.03, -0.04, 0.01, 0.1, 0.2, -0.3)),
-        Decision("R", 2, "skipped", error=None),
-        Decision("R", 3, "accepted", error=(-0.01, 0.0, -0.03, -0.1, 0.0, 0.3)),
-        Decision("R", 4, "aborted", error=None),
-    ])  # fmt: skip
+    log = write_synthetic(
+        tmp_path / "s.mcap",
+        [
+            Decision("R", 1, "repeated", attempt=1, error=(9, 9, 9, 9, 9, 9)),  # not counted
+            Decision("R", 1, "accepted", attempt=2, error=(0.03, -0.04, 0.01, 0.1, 0.2, -0.3)),
+            Decision("R", 2, "skipped", error=None),
+            Decision("R", 3, "accepted", error=(-0.01, 0.0, -0.03, -0.1, 0.0, 0.3)),
+            Decision("R", 4, "aborted", error=None),
+        ],
+    )
     s = summarize(load([log]))
     c = s.counts
     assert (c.accepted, c.skipped, c.repeated, c.aborted) == (2, 1, 1, 1)
@@ -177,8 +181,12 @@ def test_synthetic_known_errors(tmp_path):
 
 
 def test_crashed_log_is_read_up_to_its_last_decision(tmp_path, capsys):
-    log = write_synthetic(tmp_path / "c.mcap", [Decision("R", i, error=(0.01 * i, 0, 0, 0, 0, 0))
-                          for i in range(1, 4)], samples_per_point=50, finish=False)  # fmt: skip
+    log = write_synthetic(
+        tmp_path / "c.mcap",
+        [Decision("R", i, error=(0.01 * i, 0, 0, 0, 0, 0)) for i in range(1, 4)],
+        samples_per_point=50,
+        finish=False,
+    )
     data = load([log])
     assert not data.logs[0].complete and "unfinished" in data.logs[0].recovery_note
     assert summarize(data).error("x_mm").max_abs == pytest.approx(0.03)
@@ -200,8 +208,12 @@ def test_truncated_real_log(gain, tmp_path):
 
 def test_resumed_campaign_chain(tmp_path, capsys):
     first = write_synthetic(tmp_path / "one.mcap", [Decision("R", 1, error=(0.02, 0, 0, 0, 0, 0))])
-    second = write_synthetic(tmp_path / "two.mcap", [Decision("R", 2, error=(-0.04, 0, 0, 0, 0, 0))],
-                             resumes="one.mcap", t0_ns=2_000_000_000_000)  # fmt: skip
+    second = write_synthetic(
+        tmp_path / "two.mcap",
+        [Decision("R", 2, error=(-0.04, 0, 0, 0, 0, 0))],
+        resumes="one.mcap",
+        t0_ns=2_000_000_000_000,
+    )
     alone = load([second])
     assert alone.missing == [str(tmp_path / "one.mcap")]
     both = load([second, first])  # given in any order, put in campaign order
@@ -278,18 +290,26 @@ def test_statistics_laws(values):
 
 
 decision_lists = st.lists(
-    st.tuples(st.integers(1, 4), st.sampled_from(["accepted", "repeated", "skipped", "aborted"]),
-              st.booleans()), max_size=30)  # fmt: skip
+    st.tuples(
+        st.integers(1, 4),
+        st.sampled_from(["accepted", "repeated", "skipped", "aborted"]),
+        st.booleans(),
+    ),
+    max_size=30,
+)
 
 
 @settings(max_examples=200)
 @given(decision_lists)
 def test_final_mask_is_the_last_measured_acceptance_of_each_point(rows):
-    points = pd.DataFrame({
-        "run": ["R"] * len(rows), "index": [r[0] for r in rows],
-        "decision": [r[1] for r in rows],
-        "measured_x_mm": [1.0 if r[2] else np.nan for r in rows],
-    })  # fmt: skip
+    points = pd.DataFrame(
+        {
+            "run": ["R"] * len(rows),
+            "index": [r[0] for r in rows],
+            "decision": [r[1] for r in rows],
+            "measured_x_mm": [1.0 if r[2] else np.nan for r in rows],
+        }
+    )
     mask = final_mask(points).tolist() if rows else []
     expected = [False] * len(rows)
     last = {}

@@ -30,9 +30,14 @@ def _limits() -> None:
 
 def cts(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "campaign", *args], capture_output=True, text=True,
-        timeout=SECONDS, preexec_fn=_limits, cwd=ROOT, check=False,
-    )  # fmt: skip
+        [sys.executable, "-m", "campaign", *args],
+        capture_output=True,
+        text=True,
+        timeout=SECONDS,
+        preexec_fn=_limits,
+        cwd=ROOT,
+        check=False,
+    )
 
 
 def refused(done: subprocess.CompletedProcess, *words: str) -> None:
@@ -67,12 +72,21 @@ def merge_bomb(levels: int = 10) -> str:
         # libyaml >= 0.2.5 stops at its own depth of 1,000, older ones leave it to ours
         ("[" * 5000 + "]" * 5000 + "\n", ("nest",)),
         (RUN + "      - {x_mm: " + "9" * 5000 + ", y_mm: 0, alpha_deg: 0}\n", ("5,000 digits",)),
-        (RUN + "      - grid: {x_mm: {start: 0, stop: 10, step: 1e-300}, y_mm: 0, alpha_deg: 0}\n",
-         ("about 10^301 points", "more than the limit")),
+        (
+            RUN
+            + "      - grid: {x_mm: {start: 0, stop: 10, step: 1e-300}, y_mm: 0, alpha_deg: 0}\n",
+            ("about 10^301 points", "more than the limit"),
+        ),
     ],
-    ids=["alias-bomb", "merge-bomb", "recursive-alias", "deep-nesting", "huge-integer",
-         "tiny-grid-step"],
-)  # fmt: skip
+    ids=[
+        "alias-bomb",
+        "merge-bomb",
+        "recursive-alias",
+        "deep-nesting",
+        "huge-integer",
+        "tiny-grid-step",
+    ],
+)
 def test_a_matrix_beyond_a_bound_is_refused_quickly(tmp_path, text, words):
     matrix = tmp_path / "m.yaml"
     matrix.write_text(text)
@@ -158,19 +172,32 @@ def test_a_csv_with_a_byte_order_mark_is_read(tmp_path):
 def test_special_files_as_logs_are_refused(tmp_path):
     fifo = tmp_path / "fifo.mcap"
     os.mkfifo(fifo)
-    for log, words in (("/dev/zero", "a character device"), (str(fifo), "a FIFO"),
-                       (str(tmp_path), "a directory")):  # fmt: skip
+    for log, words in (
+        ("/dev/zero", "a character device"),
+        (str(fifo), "a FIFO"),
+        (str(tmp_path), "a directory"),
+    ):
         refused(cts("analyze", log), words)
-    resumed = cts("run", "examples/quick-demo.yaml", "--driver", "sim:inf", "--yes",
-                  "--log", str(tmp_path / "new.mcap"), "--resume", "/dev/zero")  # fmt: skip
+    resumed = cts(
+        "run",
+        "examples/quick-demo.yaml",
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--log",
+        str(tmp_path / "new.mcap"),
+        "--resume",
+        "/dev/zero",
+    )
     refused(resumed, "a character device")
     assert not (tmp_path / "new.mcap").exists()
 
 
 @pytest.mark.parametrize(
-    "payload", [b'{"index": 1}', b'{"run": "\xff\xfe", "index": 1}', b"not json at all"],
+    "payload",
+    [b'{"index": 1}', b'{"run": "\xff\xfe", "index": 1}', b"not json at all"],
     ids=["missing-keys", "bad-utf8", "not-json"],
-)  # fmt: skip
+)
 def test_crafted_logs_get_one_line_from_analyze_and_resume(tmp_path, payload):
     from campaign.log import POINT, LogWriter
 
@@ -181,8 +208,17 @@ def test_crafted_logs_get_one_line_from_analyze_and_resume(tmp_path, payload):
         writer.write(POINT, payload)
     analyzed = cts("analyze", str(log))
     assert analyzed.returncode in (0, 2) and "Traceback" not in analyzed.stderr
-    resumed = cts("run", "examples/quick-demo.yaml", "--driver", "sim:inf", "--yes",
-                  "--log", str(tmp_path / "new.mcap"), "--resume", str(log))  # fmt: skip
+    resumed = cts(
+        "run",
+        "examples/quick-demo.yaml",
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--log",
+        str(tmp_path / "new.mcap"),
+        "--resume",
+        str(log),
+    )
     refused(resumed, "a /cts/point decision is malformed", "damaged or was not written by cts")
     if payload == b"not json at all":
         refused(analyzed, "does not match its schema")

@@ -125,9 +125,16 @@ def _run_pots(tmp_path, truth, axes, monkeypatch, **kw):
 
     monkeypatch.setattr(pots_module, "_reference", remember)
     request = PotsRequest(
-        driver="sim:inf", axes=axes, truth=truth, points=11, samples=10, settle_s=0.1,
-        out=tmp_path / "cal.yaml", log=tmp_path / "pots.mcap", **kw,
-    )  # fmt: skip
+        driver="sim:inf",
+        axes=axes,
+        truth=truth,
+        points=11,
+        samples=10,
+        settle_s=0.1,
+        out=tmp_path / "cal.yaml",
+        log=tmp_path / "pots.mcap",
+        **kw,
+    )
     return calibrate_pots(request), frames["nut_offset_mm"]
 
 
@@ -203,8 +210,10 @@ def test_geometry_meets_the_targets_on_the_planned_poses(tmp_path):
     rig = load_rig(str(tmp_path / "geo.yaml"))
     zeros = []
     for i, axis in enumerate(rig.axes):
-        zeros.append((list(RIG.axes)[i].pot.counts_at_zero - axis.pot.counts_at_zero)
-                     / axis.pot.counts_per_mm)  # fmt: skip
+        zeros.append(
+            (list(RIG.axes)[i].pot.counts_at_zero - axis.pot.counts_at_zero)
+            / axis.pot.counts_per_mm
+        )
     written = params_of(rig.geometry, tuple(zeros))
     assert workspace_error(written, result.fit.params, q, th)[0] < 1e-3
 

@@ -129,7 +129,9 @@ def run_on_truth(folder: Path, matrix: Path, rig: str | None, truth: SimTruth) -
         with LogWriter(log_path) as log:
             # 10 Hz is plenty for the stall check, and keeps the test fast.
             options = RunOptions(sample_hz=10.0)
-            session = Session(inputs, plan, driver, log, AutoOperator(simulator=True), display, options)
+            session = Session(
+                inputs, plan, driver, log, AutoOperator(simulator=True), display, options
+            )
             outcome = session.run()
     finally:
         driver.close()
@@ -167,10 +169,15 @@ def test_a_campaign_on_the_perturbed_rig_is_ten_times_better_calibrated(tmp_path
 
     pots = calibrate_pots(
         PotsRequest(
-            driver="sim:inf", truth=truth, points=7, samples=8, settle_s=0.1,
-            out=tmp_path / "rig-pots.yaml", log=tmp_path / "pots.mcap",
+            driver="sim:inf",
+            truth=truth,
+            points=7,
+            samples=8,
+            settle_s=0.1,
+            out=tmp_path / "rig-pots.yaml",
+            log=tmp_path / "pots.mcap",
         )
-    )  # fmt: skip
+    )
     assert pots.written is not None
     plan = plan_geometry(
         PlanRequest(rig=str(pots.written), count=12, per_axis=5, out=tmp_path / "poses.yaml")
@@ -228,9 +235,17 @@ def test_cts_run_takes_the_simulators_truth(tmp_path, capsys):
     truth.write_text(TRUTH_YAML)
     matrix, log = write_matrix(tmp_path), tmp_path / "run.mcap"
     code, _, err = run_cli(
-        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log),
-        "--sim-truth", str(truth),
-    )  # fmt: skip
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--log",
+        str(log),
+        "--sim-truth",
+        str(truth),
+    )
     assert code == 0, err
     points = read_log(log).decode("/cts/point")
     assert [p["decision"] for p in points] == ["repeated", "accepted"] * POINTS
@@ -267,8 +282,17 @@ def test_a_truth_that_cannot_be_used_is_refused_before_anything_moves(
 
     real = [] if driver.startswith("sim") else ["--yes-on-real-hardware"]  # past that check
     code, _, err = run_cli(
-        capsys, "run", str(write_matrix(tmp_path)), "--driver", driver, "--yes", *real,
-        "--log", str(tmp_path / "run.mcap"), "--sim-truth", str(truth),
-    )  # fmt: skip
+        capsys,
+        "run",
+        str(write_matrix(tmp_path)),
+        "--driver",
+        driver,
+        "--yes",
+        *real,
+        "--log",
+        str(tmp_path / "run.mcap"),
+        "--sim-truth",
+        str(truth),
+    )
     assert code == 2 and message in err
     assert not (tmp_path / "run.mcap").exists()

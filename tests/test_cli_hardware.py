@@ -46,8 +46,9 @@ def test_jog_never_assumes_a_theta(capsys):
 
 
 def test_park_goes_to_park_along_a_path_checked_at_every_theta(capsys):
-    code, out, err = run(capsys, "jog", "--theta", "0", "--driver", "sim:inf", "--home",
-                         "--dx", "-5", "--json")  # fmt: skip
+    code, out, err = run(
+        capsys, "jog", "--theta", "0", "--driver", "sim:inf", "--home", "--dx", "-5", "--json"
+    )
     assert code in (0, None)
     # Each command is a new simulator at park: park from there is no move, but checked.
     code, out, err = run(capsys, "park", "--driver", "sim:inf", "--home", "--json")

@@ -19,18 +19,47 @@ from schemas.expand import Origin, StepSpec, resolve_program
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 REQUEST = {
-    "step": "acquire", "campaign": "c", "run": "R1", "index": 3, "repeat": 1, "point": 3,
-    "attempt": 2, "acquisition": 1, "mach": 0.8, "pressure_bar": 1.0, "theta_deg": 0.0,
-    "commanded": {"x_mm": 10.0, "y_mm": -5.0, "alpha_deg": 0.5, "dx_mm": 1.0, "dyf_mm": 2.0,
-                  "dym_mm": 3.0},
-    "measured": {"x_mm": 10.01, "y_mm": -5.0, "alpha_deg": 0.5, "dx_mm": 1.0, "dyf_mm": 2.0,
-                 "dym_mm": 3.0},
-}  # fmt: skip
+    "step": "acquire",
+    "campaign": "c",
+    "run": "R1",
+    "index": 3,
+    "repeat": 1,
+    "point": 3,
+    "attempt": 2,
+    "acquisition": 1,
+    "mach": 0.8,
+    "pressure_bar": 1.0,
+    "theta_deg": 0.0,
+    "commanded": {
+        "x_mm": 10.0,
+        "y_mm": -5.0,
+        "alpha_deg": 0.5,
+        "dx_mm": 1.0,
+        "dyf_mm": 2.0,
+        "dym_mm": 3.0,
+    },
+    "measured": {
+        "x_mm": 10.01,
+        "y_mm": -5.0,
+        "alpha_deg": 0.5,
+        "dx_mm": 1.0,
+        "dyf_mm": 2.0,
+        "dym_mm": 3.0,
+    },
+}
 
 
 def spec(folder, command=(), tcp="", timeout_s=5.0, attach=False):
-    return StepSpec("acquire", tuple(command), tcp, timeout_s, "every-attempt", attach,
-                    Path(folder), Origin("m.yaml", 1, 1))  # fmt: skip
+    return StepSpec(
+        "acquire",
+        tuple(command),
+        tcp,
+        timeout_s,
+        "every-attempt",
+        attach,
+        Path(folder),
+        Origin("m.yaml", 1, 1),
+    )
 
 
 def script(folder, body, name="daq.py"):
@@ -180,8 +209,9 @@ def test_the_example_daq_and_cts_serve_the_same_loads(tmp_path):
     out = run_step(spec(EXAMPLES, [sys.executable, "sim_daq.py"]), REQUEST)
     assert out.ok, out.problem
     assert out.reply.values == simulated_reply(REQUEST)["values"]
-    cond = run_step(spec(EXAMPLES, [sys.executable, "sim_daq.py"]),
-                    {**REQUEST, "step": "conditions"})  # fmt: skip
+    cond = run_step(
+        spec(EXAMPLES, [sys.executable, "sim_daq.py"]), {**REQUEST, "step": "conditions"}
+    )
     assert cond.reply.values == simulated_reply({**REQUEST, "step": "conditions"})["values"]
 
 
@@ -210,8 +240,12 @@ def test_parse_reply_refuses_nan_and_accepts_the_minimum():
 
 
 def test_cts_serves_the_simulated_daq_over_tcp(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "campaign", "daq-sim", "--port", "0"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "campaign", "daq-sim", "--port", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         line = proc.stdout.readline()
         where = line.split("listening on ")[1].split()[0]

@@ -26,9 +26,14 @@ from schemas.rig import load_rig
 
 RIG = load_rig("ttp")
 # The exact model: no noise, and none of the simulated repeatability (docs/drivers.md).
-QUIET = SimParams(initial_mm=(10.0, 5.0, -5.0), adc=AdcParams(noise_counts_rms=0.0),
-                  positioning_scatter_mm=0.0, backlash_variation_mm=0.0, pot_inl_fraction=0.0,
-                  pot_drift_counts_per_h=0.0)  # fmt: skip
+QUIET = SimParams(
+    initial_mm=(10.0, 5.0, -5.0),
+    adc=AdcParams(noise_counts_rms=0.0),
+    positioning_scatter_mm=0.0,
+    backlash_variation_mm=0.0,
+    pot_inl_fraction=0.0,
+    pot_drift_counts_per_h=0.0,
+)
 
 
 def referenced_model(params=QUIET):

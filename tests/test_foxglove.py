@@ -45,9 +45,12 @@ def live_run(tmp_path_factory):
     # The client starts with the campaign, as before, and learns the port the server got
     # (port 0: the system's choice) the moment it listens: no port picked beforehand that
     # another test's socket could take meanwhile.
-    client = subprocess.Popen([sys.executable, str(Path(__file__).with_name("live_client.py")),
-                               "-"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                              text=True)  # fmt: skip
+    client = subprocess.Popen(
+        [sys.executable, str(Path(__file__).with_name("live_client.py")), "-"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     assert client.stdin is not None
 
     def keep(self, *args, **kwargs):
@@ -56,8 +59,15 @@ def live_run(tmp_path_factory):
         client.stdin.write(f"{self.port}\n")
         client.stdin.flush()
 
-    request = RunRequest(write_matrix(folder), None, "sim:inf", folder / "run.mcap",
-                         AutoOperator(simulator=True), yes=True, live="127.0.0.1:0")  # fmt: skip
+    request = RunRequest(
+        write_matrix(folder),
+        None,
+        "sim:inf",
+        folder / "run.mcap",
+        AutoOperator(simulator=True),
+        yes=True,
+        live="127.0.0.1:0",
+    )
     try:
         with pytest.MonkeyPatch.context() as patch:
             patch.setattr(live.LiveView, "__init__", keep)
@@ -89,12 +99,21 @@ def test_every_foxglove_message_is_valid_against_the_published_schema(logged):
     for schema in validators.values():
         jsonschema.Draft202012Validator.check_schema(schema.schema)
     counted = {}
-    for topic in ("/cts/scene", "/cts/markers", "/cts/frame", "/cts/pose",
-                  "/cts/pose/commanded", "/foxglove/log"):  # fmt: skip
+    for topic in (
+        "/cts/scene",
+        "/cts/markers",
+        "/cts/frame",
+        "/cts/pose",
+        "/cts/pose/commanded",
+        "/foxglove/log",
+    ):
         messages = logged.decode(topic)
         assert messages, topic
-        kind = {"/cts/scene": "foxglove.SceneUpdate", "/cts/markers": "foxglove.SceneUpdate",
-                "/foxglove/log": "foxglove.Log"}.get(topic, "foxglove.FrameTransform")  # fmt: skip
+        kind = {
+            "/cts/scene": "foxglove.SceneUpdate",
+            "/cts/markers": "foxglove.SceneUpdate",
+            "/foxglove/log": "foxglove.Log",
+        }.get(topic, "foxglove.FrameTransform")
         for message in messages:
             validators[kind].validate(message)
         counted[topic] = len(messages)
@@ -160,8 +179,13 @@ def test_the_scene_holds_walls_parent_store_sting_and_the_commanded_outline():
     scene = scene_for(rig)
     update = scene_update(scene, 0.0, 123)
     ids = {e["id"]: e for e in update["entities"]}
-    assert set(ids) == {"walls", *(b.name for b in scene.model.parent), "store", "sting",
-                        "store commanded"}  # fmt: skip
+    assert set(ids) == {
+        "walls",
+        *(b.name for b in scene.model.parent),
+        "store",
+        "sting",
+        "store commanded",
+    }
     walls = ids["walls"]["cubes"]
     s, hole = scene.model.section, scene.model.access_hole
     assert len(walls) == 3  # the floor and the two plates either side of the access hole
@@ -209,9 +233,13 @@ def test_the_markers_say_the_verdict_of_each_point(logged):
 
 @pytest.mark.parametrize(
     ("text", "address"),
-    [("8765", ("127.0.0.1", 8765)), ("0.0.0.0:9000", ("0.0.0.0", 9000)),
-     ("[::1]:8765", ("::1", 8765)), ("localhost:0", ("localhost", 0))],
-)  # fmt: skip
+    [
+        ("8765", ("127.0.0.1", 8765)),
+        ("0.0.0.0:9000", ("0.0.0.0", 9000)),
+        ("[::1]:8765", ("::1", 8765)),
+        ("localhost:0", ("localhost", 0)),
+    ],
+)
 def test_the_live_address_binds_to_loopback_unless_a_host_is_given(text, address):
     assert parse_address(text) == address
 
@@ -250,8 +278,11 @@ def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_not
     # (the server may stop before sending it). A fixed count would be a bound on the
     # machine's speed: the poses are as many as the tenths of a second the campaign lasts.
     first = report["pose"]["timestamp"]
-    since_first = [t for t in live_thinned(logged.messages["/cts/pose"])
-                   if t >= first["sec"] * 10**9 + first["nsec"]]  # fmt: skip
+    since_first = [
+        t
+        for t in live_thinned(logged.messages["/cts/pose"])
+        if t >= first["sec"] * 10**9 + first["nsec"]
+    ]
     assert len(since_first) - 3 <= received.get("/cts/pose", 0) <= len(since_first)
     assert len(since_first) >= 2  # more than the first: a stream
     assert received.get("/cts/markers") == POINTS

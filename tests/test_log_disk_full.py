@@ -59,8 +59,11 @@ class DiskFills:
 
 
 def accepted(path):
-    return [(d["run"], d["index"]) for d in read_log(path).decode("/cts/point")
-            if d["decision"] == "accepted"]  # fmt: skip
+    return [
+        (d["run"], d["index"])
+        for d in read_log(path).decode("/cts/point")
+        if d["decision"] == "accepted"
+    ]
 
 
 def run_cli(capsys, *args):
@@ -84,8 +87,15 @@ def test_the_session_stops_the_movers_and_keeps_every_decision_before(tmp_path, 
         with LogWriter(folder / "log.mcap") as log:
             log.publish()  # as after the header
             opened = counter.writes
-            outcome = Session(inputs, plan, driver, log, ScriptedOperator(), QuietDisplay(),
-                              RunOptions(sample_hz=float(HZ))).run()  # fmt: skip
+            outcome = Session(
+                inputs,
+                plan,
+                driver,
+                log,
+                ScriptedOperator(),
+                QuietDisplay(),
+                RunOptions(sample_hz=float(HZ)),
+            ).run()
             ran = counter.writes
         return outcome, driver, opened, ran
 
@@ -114,8 +124,18 @@ def test_the_session_stops_the_movers_and_keeps_every_decision_before(tmp_path, 
 def clean_writes(tmp_path, monkeypatch, capsys, matrix):
     monkeypatch.setattr(os, "fsync", lambda fd: None)  # ~15 ms each here; bytes are tested
     counter = DiskFills(monkeypatch, None)
-    code, _, err = run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes",
-                           "--sample-hz", HZ, "--log", str(tmp_path / "clean.mcap"))  # fmt: skip
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--sample-hz",
+        HZ,
+        "--log",
+        str(tmp_path / "clean.mcap"),
+    )
     assert code == 0, err
     return counter
 
@@ -132,8 +152,18 @@ def test_cts_run_says_what_was_saved_and_resumes_on_another_disk(tmp_path, monke
             counter.at = counter.writes + 1
 
     monkeypatch.setattr(LogWriter, "write_durable", write_durable)
-    code, _, err = run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes",
-                           "--sample-hz", HZ, "--log", str(log))  # fmt: skip
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--sample-hz",
+        HZ,
+        "--log",
+        str(log),
+    )
     counter.at = None
     monkeypatch.setattr(LogWriter, "write_durable", durable)
     done = accepted(log)
@@ -148,8 +178,18 @@ def test_cts_run_says_what_was_saved_and_resumes_on_another_disk(tmp_path, monke
     )
     other = tmp_path / "other"
     other.mkdir()
-    code, _, err = run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes",
-                           "--resume", str(log), "--log", str(other / "full.mcap"))  # fmt: skip
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--resume",
+        str(log),
+        "--log",
+        str(other / "full.mcap"),
+    )
     assert code == 0, err
     assert sorted(done + accepted(other / "full.mcap")) == POINTS
 
@@ -161,8 +201,9 @@ def test_a_disk_full_while_the_header_is_written_leaves_nothing(tmp_path, monkey
     LogWriter(tmp_path / "opened.mcap").close()
     (tmp_path / "opened.mcap").unlink()
     counter.writes, counter.at = 0, counter.writes  # the last write of the header
-    code, _, err = run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes",
-                           "--log", str(log))  # fmt: skip
+    code, _, err = run_cli(
+        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)
+    )
     assert code == 1
     assert err == (
         f"cts: cannot write the log {log} (No space left on device): nothing moved and "
@@ -192,12 +233,29 @@ def test_a_real_file_size_limit_in_a_child_process(tmp_path, monkeypatch, capsys
     monkeypatch.setattr(LogWriter, "write_durable", write_durable)
     clean_writes(tmp_path, monkeypatch, capsys, matrix)
     limit = (sizes[1] + sizes[2]) // 2  # the kernel refuses the log during point 2
-    args = [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf",
-            "--yes", "--sample-hz", HZ]  # fmt: skip
+    args = [
+        sys.executable,
+        "-m",
+        "campaign",
+        "run",
+        str(matrix),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--sample-hz",
+        HZ,
+    ]
     env = {**os.environ, "PYTHONPATH": str(REPO)}  # this checkout's code, whatever is installed
-    cut = subprocess.run([*args, "--log", "cut.mcap"], cwd=tmp_path, capture_output=True,
-                         text=True, timeout=120, check=False, env=env,
-                         preexec_fn=_limit(limit))  # fmt: skip
+    cut = subprocess.run(
+        [*args, "--log", "cut.mcap"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+        env=env,
+        preexec_fn=_limit(limit),
+    )
     assert cut.returncode == 1
     assert "Traceback" not in cut.stderr and len(cut.stderr.splitlines()) == 1
     assert cut.stderr.startswith("cts: the log could not be written (File too large): the ")
@@ -212,8 +270,18 @@ def test_a_disk_full_at_the_logs_end_says_the_campaign_is_done(tmp_path, monkeyp
     counter = clean_writes(tmp_path, monkeypatch, capsys, matrix)
     log = tmp_path / "run.mcap"
     counter.writes, counter.at = 0, counter.writes  # the summary and footer
-    code, _, err = run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes",
-                           "--sample-hz", HZ, "--log", str(log))  # fmt: skip
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--sample-hz",
+        HZ,
+        "--log",
+        str(log),
+    )
     counter.at = None
     assert code == 1
     assert err == (

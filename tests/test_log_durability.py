@@ -13,16 +13,35 @@ from campaign.log.writer import LogWriter
 
 
 def sample(i):
-    return {"run": "R", "index": 1, "attempt": 1, "phase": "move", "dx_counts": 2000 + i,
-            "dyf_counts": 32768, "dym_counts": 32768, "dx_mm": i * 0.005, "dyf_mm": 0.0,
-            "dym_mm": 0.0}  # fmt: skip
+    return {
+        "run": "R",
+        "index": 1,
+        "attempt": 1,
+        "phase": "move",
+        "dx_counts": 2000 + i,
+        "dyf_counts": 32768,
+        "dym_counts": 32768,
+        "dx_mm": i * 0.005,
+        "dyf_mm": 0.0,
+        "dym_mm": 0.0,
+    }
 
 
 def decision(k):
     pose = {"x_mm": k, "y_mm": 0.0, "alpha_deg": 0.0, "dx_mm": k, "dyf_mm": 0.0, "dym_mm": 0.0}
-    return {"run": "R", "index": k, "attempt": 1, "decision": "accepted", "mach": 0.8,
-            "pressure_bar": 1.0, "theta_deg": 0.0, "commanded": pose, "measured": pose,
-            "in_tolerance": True, "note": f"n{k}"}  # fmt: skip
+    return {
+        "run": "R",
+        "index": k,
+        "attempt": 1,
+        "decision": "accepted",
+        "mach": 0.8,
+        "pressure_bar": 1.0,
+        "theta_deg": 0.0,
+        "commanded": pose,
+        "measured": pose,
+        "in_tolerance": True,
+        "note": f"n{k}",
+    }
 
 
 def write_campaign(path, decisions=12, samples_per_point=40):
@@ -142,9 +161,18 @@ def test_samples_reach_the_disk_within_the_flush_interval(tmp_path):
 def test_fast_sample_encoding_equals_json(run, index, attempt, phase, counts, mm):
     from campaign.log.channels import encode_sample
 
-    expected = {"run": run, "index": index, "attempt": attempt, "phase": phase,
-                "dx_counts": counts[0], "dyf_counts": counts[1], "dym_counts": counts[2],
-                "dx_mm": mm[0], "dyf_mm": mm[1], "dym_mm": mm[2]}  # fmt: skip
+    expected = {
+        "run": run,
+        "index": index,
+        "attempt": attempt,
+        "phase": phase,
+        "dx_counts": counts[0],
+        "dyf_counts": counts[1],
+        "dym_counts": counts[2],
+        "dx_mm": mm[0],
+        "dyf_mm": mm[1],
+        "dym_mm": mm[2],
+    }
     assert json.loads(encode_sample(run, index, attempt, phase, counts, mm)) == expected
 
 
@@ -201,8 +229,7 @@ def test_a_flipped_bit_in_an_attachment_is_found_and_said(tmp_path, capsys):
 
     log = tmp_path / "log.mcap"
     with pytest.raises(SystemExit):
-        main(["run", "examples/quick-demo.yaml", "--driver", "sim:inf", "--yes",
-              "--log", str(log)])  # fmt: skip
+        main(["run", "examples/quick-demo.yaml", "--driver", "sim:inf", "--yes", "--log", str(log)])
     capsys.readouterr()
     data = bytearray(log.read_bytes())
     at = data.index(b"position_mm: 0.05")

@@ -65,38 +65,73 @@ def where(lines, path):
 @pytest.mark.parametrize(
     ("old", "new", "line", "text"),
     [
-        ("      - {x_mm: 0, y_mm: 0, alpha_deg: 0}", "      - {x_mm: 0, y_mm: 0, alpah_deg: 0}",
-         13, "runs[0].points[0].alpah_deg: unknown key 'alpah_deg'; did you mean 'alpha_deg'?"),
-        ("    mach: 0.8", "    mach: fast", 8, "runs[0].mach: expected a number or a non-empty list"),
+        (
+            "      - {x_mm: 0, y_mm: 0, alpha_deg: 0}",
+            "      - {x_mm: 0, y_mm: 0, alpah_deg: 0}",
+            13,
+            "runs[0].points[0].alpah_deg: unknown key 'alpah_deg'; did you mean 'alpha_deg'?",
+        ),
+        (
+            "    mach: 0.8",
+            "    mach: fast",
+            8,
+            "runs[0].mach: expected a number or a non-empty list",
+        ),
         ("step: 10}", "step: ten}", 14, "runs[0].points[1].grid.x_mm.step: expected a number"),
         ("    mach: 0.8", "    mach: .nan", 8, "must be a finite number"),
         ("    mach: 0.8", "    mach: .inf", 8, "must be a finite number"),
         ("    mach: 0.8", "    mach: '0.8'", 8, "expected a number"),
         ("    mach: 0.8", "    mach: 1.5", 8, "mach 1.5 is outside rig 'ttp' range [0.2, 1.3]"),
-        ("    pressure_bar: [0.9, 1.1]", "    pressure_bar: [0.9, 1.3]", 9,
-         "pressure_bar 1.3 is outside rig 'ttp' range [0.5, 1.2] bar"),
+        (
+            "    pressure_bar: [0.9, 1.1]",
+            "    pressure_bar: [0.9, 1.3]",
+            9,
+            "pressure_bar 1.3 is outside rig 'ttp' range [0.5, 1.2] bar",
+        ),
         ("    theta_deg: 0", "    theta_deg: 20", 10, "theta_deg 20 is outside"),
         ("    theta_deg: 0\n", "", 7, "runs[0].theta_deg: required field is missing"),
-        ("    repeat: 1", "    repeat: 0", 11, "runs[0].repeat: Input should be greater than or equal to 1"),
+        (
+            "    repeat: 1",
+            "    repeat: 0",
+            11,
+            "runs[0].repeat: Input should be greater than or equal to 1",
+        ),
         ("    repeat: 1", "    repeat: 1.5", 11, "runs[0].repeat"),
         ("step: 10}", "step: 0}", 14, "step must not be zero"),
         ("step: 10}", "step: -10}", 14, "wrong sign"),
-        ("  settle_s: 1.0", "  settle_s: -1", 4, "defaults.settle_s: Input should be greater than or equal to 0"),
+        (
+            "  settle_s: 1.0",
+            "  settle_s: -1",
+            4,
+            "defaults.settle_s: Input should be greater than or equal to 0",
+        ),
         ("campaign: demo-1", "campaign: demo 1", 1, "campaign: String should match pattern"),
         ("      - csv: traj.csv", "      - csv: missing.csv", 0, "CSV file not found"),
         ("      - csv: traj.csv", "      - 42", 15, "expected a point {x_mm, y_mm, alpha_deg}"),
         ("    points:\n", "    pointz:\n", 12, "unknown key 'pointz'"),
-        ("      - {x_mm: 0, y_mm: 0, alpha_deg: 0}", "      - {x_mm: 0, y_mm: 0, alpha_deg: 0, x_mm: 1}",
-         13, "duplicate key 'runs[0].points[0].x_mm' (first given at line 13)"),
-        ("      - {x_mm: 0, y_mm: 0, alpha_deg: 0}", "      - {x_mm: 400, y_mm: 0, alpha_deg: 0}",
-         13, "run R01-M0.8-P0.9 point 1 (x_mm=400, y_mm=0, alpha_deg=0) refused: "
-         "dx_mm=400.000 outside the X mover stroke"),
-        ("      - {x_mm: 0, y_mm: 0, alpha_deg: 0}", "      - {x_mm: 0, y_mm: 0, alpha_deg: 95}",
-         13, "out of the support's reach"),
+        (
+            "      - {x_mm: 0, y_mm: 0, alpha_deg: 0}",
+            "      - {x_mm: 0, y_mm: 0, alpha_deg: 0, x_mm: 1}",
+            13,
+            "duplicate key 'runs[0].points[0].x_mm' (first given at line 13)",
+        ),
+        (
+            "      - {x_mm: 0, y_mm: 0, alpha_deg: 0}",
+            "      - {x_mm: 400, y_mm: 0, alpha_deg: 0}",
+            13,
+            "run R01-M0.8-P0.9 point 1 (x_mm=400, y_mm=0, alpha_deg=0) refused: "
+            "dx_mm=400.000 outside the X mover stroke",
+        ),
+        (
+            "      - {x_mm: 0, y_mm: 0, alpha_deg: 0}",
+            "      - {x_mm: 0, y_mm: 0, alpha_deg: 95}",
+            13,
+            "out of the support's reach",
+        ),
         ("    mach: 0.8", "    mach: [0.8, 0.9", 9, "expected ',' or ']'"),
         ("    mach: 0.8", "    mach: !!python/object/apply:os.system [ls]", 8, "tag"),
     ],
-)  # fmt: skip
+)
 def test_each_problem_is_reported_at_its_line(tmp_path, capsys, old, new, line, text):
     assert old in GOOD
     lines, path = only_problem(tmp_path, capsys, GOOD.replace(old, new, 1))

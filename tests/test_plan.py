@@ -82,9 +82,25 @@ def test_plan_json_has_every_promised_key_and_true_values(tmp_path, capsys):
     plan = json.loads(out)
     assert {"campaign", "points", "total_move_s", "total_s", "refused"} <= plan.keys()
     assert plan["campaign"] == "plan-test" and plan["refused"] == 1
-    keys = {"run", "index", "mach", "pressure_bar", "theta_deg", "x_mm", "y_mm", "alpha_deg",
-            "dx_mm", "dyf_mm", "dym_mm", "dx_steps", "dyf_steps", "dym_steps", "move_s", "status",
-            "reason"}  # fmt: skip
+    keys = {
+        "run",
+        "index",
+        "mach",
+        "pressure_bar",
+        "theta_deg",
+        "x_mm",
+        "y_mm",
+        "alpha_deg",
+        "dx_mm",
+        "dyf_mm",
+        "dym_mm",
+        "dx_steps",
+        "dyf_steps",
+        "dym_steps",
+        "move_s",
+        "status",
+        "reason",
+    }
     assert all(keys <= p.keys() for p in plan["points"])
     refused = [p for p in plan["points"] if p["status"] == "refused"]
     assert len(refused) == 1 and "X mover stroke" in refused[0]["reason"]

@@ -61,10 +61,14 @@ def planned(plan_json):
             legs.append((leg["seq"], leg["purpose"], (p["run"], p["index"]), leg))
     legs += [(leg["seq"], leg["purpose"], None, leg) for leg in plan_json["legs"]]
     return [
-        (purpose, key, tuple(leg["from_steps"]),
-         (leg["dx_steps"], leg["dyf_steps"], leg["dym_steps"]))
+        (
+            purpose,
+            key,
+            tuple(leg["from_steps"]),
+            (leg["dx_steps"], leg["dyf_steps"], leg["dym_steps"]),
+        )
         for _, purpose, key, leg in sorted(legs, key=lambda item: item[0])
-    ]  # fmt: skip
+    ]
 
 
 def plan_then_run(capsys, matrix: Path, log: Path, *options: str):
@@ -73,9 +77,17 @@ def plan_then_run(capsys, matrix: Path, log: Path, *options: str):
     assert code in (0, 3), err
     plan = json.loads(out)
     code, _, err = cli(
-        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--skip-unsafe",
-        "--log", str(log), *options,
-    )  # fmt: skip
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--skip-unsafe",
+        "--log",
+        str(log),
+        *options,
+    )
     if plan["park_problems"]:  # an unsafe move to park cannot be skipped: nothing starts
         assert code == 3 and "to park" in err and not log.exists(), err
         return plan, None
@@ -267,9 +279,17 @@ def test_an_unsafe_approach_leg_is_refused_before_anything_runs(tmp_path, capsys
     assert code == 0, err
     log = tmp_path / "run.mcap"
     code, _, err = cli(
-        capsys, "run", str(matrix), "--rig", str(rig), "--driver", "sim:inf", "--yes",
-        "--log", str(log),
-    )  # fmt: skip
+        capsys,
+        "run",
+        str(matrix),
+        "--rig",
+        str(rig),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--log",
+        str(log),
+    )
     assert code == 3 and "approach leg" in err and not log.exists()
 
 
@@ -295,8 +315,9 @@ def run_session(inputs, driver, operator, log, done=None, attempts=None):
 
     plan = plan_matrix(inputs.matrix, inputs.rig)
     with LogWriter(log) as writer:
-        s = Session(inputs, plan, driver, writer, operator, QuietDisplay(), RunOptions(),
-                    done, attempts)  # fmt: skip
+        s = Session(
+            inputs, plan, driver, writer, operator, QuietDisplay(), RunOptions(), done, attempts
+        )
         return plan, s.run()
 
 
@@ -304,8 +325,7 @@ def test_a_repeat_reroutes_and_its_backoff_leg_is_checked(tmp_path):
     # Level with park, the first approach backs off dx only: the store keeps its height
     # above a plate 3.25 mm below. A repeat backs every mover off, 0.5 mm down towards it.
     rig = plate_rig(tmp_path, 0.0, -10.0, 3.25)
-    inputs, driver, operator = session(tmp_path, rig, REPEATED, reviews=["r"],
-                                       recoveries=["skip"])  # fmt: skip
+    inputs, driver, operator = session(tmp_path, rig, REPEATED, reviews=["r"], recoveries=["skip"])
     log = tmp_path / "log.mcap"
     plan, outcome = run_session(inputs, driver, operator, log)
     assert plan.safe and outcome.skipped == 1 and outcome.repeated == 1
@@ -399,8 +419,9 @@ def test_a_refused_point_is_never_moved_to_and_the_next_leg_starts_from_the_last
 
 def test_a_point_refused_beforehand_is_never_checked():
     gate = MoveGate(TTP)
-    stops = Stops.build([("R", 1), ("R", 2)], [0.0, 0.0], [[0.0, 0.0, 0.0], [400.0, 0.0, 0.0]],
-                        [True, False])  # fmt: skip
+    stops = Stops.build(
+        [("R", 1), ("R", 2)], [0.0, 0.0], [[0.0, 0.0, 0.0], [400.0, 0.0, 0.0]], [True, False]
+    )
     route = plan_route(stops, TTP, Approach(), park_steps(TTP), None, gate)
     assert not route.refused and ("R", 2) not in route.by_point
     assert all(leg.end_steps[0] != 80_000 for leg in route.legs)  # 400 mm was never a key
@@ -419,11 +440,17 @@ def test_after_a_resume_the_banner_counts_only_what_is_left_and_it_is_what_happe
     matrix = write_matrix(tmp_path, MATRIX)  # 5 points, two thetas
     first, second = tmp_path / "first.mcap", tmp_path / "second.mcap"
     with pytest.raises(RunFailed):  # aborted at the third point's review
-        run_campaign(RunRequest(matrix, None, "sim:inf", first,
-                                ScriptedOperator(reviews=["a", "a", "b"]), yes=True))  # fmt: skip
+        run_campaign(
+            RunRequest(
+                matrix, None, "sim:inf", first, ScriptedOperator(reviews=["a", "a", "b"]), yes=True
+            )
+        )
     capsys.readouterr()
-    run_campaign(RunRequest(matrix, None, "sim:inf", second, AutoOperator(simulator=True), yes=True,
-                            resume=first))  # fmt: skip
+    run_campaign(
+        RunRequest(
+            matrix, None, "sim:inf", second, AutoOperator(simulator=True), yes=True, resume=first
+        )
+    )
     out = capsys.readouterr().out
     banner = next(line for line in out.splitlines() if "to go;" in line)
     assert "3 of 5 points to do" in banner

@@ -39,9 +39,12 @@ def test_run_under_yes_logs_a_complete_campaign(tmp_path, capsys):
     # Scripted: one compact line per point, no tables.
     lines = [line for line in out.splitlines() if line.startswith("[")]
     assert [line.split(":")[0] for line in lines] == [
-        "[1/5] R1 point 1, attempt 1", "[2/5] R1 point 2, attempt 1", "[3/5] R1 point 3, attempt 1",
-        "[4/5] R2 point 1, attempt 1", "[5/5] R2 point 2, attempt 1",
-    ]  # fmt: skip
+        "[1/5] R1 point 1, attempt 1",
+        "[2/5] R1 point 2, attempt 1",
+        "[3/5] R1 point 3, attempt 1",
+        "[4/5] R2 point 1, attempt 1",
+        "[5/5] R2 point 2, attempt 1",
+    ]
     assert all("in tolerance; error 0.0" in line and " mm, " in line for line in lines)
     assert "┏" not in out and "commanded" not in out
     raw = read_log(log)
@@ -124,8 +127,9 @@ def test_resume_with_redo_skipped_runs_the_skipped_points_again(tmp_path, capsys
     code, out, _ = run_cli(capsys, *run, "--resume", str(first), "--log", str(second))
     assert code == 0 and [d["decision"] for d in read_log(second).decode("/cts/point")] == []
     # --redo-skipped: it is to do again (still refused by the plan, so skipped again).
-    code, out, err = run_cli(capsys, *run, "--resume", str(first), "--redo-skipped",
-                             "--log", str(third))  # fmt: skip
+    code, out, err = run_cli(
+        capsys, *run, "--resume", str(first), "--redo-skipped", "--log", str(third)
+    )
     assert code == 0, err
     again = read_log(third).decode("/cts/point")
     assert [(d["run"], d["index"], d["decision"], d["attempt"]) for d in again] == [
@@ -135,8 +139,17 @@ def test_resume_with_redo_skipped_runs_the_skipped_points_again(tmp_path, capsys
 
 
 def test_redo_skipped_needs_a_resume(tmp_path, capsys):
-    code, _, err = run_cli(capsys, "run", str(write_matrix(tmp_path)), "--driver", "sim:inf",
-                           "--yes", "--redo-skipped", "--log", str(tmp_path / "x.mcap"))  # fmt: skip
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        str(write_matrix(tmp_path)),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--redo-skipped",
+        "--log",
+        str(tmp_path / "x.mcap"),
+    )
     assert code == 2 and "--redo-skipped continues a campaign: give --resume LOG" in err
 
 
@@ -158,9 +171,16 @@ def test_never_overwrites_a_log(tmp_path, capsys):
 def test_bad_driver(tmp_path, capsys, driver, code, text):
     matrix = write_matrix(tmp_path)
     got, _, err = run_cli(
-        capsys, "run", str(matrix), "--driver", driver, "--yes", "--yes-on-real-hardware",
-        "--log", str(tmp_path / "l.mcap"),
-    )  # fmt: skip
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        driver,
+        "--yes",
+        "--yes-on-real-hardware",
+        "--log",
+        str(tmp_path / "l.mcap"),
+    )
     assert got == code and text in err and "Traceback" not in err
 
 
@@ -170,10 +190,26 @@ def test_resume_runs_only_what_is_left_and_names_the_earlier_log(tmp_path, capsy
     # A first session that the operator aborted at the third point.
     stdin = "home\n" + "go\n" + "a\n" + "s\n" + "b\n"  # home, conditions, then three points
     proc = subprocess.run(
-        [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf", "--log", str(first),
-         "--operator", "alice"],
-        input=stdin, capture_output=True, text=True, cwd=tmp_path, timeout=120, check=False,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "campaign",
+            "run",
+            str(matrix),
+            "--driver",
+            "sim:inf",
+            "--log",
+            str(first),
+            "--operator",
+            "alice",
+        ],
+        input=stdin,
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 1, proc.stderr
     assert f"--resume {first}" in proc.stderr
     second = tmp_path / "second.mcap"
@@ -233,17 +269,22 @@ def test_resume_with_a_changed_trajectory_csv_is_refused_under_yes(tmp_path, cap
     (tmp_path / "traj").mkdir()
     csv = tmp_path / "traj" / "release.csv"
     csv.write_text("x_mm,y_mm,alpha_deg\n0,-5,0\n10,-10,0\n")
-    matrix = write_matrix(tmp_path, MATRIX + """\
+    matrix = write_matrix(
+        tmp_path,
+        MATRIX
+        + """\
   - id: T
     mach: 0.9
     pressure_bar: 1.0
     theta_deg: 4
     points:
       - csv: traj/release.csv
-""")  # fmt: skip
+""",
+    )
     first = tmp_path / "first.mcap"
-    code, _, err = run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes",
-                           "--log", str(first))  # fmt: skip
+    code, _, err = run_cli(
+        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(first)
+    )
     assert code == 0, err
     resume = ("run", str(matrix), "--driver", "sim:inf", "--yes", "--resume", str(first))
     code, _, err = run_cli(capsys, *resume, "--log", str(tmp_path / "same.mcap"))
@@ -276,9 +317,21 @@ def test_resume_of_another_campaign_is_refused(tmp_path, capsys):
 
 def test_demo_is_the_readme_main_job(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "campaign", "demo", "--driver", "sim:inf", "--log", str(tmp_path / "d.mcap")],
-        capture_output=True, text=True, timeout=120, check=False,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "campaign",
+            "demo",
+            "--driver",
+            "sim:inf",
+            "--log",
+            str(tmp_path / "d.mcap"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "4 accepted" in proc.stdout
     assert read_log(tmp_path / "d.mcap").complete
@@ -308,10 +361,22 @@ def test_kill_9_at_random_moments_then_resume_loses_nothing(tmp_path):
         after_decisions, extra_s = n % 5, rng.uniform(0.0, 0.4)
         log = tmp_path / f"killed-{n}.mcap"
         proc = subprocess.Popen(
-            [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:30", "--yes",
-             "--log", str(log)],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "campaign",
+                "run",
+                str(matrix),
+                "--driver",
+                "sim:30",
+                "--yes",
+                "--log",
+                str(log),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            cwd=tmp_path,
+        )
         deadline = time.monotonic() + 60
         while proc.poll() is None and time.monotonic() < deadline:
             if log.exists() and len(_accepted(log)) >= after_decisions:
@@ -326,19 +391,48 @@ def test_kill_9_at_random_moments_then_resume_loses_nothing(tmp_path):
         if "cts" not in before.metadata:  # killed before the header was on disk
             assert not before.decode("/cts/point")
             refused = subprocess.run(
-                [sys.executable, "-m", "campaign", "run", str(matrix), "--yes", "--resume", str(log)],
-                capture_output=True, text=True, cwd=tmp_path, timeout=120, check=False,
-            )  # fmt: skip
+                [
+                    sys.executable,
+                    "-m",
+                    "campaign",
+                    "run",
+                    str(matrix),
+                    "--yes",
+                    "--resume",
+                    str(log),
+                ],
+                capture_output=True,
+                text=True,
+                cwd=tmp_path,
+                timeout=120,
+                check=False,
+            )
             assert refused.returncode == 2 and "run again without --resume" in refused.stderr
             continue
         done = set(_accepted(log))
         cut_mid_campaign += 0 < len(done) < 5 and not before.complete
         resumed = tmp_path / f"resumed-{n}.mcap"
         result = subprocess.run(
-            [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf", "--yes",
-             "--resume", str(log), "--log", str(resumed)],
-            capture_output=True, text=True, cwd=tmp_path, timeout=120, check=False,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "campaign",
+                "run",
+                str(matrix),
+                "--driver",
+                "sim:inf",
+                "--yes",
+                "--resume",
+                str(log),
+                "--log",
+                str(resumed),
+            ],
+            capture_output=True,
+            text=True,
+            cwd=tmp_path,
+            timeout=120,
+            check=False,
+        )
         assert result.returncode == 0, result.stderr
         after = _accepted(resumed)
         assert not done & set(after), "a point was done twice"
@@ -375,9 +469,16 @@ def test_run_over_virtual_can_with_the_firmware_in_process(tmp_path, capsys):
     matrix = write_matrix(tmp_path, NEAR_PARK)
     log = tmp_path / "can.mcap"
     code, _, err = run_cli(
-        capsys, "run", str(matrix), "--driver", "can:virtual:cts-run-test", "--sim-firmware",
-        "--yes", "--log", str(log),
-    )  # fmt: skip
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        "can:virtual:cts-run-test",
+        "--sim-firmware",
+        "--yes",
+        "--log",
+        str(log),
+    )
     assert code == 0, err
     raw = read_log(log)
     assert raw.metadata["cts"]["driver"] == "can:virtual:cts-run-test"
@@ -398,8 +499,18 @@ def test_two_sessions_of_one_campaign_cannot_run_at_once(tmp_path, capsys):
 
     matrix = write_matrix(tmp_path)
     first = tmp_path / "first.mcap"
-    run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--log", str(first),
-            "--operator", "x", "--yes")  # fmt: skip
+    run_cli(
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        "sim:inf",
+        "--log",
+        str(first),
+        "--operator",
+        "x",
+        "--yes",
+    )
     resume = ("run", str(matrix), "--driver", "sim:inf", "--yes", "--resume", str(first))
     # Another session is resuming the same log (or still writing it): it holds the lock.
     with locked_chain([first]):
@@ -426,16 +537,18 @@ def test_a_log_being_written_cannot_be_resumed(tmp_path):
 def test_analysis_refuses_a_log_given_twice_and_flags_points_accepted_twice(tmp_path, capsys):
     matrix = write_matrix(tmp_path)
     first = tmp_path / "first.mcap"
-    code, _, _ = run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes",
-                         "--log", str(first))  # fmt: skip
+    code, _, _ = run_cli(
+        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(first)
+    )
     assert code == 0
     code, _, err = run_cli(capsys, "analyze", str(first), str(tmp_path / "." / "first.mcap"))
     assert code == 2 and "is given twice" in err
     # Two whole sessions of one campaign (as two resumes of one log would leave): every
     # point accepted twice, and the analysis says so.
     second = tmp_path / "second.mcap"
-    code, _, err = run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes",
-                           "--log", str(second))  # fmt: skip
+    code, _, err = run_cli(
+        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(second)
+    )
     assert code == 0
     code, out, err = run_cli(capsys, "analyze", str(first), str(second), "--format", "json")
     warnings = json.loads(out)["warnings"]

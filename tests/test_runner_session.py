@@ -43,8 +43,12 @@ def test_whole_campaign_accepted_within_tolerance(tmp_path):
     raw = read_log(rig.log_path)
     points = raw.decode("/cts/point")
     assert [(p["run"], p["index"]) for p in points] == [
-        ("R1", 1), ("R1", 2), ("R1", 3), ("R2", 1), ("R2", 2)
-    ]  # fmt: skip
+        ("R1", 1),
+        ("R1", 2),
+        ("R1", 3),
+        ("R2", 1),
+        ("R2", 2),
+    ]
     for p in points:
         assert p["decision"] == "accepted" and p["in_tolerance"] is True
         assert abs(p["error"]["x_mm"]) < 0.05 and abs(p["error"]["alpha_deg"]) < 0.01
@@ -55,12 +59,19 @@ def test_whole_campaign_accepted_within_tolerance(tmp_path):
         phases = {s["phase"] for s in samples if (s["run"], s["index"]) == (run, index)}
         assert phases == {"move", "settle"}
     assert moves(rig.log_path) == [
-        ("R1", 1), ("R1", 2), ("R1", 3), ("park", 0), ("R2", 1), ("R2", 2), ("park", 0)
-    ]  # fmt: skip
+        ("R1", 1),
+        ("R1", 2),
+        ("R1", 3),
+        ("park", 0),
+        ("R2", 1),
+        ("R2", 2),
+        ("park", 0),
+    ]
     conditions = raw.decode("/cts/conditions")
     assert [(c["run"], c["mach"], c["theta_deg"]) for c in conditions] == [
-        ("R1", 0.8, 0.0), ("R2", 0.9, 4.0)
-    ]  # fmt: skip
+        ("R1", 0.8, 0.0),
+        ("R2", 0.9, 4.0),
+    ]
     final = rig.driver.status()
     assert final.steps_mm(rig.inputs.rig) == pytest.approx(rig.inputs.rig.park_mm, abs=0.003)
 
@@ -87,8 +98,11 @@ def test_every_operator_answer_is_logged(tmp_path):
     outcome = rig.run(ScriptedOperator(reviews=["r", "a", "s", "b"]))
     assert outcome.aborted and outcome.accepted == 1 and outcome.skipped == 1
     assert decisions(rig.log_path) == [
-        ("R1", 1, "repeated"), ("R1", 1, "accepted"), ("R1", 2, "skipped"), ("R1", 3, "aborted")
-    ]  # fmt: skip
+        ("R1", 1, "repeated"),
+        ("R1", 1, "accepted"),
+        ("R1", 2, "skipped"),
+        ("R1", 3, "aborted"),
+    ]
     raw = read_log(rig.log_path)
     assert [p["attempt"] for p in raw.decode("/cts/point")] == [1, 2, 1, 1]
     assert [p["note"] for p in raw.decode("/cts/point")][:2] == ["scripted r", "scripted a"]
@@ -101,9 +115,13 @@ def test_every_operator_answer_is_logged(tmp_path):
     assert events(rig.log_path)[-1][0] == "aborted"
     # The closing record says how it ended and what is left (R1 3 aborted, R2 not started).
     assert raw.metadata["cts.outcome"] == {
-        "ended": "aborted", "cause": "aborted by the operator", "accepted": "1", "skipped": "1",
-        "repeated": "1", "not_done": "3",
-    }  # fmt: skip
+        "ended": "aborted",
+        "cause": "aborted by the operator",
+        "accepted": "1",
+        "skipped": "1",
+        "repeated": "1",
+        "not_done": "3",
+    }
     assert raw.ending == "aborted: aborted by the operator (1 accepted, 1 skipped, 3 not done)"
 
 
@@ -141,12 +159,17 @@ def test_stall_then_retry_completes_the_campaign(tmp_path):
         "home: The movers are not referenced.",
     ]
     assert [e for e in events(rig.log_path) if e[0] in ("reset", "home")] == [
-        ("home", "referencing the movers on the potentiometers before the campaign "
-                 "(decided by script)"),
+        (
+            "home",
+            "referencing the movers on the potentiometers before the campaign (decided by script)",
+        ),
         ("reset", "resetting the CTS from FAULT (STALL) after the fault (decided by script)"),
-        ("home", "referencing the movers on the potentiometers again after the fault "
-                 "(decided by script)"),
-    ]  # fmt: skip
+        (
+            "home",
+            "referencing the movers on the potentiometers again after the fault "
+            "(decided by script)",
+        ),
+    ]
 
 
 class NoReset(ScriptedOperator):

@@ -56,10 +56,21 @@ def test_operator_answers_every_prompt_on_a_terminal(tmp_path):
     matrix = write_matrix(tmp_path)
     log = tmp_path / "session.mcap"
     term = Terminal(
-        [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf", "--log", str(log),
-         "--operator", "alice"],
+        [
+            sys.executable,
+            "-m",
+            "campaign",
+            "run",
+            str(matrix),
+            "--driver",
+            "sim:inf",
+            "--log",
+            str(log),
+            "--operator",
+            "alice",
+        ],
         cwd=tmp_path,
-    )  # fmt: skip
+    )
     term.expect("Type 'home' to reference them, or 'abort':")
     term.send("home")
     term.expect("Type 'go' when done, or 'abort':")  # R1: mount theta 0, set Mach 0.8
@@ -100,9 +111,12 @@ def test_operator_answers_every_prompt_on_a_terminal(tmp_path):
     raw = read_log(log)
     points = raw.decode("/cts/point")
     assert [(p["run"], p["index"], p["decision"]) for p in points] == [
-        ("R1", 1, "accepted"), ("R1", 2, "repeated"), ("R1", 2, "accepted"),
-        ("R1", 3, "skipped"), ("R2", 1, "aborted"),
-    ]  # fmt: skip
+        ("R1", 1, "accepted"),
+        ("R1", 2, "repeated"),
+        ("R1", 2, "accepted"),
+        ("R1", 3, "skipped"),
+        ("R2", 1, "aborted"),
+    ]
     assert points[0]["note"] == "transition looked rough"
     # What the operator typed is the note; the cause is the reason.
     assert (points[3]["note"], points[3]["reason"]) == ("", "too close to the pylon")
@@ -127,10 +141,21 @@ def test_typed_ahead_input_never_answers_the_next_conditions_prompt(tmp_path):
     matrix = write_matrix(tmp_path)
     log = tmp_path / "session.mcap"
     term = Terminal(
-        [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf", "--log", str(log),
-         "--operator", "bob"],
+        [
+            sys.executable,
+            "-m",
+            "campaign",
+            "run",
+            str(matrix),
+            "--driver",
+            "sim:inf",
+            "--log",
+            str(log),
+            "--operator",
+            "bob",
+        ],
         cwd=tmp_path,
-    )  # fmt: skip
+    )
     term.expect("Type 'home' to reference them, or 'abort':")
     term.send("")  # a bare Enter homes nothing
     term.expect("type 'home' to go on, or 'abort'")
@@ -157,8 +182,10 @@ def test_typed_ahead_input_never_answers_the_next_conditions_prompt(tmp_path):
     raw = read_log(log)
     assert [(c["run"], c["operator"]) for c in raw.decode("/cts/conditions")] == [("R1", "bob")]
     assert [(p["run"], p["index"], p["decision"]) for p in raw.decode("/cts/point")] == [
-        ("R1", 1, "accepted"), ("R1", 2, "accepted"), ("R1", 3, "accepted"),
-    ]  # fmt: skip
+        ("R1", 1, "accepted"),
+        ("R1", 2, "accepted"),
+        ("R1", 3, "accepted"),
+    ]
     # Nothing moved for R2: the last leg is the park leg before its sting change.
     commands = raw.decode("/cts/command")
     assert not [c for c in commands if c["run"] == "R2"]

@@ -73,8 +73,16 @@ def test_yes_is_refused_on_a_serial_or_can_driver(tmp_path, capsys, driver):
 
 def test_the_loud_option_goes_with_yes_only(tmp_path, capsys):
     matrix = write_matrix(tmp_path, NEAR_PARK)
-    code, _, err = run_cli(capsys, "run", str(matrix), "--driver", "serial:/nonexistent/tty",
-                           "--yes-on-real-hardware", "--log", str(tmp_path / "x.mcap"))  # fmt: skip
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        "serial:/nonexistent/tty",
+        "--yes-on-real-hardware",
+        "--log",
+        str(tmp_path / "x.mcap"),
+    )
     assert code == 2 and err == "cts: --yes-on-real-hardware goes with --yes; nothing moved\n"
 
 
@@ -97,8 +105,17 @@ def test_a_real_rig_in_estop_is_not_reset_under_yes(tmp_path, capsys, serial_rig
     device.estop()  # someone hit the e-stop button
     matrix = write_matrix(tmp_path, NEAR_PARK)
     log = tmp_path / "run.mcap"
-    code, _, err = run_cli(capsys, "run", str(matrix), "--driver", driver, "--yes",
-                           "--yes-on-real-hardware", "--log", str(log))  # fmt: skip
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        driver,
+        "--yes",
+        "--yes-on-real-hardware",
+        "--log",
+        str(log),
+    )
     assert code == 1 and err.count("\n") == 1
     assert err.startswith(
         "cts: aborted: the CTS is in ESTOP (ESTOP) and was not reset: --yes never does that "
@@ -114,8 +131,17 @@ def test_a_real_rig_is_not_homed_under_yes(tmp_path, capsys, serial_rig):
     device, driver = serial_rig
     matrix = write_matrix(tmp_path, NEAR_PARK)
     log = tmp_path / "run.mcap"
-    code, _, err = run_cli(capsys, "run", str(matrix), "--driver", driver, "--yes",
-                           "--yes-on-real-hardware", "--log", str(log))  # fmt: skip
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        driver,
+        "--yes",
+        "--yes-on-real-hardware",
+        "--log",
+        str(log),
+    )
     assert code == 1
     assert "the movers are not referenced: --yes never does that without a person; " in err
     assert "home them with cts home" in err
@@ -131,8 +157,19 @@ def test_a_real_rig_homed_by_a_person_runs_under_yes(tmp_path, capsys, serial_ri
         drv.home().wait(timeout_s=10)
     matrix = write_matrix(tmp_path, NEAR_PARK)
     log = tmp_path / "run.mcap"
-    code, _, err = run_cli(capsys, "run", str(matrix), "--driver", driver, "--yes",
-                           "--yes-on-real-hardware", "--operator", "nick", "--log", str(log))  # fmt: skip
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        driver,
+        "--yes",
+        "--yes-on-real-hardware",
+        "--operator",
+        "nick",
+        "--log",
+        str(log),
+    )
     assert code == 0, err
     raw = read_log(log)
     assert [p["decision"] for p in raw.decode("/cts/point")] == ["accepted", "accepted"]
@@ -146,8 +183,15 @@ def test_a_real_rig_homed_by_a_person_runs_under_yes(tmp_path, capsys, serial_ri
 
 def test_an_operator_for_a_simulator_cannot_drive_a_real_rig(tmp_path):
     matrix = write_matrix(tmp_path, NEAR_PARK)
-    request = RunRequest(matrix, None, "serial:/nonexistent/tty", tmp_path / "x.mcap",
-                         AutoOperator(simulator=True), yes=True, yes_on_real_hardware=True)  # fmt: skip
+    request = RunRequest(
+        matrix,
+        None,
+        "serial:/nonexistent/tty",
+        tmp_path / "x.mcap",
+        AutoOperator(simulator=True),
+        yes=True,
+        yes_on_real_hardware=True,
+    )
     with pytest.raises(InvalidInput, match="an operator for a simulator would reset and home"):
         run_campaign(request)
 
@@ -177,6 +221,8 @@ def test_every_reset_and_homing_is_logged_with_who_decided(tmp_path, operator, w
     actions = [(k, m) for k, m in events(rig.log_path) if k in ("reset", "home")]
     assert actions == [
         ("reset", f"resetting the CTS from ESTOP (ESTOP) before the campaign (decided by {who})"),
-        ("home", "referencing the movers on the potentiometers before the campaign "
-                 f"(decided by {who})"),
-    ]  # fmt: skip
+        (
+            "home",
+            f"referencing the movers on the potentiometers before the campaign (decided by {who})",
+        ),
+    ]

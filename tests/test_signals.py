@@ -68,8 +68,9 @@ def session(tmp_path, monkeypatch, plan, recoveries=("retry", "retry")):
     operator.injector = injector
     path = tmp_path / "log.mcap"
     with injecting(monkeypatch, injector), LogWriter(path) as log:
-        run = Session(inputs, planned, driver, log, operator, QuietDisplay(),
-                      RunOptions(sample_hz=SHORT_HZ))  # fmt: skip
+        run = Session(
+            inputs, planned, driver, log, operator, QuietDisplay(), RunOptions(sample_hz=SHORT_HZ)
+        )
         outcome = run.run()
         injector.plan = {}  # the close is the caller's (see the command-line tests)
     assert MACHINE.state is State.IDLE
@@ -279,8 +280,19 @@ def cli(tmp_path, monkeypatch, capsys, phase, signals):
 
 def main_code(capsys, matrix, log):
     with pytest.raises(SystemExit) as info:
-        main(["run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log),
-              "--sample-hz", str(SHORT_HZ)])  # fmt: skip
+        main(
+            [
+                "run",
+                str(matrix),
+                "--driver",
+                "sim:inf",
+                "--yes",
+                "--log",
+                str(log),
+                "--sample-hz",
+                str(SHORT_HZ),
+            ]
+        )
     _, err = capsys.readouterr()
     return info.value.code or 0, err
 
@@ -344,10 +356,22 @@ def test_stdout_closed_under_a_run_stops_the_movers_and_logs_it(tmp_path):
     matrix = write_matrix(tmp_path)
     log = tmp_path / "run.mcap"
     run = subprocess.Popen(
-        [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf", "--yes",
-         "--log", str(log)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "campaign",
+            "run",
+            str(matrix),
+            "--driver",
+            "sim:inf",
+            "--yes",
+            "--log",
+            str(log),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        cwd=tmp_path,
+    )
     assert run.stdout is not None
     run.stdout.readline()
     run.stdout.close()  # what `head -1` does

@@ -56,8 +56,12 @@ def _expected_std(rig, x: float, y: float, alpha: float, sigma: float) -> tuple[
         dq = np.zeros(3)
         dq[j] = h
         hi, lo = forward(*(q + dq), 0.0, rig.geometry), forward(*(q - dq), 0.0, rig.geometry)
-        jac.append(((float(hi.x_mm) - float(lo.x_mm)) / (2 * h),
-                    (float(hi.y_mm) - float(lo.y_mm)) / (2 * h)))  # fmt: skip
+        jac.append(
+            (
+                (float(hi.x_mm) - float(lo.x_mm)) / (2 * h),
+                (float(hi.y_mm) - float(lo.y_mm)) / (2 * h),
+            )
+        )
     jx, jy = np.array(jac).T
     return sigma * float(np.linalg.norm(jx)), sigma * float(np.linalg.norm(jy))
 
@@ -65,17 +69,32 @@ def _expected_std(rig, x: float, y: float, alpha: float, sigma: float) -> tuple[
 def test_analyze_recovers_the_injected_positioning_scatter(tmp_path, capsys):
     matrix = write_matrix(tmp_path, MATRIX)
     rig = open_inputs(matrix, None).rig
-    params = SimParams(initial_mm=rig.park_mm, seed=11, positioning_scatter_mm=SIGMA_MM,
-                       backlash_variation_mm=0.0, pot_drift_counts_per_h=0.0,
-                       pot_inl_fraction=0.0, adc=AdcParams(noise_counts_rms=0.5))  # fmt: skip
+    params = SimParams(
+        initial_mm=rig.park_mm,
+        seed=11,
+        positioning_scatter_mm=SIGMA_MM,
+        backlash_variation_mm=0.0,
+        pot_drift_counts_per_h=0.0,
+        pot_inl_fraction=0.0,
+        adc=AdcParams(noise_counts_rms=0.5),
+    )
     driver = HostDriver(sim_link(rig, math.inf, params), rig)
     log = tmp_path / "rep.mcap"
     real_open = cli_run.open_driver
     cli_run.open_driver = lambda spec, rig, *_: driver  # the sim with our parameters
     try:
         options = RunOptions(sample_hz=10.0)  # fewer samples: a faster test, same statistics
-        cli_run.run_campaign(cli_run.RunRequest(matrix, None, "sim:inf", log, AutoOperator(simulator=True),
-                                                yes=True, options=options))  # fmt: skip
+        cli_run.run_campaign(
+            cli_run.RunRequest(
+                matrix,
+                None,
+                "sim:inf",
+                log,
+                AutoOperator(simulator=True),
+                yes=True,
+                options=options,
+            )
+        )
     finally:
         cli_run.open_driver = real_open
     capsys.readouterr()
@@ -89,8 +108,11 @@ def test_analyze_recovers_the_injected_positioning_scatter(tmp_path, capsys):
     low, high = chi2_quantile(0.0005, k), chi2_quantile(0.9995, k)  # a 99.9 % interval
     points = [(10, -5, 0.5), (12, -8, 0.0)]
     for spread, (x, y, alpha) in zip(spreads, points, strict=True):
-        for estimate, expected in zip((spread["std_x_mm"], spread["std_y_mm"]),
-                                      _expected_std(rig, x, y, alpha, SIGMA_MM), strict=True):  # fmt: skip
+        for estimate, expected in zip(
+            (spread["std_x_mm"], spread["std_y_mm"]),
+            _expected_std(rig, x, y, alpha, SIGMA_MM),
+            strict=True,
+        ):
             ratio = k * estimate**2 / expected**2  # chi-square with k degrees of freedom
             assert low < ratio < high, (estimate, expected)
     with capsys.disabled():
@@ -127,8 +149,15 @@ def test_default_simulator_repeats_to_a_few_micrometres_not_to_zero():
     assert np.all((spread > 0.0005) & (spread < 0.006)), spread  # a few micrometres
 
 
-@pytest.mark.parametrize("name", ["positioning_scatter_mm", "backlash_variation_mm",
-                                  "pot_inl_fraction", "pot_drift_counts_per_h"])  # fmt: skip
+@pytest.mark.parametrize(
+    "name",
+    [
+        "positioning_scatter_mm",
+        "backlash_variation_mm",
+        "pot_inl_fraction",
+        "pot_drift_counts_per_h",
+    ],
+)
 def test_repeatability_parameters_refuse_negative_values(name):
     with pytest.raises(ValueError, match=name):
         SimParams(**{name: -1.0})

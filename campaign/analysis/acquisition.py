@@ -40,14 +40,23 @@ def acquisitions_frame(raws: list[RawLog], t0_ns: int) -> pd.DataFrame:
                 continue
             reply = a.get("reply") or {}
             row = {
-                "session": session, "log_time_ns": t, "t_s": (t - t0_ns) * 1e-9,
-                "run": a["run"], "index": int(a["index"]), "attempt": int(a["attempt"]),
-                "acquisition": int(a["acquisition"]), "retry_of": a.get("retry_of"),
-                "resumed": bool(a.get("resumed", False)), "ok": bool(a.get("ok")),
-                "problem": a.get("problem", ""), "status": reply.get("status", ""),
-                "message": reply.get("message", ""), "duration_s": a.get("duration_s"),
-                "exit_code": a.get("exit_code"), "files": len(a.get("files") or ()),
-            }  # fmt: skip
+                "session": session,
+                "log_time_ns": t,
+                "t_s": (t - t0_ns) * 1e-9,
+                "run": a["run"],
+                "index": int(a["index"]),
+                "attempt": int(a["attempt"]),
+                "acquisition": int(a["acquisition"]),
+                "retry_of": a.get("retry_of"),
+                "resumed": bool(a.get("resumed", False)),
+                "ok": bool(a.get("ok")),
+                "problem": a.get("problem", ""),
+                "status": reply.get("status", ""),
+                "message": reply.get("message", ""),
+                "duration_s": a.get("duration_s"),
+                "exit_code": a.get("exit_code"),
+                "files": len(a.get("files") or ()),
+            }
             for name, value in (reply.get("values") or {}).items():
                 row[f"value_{name}"] = value
             rows.append(row)
@@ -61,9 +70,13 @@ def conditions_readings(raws: list[RawLog], t0_ns: int) -> pd.DataFrame:
         for c in raw.decode(CONDITIONS.topic):
             if c.get("kind") != "measured":
                 continue
-            row = {"session": session, "run": c["run"], "index": int(c["index"]),
-                   "attempt": int(c["attempt"]),
-                   "conditions_in_tolerance": c.get("in_tolerance")}  # fmt: skip
+            row = {
+                "session": session,
+                "run": c["run"],
+                "index": int(c["index"]),
+                "attempt": int(c["attempt"]),
+                "conditions_in_tolerance": c.get("in_tolerance"),
+            }
             for name, value in (c.get("values") or {}).items():
                 row[f"conditions_{name}"] = value
             rows.append(row)
@@ -94,7 +107,14 @@ def failed_acquisitions(acquisitions: pd.DataFrame) -> list[FailedAcquisition]:
         return []
     failed = acquisitions[~acquisitions["ok"]].to_dict("records")
     return [
-        FailedAcquisition(int(r["session"]), str(r["run"]), int(r["index"]), int(r["attempt"]),
-                          int(r["acquisition"]), str(r["problem"]), bool(r["resumed"]))
+        FailedAcquisition(
+            int(r["session"]),
+            str(r["run"]),
+            int(r["index"]),
+            int(r["attempt"]),
+            int(r["acquisition"]),
+            str(r["problem"]),
+            bool(r["resumed"]),
+        )
         for r in failed
-    ]  # fmt: skip
+    ]

@@ -14,12 +14,35 @@ from campaign.analysis.plots import plot_acquisition, plot_errors, plot_traces, 
 from campaign.analysis.report import write_report
 from campaign.analysis.stats import Summary, final_mask
 
-POINT_KEYS = ("session", "log_time_ns", "t_s", "run", "index", "repeat", "point", "attempt",
-              "decision", "mach", "pressure_bar", "theta_deg")  # fmt: skip
+POINT_KEYS = (
+    "session",
+    "log_time_ns",
+    "t_s",
+    "run",
+    "index",
+    "repeat",
+    "point",
+    "attempt",
+    "decision",
+    "mach",
+    "pressure_bar",
+    "theta_deg",
+)
 POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")
-POINT_TAIL = ("error_position_mm", "in_tolerance", "tolerance_position_mm", "tolerance_alpha_deg",
-              "move_s", "planned_move_s", "settle_s", "planned_settle_s", "final", "note",
-              "operator", "reason")  # fmt: skip
+POINT_TAIL = (
+    "error_position_mm",
+    "in_tolerance",
+    "tolerance_position_mm",
+    "tolerance_alpha_deg",
+    "move_s",
+    "planned_move_s",
+    "settle_s",
+    "planned_settle_s",
+    "final",
+    "note",
+    "operator",
+    "reason",
+)
 # The tunnel's side, joined per attempt (campaign.analysis.acquisition).
 TUNNEL_PREFIXES = ("acquisition", "value_", "conditions_")
 
@@ -54,26 +77,32 @@ def _worst_attempt(table: pd.DataFrame) -> pd.Series | None:
 
 def _outside(final: pd.DataFrame, summary: Summary) -> np.ndarray:
     keys = {(o.run, o.index) for o in summary.out_of_tolerance}
-    return np.array([(r, i) in keys for r, i in zip(final["run"], final["index"], strict=True)],
-                    dtype=bool)  # fmt: skip
+    return np.array(
+        [(r, i) in keys for r, i in zip(final["run"], final["index"], strict=True)], dtype=bool
+    )
 
 
-def write_plots(data: CampaignData, summary: Summary, table: pd.DataFrame, out: Path
-                ) -> dict[str, Path]:  # fmt: skip
+def write_plots(
+    data: CampaignData, summary: Summary, table: pd.DataFrame, out: Path
+) -> dict[str, Path]:
     final = table[table["final"]]
     outside = _outside(final, summary)
     name = data.campaign
     plots = {
-        "Error per point": plot_errors(final, outside, out / "errors.png",
-                                       f"{name}: error per point"),
-        "X-Y plane": plot_xy(final, outside, data.rig, out / "xy.png",
-                             f"{name}: commanded versus measured pose"),
-    }  # fmt: skip
+        "Error per point": plot_errors(
+            final, outside, out / "errors.png", f"{name}: error per point"
+        ),
+        "X-Y plane": plot_xy(
+            final, outside, data.rig, out / "xy.png", f"{name}: commanded versus measured pose"
+        ),
+    }
     worst = _worst_attempt(table)
     if worst is not None:
-        title = (f"{name}: potentiometer traces of the worst point, run {worst['run']} index "
-                 f"{worst['index']} attempt {worst['attempt']} "
-                 f"(position error {worst['error_position_mm']:.4f} mm)")  # fmt: skip
+        title = (
+            f"{name}: potentiometer traces of the worst point, run {worst['run']} index "
+            f"{worst['index']} attempt {worst['attempt']} "
+            f"(position error {worst['error_position_mm']:.4f} mm)"
+        )
         plots["Potentiometer traces"] = plot_traces(data.samples, worst, out / "traces.png", title)
     if any(c.startswith("value_") for c in final.columns):
         plots["Acquisition values against the pose"] = plot_acquisition(

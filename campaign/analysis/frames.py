@@ -20,8 +20,12 @@ import pyarrow.json as pa_json
 from campaign.log import Channel
 
 LogMessages = list[tuple[int, bytes]]  # (log_time_ns, JSON payload), as RawLog holds them
-_SCALARS = {"number": pa.float64(), "integer": pa.int64(), "string": pa.string(),
-            "boolean": pa.bool_()}  # fmt: skip
+_SCALARS = {
+    "number": pa.float64(),
+    "integer": pa.int64(),
+    "string": pa.string(),
+    "boolean": pa.bool_(),
+}
 
 
 def arrow_type(schema: dict[str, Any]) -> pa.DataType:

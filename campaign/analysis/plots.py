@@ -40,9 +40,17 @@ def _run_separators(ax: Axes, runs: list[str], label: bool) -> None:
     if label:
         ends = [*starts[1:], len(runs)]
         for s, e in zip(starts, ends, strict=True):
-            ax.annotate(runs[s], ((s + e + 1) / 2, 1.0), xycoords=("data", "axes fraction"),
-                        xytext=(0, 3), textcoords="offset points", ha="center", va="bottom",
-                        fontsize=7, rotation=20 if len(starts) > 6 else 0)  # fmt: skip
+            ax.annotate(
+                runs[s],
+                ((s + e + 1) / 2, 1.0),
+                xycoords=("data", "axes fraction"),
+                xytext=(0, 3),
+                textcoords="offset points",
+                ha="center",
+                va="bottom",
+                fontsize=7,
+                rotation=20 if len(starts) > 6 else 0,
+            )
 
 
 def _band(ax: Axes, n: np.ndarray, low: np.ndarray, high: np.ndarray, label: str) -> None:
@@ -70,38 +78,58 @@ def plot_errors(final: pd.DataFrame, outside: np.ndarray, out_png: Path, title: 
     fig = Figure(figsize=(12, 13), dpi=100)  # savefig renders with Agg: no pyplot
     axes = fig.subplots(5, 1, sharex=True)
     panels = [
-        ("error_position_mm", "position error\nhypot(x, y) [mm]", np.zeros_like(tol_pos), tol_pos,
-         "tolerance (position)"),
+        (
+            "error_position_mm",
+            "position error\nhypot(x, y) [mm]",
+            np.zeros_like(tol_pos),
+            tol_pos,
+            "tolerance (position)",
+        ),
         ("error_alpha_deg", "alpha error [deg]", -tol_alpha, tol_alpha, "tolerance (alpha)"),
         ("error_x_mm", "x error [mm]", -tol_pos, tol_pos, "± position tolerance"),
         ("error_y_mm", "y error [mm]", -tol_pos, tol_pos, "± position tolerance"),
-    ]  # fmt: skip
+    ]
     for ax, (column, ylabel, low, high, band) in zip(axes, panels, strict=False):
         values = final[column].to_numpy(float)
         _band(ax, n, low, high, band)
         ax.plot(n, values, color="0.2", linewidth=0.6, marker="o", markersize=3, label="error")
         if outside.any():
-            ax.scatter(n[outside], values[outside], s=40, color=_BAD, zorder=5,
-                       label="outside tolerance")  # fmt: skip
+            ax.scatter(
+                n[outside], values[outside], s=40, color=_BAD, zorder=5, label="outside tolerance"
+            )
         ax.axhline(0, color="0.4", linewidth=0.6)
         ax.set_ylabel(ylabel)
         ax.legend(loc="upper right", fontsize=8, ncol=3)
     movers = axes[4]
     for axis, colour in _AXIS_COLOURS.items():
-        movers.plot(n, final[f"error_{axis}_mm"].to_numpy(float), color=colour, linewidth=0.7,
-                    marker=".", markersize=4, label=f"{axis}")  # fmt: skip
+        movers.plot(
+            n,
+            final[f"error_{axis}_mm"].to_numpy(float),
+            color=colour,
+            linewidth=0.7,
+            marker=".",
+            markersize=4,
+            label=f"{axis}",
+        )
     movers.axhline(0, color="0.4", linewidth=0.6)
     movers.set_ylabel("mover error [mm]")
-    movers.legend(loc="best", fontsize=8, ncol=3,
-                  title="no tolerance per mover: the matrix sets it on the pose",
-                  title_fontsize=7)  # fmt: skip
+    movers.legend(
+        loc="best",
+        fontsize=8,
+        ncol=3,
+        title="no tolerance per mover: the matrix sets it on the pose",
+        title_fontsize=7,
+    )
     for k, ax in enumerate(axes):
         _run_separators(ax, runs, label=k == 0)
         ax.grid(True, color="0.9", linewidth=0.5)
     movers.set_xlabel("accepted point, in campaign order (final measurement of each point)")
     movers.set_xlim(0.5, len(final) + 0.5)
-    fig.suptitle(f"{title}\nerror = measured - commanded, {len(final)} accepted points, "
-                 f"{int(outside.sum())} outside tolerance", fontsize=11)  # fmt: skip
+    fig.suptitle(
+        f"{title}\nerror = measured - commanded, {len(final)} accepted points, "
+        f"{int(outside.sum())} outside tolerance",
+        fontsize=11,
+    )
     fig.tight_layout()
     fig.savefig(out_png)
     return out_png
@@ -133,8 +161,9 @@ def _zoom_extent(x: np.ndarray, y: np.ndarray) -> tuple[tuple[float, float], tup
 MAX_LABELS = 40  # labels on the zoomed panel: every point up to this many, else one in k
 
 
-def _label_points(ax: Axes, final: pd.DataFrame, x: np.ndarray, y: np.ndarray,
-                  outside: np.ndarray) -> None:  # fmt: skip
+def _label_points(
+    ax: Axes, final: pd.DataFrame, x: np.ndarray, y: np.ndarray, outside: np.ndarray
+) -> None:
     """Run and index beside each point where the labels fit; points at one place (repeat
     passes) share one label, +N."""
     places: dict[tuple[float, float], list[int]] = {}
@@ -148,9 +177,16 @@ def _label_points(ax: Axes, final: pd.DataFrame, x: np.ndarray, y: np.ndarray,
         if k % every and not outside[i]:
             continue
         more = f" +{len(group) - 1}" if len(group) > 1 else ""
-        ax.annotate(f"{runs[i]}/{index[i]}{more}", (x[i], y[i]), xytext=(5, 4),
-                    textcoords="offset points", fontsize=6.5, clip_on=True,
-                    color=_BAD if outside[i] else "0.15", zorder=9)  # fmt: skip
+        ax.annotate(
+            f"{runs[i]}/{index[i]}{more}",
+            (x[i], y[i]),
+            xytext=(5, 4),
+            textcoords="offset points",
+            fontsize=6.5,
+            clip_on=True,
+            color=_BAD if outside[i] else "0.15",
+            zorder=9,
+        )
 
 
 def _error_norm(final: pd.DataFrame) -> Normalize:
@@ -162,24 +198,43 @@ def _error_norm(final: pd.DataFrame) -> Normalize:
     return Normalize(vmin=0.0, vmax=top)
 
 
-def _draw_points(ax: Axes, final: pd.DataFrame, outside: np.ndarray, gain: float,
-                 norm: Normalize) -> ScalarMappable:  # fmt: skip
+def _draw_points(
+    ax: Axes, final: pd.DataFrame, outside: np.ndarray, gain: float, norm: Normalize
+) -> ScalarMappable:
     cx, cy = final["commanded_x_mm"].to_numpy(float), final["commanded_y_mm"].to_numpy(float)
     mx, my = final["measured_x_mm"].to_numpy(float), final["measured_y_mm"].to_numpy(float)
     err = final["error_position_mm"].to_numpy(float)
     colours = ERROR_CMAP(norm(err))
     ax.scatter(cx, cy, s=30, facecolor="none", edgecolor="black", linewidth=0.8, zorder=6)
-    ax.quiver(cx, cy, (mx - cx) * gain, (my - cy) * gain, angles="xy", scale_units="xy",
-              scale=1, color=colours, width=0.0025, zorder=8)  # fmt: skip
+    ax.quiver(
+        cx,
+        cy,
+        (mx - cx) * gain,
+        (my - cy) * gain,
+        angles="xy",
+        scale_units="xy",
+        scale=1,
+        color=colours,
+        width=0.0025,
+        zorder=8,
+    )
     ax.scatter(mx, my, s=16, marker="o", c=colours, edgecolor="none", zorder=7)
     if outside.any():
-        ax.scatter(mx[outside], my[outside], s=60, facecolor="none", edgecolor=_BAD,
-                   linewidth=1.4, zorder=9)  # fmt: skip
+        ax.scatter(
+            mx[outside],
+            my[outside],
+            s=60,
+            facecolor="none",
+            edgecolor=_BAD,
+            linewidth=1.4,
+            zorder=9,
+        )
     return ScalarMappable(norm=norm, cmap=ERROR_CMAP)
 
 
-def plot_xy(final: pd.DataFrame, outside: np.ndarray, rig: Rig | None, out_png: Path,
-            title: str) -> Path:  # fmt: skip
+def plot_xy(
+    final: pd.DataFrame, outside: np.ndarray, rig: Rig | None, out_png: Path, title: str
+) -> Path:
     """Commanded and measured P_M over the test section and parent, error vectors magnified;
     beside it the same at the extent of the points, labelled run/index, and the error plane
     (x error against y error) with the tolerance circles. The colour of a point is its
@@ -206,8 +261,16 @@ def plot_xy(final: pd.DataFrame, outside: np.ndarray, rig: Rig | None, out_png: 
     zoom_gain = _gain(final, zx[1] - zx[0])
     mappable = _draw_points(zoom, final, outside, zoom_gain, norm)
     _label_points(zoom, final, mx, my, outside)
-    box = Rectangle((zx[0], zy[0]), zx[1] - zx[0], zy[1] - zy[0], fill=False,
-                    edgecolor="black", linestyle="--", linewidth=1.0, zorder=10)  # fmt: skip
+    box = Rectangle(
+        (zx[0], zy[0]),
+        zx[1] - zx[0],
+        zy[1] - zy[0],
+        fill=False,
+        edgecolor="black",
+        linestyle="--",
+        linewidth=1.0,
+        zorder=10,
+    )
     ax.add_patch(box)
     zoom.set_xlim(*zx)
     zoom.set_ylim(*zy)
@@ -217,25 +280,56 @@ def plot_xy(final: pd.DataFrame, outside: np.ndarray, rig: Rig | None, out_png: 
         panel.grid(True, color="0.9", linewidth=0.5, zorder=0)
     ax.set_ylabel("y [mm], up")
     handles: list[Artist] = [
-        Line2D([], [], marker="o", markerfacecolor="none", markeredgecolor="black",
-               linestyle="none", label="commanded P_M"),
-        Line2D([], [], marker="o", color=ERROR_CMAP(0.2), linestyle="none",
-               label="measured P_M (colour: position error)"),
-        Line2D([], [], color=ERROR_CMAP(0.2),
-               label=f"error vector × {gain:g} (zoomed: × {zoom_gain:g})"),
-        Line2D([], [], marker="o", markerfacecolor="none", markeredgecolor=_BAD,
-               linestyle="none", label="outside tolerance"),
-    ]  # fmt: skip
+        Line2D(
+            [],
+            [],
+            marker="o",
+            markerfacecolor="none",
+            markeredgecolor="black",
+            linestyle="none",
+            label="commanded P_M",
+        ),
+        Line2D(
+            [],
+            [],
+            marker="o",
+            color=ERROR_CMAP(0.2),
+            linestyle="none",
+            label="measured P_M (colour: position error)",
+        ),
+        Line2D(
+            [],
+            [],
+            color=ERROR_CMAP(0.2),
+            label=f"error vector × {gain:g} (zoomed: × {zoom_gain:g})",
+        ),
+        Line2D(
+            [],
+            [],
+            marker="o",
+            markerfacecolor="none",
+            markeredgecolor=_BAD,
+            linestyle="none",
+            label="outside tolerance",
+        ),
+    ]
     if rig is not None:
         handles += [
             Patch(facecolor="0.75", edgecolor="0.3", hatch="///", label="test-section walls"),
             Patch(facecolor="#c9b79c", edgecolor="#6b5a3e", label="parent body"),
         ]
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3,
-              fontsize=8, frameon=False)  # fmt: skip
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.12),
+        ncol=3,
+        fontsize=8,
+        frameon=False,
+    )
     ax.set_title("commanded and measured pose in the X-Y plane", fontsize=10)
-    zoom.set_title(f"the points, zoomed (dashed box at left): {zx[1] - zx[0]:.0f} mm wide",
-                   fontsize=10)  # fmt: skip
+    zoom.set_title(
+        f"the points, zoomed (dashed box at left): {zx[1] - zx[0]:.0f} mm wide", fontsize=10
+    )
     _error_plane(err, final, outside, norm)
     bar = fig.colorbar(mappable, ax=[zoom, err], fraction=0.03, pad=0.02, shrink=0.8)
     bar.set_label("position error [mm]: dark is close to the commanded point, bright is far")
@@ -248,13 +342,28 @@ def _error_plane(ax: Axes, final: pd.DataFrame, outside: np.ndarray, norm: Norma
     ex, ey = final["error_x_mm"].to_numpy(float), final["error_y_mm"].to_numpy(float)
     tol_pos, _ = _tolerances(final)
     for tol in sorted({float(t) for t in tol_pos if np.isfinite(t)}):
-        ax.add_patch(Circle((0, 0), tol, fill=False, color=_BAND, linewidth=1.2,
-                            label=f"position tolerance {tol:g} mm"))  # fmt: skip
+        ax.add_patch(
+            Circle(
+                (0, 0),
+                tol,
+                fill=False,
+                color=_BAND,
+                linewidth=1.2,
+                label=f"position tolerance {tol:g} mm",
+            )
+        )
     colours = ERROR_CMAP(norm(final["error_position_mm"].to_numpy(float)))
     ax.scatter(ex, ey, s=16, c=colours, edgecolor="none", label="accepted point")
     if outside.any():
-        ax.scatter(ex[outside], ey[outside], s=60, facecolor="none", edgecolor=_BAD,
-                   linewidth=1.4, label="outside tolerance")  # fmt: skip
+        ax.scatter(
+            ex[outside],
+            ey[outside],
+            s=60,
+            facecolor="none",
+            edgecolor=_BAD,
+            linewidth=1.4,
+            label="outside tolerance",
+        )
     reach = max(float(np.nanmax(np.abs(np.r_[ex, ey, tol_pos]), initial=0.0)), 1e-6) * 1.15
     ax.set_xlim(-reach, reach)
     ax.set_ylim(-reach, reach)
@@ -282,8 +391,9 @@ def plot_traces(samples: pd.DataFrame, row: pd.Series, out_png: Path, title: str
     fig = Figure(figsize=(12, 8), dpi=100)  # savefig renders with Agg: no pyplot
     top, low = fig.subplots(2, 1)
     if len(mine) == 0:
-        top.text(0.5, 0.5, "no samples of this attempt in the log", ha="center",
-                 transform=top.transAxes)  # fmt: skip
+        top.text(
+            0.5, 0.5, "no samples of this attempt in the log", ha="center", transform=top.transAxes
+        )
     t = mine["t_s"].to_numpy(float) - (mine["t_s"].iloc[0] if len(mine) else 0.0)
     settle = (mine["phase"] == "settle").to_numpy()
     t_settle = t[settle] - (t[settle][0] if settle.any() else 0.0)
@@ -295,8 +405,15 @@ def plot_traces(samples: pd.DataFrame, row: pd.Series, out_png: Path, title: str
         top.plot(t, values, color=colour, linewidth=1.2, label=f"{axis} potentiometer")
         top.axhline(target, color=colour, linewidth=0.8, linestyle="--")
         measured = _signed(row[f"measured_{axis}_mm"] - target)
-        low.plot(t_settle, values[settle] - target, color=colour, marker=".", markersize=4,
-                 linewidth=0.8, label=f"{axis}: measured {measured} mm")  # fmt: skip
+        low.plot(
+            t_settle,
+            values[settle] - target,
+            color=colour,
+            marker=".",
+            markersize=4,
+            linewidth=0.8,
+            label=f"{axis}: measured {measured} mm",
+        )
     handles = top.get_legend_handles_labels()[0] + [
         Line2D([], [], color="0.3", linestyle="--", label="commanded target (dashed)"),
         Patch(color="0.92", label="settle phase (grey; drawn below on its own time axis)"),
@@ -310,8 +427,9 @@ def plot_traces(samples: pd.DataFrame, row: pd.Series, out_png: Path, title: str
     clock = "host clock" + ("; this log ran faster than real time: a simulator" if fast else "")
     top.set_xlabel(f"time since the first sample of the attempt [s] ({clock})")
     low.set_xlabel(f"time since the settle phase began [s] ({clock})")
-    low.legend(loc="best", fontsize=8, title="measured = median of the second half",
-               title_fontsize=7)  # fmt: skip
+    low.legend(
+        loc="best", fontsize=8, title="measured = median of the second half", title_fontsize=7
+    )
     for ax in (top, low):
         ax.grid(True, color="0.9", linewidth=0.5)
     fig.suptitle(title, fontsize=11)
@@ -349,8 +467,9 @@ def plot_acquisition(final: pd.DataFrame, out_png: Path, title: str) -> Path:
     fig.legend(handles, labels, loc="upper right", fontsize=8, title="run", title_fontsize=8)
     more = len([c for c in final.columns if c.startswith("value_")]) - len(names)
     note = f" (first {len(names)} values; {more} more in points.csv)" if more > 0 else ""
-    fig.suptitle(f"{title}\n{len(final)} accepted points, value against each pose axis{note}",
-                 fontsize=11)  # fmt: skip
+    fig.suptitle(
+        f"{title}\n{len(final)} accepted points, value against each pose axis{note}", fontsize=11
+    )
     fig.tight_layout(rect=(0, 0, 0.93, 1))
     fig.savefig(out_png)
     return out_png

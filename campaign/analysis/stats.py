@@ -328,8 +328,9 @@ def motion(data: CampaignData, plan_total_move_s: float | None) -> Motion | None
             f"the rig moved in {rig_move / planned:.2f} of the planned time on the host's clock: "
             "its clock is scaled (a firmware simulator) or its speed limits are not the rig file's"
         )
-    return Motion(len(commands), rig_move, planned, wall, overhead, clock or "unknown", scale,
-                  tuple(warnings))  # fmt: skip
+    return Motion(
+        len(commands), rig_move, planned, wall, overhead, clock or "unknown", scale, tuple(warnings)
+    )
 
 
 def _warnings(data: CampaignData) -> list[str]:

@@ -9,9 +9,15 @@ from dataclasses import dataclass
 from campaign.analysis.stats import Summary
 from campaign.output import duration
 
-_LABELS = {"dx_mm": "dx [mm]", "dyf_mm": "dyf [mm]", "dym_mm": "dym [mm]", "x_mm": "x [mm]",
-           "y_mm": "y [mm]", "alpha_deg": "alpha [deg]",
-           "position_mm": "position hypot(x, y) [mm]"}  # fmt: skip
+_LABELS = {
+    "dx_mm": "dx [mm]",
+    "dyf_mm": "dyf [mm]",
+    "dym_mm": "dym [mm]",
+    "x_mm": "x [mm]",
+    "y_mm": "y [mm]",
+    "alpha_deg": "alpha [deg]",
+    "position_mm": "position hypot(x, y) [mm]",
+}
 
 
 @dataclass(frozen=True)
@@ -31,8 +37,11 @@ def num(value: float | None, digits: int = 5) -> str:
 def headline(s: Summary) -> list[str]:
     """The lines a person reads first: what was read, and how it ended."""
     lines = [f"campaign '{s.campaign}': {len(s.logs)} log(s)"]
-    lines += [f"{log.path}: {log.recovery_note}; {log.decisions} decisions, {log.samples:,} "
-              f"samples; ended {log.ending}" for log in s.logs]  # fmt: skip
+    lines += [
+        f"{log.path}: {log.recovery_note}; {log.decisions} decisions, {log.samples:,} "
+        f"samples; ended {log.ending}"
+        for log in s.logs
+    ]
     lines += [f"warning: {w}" for w in s.warnings if "named by 'resumes'" in w or "DAMAGED" in w]
     if s.plan_note:
         lines.append(f"plan not rebuilt: {s.plan_note}")
@@ -41,20 +50,33 @@ def headline(s: Summary) -> list[str]:
 
 def counts_table(s: Summary) -> TextTable:
     c = s.counts
-    rows = [("points planned", "-" if c.points_planned is None else str(c.points_planned)),
-            ("accepted", str(c.accepted)), ("skipped", str(c.skipped)),
-            ("not done", "-" if c.not_done is None else str(c.not_done)),
-            ("repeated attempts", str(c.repeated)), ("aborted", str(c.aborted)),
-            ("accepted outside tolerance", str(len(s.out_of_tolerance))),
-            ("decisions in the logs", str(c.decisions))]  # fmt: skip
+    rows = [
+        ("points planned", "-" if c.points_planned is None else str(c.points_planned)),
+        ("accepted", str(c.accepted)),
+        ("skipped", str(c.skipped)),
+        ("not done", "-" if c.not_done is None else str(c.not_done)),
+        ("repeated attempts", str(c.repeated)),
+        ("aborted", str(c.aborted)),
+        ("accepted outside tolerance", str(len(s.out_of_tolerance))),
+        ("decisions in the logs", str(c.decisions)),
+    ]
     if c.accepted_unmeasured:
         rows.append(("accepted without a measured pose", str(c.accepted_unmeasured)))
     return TextTable("Points", ("", "count"), rows)
 
 
 def errors_table(s: Summary) -> TextTable:
-    rows = [(_LABELS[e.quantity], str(e.n), num(e.max_abs), num(e.mean), num(e.rms),
-             f"{e.worst_run} #{e.worst_index}" if e.n else "-") for e in s.errors]  # fmt: skip
+    rows = [
+        (
+            _LABELS[e.quantity],
+            str(e.n),
+            num(e.max_abs),
+            num(e.mean),
+            num(e.rms),
+            f"{e.worst_run} #{e.worst_index}" if e.n else "-",
+        )
+        for e in s.errors
+    ]
     return TextTable(
         "Error (measured - commanded) over the final measurement of each accepted point",
         ("quantity", "n", "max |e|", "mean", "RMS", "worst point"),
@@ -63,32 +85,65 @@ def errors_table(s: Summary) -> TextTable:
 
 
 def tolerance_table(s: Summary) -> TextTable:
-    rows = [(o.run, str(o.index), num(o.error_position_mm), num(o.tolerance_position_mm),
-             num(o.error_alpha_deg), num(o.tolerance_alpha_deg),
-             {True: "in", False: "out", None: "-"}[o.logged_in_tolerance])
-            for o in s.out_of_tolerance]  # fmt: skip
+    rows = [
+        (
+            o.run,
+            str(o.index),
+            num(o.error_position_mm),
+            num(o.tolerance_position_mm),
+            num(o.error_alpha_deg),
+            num(o.tolerance_alpha_deg),
+            {True: "in", False: "out", None: "-"}[o.logged_in_tolerance],
+        )
+        for o in s.out_of_tolerance
+    ]
     return TextTable(
         f"Accepted points outside tolerance: {len(rows)}",
-        ("run", "index", "position err [mm]", "tol [mm]", "alpha err [deg]", "tol [deg]",
-         "runner said"),
+        (
+            "run",
+            "index",
+            "position err [mm]",
+            "tol [mm]",
+            "alpha err [deg]",
+            "tol [deg]",
+            "runner said",
+        ),
         rows,
         f"tolerance from {s.tolerance_source}",
-    )  # fmt: skip
+    )
 
 
 def repeatability_table(s: Summary) -> TextTable:
-    rows = [(r.kind, r.run, str(r.point), str(r.n), num(r.std_x_mm), num(r.std_y_mm),
-             num(r.std_alpha_deg), num(r.max_position_deviation_mm))
-            for r in s.repeatability]  # fmt: skip
+    rows = [
+        (
+            r.kind,
+            r.run,
+            str(r.point),
+            str(r.n),
+            num(r.std_x_mm),
+            num(r.std_y_mm),
+            num(r.std_alpha_deg),
+            num(r.max_position_deviation_mm),
+        )
+        for r in s.repeatability
+    ]
     return TextTable(
         f"Repeatability: {len(rows)} points measured more than once",
-        ("kind", "run", "point / index", "n", "std x [mm]", "std y [mm]", "std alpha [deg]",
-         "max dev. [mm]"),
+        (
+            "kind",
+            "run",
+            "point / index",
+            "n",
+            "std x [mm]",
+            "std y [mm]",
+            "std alpha [deg]",
+            "max dev. [mm]",
+        ),
         rows,
         "passes: the same run and point across repeat passes; attempts: the measured attempts "
         "of one index. std: sample standard deviation (n - 1); max dev.: largest distance of a "
         "measured position from the group's mean position",
-    )  # fmt: skip
+    )
 
 
 def _seconds(value_s: float) -> str:
@@ -107,16 +162,23 @@ def _time_row(what: str, actual_s: float, planned_s: float | None) -> tuple[str,
 
 def timing_table(s: Summary) -> TextTable:
     t = s.timing
-    rows = [_time_row("move, all attempts", t.actual_move_s, t.planned_move_s),
-            _time_row("settle, all attempts", t.actual_settle_s, t.planned_settle_s)]  # fmt: skip
+    rows = [
+        _time_row("move, all attempts", t.actual_move_s, t.planned_move_s),
+        _time_row("settle, all attempts", t.actual_settle_s, t.planned_settle_s),
+    ]
     note = t.note
     if t.mean_move_excess_s is not None:
-        note += (f"; per point, actual - planned move: mean {t.mean_move_excess_s:+.2f} s, "
-                 f"max {t.max_move_excess_s:+.2f} s ({t.worst_run} #{t.worst_index})")  # fmt: skip
+        note += (
+            f"; per point, actual - planned move: mean {t.mean_move_excess_s:+.2f} s, "
+            f"max {t.max_move_excess_s:+.2f} s ({t.worst_run} #{t.worst_index})"
+        )
     m = t.motion
     if m is not None:
-        rows.append(_time_row(f"rig motion, all {m.legs} legs ({m.clock} clock)", m.rig_move_s,
-                              m.planned_move_s))  # fmt: skip
+        rows.append(
+            _time_row(
+                f"rig motion, all {m.legs} legs ({m.clock} clock)", m.rig_move_s, m.planned_move_s
+            )
+        )
         if m.host_overhead_s is not None:
             rows.append(_time_row("host overhead at the points", m.host_overhead_s, None))
         note += (
@@ -125,13 +187,27 @@ def timing_table(s: Summary) -> TextTable:
             "the host's time at the points, operator waits excluded, beyond the rig's time"
         )
         note += "".join(f"; {w}" for w in m.warnings)
-    return TextTable(f"Times of the {t.points} accepted points",
-                     ("", "actual", "planned", "actual - planned"), rows, note)  # fmt: skip
+    return TextTable(
+        f"Times of the {t.points} accepted points",
+        ("", "actual", "planned", "actual - planned"),
+        rows,
+        note,
+    )
 
 
 def acquisitions_table(s: Summary) -> TextTable:
-    rows = [(str(f.session), f.run, str(f.index), str(f.attempt), str(f.acquisition),
-             "yes" if f.resumed else "", f.problem) for f in s.failed_acquisitions]  # fmt: skip
+    rows = [
+        (
+            str(f.session),
+            f.run,
+            str(f.index),
+            str(f.attempt),
+            str(f.acquisition),
+            "yes" if f.resumed else "",
+            f.problem,
+        )
+        for f in s.failed_acquisitions
+    ]
     return TextTable(
         f"Failed acquisitions: {len(rows)} of {s.acquisitions}",
         ("log", "run", "index", "attempt", "acquisition", "after a resume", "problem"),
@@ -143,8 +219,13 @@ def acquisitions_table(s: Summary) -> TextTable:
 
 
 def all_tables(s: Summary) -> list[TextTable]:
-    tables = [counts_table(s), errors_table(s), tolerance_table(s), repeatability_table(s),
-              timing_table(s)]  # fmt: skip
+    tables = [
+        counts_table(s),
+        errors_table(s),
+        tolerance_table(s),
+        repeatability_table(s),
+        timing_table(s),
+    ]
     if s.acquisitions:
         tables.append(acquisitions_table(s))
     return tables

@@ -242,11 +242,17 @@ def geometry_report(result: GeometryResult) -> list[tuple[str, str, str]]:
     rows += [
         ("data RMS before", f"{b[0]:.4f} mm", f"{b[1]:.5f} deg"),
         ("data RMS after", f"{a[0]:.4f} mm", f"{a[1]:.5f} deg"),
-        ("workspace: old rig file off by", f"{result.workspace_change[0]:.4f} mm",
-         f"{result.workspace_change[1]:.5f} deg (RMS)"),
-        ("workspace: fitted pose 1-sigma", f"{result.workspace_sigma[0]:.4f} mm",
-         f"{result.workspace_sigma[1]:.5f} deg (RMS)"),
-    ]  # fmt: skip
+        (
+            "workspace: old rig file off by",
+            f"{result.workspace_change[0]:.4f} mm",
+            f"{result.workspace_change[1]:.5f} deg (RMS)",
+        ),
+        (
+            "workspace: fitted pose 1-sigma",
+            f"{result.workspace_sigma[0]:.4f} mm",
+            f"{result.workspace_sigma[1]:.5f} deg (RMS)",
+        ),
+    ]
     return rows
 
 

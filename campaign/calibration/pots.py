@@ -427,12 +427,15 @@ def report_rows(sweep: AxisSweep, rig: Rig) -> list[tuple[str, str, str]]:
     gain_change = fit.counts_per_mm / old.counts_per_mm - 1.0
     rows += [
         ("counts at zero", f"{fit.counts_at_zero:.2f}", f"was {number(old.counts_at_zero)}"),
-        ("counts per mm", f"{fit.counts_per_mm:.4f}", f"was {number(old.counts_per_mm)} "
-         f"({gain_change:+.3%})"),
+        (
+            "counts per mm",
+            f"{fit.counts_per_mm:.4f}",
+            f"was {number(old.counts_per_mm)} ({gain_change:+.3%})",
+        ),
         ("backlash (hysteresis)", f"{fit.backlash_mm:.4f}", f"mm, was {config.backlash_mm:g}"),
         ("INL max", f"{fit.inl_max_mm:.4f}", "mm"),
         ("INL RMS", f"{fit.inl_rms_mm:.4f}", "mm"),
         ("noise at rest", f"{fit.noise_counts:.2f}", "counts (sigma)"),
         ("verdict", "accepted" if sweep.accepted else "REFUSED", "; ".join(sweep.problems)),
-    ]  # fmt: skip
+    ]
     return rows

@@ -25,8 +25,13 @@ def _rich(t: TextTable) -> Table | str:
     if not t.rows:
         return escape(f"{t.title}.")
     caption = escape(t.note) if t.note else None
-    table = Table(title=escape(t.title), title_justify="left", header_style="bold",
-                  caption=caption, caption_justify="left")  # fmt: skip
+    table = Table(
+        title=escape(t.title),
+        title_justify="left",
+        header_style="bold",
+        caption=caption,
+        caption_justify="left",
+    )
     for k, name in enumerate(t.columns):
         table.add_column(escape(name), justify="left" if k == 0 else "right")
     for row in t.rows:
@@ -37,18 +42,23 @@ def _rich(t: TextTable) -> Table | str:
 def analyze(
     logs: Annotated[
         list[Path],
-        typer.Argument(help="Campaign logs (.mcap): one, or every log of a resumed campaign.",
-                       show_default=False),
+        typer.Argument(
+            help="Campaign logs (.mcap): one, or every log of a resumed campaign.",
+            show_default=False,
+        ),
     ],
     out: Annotated[
         Path | None,
-        typer.Option("--out", help="Write points.csv/.parquet, samples.parquet, summary.json, "
-                     "PNG plots and report.html here."),
+        typer.Option(
+            "--out",
+            help="Write points.csv/.parquet, samples.parquet, summary.json, "
+            "PNG plots and report.html here.",
+        ),
     ] = None,
     fmt: Annotated[
         Format, typer.Option("--format", help="Output format on stdout.")
     ] = Format.table,
-) -> None:  # fmt: skip
+) -> None:
     """Summarise a campaign: points, errors, tolerance, repeatability, times against the plan."""
     # pandas and pyarrow load here, for this command only.
     from campaign.analysis import (

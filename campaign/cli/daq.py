@@ -11,15 +11,20 @@ from campaign import output
 
 
 def daq_sim(
-    port: Annotated[int, typer.Option("--port", min=0, max=65535,
-                                      help="TCP port; 0 picks a free one.")] = 7600,
+    port: Annotated[
+        int, typer.Option("--port", min=0, max=65535, help="TCP port; 0 picks a free one.")
+    ] = 7600,
     host: Annotated[str, typer.Option("--host", help="Address to listen on.")] = "127.0.0.1",
-    delay_s: Annotated[float, typer.Option("--delay-s", min=0.0,
-                                           help="Wait this long before each answer.")] = 0.0,
-    mach_offset: Annotated[float, typer.Option(
-        "--mach-offset", help="The 'actual' Mach number's offset from the requested one.")
+    delay_s: Annotated[
+        float, typer.Option("--delay-s", min=0.0, help="Wait this long before each answer.")
+    ] = 0.0,
+    mach_offset: Annotated[
+        float,
+        typer.Option(
+            "--mach-offset", help="The 'actual' Mach number's offset from the requested one."
+        ),
     ] = 0.0012,
-) -> None:  # fmt: skip
+) -> None:
     """Serve the simulated DAQ (balance loads that vary with the pose, the tunnel's
     conditions) on HOST:PORT until Ctrl-C: one JSON line in, one JSON line out."""
     from functools import partial
@@ -27,14 +32,16 @@ def daq_sim(
     from campaign.daq import serve_tcp, simulated_reply
 
     try:
-        server, where = serve_tcp(host, port, partial(simulated_reply, mach_offset=mach_offset),
-                                  delay_s)  # fmt: skip
+        server, where = serve_tcp(
+            host, port, partial(simulated_reply, mach_offset=mach_offset), delay_s
+        )
     except OSError as exc:
         from campaign.errors import InvalidInput
 
         raise InvalidInput(f"cannot listen on {host}:{port}: {exc}") from None
-    output.plain(f"simulated DAQ listening on {where} (in the matrix: tcp: \"{where}\"); "
-                 "Ctrl-C stops it")  # fmt: skip
+    output.plain(
+        f'simulated DAQ listening on {where} (in the matrix: tcp: "{where}"); Ctrl-C stops it'
+    )
     try:
         while True:
             time.sleep(3600)

@@ -117,8 +117,15 @@ def jog(
     def by_the_amount(start_mm: Movers3) -> Movers3:
         return (start_mm[0] + dx, start_mm[1] + dyf, start_mm[2] + dym)
 
-    _checked_move(OperatorMove("jog", "Jogged", by_the_amount, [theta], theta),
-                  driver, open_rig(rig), sim_firmware, reference, as_json, sim_truth)  # fmt: skip
+    _checked_move(
+        OperatorMove("jog", "Jogged", by_the_amount, [theta], theta),
+        driver,
+        open_rig(rig),
+        sim_firmware,
+        reference,
+        as_json,
+        sim_truth,
+    )
 
 
 def park(
@@ -180,8 +187,10 @@ def _checked_move(
         target_mm = move.target_of(start_mm)
         check_path(rig, start_mm, target_mm, move.thetas_deg)
         deltas = (
-            target_mm[0] - start_mm[0], target_mm[1] - start_mm[1], target_mm[2] - start_mm[2]
-        )  # fmt: skip
+            target_mm[0] - start_mm[0],
+            target_mm[1] - start_mm[1],
+            target_mm[2] - start_mm[2],
+        )
         planned_s = move_time_one_s(deltas, rig.speed_limits_mm_s, rig.accel_limits_mm_s2)
         shown = move.thetas_deg[0] if move.theta_deg is None else move.theta_deg
         final = _move(drv, rig, target_mm, Motion(move.what, target_mm, shown, planned_s))

@@ -17,8 +17,9 @@ STORE_LENGTH_M = 0.20
 MAX_REQUEST_BYTES = 1 << 20
 
 
-def _loads(mach: float, pressure_bar: float, x_mm: float, y_mm: float, alpha_deg: float
-           ) -> dict[str, float]:  # fmt: skip
+def _loads(
+    mach: float, pressure_bar: float, x_mm: float, y_mm: float, alpha_deg: float
+) -> dict[str, float]:
     q = 0.7 * pressure_bar * 1e5 * mach * mach
     qs = q * STORE_AREA_M2
     interference = math.exp(y_mm / 40.0) * (1.0 - 0.5 * math.tanh(x_mm / 150.0))
@@ -35,20 +36,26 @@ def _loads(mach: float, pressure_bar: float, x_mm: float, y_mm: float, alpha_deg
     }
 
 
-def simulated_reply(request: dict[str, Any], mach_offset: float = 0.0012,
-                    pressure_offset_bar: float = -0.0031) -> dict[str, Any]:  # fmt: skip
+def simulated_reply(
+    request: dict[str, Any], mach_offset: float = 0.0012, pressure_offset_bar: float = -0.0031
+) -> dict[str, Any]:
     """The reply of the simulated DAQ to one request (acquire: loads; conditions: the
     tunnel's conditions, off the requested ones by the offsets)."""
     mach, pressure = float(request["mach"]), float(request["pressure_bar"])
     if request.get("step") == "conditions":
-        values = {"mach": round(mach + mach_offset, 4),
-                  "pressure_bar": round(pressure + pressure_offset_bar, 4),
-                  "total_temperature_K": 291.4}  # fmt: skip
+        values = {
+            "mach": round(mach + mach_offset, 4),
+            "pressure_bar": round(pressure + pressure_offset_bar, 4),
+            "total_temperature_K": 291.4,
+        }
         return {"status": "ok", "values": values, "message": f"tunnel at Mach {values['mach']}"}
     pose = request.get("measured") or request["commanded"]
     values = _loads(mach, pressure, pose["x_mm"], pose["y_mm"], pose["alpha_deg"])
-    return {"status": "ok", "values": values,
-            "message": f"balance: N = {values['normal_force_N']:+.2f} N"}  # fmt: skip
+    return {
+        "status": "ok",
+        "values": values,
+        "message": f"balance: N = {values['normal_force_N']:+.2f} N",
+    }
 
 
 Responder = Callable[[dict[str, Any]], dict[str, Any]]
@@ -77,8 +84,12 @@ class _Handler(socketserver.StreamRequestHandler):
         self.server.served += 1
 
 
-def serve_tcp(host: str = "127.0.0.1", port: int = 0, responder: Responder = simulated_reply,
-              delay_s: float = 0.0) -> tuple[socketserver.ThreadingTCPServer, str]:  # fmt: skip
+def serve_tcp(
+    host: str = "127.0.0.1",
+    port: int = 0,
+    responder: Responder = simulated_reply,
+    delay_s: float = 0.0,
+) -> tuple[socketserver.ThreadingTCPServer, str]:
     """Start the server in a thread; returns it (call .shutdown()) and its HOST:PORT."""
     server = _Server((host, port), _Handler)
     server.responder, server.delay_s, server.served = responder, delay_s, 0

@@ -48,8 +48,12 @@ class Reply:
     message: str = ""
 
     def as_json(self) -> dict[str, Any]:
-        return {"status": self.status, "values": dict(self.values), "files": list(self.files),
-                "message": self.message}  # fmt: skip
+        return {
+            "status": self.status,
+            "values": dict(self.values),
+            "files": list(self.files),
+            "message": self.message,
+        }
 
 
 @dataclass(frozen=True)
@@ -88,8 +92,20 @@ def environment(request: dict[str, Any]) -> dict[str, str]:
     """The cleaned environment of a program: a few host variables and the point as CTS_*."""
     env = {k: os.environ[k] for k in KEPT_ENV if k in os.environ}
     env.setdefault("PATH", os.defpath)
-    for key in ("campaign", "run", "index", "repeat", "point", "attempt", "acquisition", "reading",
-                "step", "mach", "pressure_bar", "theta_deg"):  # fmt: skip
+    for key in (
+        "campaign",
+        "run",
+        "index",
+        "repeat",
+        "point",
+        "attempt",
+        "acquisition",
+        "reading",
+        "step",
+        "mach",
+        "pressure_bar",
+        "theta_deg",
+    ):
         if key in request:
             env[f"CTS_{key.upper()}"] = _env_text(request[key])
     for pose in ("commanded", "measured", "error"):
@@ -125,11 +141,16 @@ def _run_program(spec: StepSpec, request: dict[str, Any]) -> StepOutcome:
     data = (json.dumps(request, separators=(",", ":"), allow_nan=False) + "\n").encode()
     try:
         proc = subprocess.Popen(
-            [program, *spec.command[1:]], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, cwd=spec.folder, env=environment(request), shell=False,
+            [program, *spec.command[1:]],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            cwd=spec.folder,
+            env=environment(request),
+            shell=False,
             start_new_session=True,  # its own process group: killed whole, no terminal Ctrl-C
             close_fds=True,
-        )  # fmt: skip
+        )
     except OSError as exc:
         return StepOutcome(False, f"cannot start '{spec.command[0]}': {exc}", None)
     io = _Exchange(proc, data, started + spec.timeout_s)
@@ -240,10 +261,13 @@ class _Exchange:
         duration = time.monotonic() - started
         stderr = self.stderr.decode("utf-8", errors="replace")
         common: dict[str, Any] = {
-            "exit_code": self.exit_code, "duration_s": duration, "stderr_tail": stderr,
-            "output_bytes": len(self.stdout), "timed_out": self.timed_out,
+            "exit_code": self.exit_code,
+            "duration_s": duration,
+            "stderr_tail": stderr,
+            "output_bytes": len(self.stdout),
+            "timed_out": self.timed_out,
             "interrupted": self.interrupted,
-        }  # fmt: skip
+        }
         problem = ""
         if self.interrupted:
             problem = "interrupted by Ctrl-C: the program was stopped"
@@ -257,8 +281,9 @@ class _Exchange:
             return StepOutcome(False, problem, None, output_head=_head(self.stdout), **common)
         reply, bad = parse_reply(bytes(self.stdout))
         if reply is None:
-            return StepOutcome(False, f"malformed reply: {bad}", None,
-                               output_head=_head(self.stdout), **common)  # fmt: skip
+            return StepOutcome(
+                False, f"malformed reply: {bad}", None, output_head=_head(self.stdout), **common
+            )
         return _finished(spec, reply, common)
 
 
@@ -312,23 +337,42 @@ def _run_tcp(spec: StepSpec, request: dict[str, Any]) -> StepOutcome:
     except OSError as exc:
         error = f"{type(exc).__name__}: {exc}"
     common: dict[str, Any] = {
-        "duration_s": time.monotonic() - started, "output_bytes": len(received),
-        "interrupted": interrupted, "timed_out": error.startswith("no answer"),
-    }  # fmt: skip
+        "duration_s": time.monotonic() - started,
+        "output_bytes": len(received),
+        "interrupted": interrupted,
+        "timed_out": error.startswith("no answer"),
+    }
     if interrupted:
-        return StepOutcome(False, "interrupted by Ctrl-C: the connection was closed", None,
-                           connection_error="interrupted", **common)  # fmt: skip
+        return StepOutcome(
+            False,
+            "interrupted by Ctrl-C: the connection was closed",
+            None,
+            connection_error="interrupted",
+            **common,
+        )
     if error:
-        return StepOutcome(False, f"{spec.tcp}: {error}", None, connection_error=error,
-                           output_head=_head(received), **common)  # fmt: skip
+        return StepOutcome(
+            False,
+            f"{spec.tcp}: {error}",
+            None,
+            connection_error=error,
+            output_head=_head(received),
+            **common,
+        )
     if b"\n" not in received:
-        return StepOutcome(False, f"{spec.tcp}: closed before a whole line came back", None,
-                           connection_error="closed", output_head=_head(received),
-                           **common)  # fmt: skip
+        return StepOutcome(
+            False,
+            f"{spec.tcp}: closed before a whole line came back",
+            None,
+            connection_error="closed",
+            output_head=_head(received),
+            **common,
+        )
     reply, bad = parse_reply(bytes(received.split(b"\n", 1)[0]))
     if reply is None:
-        return StepOutcome(False, f"malformed reply: {bad}", None, output_head=_head(received),
-                           **common)  # fmt: skip
+        return StepOutcome(
+            False, f"malformed reply: {bad}", None, output_head=_head(received), **common
+        )
     return _finished(spec, reply, common)
 
 
@@ -363,8 +407,11 @@ def parse_reply(data: bytes) -> tuple[Reply | None, str]:
             return None, f"values.{name[:100]} must be a finite number with a name of 1-100 chars"
         checked[name] = float(value)
     files = obj.get("files", [])
-    if (not isinstance(files, list) or len(files) > MAX_FILES
-            or not all(isinstance(f, str) and 0 < len(f) <= 4096 for f in files)):  # fmt: skip
+    if (
+        not isinstance(files, list)
+        or len(files) > MAX_FILES
+        or not all(isinstance(f, str) and 0 < len(f) <= 4096 for f in files)
+    ):
         return None, f"files must be a list of at most {MAX_FILES} paths"
     message = obj.get("message", "")
     if not isinstance(message, str):

@@ -84,10 +84,21 @@ POINT = Channel(
             "wall_s": _NUMBER,  # the attempt on the host's clock, operator waits excluded
             "settle_s": _NUMBER,
         },
-        ["run", "index", "attempt", "decision", "mach", "pressure_bar", "theta_deg",
-         "commanded", "measured", "in_tolerance", "note"],
+        [
+            "run",
+            "index",
+            "attempt",
+            "decision",
+            "mach",
+            "pressure_bar",
+            "theta_deg",
+            "commanded",
+            "measured",
+            "in_tolerance",
+            "note",
+        ],
     ),
-)  # fmt: skip
+)
 
 SAMPLE = Channel(
     "/cts/samples",
@@ -102,10 +113,20 @@ SAMPLE = Channel(
             **{f"{a}_counts": _NUMBER for a in AXIS_NAMES},
             **{f"{a}_mm": _NUMBER for a in AXIS_NAMES},
         },
-        ["run", "index", "attempt", "phase", "dx_counts", "dyf_counts", "dym_counts",
-         "dx_mm", "dyf_mm", "dym_mm"],
+        [
+            "run",
+            "index",
+            "attempt",
+            "phase",
+            "dx_counts",
+            "dyf_counts",
+            "dym_counts",
+            "dx_mm",
+            "dyf_mm",
+            "dym_mm",
+        ],
     ),
-)  # fmt: skip
+)
 
 
 @lru_cache(maxsize=256)
@@ -117,9 +138,13 @@ def _sample_prefix(run: str, index: int, attempt: int, phase: str) -> str:
 
 
 def encode_sample(
-    run: str, index: int, attempt: int, phase: str,
-    counts: tuple[int, int, int], mm: Movers3,
-) -> bytes:  # fmt: skip
+    run: str,
+    index: int,
+    attempt: int,
+    phase: str,
+    counts: tuple[int, int, int],
+    mm: Movers3,
+) -> bytes:
     """A /cts/samples message as JSON, written directly: the logger's hot path.
 
     Equal to json.dumps of the same fields (a test checks it); refuses
@@ -317,10 +342,18 @@ CALIBRATION_POINT = Channel(
             "counts_std": _NUMBER,
             "samples": _INT,
         },
-        ["axis", "index", "direction", "steps", "position_mm", "counts_mean", "counts_std",
-         "samples"],
+        [
+            "axis",
+            "index",
+            "direction",
+            "steps",
+            "position_mm",
+            "counts_mean",
+            "counts_std",
+            "samples",
+        ],
     ),
-)  # fmt: skip
+)
 
 CALIBRATION_FIT = Channel(
     "/cts/calibration/fit",
@@ -343,10 +376,18 @@ CALIBRATION_FIT = Channel(
             "accepted": {"type": "boolean"},
             "reason": _TEXT,
         },
-        ["axis", "counts_at_zero", "counts_per_mm", "backlash_mm", "inl_max_mm", "inl_rms_mm",
-         "noise_counts", "accepted"],
+        [
+            "axis",
+            "counts_at_zero",
+            "counts_per_mm",
+            "backlash_mm",
+            "inl_max_mm",
+            "inl_rms_mm",
+            "noise_counts",
+            "accepted",
+        ],
     ),
-)  # fmt: skip
+)
 
 CALIBRATION_CHANNELS = (CALIBRATION_POINT, CALIBRATION_FIT)
 
@@ -354,7 +395,19 @@ CALIBRATION_CHANNELS = (CALIBRATION_POINT, CALIBRATION_FIT)
 # ended (completed, aborted), cause, and the counts accepted, skipped, repeated, not_done.
 OUTCOME_METADATA = "cts.outcome"
 
-ALL_CHANNELS = (POINT, SAMPLE, COMMAND, CONDITIONS, ACQUISITION, EVENT, FOXGLOVE_LOG,
-                POSE_TRANSFORM, POSE_COMMANDED, FRAME, SCENE, MARKERS)  # fmt: skip
+ALL_CHANNELS = (
+    POINT,
+    SAMPLE,
+    COMMAND,
+    CONDITIONS,
+    ACQUISITION,
+    EVENT,
+    FOXGLOVE_LOG,
+    POSE_TRANSFORM,
+    POSE_COMMANDED,
+    FRAME,
+    SCENE,
+    MARKERS,
+)
 
 FOXGLOVE_LEVEL = {"info": 2, "warning": 3, "error": 4}

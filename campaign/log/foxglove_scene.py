@@ -119,8 +119,9 @@ def triangulate(vertices: np.ndarray) -> list[tuple[int, int, int]]:
         order.reverse()  # clockwise: walk it the other way
 
     def cross(a: int, b: int, c: int) -> float:
-        return float((v[b, 0] - v[a, 0]) * (v[c, 1] - v[a, 1])
-                     - (v[b, 1] - v[a, 1]) * (v[c, 0] - v[a, 0]))  # fmt: skip
+        return float(
+            (v[b, 0] - v[a, 0]) * (v[c, 1] - v[a, 1]) - (v[b, 1] - v[a, 1]) * (v[c, 0] - v[a, 0])
+        )
 
     triangles: list[tuple[int, int, int]] = []
     while len(order) > 3:
@@ -165,8 +166,13 @@ def extruded(
     for i in range(k):
         j = (i + 1) % k
         indices += [i, k + i, k + j, i, k + j, j]
-    return {"pose": _ORIGIN, "points": points, "color": _colour(rgba), "colors": [],
-            "indices": indices}  # fmt: skip
+    return {
+        "pose": _ORIGIN,
+        "points": points,
+        "color": _colour(rgba),
+        "colors": [],
+        "indices": indices,
+    }
 
 
 def _depth_mm(vertices_mm: np.ndarray) -> float:
@@ -176,17 +182,22 @@ def _depth_mm(vertices_mm: np.ndarray) -> float:
 
 def _cube(x0: float, x1: float, y0: float, y1: float, depth_mm: float) -> dict[str, Any]:
     return {
-        "pose": {"position": _vec((x0 + x1) / 2 * _MM, (y0 + y1) / 2 * _MM, 0.0),
-                 "orientation": _IDENTITY},
+        "pose": {
+            "position": _vec((x0 + x1) / 2 * _MM, (y0 + y1) / 2 * _MM, 0.0),
+            "orientation": _IDENTITY,
+        },
         "size": _vec(abs(x1 - x0) * _MM, abs(y1 - y0) * _MM, depth_mm * _MM),
         "color": _colour(WALL_COLOUR),
-    }  # fmt: skip
+    }
 
 
 def _line(
-    points_mm: Sequence[tuple[float, float]], thickness_mm: float,
-    rgba: tuple[float, float, float, float], kind: int = 0, pixels: float | None = None,
-) -> dict[str, Any]:  # fmt: skip
+    points_mm: Sequence[tuple[float, float]],
+    thickness_mm: float,
+    rgba: tuple[float, float, float, float],
+    kind: int = 0,
+    pixels: float | None = None,
+) -> dict[str, Any]:
     """A foxglove.LinePrimitive in the model plane (kind 0 strip, 1 loop), `thickness_mm`
     thick, or `pixels` wide on the screen whatever the zoom."""
     return {
@@ -201,8 +212,13 @@ def _line(
     }
 
 
-def _text(x_mm: float, y_mm: float, text: str, rgba: tuple[float, float, float, float],
-          font_px: float = 12.0) -> dict[str, Any]:  # fmt: skip
+def _text(
+    x_mm: float,
+    y_mm: float,
+    text: str,
+    rgba: tuple[float, float, float, float],
+    font_px: float = 12.0,
+) -> dict[str, Any]:
     return {
         "pose": {"position": _vec(x_mm * _MM, y_mm * _MM, 0.0), "orientation": _IDENTITY},
         "billboard": True,
@@ -260,11 +276,16 @@ def _fixed_entities(scene: Scene) -> str:
     texts = [_text((hole.x_min_mm + hole.x_max_mm) / 2, top + 15, "access hole", STING_COLOUR)]
     walls = entity("walls", MODEL_FRAME, 0, cubes=cubes, texts=texts)
     parents = [
-        entity(body.name, MODEL_FRAME, 0,
-               triangles=[extruded(outline.vertices_mm, _depth_mm(outline.vertices_mm),
-                                   PARENT_COLOUR)])
+        entity(
+            body.name,
+            MODEL_FRAME,
+            0,
+            triangles=[
+                extruded(outline.vertices_mm, _depth_mm(outline.vertices_mm), PARENT_COLOUR)
+            ],
+        )
         for body, outline in zip(scene.model.parent, scene.fixed[2:], strict=True)
-    ]  # fmt: skip
+    ]
     return json.dumps([walls, *parents], separators=(",", ":"))
 
 
@@ -280,13 +301,22 @@ def scene_update(scene: Scene, theta_deg: float, time_ns: int) -> dict[str, Any]
     sting_line = _line(sting[1:], scene.model.sting.diameter_mm, STING_COLOUR)
     tip_line = _line(sting[:2], scene.model.sting.tip_diameter_mm, STING_COLOUR)
     moving = [
-        entity("store", STORE_FRAME, time_ns, frame_locked=True,
-               triangles=[extruded(store, _depth_mm(store), STORE_COLOUR)]),
+        entity(
+            "store",
+            STORE_FRAME,
+            time_ns,
+            frame_locked=True,
+            triangles=[extruded(store, _depth_mm(store), STORE_COLOUR)],
+        ),
         entity("sting", STORE_FRAME, time_ns, frame_locked=True, lines=[tip_line, sting_line]),
-        entity("store commanded", COMMANDED_FRAME, time_ns, frame_locked=True,
-               lines=[_line([tuple(p) for p in store], 1.0, COMMANDED_COLOUR, kind=1,
-                            pixels=2.0)]),
-    ]  # fmt: skip
+        entity(
+            "store commanded",
+            COMMANDED_FRAME,
+            time_ns,
+            frame_locked=True,
+            lines=[_line([tuple(p) for p in store], 1.0, COMMANDED_COLOUR, kind=1, pixels=2.0)],
+        ),
+    ]
     return {"deletions": [], "entities": [*fixed, *moving]}
 
 
@@ -309,8 +339,11 @@ def point_marker(point: dict[str, Any], time_ns: int) -> dict[str, Any]:
     )
     x, y = float(where["x_mm"]), float(where["y_mm"])
     d = _MARKER_DIAMETER_MM * _MM
-    sphere = {"pose": {"position": _vec(x * _MM, y * _MM, 0.0), "orientation": _IDENTITY},
-              "size": {"x": d, "y": d, "z": d}, "color": _colour(rgba)}  # fmt: skip
+    sphere = {
+        "pose": {"position": _vec(x * _MM, y * _MM, 0.0), "orientation": _IDENTITY},
+        "size": {"x": d, "y": d, "z": d},
+        "color": _colour(rgba),
+    }
     label = f"{point['run']}/{point['index']}"
     return {
         "deletions": [],

@@ -237,8 +237,14 @@ def serve(host: str, port: int, stream: BinaryIO, out: Any) -> int:
                     resend.append(channel.topic)
 
         context = foxglove.Context()
-        server = foxglove.start_server(name="cts", host=host, port=port, capabilities=[],
-                                       server_listener=Listener(), context=context)  # fmt: skip
+        server = foxglove.start_server(
+            name="cts",
+            host=host,
+            port=port,
+            capabilities=[],
+            server_listener=Listener(),
+            context=context,
+        )
     except Exception as exc:  # the SDK's error: the port is taken, the host is not ours
         print(f"error {exc}", file=out, flush=True)
         return 1
@@ -258,8 +264,11 @@ def serve(host: str, port: int, stream: BinaryIO, out: Any) -> int:
                     channels[topic].log(data, log_time=t)
             if kind == b"C":
                 doc = json.loads(body)
-                schema = foxglove.Schema(name=doc["schema_name"], encoding="jsonschema",
-                                         data=json.dumps(doc["schema"]).encode())  # fmt: skip
+                schema = foxglove.Schema(
+                    name=doc["schema_name"],
+                    encoding="jsonschema",
+                    data=json.dumps(doc["schema"]).encode(),
+                )
                 channels[doc["topic"]] = foxglove.Channel(
                     doc["topic"], schema=schema, message_encoding="json", context=context
                 )

@@ -72,8 +72,9 @@ class RawLog:
         how = o.get("ended", "?")
         if o.get("cause"):
             how += f": {o['cause']}"
-        counts = ", ".join(f"{o[k]} {k.replace('_', ' ')}" for k in
-                           ("accepted", "skipped", "not_done") if k in o)  # fmt: skip
+        counts = ", ".join(
+            f"{o[k]} {k.replace('_', ' ')}" for k in ("accepted", "skipped", "not_done") if k in o
+        )
         return f"{how} ({counts})" if counts else how
 
     @property

@@ -262,11 +262,20 @@ def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str
         zx, zy = zoom_extent(scene, plan, q)
         _draw_panel(zoom, rig, scene, plan, q, refused, norm, zx, zy)
         _label_points(zoom, scene, plan, q, refused, zx, zy)
-        box = Rectangle((zx[0], zy[0]), zx[1] - zx[0], zy[1] - zy[0], fill=False,
-                        edgecolor="black", linestyle="--", linewidth=1.0, zorder=10)  # fmt: skip
+        box = Rectangle(
+            (zx[0], zy[0]),
+            zx[1] - zx[0],
+            zy[1] - zy[0],
+            fill=False,
+            edgecolor="black",
+            linestyle="--",
+            linewidth=1.0,
+            zorder=10,
+        )
         full.add_patch(box)
-        zoom.set_title(f"the points, zoomed (dashed box at left): {zx[1] - zx[0]:.0f} mm wide",
-                       fontsize=10)  # fmt: skip
+        zoom.set_title(
+            f"the points, zoomed (dashed box at left): {zx[1] - zx[0]:.0f} mm wide", fontsize=10
+        )
     else:
         zoom.set_visible(False)
     if lines is not None:
@@ -335,9 +344,16 @@ def _label_points(
         if not (xlim[0] <= x[i] <= xlim[1] and ylim[0] <= y[i] <= ylim[1]):
             continue
         more = f" +{len(group) - 1}" if len(group) > 1 else ""
-        ax.annotate(f"{plan.labels[i]}{more}", (x[i], y[i]), xytext=(4, 3),
-                    textcoords="offset points", fontsize=6.5, clip_on=True,
-                    color="#d62728" if refused[i] else "0.15", zorder=9)  # fmt: skip
+        ax.annotate(
+            f"{plan.labels[i]}{more}",
+            (x[i], y[i]),
+            xytext=(4, 3),
+            textcoords="offset points",
+            fontsize=6.5,
+            clip_on=True,
+            color="#d62728" if refused[i] else "0.15",
+            zorder=9,
+        )
 
 
 def _draw_panel(
@@ -359,8 +375,16 @@ def _draw_panel(
         _draw_poses(ax, scene, q, plan.theta_deg, refused)
         lines, ends, home_xy = _draw_paths(ax, scene, plan, refused, norm)
         ax.scatter(ends[~refused, 0], ends[~refused, 1], s=9, color="black", zorder=7)
-        ax.scatter(ends[refused, 0], ends[refused, 1], s=90, marker="X", color="#d62728",
-                   edgecolor="white", linewidth=0.8, zorder=8)  # fmt: skip
+        ax.scatter(
+            ends[refused, 0],
+            ends[refused, 1],
+            s=90,
+            marker="X",
+            color="#d62728",
+            edgecolor="white",
+            linewidth=0.8,
+            zorder=8,
+        )
         if home_xy is not None:
             ax.scatter(*home_xy, s=80, marker="s", color="white", edgecolor="black", zorder=8)
     ax.set_xlim(*xlim)
@@ -376,12 +400,31 @@ def _legend(theta_deg: float, n_bad: int) -> list[Artist]:
     return [
         Patch(facecolor="0.75", edgecolor="0.3", hatch="///", label="test-section walls"),
         Patch(facecolor="#c9b79c", edgecolor="#6b5a3e", label="parent body"),
-        Patch(facecolor="#9ecae1", alpha=0.5, edgecolor="#3182bd", linestyle="--",
-              label=f"reachable P_M (any alpha, theta={theta_deg:g} deg)"),
+        Patch(
+            facecolor="#9ecae1",
+            alpha=0.5,
+            edgecolor="#3182bd",
+            linestyle="--",
+            label=f"reachable P_M (any alpha, theta={theta_deg:g} deg)",
+        ),
         Line2D([], [], color="0.25", linewidth=0.8, label="store and sting at a planned point"),
         Line2D([], [], color="#3b528b", linewidth=1.8, label="path of P_M along every leg"),
-        Line2D([], [], marker="X", color="#d62728", linestyle=":", markersize=9,
-               label=f"refused point and its move, never made ({n_bad})"),
-        Line2D([], [], marker="s", color="white", markeredgecolor="black", linestyle="none",
-               label="start and end (park)"),
-    ]  # fmt: skip
+        Line2D(
+            [],
+            [],
+            marker="X",
+            color="#d62728",
+            linestyle=":",
+            markersize=9,
+            label=f"refused point and its move, never made ({n_bad})",
+        ),
+        Line2D(
+            [],
+            [],
+            marker="s",
+            color="white",
+            markeredgecolor="black",
+            linestyle="none",
+            label="start and end (park)",
+        ),
+    ]

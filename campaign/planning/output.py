@@ -13,10 +13,29 @@ from campaign.output import duration
 from campaign.planning.plan import Plan
 
 CSV_COLUMNS = (
-    "run", "index", "repeat", "mach", "pressure_bar", "theta_deg", "x_mm", "y_mm", "alpha_deg",
-    "dx_mm", "dyf_mm", "dym_mm", "dx_steps", "dyf_steps", "dym_steps", "move_s", "settle_s",
-    "min_clearance_mm", "nearest", "status", "reason", "source",
-)  # fmt: skip
+    "run",
+    "index",
+    "repeat",
+    "mach",
+    "pressure_bar",
+    "theta_deg",
+    "x_mm",
+    "y_mm",
+    "alpha_deg",
+    "dx_mm",
+    "dyf_mm",
+    "dym_mm",
+    "dx_steps",
+    "dyf_steps",
+    "dym_steps",
+    "move_s",
+    "settle_s",
+    "min_clearance_mm",
+    "nearest",
+    "status",
+    "reason",
+    "source",
+)
 
 
 def plan_csv(plan: Plan) -> str:
@@ -43,8 +62,18 @@ def plan_tables(plan: Plan) -> list[Table]:
                 title_justify="left",
                 header_style="bold",
             )
-            for name in ("#", "x mm", "y mm", "α deg", "dx mm", "dyf mm", "dym mm", "legs",
-                         "move s", "clear mm"):  # fmt: skip
+            for name in (
+                "#",
+                "x mm",
+                "y mm",
+                "α deg",
+                "dx mm",
+                "dyf mm",
+                "dym mm",
+                "legs",
+                "move s",
+                "clear mm",
+            ):
                 table.add_column(name, justify="right", no_wrap=True)
             table.add_column("status", ratio=1)
             tables.append(table)
@@ -52,9 +81,16 @@ def plan_tables(plan: Plan) -> list[Table]:
         status = "ok" if p.ok else f"[red]refused[/red]: {escape(p.reason)}"
         clearance = "-" if math.isnan(p.min_clearance_mm) else f"{p.min_clearance_mm:.1f}"
         tables[-1].add_row(
-            str(m.index), f"{m.x_mm:g}", f"{m.y_mm:g}", f"{m.alpha_deg:g}", *movers,
-            str(len(p.legs)), f"{p.move_s:.1f}", clearance, status,
-        )  # fmt: skip
+            str(m.index),
+            f"{m.x_mm:g}",
+            f"{m.y_mm:g}",
+            f"{m.alpha_deg:g}",
+            *movers,
+            str(len(p.legs)),
+            f"{p.move_s:.1f}",
+            clearance,
+            status,
+        )
     return tables
 
 

@@ -223,8 +223,9 @@ def plan_matrix(
             # (approach waypoints, the way back to park) can make it lose: never worse than
             # the order given.
             sequence = written
-            route = plan_route(_stops(points, written, targets, ok), rig, approach, start, None,
-                               gate)  # fmt: skip
+            route = plan_route(
+                _stops(points, written, targets, ok), rig, approach, start, None, gate
+            )
     finite = np.where(np.isfinite(targets), targets, 0.0)
     steps = to_steps(
         Movers(dx_mm=finite[:, 0], dyf_mm=finite[:, 1], dym_mm=finite[:, 2], beta_deg=0.0),

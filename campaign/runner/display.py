@@ -54,9 +54,13 @@ def result_table(result: PointResult) -> Table:
         table.add_column(name, justify="right" if name else "left", no_wrap=True)
     c, m, e = result.commanded, result.measured, result.error
     for key, unit, digits in (
-        ("x_mm", "x mm", 4), ("y_mm", "y mm", 4), ("alpha_deg", "alpha deg", 5),
-        ("dx_mm", "dx mm", 4), ("dyf_mm", "dyf mm", 4), ("dym_mm", "dym mm", 4),
-    ):  # fmt: skip
+        ("x_mm", "x mm", 4),
+        ("y_mm", "y mm", 4),
+        ("alpha_deg", "alpha deg", 5),
+        ("dx_mm", "dx mm", 4),
+        ("dyf_mm", "dyf mm", 4),
+        ("dym_mm", "dym mm", 4),
+    ):
         measured = "-" if m is None else f"{getattr(m, key):.{digits}f}"
         error = "-" if e is None else f"{getattr(e, key):+.{digits}f}"
         table.add_row(unit, f"{getattr(c, key):.{digits}f}", measured, error)

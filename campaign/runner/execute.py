@@ -243,14 +243,24 @@ class Executor:
         self.log.write(
             COMMAND,
             {
-                "kind": "move", "purpose": leg.purpose, "seq": leg.seq, "run": at.run,
-                "index": at.index, "attempt": at.attempt,
-                "dx_steps": e[0], "dyf_steps": e[1], "dym_steps": e[2],
-                "from_dx_steps": s[0], "from_dyf_steps": s[1], "from_dym_steps": s[2],
-                "planned_move_s": leg.move_s, "move_s": move_s, "wall_s": wall_s,
+                "kind": "move",
+                "purpose": leg.purpose,
+                "seq": leg.seq,
+                "run": at.run,
+                "index": at.index,
+                "attempt": at.attempt,
+                "dx_steps": e[0],
+                "dyf_steps": e[1],
+                "dym_steps": e[2],
+                "from_dx_steps": s[0],
+                "from_dyf_steps": s[1],
+                "from_dym_steps": s[2],
+                "planned_move_s": leg.move_s,
+                "move_s": move_s,
+                "wall_s": wall_s,
                 "outcome": outcome,
             },
-        )  # fmt: skip
+        )
 
     def settle(self, settle_s: float, at: Attempt) -> list[Movers3]:
         """Wait `settle_s`, sampling; at least one sample even for no settle time."""

@@ -212,11 +212,17 @@ class Session:
         and what is left, fsynced, so that a reader never has to infer it."""
         o = self.outcome
         with shielded():
-            self.log.metadata(OUTCOME_METADATA, {
-                "ended": how, "cause": cause, "accepted": str(o.accepted),
-                "skipped": str(o.skipped), "repeated": str(o.repeated),
-                "not_done": str(len(self._pending)),
-            })  # fmt: skip
+            self.log.metadata(
+                OUTCOME_METADATA,
+                {
+                    "ended": how,
+                    "cause": cause,
+                    "accepted": str(o.accepted),
+                    "skipped": str(o.skipped),
+                    "repeated": str(o.repeated),
+                    "not_done": str(len(self._pending)),
+                },
+            )
             self.log.flush(durable=True)
 
     # --- before any motion ------------------------------------------------------------
@@ -377,9 +383,14 @@ class Session:
         self.progress.run = p.run
         self.log.write_durable(
             CONDITIONS,
-            {"run": p.run, "mach": p.mach, "pressure_bar": p.pressure_bar, "theta_deg": p.theta_deg,
-             "operator": self.operator.name},
-        )  # fmt: skip
+            {
+                "run": p.run,
+                "mach": p.mach,
+                "pressure_bar": p.pressure_bar,
+                "theta_deg": p.theta_deg,
+                "operator": self.operator.name,
+            },
+        )
 
     # --- one point: attempts until a final decision -------------------------------------
 
@@ -427,8 +438,9 @@ class Session:
             problem = f"FAULT ({kind}): {exc}. The movers are stopped."
             if isinstance(exc, _UNRECOVERABLE):
                 # Nothing more can be sent on this link: no question, the campaign stops here.
-                answer = Answer(Decision.ABORTED,
-                                reason=f"{problem} Resume the campaign with --resume.")  # fmt: skip
+                answer = Answer(
+                    Decision.ABORTED, reason=f"{problem} Resume the campaign with --resume."
+                )
                 self.display.message(answer.reason)
                 self._decide(planned, attempt, answer, None, tally)
                 return answer
@@ -477,9 +489,12 @@ class Session:
         started = time.monotonic()
         legs, first = self._legs_for(planned, attempt)
         self.display.point_started(
-            planned, attempt, self.progress.done + 1, self.progress.total,
+            planned,
+            attempt,
+            self.progress.done + 1,
+            self.progress.total,
             wall_time_s(self._left_move_s[first] + self._pending_settle_s, self.driver.time_base),
-        )  # fmt: skip
+        )
         for leg in legs:
             self._move(leg, at, tally)
         samples = self.executor.settle(p.settle_s, at)
@@ -515,21 +530,28 @@ class Session:
         self.log.write_durable(
             POINT,
             {
-                "run": p.run, "index": p.index, "repeat": p.repeat, "point": p.point,
-                "attempt": attempt, "decision": answer.decision.value,
-                "mach": p.mach, "pressure_bar": p.pressure_bar, "theta_deg": p.theta_deg,
+                "run": p.run,
+                "index": p.index,
+                "repeat": p.repeat,
+                "point": p.point,
+                "attempt": attempt,
+                "decision": answer.decision.value,
+                "mach": p.mach,
+                "pressure_bar": p.pressure_bar,
+                "theta_deg": p.theta_deg,
                 "commanded": _finite(commanded_of(planned).as_json()),
                 "measured": _measured(verdict),
                 "error": error,
                 "in_tolerance": None if verdict is None else verdict.in_tolerance,
-                "note": answer.note, "operator": self.operator.name,
+                "note": answer.note,
+                "operator": self.operator.name,
                 "mode": "interactive" if self.operator.interactive else "auto",
                 "reason": answer.reason or planned.reason,
                 "move_s": moved.move_s,
                 "wall_s": moved.wall_s if result is None else result.wall_s,
                 "settle_s": 0.0 if result is None else result.settle_s,
             },
-        )  # fmt: skip
+        )
         self.outcome.saved += 1
         self.outcome.last_saved = f"{p.run} point {p.index}: {answer.decision.value}"
         if answer.decision is Decision.ACCEPTED:
@@ -567,8 +589,11 @@ class Session:
             return f"Where the rig is cannot be read: {exc}"
         pose = pose_text(self.rig, status.pot_mm(self.rig), theta_deg)
         check = self.gate.check_positions([(steps_tuple(status.steps), theta_deg)])[0]
-        clear = (f"{check.min_clearance_mm:.1f} mm clear of the nearest part ({check.nearest})"
-                 if check.ok else check.reason)  # fmt: skip
+        clear = (
+            f"{check.min_clearance_mm:.1f} mm clear of the nearest part ({check.nearest})"
+            if check.ok
+            else check.reason
+        )
         return f"The rig is at {pose} (potentiometers); {clear}."
 
     def _park_on_abort(self) -> None:
@@ -577,8 +602,9 @@ class Session:
         try:
             start = self.executor.position_steps()
             empty = Stops.build(keys=[], theta_deg=[], target_mm=[], allowed=[])
-            route = plan_route(empty, self.rig, self.options.approach, start,
-                               self.progress.theta_deg, self.gate)  # fmt: skip
+            route = plan_route(
+                empty, self.rig, self.options.approach, start, self.progress.theta_deg, self.gate
+            )
             legs = [leg for leg in route.legs if leg.point is None]
             if route.problems or not legs:
                 why = "; ".join(route.problems) or "no route to park"

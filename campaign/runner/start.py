@@ -72,10 +72,13 @@ def _prior(
             f"{resume} is a log of campaign '{prior.campaign}', not '{inputs.matrix.campaign}'"
         )
     changes = describe_changes(
-        prior, inputs.matrix.text, inputs.rig_text, sha256(inputs.matrix.text.encode()),
+        prior,
+        inputs.matrix.text,
+        inputs.rig_text,
+        sha256(inputs.matrix.text.encode()),
         sha256(inputs.rig_text.encode()),
         {name: data.decode("utf-8", errors="replace") for name, data in csvs.items()},
-    )  # fmt: skip
+    )
     for note in prior.notes:
         output.message(f"resume: {note}")
     if changes:
@@ -244,9 +247,17 @@ def _live_view(address: str) -> LiveView:
     return view
 
 
-def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | None,
-             done: set[tuple[str, int]], path: Path, csvs: dict[str, bytes],
-             live: LiveView | None, gate: MoveGate) -> Outcome:  # fmt: skip
+def _session(
+    request: RunRequest,
+    inputs: Inputs,
+    plan: Plan,
+    prior: Prior | None,
+    done: set[tuple[str, int]],
+    path: Path,
+    csvs: dict[str, bytes],
+    live: LiveView | None,
+    gate: MoveGate,
+) -> Outcome:
     matrix, operator, driver_spec = request.matrix, request.operator, request.driver
     try:
         driver = open_driver(driver_spec, inputs.rig, request.sim_truth)
@@ -274,15 +285,33 @@ def _session(request: RunRequest, inputs: Inputs, plan: Plan, prior: Prior | Non
             identity = driver.identity
             who = f"{identity.device} {identity.firmware_version}" if identity else "unknown"
             _write_header(
-                log, inputs, plan, operator, driver_spec, who, prior, request.resume, path,
-                driver.time_base, request.options.approach, csvs,
-            )  # fmt: skip
+                log,
+                inputs,
+                plan,
+                operator,
+                driver_spec,
+                who,
+                prior,
+                request.resume,
+                path,
+                driver.time_base,
+                request.options.approach,
+                csvs,
+            )
             log.event("started", f"campaign {inputs.matrix.campaign}, operator {operator.name}")
             session = Session(
-                inputs, plan, driver, log, operator, display, request.options,
-                done=done, attempts=prior.attempts if prior else None,
-                gate=gate, acquired=prior.acquired if prior else None,
-            )  # fmt: skip
+                inputs,
+                plan,
+                driver,
+                log,
+                operator,
+                display,
+                request.options,
+                done=done,
+                attempts=prior.attempts if prior else None,
+                gate=gate,
+                acquired=prior.acquired if prior else None,
+            )
 
             def announce(routed: Session) -> None:
                 display.message(

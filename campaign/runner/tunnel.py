@@ -59,9 +59,11 @@ class TunnelSteps:
         for spec in (p.steps.conditions, p.steps.acquire):
             if spec is None or spec.when != when:
                 continue
-            answer = self._conditions(spec, result) if spec.kind == "conditions" else (
-                self._acquire(spec, result)
-            )  # fmt: skip
+            answer = (
+                self._conditions(spec, result)
+                if spec.kind == "conditions"
+                else (self._acquire(spec, result))
+            )
             if answer is not None:
                 return answer
         return None
@@ -77,18 +79,28 @@ class TunnelSteps:
             outcome = self._run(spec, request)
             verdict = _conditions_verdict(p, outcome)
             problem, in_tolerance, measured = verdict
-            self._record(CONDITIONS, {
-                "kind": "measured", "run": p.run, "index": p.index, "attempt": result.attempt,
-                "reading": self.readings[key], "mach": p.mach, "pressure_bar": p.pressure_bar,
-                "theta_deg": p.theta_deg, "operator": self.operator.name,
-                "measured_mach": measured.get("mach"),
-                "measured_pressure_bar": measured.get("pressure_bar"),
-                "tolerance_mach": p.steps.tolerance_mach,
-                "tolerance_pressure_bar": p.steps.tolerance_pressure_bar,
-                "in_tolerance": in_tolerance, "values": measured,
-                "message": outcome.reply.message if outcome.reply else "",
-                **_run_fields(outcome, problem),
-            })  # fmt: skip
+            self._record(
+                CONDITIONS,
+                {
+                    "kind": "measured",
+                    "run": p.run,
+                    "index": p.index,
+                    "attempt": result.attempt,
+                    "reading": self.readings[key],
+                    "mach": p.mach,
+                    "pressure_bar": p.pressure_bar,
+                    "theta_deg": p.theta_deg,
+                    "operator": self.operator.name,
+                    "measured_mach": measured.get("mach"),
+                    "measured_pressure_bar": measured.get("pressure_bar"),
+                    "tolerance_mach": p.steps.tolerance_mach,
+                    "tolerance_pressure_bar": p.steps.tolerance_pressure_bar,
+                    "in_tolerance": in_tolerance,
+                    "values": measured,
+                    "message": outcome.reply.message if outcome.reply else "",
+                    **_run_fields(outcome, problem),
+                },
+            )
             self.display.message(_conditions_line(p, outcome, problem, in_tolerance, measured))
             if in_tolerance:
                 return None
@@ -97,8 +109,11 @@ class TunnelSteps:
                 if choice is ConditionsChoice.WAIT:
                     continue
                 if choice is ConditionsChoice.ACCEPT:
-                    self.log.event("conditions", f"{_where(p)}: accepted out of tolerance: "
-                                   f"{problem}", "warning")  # fmt: skip
+                    self.log.event(
+                        "conditions",
+                        f"{_where(p)}: accepted out of tolerance: {problem}",
+                        "warning",
+                    )
                     return None
                 recovery = Recovery.SKIP if choice is ConditionsChoice.SKIP else Recovery.ABORT
             else:
@@ -128,26 +143,42 @@ class TunnelSteps:
             self.acquired[key] = (number, False)  # the next one in this session is no repeat
             request = self._request("acquire", result, acquisition=number)
             head = {
-                "run": p.run, "index": p.index, "repeat": p.repeat, "point": p.point,
-                "attempt": result.attempt, "acquisition": number, "retry_of": retry_of,
-                "resumed": resumed, "when": spec.when, "daq": _daq(spec),
-            }  # fmt: skip
+                "run": p.run,
+                "index": p.index,
+                "repeat": p.repeat,
+                "point": p.point,
+                "attempt": result.attempt,
+                "acquisition": number,
+                "retry_of": retry_of,
+                "resumed": resumed,
+                "when": spec.when,
+                "daq": _daq(spec),
+            }
             # Written out before the DAQ starts: a kill during it is known on resume.
             self._record(ACQUISITION, {"phase": "started", **head, "request": request}, True)
             outcome = self._run(spec, request)
-            files = [self._attach(p, number, f) if spec.attach else _file_json(f, "")
-                     for f in outcome.files]  # fmt: skip
-            self._record(ACQUISITION, {
-                "phase": "done", **head, "request": request,
-                "reply": outcome.reply.as_json() if outcome.reply else None,
-                "files": files, **_run_fields(outcome, outcome.problem),
-            })  # fmt: skip
+            files = [
+                self._attach(p, number, f) if spec.attach else _file_json(f, "")
+                for f in outcome.files
+            ]
+            self._record(
+                ACQUISITION,
+                {
+                    "phase": "done",
+                    **head,
+                    "request": request,
+                    "reply": outcome.reply.as_json() if outcome.reply else None,
+                    "files": files,
+                    **_run_fields(outcome, outcome.problem),
+                },
+            )
             self.display.message(_acquisition_line(number, outcome, resumed))
             if outcome.ok:
                 return None
             if outcome.interrupted:
-                self.log.event("interrupt", f"Ctrl-C at {_where(p)}: the DAQ was stopped",
-                               "warning")  # fmt: skip
+                self.log.event(
+                    "interrupt", f"Ctrl-C at {_where(p)}: the DAQ was stopped", "warning"
+                )
             recovery = self._ask_failed(f"ACQUISITION FAILED: {outcome.problem}")
             if recovery is not Recovery.RETRY:
                 return _end(recovery, f"acquisition {number}: {outcome.problem}", self.operator)
@@ -189,14 +220,23 @@ class TunnelSteps:
         p = result.planned.point
         error = result.error
         return {
-            "step": step, "campaign": self.campaign, "run": p.run, "index": p.index,
-            "repeat": p.repeat, "point": p.point, "attempt": result.attempt, **number,
-            "mach": p.mach, "pressure_bar": p.pressure_bar, "theta_deg": p.theta_deg,
+            "step": step,
+            "campaign": self.campaign,
+            "run": p.run,
+            "index": p.index,
+            "repeat": p.repeat,
+            "point": p.point,
+            "attempt": result.attempt,
+            **number,
+            "mach": p.mach,
+            "pressure_bar": p.pressure_bar,
+            "theta_deg": p.theta_deg,
             "commanded": _finite(result.commanded.as_json()),
             "measured": None if result.measured is None else _finite(result.measured.as_json()),
             "error": None if error is None else _finite(error.as_json()),
-            "in_tolerance": result.in_tolerance, "settle_s": result.settle_s,
-        }  # fmt: skip
+            "in_tolerance": result.in_tolerance,
+            "settle_s": result.settle_s,
+        }
 
 
 def _end(recovery: Recovery, problem: str, operator: Operator) -> Answer:
@@ -228,11 +268,18 @@ def _conditions_verdict(
 
 
 def _run_fields(outcome: StepOutcome, problem: str) -> dict[str, Any]:
-    return {"ok": not problem, "problem": problem, "exit_code": outcome.exit_code,
-            "connection_error": outcome.connection_error, "duration_s": outcome.duration_s,
-            "stderr_tail": outcome.stderr_tail, "output_bytes": outcome.output_bytes,
-            "output_head": outcome.output_head, "timed_out": outcome.timed_out,
-            "interrupted": outcome.interrupted}  # fmt: skip
+    return {
+        "ok": not problem,
+        "problem": problem,
+        "exit_code": outcome.exit_code,
+        "connection_error": outcome.connection_error,
+        "duration_s": outcome.duration_s,
+        "stderr_tail": outcome.stderr_tail,
+        "output_bytes": outcome.output_bytes,
+        "output_head": outcome.output_head,
+        "timed_out": outcome.timed_out,
+        "interrupted": outcome.interrupted,
+    }
 
 
 def _file_json(f: FileRecord, attachment: str) -> dict[str, Any]:
@@ -267,18 +314,27 @@ def _acquisition_line(number: int, outcome: StepOutcome, resumed: bool) -> str:
     again = " (again: the session before stopped during it)" if resumed else ""
     took = f"{outcome.duration_s:.2f} s"
     if not outcome.ok:
-        return (f"  DAQ acquisition {number}{again}: FAILED after {took}: {outcome.problem}"
-                f"{_stderr_hint(outcome)}")  # fmt: skip
+        return (
+            f"  DAQ acquisition {number}{again}: FAILED after {took}: {outcome.problem}"
+            f"{_stderr_hint(outcome)}"
+        )
     reply = outcome.reply
     assert reply is not None
     message = f": {reply.message}" if reply.message else ""
     files = f"; {len(outcome.files)} file(s)" if outcome.files else ""
-    return (f"  DAQ acquisition {number}{again}: {reply.status} in {took}{message}\n"
-            f"    {_values_text(reply.values) or 'no values'}{files}")  # fmt: skip
+    return (
+        f"  DAQ acquisition {number}{again}: {reply.status} in {took}{message}\n"
+        f"    {_values_text(reply.values) or 'no values'}{files}"
+    )
 
 
-def _conditions_line(p: MatrixPoint, outcome: StepOutcome, problem: str,
-                     in_tolerance: bool | None, values: dict[str, float]) -> str:  # fmt: skip
+def _conditions_line(
+    p: MatrixPoint,
+    outcome: StepOutcome,
+    problem: str,
+    in_tolerance: bool | None,
+    values: dict[str, float],
+) -> str:
     if in_tolerance is None:
         return f"  Tunnel conditions: reading FAILED: {problem}{_stderr_hint(outcome)}"
     verdict = "in tolerance" if in_tolerance else "OUT OF TOLERANCE"

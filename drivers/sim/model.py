@@ -60,8 +60,12 @@ class SimParams:
     pot_drift_counts_per_h: float = 0.5  # potentiometer offset drift with the rig's time
 
     def __post_init__(self) -> None:
-        for name in ("positioning_scatter_mm", "backlash_variation_mm", "pot_inl_fraction",
-                     "pot_drift_counts_per_h"):  # fmt: skip
+        for name in (
+            "positioning_scatter_mm",
+            "backlash_variation_mm",
+            "pot_inl_fraction",
+            "pot_drift_counts_per_h",
+        ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"SimParams.{name} must be a finite number >= 0, got {value!r}")
@@ -366,8 +370,9 @@ class RigModel:
         c = self.carriage_mm() if carriage_mm is None else carriage_mm
         now = self.clock.now_s()
         a, b, d = self._adcs
-        return PotCounts(a.sample(float(c[0]), now), b.sample(float(c[1]), now),
-                         d.sample(float(c[2]), now))  # fmt: skip
+        return PotCounts(
+            a.sample(float(c[0]), now), b.sample(float(c[1]), now), d.sample(float(c[2]), now)
+        )
 
     def switches(self, carriage_mm: np.ndarray | None = None) -> Switches:
         """The switches now (of `carriage_mm` when the caller has it already)."""
