@@ -25,6 +25,7 @@ import numpy.typing as npt
 
 from .geometry import CtsGeometry
 from .kinematics import forward
+from .pot import Linearity
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -96,6 +97,46 @@ def fit_pot(
         residual_mm=residual / b,
         noise_counts=noise,
         points=len(x),
+    )
+
+
+def fit_linearity(
+    position_mm: FloatArray, counts_mean: FloatArray, fit: PotFit, samples: int = 1
+) -> Linearity:
+    """The INL correction table of a swept potentiometer (docs/calibration.md).
+
+    Its knots are the positions swept: at each, the raw counts and the residual of the
+    straight line `fit` (the INL), both directions' averaged (the same positions, so the
+    backlash is out of it). `residual_counts` estimates what the table leaves between its
+    knots: their noise, sigma_k = noise / sqrt(samples a knot), through the interpolation
+    (2/3 sigma_k^2), and the interpolation's error, from each knot's distance delta to the
+    chord of its neighbours (for a smooth INL the RMS error of linear interpolation is
+    |delta| / sqrt(30), once delta's noise, 1.5 sigma_k^2, is taken out). `uncorrected_counts`
+    is the INL's peak over the sweep: what a reading outside the table may be off by.
+    Raises ValueError when the knots are not monotonic (a sweep that cannot be a table).
+    """
+    x = np.asarray(position_mm, dtype=np.float64)
+    y = np.asarray(counts_mean, dtype=np.float64)
+    if not (x.shape == y.shape == fit.residual_counts.shape):
+        raise ValueError("position_mm, counts_mean and the fit's residuals must be of one length")
+    _, where = np.unique(np.round(x, 6), return_inverse=True)
+    per_knot = np.bincount(where).astype(np.float64)
+    knot_counts = np.bincount(where, weights=y) / per_knot
+    knot_inl = np.bincount(where, weights=fit.residual_counts) / per_knot
+    order = np.argsort(knot_counts)
+    c, v, m = knot_counts[order], knot_inl[order], per_knot[order]
+    noise = fit.noise_counts if math.isfinite(fit.noise_counts) else 0.0
+    sigma_k2 = float(np.mean(noise**2 / (max(samples, 1) * m)))
+    interp2 = 0.0
+    if len(c) >= 3:
+        t = (c[1:-1] - c[:-2]) / (c[2:] - c[:-2])
+        delta = v[1:-1] - ((1.0 - t) * v[:-2] + t * v[2:])
+        interp2 = max(0.0, float(np.mean(delta**2)) - 1.5 * sigma_k2) / 30.0
+    return Linearity(
+        counts=tuple(float(k) for k in c),
+        inl_counts=tuple(float(k) for k in v),
+        residual_counts=math.sqrt(interp2 + 2.0 / 3.0 * sigma_k2),
+        uncorrected_counts=float(np.max(np.abs(fit.residual_counts))) if fit.points else 0.0,
     )
 
 

@@ -14,23 +14,10 @@ from .geometry import CtsGeometry
 from .kinematics import AXIS_NAMES as AXIS_NAMES  # re-exported: the drivers read it here
 from .kinematics import Movers, Movers3, Pose, forward, inverse
 from .limits import Range, Workspace, check_movers, check_movers_one
+from .pot import PotCalibration as PotCalibration  # re-exported: the rig's potentiometers
+from .record import Calibration
 from .scene import CollisionModel
 from .steps import StepsPerMm, StepTargets, to_steps
-
-
-@dataclass(frozen=True)
-class PotCalibration:
-    """Potentiometer reading as a linear function of the mover's displacement."""
-
-    counts_at_zero: float
-    counts_per_mm: float
-    adc_bits: int
-
-    def counts_to_mm(self, counts: float) -> float:
-        return (counts - self.counts_at_zero) / self.counts_per_mm
-
-    def mm_to_counts(self, mm: float) -> float:
-        return self.counts_at_zero + mm * self.counts_per_mm
 
 
 @dataclass(frozen=True)
@@ -85,6 +72,9 @@ class Rig:
     # Where the movers wait while the tunnel is set up and the sting tip is
     # changed: every plan starts and ends there and passes there to change theta.
     park_mm: Movers3 = (0.0, 0.0, 0.0)
+    # The rig file's calibration record (cts calibrate): what the pose's uncertainty needs
+    # (cts_core.uncertainty). None: nothing was measured, the calibration is ASSUMED.
+    calibration: Calibration | None = None
 
     def __post_init__(self) -> None:
         refusal = check_movers(self.workspace, *self.park_mm, self.theta_deg.min)[0]

@@ -9,12 +9,14 @@ from pydantic import Field, PositiveFloat, PositiveInt, field_validator, model_v
 
 from cts_core.geometry import CtsGeometry
 from cts_core.limits import Range
+from cts_core.pot import Linearity, linearity_problem
 from cts_core.rig import Axes, AxisConfig, PotCalibration, Rig
 from cts_core.scene import AccessHole, CollisionModel, FixedBody, SectionWalls, StingShape
 from cts_core.shapes import BodyOfRevolution, PolygonOutline, Shape
 
 from .common import RangeSpec, Strict
 from .files import MAX_YAML_BYTES, FileRefused, read_bounded_text
+from .rig_record import CalibrationSpec
 from .source import Problem, SourceError, load_yaml
 from .validation import validate_doc
 
@@ -35,12 +37,43 @@ class GeometrySpec(Strict):
     )
 
 
+class LinearitySpec(Strict):
+    """A potentiometer's INL correction table (cts calibrate pots; docs/rig-file.md)."""
+
+    counts: list[float] = Field(min_length=2, description="Raw counts, strictly increasing")
+    inl_counts: list[float] = Field(description="Raw minus the straight line at each knot")
+    residual_counts: float = Field(
+        default=0.0, ge=0, description="Standard uncertainty left after correction, counts"
+    )
+    uncorrected_counts: float = Field(
+        default=0.0, ge=0, description="Standard uncertainty outside the table, counts"
+    )
+
+    @model_validator(mode="after")
+    def _usable(self) -> LinearitySpec:
+        problem = linearity_problem(
+            self.counts, self.inl_counts, self.residual_counts, self.uncorrected_counts
+        )
+        if problem:
+            raise ValueError(problem)
+        return self
+
+    def to_linearity(self) -> Linearity:
+        return Linearity(
+            tuple(self.counts),
+            tuple(self.inl_counts),
+            self.residual_counts,
+            self.uncorrected_counts,
+        )
+
+
 class PotSpec(Strict):
     counts_at_zero: float
     counts_per_mm: float = Field(
         description="Nonzero; negative when the counts fall as the mover advances"
     )
     adc_bits: PositiveInt = Field(le=32)
+    linearity: LinearitySpec | None = None
 
     @field_validator("counts_per_mm")
     @classmethod
@@ -48,6 +81,26 @@ class PotSpec(Strict):
         if value == 0:
             raise ValueError("must not be zero")
         return value
+
+    @model_validator(mode="after")
+    def _table_in_range(self) -> PotSpec:
+        if self.linearity is not None:
+            full_scale = (1 << self.adc_bits) - 1
+            lo, hi = self.linearity.counts[0], self.linearity.counts[-1]
+            if lo < 0 or hi > full_scale:
+                raise ValueError(
+                    f"the linearity table's counts {lo:g}..{hi:g} leave the "
+                    f"{self.adc_bits}-bit ADC's range 0..{full_scale}"
+                )
+        return self
+
+    def to_calibration(self) -> PotCalibration:
+        return PotCalibration(
+            self.counts_at_zero,
+            self.counts_per_mm,
+            self.adc_bits,
+            None if self.linearity is None else self.linearity.to_linearity(),
+        )
 
 
 class AxisSpec(Strict):
@@ -172,6 +225,8 @@ class RigFile(Strict):
     # may move (cts_core.scene.scene_for refuses).
     collision: CollisionSpec | None = None
     park: ParkSpec = ParkSpec()
+    # What cts calibrate measured (schemas.rig_record); absent: the calibration is ASSUMED.
+    calibration: CalibrationSpec | None = None
 
     def to_rig(self) -> Rig:
         def axis(spec: AxisSpec) -> AxisConfig:
@@ -181,7 +236,7 @@ class RigFile(Strict):
                 max_speed_mm_s=spec.max_speed_mm_s,
                 max_accel_mm_s2=spec.max_accel_mm_s2,
                 backlash_mm=spec.backlash_mm,
-                pot=PotCalibration(**spec.pot.model_dump()),
+                pot=spec.pot.to_calibration(),
             )
 
         return Rig(
@@ -195,6 +250,7 @@ class RigFile(Strict):
             pressure_bar=Range(self.tunnel.pressure_bar.min, self.tunnel.pressure_bar.max),
             collision=None if self.collision is None else self.collision.to_model(),
             park_mm=(self.park.dx_mm, self.park.dyf_mm, self.park.dym_mm),
+            calibration=None if self.calibration is None else self.calibration.to_calibration(),
         )
 
 

@@ -366,7 +366,16 @@ def test_a_value_the_file_does_not_have_is_added_at_the_end_of_its_block():
     assert lines[:-1] == text.splitlines()
 
 
-def test_a_key_missing_from_a_flow_mapping_is_refused_not_guessed():
-    text = "axes:\n  dx:\n    pot: {counts_at_zero: 10000, adc_bits: 16}\n"
-    with pytest.raises(KeyError, match=r"axes\.dx\.pot\.counts_per_mm"):
-        apply_changes(text, [Change(("axes", "dx", "pot", "counts_per_mm"), 180.5, "")], "C")
+def test_a_key_missing_from_a_flow_mapping_is_added_inside_it():
+    import yaml
+
+    text = "axes:\n  dx:\n    pot: {counts_at_zero: 10000, adc_bits: 16}  # old\n"
+    new, previous = apply_changes(
+        text, [Change(("axes", "dx", "pot", "counts_per_mm"), 180.5, "n")], "C"
+    )
+    assert previous == {"axes.dx.pot.counts_per_mm": "absent"}
+    assert new == (
+        "axes:\n  dx:\n    pot: {counts_at_zero: 10000, adc_bits: 16, counts_per_mm: 180.5}"
+        "  # C: counts_per_mm was absent, n\n"
+    )
+    assert yaml.safe_load(new)["axes"]["dx"]["pot"]["counts_per_mm"] == 180.5

@@ -58,11 +58,12 @@ class PotTruth:
     inl_periods: float = 0.0  # 0: a cubic bow; else a ripple of this many periods
 
     def calibration(self, file: PotCalibration) -> PotCalibration:
-        """The straight line the potentiometer really follows."""
-        return PotCalibration(
+        """The straight line the potentiometer really follows (the file's own linearity
+        table, if it has one, stays: the errors are relative to the file as it is)."""
+        return replace(
+            file,
             counts_at_zero=file.counts_at_zero + self.offset_counts,
             counts_per_mm=file.counts_per_mm * (1.0 + self.gain_error),
-            adc_bits=file.adc_bits,
         )
 
 
