@@ -157,6 +157,15 @@ PARAM_NAMES = (
 """The geometry fit's parameters, in the order of every parameter vector here."""
 GEOMETRY_PARAMS = PARAM_NAMES[:6] + PARAM_NAMES[9:]  # the CtsGeometry fields among them
 ZERO_PARAMS = PARAM_NAMES[6:9]  # the movers' zero offsets (the pots' counts_at_zero)
+FRAME_NAMES = ("frame_x_mm", "frame_y_mm", "frame_rotation_deg")
+"""The instrument's frame (`fit_geometry(frame=True)`): instrument = R(rotation) model +
+(x, y), alpha_instrument = alpha + rotation; after PARAM_NAMES in a parameter vector."""
+ALL_NAMES = PARAM_NAMES + FRAME_NAMES
+# Which parameter of a combination the data cannot see is held, first in this order: the
+# P0.2 offsets (never in the pose), then the movers' zeros, which an instrument's frame offset
+# moves as a whole (the dx zero and the Y zeros' mean are a translation of everything):
+# the frame's offset is what an instrument in its own frame measures, the zeros are not.
+HOLD_FIRST = (1, 2, 6, 7, 8)
 
 
 def params_of(geometry: CtsGeometry, zero_mm: tuple[float, float, float] = (0, 0, 0)) -> FloatArray:
@@ -199,6 +208,68 @@ def pose_model(params: FloatArray, movers_mm: FloatArray, theta_deg: FloatArray)
     th = np.broadcast_to(np.asarray(theta_deg, dtype=np.float64), (len(q),)) + params[9]
     pose = forward(q[:, 0], q[:, 1], q[:, 2], th, g)
     return np.column_stack((pose.x_mm, pose.y_mm, pose.alpha_deg))
+
+
+def to_frame(frame: FloatArray, pose: FloatArray) -> FloatArray:
+    """Model-frame pose rows (N, 3) in the instrument's frame (x_mm, y_mm, rotation_deg)."""
+    f = np.asarray(frame, dtype=np.float64)
+    c, s = math.cos(f[2] * _DEG), math.sin(f[2] * _DEG)
+    x, y = pose[:, 0], pose[:, 1]
+    return np.column_stack((c * x - s * y + f[0], s * x + c * y + f[1], pose[:, 2] + f[2]))
+
+
+def from_frame(frame: FloatArray, pose: FloatArray) -> FloatArray:
+    """Instrument-frame pose rows (N, 3) in the model frame: the inverse of `to_frame`."""
+    f = np.asarray(frame, dtype=np.float64)
+    c, s = math.cos(f[2] * _DEG), math.sin(f[2] * _DEG)
+    x, y = pose[:, 0] - f[0], pose[:, 1] - f[1]
+    return np.column_stack((c * x + s * y, -s * x + c * y, pose[:, 2] - f[2]))
+
+
+def measured_model(params: FloatArray, movers_mm: FloatArray, theta_deg: FloatArray) -> FloatArray:
+    """What the instrument reads: `pose_model`, in its frame when `params` has the frame's
+    three parameters after the rig's ten."""
+    pose = pose_model(params[: len(PARAM_NAMES)], movers_mm, theta_deg)
+    return to_frame(params[len(PARAM_NAMES) :], pose) if len(params) > len(PARAM_NAMES) else pose
+
+
+def measured_jacobian(
+    params: FloatArray, movers_mm: FloatArray, theta_deg: FloatArray
+) -> FloatArray:
+    """d(measured_model) / d(params), (N, 3, 10) or (N, 3, 13) with the frame."""
+    n_rig = len(PARAM_NAMES)
+    jac = pose_jacobian(params[:n_rig], movers_mm, theta_deg)
+    if len(params) == n_rig:
+        return jac
+    rot = float(params[n_rig + 2]) * _DEG
+    c, s = math.cos(rot), math.sin(rot)
+    pose = pose_model(params[:n_rig], movers_mm, theta_deg)
+    out = np.zeros((len(pose), 3, n_rig + 3))
+    out[:, 0, :n_rig] = c * jac[:, 0] - s * jac[:, 1]
+    out[:, 1, :n_rig] = s * jac[:, 0] + c * jac[:, 1]
+    out[:, 2, :n_rig] = jac[:, 2]
+    out[:, 0, n_rig] = 1.0
+    out[:, 1, n_rig + 1] = 1.0
+    out[:, 0, n_rig + 2] = (-s * pose[:, 0] - c * pose[:, 1]) * _DEG
+    out[:, 1, n_rig + 2] = (c * pose[:, 0] - s * pose[:, 1]) * _DEG
+    out[:, 2, n_rig + 2] = 1.0
+    return out
+
+
+def initial_frame(model: FloatArray, measured: FloatArray) -> FloatArray:
+    """The rigid transform (x_mm, y_mm, rotation_deg) taking model-frame positions to the
+    measured ones, least squares (2-D Procrustes): Gauss-Newton's start, whatever the
+    instrument's rotation. The angles' mean difference breaks the tie of one position."""
+    a, b = model[:, :2], measured[:, :2]
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    if len(a) >= 2 and np.ptp(a, axis=0).max() > 0:
+        h = (a - ca).T @ (b - cb)
+        rot = math.atan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
+    else:
+        rot = float(np.mean(measured[:, 2] - model[:, 2])) * _DEG
+    c, s = math.cos(rot), math.sin(rot)
+    offset = cb - np.array([[c, -s], [s, c]]) @ ca
+    return np.array([offset[0], offset[1], rot * _RAD])
 
 
 def pose_jacobian(params: FloatArray, movers_mm: FloatArray, theta_deg: FloatArray) -> FloatArray:
@@ -266,14 +337,19 @@ class Identifiability:
 
 
 def identifiability(
-    jac: FloatArray, candidates: tuple[int, ...] | None = None, rcond: float = 1e-6
+    jac: FloatArray,
+    candidates: tuple[int, ...] | None = None,
+    rcond: float = 1e-6,
+    hold_first: tuple[int, ...] = HOLD_FIRST,
 ) -> Identifiability:
     """Rank and near-dependent combinations of a weighted Jacobian (M, P).
 
-    Columns are scaled to unit norm first, so that millimetres and degrees
-    compare; a singular value below rcond times the largest is a combination the
-    data cannot see. For each such combination the parameter weighing most in
-    it is held (zero columns first), until the rest has full rank.
+    Columns are scaled to unit norm first, so that millimetres and degrees compare; a
+    singular value below rcond times the largest is a combination the data cannot see,
+    and so is every direction beyond the M rows (M < P: fewer equations than parameters).
+    For each such combination one parameter is held (zero columns first): the first of
+    `hold_first` that weighs in it (a tenth of the largest weight or more), else the one
+    weighing most; until the rest has full rank.
     """
     j = np.asarray(jac, dtype=np.float64)
     cols = tuple(range(j.shape[1])) if candidates is None else tuple(candidates)
@@ -283,14 +359,17 @@ def identifiability(
     combinations: list[tuple[tuple[int, float], ...]] = [((c, 1.0),) for c in held]
     while free:
         scaled = j[:, free] / np.linalg.norm(j[:, free], axis=0)
-        _, sv, vt = np.linalg.svd(scaled, full_matrices=False)
-        if sv[-1] >= rcond * sv[0]:
+        _, sv, vt = np.linalg.svd(scaled, full_matrices=True)
+        # Beyond the rows there are no singular values: those directions are unseen.
+        if len(sv) >= len(free) and sv[-1] >= rcond * sv[0]:
             break
         vector = vt[-1]
         order = np.argsort(-np.abs(vector))
         combinations.append(tuple((free[k], float(vector[k])) for k in order))
-        held.append(free[int(order[0])])
-        free.remove(free[int(order[0])])
+        weighs = [free[k] for k in order if abs(vector[k]) >= 0.1 * abs(vector[order[0]])]
+        pick = next((p for p in hold_first if p in weighs), free[int(order[0])])
+        held.append(pick)
+        free.remove(pick)
     scaled_all = j[:, free] / np.linalg.norm(j[:, free], axis=0) if free else j[:, :0]
     sv_all: FloatArray = (
         np.linalg.svd(scaled_all, compute_uv=False) if free else np.zeros(0)
@@ -306,17 +385,44 @@ def identifiability(
 
 @dataclass(frozen=True)
 class GeometryFit:
-    params: FloatArray  # fitted (held ones at their prior)
+    params: FloatArray  # fitted (held ones at their prior); the frame's three after, if fitted
     prior: FloatArray
     standard_error: FloatArray  # nan for held parameters
     identifiability: Identifiability
-    residual_before: FloatArray  # (N, 3) measured minus model, at the prior
+    residual_before: FloatArray  # (N, 3) measured minus model, at the prior (the frame fitted)
     residual_after: FloatArray
     iterations: int
+    covariance: FloatArray  # of the free parameters, in identifiability.free's order
+    distinct: int  # distinct poses measured (duplicates counted once)
+
+    @property
+    def frame(self) -> bool:
+        """Whether the instrument's frame was fitted (its parameters follow the rig's)."""
+        return len(self.params) > len(PARAM_NAMES)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return ALL_NAMES[: len(self.params)]
+
+    @property
+    def rig_params(self) -> FloatArray:
+        return self.params[: len(PARAM_NAMES)]
+
+    @property
+    def dof(self) -> int:
+        """Degrees of freedom left on the distinct poses: 3 equations each, less the
+        parameters fitted."""
+        return 3 * self.distinct - len(self.identifiability.free)
 
 
 def _weights(sigma: tuple[float, float, float]) -> FloatArray:
     return 1.0 / np.asarray(sigma, dtype=np.float64)
+
+
+def distinct_poses(movers_mm: FloatArray, theta_deg: FloatArray) -> int:
+    """How many different (movers, theta) rows there are (to a micrometre)."""
+    rows = np.column_stack((np.asarray(movers_mm).reshape(-1, 3), np.asarray(theta_deg)))
+    return len(np.unique(np.round(rows, 3), axis=0))
 
 
 def fit_geometry(
@@ -326,41 +432,88 @@ def fit_geometry(
     measured: FloatArray,
     sigma: tuple[float, float, float] = (0.02, 0.02, 0.005),
     iterations: int = 20,
+    frame: bool = False,
 ) -> GeometryFit:
     """Weighted Gauss-Newton least squares of the parameters on measured poses.
 
     measured: (N, 3) rows of (x_mm, y_mm, alpha_deg) from the external instrument;
-    sigma: the instrument's noise on each, the weights. Parameters the data
-    cannot tell apart (`identifiability`) are held at the prior. The standard
-    errors are those of the weighted fit scaled by its reduced chi-square.
+    sigma: the instrument's noise on each, the weights. With `frame` the instrument reads
+    in a frame of its own: its rigid transform (FRAME_NAMES) is fitted with the rig, from
+    a Procrustes start. Parameters the data cannot tell apart (`identifiability`) are held
+    at the prior (the movers' zeros before the frame's offset: HOLD_FIRST). The standard
+    errors are those of the weighted fit scaled by its reduced chi-square, on the distinct
+    poses' degrees of freedom.
     """
-    p0 = np.asarray(prior, dtype=np.float64).copy()
     q = np.asarray(movers_mm, dtype=np.float64).reshape(-1, 3)
     th = np.broadcast_to(np.asarray(theta_deg, dtype=np.float64), (len(q),))
     meas = np.asarray(measured, dtype=np.float64).reshape(-1, 3)
+    p0 = np.asarray(prior, dtype=np.float64).copy()[: len(PARAM_NAMES)]
+    if frame:
+        p0 = np.concatenate((p0, initial_frame(pose_model(p0, q, th), meas)))
     w = _weights(sigma)
-    before = meas - pose_model(p0, q, th)
-    jw = (pose_jacobian(p0, q, th) * w[None, :, None]).reshape(-1, len(p0))
-    ident = identifiability(jw)
+    before = meas - measured_model(p0, q, th)
+    jw = (measured_jacobian(p0, q, th) * w[None, :, None]).reshape(-1, len(p0))
+    ident = identifiability(jw, hold_first=HOLD_FIRST if frame else HOLD_FIRST[:2])
     free = list(ident.free)
     p = p0.copy()
     done = 0
     for done in range(1, iterations + 1):  # noqa: B007 (the count is reported)
-        r = ((meas - pose_model(p, q, th)) * w).ravel()
-        jw = (pose_jacobian(p, q, th) * w[None, :, None]).reshape(-1, len(p))[:, free]
+        r = ((meas - measured_model(p, q, th)) * w).ravel()
+        jw = (measured_jacobian(p, q, th) * w[None, :, None]).reshape(-1, len(p))[:, free]
         step, *_ = np.linalg.lstsq(jw, r, rcond=None)
         p[free] += step
         if np.all(np.abs(step) < 1e-10 * (1.0 + np.abs(p[free]))):
             break
-    after = meas - pose_model(p, q, th)
-    jw = (pose_jacobian(p, q, th) * w[None, :, None]).reshape(-1, len(p))[:, free]
-    dof = jw.shape[0] - len(free)
+    after = meas - measured_model(p, q, th)
+    jw = (measured_jacobian(p, q, th) * w[None, :, None]).reshape(-1, len(p))[:, free]
+    distinct = distinct_poses(q, th)
+    dof = 3 * distinct - len(free)
     chi2 = float(np.sum((after * w) ** 2))
-    scale = chi2 / dof if dof > 0 else 1.0
-    cov = np.linalg.inv(jw.T @ jw) * scale
+    scale = chi2 / dof if dof > 0 else math.nan
+    try:
+        cov = np.asarray(np.linalg.inv(jw.T @ jw) * scale, dtype=np.float64)
+    except np.linalg.LinAlgError:
+        cov = np.full((len(free), len(free)), math.nan)
     se = np.full(len(p), math.nan)
-    se[free] = np.sqrt(np.diag(cov))
-    return GeometryFit(p, p0, se, ident, before, after, done)
+    se[free] = np.sqrt(np.abs(np.diag(cov)))
+    return GeometryFit(p, p0, se, ident, before, after, done, cov, distinct)
+
+
+PLAUSIBLE_SE = {"mm": 0.5, "deg": 0.05}
+"""The largest standard error a fitted parameter may have: the design values are known to
+a few millimetres and the sting tip to a tenth of a degree, so a fit that knows one less
+well than this has not measured it."""
+
+
+def fit_problems(fit: GeometryFit) -> list[str]:
+    """Why a fit must not be written (docs/calibration.md, "Refusals"); [] when it may."""
+    names = fit.names
+    n_free = len(fit.identifiability.free)
+    problems = []
+    if fit.dof <= 0:
+        needed = n_free // 3 + 1
+        problems.append(
+            f"{fit.distinct} distinct pose(s) give {3 * fit.distinct} equations for the "
+            f"{n_free} parameters fitted: measure at least {needed} distinct poses "
+            "(repeating one pose adds none)"
+        )
+        return problems
+    for k in fit.identifiability.free:
+        se = float(fit.standard_error[k])
+        unit = "deg" if names[k].endswith("_deg") else "mm"
+        if not math.isfinite(se):
+            problems.append(f"{names[k]}: its standard error is not finite")
+        elif se == 0.0:
+            problems.append(
+                f"{names[k]}: its standard error is zero (the measurements fit exactly: "
+                "no instrument does; are they computed, not measured?)"
+            )
+        elif se > PLAUSIBLE_SE[unit]:
+            problems.append(
+                f"{names[k]}: standard error {se:.3g} {unit}, above the "
+                f"{PLAUSIBLE_SE[unit]:g} {unit} it must be known to: the poses do not measure it"
+            )
+    return problems
 
 
 def workspace_error(

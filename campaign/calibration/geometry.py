@@ -11,22 +11,29 @@ the theta offset as `geometry.theta_offset_deg`.
 
 from __future__ import annotations
 
-import csv
-import io
+import datetime as _dt
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from campaign import output
-from campaign.calibration.pots import _check_and_write, stamp
-from campaign.calibration.rigtext import Change, apply_changes
-from campaign.errors import InvalidInput
+from campaign.calibration.measurements import (
+    COLUMNS,
+    SIGMA,
+    read_measurements,
+)
+from campaign.calibration.outputs import RigOutput
+from campaign.calibration.pots import stamp
+from campaign.calibration.rigtext import Change
+from campaign.errors import InvalidInput, SafetyRefusal
 from cts_core.calibration import (
     PARAM_NAMES,
     GeometryFit,
     fit_geometry,
+    fit_problems,
     optimal_design,
     params_of,
     pose_jacobian,
@@ -36,51 +43,6 @@ from cts_core.gate import check_moves
 from cts_core.kinematics import AXIS_NAMES, forward
 from cts_core.limits import check_movers
 from cts_core.rig import Rig
-
-COLUMNS = ("dx_mm", "dyf_mm", "dym_mm", "theta_deg", "x_mm", "y_mm", "alpha_deg")
-SIGMA = (0.02, 0.02, 0.005)  # the instrument's default noise: x, y (mm), alpha (deg)
-
-
-@dataclass(frozen=True)
-class Measurements:
-    movers_mm: np.ndarray  # (N, 3)
-    theta_deg: np.ndarray  # (N,)
-    pose: np.ndarray  # (N, 3): x_mm, y_mm, alpha_deg
-
-
-def read_measurements(path: Path) -> Measurements:
-    """The CSV: a header naming at least COLUMNS, one measurement a row."""
-    from schemas.files import MAX_YAML_BYTES, FileRefused, read_bounded_text
-
-    try:
-        text = read_bounded_text(path, MAX_YAML_BYTES)
-    except (FileRefused, OSError, UnicodeDecodeError) as exc:
-        raise InvalidInput(f"{path}: {exc}") from None
-    reader = csv.DictReader(io.StringIO(text))
-    missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
-    if missing:
-        raise InvalidInput(f"{path}:1: missing columns {', '.join(missing)}")
-    rows = []
-    for line, row in enumerate(reader, start=2):
-        try:
-            values = [float(row[c]) for c in COLUMNS]
-        except (TypeError, ValueError):
-            raise InvalidInput(f"{path}:{line}: every column must be a number") from None
-        if not all(math.isfinite(v) for v in values):
-            raise InvalidInput(f"{path}:{line}: every value must be finite")
-        rows.append(values)
-    if not rows:
-        raise InvalidInput(f"{path}: no measurements")
-    a = np.array(rows)
-    return Measurements(a[:, :3], a[:, 3], a[:, 4:])
-
-
-def write_measurements(path: Path, m: Measurements) -> None:
-    with path.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(COLUMNS)
-        for q, t, p in zip(m.movers_mm, m.theta_deg, m.pose, strict=True):
-            w.writerow([f"{v:.6f}" for v in (*q, t, *p)])
 
 
 def workspace_grid(
@@ -112,14 +74,20 @@ def clear_candidates(
 
 # --- the fit ---------------------------------------------------------------------------------
 
+FRAMES = ("instrument", "model")
+
 
 @dataclass
 class GeometryRequest:
-    csv: Path
+    measurements: list[Path]  # CSVs and logs (`instrument` readings)
     rig: str = "ttp"
     out: Path | None = None
     plot: Path | None = None
     sigma: tuple[float, float, float] = SIGMA
+    # "instrument": the instrument reads in a frame of its own, fitted with the rig; "model":
+    # it reads in the model frame itself (origin P_M at rest, X downstream, Y up).
+    frame: str = "instrument"
+    force: bool = False  # replace an existing output
 
 
 @dataclass
@@ -133,6 +101,8 @@ class GeometryResult:
     workspace_change: tuple[float, float]  # RMS old model minus fitted, over the workspace
     workspace_sigma: tuple[float, float]  # RMS 1-sigma of the fitted pose, over the workspace
     points: int
+    frame: str = "instrument"
+    hints: list[str] = field(default_factory=list)
 
 
 def _rms(residual: np.ndarray) -> tuple[float, float]:
@@ -140,27 +110,28 @@ def _rms(residual: np.ndarray) -> tuple[float, float]:
     return position, float(np.sqrt(np.mean(residual[:, 2] ** 2)))
 
 
-def _propagated_sigma(
-    fit: GeometryFit,
-    measured: Measurements,
-    sigma: tuple[float, float, float],
-    q: np.ndarray,
-    th: np.ndarray,
-) -> tuple[float, float]:
-    """RMS over (q, th) of the fitted pose's 1-sigma, from the fit's covariance."""
+def rig_covariance(fit: GeometryFit) -> tuple[list[int], np.ndarray]:
+    """The fitted rig parameters (indices of PARAM_NAMES) and their covariance: the part
+    of the fit's that the rig file keeps (the frame's is the instrument's, not the rig's)."""
     free = list(fit.identifiability.free)
-    w = 1.0 / np.asarray(sigma)
-    jw = pose_jacobian(fit.params, measured.movers_mm, measured.theta_deg) * w[None, :, None]
-    jw = jw.reshape(-1, len(fit.params))[:, free]
-    dof = max(jw.shape[0] - len(free), 1)
-    chi2 = float(np.sum((fit.residual_after * w) ** 2))
-    cov = np.linalg.inv(jw.T @ jw) * (chi2 / dof)
-    jac = pose_jacobian(fit.params, q, th)[:, :, free]
+    keep = [k for k, p in enumerate(free) if p < len(PARAM_NAMES)]
+    return [free[k] for k in keep], fit.covariance[np.ix_(keep, keep)]
+
+
+def _propagated_sigma(fit: GeometryFit, q: np.ndarray, th: np.ndarray) -> tuple[float, float]:
+    """RMS over (q, th) of the fitted pose's 1-sigma, from the fit's covariance."""
+    idx, cov = rig_covariance(fit)
+    jac = pose_jacobian(fit.rig_params, q, th)[:, :, idx]
     var = np.einsum("nki,ij,nkj->nk", jac, cov, jac)
     return float(np.sqrt(np.mean(var[:, 0] + var[:, 1]))), float(np.sqrt(np.mean(var[:, 2])))
 
 
+AXIS_NAMES_ZERO = ("dx_zero_mm", "dyf_zero_mm", "dym_zero_mm")
+
+
 def geometry_changes(rig: Rig, fit: GeometryFit) -> list[Change]:
+    """The fitted values on their lines: the geometry, and each fitted mover zero z as its
+    potentiometer's counts_at_zero - z * counts_per_mm."""
     changes = []
     free = set(fit.identifiability.free)
     for k, name in enumerate(PARAM_NAMES):
@@ -183,60 +154,157 @@ def geometry_changes(rig: Rig, fit: GeometryFit) -> list[Change]:
     return changes
 
 
-AXIS_NAMES_ZERO = ("dx_zero_mm", "dyf_zero_mm", "dym_zero_mm")
+def geometry_record(
+    fit: GeometryFit, request: GeometryRequest, when: str, sigma: tuple[float, float, float]
+) -> dict[str, Any]:
+    """The calibration record's `geometry` (docs/rig-file.md)."""
+    idx, cov = rig_covariance(fit)
+    after = _rms(fit.residual_after)
+    names = fit.names
+    held = [names[k] for k in fit.identifiability.held]
+    record: dict[str, Any] = {
+        "when": when,
+        "logs": [str(p) for p in request.measurements],
+        "frame": request.frame,
+        "points": len(fit.residual_after),
+        "sigma": {"position_mm": sigma[0], "alpha_deg": sigma[2]},
+        "rms_after": {"position_mm": round(after[0], 5), "alpha_deg": round(after[1], 6)},
+        "origin_measured": not any(z in held for z in ("dx_zero_mm", "dyf_zero_mm")),
+    }
+    if fit.frame:
+        f, se = fit.params[len(PARAM_NAMES) :], fit.standard_error[len(PARAM_NAMES) :]
+        record["transform"] = {
+            "x_mm": round(float(f[0]), 5),
+            "y_mm": round(float(f[1]), 5),
+            "rotation_deg": round(float(f[2]), 7),
+            "se_x_mm": round(float(se[0]), 5),
+            "se_y_mm": round(float(se[1]), 5),
+            "se_rotation_deg": round(float(se[2]), 7),
+        }
+    record["held"] = held
+    record["parameters"] = [PARAM_NAMES[k] for k in idx]
+    record["covariance"] = [[float(f"{v:.6g}") for v in row] for row in cov]
+    return record
+
+
+def _stand_ins(rig: Rig, request: GeometryRequest) -> list[Change]:
+    """The changes a fit makes, the rig file's values standing in (tried before fitting)."""
+    prior = params_of(rig.geometry)
+    values = [
+        Change(("geometry", name), float(prior[k]), "")
+        for k, name in enumerate(PARAM_NAMES)
+        if name not in AXIS_NAMES_ZERO
+    ]
+    values += [
+        Change(("axes", a, "pot", "counts_at_zero"), list(rig.axes)[i].pot.counts_at_zero, "")
+        for i, a in enumerate(AXIS_NAMES)
+    ]
+    record = {
+        "when": "now",
+        "logs": ["x"],
+        "frame": request.frame,
+        "points": 1,
+        "sigma": {"position_mm": 0.0, "alpha_deg": 0.0},
+        "rms_after": {"position_mm": 0.0, "alpha_deg": 0.0},
+        "origin_measured": True,
+        "held": ["x"],
+        "parameters": ["x"],
+        "covariance": [[0.0]],
+    }
+    return [*values, Change(("calibration", "geometry"), record, "")]
 
 
 def calibrate_geometry(request: GeometryRequest) -> GeometryResult:
+    """The fit (refused, exit 3, when the data cannot measure what is fitted: issue 26), the
+    calibrated rig file, the plot."""
     from schemas.rig import load_rig_file
     from schemas.source import SourceError
 
+    if request.frame not in FRAMES:
+        raise InvalidInput(f"--frame {request.frame}: one of {', '.join(FRAMES)}")
     try:
-        spec, _, text = load_rig_file(request.rig)
+        spec, rig_path, text = load_rig_file(request.rig)
     except SourceError as exc:
         raise InvalidInput(str(exc)) from None
     rig = spec.to_rig()
-    m = read_measurements(request.csv)
+    m = read_measurements(request.measurements)
+    plot = request.plot or request.measurements[0].with_suffix(".png")
+    rig_output = RigOutput.prepare(
+        rig_path, text, request.out, request.force, _stand_ins(rig, request), [("plot", plot)]
+    )
     prior = params_of(rig.geometry)
+    frame = request.frame == "instrument"
     try:
-        fit = fit_geometry(prior, m.movers_mm, m.theta_deg, m.pose, request.sigma)
+        fit = fit_geometry(prior, m.movers_mm, m.theta_deg, m.pose, request.sigma, frame=frame)
     except (ValueError, np.linalg.LinAlgError) as exc:
-        raise InvalidInput(f"{request.csv}: the fit failed: {exc}") from None
+        raise InvalidInput(f"{request.measurements[0]}: the fit failed: {exc}") from None
+    problems = fit_problems(fit)
+    if problems:
+        raise SafetyRefusal(f"refused, nothing written: {'; '.join(problems)}")
     q, th = workspace_grid(rig)
-    change = pose_model(prior, q, th) - pose_model(fit.params, q, th)
+    change = pose_model(prior, q, th) - pose_model(fit.rig_params, q, th)
+    when = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
+    changes = geometry_changes(rig, fit)
+    record = geometry_record(fit, request, when, request.sigma)
+    changes.append(Change(("calibration", "geometry"), record, f"{len(m.pose)} measurements"))
     result = GeometryResult(
         fit=fit,
-        rig_text=apply_changes(text, geometry_changes(rig, fit), stamp("geometry"))[0],
+        rig_text=rig_output.render(changes, stamp("geometry")),
         written=None,
         plot=None,
         data_rms_before=_rms(fit.residual_before),
         data_rms_after=_rms(fit.residual_after),
         workspace_change=_rms(change),
-        workspace_sigma=_propagated_sigma(fit, m, request.sigma, q, th),
+        workspace_sigma=_propagated_sigma(fit, q, th),
         points=len(m.pose),
+        frame=request.frame,
+        hints=_hints(fit),
     )
     from campaign.calibration.plot import draw_geometry_residuals
 
-    result.plot = request.plot or request.csv.with_suffix(".png")
-    draw_geometry_residuals(fit.residual_before, fit.residual_after, [], result.plot)
+    draw_geometry_residuals(
+        fit.residual_before, fit.residual_after, [], plot, replace=request.force
+    )
+    result.plot = plot
     if request.out is not None:
-        _check_and_write(result.rig_text, request.out)
-        result.written = request.out
+        result.written = rig_output.write(result.rig_text)
     return result
+
+
+def _hints(fit: GeometryFit) -> list[str]:
+    """What a person should know of this fit's frame."""
+    if not fit.frame:
+        return []
+    f = fit.params[len(PARAM_NAMES) :]
+    hints = [
+        "the movers' absolute zero (dx, and the Y movers' together) is a translation of "
+        "every pose, as the instrument's frame offset is: an instrument in a frame of its "
+        "own cannot measure it, so it stays the rig file's (the model frame's origin is not "
+        "calibrated)"
+    ]
+    if math.hypot(f[0], f[1]) < 20.0 and abs(f[2]) < 0.05:
+        hints.append(
+            f"the fitted frame is within {math.hypot(f[0], f[1]):.2f} mm and {abs(f[2]):.3f} "
+            "deg of the model frame: if the instrument reads in the model frame, --frame "
+            "model also measures the movers' zeros"
+        )
+    return hints
 
 
 def geometry_report(result: GeometryResult) -> list[tuple[str, str, str]]:
     fit = result.fit
     ident = fit.identifiability
-    rows = [("measurements", str(result.points), f"rank {ident.rank} of {len(PARAM_NAMES)}")]
-    for k, name in enumerate(PARAM_NAMES):
+    names = fit.names
+    rows = [("measurements", str(result.points), f"{fit.distinct} distinct poses")]
+    rows.append(("frame", result.frame, f"rank {ident.rank} of {len(names)} parameters"))
+    for k, name in enumerate(names):
         if k in ident.held:
             rows.append((name, f"{fit.params[k]:.4f}", "HELD: the data cannot tell it apart"))
         else:
             delta = fit.params[k] - fit.prior[k]
-            rows.append(
-                (name, f"{fit.params[k]:.4f}", f"± {fit.standard_error[k]:.4f} ({delta:+.4f})")
-            )
-    for combo in ident.describe():
+            change = f" ({delta:+.4f})" if k < len(PARAM_NAMES) else ""
+            rows.append((name, f"{fit.params[k]:.4f}", f"± {fit.standard_error[k]:.4f}{change}"))
+    for combo in ident.describe(names):
         rows.append(("not identifiable", combo, ""))
     b, a = result.data_rms_before, result.data_rms_after
     rows += [

@@ -8,10 +8,23 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
     from campaign.calibration.pots import AxisSweep
 
 
-def draw_pot_residuals(sweeps: list[AxisSweep], path: Path) -> None:
+def save_png(fig: Figure, path: Path, replace: bool) -> None:
+    """The figure as a PNG, written whole (campaign.files: never over a file unasked)."""
+    import io
+
+    from campaign.files import write_whole
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    write_whole(path, buffer.getvalue(), replace=replace)
+
+
+def draw_pot_residuals(sweeps: list[AxisSweep], path: Path, replace: bool = False) -> None:
     """One panel per axis: the fit's residual (mm) at each position, by direction."""
     from matplotlib.figure import Figure
 
@@ -40,11 +53,11 @@ def draw_pot_residuals(sweeps: list[AxisSweep], path: Path) -> None:
         ax.set_ylabel("residual (mm)")
         ax.grid(True, lw=0.3)
         ax.legend(fontsize=7, loc="best")
-    fig.savefig(path, dpi=110)
+    save_png(fig, path, replace)
 
 
 def draw_geometry_residuals(
-    before: np.ndarray, after: np.ndarray, labels: list[str], path: Path
+    before: np.ndarray, after: np.ndarray, labels: list[str], path: Path, replace: bool = False
 ) -> None:
     """Pose residuals per measurement before and after the geometry fit."""
     from matplotlib.figure import Figure
@@ -66,4 +79,4 @@ def draw_geometry_residuals(
     axes[-1].set_xlabel("measurement")
     axes[-1].set_xticks(n[:: max(1, len(n) // 15)])
     _ = labels
-    fig.savefig(path, dpi=110)
+    save_png(fig, path, replace)

@@ -10,15 +10,19 @@ fits the counts against the step counts' millimetres (docs/calibration.md).
 from __future__ import annotations
 
 import datetime as _dt
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from campaign import output
-from campaign.calibration.rigtext import Change, apply_changes, number
+from campaign.calibration.outputs import RigOutput
+from campaign.calibration.rigtext import Change, number
 from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
+from campaign.files import check_outputs
 from campaign.log.channels import (
     CALIBRATION_CHANNELS,
     CALIBRATION_FIT,
@@ -28,15 +32,17 @@ from campaign.log.channels import (
     encode_sample,
 )
 from campaign.log.writer import LogWriter, sha256
-from cts_core.calibration import PotFit, fit_pot
+from cts_core.calibration import PotFit, fit_linearity, fit_pot
 from cts_core.gate import check_moves
 from cts_core.kinematics import AXIS_NAMES, Movers3
+from cts_core.pot import Linearity
 from cts_core.rig import Rig
 from cts_core.steps import movers_to_steps
 
 if TYPE_CHECKING:
     from drivers.base import Driver
     from drivers.sim.truth import SimTruth
+    from schemas.rig_record import CalibrationSpec
 
 RUN = "calibrate-pots"
 
@@ -46,7 +52,7 @@ class PotsRequest:
     rig: str = "ttp"
     driver: str = "sim"
     axes: tuple[str, ...] = AXIS_NAMES
-    points: int = 11
+    points: int = 61  # per direction: the INL table's knots (docs/calibration.md)
     samples: int = 20
     sample_period_s: float = 0.02
     settle_s: float = 0.5
@@ -71,6 +77,7 @@ class AxisSweep:
     counts_mean: list[float] = field(default_factory=list)
     counts_std: list[float] = field(default_factory=list)
     fit: PotFit | None = None
+    linearity: Linearity | None = None  # the INL table from the sweep
     problems: list[str] = field(default_factory=list)
 
     @property
@@ -243,6 +250,12 @@ def sweep_axis(mover: _Mover, request: PotsRequest, axis: int) -> AxisSweep:
         np.array(sweep.counts_std),
         request.samples,
     )
+    try:
+        sweep.linearity = fit_linearity(
+            np.array(sweep.position_mm), np.array(sweep.counts_mean), sweep.fit, request.samples
+        )
+    except ValueError as exc:
+        sweep.problems.append(f"no linearity table: {exc}")
     _judge(sweep, config.pot.counts_per_mm, request)
     return sweep
 
@@ -264,6 +277,37 @@ def _judge(sweep: AxisSweep, old_gain: float, request: PotsRequest) -> None:
         sweep.problems.append(f"negative backlash {fit.backlash_mm:.4f} mm: the sweep is suspect")
 
 
+def pot_changes(
+    axis: str,
+    counts_at_zero: float,
+    counts_per_mm: float,
+    backlash_mm: float,
+    linearity: Linearity | None,
+    note: str,
+) -> list[Change]:
+    """The rig file's values for one potentiometer: its line, its backlash, its table."""
+    pot = ("axes", axis, "pot")
+    changes = [
+        Change((*pot, "counts_at_zero"), round(counts_at_zero, 2), note),
+        Change((*pot, "counts_per_mm"), round(counts_per_mm, 5), ""),
+        Change(
+            ("axes", axis, "backlash_mm"),
+            round(max(backlash_mm, 0.0), 5),
+            "the hysteresis between directions",
+        ),
+    ]
+    if linearity is not None:
+        table = {
+            "counts": [round(c, 2) for c in linearity.counts],
+            "inl_counts": [round(v, 2) for v in linearity.inl_counts],
+            "residual_counts": round(linearity.residual_counts, 3),
+            "uncorrected_counts": round(linearity.uncorrected_counts, 3),
+        }
+        knots = f"{len(linearity.counts)} knots, {linearity.residual_counts:.2f} counts left"
+        changes.append(Change((*pot, "linearity"), table, knots))
+    return changes
+
+
 def changes_for(sweeps: list[AxisSweep]) -> list[Change]:
     changes = []
     for sweep in sweeps:
@@ -274,17 +318,46 @@ def changes_for(sweeps: list[AxisSweep]) -> list[Change]:
             f"INL RMS {fit.inl_rms_mm:.4f} mm, max {fit.inl_max_mm:.4f} mm, "
             f"noise {fit.noise_counts:.2f} counts"
         )
-        pot = ("axes", sweep.axis, "pot")
-        changes += [
-            Change((*pot, "counts_at_zero"), round(fit.counts_at_zero, 2), note),
-            Change((*pot, "counts_per_mm"), round(fit.counts_per_mm, 5), ""),
-            Change(
-                ("axes", sweep.axis, "backlash_mm"),
-                round(max(fit.backlash_mm, 0.0), 5),
-                "the hysteresis between directions",
-            ),
-        ]
+        changes += pot_changes(
+            sweep.axis,
+            fit.counts_at_zero,
+            fit.counts_per_mm,
+            fit.backlash_mm,
+            sweep.linearity,
+            note,
+        )
     return changes
+
+
+def pots_record(
+    sweeps: list[AxisSweep], log: Path, when: str, previous: dict[str, Any] | None
+) -> dict[str, Any]:
+    """The calibration record's `pots` (docs/rig-file.md): this sweep's axes, and those of
+    the previous record that it did not sweep."""
+    fitted = {s.axis: s for s in sweeps if s.fit is not None}
+    old = previous or {}
+    kept = [a for a in AXIS_NAMES if a not in fitted and a in old.get("noise_counts", {})]
+
+    def per_axis(key: str, value: Callable[[AxisSweep], float | None]) -> dict[str, float]:
+        values = {a: old[key][a] for a in kept if a in old.get(key, {})}
+        for axis, sweep in fitted.items():
+            v = value(sweep)
+            if v is not None and math.isfinite(v):
+                values[axis] = round(v, 3)
+        return {a: values[a] for a in AXIS_NAMES if a in values}
+
+    return {
+        "when": when,
+        "logs": [*(old.get("logs", []) if kept else []), str(log)],
+        "noise_counts": per_axis("noise_counts", lambda s: s.fit.noise_counts if s.fit else None),
+        "inl_rms_counts": per_axis(
+            "inl_rms_counts",
+            lambda s: float(np.sqrt(np.mean(s.fit.residual_counts**2))) if s.fit else None,
+        ),
+        "residual_counts": per_axis(
+            "residual_counts", lambda s: s.linearity.residual_counts if s.linearity else None
+        ),
+    }
 
 
 def stamp(command: str) -> str:
@@ -307,13 +380,25 @@ def calibrate_pots(request: PotsRequest) -> PotsResult:
     except SourceError as exc:
         raise InvalidInput(str(exc)) from None
     rig = spec.to_rig()
+    stamp_now = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    log_path = request.log or Path(f"calibrate-pots-{stamp_now}.mcap")
+    plot = request.plot or log_path.with_suffix(".png")
+    # Everything that needs nothing measured, before the first motion: the outputs, and
+    # whether the rig file takes the values (as they are now, standing in).
+    check_outputs([("log", log_path)], force=False)
+    rig_output = RigOutput.prepare(
+        rig_path,
+        text,
+        request.out,
+        request.force,
+        _stand_ins(rig, request.axes, log_path),
+        [("plot", plot)],
+    )
     try:
         parsed = parse_driver_spec(request.driver)
         driver = make_driver(parsed, rig, sim_truth=request.truth)
     except InvalidDriverSpec as exc:
         raise InvalidInput(str(exc)) from None
-    stamp_now = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    log_path = request.log or Path(f"calibrate-pots-{stamp_now}.mcap")
     sweeps: list[AxisSweep] = []
     try:
         with LogWriter(log_path, extra_channels=CALIBRATION_CHANNELS) as log:
@@ -345,7 +430,23 @@ def calibrate_pots(request: PotsRequest) -> PotsResult:
         raise RunFailed(f"{request.driver}: {exc}") from None
     finally:
         driver.close()
-    return _outputs(request, sweeps, text, log_path)
+    previous = spec.calibration
+    return _outputs(request, sweeps, rig_output, log_path, plot, previous)
+
+
+def _stand_ins(rig: Rig, axes: tuple[str, ...], log: Path) -> list[Change]:
+    """The changes a sweep of these axes will make, with the rig file's values standing in
+    for the measured ones (`RigOutput.prepare`: the edit is tried before anything moves)."""
+    table = Linearity((0.0, 1.0), (0.0, 0.0))
+    changes = []
+    for name in axes:
+        axis = list(rig.axes)[AXIS_NAMES.index(name)]
+        pot = axis.pot
+        changes += pot_changes(
+            name, pot.counts_at_zero, pot.counts_per_mm, axis.backlash_mm, table, ""
+        )
+    record = pots_record([], log, "now", None)
+    return [*changes, Change(("calibration",), {"pots": record}, "")]
 
 
 def _reference(driver: Driver, log: LogWriter) -> None:
@@ -382,16 +483,29 @@ def _log_fit(log: LogWriter, sweep: AxisSweep, config: object) -> None:
     )
 
 
-def _outputs(request: PotsRequest, sweeps: list[AxisSweep], text: str, log: Path) -> PotsResult:
+def _outputs(
+    request: PotsRequest,
+    sweeps: list[AxisSweep],
+    rig_output: RigOutput,
+    log: Path,
+    plot: Path,
+    previous: CalibrationSpec | None,
+) -> PotsResult:
     from campaign.calibration.plot import draw_pot_residuals
 
     fitted = [s for s in sweeps if s.fit is not None]
-    plot = None
+    drawn = None
     if fitted:
-        plot = request.plot or log.with_suffix(".png")
-        draw_pot_residuals(fitted, plot)
-    new_text = apply_changes(text, changes_for(fitted), stamp("pots"))[0] if fitted else None
-    result = PotsResult(sweeps, new_text, None, plot, log)
+        draw_pot_residuals(fitted, plot, replace=request.force)
+        drawn = plot
+    new_text = None
+    if fitted:
+        old = None if previous is None or previous.pots is None else previous.pots.model_dump()
+        when = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
+        record = {"pots": pots_record(fitted, log, when, old)}
+        changes = [*changes_for(fitted), Change(("calibration",), record, f"log {log}")]
+        new_text = rig_output.render(changes, stamp("pots"))
+    result = PotsResult(sweeps, new_text, None, drawn, log)
     if request.out is None or new_text is None:
         return result
     refused = [f"{s.axis}: {p}" for s in sweeps for p in s.problems]
@@ -399,22 +513,14 @@ def _outputs(request: PotsRequest, sweeps: list[AxisSweep], text: str, log: Path
         raise SafetyRefusal(
             f"refused to write {request.out}: {'; '.join(refused)} (--force writes it anyway)"
         )
-    _check_and_write(new_text, request.out)
-    result.written = request.out
+    result.written = rig_output.write(new_text)
+    if previous is not None and previous.geometry is not None:
+        output.message(
+            f"cts: the geometry calibration of {rig_output.rig_path} no longer holds in "
+            f"{result.written} (the movers' zeros are the potentiometers' again): fit the "
+            "geometry again (cts calibrate geometry)"
+        )
     return result
-
-
-def _check_and_write(text: str, out: Path) -> None:
-    """The new rig file, validated as any rig file is, then written."""
-    from schemas.rig import RigFile
-    from schemas.source import SourceError, load_yaml
-    from schemas.validation import validate_doc
-
-    try:
-        validate_doc(RigFile, load_yaml(text, str(out))).to_rig()
-    except (SourceError, ValueError) as exc:
-        raise RunFailed(f"the calibrated rig file would not load: {exc}") from None
-    out.write_text(text)
 
 
 def report_rows(sweep: AxisSweep, rig: Rig) -> list[tuple[str, str, str]]:

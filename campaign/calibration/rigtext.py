@@ -98,6 +98,39 @@ def flow(value: Any) -> str:
     return _scalar(value)
 
 
+def wrap(text: str, column: int, indent: int) -> str:
+    """A flow text that starts at `column`, broken after its commas (outside quotes) onto
+    lines of `indent` spaces wherever a line would pass LINE_WIDTH."""
+    out: list[str] = []
+    line_len, quote, k = column, None, 0
+    piece_start = 0
+    while k < len(text):
+        ch = text[k]
+        if quote:
+            if ch == "\\":
+                k += 1
+            elif ch == quote:
+                quote = None
+        elif ch == '"':
+            quote = ch
+        elif ch == "," and text[k + 1 : k + 2] == " ":
+            piece = text[piece_start : k + 1]
+            if line_len + len(piece) > LINE_WIDTH and out:
+                out.append("\n" + " " * indent)
+                line_len = indent
+                piece = piece.lstrip()
+            out.append(piece)
+            line_len += len(piece)
+            piece_start = k + 1
+        k += 1
+    piece = text[piece_start:]
+    if line_len + len(piece) > LINE_WIDTH and out:
+        out.append("\n" + " " * indent)
+        piece = piece.lstrip()
+    out.append(piece)
+    return "".join(out)
+
+
 def _wrapped_list(values: list[Any] | tuple[Any, ...], first: str, indent: int) -> list[str]:
     """`first` + a flow sequence, wrapped onto lines indented `indent` past LINE_WIDTH."""
     lines, line = [], first + "["
@@ -118,6 +151,10 @@ def block(key: str, value: Any, indent: int) -> list[str]:
     """`key: value` in block style at `indent`, as lines (without newlines)."""
     pad = " " * indent
     if isinstance(value, dict):
+        small = f"{pad}{key}: {flow(value)}"
+        if all(not isinstance(v, dict | list | tuple) for v in value.values()):
+            if len(small) <= LINE_WIDTH or not value:
+                return [small]  # a few numbers: one line, as the rig files write them
         lines = [f"{pad}{key}:"]
         for k, v in value.items():
             lines += block(k, v, indent + 2)
@@ -132,7 +169,7 @@ def block(key: str, value: Any, indent: int) -> list[str]:
 # --- where a value stands ---------------------------------------------------------------------
 
 
-def _compose(text: str) -> Node:
+def _compose(text: str) -> MappingNode:
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.YAMLError as exc:
@@ -248,8 +285,13 @@ def _apply_one(text: str, change: Change, stamp: str) -> tuple[str, str]:
             if text[close] != "}":
                 raise Uneditable(f"cannot find the end of the mapping of {rest[0]}")
             sep = ", " if parent.value else ""
-            text = f"{text[:close]}{sep}{rest[0]}: {flow(value_text)}{text[close:]}"
-            line = parent.end_mark.line
+            line_start = text.rfind("\n", 0, close) + 1
+            owner = text[line_start:]
+            indent = len(owner) - len(owner.lstrip(" ")) + 4  # past the key that holds it
+            inserted = wrap(f"{sep}{rest[0]}: {flow(value_text)}", close - line_start, indent)
+            text = f"{text[:close]}{inserted}{text[close:]}"
+            # The stamp goes where the mapping closes, replacing the comment that ends it.
+            line = parent.end_mark.line + inserted.count("\n")
         else:
             lines = text.splitlines(keepends=True)
             if lines and not lines[-1].endswith(("\n", "\r")):

@@ -129,9 +129,18 @@ def pots(
     output.message(f"cts: {written}plot {result.plot}, log {result.log}")
 
 
+class FrameChoice(StrEnum):
+    instrument = "instrument"
+    model = "model"
+
+
 def geometry(
     measurements: Annotated[
-        Path, typer.Argument(help="CSV: dx_mm,dyf_mm,dym_mm,theta_deg,x_mm,y_mm,alpha_deg.")
+        list[Path],
+        typer.Argument(
+            help="The instrument's readings: campaign logs (LOG.mcap, the `instrument` step) "
+            "or CSVs (dx_mm,dyf_mm,dym_mm,theta_deg,x_mm,y_mm,alpha_deg)."
+        ),
     ],
     rig: RigOption = "ttp",
     out: OutOption = None,
@@ -142,29 +151,45 @@ def geometry(
     sigma_deg: Annotated[
         float, typer.Option("--sigma-deg", help="The instrument's angle noise, deg.")
     ] = 0.005,
+    frame: Annotated[
+        FrameChoice,
+        typer.Option(
+            "--frame",
+            help="instrument: it reads in a frame of its own, fitted too; model: it reads in "
+            "the model frame (then the movers' zeros are measured too).",
+        ),
+    ] = FrameChoice.instrument,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace an existing --out or plot.")
+    ] = False,
     as_json: JsonOption = False,
 ) -> None:
     """Fit the rig's kinematic geometry to externally measured poses."""
     from campaign.calibration import GeometryRequest, calibrate_geometry
     from campaign.calibration.geometry import geometry_report
-    from cts_core.calibration import PARAM_NAMES
 
     if not (sigma_mm > 0 and sigma_deg > 0):
         raise InvalidInput("--sigma-mm and --sigma-deg must be positive")
-    request = GeometryRequest(measurements, rig, out, plot, (sigma_mm, sigma_mm, sigma_deg))
+    request = GeometryRequest(
+        measurements, rig, out, plot, (sigma_mm, sigma_mm, sigma_deg), frame.value, force
+    )
     result = calibrate_geometry(request)
     fit = result.fit
+    names = fit.names
     if as_json:
         output.print_json(
             {
+                "frame": result.frame,
                 "rank": fit.identifiability.rank,
-                "held": [PARAM_NAMES[k] for k in fit.identifiability.held],
-                "not_identifiable": fit.identifiability.describe(),
-                "params": {n: float(v) for n, v in zip(PARAM_NAMES, fit.params, strict=True)},
+                "held": [names[k] for k in fit.identifiability.held],
+                "not_identifiable": fit.identifiability.describe(names),
+                "params": {n: float(v) for n, v in zip(names, fit.params, strict=True)},
                 "standard_error": {
                     n: (None if v != v else float(v))
-                    for n, v in zip(PARAM_NAMES, fit.standard_error, strict=True)
+                    for n, v in zip(names, fit.standard_error, strict=True)
                 },
+                "points": result.points,
+                "distinct_poses": fit.distinct,
                 "data_rms_before": list(result.data_rms_before),
                 "data_rms_after": list(result.data_rms_after),
                 "workspace_change": list(result.workspace_change),
@@ -175,6 +200,8 @@ def geometry(
         )
     else:
         output.stdout.print(output.key_value_table("Geometry fit", geometry_report(result)))
+    for hint in result.hints:
+        output.message(f"cts: {hint}")
     written = f"rig file {result.written}, " if result.written else "no rig file (no --out), "
     output.message(f"cts: {written}plot {result.plot}")
 

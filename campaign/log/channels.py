@@ -391,6 +391,57 @@ CALIBRATION_FIT = Channel(
 
 CALIBRATION_CHANNELS = (CALIBRATION_POINT, CALIBRATION_FIT)
 
+_POSE = {
+    "type": "object",
+    "properties": {k: _NUMBER for k in ("x_mm", "y_mm", "alpha_deg")},
+    "required": ["x_mm", "y_mm", "alpha_deg"],
+}
+_MOVERS = {
+    "type": "object",
+    "properties": {f"{a}_mm": _NUMBER for a in AXIS_NAMES},
+    "required": [f"{a}_mm" for a in AXIS_NAMES],
+}
+
+INSTRUMENT = Channel(
+    "/cts/instrument",
+    "cts.InstrumentReading",
+    _object(
+        "One reading of the external instrument at a settled point (the `instrument` step): "
+        "the model pose in the instrument's own frame, with the movers as commanded",
+        {
+            "run": _TEXT,
+            "index": _INT,
+            "attempt": _INT,
+            "reading": _INT,  # per point, this session
+            "theta_deg": _NUMBER,
+            "movers": _MOVERS,  # as commanded: what `cts calibrate geometry` fits against
+            "pose": {"anyOf": [_POSE, {"type": "null"}]},  # null when no valid reading came
+            "instrument": _TEXT,  # the command line or HOST:PORT
+            "message": _TEXT,
+            **_STEP_RUN,
+        },
+        ["run", "index", "attempt", "reading", "theta_deg", "movers", "pose", "ok"],
+    ),
+)
+
+SIM_TRUE_POSE = Channel(
+    "/sim/true_pose",
+    "sim.TruePose",
+    _object(
+        "SIMULATION ONLY (--sim-truth): where the simulated model really is, in the model "
+        "frame; never written with a real driver",
+        {
+            "kind": {"enum": ["point", "sample"]},  # at a measured point, or a sample
+            "run": _TEXT,
+            "index": _INT,
+            "attempt": _INT,
+            "theta_deg": _NUMBER,
+            **{k: _NUMBER for k in ("x_mm", "y_mm", "alpha_deg")},
+        },
+        ["kind", "run", "index", "attempt", "theta_deg", "x_mm", "y_mm", "alpha_deg"],
+    ),
+)
+
 # The closing record of a session (MCAP metadata, written when it ends, fsynced):
 # ended (completed, aborted), cause, and the counts accepted, skipped, repeated, not_done.
 OUTCOME_METADATA = "cts.outcome"
@@ -408,6 +459,7 @@ ALL_CHANNELS = (
     FRAME,
     SCENE,
     MARKERS,
+    INSTRUMENT,
 )
 
 FOXGLOVE_LEVEL = {"info": 2, "warning": 3, "error": 4}

@@ -42,6 +42,7 @@ from typing import IO, Any, BinaryIO, ParamSpec, Protocol, TypeVar, cast
 from mcap.writer import CompressionType, Writer
 
 from campaign import __version__
+from campaign.files import fsync_dir
 from campaign.interrupts import shielded
 from campaign.log.channels import (
     ALL_CHANNELS,
@@ -52,6 +53,7 @@ from campaign.log.channels import (
     POINT,
     POSE_TRANSFORM,
     SAMPLE,
+    SIM_TRUE_POSE,
     Channel,
 )
 from campaign.log.foxglove_scene import point_marker
@@ -163,7 +165,7 @@ class LogWriter:
         # The live view's batch: (topic, JSON, log time ns), handed over every LIVE_PERIOD_NS.
         self._live: list[tuple[str, bytes, int]] | None = None if live is None else []
         self._live_due_ns = 0
-        self._live_next_ns = {SAMPLE.topic: 0, POSE_TRANSFORM.topic: 0}
+        self._live_next_ns = {SAMPLE.topic: 0, POSE_TRANSFORM.topic: 0, SIM_TRUE_POSE.topic: 0}
         self.flush_interval_s = flush_interval_s
         if path.exists() or path.is_symlink():
             raise FileExistsError(f"{path} exists")  # never overwrite an earlier log
@@ -244,6 +246,8 @@ class LogWriter:
         t = now_ns() if log_time_ns is None else log_time_ns
         self._sequence += 1
         data = payload if isinstance(payload, bytes) else _ENCODE(payload).encode()
+        if channel.topic not in self._channel_ids:
+            self._register(channel)  # a channel of some logs only (/sim/true_pose)
         self._writer.add_message(
             channel_id=self._channel_ids[channel.topic],
             log_time=t,
@@ -319,7 +323,7 @@ class LogWriter:
         self.flush(durable=True)
         os.link(self._partial, self.path)  # fails rather than replace an existing file
         os.unlink(self._partial)
-        _fsync_dir(self.path.parent)
+        fsync_dir(self.path.parent)
         self.published = True
 
     def close(self) -> None:
@@ -348,15 +352,6 @@ class LogWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _fsync_dir(folder: Path) -> None:
-    """The directory entry itself durable (a rename or link is in the directory)."""
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def finite_or_none(value: float) -> float | None:

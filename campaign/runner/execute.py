@@ -34,6 +34,7 @@ from campaign.log import (
     POSE_TRANSFORM,
     SAMPLE,
     SCENE,
+    SIM_TRUE_POSE,
     LogWriter,
     encode_pose,
     encode_sample,
@@ -54,6 +55,7 @@ from cts_core.scene import scene_for
 from cts_core.steps import StepTargets, achieved_movers
 from drivers.base import Driver
 from drivers.errors import DriverTimeout, Stall
+from drivers.sim.probe import true_pose_probe
 from drivers.status import Status, steps_tuple
 from drivers.timeouts import move_timeout_s
 
@@ -112,6 +114,8 @@ class Executor:
         self._still_steps: Steps3 | None = None
         self._motion: Motion | None = None
         self._motion_start_s = 0.0
+        # Under --sim-truth only: where the model really is, logged beside what the pots say.
+        self._truth = true_pose_probe(driver)
 
     def position_steps(self) -> Steps3:
         """Where the movers are by their step counts (what the next leg starts from)."""
@@ -145,12 +149,24 @@ class Executor:
         self._motion, self._motion_start_s = motion, self.driver.now_s()
 
     def _log_pose(self, pot: Movers3, at: Attempt) -> None:
+        self.log_true_pose("sample", at)
         pose = measured_of(self.rig, pot, at.theta_deg)
         if pose is None:
             return
         t = time.time_ns()
         self._log_scene(at.theta_deg, t)
         self.log.write(POSE_TRANSFORM, encode_pose(t, pose.x_mm, pose.y_mm, pose.alpha_deg), t)
+
+    def log_true_pose(self, kind: str, at: Attempt) -> tuple[float, float, float] | None:
+        """SIMULATION ONLY: /sim/true_pose, where the simulated model really is (a `sample`
+        at the pose's rate, or at a measured `point`); None, and nothing, on a real rig."""
+        if self._truth is None:
+            return None
+        x, y, alpha = self._truth(at.theta_deg)
+        payload = {"kind": kind, "run": at.run, "index": at.index, "attempt": at.attempt}
+        payload |= {"theta_deg": at.theta_deg, "x_mm": x, "y_mm": y, "alpha_deg": alpha}
+        self.log.write(SIM_TRUE_POSE, payload)
+        return x, y, alpha
 
     def _log_scene(self, theta_deg: float, t: int) -> None:
         if self._scene is None:
@@ -274,5 +290,6 @@ class Executor:
             samples.append(pot)
             left_s = end - self.driver.now_s()
             if left_s <= _CLOCK_EPS_S:  # a clock that advances in float steps may fall short
+                self.log_true_pose("point", at)  # where the point is measured (simulation)
                 return samples
             self.driver.sleep(min(self.period_s, left_s))
