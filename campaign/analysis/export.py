@@ -13,6 +13,7 @@ from campaign.analysis.load import CampaignData
 from campaign.analysis.plots import plot_acquisition, plot_errors, plot_traces, plot_xy
 from campaign.analysis.report import write_report
 from campaign.analysis.stats import Summary, final_mask
+from campaign.analysis.truth import verdict_of
 
 POINT_KEYS = (
     "session",
@@ -32,6 +33,12 @@ POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")
 POINT_TAIL = (
     "error_position_mm",
     "in_tolerance",
+    "verdict",
+    "uncertainty_x_mm",
+    "uncertainty_y_mm",
+    "uncertainty_alpha_deg",
+    "uncertainty_position_mm",
+    "uncorrected_axes",
     "tolerance_position_mm",
     "tolerance_alpha_deg",
     "move_s",
@@ -43,8 +50,10 @@ POINT_TAIL = (
     "operator",
     "reason",
 )
-# The tunnel's side, joined per attempt (campaign.analysis.acquisition).
+# The tunnel's side, joined per attempt (campaign.analysis.acquisition); the simulator's
+# truth (campaign.analysis.truth).
 TUNNEL_PREFIXES = ("acquisition", "value_", "conditions_")
+TRUTH_PREFIXES = ("true_", "truth_error_", "measurement_error_")
 
 
 @dataclass(frozen=True)
@@ -58,11 +67,15 @@ def points_table(data: CampaignData) -> pd.DataFrame:
     """One row per decision: keys, then commanded / measured / error of each quantity side by
     side, then the verdicts and times. `final` marks the rows the statistics count."""
     p = data.points.assign(final=final_mask(data.points) if len(data.points) else False)
+    # One type a column: the verdict as text, in_tolerance true or false only when decided.
+    p["verdict"] = p["in_tolerance"].map(verdict_of).replace("none", "")
+    p["in_tolerance"] = p["verdict"].map({"in": True, "out": False}).astype("boolean")
     side_by_side = [
         f"{kind}_{f}" for f in POSE_FIELDS for kind in ("commanded", "measured", "error")
     ]
     tunnel = [c for c in p.columns if c.startswith(TUNNEL_PREFIXES)]
-    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL, *tunnel]
+    truth = [c for c in p.columns if c.startswith(TRUTH_PREFIXES)]
+    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL, *truth, *tunnel]
     return p[[c for c in columns if c in p.columns]]
 
 

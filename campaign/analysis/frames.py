@@ -10,6 +10,7 @@ Nested objects (commanded, measured, error) become `<object>_<field>` columns.
 from __future__ import annotations
 
 import io
+import json
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,13 @@ _SCALARS = {
 }
 
 
+def mixed(schema: dict[str, Any]) -> bool:
+    """A value of more than one JSON type (`in_tolerance`: true, false or "undecided"), which
+    a columnar parse cannot type: read message by message instead."""
+    kinds = [s for s in schema.get("anyOf", []) if s.get("type") != "null"]
+    return len(kinds) > 1
+
+
 def arrow_type(schema: dict[str, Any]) -> pa.DataType:
     """The Arrow type of one JSON Schema node (nullable types and enums included)."""
     if "anyOf" in schema:
@@ -39,13 +47,16 @@ def arrow_type(schema: dict[str, Any]) -> pa.DataType:
     if isinstance(kind, list):
         kind = next(k for k in kind if k != "null")
     if kind == "object":
-        return pa.struct([pa.field(k, arrow_type(v)) for k, v in schema["properties"].items()])
+        props = schema["properties"].items()
+        return pa.struct([pa.field(k, arrow_type(v)) for k, v in props if _tabular(v)])
     return _SCALARS[kind]
 
 
 def _tabular(schema: dict[str, Any]) -> bool:
     """A node that makes columns: not a list, not an object of open names (`values`)."""
     kind = schema.get("type")
+    if mixed(schema):
+        return False
     return kind != "array" and not (kind == "object" and "properties" not in schema)
 
 
@@ -82,6 +93,11 @@ def parse_table(channel: Channel, messages: LogMessages) -> pa.Table:
 
 
 def to_frame(channel: Channel, messages: LogMessages) -> pd.DataFrame:
-    """All messages of one channel as a DataFrame, one row per message, in log order."""
+    """All messages of one channel as a DataFrame, one row per message, in log order; a
+    field of mixed types (`mixed`) as Python values, parsed message by message."""
     frame: pd.DataFrame = parse_table(channel, messages).to_pandas()  # pyarrow is untyped
+    for name, schema in channel.schema["properties"].items():
+        if mixed(schema):
+            values = [json.loads(payload).get(name) for _, payload in messages]
+            frame[name] = pd.Series(values, index=frame.index, dtype=object)
     return frame

@@ -21,6 +21,7 @@ import pyarrow as pa
 from campaign.analysis.acquisition import acquisitions_frame, conditions_readings, join_tunnel
 from campaign.analysis.context import Context, rebuild
 from campaign.analysis.frames import to_frame
+from campaign.analysis.truth import join_truth, true_points, uncorrected_axes
 from campaign.log import (
     COMMAND,
     CONDITIONS,
@@ -190,6 +191,8 @@ def load(paths: Iterable[Path | str], plan: bool = True) -> CampaignData:
     t0 = _first_time_ns(raws[0])
     context = rebuild(raws[-1]) if plan else Context(None, None, "not rebuilt (plan=False)")
     points = _with_position(_frame(POINT, raws, t0))
+    points["uncorrected_axes"] = uncorrected_axes(raws)
+    points = join_truth(points, true_points(raws))
     samples = _frame(SAMPLE, raws, t0)
     logs = [
         LogInfo(

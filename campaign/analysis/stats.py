@@ -22,6 +22,7 @@ import pandas as pd
 
 from campaign.analysis.acquisition import FailedAcquisition, failed_acquisitions
 from campaign.analysis.load import CampaignData, LogInfo
+from campaign.analysis.truth import TruthStats, UncertaintyStats, truth_stats, uncertainty_stats
 
 ERROR_QUANTITIES = ("dx_mm", "dyf_mm", "dym_mm", "x_mm", "y_mm", "alpha_deg", "position_mm")
 MEASURED = ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")
@@ -60,7 +61,7 @@ class OutOfTolerance:
     error_alpha_deg: float
     tolerance_position_mm: float | None
     tolerance_alpha_deg: float | None
-    logged_in_tolerance: bool | None
+    logged_in_tolerance: bool | str | None  # True, False, "undecided" or None
 
 
 @dataclass(frozen=True)
@@ -134,6 +135,8 @@ class Summary:
     warnings: list[str] = field(default_factory=list)
     acquisitions: int = 0  # finished acquisitions of the tunnel's DAQ, failed ones included
     failed_acquisitions: list[FailedAcquisition] = field(default_factory=list)
+    uncertainty: UncertaintyStats | None = None  # the measurements' stated uncertainty
+    truth: TruthStats | None = None  # against the simulator's truth (--sim-truth logs only)
 
     def error(self, quantity: str) -> ErrorStats:
         return next(e for e in self.errors if e.quantity == quantity)
@@ -237,10 +240,17 @@ def out_of_tolerance(final: pd.DataFrame) -> tuple[list[OutOfTolerance], str]:
             error_alpha_deg=float(r["error_alpha_deg"]),
             tolerance_position_mm=float(r["tolerance_position_mm"]) if has_tol else None,
             tolerance_alpha_deg=float(r["tolerance_alpha_deg"]) if has_tol else None,
-            logged_in_tolerance=None if r["in_tolerance"] is None else bool(r["in_tolerance"]),
+            logged_in_tolerance=_logged(r["in_tolerance"]),
         )
         for _, r in rows.iterrows()
     ], source
+
+
+def _logged(value: object) -> bool | str | None:
+    """The runner's verdict as logged: true, false, "undecided", or None."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return None
+    return value if value == "undecided" else bool(value)
 
 
 def spread_of(kind: str, run: str, point: int, group: pd.DataFrame) -> Spread:
@@ -378,4 +388,6 @@ def summarize(data: CampaignData) -> Summary:
         warnings=_warnings(data) + clock_warnings,
         acquisitions=len(data.acquisitions),
         failed_acquisitions=failed_acquisitions(data.acquisitions),
+        uncertainty=uncertainty_stats(final, data.metadata.get("calibration_assumed", "")),
+        truth=truth_stats(final),
     )

@@ -84,6 +84,13 @@ def errors_table(s: Summary) -> TextTable:
     )
 
 
+def _said(verdict: bool | str | None) -> str:
+    """The runner's logged verdict in a table cell."""
+    if verdict is None:
+        return "-"
+    return verdict if isinstance(verdict, str) else ("in" if verdict else "out")
+
+
 def tolerance_table(s: Summary) -> TextTable:
     rows = [
         (
@@ -93,7 +100,7 @@ def tolerance_table(s: Summary) -> TextTable:
             num(o.tolerance_position_mm),
             num(o.error_alpha_deg),
             num(o.tolerance_alpha_deg),
-            {True: "in", False: "out", None: "-"}[o.logged_in_tolerance],
+            _said(o.logged_in_tolerance),
         )
         for o in s.out_of_tolerance
     ]
@@ -218,6 +225,64 @@ def acquisitions_table(s: Summary) -> TextTable:
     )
 
 
+def uncertainty_table(s: Summary) -> TextTable | None:
+    u = s.uncertainty
+    if u is None:
+        return None
+    rows = [
+        ("position [mm]", num(u.position_rms_mm), num(u.position_max_mm)),
+        ("alpha [deg]", num(u.alpha_rms_deg, 6), num(u.alpha_max_deg, 6)),
+    ]
+    verdicts = (
+        f"verdicts: {u.verdict_in} in, {u.verdict_out} out, {u.verdict_undecided} undecided "
+        "(in: error + 2u within the tolerance; out: error - 2u beyond it; else undecided)"
+    )
+    if u.uncorrected:
+        verdicts += f"; {u.uncorrected} read outside a linearity table (its INL uncorrected)"
+    if u.assumed:
+        verdicts += f"; the rig file's calibration is ASSUMED for: {u.assumed} (not in u)"
+    return TextTable(
+        f"Stated standard uncertainty u of the {u.n} final measurements",
+        ("quantity", "RMS", "max"),
+        rows,
+        verdicts,
+    )
+
+
+def truth_table(s: Summary) -> TextTable | None:
+    t = s.truth
+    if t is None:
+        return None
+    rows = [
+        (
+            "truth error: true - commanded",
+            num(t.truth_position_rms_mm),
+            num(t.truth_position_max_mm),
+            num(t.truth_alpha_rms_deg, 6),
+            num(t.truth_alpha_max_deg, 6),
+        ),
+        (
+            "measurement error: measured - true",
+            num(t.measurement_position_rms_mm),
+            num(t.measurement_position_max_mm),
+            num(t.measurement_alpha_rms_deg, 6),
+            num(t.measurement_alpha_max_deg, 6),
+        ),
+    ]
+    agree = (
+        f"verdicts agreeing with the truth's: {t.verdicts_agreeing} of {t.verdicts_compared}"
+        " (undecided counts as a disagreement)"
+        if t.verdicts_compared
+        else "verdicts not compared: no tolerance (the plan was not rebuilt)"
+    )
+    return TextTable(
+        f"SIMULATION: the {t.n} final measurements against the simulator's truth (/sim/true_pose)",
+        ("", "position RMS [mm]", "max [mm]", "alpha RMS [deg]", "max [deg]"),
+        rows,
+        agree,
+    )
+
+
 def all_tables(s: Summary) -> list[TextTable]:
     tables = [
         counts_table(s),
@@ -226,6 +291,7 @@ def all_tables(s: Summary) -> list[TextTable]:
         repeatability_table(s),
         timing_table(s),
     ]
+    tables += [t for t in (uncertainty_table(s), truth_table(s)) if t is not None]
     if s.acquisitions:
         tables.append(acquisitions_table(s))
     return tables

@@ -28,6 +28,29 @@ _POSE_MOVERS = {
     "required": ["x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm"],
 }
 _NULLABLE_POSE = {"anyOf": [_POSE_MOVERS, {"type": "null"}]}
+_POSE3 = {"type": "object", "properties": {k: _NUMBER for k in ("x_mm", "y_mm", "alpha_deg")}}
+# The measured pose's standard uncertainty (cts_core.uncertainty.PoseUncertainty.as_json).
+_UNCERTAINTY = {
+    "anyOf": [
+        {
+            "type": "object",
+            "properties": {
+                **{k: _NUMBER for k in ("x_mm", "y_mm", "alpha_deg", "position_mm")},
+                **{f"{a}_mm": _NUMBER for a in AXIS_NAMES},
+                "k": _NUMBER,  # the coverage factor of the decision rule
+                "uncorrected": {"type": "array", "items": {"enum": list(AXIS_NAMES)}},
+                "assumed": {"type": "array", "items": {"type": "string"}},
+                "components": {
+                    "type": "object",
+                    "properties": {k: _POSE3 for k in ("noise", "linearity", "geometry")},
+                },
+            },
+        },
+        {"type": "null"},
+    ]
+}
+# true, false, "undecided" (the uncertainty cannot tell in from out), or null (no verdict).
+VERDICT = {"anyOf": [{"type": ["boolean", "null"]}, {"const": "undecided"}]}
 
 
 @dataclass(frozen=True)
@@ -75,7 +98,8 @@ POINT = Channel(
             "commanded": _POSE_MOVERS,
             "measured": _NULLABLE_POSE,
             "error": _NULLABLE_POSE,
-            "in_tolerance": {"type": ["boolean", "null"]},
+            "in_tolerance": VERDICT,  # the decision rule's (docs/runner.md, "The verdict")
+            "uncertainty": _UNCERTAINTY,  # of `measured`; null when nothing was measured
             "note": _TEXT,  # only what the operator typed
             "operator": _TEXT,  # as named with --operator (else the login name), --yes too
             "mode": {"enum": ["interactive", "auto"]},  # auto: decided by --yes, not a person
