@@ -12,13 +12,15 @@ import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from cts_core.rig import Rig
 
+from .common import Strict
 from .files import MAX_YAML_BYTES, FileRefused, read_bounded_text
-from .matrix import AxisRange, CsvPoints, GridPoints, Overrides, PosePoint, RunMatrix, Step
+from .matrix import AxisRange, CsvPoints, GridPoints, Overrides, PosePoint, RunMatrix, matrix_model
 from .source import Problem, SourceDoc, SourceError, join_path, load_yaml
+from .steps import CONDITIONS_TOLERANCE, STEP_SCHEMAS, Step, StepSchema, StepSetting
 from .trajectory_csv import CsvPose, read_trajectory
 from .validation import validate_doc
 
@@ -26,8 +28,10 @@ MAX_POINTS = 100_000  # a whole entry is hundreds to a few thousand points
 DEFAULT_SETTLE_S = 1.0
 DEFAULT_TOLERANCE_POSITION_MM = 0.05
 DEFAULT_TOLERANCE_ALPHA_DEG = 0.01
-DEFAULT_CONDITIONS_MACH = 0.005
-DEFAULT_CONDITIONS_PRESSURE_BAR = 0.01
+
+S = TypeVar("S", bound=Strict)
+# A point of the matrix by name: its run's id and its index in the run (MatrixPoint.key).
+PointKey = tuple[str, int]
 
 
 @dataclass(frozen=True)
@@ -47,9 +51,10 @@ class Origin:
 
 @dataclass(frozen=True)
 class StepSpec:
-    """An `acquire` or `conditions` step as the matrix gives it (docs/acquisition.md)."""
+    """One step of a point as the matrix gives it (docs/acquisition.md): its kind (the
+    `StepSchema.key`: "acquire", "conditions", ...) and the transport every kind shares."""
 
-    kind: str  # "acquire" or "conditions"
+    kind: str
     command: tuple[str, ...]  # empty for a TCP step
     tcp: str  # HOST:PORT; empty for a program
     timeout_s: float
@@ -57,16 +62,45 @@ class StepSpec:
     attach: bool
     folder: Path  # the matrix's folder: the program runs there, relative paths start there
     origin: Origin  # where the step was written
+    # The step as validated (its kind's model): the fields a kind adds to the transport's.
+    model: Step | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
 class PointSteps:
-    """What the tunnel does at a point once it is settled: read the conditions, take the data."""
+    """What a point runs once it is settled: its steps in the order they run (each kind's
+    `StepSchema.order`) and the settings they read (merged through the layers)."""
 
-    acquire: StepSpec | None = None
-    conditions: StepSpec | None = None
-    tolerance_mach: float = DEFAULT_CONDITIONS_MACH
-    tolerance_pressure_bar: float = DEFAULT_CONDITIONS_PRESSURE_BAR
+    specs: tuple[StepSpec, ...] = ()
+    settings: tuple[tuple[str, Strict], ...] = ()  # (StepSetting.key, merged value)
+
+    def get(self, kind: str) -> StepSpec | None:
+        """The step of this kind, if the point has one."""
+        return next((s for s in self.specs if s.kind == kind), None)
+
+    def setting(self, setting: StepSetting[S]) -> S:
+        """A setting's value at this point (its default where no layer sets it)."""
+        for key, value in self.settings:
+            if key == setting.key and isinstance(value, setting.model):
+                return value
+        return setting.default
+
+    # The built-in kinds by name, as the tests and docs read them.
+    @property
+    def acquire(self) -> StepSpec | None:
+        return self.get("acquire")
+
+    @property
+    def conditions(self) -> StepSpec | None:
+        return self.get("conditions")
+
+    @property
+    def tolerance_mach(self) -> float:
+        return float(self.setting(CONDITIONS_TOLERANCE).mach or 0.0)
+
+    @property
+    def tolerance_pressure_bar(self) -> float:
+        return float(self.setting(CONDITIONS_TOLERANCE).pressure_bar or 0.0)
 
 
 NO_STEPS = PointSteps()
@@ -80,7 +114,7 @@ PassPose = tuple[float, float, float, Settings, Origin]
 @dataclass(frozen=True)
 class MatrixPoint:
     run: str
-    index: int  # 1-based within the run, across repeats
+    index: int  # 1-based within the run, across repeats (with run: the point's PointKey)
     repeat: int  # 1-based pass number
     point: int  # 1-based position within one pass
     mach: float
@@ -94,6 +128,10 @@ class MatrixPoint:
     tolerance_alpha_deg: float
     origin: Origin
     steps: PointSteps = field(default=NO_STEPS, compare=False)
+
+    @property
+    def key(self) -> PointKey:
+        return (self.run, self.index)
 
 
 @dataclass(frozen=True)
@@ -126,8 +164,9 @@ class ExpandedMatrix:
         return [p for run in self.runs for p in run.points]
 
 
-def load_matrix(path: Path) -> ExpandedMatrix:
-    """Read, validate and expand a matrix file; raises SourceError with every problem."""
+def load_matrix(path: Path, steps: tuple[StepSchema, ...] = STEP_SCHEMAS) -> ExpandedMatrix:
+    """Read, validate and expand a matrix file whose points may hold these kinds of step;
+    raises SourceError with every problem."""
     shown = str(path)
     try:
         text = read_bounded_text(path, MAX_YAML_BYTES)
@@ -138,8 +177,8 @@ def load_matrix(path: Path) -> ExpandedMatrix:
     except (OSError, UnicodeDecodeError) as exc:
         raise SourceError([Problem(shown, 0, 0, f"cannot read: {exc}")]) from None
     doc = load_yaml(text, shown)
-    matrix = validate_doc(RunMatrix, doc)
-    return expand(matrix, doc, path, text)
+    matrix = validate_doc(matrix_model(steps), doc)
+    return expand(matrix, doc, path, text, steps)
 
 
 def resolve_program(program: str, folder: Path) -> str | None:
@@ -178,8 +217,11 @@ def _as_list(value: float | list[float]) -> list[float]:
 
 
 class _Expander:
-    def __init__(self, matrix: RunMatrix, doc: SourceDoc, file: Path) -> None:
+    def __init__(
+        self, matrix: RunMatrix, doc: SourceDoc, file: Path, steps: tuple[StepSchema, ...]
+    ) -> None:
         self.matrix = matrix
+        self.kinds = steps
         self.doc = doc
         self.base_dir = file.parent
         self.problems: list[Problem] = []
@@ -199,6 +241,7 @@ class _Expander:
             attach=step.attach,
             folder=Path(os.path.abspath(self.base_dir)),
             origin=_origin(self.doc, path),
+            model=step,
         )
         if spec.command and resolve_program(spec.command[0], self.base_dir) is None:
             program = spec.command[0]
@@ -218,25 +261,30 @@ class _Expander:
         return spec
 
     def steps(self, *layers: tuple[Overrides, tuple[Any, ...]]) -> PointSteps:
-        """acquire, conditions and conditions_tolerance: the innermost layer setting one wins."""
-        acquire = conditions = None
-        mach, pressure = DEFAULT_CONDITIONS_MACH, DEFAULT_CONDITIONS_PRESSURE_BAR
+        """Every kind's step and settings: the innermost layer setting a step wins (the
+        whole step); a setting's fields are merged, the innermost set field winning."""
+        specs: dict[str, StepSpec] = {}
+        settings: dict[str, Strict] = {}
         for layer, path in layers:  # outermost first
-            if layer.acquire is not None:
-                acquire = self.step("acquire", layer.acquire, (*path, "acquire"))
-            if layer.conditions is not None:
-                conditions = self.step("conditions", layer.conditions, (*path, "conditions"))
-            tol = layer.conditions_tolerance
-            if tol is not None:
-                mach = float(tol.mach) if tol.mach is not None else mach
-                pressure = float(tol.pressure_bar) if tol.pressure_bar is not None else pressure
-        if (
-            acquire is None
-            and conditions is None
-            and (mach, pressure) == (DEFAULT_CONDITIONS_MACH, DEFAULT_CONDITIONS_PRESSURE_BAR)
+            for kind in self.kinds:
+                step = getattr(layer, kind.key, None)
+                if step is not None:
+                    specs[kind.key] = self.step(kind.key, step, (*path, kind.key))
+                for setting in kind.settings:
+                    value = getattr(layer, setting.key, None)
+                    if value is not None:
+                        settings[setting.key] = _merged(
+                            settings.get(setting.key, setting.default), value
+                        )
+        if not specs and all(
+            settings.get(s.key, s.default) == s.default for k in self.kinds for s in k.settings
         ):
             return NO_STEPS
-        return PointSteps(acquire, conditions, mach, pressure)
+        order = {kind.key: kind.order for kind in self.kinds}
+        return PointSteps(
+            tuple(sorted(specs.values(), key=lambda spec: order[spec.kind])),
+            tuple(settings.items()),
+        )
 
     def settings(self, *layers: Overrides, steps: PointSteps = NO_STEPS) -> Settings:
         """settle_s and tolerances: the innermost layer that sets a value wins."""
@@ -392,6 +440,11 @@ class _Expander:
         return runs
 
 
+def _merged(outer: Strict, inner: Strict) -> Strict:
+    """`outer` with every field `inner` sets."""
+    return outer.model_copy(update={k: v for k, v in inner if v is not None})
+
+
 def _grid_poses(item: GridPoints) -> list[tuple[float, float, float]]:
     grid = item.grid
     values = {axis: _axis_values(getattr(grid, axis)) for axis in grid.order}
@@ -453,9 +506,15 @@ def _make_run(
     )
 
 
-def expand(matrix: RunMatrix, doc: SourceDoc, file: Path, text: str) -> ExpandedMatrix:
+def expand(
+    matrix: RunMatrix,
+    doc: SourceDoc,
+    file: Path,
+    text: str,
+    steps: tuple[StepSchema, ...] = STEP_SCHEMAS,
+) -> ExpandedMatrix:
     """Every point of the matrix, in the order written; raises SourceError with every problem."""
-    expander = _Expander(matrix, doc, file)
+    expander = _Expander(matrix, doc, file, steps)
     runs = expander.expand()
     if expander.problems:
         raise SourceError(expander.problems)

@@ -7,28 +7,26 @@ the points against a rig is the planner's job.
 
 from __future__ import annotations
 
-import re
-from typing import Annotated, Any, Literal
+from functools import cache
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar
 
 from pydantic import (
+    BaseModel,
     Discriminator,
     Field,
     ModelWrapValidatorHandler,
     PrivateAttr,
-    StrictFloat,
     StrictInt,
     Tag,
+    create_model,
     model_validator,
 )
 
-from .common import Strict
+from .common import NonNegative, Number, Positive, Strict
+from .steps import STEP_SCHEMAS, StepSchema
 
 NAME_PATTERN = r"^[A-Za-z0-9._-]+$"
-
-# Numbers must be written as numbers: a quoted "0.8" is refused rather than guessed.
-Number = StrictFloat | StrictInt
-NonNegative = Annotated[Number, Field(ge=0)]
-Positive = Annotated[Number, Field(gt=0)]
+M = TypeVar("M", bound=BaseModel)
 
 
 def _number_or_list(value: Any) -> str | None:
@@ -59,56 +57,13 @@ class Tolerance(Strict):
     alpha_deg: Positive | None = None
 
 
-HOST_PORT_PATTERN = r"^(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):[0-9]{1,5}$"
-MAX_STEP_TIMEOUT_S = 3600.0
-
-
-class Step(Strict):
-    """A program (or a TCP service) of the tunnel run at a point: the data acquisition
-    (`acquire`) or the reading of the tunnel conditions (`conditions`); docs/acquisition.md."""
-
-    command: list[Annotated[str, Field(min_length=1, max_length=4096)]] | None = Field(
-        default=None,
-        min_length=1,
-        max_length=256,
-        description="The program and its arguments (no shell); run in the matrix's folder",
-    )
-    tcp: str | None = Field(
-        default=None,
-        max_length=300,
-        description="HOST:PORT: one JSON line each way",
-        json_schema_extra={"pattern": HOST_PORT_PATTERN},
-    )
-    timeout_s: Annotated[Number, Field(gt=0, le=MAX_STEP_TIMEOUT_S)] = 30.0
-    when: Literal["every-attempt", "accepted-only"] = "every-attempt"
-    attach: bool = Field(default=False, description="Attach the files the reply names to the log")
-
-    @model_validator(mode="after")
-    def _one_way(self) -> Step:
-        if (self.command is None) == (self.tcp is None):
-            raise ValueError("give exactly one of 'command' (a program) or 'tcp' (HOST:PORT)")
-        if self.tcp is not None and not re.match(HOST_PORT_PATTERN, self.tcp):
-            raise ValueError(f"tcp: expected HOST:PORT (e.g. daq-host:7600), got '{self.tcp}'")
-        if self.tcp is not None and not 0 < int(self.tcp.rsplit(":", 1)[1]) < 65536:
-            raise ValueError(f"tcp: port of '{self.tcp}' is not 1 to 65535")
-        return self
-
-
-class ConditionsTolerance(Strict):
-    """How far the tunnel's measured conditions may be from the requested ones."""
-
-    mach: Positive | None = None
-    pressure_bar: Positive | None = None
-
-
 class Overrides(Strict):
-    """Settings that the campaign defaults give and any run or point may override."""
+    """Settings that the campaign defaults give and any run or point may override. The
+    steps of a point (`acquire`, `conditions`, ...) are among them too: `matrix_model` adds
+    one field per kind of step in `schemas.steps.STEP_SCHEMAS`."""
 
     settle_s: NonNegative | None = None
     tolerance: Tolerance | None = None
-    acquire: Step | None = None
-    conditions: Step | None = None
-    conditions_tolerance: ConditionsTolerance | None = None
 
 
 class Defaults(Overrides):
@@ -210,16 +165,16 @@ def _point_kind(value: Any) -> str | None:
     return "<pose>"
 
 
+_POINT_ITEM = Discriminator(
+    _point_kind,
+    custom_error_type="point_item",
+    custom_error_message="expected a point {x_mm, y_mm, alpha_deg}, a {grid: ...} or a {csv: FILE}",
+)
 PointItem = Annotated[
     Annotated[PosePoint, Tag("<pose>")]
     | Annotated[GridPoints, Tag("<grid>")]
     | Annotated[CsvPoints, Tag("<csv>")],
-    Discriminator(
-        _point_kind,
-        custom_error_type="point_item",
-        custom_error_message="expected a point {x_mm, y_mm, alpha_deg}, a {grid: ...} "
-        "or a {csv: FILE}",
-    ),
+    _POINT_ITEM,
 ]
 
 
@@ -238,6 +193,7 @@ class Run(Overrides):
     points: list[PointItem] = Field(min_length=1)
 
 
+# At run time the name `RunMatrix` is `matrix_model()`: this class with the built-in steps.
 class RunMatrix(Strict):
     """A run-matrix file as written on disk."""
 
@@ -247,3 +203,44 @@ class RunMatrix(Strict):
     )
     defaults: Defaults = Defaults()
     runs: list[Run] = Field(min_length=1)
+
+
+def step_fields(steps: tuple[StepSchema, ...]) -> dict[str, Any]:
+    """The fields the kinds of step add to every layer: each kind's key and its settings."""
+    fields: dict[str, Any] = {}
+    for kind in steps:
+        for key, model in ((kind.key, kind.model), *((s.key, s.model) for s in kind.settings)):
+            if key in fields or key in Run.model_fields or key in RunMatrix.model_fields:
+                raise ValueError(f"step key '{key}' is given twice or names another field")
+            fields[key] = (model | None, None)
+    return fields
+
+
+def _with(base: type[M], fields: dict[str, Any]) -> type[M]:
+    """`base` with these fields after its own (a subclass: isinstance still holds)."""
+    return create_model(
+        base.__name__, __base__=base, __module__=__name__, __doc__=base.__doc__, **fields
+    )
+
+
+@cache
+def matrix_model(steps: tuple[StepSchema, ...] = STEP_SCHEMAS) -> type[RunMatrix]:
+    """The model of a run-matrix file whose defaults, runs and point items may hold these
+    kinds of step (each its `StepSchema.key`, and its settings)."""
+    fields = step_fields(steps)
+    pose, grid, csv = (_with(m, fields) for m in (PosePoint, GridPoints, CsvPoints))
+    item: Any = Annotated[
+        Annotated[pose, Tag("<pose>")]
+        | Annotated[grid, Tag("<grid>")]
+        | Annotated[csv, Tag("<csv>")],
+        _POINT_ITEM,
+    ]
+    run: Any = _with(Run, {**fields, "points": (list[item], Field(min_length=1))})
+    defaults = _with(Defaults, fields)
+    return _with(
+        RunMatrix, {"defaults": (defaults, defaults()), "runs": (list[run], Field(min_length=1))}
+    )
+
+
+if not TYPE_CHECKING:  # at run time the name is the model with the built-in steps
+    RunMatrix = matrix_model()

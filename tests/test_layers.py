@@ -13,10 +13,11 @@ ROOMS = {  # within campaign: the rooms each room may import
     "planning": set(),
     "log": set(),
     "daq": set(),
-    "runner": {"planning", "log", "daq"},
-    "analysis": {"planning", "log"},
+    "steps": {"planning", "log", "daq"},
+    "runner": {"planning", "log", "daq", "steps"},
+    "analysis": {"planning", "log", "steps"},
     "calibration": {"planning", "log"},
-    "cli": {"planning", "log", "runner", "analysis", "calibration", "daq"},
+    "cli": {"planning", "log", "runner", "analysis", "calibration", "daq", "steps"},
 }
 
 
@@ -59,7 +60,9 @@ def test_the_cli_loads_nothing_heavy_at_import():
     assert done.stdout.strip() == ""
 
 
-@pytest.mark.parametrize("room", ["planning", "runner", "log", "analysis", "calibration", "daq"])
+@pytest.mark.parametrize(
+    "room", ["planning", "runner", "log", "analysis", "calibration", "daq", "steps"]
+)
 def test_every_name_a_room_exposes_resolves_to_what_it_names(room):
     import importlib
     import types

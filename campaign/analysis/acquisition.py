@@ -1,22 +1,25 @@
-"""The tunnel's data beside the positioning: acquisitions and measured conditions per decision.
+"""The tunnel's data beside the positioning: each kind of step's columns per decision.
 
-Each /cts/point decision is joined with the last acquisition (`/cts/acquisition`,
-phase `done`) and the last conditions reading (`/cts/conditions`, kind
-`measured`) of the same attempt in the same log: `(session, run, index,
-attempt)`. The values of the acquisition become `value_<name>` columns, those
-of the conditions reading `conditions_<name>` (docs/analysis.md).
+Each /cts/point decision is joined with what every kind of step
+(campaign.steps.STEP_KINDS) gives for the same attempt in the same log:
+`(session, run, index, attempt)`. The `acquire` step's last acquisition gives
+`acquisition_status`, `acquisition_message`, `value_<name>` and `acquisitions`, the
+`conditions` step's last reading `conditions_in_tolerance` and `conditions_<name>`
+(docs/analysis.md). The acquisitions one by one are `acquisitions_frame`'s.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import pandas as pd
 
-from campaign.log import ACQUISITION, CONDITIONS, RawLog
+from campaign.log import RawLog
+from campaign.steps import COLUMN_KEY, STEP_KINDS, StepKind
+from campaign.steps import acquisitions_frame as acquisitions_frame
 
-KEY = ["session", "run", "index", "attempt"]
+KEY = COLUMN_KEY
 
 
 @dataclass(frozen=True)
@@ -30,76 +33,21 @@ class FailedAcquisition:
     resumed: bool
 
 
-def acquisitions_frame(raws: list[RawLog], t0_ns: int) -> pd.DataFrame:
-    """One row per finished acquisition, campaign order; its values as value_<name>."""
-    rows: list[dict[str, Any]] = []
-    for session, raw in enumerate(raws):
-        times = [t for t, _ in raw.messages.get(ACQUISITION.topic, [])]
-        for t, a in zip(times, raw.decode(ACQUISITION.topic), strict=True):
-            if a.get("phase") != "done":
-                continue
-            reply = a.get("reply") or {}
-            row = {
-                "session": session,
-                "log_time_ns": t,
-                "t_s": (t - t0_ns) * 1e-9,
-                "run": a["run"],
-                "index": int(a["index"]),
-                "attempt": int(a["attempt"]),
-                "acquisition": int(a["acquisition"]),
-                "retry_of": a.get("retry_of"),
-                "resumed": bool(a.get("resumed", False)),
-                "ok": bool(a.get("ok")),
-                "problem": a.get("problem", ""),
-                "status": reply.get("status", ""),
-                "message": reply.get("message", ""),
-                "duration_s": a.get("duration_s"),
-                "exit_code": a.get("exit_code"),
-                "files": len(a.get("files") or ()),
-            }
-            for name, value in (reply.get("values") or {}).items():
-                row[f"value_{name}"] = value
-            rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def conditions_readings(raws: list[RawLog], t0_ns: int) -> pd.DataFrame:
-    """One row per measured conditions reading; its values as conditions_<name>."""
-    rows: list[dict[str, Any]] = []
-    for session, raw in enumerate(raws):
-        for c in raw.decode(CONDITIONS.topic):
-            if c.get("kind") != "measured":
-                continue
-            row = {
-                "session": session,
-                "run": c["run"],
-                "index": int(c["index"]),
-                "attempt": int(c["attempt"]),
-                "conditions_in_tolerance": c.get("in_tolerance"),
-            }
-            for name, value in (c.get("values") or {}).items():
-                row[f"conditions_{name}"] = value
-            rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def join_tunnel(
-    points: pd.DataFrame, acquisitions: pd.DataFrame, conditions: pd.DataFrame
-) -> pd.DataFrame:
-    """The points with the last acquisition and conditions reading of each attempt."""
-    if len(acquisitions):
-        last = acquisitions.drop_duplicates(KEY, keep="last")
-        counts = acquisitions.groupby(KEY).size().rename("acquisitions").reset_index()
-        values = [c for c in last.columns if c.startswith("value_")]
-        status = last["status"].where(last["ok"], "failed")
-        joined = last.assign(acquisition_status=status, acquisition_message=last["message"])
-        columns = [*KEY, "acquisition_status", "acquisition_message", *values]
-        points = points.merge(joined[columns], on=KEY, how="left", validate="many_to_one")
-        points = points.merge(counts, on=KEY, how="left", validate="many_to_one")
-    if len(conditions):
-        last = conditions.drop_duplicates(KEY, keep="last")
-        points = points.merge(last, on=KEY, how="left", validate="many_to_one")
-    return points
+def join_steps(
+    points: pd.DataFrame,
+    raws: Sequence[RawLog],
+    t0_ns: int,
+    kinds: Sequence[StepKind] = STEP_KINDS,
+) -> tuple[pd.DataFrame, tuple[str, ...]]:
+    """The points with every kind's columns of each attempt, and the names of those columns."""
+    added: list[str] = []
+    for kind in kinds:
+        frame = kind.columns(raws, t0_ns)
+        if frame is None or not len(frame):
+            continue
+        points = points.merge(frame, on=KEY, how="left", validate="many_to_one")
+        added += [c for c in frame.columns if c not in KEY]
+    return points, tuple(added)
 
 
 def failed_acquisitions(acquisitions: pd.DataFrame) -> list[FailedAcquisition]:

@@ -20,6 +20,7 @@ from cts_core.rig import Rig
 from schemas.expand import load_matrix
 from schemas.rig import load_rig_file
 from schemas.source import SourceError
+from schemas.steps import STEP_SCHEMAS, StepSchema
 
 
 @dataclass(frozen=True)
@@ -39,8 +40,9 @@ def _attached(raw: RawLog, role: str) -> list[tuple[str, bytes]]:
     ]
 
 
-def rebuild(raw: RawLog) -> Context:
-    """Rig and plan from the attachments of one log (the newest of a campaign)."""
+def rebuild(raw: RawLog, steps: tuple[StepSchema, ...] = STEP_SCHEMAS) -> Context:
+    """Rig and plan from the attachments of one log (the newest of a campaign), its matrix
+    read with these kinds of step."""
     rigs, matrices = _attached(raw, "rig"), _attached(raw, "matrix")
     if raw.damaged:  # a flipped bit in the matrix would change every tolerance: never guess
         return Context(None, None, f"the log is damaged: {raw.damaged[0]}")
@@ -64,7 +66,7 @@ def rebuild(raw: RawLog) -> Context:
         if not matrices:
             return Context(rig, None, "the log has no run-matrix attachment")
         try:
-            matrix = load_matrix(folder / Path(matrices[0][0]).name)
+            matrix = load_matrix(folder / Path(matrices[0][0]).name, steps)
             plan = plan_matrix(
                 matrix, rig, "shortest" if order == "shortest" else "as-written", approach
             )

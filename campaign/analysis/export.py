@@ -43,8 +43,6 @@ POINT_TAIL = (
     "operator",
     "reason",
 )
-# The tunnel's side, joined per attempt (campaign.analysis.acquisition).
-TUNNEL_PREFIXES = ("acquisition", "value_", "conditions_")
 
 
 @dataclass(frozen=True)
@@ -61,8 +59,8 @@ def points_table(data: CampaignData) -> pd.DataFrame:
     side_by_side = [
         f"{kind}_{f}" for f in POSE_FIELDS for kind in ("commanded", "measured", "error")
     ]
-    tunnel = [c for c in p.columns if c.startswith(TUNNEL_PREFIXES)]
-    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL, *tunnel]
+    # The kinds of step's columns, joined per attempt (campaign.analysis.acquisition).
+    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL, *data.step_columns]
     return p[[c for c in columns if c in p.columns]]
 
 

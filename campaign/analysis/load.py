@@ -10,7 +10,7 @@ complete record (campaign.log.reader).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from campaign.analysis.acquisition import acquisitions_frame, conditions_readings, join_tunnel
+from campaign.analysis.acquisition import acquisitions_frame, join_steps
 from campaign.analysis.context import Context, rebuild
 from campaign.analysis.frames import to_frame
 from campaign.log import (
@@ -33,6 +33,7 @@ from campaign.log import (
     read_log,
 )
 from campaign.planning import Plan
+from campaign.steps import STEP_KINDS, StepKind, step_schemas
 from cts_core.rig import AXIS_NAMES, Rig
 
 AXES = AXIS_NAMES
@@ -86,6 +87,8 @@ class CampaignData:
     context: Context = field(repr=False, default_factory=lambda: Context(None, None, "not built"))
     # One row per finished acquisition of the tunnel's DAQ (campaign.analysis.acquisition).
     acquisitions: pd.DataFrame = field(default_factory=pd.DataFrame)
+    # The columns of `points` that the kinds of step added (campaign.steps), in order.
+    step_columns: tuple[str, ...] = ()
 
     @property
     def rig(self) -> Rig | None:
@@ -171,11 +174,14 @@ def _with_position(points: pd.DataFrame) -> pd.DataFrame:
     return points
 
 
-def load(paths: Iterable[Path | str], plan: bool = True) -> CampaignData:
+def load(
+    paths: Iterable[Path | str], plan: bool = True, steps: Sequence[StepKind] = STEP_KINDS
+) -> CampaignData:
     """Read the logs of one campaign into DataFrames in one call.
 
     With plan (the default) the rig and plan are rebuilt from the newest log's
-    attachments, adding tolerance and planned-time columns to `points`.
+    attachments, adding tolerance and planned-time columns to `points`; each kind of
+    step in `steps` adds its columns of each attempt to `points` too.
     Raises AnalysisError for unreadable logs or logs of different campaigns.
     """
     seen: dict[Path, Path] = {}
@@ -188,7 +194,11 @@ def load(paths: Iterable[Path | str], plan: bool = True) -> CampaignData:
         raise AnalysisError("no log given")
     raws, missing = order_logs(raws)
     t0 = _first_time_ns(raws[0])
-    context = rebuild(raws[-1]) if plan else Context(None, None, "not rebuilt (plan=False)")
+    context = (
+        rebuild(raws[-1], step_schemas(steps))
+        if plan
+        else Context(None, None, "not rebuilt (plan=False)")
+    )
     points = _with_position(_frame(POINT, raws, t0))
     samples = _frame(SAMPLE, raws, t0)
     logs = [
@@ -206,20 +216,18 @@ def load(paths: Iterable[Path | str], plan: bool = True) -> CampaignData:
         )
         for k, raw in enumerate(raws)
     ]
-    acquisitions = acquisitions_frame(raws, t0)
-    tunnel_points = join_tunnel(
-        _plan_columns(points, context.plan), acquisitions, conditions_readings(raws, t0)
-    )
+    step_points, step_columns = join_steps(_plan_columns(points, context.plan), raws, t0, steps)
     return CampaignData(
         campaign=raws[-1].metadata["cts"].get("campaign", ""),
         logs=logs,
         missing=missing,
         metadata=dict(raws[-1].metadata["cts"]),
-        points=tunnel_points,
+        points=step_points,
         samples=samples,
         events=_frame(EVENT, raws, t0),
         conditions=_frame(CONDITIONS, raws, t0),
         commands=_frame(COMMAND, raws, t0),
         context=context,
-        acquisitions=acquisitions,
+        acquisitions=acquisitions_frame(raws, t0),
+        step_columns=step_columns,
     )

@@ -11,6 +11,7 @@ from campaign._exports import lazy_exports
 
 EXPORTS = {
     "ACQUISITION": "channels",
+    "ALL_CHANNELS": "channels",
     "COMMAND": "channels",
     "CONDITIONS": "channels",
     "EVENT": "channels",
@@ -23,6 +24,9 @@ EXPORTS = {
     "MARKERS": "channels",
     "SAMPLE": "channels",
     "Channel": "channels",
+    "NAMED_NUMBERS": "channels",
+    "STEP_RUN_FIELDS": "channels",
+    "object_schema": "channels",
     "encode_pose": "channels",
     "encode_sample": "channels",
     "LogFailed": "writer",
@@ -46,20 +50,24 @@ __all__ = sorted(EXPORTS)
 if TYPE_CHECKING:
     from campaign.log.channels import (
         ACQUISITION,
+        ALL_CHANNELS,
         COMMAND,
         CONDITIONS,
         EVENT,
         FRAME,
         MARKERS,
+        NAMED_NUMBERS,
         OUTCOME_METADATA,
         POINT,
         POSE_COMMANDED,
         POSE_TRANSFORM,
         SAMPLE,
         SCENE,
+        STEP_RUN_FIELDS,
         Channel,
         encode_pose,
         encode_sample,
+        object_schema,
     )
     from campaign.log.lock import CampaignLocked, locked_chain
     from campaign.log.reader import LogFormatError, RawLog, read_log

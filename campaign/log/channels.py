@@ -47,7 +47,8 @@ def foxglove_schema(name: str) -> dict[str, Any]:
     return schema
 
 
-def _object(title: str, properties: dict[str, Any], required: list[str]) -> dict[str, Any]:
+def object_schema(title: str, properties: dict[str, Any], required: list[str]) -> dict[str, Any]:
+    """The JSON Schema of one channel's messages: an object with these properties."""
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": title,
@@ -60,7 +61,7 @@ def _object(title: str, properties: dict[str, Any], required: list[str]) -> dict
 POINT = Channel(
     "/cts/point",
     "cts.PointDecision",
-    _object(
+    object_schema(
         "One operator decision at one point",
         {
             "run": _TEXT,
@@ -103,7 +104,7 @@ POINT = Channel(
 SAMPLE = Channel(
     "/cts/samples",
     "cts.PotSample",
-    _object(
+    object_schema(
         "Potentiometer sample of the three movers",
         {
             "run": _TEXT,
@@ -172,7 +173,7 @@ def encode_pose(time_ns: int, x_mm: float, y_mm: float, alpha_deg: float) -> byt
 COMMAND = Channel(
     "/cts/command",
     "cts.Command",
-    _object(
+    object_schema(
         "One leg of the route as commanded, written when it ended",
         {
             "kind": _TEXT,
@@ -203,9 +204,9 @@ COMMAND = Channel(
     ),
 )
 
-_NAMED_NUMBERS = {"type": "object", "additionalProperties": _NUMBER}
+NAMED_NUMBERS = {"type": "object", "additionalProperties": _NUMBER}
 _NULLABLE_INT = {"type": ["integer", "null"]}
-_STEP_RUN = {  # how a step of the tunnel's side went (campaign.daq.step.StepOutcome)
+STEP_RUN_FIELDS = {  # how a step of the tunnel's side ran (campaign.daq.step.StepOutcome)
     "ok": {"type": ["boolean", "null"]},
     "problem": _TEXT,
     "exit_code": _NULLABLE_INT,
@@ -221,7 +222,7 @@ _STEP_RUN = {  # how a step of the tunnel's side went (campaign.daq.step.StepOut
 CONDITIONS = Channel(
     "/cts/conditions",
     "cts.TunnelConditions",
-    _object(
+    object_schema(
         "Tunnel conditions: acknowledged by the operator for a run (kind absent or "
         "'acknowledged'), or read from the tunnel at a point (kind 'measured')",
         {
@@ -239,9 +240,9 @@ CONDITIONS = Channel(
             "tolerance_mach": _NUMBER,
             "tolerance_pressure_bar": _NUMBER,
             "in_tolerance": {"type": ["boolean", "null"]},
-            "values": _NAMED_NUMBERS,
+            "values": NAMED_NUMBERS,
             "message": _TEXT,
-            **_STEP_RUN,
+            **STEP_RUN_FIELDS,
         },
         ["run", "mach", "pressure_bar", "theta_deg"],
     ),
@@ -250,7 +251,7 @@ CONDITIONS = Channel(
 ACQUISITION = Channel(
     "/cts/acquisition",
     "cts.Acquisition",
-    _object(
+    object_schema(
         "One data acquisition of the tunnel's DAQ at a point: a durable 'started' record, "
         "then one 'done' record with the request, the reply and how the DAQ ran",
         {
@@ -272,7 +273,7 @@ ACQUISITION = Channel(
                         "type": "object",
                         "properties": {
                             "status": {"enum": ["ok", "error"]},
-                            "values": _NAMED_NUMBERS,
+                            "values": NAMED_NUMBERS,
                             "files": {"type": "array", "items": _TEXT},
                             "message": _TEXT,
                         },
@@ -293,7 +294,7 @@ ACQUISITION = Channel(
                     },
                 },
             },
-            **_STEP_RUN,
+            **STEP_RUN_FIELDS,
         },
         ["phase", "run", "index", "attempt", "acquisition"],
     ),
@@ -302,7 +303,7 @@ ACQUISITION = Channel(
 EVENT = Channel(
     "/cts/event",
     "cts.Event",
-    _object(
+    object_schema(
         "A campaign event: start, stop, fault, operator action",
         {"kind": _TEXT, "message": _TEXT, "level": {"enum": ["info", "warning", "error"]}},
         ["kind", "message", "level"],
@@ -330,7 +331,7 @@ MARKERS = Channel(
 CALIBRATION_POINT = Channel(
     "/cts/calibration/point",
     "cts.CalibrationPoint",
-    _object(
+    object_schema(
         "One settled position of a potentiometer calibration sweep",
         {
             "axis": {"enum": list(AXIS_NAMES)},
@@ -358,7 +359,7 @@ CALIBRATION_POINT = Channel(
 CALIBRATION_FIT = Channel(
     "/cts/calibration/fit",
     "cts.CalibrationFit",
-    _object(
+    object_schema(
         "One axis's fitted potentiometer calibration and backlash",
         {
             "axis": {"enum": list(AXIS_NAMES)},

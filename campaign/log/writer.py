@@ -244,8 +244,12 @@ class LogWriter:
         t = now_ns() if log_time_ns is None else log_time_ns
         self._sequence += 1
         data = payload if isinstance(payload, bytes) else _ENCODE(payload).encode()
+        channel_id = self._channel_ids.get(channel.topic)
+        if channel_id is None:  # a kind of step's channel this log was not opened with
+            self._register(channel)
+            channel_id = self._channel_ids[channel.topic]
         self._writer.add_message(
-            channel_id=self._channel_ids[channel.topic],
+            channel_id=channel_id,
             log_time=t,
             data=data,
             publish_time=t,

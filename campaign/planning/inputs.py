@@ -10,6 +10,7 @@ from cts_core.rig import Rig
 from schemas.expand import ExpandedMatrix, check_conditions, load_matrix
 from schemas.rig import RigFile, load_rig_file
 from schemas.source import Problem, SourceError
+from schemas.steps import STEP_SCHEMAS, StepSchema
 
 DEFAULT_RIG = "ttp"
 
@@ -24,13 +25,16 @@ class Inputs:
     rig_text: str
 
 
-def open_inputs(matrix_path: Path, rig_option: str | None) -> Inputs:
-    """The matrix, expanded, and its rig: `--rig` if given, else the matrix's own, else ttp.
+def open_inputs(
+    matrix_path: Path, rig_option: str | None, steps: tuple[StepSchema, ...] = STEP_SCHEMAS
+) -> Inputs:
+    """The matrix, expanded (its points may hold these kinds of step), and its rig: `--rig`
+    if given, else the matrix's own, else ttp.
 
     Raises SourceError listing every problem, including Mach, pressure or theta
     outside the rig's ranges.
     """
-    matrix = load_matrix(matrix_path)
+    matrix = load_matrix(matrix_path, steps)
     if rig_option is not None:
         spec, path, text = load_rig_file(rig_option)
     elif matrix.rig is not None:
@@ -54,9 +58,11 @@ def _rig_from_matrix(matrix: ExpandedMatrix, rig_name: str) -> tuple[RigFile, Pa
         raise SourceError([where, *exc.problems]) from None
 
 
-def open_inputs_or_exit(matrix_path: Path, rig_option: str | None) -> Inputs:
+def open_inputs_or_exit(
+    matrix_path: Path, rig_option: str | None, steps: tuple[StepSchema, ...] = STEP_SCHEMAS
+) -> Inputs:
     """`open_inputs` for a command: every problem as FILE:LINE:COLUMN, exit 2."""
     try:
-        return open_inputs(matrix_path, rig_option)
+        return open_inputs(matrix_path, rig_option, steps)
     except SourceError as exc:
         raise InvalidInput(str(exc)) from None

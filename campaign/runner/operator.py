@@ -18,25 +18,11 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Protocol, TextIO
 
+from campaign.decisions import Answer as Answer
+from campaign.decisions import ConditionsChoice as ConditionsChoice
+from campaign.decisions import Decision as Decision
+from campaign.decisions import Recovery as Recovery
 from campaign.runner.measurement import PointResult
-
-
-class Decision(StrEnum):
-    """What became of one attempt at one point (the `decision` of a /cts/point message)."""
-
-    ACCEPTED = "accepted"
-    REPEATED = "repeated"
-    SKIPPED = "skipped"
-    ABORTED = "aborted"
-
-
-class Recovery(StrEnum):
-    """What to do after a fault or an interrupt stopped the movers."""
-
-    RETRY = "retry"
-    SKIP = "skip"
-    ABORT = "abort"  # the movers stay where they stopped
-    ABORT_AND_PARK = "abort-and-park"  # a checked move to park first, then abort
 
 
 class Action(StrEnum):
@@ -50,26 +36,6 @@ _ACTION_PROMPT = {
     Action.RESET: "Type 'reset' to reset it, or 'abort': ",
     Action.HOME: "Type 'home' to reference them, or 'abort': ",
 }
-
-
-class ConditionsChoice(StrEnum):
-    """What to do when the tunnel's measured conditions are out of tolerance at a point."""
-
-    WAIT = "wait"  # wait for the tunnel, then read the conditions again
-    ACCEPT = "accept"  # take the data at these conditions
-    SKIP = "skip"
-    ABORT = "abort"
-
-
-@dataclass(frozen=True)
-class Answer:
-    """A decision at one point. `note` is only what the operator typed; `reason` is the
-    cause (a skip's reason, why the campaign aborted, what --yes decided)."""
-
-    decision: Decision
-    note: str = ""
-    reason: str = ""
-    park: bool = False  # an abort that moves to park (checked) before the session ends
 
 
 class Operator(Protocol):

@@ -17,7 +17,7 @@ closes both on every path out.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from campaign.interrupts import MACHINE, AbortSignal, checkpoint, shielded, waiting
@@ -39,7 +39,7 @@ from campaign.runner.execute import Attempt, Executor, Tally
 from campaign.runner.measurement import PointResult, commanded_of, evaluate
 from campaign.runner.operator import Action, Answer, Decision, Operator, Recovery
 from campaign.runner.progress import pose_text
-from campaign.runner.tunnel import TunnelSteps
+from campaign.steps import STEP_KINDS, SessionSteps, StepContext, StepKind
 from cts_core.gate import MoveGate
 from drivers.base import Driver
 from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
@@ -111,6 +111,7 @@ class Session:
         attempts: dict[tuple[str, int], int] | None = None,
         gate: MoveGate | None = None,
         acquired: dict[tuple[str, int], tuple[int, bool]] | None = None,
+        steps: Sequence[StepKind] = STEP_KINDS,
     ) -> None:
         self.inputs = inputs
         self.rig = inputs.rig
@@ -134,8 +135,9 @@ class Session:
         self.route = Route(legs=())
         self._left_move_s: list[float] = [0.0]  # move time from leg i of the route to its end
         self.progress = _Progress(total=len(self._pending))
-        # The tunnel's side at each settled point: its conditions and its data acquisition.
-        self.tunnel = TunnelSteps(inputs.matrix.campaign, log, operator, display, acquired)
+        # The steps of each settled point: the tunnel's conditions, its data acquisition, ...
+        context = StepContext(inputs.matrix.campaign, log, operator, display, acquired or {})
+        self.tunnel = SessionSteps(context, steps)
 
     # --- the whole session ------------------------------------------------------------
 
@@ -446,7 +448,7 @@ class Session:
                 return answer
             return self._after_problem(planned, attempt, problem, tally)
         self.display.point_measured(result)
-        ended = self.tunnel.at_point(result, "every-attempt")  # before the operator decides
+        ended = self.tunnel.at_point(result, "every-attempt").end  # before the operator decides
         if ended is not None:
             self._decide(planned, attempt, ended, result, tally)
             return ended
@@ -455,7 +457,7 @@ class Session:
         with waiting():
             answer = self.operator.review(result)
         if answer.decision is Decision.ACCEPTED:
-            answer = self.tunnel.at_point(result, "accepted-only") or answer
+            answer = self.tunnel.at_point(result, "accepted-only").end or answer
         if answer.decision is Decision.ACCEPTED and not result.in_tolerance:
             self.outcome.out_of_tolerance_accepted += 1
         self._decide(planned, attempt, answer, result, tally)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,7 +18,9 @@ from campaign import __version__, output
 from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
 from campaign.interrupts import MACHINE, AbortSignal, State
 from campaign.log import (
+    ALL_CHANNELS,
     CampaignLocked,
+    Channel,
     LogFailed,
     LogWriter,
     PartialLogExists,
@@ -43,6 +46,7 @@ from campaign.runner.operator import Operator
 from campaign.runner.session import Outcome, RunOptions, Session
 from campaign.runner.sim_firmware import in_process_can_firmware
 from campaign.runner.unattended import refuse_unattended_hardware
+from campaign.steps import STEP_KINDS, StepKind, step_channels, step_schemas
 from cts_core.gate import MoveGate
 from drivers.errors import DriverError, InvalidDriverSpec
 from drivers.status import TimeBase
@@ -178,6 +182,7 @@ class RunRequest:
     sim_truth: Path | None = None  # the simulator's truth (YAML), drivers/sim/truth.py
     live: str | None = None  # [HOST:]PORT: serve the log's channels to Foxglove while it runs
     redo_skipped: bool = False  # with resume: the skipped points are to do again
+    steps: Sequence[StepKind] = STEP_KINDS  # the kinds of step a point may run
 
 
 def run_campaign(request: RunRequest) -> Outcome:
@@ -198,7 +203,7 @@ def _run_campaign(request: RunRequest) -> Outcome:
     refuse_unattended_hardware(
         driver_spec, request.sim_firmware, request.yes, request.yes_on_real_hardware, operator
     )
-    inputs = open_inputs_or_exit(matrix, request.rig)
+    inputs = open_inputs_or_exit(matrix, request.rig, step_schemas(request.steps))
     gate = MoveGate(inputs.rig)  # the plan's and the runner's: one verdict per move
     plan = plan_or_exit(inputs, request.order, request.options.approach, gate)
     if plan.park_problems:
@@ -272,7 +277,8 @@ def _session(
     try:
         MACHINE.enter(State.RUNNING)  # from the log's first byte, no signal cuts a write
         try:
-            log = LogWriter(path, live=live)
+            # The kinds of step's channels too: the log names every one from its start.
+            log = LogWriter(path, extra_channels=_step_channels(request.steps), live=live)
         except PartialLogExists as exc:
             raise InvalidInput(str(exc)) from None
         except FileExistsError:
@@ -311,6 +317,7 @@ def _session(
                 attempts=prior.attempts if prior else None,
                 gate=gate,
                 acquired=prior.acquired if prior else None,
+                steps=request.steps,
             )
 
             def announce(routed: Session) -> None:
@@ -340,6 +347,11 @@ def _session(
     if o.aborted:
         raise RunFailed(f"aborted: {o.reason}; continue with: cts run {matrix} --resume {path}")
     return o
+
+
+def _step_channels(kinds: Sequence[StepKind]) -> tuple[Channel, ...]:
+    """The channels of the kinds of step that the log does not open with already."""
+    return tuple(c for c in step_channels(kinds) if c not in ALL_CHANNELS)
 
 
 def _log_failed(exc: LogFailed, matrix: Path, outcome: Outcome | None) -> str:
