@@ -50,9 +50,7 @@ POINT_TAIL = (
     "operator",
     "reason",
 )
-# The tunnel's side, joined per attempt (campaign.analysis.acquisition); the simulator's
-# truth (campaign.analysis.truth).
-TUNNEL_PREFIXES = ("acquisition", "value_", "conditions_")
+# The simulator's truth (campaign.analysis.truth).
 TRUTH_PREFIXES = ("true_", "truth_error_", "measurement_error_")
 
 
@@ -73,9 +71,9 @@ def points_table(data: CampaignData) -> pd.DataFrame:
     side_by_side = [
         f"{kind}_{f}" for f in POSE_FIELDS for kind in ("commanded", "measured", "error")
     ]
-    tunnel = [c for c in p.columns if c.startswith(TUNNEL_PREFIXES)]
+    # The simulator's truth, and the kinds of step's columns, joined per attempt.
     truth = [c for c in p.columns if c.startswith(TRUTH_PREFIXES)]
-    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL, *truth, *tunnel]
+    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL, *truth, *data.step_columns]
     return p[[c for c in columns if c in p.columns]]
 
 

@@ -11,6 +11,7 @@ from campaign._exports import lazy_exports
 
 EXPORTS = {
     "ACQUISITION": "channels",
+    "ALL_CHANNELS": "channels",
     "COMMAND": "channels",
     "CONDITIONS": "channels",
     "EVENT": "channels",
@@ -22,9 +23,12 @@ EXPORTS = {
     "SCENE": "channels",
     "MARKERS": "channels",
     "SAMPLE": "channels",
-    "INSTRUMENT": "channels",
     "SIM_TRUE_POSE": "channels",
+    "INSTRUMENT": "channels",
     "Channel": "channels",
+    "NAMED_NUMBERS": "channels",
+    "STEP_RUN_FIELDS": "channels",
+    "object_schema": "channels",
     "encode_pose": "channels",
     "encode_sample": "channels",
     "LogFailed": "writer",
@@ -48,12 +52,14 @@ __all__ = sorted(EXPORTS)
 if TYPE_CHECKING:
     from campaign.log.channels import (
         ACQUISITION,
+        ALL_CHANNELS,
         COMMAND,
         CONDITIONS,
         EVENT,
         FRAME,
         INSTRUMENT,
         MARKERS,
+        NAMED_NUMBERS,
         OUTCOME_METADATA,
         POINT,
         POSE_COMMANDED,
@@ -61,9 +67,11 @@ if TYPE_CHECKING:
         SAMPLE,
         SCENE,
         SIM_TRUE_POSE,
+        STEP_RUN_FIELDS,
         Channel,
         encode_pose,
         encode_sample,
+        object_schema,
     )
     from campaign.log.lock import CampaignLocked, locked_chain
     from campaign.log.reader import LogFormatError, RawLog, read_log

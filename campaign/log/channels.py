@@ -70,7 +70,8 @@ def foxglove_schema(name: str) -> dict[str, Any]:
     return schema
 
 
-def _object(title: str, properties: dict[str, Any], required: list[str]) -> dict[str, Any]:
+def object_schema(title: str, properties: dict[str, Any], required: list[str]) -> dict[str, Any]:
+    """The JSON Schema of one channel's messages: an object with these properties."""
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": title,
@@ -83,7 +84,7 @@ def _object(title: str, properties: dict[str, Any], required: list[str]) -> dict
 POINT = Channel(
     "/cts/point",
     "cts.PointDecision",
-    _object(
+    object_schema(
         "One operator decision at one point",
         {
             "run": _TEXT,
@@ -127,7 +128,7 @@ POINT = Channel(
 SAMPLE = Channel(
     "/cts/samples",
     "cts.PotSample",
-    _object(
+    object_schema(
         "Potentiometer sample of the three movers",
         {
             "run": _TEXT,
@@ -196,7 +197,7 @@ def encode_pose(time_ns: int, x_mm: float, y_mm: float, alpha_deg: float) -> byt
 COMMAND = Channel(
     "/cts/command",
     "cts.Command",
-    _object(
+    object_schema(
         "One leg of the route as commanded, written when it ended",
         {
             "kind": _TEXT,
@@ -227,9 +228,9 @@ COMMAND = Channel(
     ),
 )
 
-_NAMED_NUMBERS = {"type": "object", "additionalProperties": _NUMBER}
+NAMED_NUMBERS = {"type": "object", "additionalProperties": _NUMBER}
 _NULLABLE_INT = {"type": ["integer", "null"]}
-_STEP_RUN = {  # how a step of the tunnel's side went (campaign.daq.step.StepOutcome)
+STEP_RUN_FIELDS = {  # how a step of the tunnel's side ran (campaign.daq.step.StepOutcome)
     "ok": {"type": ["boolean", "null"]},
     "problem": _TEXT,
     "exit_code": _NULLABLE_INT,
@@ -245,7 +246,7 @@ _STEP_RUN = {  # how a step of the tunnel's side went (campaign.daq.step.StepOut
 CONDITIONS = Channel(
     "/cts/conditions",
     "cts.TunnelConditions",
-    _object(
+    object_schema(
         "Tunnel conditions: acknowledged by the operator for a run (kind absent or "
         "'acknowledged'), or read from the tunnel at a point (kind 'measured')",
         {
@@ -263,9 +264,9 @@ CONDITIONS = Channel(
             "tolerance_mach": _NUMBER,
             "tolerance_pressure_bar": _NUMBER,
             "in_tolerance": {"type": ["boolean", "null"]},
-            "values": _NAMED_NUMBERS,
+            "values": NAMED_NUMBERS,
             "message": _TEXT,
-            **_STEP_RUN,
+            **STEP_RUN_FIELDS,
         },
         ["run", "mach", "pressure_bar", "theta_deg"],
     ),
@@ -274,7 +275,7 @@ CONDITIONS = Channel(
 ACQUISITION = Channel(
     "/cts/acquisition",
     "cts.Acquisition",
-    _object(
+    object_schema(
         "One data acquisition of the tunnel's DAQ at a point: a durable 'started' record, "
         "then one 'done' record with the request, the reply and how the DAQ ran",
         {
@@ -296,7 +297,7 @@ ACQUISITION = Channel(
                         "type": "object",
                         "properties": {
                             "status": {"enum": ["ok", "error"]},
-                            "values": _NAMED_NUMBERS,
+                            "values": NAMED_NUMBERS,
                             "files": {"type": "array", "items": _TEXT},
                             "message": _TEXT,
                         },
@@ -317,7 +318,7 @@ ACQUISITION = Channel(
                     },
                 },
             },
-            **_STEP_RUN,
+            **STEP_RUN_FIELDS,
         },
         ["phase", "run", "index", "attempt", "acquisition"],
     ),
@@ -326,7 +327,7 @@ ACQUISITION = Channel(
 EVENT = Channel(
     "/cts/event",
     "cts.Event",
-    _object(
+    object_schema(
         "A campaign event: start, stop, fault, operator action",
         {"kind": _TEXT, "message": _TEXT, "level": {"enum": ["info", "warning", "error"]}},
         ["kind", "message", "level"],
@@ -354,7 +355,7 @@ MARKERS = Channel(
 CALIBRATION_POINT = Channel(
     "/cts/calibration/point",
     "cts.CalibrationPoint",
-    _object(
+    object_schema(
         "One settled position of a potentiometer calibration sweep",
         {
             "axis": {"enum": list(AXIS_NAMES)},
@@ -382,7 +383,7 @@ CALIBRATION_POINT = Channel(
 CALIBRATION_FIT = Channel(
     "/cts/calibration/fit",
     "cts.CalibrationFit",
-    _object(
+    object_schema(
         "One axis's fitted potentiometer calibration and backlash",
         {
             "axis": {"enum": list(AXIS_NAMES)},
@@ -426,23 +427,25 @@ _MOVERS = {
     "required": [f"{a}_mm" for a in AXIS_NAMES],
 }
 
+# The `instrument` step's (campaign.steps.instrument); here, as /cts/acquisition is, because
+# `cts calibrate geometry` reads it too.
 INSTRUMENT = Channel(
     "/cts/instrument",
     "cts.InstrumentReading",
-    _object(
+    object_schema(
         "One reading of the external instrument at a settled point (the `instrument` step): "
         "the model pose in the instrument's own frame, with the movers as commanded",
         {
             "run": _TEXT,
             "index": _INT,
             "attempt": _INT,
-            "reading": _INT,  # per point, this session
+            "reading": _INT,  # per attempt
             "theta_deg": _NUMBER,
             "movers": _MOVERS,  # as commanded: what `cts calibrate geometry` fits against
             "pose": {"anyOf": [_POSE, {"type": "null"}]},  # null when no valid reading came
             "instrument": _TEXT,  # the command line or HOST:PORT
             "message": _TEXT,
-            **_STEP_RUN,
+            **STEP_RUN_FIELDS,
         },
         ["run", "index", "attempt", "reading", "theta_deg", "movers", "pose", "ok"],
     ),
@@ -451,7 +454,7 @@ INSTRUMENT = Channel(
 SIM_TRUE_POSE = Channel(
     "/sim/true_pose",
     "sim.TruePose",
-    _object(
+    object_schema(
         "SIMULATION ONLY (--sim-truth): where the simulated model really is, in the model "
         "frame; never written with a real driver",
         {
@@ -483,7 +486,6 @@ ALL_CHANNELS = (
     FRAME,
     SCENE,
     MARKERS,
-    INSTRUMENT,
 )
 
 FOXGLOVE_LEVEL = {"info": 2, "warning": 3, "error": 4}
