@@ -10,13 +10,12 @@ from hypothesis import strategies as st
 from campaign.calibration import pots as pots_module
 from campaign.calibration.geometry import (
     GeometryRequest,
-    Measurements,
     PlanRequest,
     calibrate_geometry,
     plan_geometry,
     workspace_grid,
-    write_measurements,
 )
+from campaign.calibration.measurements import Measurements, write_measurements
 from campaign.calibration.pots import PotsRequest, calibrate_pots
 from campaign.calibration.rigtext import Change, _split_comment, apply_changes
 from cts_core.calibration import (
@@ -160,7 +159,7 @@ def test_pots_meet_the_targets_against_a_truth_they_are_not_told(tmp_path, monke
         assert list(calibrated.axes)[i].pot.counts_per_mm == pytest.approx(fit.counts_per_mm)
     assert result.log.exists() and result.plot.exists()
     text = result.written.read_text()
-    assert text.count("CALIBRATED") == 6  # the pot and backlash lines of three axes
+    assert text.count("CALIBRATED") == 7  # the pot and backlash lines of three axes, the record
 
 
 def test_pots_offset_within_two_counts_without_inl(tmp_path, monkeypatch):
@@ -198,7 +197,7 @@ def test_geometry_meets_the_targets_on_the_planned_poses(tmp_path):
     measured = pose_model(truth, plan.movers_mm, plan.theta_deg) + noise
     csv = tmp_path / "measured.csv"
     write_measurements(csv, Measurements(plan.movers_mm, plan.theta_deg, measured))
-    result = calibrate_geometry(GeometryRequest(csv, out=tmp_path / "geo.yaml"))
+    result = calibrate_geometry(GeometryRequest([csv], out=tmp_path / "geo.yaml", frame="model"))
     q, th = workspace_grid(RIG)
     before = workspace_error(p0, truth, q, th)
     assert before[0] > 1.0  # it was millimetres before

@@ -23,12 +23,11 @@ from runner_support import QuietDisplay
 
 from campaign.calibration.geometry import (
     GeometryRequest,
-    Measurements,
     PlanRequest,
     calibrate_geometry,
     plan_geometry,
-    write_measurements,
 )
+from campaign.calibration.measurements import Measurements, write_measurements
 from campaign.calibration.pots import PotsRequest, calibrate_pots
 from campaign.log.reader import read_log
 from campaign.log.writer import LogWriter
@@ -195,7 +194,7 @@ def test_a_campaign_on_the_perturbed_rig_is_ten_times_better_calibrated(tmp_path
         ),
     )
     geometry = calibrate_geometry(
-        GeometryRequest(csv, rig=str(pots.written), out=tmp_path / "rig-cal.yaml")
+        GeometryRequest([csv], rig=str(pots.written), out=tmp_path / "rig-cal.yaml", frame="model")
     )
     assert geometry.written is not None
     after = pose_errors(run_on_truth(tmp_path / "after", matrix, str(geometry.written), truth))
