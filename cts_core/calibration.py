@@ -108,11 +108,12 @@ def fit_linearity(
     Its knots are the positions swept: at each, the raw counts and the residual of the
     straight line `fit` (the INL), both directions' averaged (the same positions, so the
     backlash is out of it). `residual_counts` estimates what the table leaves between its
-    knots: their noise, sigma_k = noise / sqrt(samples a knot), through the interpolation
-    (2/3 sigma_k^2), and the interpolation's error, from each knot's distance delta to the
-    chord of its neighbours (for a smooth INL the RMS error of linear interpolation is
-    |delta| / sqrt(30), once delta's noise, 1.5 sigma_k^2, is taken out). `uncorrected_counts`
-    is the INL's peak over the sweep: what a reading outside the table may be off by.
+    knots: their error sigma_k (from the two directions' difference at each position, at
+    least the samples' noise / sqrt(samples a knot)), and the spline's own error,
+    from the knots' fourth differences D4 (a cubic spline's error is about 5/384 of the
+    fourth derivative times h^4, which is D4, once D4's noise, 70 sigma_k^2, is taken out).
+    `uncorrected_counts` is the INL's peak over the sweep: what a reading outside the table
+    may be off by.
     Raises ValueError when the knots are not monotonic (a sweep that cannot be a table).
     """
     x = np.asarray(position_mm, dtype=np.float64)
@@ -127,15 +128,20 @@ def fit_linearity(
     c, v, m = knot_counts[order], knot_inl[order], per_knot[order]
     noise = fit.noise_counts if math.isfinite(fit.noise_counts) else 0.0
     sigma_k2 = float(np.mean(noise**2 / (max(samples, 1) * m)))
+    # Where both directions measured a position, their residuals' difference holds every
+    # error of a knot (the noise, and a carriage that does not end two moves alike): the
+    # mean of two is off by a quarter of its variance.
+    pairs = [fit.residual_counts[where == k] for k in range(len(per_knot)) if per_knot[k] == 2]
+    if pairs:
+        sigma_k2 = max(sigma_k2, float(np.mean([(a - b) ** 2 for a, b in pairs])) / 4.0)
     interp2 = 0.0
-    if len(c) >= 3:
-        t = (c[1:-1] - c[:-2]) / (c[2:] - c[:-2])
-        delta = v[1:-1] - ((1.0 - t) * v[:-2] + t * v[2:])
-        interp2 = max(0.0, float(np.mean(delta**2)) - 1.5 * sigma_k2) / 30.0
+    if len(c) >= 5:
+        d4 = np.diff(v, 4)  # the knots about evenly spaced: the sweep's positions
+        interp2 = max(0.0, float(np.mean(d4**2)) - 70.0 * sigma_k2) * (5.0 / 384.0) ** 2
     return Linearity(
         counts=tuple(float(k) for k in c),
         inl_counts=tuple(float(k) for k in v),
-        residual_counts=math.sqrt(interp2 + 2.0 / 3.0 * sigma_k2),
+        residual_counts=math.sqrt(interp2 + sigma_k2),
         uncorrected_counts=float(np.max(np.abs(fit.residual_counts))) if fit.points else 0.0,
     )
 

@@ -11,11 +11,17 @@ where the rig file has a `Linearity` table (`cts calibrate pots` measures it):
 
     corrected = counts - inl(counts)
 
-with inl interpolated linearly between the table's knots (raw counts, strictly
-increasing). Outside the knots, over the part of the stroke no sweep could
-reach, the table's end value is held: the reading stays continuous, and
-`Linearity.covers` says that the correction is missing there, so the stated
-uncertainty (`cts_core.uncertainty`) uses the INL uncorrected.
+with inl the natural cubic spline through the table's knots (raw counts,
+strictly increasing): a smooth INL between knots a few millimetres apart is
+followed to a small fraction of a count, where a straight line between them
+would cut its curves by counts. Outside the knots, over the part of the stroke
+no sweep could reach, the table's end value is held: the reading stays
+continuous, and `Linearity.covers` says that the correction is missing there, so
+the stated uncertainty (`cts_core.uncertainty`) uses the INL uncorrected.
+
+The correction is monotonic (checked: the spline's slope stays below 1, so the
+corrected counts rise with the raw ones), hence `mm_to_counts` is its exact
+inverse (Newton's method on a slope near 1: a few steps to 1e-9 counts).
 """
 
 from __future__ import annotations
@@ -26,21 +32,88 @@ from dataclasses import dataclass
 from functools import cached_property
 
 
-def _interp(x: float, xs: tuple[float, ...], ys: tuple[float, ...]) -> float:
-    """Linear interpolation in (xs, ys), xs strictly increasing; the end values held outside."""
-    if x <= xs[0]:
-        return ys[0]
-    if x >= xs[-1]:
-        return ys[-1]
-    k = bisect_right(xs, x)
-    x0, x1, y0, y1 = xs[k - 1], xs[k], ys[k - 1], ys[k]
-    return y0 + (y1 - y0) * (x - x0) / (x1 - x0)
+@dataclass(frozen=True)
+class Spline:
+    """The natural cubic spline through (xs, ys), xs strictly increasing: on segment k,
+    y = a + b t + c t^2 + d t^3 with t = x - xs[k]; the end values held outside."""
+
+    xs: tuple[float, ...]
+    coefficients: tuple[tuple[float, float, float, float], ...]  # (a, b, c, d) per segment
+
+    @classmethod
+    def through(cls, xs: tuple[float, ...], ys: tuple[float, ...]) -> Spline:
+        n = len(xs)
+        h = [xs[k + 1] - xs[k] for k in range(n - 1)]
+        # Second derivatives m (natural: zero at both ends), by the tridiagonal solve.
+        m = [0.0] * n
+        if n > 2:
+            sub, diag, sup, rhs = [], [], [], []
+            for k in range(1, n - 1):
+                sub.append(h[k - 1])
+                diag.append(2.0 * (h[k - 1] + h[k]))
+                sup.append(h[k])
+                rhs.append(6.0 * ((ys[k + 1] - ys[k]) / h[k] - (ys[k] - ys[k - 1]) / h[k - 1]))
+            for k in range(1, len(diag)):  # forward elimination (Thomas)
+                w = sub[k] / diag[k - 1]
+                diag[k] -= w * sup[k - 1]
+                rhs[k] -= w * rhs[k - 1]
+            inner = [0.0] * len(diag)
+            inner[-1] = rhs[-1] / diag[-1]
+            for k in range(len(diag) - 2, -1, -1):
+                inner[k] = (rhs[k] - sup[k] * inner[k + 1]) / diag[k]
+            m[1:-1] = inner
+        coefficients = tuple(
+            (
+                ys[k],
+                (ys[k + 1] - ys[k]) / h[k] - h[k] * (2.0 * m[k] + m[k + 1]) / 6.0,
+                m[k] / 2.0,
+                (m[k + 1] - m[k]) / (6.0 * h[k]),
+            )
+            for k in range(n - 1)
+        )
+        return cls(tuple(xs), coefficients)
+
+    def _segment(self, x: float) -> tuple[float, tuple[float, float, float, float]] | None:
+        xs = self.xs
+        if x <= xs[0] or x >= xs[-1]:
+            return None
+        k = bisect_right(xs, x) - 1
+        return x - xs[k], self.coefficients[k]
+
+    def __call__(self, x: float) -> float:
+        found = self._segment(x)
+        if found is None:  # the end values held
+            end = self.coefficients[0] if x <= self.xs[0] else self.coefficients[-1]
+            if x <= self.xs[0]:
+                return end[0]
+            t = self.xs[-1] - self.xs[-2]
+            return end[0] + t * (end[1] + t * (end[2] + t * end[3]))
+        t, (a, b, c, d) = found
+        return a + t * (b + t * (c + t * d))
+
+    def slope(self, x: float) -> float:
+        found = self._segment(x)
+        if found is None:
+            return 0.0
+        t, (_, b, c, d) = found
+        return b + t * (2.0 * c + 3.0 * d * t)
+
+    def max_slope(self) -> float:
+        """The largest slope anywhere (each segment's quadratic: its ends and its vertex)."""
+        best = -math.inf
+        for k, (_, b, c, d) in enumerate(self.coefficients):
+            h = self.xs[k + 1] - self.xs[k]
+            ts = [0.0, h]
+            if d != 0.0 and 0.0 < -c / (3.0 * d) < h:
+                ts.append(-c / (3.0 * d))
+            best = max(best, *(b + t * (2.0 * c + 3.0 * d * t) for t in ts))
+        return best
 
 
 @dataclass(frozen=True)
 class Linearity:
     """A potentiometer's INL, measured: raw counts minus the straight line, at knots of raw
-    counts (strictly increasing), linear between them.
+    counts (strictly increasing), the natural cubic spline through them.
 
     `residual_counts` is the standard uncertainty of a corrected reading within the knots
     (what the correction leaves: its knots' noise and the interpolation between them);
@@ -61,9 +134,8 @@ class Linearity:
             raise ValueError(problem)
 
     @cached_property
-    def corrected_knots(self) -> tuple[float, ...]:
-        """The knots on the straight line: the inverse map's abscissae (monotonic)."""
-        return tuple(c - i for c, i in zip(self.counts, self.inl_counts, strict=True))
+    def spline(self) -> Spline:
+        return Spline.through(self.counts, self.inl_counts)
 
     @property
     def range_counts(self) -> tuple[float, float]:
@@ -76,15 +148,21 @@ class Linearity:
 
     def inl_at(self, counts: float) -> float:
         """The INL at a raw reading (counts); the nearest end's outside the table."""
-        return _interp(counts, self.counts, self.inl_counts)
+        return self.spline(counts)
 
     def corrected(self, counts: float) -> float:
         """The raw reading less its INL: on the potentiometer's straight line."""
         return counts - self.inl_at(counts)
 
     def raw(self, corrected: float) -> float:
-        """The raw reading whose correction is `corrected` (the exact inverse)."""
-        return corrected + _interp(corrected, self.corrected_knots, self.inl_counts)
+        """The raw reading whose correction is `corrected` (the inverse, to 1e-9 counts)."""
+        x = corrected + self.spline(corrected)
+        for _ in range(20):  # the slope is near 1 (checked below 1): a few steps suffice
+            step = (x - self.spline(x) - corrected) / (1.0 - self.spline.slope(x))
+            x -= step
+            if abs(step) < 1e-9:
+                break
+        return x
 
 
 def linearity_problem(
@@ -111,12 +189,12 @@ def linearity_problem(
                 f"counts must increase strictly: knot {k + 1} ({counts[k]:g}) is not above "
                 f"{counts[k - 1]:g}"
             )
-        if not counts[k] - inl_counts[k] > counts[k - 1] - inl_counts[k - 1]:
-            return (
-                f"not monotonic between knots {k} and {k + 1}: the corrected counts "
-                f"{counts[k - 1] - inl_counts[k - 1]:g}, {counts[k] - inl_counts[k]:g} do not "
-                "increase, so two readings would give one position"
-            )
+    steepest = Spline.through(tuple(counts), tuple(inl_counts)).max_slope()
+    if not steepest < 1.0:
+        return (
+            f"not monotonic: the INL rises {steepest:.3g} counts a count somewhere, so the "
+            "corrected counts would fall there and two readings give one position"
+        )
     return ""
 
 

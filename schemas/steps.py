@@ -92,6 +92,9 @@ CONDITIONS_TOLERANCE: StepSetting[ConditionsTolerance] = StepSetting(
 )
 
 ACQUIRE = StepSchema("acquire", order=20)
+# The external instrument's reading of the model pose (cts calibrate geometry): first, the
+# moment the point is settled.
+INSTRUMENT = StepSchema("instrument", order=5)
 CONDITIONS = StepSchema(
     "conditions",
     order=10,  # the conditions are read before the data is taken
@@ -99,4 +102,4 @@ CONDITIONS = StepSchema(
 )
 
 # Every kind of step a run matrix may hold, in the order its keys are documented.
-STEP_SCHEMAS: tuple[StepSchema, ...] = (ACQUIRE, CONDITIONS)
+STEP_SCHEMAS: tuple[StepSchema, ...] = (ACQUIRE, CONDITIONS, INSTRUMENT)

@@ -12,6 +12,7 @@ the theta offset as `geometry.theta_offset_deg`.
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +30,7 @@ from campaign.calibration.outputs import RigOutput
 from campaign.calibration.pots import stamp
 from campaign.calibration.rigtext import Change
 from campaign.errors import InvalidInput, SafetyRefusal
+from campaign.files import check_outputs, write_whole
 from cts_core.calibration import (
     PARAM_NAMES,
     GeometryFit,
@@ -227,7 +229,7 @@ def calibrate_geometry(request: GeometryRequest) -> GeometryResult:
     except SourceError as exc:
         raise InvalidInput(str(exc)) from None
     rig = spec.to_rig()
-    m = read_measurements(request.measurements)
+    m = read_measurements(request.measurements, rig)
     plot = request.plot or request.measurements[0].with_suffix(".png")
     rig_output = RigOutput.prepare(
         rig_path, text, request.out, request.force, _stand_ins(rig, request), [("plot", plot)]
@@ -341,6 +343,11 @@ class PlanRequest:
     # mm), which at a stroke end runs the carriage onto its limit switch; and `cts run`'s
     # backlash approach overshoots the target, which at the end is outside the stroke.
     end_margin_mm: float = 5.0
+    # The matrix's `instrument` step: the external instrument as a program (its command line)
+    # or a TCP service (HOST:PORT); neither: the poses are measured by hand (a CSV).
+    instrument: list[str] | None = None
+    instrument_tcp: str | None = None
+    force: bool = False  # replace an existing --out
 
 
 @dataclass
@@ -361,6 +368,7 @@ def plan_geometry(request: PlanRequest) -> PlanResult:
         spec, rig_path, _ = load_rig_file(request.rig)
     except SourceError as exc:
         raise InvalidInput(str(exc)) from None
+    check_outputs([("run matrix", request.out)], request.force)
     rig = spec.to_rig()
     q, th = clear_candidates(rig, request.per_axis, request.thetas, request.end_margin_mm)
     prior = params_of(rig.geometry)
@@ -399,7 +407,7 @@ def plan_geometry(request: PlanRequest) -> PlanResult:
     held = tuple(PARAM_NAMES[k] for k in identifiability(jac).held)
     result = PlanResult(q[chosen], th[chosen], poses, text, None, held)
     if request.out is not None:
-        request.out.write_text(text)
+        write_whole(request.out, text, replace=request.force)
         result.written = request.out
     return result
 
@@ -436,17 +444,31 @@ def _matrix(
     lines = [
         "# Poses to measure for `cts calibrate geometry` (cts calibrate plan-geometry):",
         f"# {len(q)} mover positions chosen {req.criterion}-optimally among the poses clear of",
-        "# the envelope. Visit them with `cts run`, measure the model pose with the external",
-        "# instrument at each, and write one CSV row per point:",
-        "#   " + ",".join(COLUMNS),
-        "# with the movers as planned (given on each line) and the pose as measured.",
+        "# the envelope. Visit them with `cts run`; at each, the external instrument reads the",
+    ]
+    if req.instrument or req.instrument_tcp:
+        lines += [
+            "# model pose (the `instrument` step, on /cts/instrument in the log); then",
+            "#   cts calibrate geometry LOG.mcap --rig ... --out ...",
+        ]
+    else:
+        lines += [
+            "# model pose: write one CSV row per point,",
+            "#   " + ",".join(COLUMNS),
+            "# with the movers as planned (given on each line) and the pose as measured.",
+        ]
+    lines += [
         "campaign: geometry-calibration",
         f"rig: {rig_ref}",
         "defaults:",
         "  settle_s: 1.0",
         "  tolerance: {position_mm: 5, alpha_deg: 1}  # the rig is not calibrated yet",
-        "runs:",
     ]
+    if req.instrument:
+        lines.append(f"  instrument: {{command: {json.dumps(req.instrument)}, timeout_s: 60}}")
+    elif req.instrument_tcp:
+        lines.append(f"  instrument: {{tcp: {json.dumps(req.instrument_tcp)}, timeout_s: 60}}")
+    lines.append("runs:")
     for k, theta in enumerate(sorted(set(th.tolist()))):
         lines += [
             f"  - id: G{k + 1:02d}",

@@ -94,21 +94,36 @@ class PotsResult:
     log: Path
 
 
+def follower(axis: int) -> int | None:
+    """The mover swept along with `axis`: the other Y mover, by the same displacement, so
+    that the support stays at its park angle (a Y mover swept alone tilts the support, and
+    the store into the envelope, long before its stroke ends); none for dx."""
+    return {1: 2, 2: 1}.get(axis)
+
+
+def sweep_pose(park: Movers3, axis: int, value: float) -> Movers3:
+    """The movers with `axis` at `value`: its follower moved as much, the other at park."""
+    q = list(park)
+    q[axis] = float(value)
+    other = follower(axis)
+    if other is not None:
+        q[other] = park[other] + float(value) - park[axis]
+    return (q[0], q[1], q[2])
+
+
 def clear_interval(
     rig: Rig, axis: int, park: Movers3, lo: float, hi: float, theta_deg: float, pieces: int = 64
 ) -> tuple[float, float]:
-    """The part of [lo, hi] the axis can sweep from park, others at park, every piece of the
-    way path-checked: from park outwards until the first refused piece."""
+    """The part of [lo, hi] the axis can sweep from park (its follower with it, the other
+    at park), every piece of the way path-checked: from park outwards until the first
+    refused piece."""
     start = min(max(park[axis], lo), hi)
     ends = []
     for end in (lo, hi):
         grid = np.linspace(start, end, pieces + 1)
-        starts = np.tile(np.array(park, dtype=np.float64), (pieces + 1, 1))
-        ends_ = starts.copy()
-        starts[1:, axis] = grid[:-1]
-        starts[0, axis] = park[axis]
-        ends_[:, axis] = np.concatenate(([grid[0]], grid[1:]))
-        checks = check_moves(rig, starts, ends_, np.full(pieces + 1, theta_deg))
+        froms = [park, *(sweep_pose(park, axis, v) for v in grid[:-1])]
+        tos = [sweep_pose(park, axis, v) for v in grid]
+        checks = check_moves(rig, np.array(froms), np.array(tos), np.full(pieces + 1, theta_deg))
         reached = park[axis] if not checks[0].ok else grid[0]
         for k in range(1, pieces + 1):
             if not checks[k].ok:
@@ -192,12 +207,18 @@ def sweep_axis(mover: _Mover, request: PotsRequest, axis: int) -> AxisSweep:
     config = list(rig.axes)[axis]
     stroke = (config.stroke_mm.min, config.stroke_mm.max)
     lo, hi = stroke[0] + request.end_margin_mm, stroke[1] - request.end_margin_mm
+    other = follower(axis)
+    if other is not None:  # the follower keeps its margin from its own stroke's ends
+        shift = rig.park_mm[axis] - rig.park_mm[other]
+        follows = list(rig.axes)[other].stroke_mm
+        lo = max(lo, follows.min + request.end_margin_mm + shift)
+        hi = min(hi, follows.max - request.end_margin_mm + shift)
     clear = clear_interval(rig, axis, rig.park_mm, lo, hi, request.theta_deg)
     sweep = AxisSweep(name, clear, stroke)
     if (clear[0], clear[1]) != (lo, hi):
         output.message(
             f"cts: {name}: only {clear[0]:.2f}..{clear[1]:.2f} mm of {lo:g}..{hi:g} mm is clear "
-            "of the envelope with the other axes at park; sweeping that part"
+            "of the envelope (the other Y mover with it, dx at park); sweeping that part"
         )
         mover.log.event(
             "calibration", f"{name}: sweeping the clear part {clear[0]:.2f}..{clear[1]:.2f} mm"
@@ -213,9 +234,7 @@ def sweep_axis(mover: _Mover, request: PotsRequest, axis: int) -> AxisSweep:
     positions = np.round(positions / step) * step
 
     def at(value: float) -> Movers3:
-        q = list(rig.park_mm)
-        q[axis] = float(value)
-        return (q[0], q[1], q[2])
+        return sweep_pose(rig.park_mm, axis, value)
 
     index = 0
     for direction, pre, order in ((1, clear[0], positions), (-1, clear[1], positions[::-1])):

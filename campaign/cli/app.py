@@ -52,6 +52,7 @@ def build_app() -> typer.Typer:
         ("park", motion.park),
         ("firmware-sim", hardware.firmware_sim),
         ("daq-sim", daq.daq_sim),
+        ("instrument-sim", daq.instrument_sim),
         ("analyze", analyze.analyze),
     )
     for name, function in commands:

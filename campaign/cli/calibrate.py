@@ -37,7 +37,9 @@ def pots(
     driver: DriverOption = "sim",
     rig: RigOption = "ttp",
     axis: Annotated[AxisChoice, typer.Option("--axis", help="The axis to sweep.")] = AxisChoice.all,
-    points: Annotated[int, typer.Option("--points", help="Positions per direction.")] = 11,
+    points: Annotated[
+        int, typer.Option("--points", help="Positions per direction (the INL table's knots).")
+    ] = 61,
     samples: Annotated[int, typer.Option("--samples", help="Samples at each position.")] = 20,
     settle_s: Annotated[
         float, typer.Option("--settle-s", help="Settling before sampling, s.")
@@ -53,7 +55,11 @@ def pots(
     plot: Annotated[Path | None, typer.Option("--plot", help="Residuals PNG.")] = None,
     log: Annotated[Path | None, typer.Option("--log", help="The procedure's MCAP log.")] = None,
     force: Annotated[
-        bool, typer.Option("--force", help="Write the rig file even if a fit is refused.")
+        bool,
+        typer.Option(
+            "--force",
+            help="Write the rig file even if a fit is refused; replace an existing --out or plot.",
+        ),
     ] = False,
     sim_truth: Annotated[
         Path | None,
@@ -216,14 +222,44 @@ def plan_geometry(
         CriterionChoice,
         typer.Option("--criterion", help="I: least pose variance over the workspace; D: det."),
     ] = CriterionChoice.I,
+    instrument: Annotated[
+        str | None,
+        typer.Option(
+            "--instrument",
+            help="The instrument step's program, a command line (e.g. 'cts instrument-sim').",
+        ),
+    ] = None,
+    instrument_tcp: Annotated[
+        str | None, typer.Option("--instrument-tcp", help="... or its TCP service, HOST:PORT.")
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing --out.")] = False,
 ) -> None:
     """Propose the mover positions to measure for `cts calibrate geometry` (a run matrix)."""
+    import shlex
+
     from campaign.calibration import PlanRequest, plan_geometry
     from campaign.calibration.geometry import print_plan
 
     if count < 1:
         raise InvalidInput("--count must be positive")
-    result = plan_geometry(PlanRequest(rig=rig, count=count, out=out, criterion=criterion.value))
+    if instrument is not None and instrument_tcp is not None:
+        raise InvalidInput("give --instrument or --instrument-tcp, not both")
+    try:
+        command = None if instrument is None else shlex.split(instrument)
+    except ValueError as exc:
+        raise InvalidInput(f"--instrument: {exc}") from None
+    if command == []:
+        raise InvalidInput("--instrument: an empty command line")
+    request = PlanRequest(
+        rig=rig,
+        count=count,
+        out=out,
+        criterion=criterion.value,
+        instrument=command,
+        instrument_tcp=instrument_tcp,
+        force=force,
+    )
+    result = plan_geometry(request)
     if out is None:
         output.stdout.print(result.matrix_text, end="", markup=False, highlight=False)
     print_plan(result)

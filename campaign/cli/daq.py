@@ -51,3 +51,70 @@ def daq_sim(
         server.shutdown()
         server.server_close()
         output.message(f"simulated DAQ: {getattr(server, 'served', 0)} requests served")
+
+
+def instrument_sim(
+    x_mm: Annotated[
+        float, typer.Option("--x-mm", help="The model frame's origin in its frame: x, mm.")
+    ] = 0.0,
+    y_mm: Annotated[float, typer.Option("--y-mm", help="... and y, mm.")] = 0.0,
+    rotation_deg: Annotated[
+        float, typer.Option("--rotation-deg", help="Its axes turned from the model's, deg.")
+    ] = 0.0,
+    noise_mm: Annotated[
+        float, typer.Option("--noise-mm", min=0.0, help="One reading's sigma in x and y, mm.")
+    ] = 0.02,
+    noise_deg: Annotated[
+        float, typer.Option("--noise-deg", min=0.0, help="One reading's sigma in alpha, deg.")
+    ] = 0.005,
+    seed: Annotated[int, typer.Option("--seed", help="Of the readings' noise.")] = 0,
+    port: Annotated[
+        int | None,
+        typer.Option("--port", min=0, max=65535, help="Serve over TCP instead (0: a free port)."),
+    ] = None,
+    host: Annotated[str, typer.Option("--host", help="Address to listen on.")] = "127.0.0.1",
+) -> None:
+    """A simulated external instrument for a matrix's `instrument` step: the simulator's truth
+    (cts run --sim-truth), with noise, in a frame of its own. As a program: one request on
+    stdin, one reply on stdout; with --port, a TCP service."""
+    import json
+    import sys
+    from functools import partial
+
+    from campaign.daq import InstrumentFrame, NoTruth, instrument_reply
+    from campaign.errors import InvalidInput
+
+    frame = InstrumentFrame(x_mm, y_mm, rotation_deg, noise_mm, noise_deg, seed)
+    if port is None:
+        try:
+            request = json.loads(sys.stdin.read(1 << 20))
+            reply = instrument_reply(request, frame)
+        except (ValueError, TypeError, KeyError) as exc:  # NoTruth is a ValueError
+            raise InvalidInput(f"instrument-sim: {exc}") from None
+        print(json.dumps(reply))
+        return
+
+    def respond(request: dict[str, object]) -> dict[str, object]:
+        try:
+            return instrument_reply(request, frame)
+        except NoTruth as exc:
+            return {"status": "error", "message": str(exc)}
+
+    from campaign.daq import serve_tcp
+
+    try:
+        server, where = serve_tcp(host, port, partial(respond), 0.0)
+    except OSError as exc:
+        raise InvalidInput(f"cannot listen on {host}:{port}: {exc}") from None
+    output.plain(
+        f'simulated instrument on {where} (in the matrix: instrument: {{tcp: "{where}"}}); '
+        "Ctrl-C stops it"
+    )
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.shutdown()
+        server.server_close()

@@ -17,12 +17,16 @@ EXPORTS = {
     "run_step": "step",
     "MAX_OUTPUT_BYTES": "step",
     "serve_tcp": "sim",
+    "InstrumentFrame": "instrument_sim",
+    "NoTruth": "instrument_sim",
+    "instrument_reply": "instrument_sim",
     "simulated_reply": "sim",
 }
 __getattr__ = lazy_exports(__name__, EXPORTS)
 __all__ = sorted(EXPORTS)
 
 if TYPE_CHECKING:
+    from campaign.daq.instrument_sim import InstrumentFrame, NoTruth, instrument_reply
     from campaign.daq.sim import serve_tcp, simulated_reply
     from campaign.daq.step import (
         MAX_OUTPUT_BYTES,

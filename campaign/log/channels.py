@@ -442,6 +442,9 @@ INSTRUMENT = Channel(
             "reading": _INT,  # per attempt
             "theta_deg": _NUMBER,
             "movers": _MOVERS,  # as commanded: what `cts calibrate geometry` fits against
+            # The potentiometers' reading there (null: not measured): the session's reference
+            # offset between the step counts and the potentiometers, taken out of the fit.
+            "measured_movers": {"anyOf": [_MOVERS, {"type": "null"}]},
             "pose": {"anyOf": [_POSE, {"type": "null"}]},  # null when no valid reading came
             "instrument": _TEXT,  # the command line or HOST:PORT
             "message": _TEXT,

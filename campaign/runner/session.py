@@ -43,6 +43,7 @@ from campaign.steps import STEP_KINDS, SessionSteps, StepContext, StepKind
 from cts_core.gate import MoveGate
 from drivers.base import Driver
 from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
+from drivers.sim.probe import true_pose_probe
 from drivers.status import State, Status, steps_tuple
 from drivers.timeouts import HOME_TIMEOUT_S
 
@@ -136,7 +137,14 @@ class Session:
         self._left_move_s: list[float] = [0.0]  # move time from leg i of the route to its end
         self.progress = _Progress(total=len(self._pending))
         # The steps of each settled point: the tunnel's conditions, its data acquisition, ...
-        context = StepContext(inputs.matrix.campaign, log, operator, display, acquired or {})
+        context = StepContext(
+            inputs.matrix.campaign,
+            log,
+            operator,
+            display,
+            acquired or {},
+            sim_true_pose=true_pose_probe(driver),  # None but under --sim-truth
+        )
         self.tunnel = SessionSteps(context, steps)
 
     # --- the whole session ------------------------------------------------------------

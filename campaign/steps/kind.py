@@ -106,6 +106,10 @@ class StepContext:
     # the last one has no decision (campaign.log.Prior.acquired).
     acquired: Mapping[PointKey, tuple[int, bool]] = field(default_factory=dict)
     transport: Transport = run_step
+    # SIMULATION ONLY (--sim-truth): where the model really is, theta_deg -> (x_mm, y_mm,
+    # alpha_deg) in the model frame (drivers.sim.probe); None on a real rig. The `instrument`
+    # step hands it to a simulated instrument.
+    sim_true_pose: Callable[[float], tuple[float, float, float]] | None = None
 
 
 @dataclass(frozen=True)

@@ -12,11 +12,12 @@ from collections.abc import Sequence
 from campaign.log import Channel
 from campaign.steps.acquire import Acquire
 from campaign.steps.conditions import Conditions
+from campaign.steps.instrument import Instrument
 from campaign.steps.kind import StepKind
 from schemas.steps import StepSchema
 
 # In the order of schemas.steps.STEP_SCHEMAS (the order their keys are documented).
-STEP_KINDS: tuple[StepKind, ...] = (Acquire(), Conditions())
+STEP_KINDS: tuple[StepKind, ...] = (Acquire(), Conditions(), Instrument())
 
 
 def step_schemas(kinds: Sequence[StepKind] = STEP_KINDS) -> tuple[StepSchema, ...]:
