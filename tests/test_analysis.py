@@ -100,8 +100,28 @@ def test_counts_tolerance_and_repeatability(gain, gain_data):
         or abs(d["error"]["alpha_deg"]) > TOL[key[0]][1]
     )
     assert sorted((o.run, o.index) for o in summary.out_of_tolerance) == outside
-    assert all(o.logged_in_tolerance is False for o in summary.out_of_tolerance)
-    assert {d["in_tolerance"] for k, d in finals.items() if k not in outside} <= {True}
+    # The runner's verdict is the decision rule's (cts_core.uncertainty.decide): out, or
+    # undecided where twice the stated uncertainty reaches back inside the tolerance.
+    assert {o.logged_in_tolerance for o in summary.out_of_tolerance} <= {False, "undecided"}
+    assert {d["in_tolerance"] for k, d in finals.items() if k not in outside} <= {
+        True,
+        "undecided",
+    }
+    for key, d in finals.items():
+        u, e = d["uncertainty"], d["error"]
+        position, alpha = math.hypot(e["x_mm"], e["y_mm"]), abs(e["alpha_deg"])
+        if (
+            position - 2 * u["position_mm"] > TOL[key[0]][0]
+            or alpha - 2 * u["alpha_deg"] > TOL[key[0]][1]
+        ):
+            assert d["in_tolerance"] is False
+        elif (
+            position + 2 * u["position_mm"] <= TOL[key[0]][0]
+            and alpha + 2 * u["alpha_deg"] <= TOL[key[0]][1]
+        ):
+            assert d["in_tolerance"] is True
+        else:
+            assert d["in_tolerance"] == "undecided"
     # B runs 3 passes of 2 points: index 1, 3, 5 are point 1. A#2 was measured twice.
     spreads = {(s.kind, s.run, s.point): s for s in summary.repeatability}
     assert set(spreads) == {("passes", "B", 1), ("passes", "B", 2), ("attempts", "A", 2)}

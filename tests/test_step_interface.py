@@ -135,6 +135,7 @@ def test_the_published_schema_and_the_log_learn_of_a_kind_through_the_interface(
     assert [c.topic for c in step_channels(KINDS)] == [
         "/cts/acquisition",
         "/cts/conditions",
+        "/cts/instrument",
         "/cts/camera",
     ]
 

@@ -56,6 +56,7 @@ COMMANDED_COLOUR = (1.0, 0.5, 0.05, 1.0)
 IN_TOLERANCE_COLOUR = (0.17, 0.63, 0.17, 1.0)  # the plots' tolerance green, #2ca02c
 OUT_OF_TOLERANCE_COLOUR = (0.84, 0.15, 0.16, 1.0)  # the plots' outside-tolerance red, #d62728
 NOT_MEASURED_COLOUR = (0.55, 0.55, 0.55, 1.0)
+UNDECIDED_COLOUR = (0.9, 0.7, 0.1, 1.0)  # amber: the uncertainty cannot tell in from out
 
 _MARKER_DIAMETER_MM = 5.0
 
@@ -323,20 +324,15 @@ def scene_update(scene: Scene, theta_deg: float, time_ns: int) -> dict[str, Any]
 def point_marker(point: dict[str, Any], time_ns: int) -> dict[str, Any]:
     """One foxglove.SceneUpdate for a /cts/point decision: a sphere at the measured P_M (the
     commanded one when nothing was measured) coloured by the verdict (green in tolerance,
-    red outside, grey unmeasured or skipped), labelled `RUN/INDEX`. A later decision at the
-    same point replaces it (one entity per point)."""
+    red outside, amber undecided, grey unmeasured or skipped), labelled `RUN/INDEX`. A later
+    decision at the same point replaces it (one entity per point)."""
     measured = point.get("measured")
     where = measured if measured and measured.get("x_mm") is not None else point["commanded"]
     verdict = point.get("in_tolerance")
     if where.get("x_mm") is None or where.get("y_mm") is None:
         return {"deletions": [], "entities": []}  # nowhere to draw it
-    rgba = (
-        NOT_MEASURED_COLOUR
-        if verdict is None
-        else IN_TOLERANCE_COLOUR
-        if verdict
-        else OUT_OF_TOLERANCE_COLOUR
-    )
+    colours = {None: NOT_MEASURED_COLOUR, True: IN_TOLERANCE_COLOUR, False: OUT_OF_TOLERANCE_COLOUR}
+    rgba = colours.get(verdict, UNDECIDED_COLOUR)
     x, y = float(where["x_mm"]), float(where["y_mm"])
     d = _MARKER_DIAMETER_MM * _MM
     sphere = {

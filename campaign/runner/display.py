@@ -16,6 +16,7 @@ from campaign.runner.measurement import PointResult
 from campaign.runner.progress import Motion, progress_line
 from cts_core.kinematics import Movers3
 from cts_core.rig import Rig
+from cts_core.uncertainty import COVERAGE_K, Verdict
 
 
 class Display(Protocol):
@@ -34,12 +35,24 @@ class Display(Protocol):
     def close(self) -> None: ...
 
 
+VERDICT_TEXT = {Verdict.IN: "in tolerance", Verdict.OUT: "OUT OF TOLERANCE"}
+
+
+def verdict_text(result: PointResult) -> str:
+    """The verdict in words; undecided with the expanded uncertainty it could not see past."""
+    if result.verdict is not Verdict.UNDECIDED:
+        return VERDICT_TEXT[result.verdict]
+    u = result.uncertainty
+    k = COVERAGE_K
+    around = "" if u is None else f" (±{k * u.position_mm:.4f} mm, ±{k * u.alpha_deg:.5f} deg)"
+    return f"UNDECIDED: the uncertainty{around} cannot tell in from out"
+
+
 def result_line(result: PointResult) -> str:
     """The verdict of one attempt, as one line above its table."""
     p = result.planned.point
-    verdict = (
-        "[green]in tolerance[/green]" if result.in_tolerance else "[red]OUT OF TOLERANCE[/red]"
-    )
+    colour = {Verdict.IN: "green", Verdict.OUT: "red"}.get(result.verdict, "yellow")
+    verdict = f"[{colour}]{verdict_text(result)}[/{colour}]"
     return (
         f"{p.run} point {p.index}, attempt {result.attempt}: {verdict} "
         f"(tolerance {p.tolerance_position_mm:g} mm, {p.tolerance_alpha_deg:g} deg; "
@@ -70,7 +83,7 @@ def result_table(result: PointResult) -> Table:
 def compact_line(result: PointResult, done: int, total: int) -> str:
     """One attempt in one line, for scripted runs and pipes: where, verdict, errors, time."""
     p = result.planned.point
-    verdict = "in tolerance" if result.in_tolerance else "OUT OF TOLERANCE"
+    verdict = verdict_text(result)
     e = result.error
     errors = (
         "no measured pose"

@@ -1,4 +1,10 @@
-"""Commanded versus measured: what the potentiometers say about one attempt at one point."""
+"""Commanded versus measured: what the potentiometers say about one attempt at one point.
+
+The measured pose comes with its standard uncertainty (`cts_core.uncertainty`:
+the settled samples' spread, the linearity the rig file's table leaves, the
+fitted geometry's covariance) and the verdict by the decision rule: in, out, or
+undecided when the uncertainty cannot tell (docs/runner.md, "The verdict").
+"""
 
 from __future__ import annotations
 
@@ -9,6 +15,7 @@ from dataclasses import dataclass
 from campaign.planning import PlannedPoint
 from cts_core.kinematics import Movers3, forward
 from cts_core.rig import Rig
+from cts_core.uncertainty import PoseUncertainty, Verdict, decide, pose_uncertainty
 
 
 @dataclass(frozen=True)
@@ -39,15 +46,21 @@ class PointResult:
     attempt: int
     commanded: PoseMovers
     measured: PoseMovers | None  # None when the pose of the measured movers has no solution
-    in_tolerance: bool
+    verdict: Verdict  # the decision rule's: in, out, undecided (out when nothing measured)
     move_s: float  # the attempt's motion on the driver's clock
     wall_s: float  # the attempt on the host's clock, moves and settling
     settle_s: float
     samples: int
+    uncertainty: PoseUncertainty | None = None  # of `measured` (None when not measured)
 
     @property
     def error(self) -> PoseMovers | None:
         return None if self.measured is None else self.measured.minus(self.commanded)
+
+    @property
+    def in_tolerance(self) -> bool:
+        """In tolerance beyond doubt (the decision rule's `in`)."""
+        return self.verdict is Verdict.IN
 
 
 def commanded_of(planned: PlannedPoint) -> PoseMovers:
@@ -71,16 +84,41 @@ def measured_of(rig: Rig, movers_mm: Movers3, theta_deg: float) -> PoseMovers | 
     return PoseMovers(float(pose.x_mm), float(pose.y_mm), float(pose.alpha_deg), *movers_mm)
 
 
+def settled_tail(samples_mm: list[Movers3]) -> list[Movers3]:
+    """The settle samples a measurement is made of: the second half (the first is left
+    to the settling transient)."""
+    if not samples_mm:
+        raise ValueError("no potentiometer samples")
+    return samples_mm[len(samples_mm) // 2 :]
+
+
 def settled_movers(samples_mm: list[Movers3]) -> Movers3:
     """The movers as measured: the median of the second half of the settle samples.
 
-    The first half is left to the settling transient; the median, unlike the
-    mean, ignores an occasional noise spike on an ADC.
+    The median, unlike the mean, ignores an occasional noise spike on an ADC.
     """
-    if not samples_mm:
-        raise ValueError("no potentiometer samples")
-    tail = samples_mm[len(samples_mm) // 2 :]
+    tail = settled_tail(samples_mm)
     return tuple(float(statistics.median(axis)) for axis in zip(*tail, strict=True))  # type: ignore[return-value]
+
+
+def sample_sigma(samples_mm: list[Movers3]) -> Movers3 | None:
+    """One settled sample's spread per mover (the tail's standard deviation); None for
+    fewer than two samples."""
+    tail = settled_tail(samples_mm)
+    if len(tail) < 2:
+        return None
+    dx, dyf, dym = (float(statistics.stdev(axis)) for axis in zip(*tail, strict=True))
+    return dx, dyf, dym
+
+
+def measurement_uncertainty(
+    rig: Rig, movers_mm: Movers3, theta_deg: float, samples_mm: list[Movers3]
+) -> PoseUncertainty:
+    """The standard uncertainty of the pose measured from these settle samples."""
+    counts = tuple(a.pot.mm_to_counts(v) for a, v in zip(rig.axes, movers_mm, strict=True))
+    n = len(settled_tail(samples_mm))
+    sigma = sample_sigma(samples_mm)
+    return pose_uncertainty(rig, movers_mm, theta_deg, counts, sigma, n)  # type: ignore[arg-type]
 
 
 def evaluate(
@@ -92,25 +130,34 @@ def evaluate(
     wall_s: float,
     settle_s: float,
 ) -> PointResult:
-    """In tolerance when the position error (Euclidean, x and y) and the alpha error are
-    within the point's tolerance."""
+    """The verdict by the decision rule (cts_core.uncertainty.decide): in when the position
+    error (Euclidean, x and y) and the alpha error, each with twice its uncertainty, are
+    within the point's tolerance; out when either less twice its uncertainty is beyond it;
+    undecided between. Nothing measured (no forward solution) is out."""
     commanded = commanded_of(planned)
-    measured = measured_of(rig, settled_movers(samples_mm), planned.point.theta_deg)
-    ok = False
+    p = planned.point
+    movers = settled_movers(samples_mm)
+    measured = measured_of(rig, movers, p.theta_deg)
+    verdict, uncertainty = Verdict.OUT, None
     if measured is not None:
         e = measured.minus(commanded)
-        ok = (
-            math.hypot(e.x_mm, e.y_mm) <= planned.point.tolerance_position_mm
-            and abs(e.alpha_deg) <= planned.point.tolerance_alpha_deg
+        uncertainty = measurement_uncertainty(rig, movers, p.theta_deg, samples_mm)
+        verdict = decide(
+            math.hypot(e.x_mm, e.y_mm),
+            e.alpha_deg,
+            uncertainty,
+            p.tolerance_position_mm,
+            p.tolerance_alpha_deg,
         )
     return PointResult(
         planned=planned,
         attempt=attempt,
         commanded=commanded,
         measured=measured,
-        in_tolerance=ok,
+        verdict=verdict,
         move_s=move_s,
         wall_s=wall_s,
         settle_s=settle_s,
         samples=len(samples_mm),
+        uncertainty=uncertainty,
     )

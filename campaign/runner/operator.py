@@ -23,6 +23,7 @@ from campaign.decisions import ConditionsChoice as ConditionsChoice
 from campaign.decisions import Decision as Decision
 from campaign.decisions import Recovery as Recovery
 from campaign.runner.measurement import PointResult
+from cts_core.uncertainty import Verdict
 
 
 class Action(StrEnum):
@@ -76,8 +77,9 @@ class Operator(Protocol):
 @dataclass
 class AutoOperator:
     """`--yes`: accepts every point; a point out of tolerance is repeated once, then
-    accepted with a note saying so. Faults and interrupts abort: nothing is retried
-    without a person deciding it.
+    accepted with a note saying so; an undecided one (its uncertainty cannot tell in from
+    out) is accepted saying so, since a repeat would be no surer. Faults and interrupts
+    abort: nothing is retried without a person deciding it.
 
     It resets a fault or homes the movers only on a simulated rig (`simulator`, which
     the caller sets from the driver): on anything else that takes a person."""
@@ -99,6 +101,8 @@ class AutoOperator:
     def review(self, result: PointResult) -> Answer:
         if result.in_tolerance:
             return Answer(Decision.ACCEPTED)
+        if result.verdict is Verdict.UNDECIDED:  # a repeat would not make it any surer
+            return Answer(Decision.ACCEPTED, reason="undecided: accepted by --yes")
         if result.attempt <= self.repeats_out_of_tolerance:
             return Answer(Decision.REPEATED, reason="out of tolerance: repeated by --yes")
         return Answer(Decision.ACCEPTED, reason="out of tolerance: accepted by --yes")

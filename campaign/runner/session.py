@@ -552,7 +552,8 @@ class Session:
                 "commanded": _finite(commanded_of(planned).as_json()),
                 "measured": _measured(verdict),
                 "error": error,
-                "in_tolerance": None if verdict is None else verdict.in_tolerance,
+                "in_tolerance": _verdict(verdict),
+                "uncertainty": _uncertainty(verdict),
                 "note": answer.note,
                 "operator": self.operator.name,
                 "mode": "interactive" if self.operator.interactive else "auto",
@@ -691,6 +692,20 @@ class Session:
 
 def _key(planned: PlannedPoint) -> tuple[str, int]:
     return (planned.point.run, planned.point.index)
+
+
+def _verdict(result: PointResult | None) -> bool | str | None:
+    """The log's in_tolerance: true, false, "undecided" (the decision rule), None unmeasured."""
+    if result is None or result.measured is None:
+        return None if result is None else False
+    return result.verdict.as_json()
+
+
+def _uncertainty(result: PointResult | None) -> dict[str, object] | None:
+    if result is None or result.uncertainty is None:
+        return None
+    doc = result.uncertainty.as_json()
+    return {k: finite_or_none(v) if isinstance(v, float) else v for k, v in doc.items()}
 
 
 def _measured(result: PointResult | None) -> dict[str, float] | None:

@@ -48,6 +48,8 @@ from campaign.runner.sim_firmware import in_process_can_firmware
 from campaign.runner.unattended import refuse_unattended_hardware
 from campaign.steps import STEP_KINDS, StepKind, step_channels, step_schemas
 from cts_core.gate import MoveGate
+from cts_core.rig import Rig
+from cts_core.uncertainty import assumed_parts
 from drivers.errors import DriverError, InvalidDriverSpec
 from drivers.status import TimeBase
 from drivers.uri import open_driver
@@ -143,6 +145,9 @@ def _write_header(
         "approach": str(approach.direction),
         "order": plan.order,
         "points": str(len(plan.points)),
+        # What the rig file's calibration leaves ASSUMED ("" when all is measured): the
+        # measured poses' stated uncertainty leaves it out (cts_core.uncertainty).
+        "calibration_assumed": ", ".join(assumed_parts(inputs.rig)),
         "resumes": "",
     }
     if prior is not None and resume is not None:
@@ -154,6 +159,23 @@ def _write_header(
     for name, data in csvs.items():
         log.attach(f"csv/{name}", data, "text/csv")
     log.publish()  # only now does the log exist under its name: with its header
+
+
+def assumed_note(rig: Rig) -> str:
+    """One line when the rig file's calibration is ASSUMED anywhere ('' when all measured)."""
+    parts = assumed_parts(rig)
+    if not parts:
+        return ""
+    what = {
+        "potentiometers": "the potentiometers",
+        "geometry": "the geometry",
+        "origin": "the movers' absolute zero (the geometry was fitted in the instrument's frame)",
+    }
+    return (
+        f"CALIBRATION ASSUMED for {', '.join(what[p] for p in parts)} of rig '{rig.name}' "
+        "(cts calibrate measures them): the measured poses and their stated uncertainty "
+        "leave that out"
+    )
 
 
 def _relative(path: Path, base: Path) -> str:
@@ -305,6 +327,9 @@ def _session(
                 csvs,
             )
             log.event("started", f"campaign {inputs.matrix.campaign}, operator {operator.name}")
+            assumed = assumed_note(inputs.rig)
+            if assumed:
+                log.event("calibration", assumed, "warning")
             session = Session(
                 inputs,
                 plan,
@@ -327,6 +352,8 @@ def _session(
                     f"do, about {estimate(routed.left_s(), driver.time_base)} to go; "
                     f"logging to {path}"
                 )
+                if assumed:
+                    display.message(assumed)
 
             outcome = session.run(announce)
             MACHINE.enter(State.FINISHING)  # the session has ended: nothing interrupts the close
