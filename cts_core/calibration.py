@@ -485,6 +485,11 @@ def fit_geometry(
     return GeometryFit(p, p0, se, ident, before, after, done, cov, distinct)
 
 
+ZERO_SE = 1e-9  # mm or deg: a standard error below this is zero but for rounding
+MIN_DOF = 3
+"""Equations beyond the parameters fitted that a fit must have: the standard errors are
+scaled by the residuals' chi-square on these degrees of freedom, which with fewer says
+next to nothing about the noise."""
 PLAUSIBLE_SE = {"mm": 0.5, "deg": 0.05}
 """The largest standard error a fitted parameter may have: the design values are known to
 a few millimetres and the sting tip to a tenth of a degree, so a fit that knows one less
@@ -496,8 +501,8 @@ def fit_problems(fit: GeometryFit) -> list[str]:
     names = fit.names
     n_free = len(fit.identifiability.free)
     problems = []
-    if fit.dof <= 0:
-        needed = n_free // 3 + 1
+    if fit.dof < MIN_DOF:
+        needed = (n_free + MIN_DOF + 2) // 3
         problems.append(
             f"{fit.distinct} distinct pose(s) give {3 * fit.distinct} equations for the "
             f"{n_free} parameters fitted: measure at least {needed} distinct poses "
@@ -509,7 +514,7 @@ def fit_problems(fit: GeometryFit) -> list[str]:
         unit = "deg" if names[k].endswith("_deg") else "mm"
         if not math.isfinite(se):
             problems.append(f"{names[k]}: its standard error is not finite")
-        elif se == 0.0:
+        elif se < ZERO_SE:
             problems.append(
                 f"{names[k]}: its standard error is zero (the measurements fit exactly: "
                 "no instrument does; are they computed, not measured?)"

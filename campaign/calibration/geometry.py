@@ -240,18 +240,19 @@ def calibrate_geometry(request: GeometryRequest) -> GeometryResult:
         fit = fit_geometry(prior, m.movers_mm, m.theta_deg, m.pose, request.sigma, frame=frame)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise InvalidInput(f"{request.measurements[0]}: the fit failed: {exc}") from None
-    problems = fit_problems(fit)
-    if problems:
-        raise SafetyRefusal(f"refused, nothing written: {'; '.join(problems)}")
     q, th = workspace_grid(rig)
     change = pose_model(prior, q, th) - pose_model(fit.rig_params, q, th)
-    when = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
-    changes = geometry_changes(rig, fit)
-    record = geometry_record(fit, request, when, request.sigma)
-    changes.append(Change(("calibration", "geometry"), record, f"{len(m.pose)} measurements"))
+    problems = fit_problems(fit)
+    rig_text = ""
+    if not problems:
+        when = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
+        changes = geometry_changes(rig, fit)
+        record = geometry_record(fit, request, when, request.sigma)
+        changes.append(Change(("calibration", "geometry"), record, f"{len(m.pose)} measurements"))
+        rig_text = rig_output.render(changes, stamp("geometry"))
     result = GeometryResult(
         fit=fit,
-        rig_text=rig_output.render(changes, stamp("geometry")),
+        rig_text=rig_text,
         written=None,
         plot=None,
         data_rms_before=_rms(fit.residual_before),
@@ -262,15 +263,25 @@ def calibrate_geometry(request: GeometryRequest) -> GeometryResult:
         frame=request.frame,
         hints=_hints(fit),
     )
+    if problems:  # nothing is written: the report says what the fit came to, and why not
+        raise GeometryRefused(f"refused, nothing written: {'; '.join(problems)}", result)
     from campaign.calibration.plot import draw_geometry_residuals
 
+    if request.out is not None:  # the rig file first: it is what the fit is for
+        result.written = rig_output.write(result.rig_text)
     draw_geometry_residuals(
         fit.residual_before, fit.residual_after, [], plot, replace=request.force
     )
     result.plot = plot
-    if request.out is not None:
-        result.written = rig_output.write(result.rig_text)
     return result
+
+
+class GeometryRefused(SafetyRefusal):
+    """The data cannot measure what was fitted (exit 3): `result` is the fit, unwritten."""
+
+    def __init__(self, message: str, result: GeometryResult) -> None:
+        super().__init__(message)
+        self.result = result
 
 
 def _hints(fit: GeometryFit) -> list[str]:

@@ -513,10 +513,6 @@ def _outputs(
     from campaign.calibration.plot import draw_pot_residuals
 
     fitted = [s for s in sweeps if s.fit is not None]
-    drawn = None
-    if fitted:
-        draw_pot_residuals(fitted, plot, replace=request.force)
-        drawn = plot
     new_text = None
     if fitted:
         old = None if previous is None or previous.pots is None else previous.pots.model_dump()
@@ -524,15 +520,20 @@ def _outputs(
         record = {"pots": pots_record(fitted, log, when, old)}
         changes = [*changes_for(fitted), Change(("calibration",), record, f"log {log}")]
         new_text = rig_output.render(changes, stamp("pots"))
-    result = PotsResult(sweeps, new_text, None, drawn, log)
-    if request.out is None or new_text is None:
-        return result
+    result = PotsResult(sweeps, new_text, None, None, log)
     refused = [f"{s.axis}: {p}" for s in sweeps for p in s.problems]
-    if refused and not request.force:
-        raise SafetyRefusal(
-            f"refused to write {request.out}: {'; '.join(refused)} (--force writes it anyway)"
-        )
-    result.written = rig_output.write(new_text)
+    if request.out is not None and new_text is not None:
+        if refused and not request.force:
+            draw_pot_residuals(fitted, plot, replace=request.force)  # to see why
+            raise SafetyRefusal(
+                f"refused to write {request.out}: {'; '.join(refused)} (--force writes it anyway)"
+            )
+        result.written = rig_output.write(new_text)  # the rig file first: what it is for
+    if fitted:
+        draw_pot_residuals(fitted, plot, replace=request.force)
+        result.plot = plot
+    if result.written is None:
+        return result
     if previous is not None and previous.geometry is not None:
         output.message(
             f"cts: the geometry calibration of {rig_output.rig_path} no longer holds in "

@@ -193,6 +193,32 @@ def _entry(mapping: MappingNode, key: str) -> tuple[ScalarNode, Node] | None:
     return None
 
 
+def _shared(root: Node, target: Node) -> bool:
+    """Whether `target` (or a node it holds) is reached by more than one path: an anchor
+    that an alias repeats, so that editing it would change other values too."""
+    seen: dict[int, int] = {}
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        seen[id(node)] = seen.get(id(node), 0) + 1
+        if seen[id(node)] > 1:
+            continue
+        if isinstance(node, MappingNode):
+            stack += [n for pair in node.value for n in pair]
+        elif isinstance(node, SequenceNode):
+            stack += list(node.value)
+    inner = [target]
+    while inner:
+        node = inner.pop()
+        if seen.get(id(node), 0) > 1:
+            return True
+        if isinstance(node, MappingNode):
+            inner += [n for pair in node.value for n in pair]
+        elif isinstance(node, SequenceNode):
+            inner += list(node.value)
+    return False
+
+
 def _last_line(node: Node) -> int:
     """The last line (0-based) that holds part of a node's value."""
     if isinstance(node, MappingNode | SequenceNode) and not node.flow_style:
@@ -260,8 +286,12 @@ def _apply_one(text: str, change: Change, stamp: str) -> tuple[str, str]:
     if place.value is not None:
         value = place.value
         where = ".".join(change.path)
-        if getattr(value, "anchor", None):
-            raise Uneditable(f"{where} has an anchor: other values may repeat it")
+        if text[value.start_mark.index : value.start_mark.index + 1] in ("&", "*", "!") or (
+            _shared(root, value)
+        ):
+            raise Uneditable(
+                f"{where} has an anchor, an alias or a tag: other values may repeat it"
+            )
         if isinstance(value, ScalarNode) and (
             value.style or value.start_mark.line != value.end_mark.line
         ):

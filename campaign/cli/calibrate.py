@@ -172,14 +172,20 @@ def geometry(
 ) -> None:
     """Fit the rig's kinematic geometry to externally measured poses."""
     from campaign.calibration import GeometryRequest, calibrate_geometry
-    from campaign.calibration.geometry import geometry_report
+    from campaign.calibration.geometry import GeometryRefused, geometry_report
 
     if not (sigma_mm > 0 and sigma_deg > 0):
         raise InvalidInput("--sigma-mm and --sigma-deg must be positive")
     request = GeometryRequest(
         measurements, rig, out, plot, (sigma_mm, sigma_mm, sigma_deg), frame.value, force
     )
-    result = calibrate_geometry(request)
+    try:
+        result = calibrate_geometry(request)
+    except GeometryRefused as refused:  # the report first: it shows what the data could not
+        if not as_json:
+            table = geometry_report(refused.result)
+            output.stdout.print(output.key_value_table("Geometry fit (REFUSED)", table))
+        raise
     fit = result.fit
     names = fit.names
     if as_json:

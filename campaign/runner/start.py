@@ -171,8 +171,10 @@ def assumed_note(rig: Rig) -> str:
         "geometry": "the geometry",
         "origin": "the movers' absolute zero (the geometry was fitted in the instrument's frame)",
     }
+    named = [what[p] for p in parts]
+    listed = named[0] if len(named) == 1 else f"{', '.join(named[:-1])} and {named[-1]}"
     return (
-        f"CALIBRATION ASSUMED for {', '.join(what[p] for p in parts)} of rig '{rig.name}' "
+        f"CALIBRATION ASSUMED for {listed} of rig '{rig.name}' "
         "(cts calibrate measures them): the measured poses and their stated uncertainty "
         "leave that out"
     )
