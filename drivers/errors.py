@@ -75,3 +75,14 @@ class Stall(MotionFault):
 
 class DeviceFault(MotionFault):
     """Any other fault the device reports."""
+
+
+class SequenceOutOfStep(DeviceFault):
+    """The device answered NAK STALE: the host's numbering is out of step with it. Nothing
+    of that command was done; the driver is latched (reconnect: HELLO reads NEXT again)."""
+
+
+class NotController(DeviceFault):
+    """The device answered NAK CONTROLLER: another host (or none) holds the controller role.
+    Nothing of that command was done; the driver is latched and sends nothing more, not even
+    the e-stop: the rig is not this host's to stop."""

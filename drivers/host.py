@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 import threading
-import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from cts_core.rig import AXIS_NAMES, Rig
 from cts_core.steps import StepTargets
@@ -21,15 +22,19 @@ from .errors import (
     LimitSwitchTripped,
     LinkLost,
     MotionAborted,
+    NotController,
     PresenceTripped,
+    SequenceOutOfStep,
     Stall,
 )
-from .link import Link, ReplyTimeout, TransportClosed
+from .link import Link, ProbeResult, ReplyTimeout, TransportClosed
 from .messages import ACTING, Command, Nak, Op, Reply
 from .operation import Operation
 from .status import OBSERVER, Fault, Identity, State, Status, TimeBase, steps_tuple
+from .timeouts import POLL_S, STOP_TIMEOUT_S
 
 HOST_PROTOCOL_VERSION = 2
+_BEAT_CHECK_S = 0.005  # the heartbeat thread looks again at least this often when due
 
 _NAK_TEXT = {
     "RANGE": "a target is outside the device's stroke limits",
@@ -41,13 +46,13 @@ _NAK_TEXT = {
 }
 
 
-class _SharedState:
+class SharedState:
     """Everything the caller's threads and the heartbeat thread share, behind one lock.
 
     Every read and every write is one of these methods, each a short critical
     section under `_lock` with no I/O in it, so `HostDriver.estop()` never
     waits for a transaction in progress. (Transactions on the link are
-    serialised separately, by `HostDriver._io_lock`.)
+    serialised separately, by the driver's link lock.)
 
     A link failure is permanent (reconnect). Which error a call raises after
     one depends only on which path saw it first, never on the thread:
@@ -59,7 +64,8 @@ class _SharedState:
       CorruptLink), once; every later call raises DriverFailed. The heartbeat
       never takes that report, whatever it runs into afterwards.
 
-    A device fault (or the host's e-stop) latches until `reset_fault()`.
+    A device fault (or the host's e-stop) latches until `reset_fault()`. A
+    `NotController` failure also silences the e-stop (`estop_allowed`).
     """
 
     def __init__(self) -> None:
@@ -67,7 +73,6 @@ class _SharedState:
         self._link_failure: DriverError | None = None
         self._kept_for_caller = False  # the heartbeat saw the failure; the caller not yet
         self._device_fault: DriverError | None = None
-        self._last_tx_s = time.monotonic()
         self._heartbeat_enabled = True
 
     # --- the link failure --------------------------------------------------------------
@@ -95,6 +100,11 @@ class _SharedState:
         with self._lock:
             return self._link_failure is not None
 
+    def estop_allowed(self) -> bool:
+        """False once the device said another host controls it: its rig is not ours to stop."""
+        with self._lock:
+            return not isinstance(self._link_failure, NotController)
+
     # --- the device fault --------------------------------------------------------------
 
     def latch_device_fault(self, error: DriverError) -> None:
@@ -113,16 +123,6 @@ class _SharedState:
 
     # --- the heartbeat -----------------------------------------------------------------
 
-    def note_traffic(self) -> None:
-        """A command was answered: the device's watchdog has been fed."""
-        with self._lock:
-            self._last_tx_s = time.monotonic()
-
-    def quiet_for_s(self) -> float:
-        """Wall seconds since the device last answered a command."""
-        with self._lock:
-            return time.monotonic() - self._last_tx_s
-
     @property
     def heartbeat_enabled(self) -> bool:
         with self._lock:
@@ -138,20 +138,20 @@ class HostDriver:
     """Connects to a CTS controller through a Link and speaks the Driver API (see base.Driver).
 
     Threads: the caller may use one driver from several threads; a wired link
-    adds the heartbeat thread. Commands go out one at a time (`_io_lock`);
-    the state they share is one `_SharedState`. A link failure the heartbeat
+    adds the heartbeat thread. Commands go out one at a time (`holding_link`);
+    the state they share is one `SharedState`. A link failure the heartbeat
     sees first reaches the caller's next call once, as its original typed
-    error; later calls get DriverFailed (see `_SharedState`). `estop()` takes
+    error; later calls get DriverFailed (see `SharedState`). `estop()` takes
     neither the link's turn nor a long lock: it is sent at once.
     """
 
-    def __init__(self, link: Link, rig: Rig, poll_s: float = 0.02) -> None:
+    def __init__(self, link: Link, rig: Rig, poll_s: float = POLL_S) -> None:
         self.link = link
         self.rig = rig
         self.poll_s = poll_s
         self.identity: Identity | None = None
         self._io_lock = threading.RLock()  # one transaction on the link at a time
-        self._state = _SharedState()
+        self._state = SharedState()
         self._closing = threading.Event()
         self._heartbeat: threading.Thread | None = None
         limits = [
@@ -192,6 +192,8 @@ class HostDriver:
             self._heartbeat.start()
         return identity
 
+    # --- test hooks (a frozen host, a held link, the latch) -----------------------------
+
     @property
     def heartbeat_enabled(self) -> bool:
         """False makes the heartbeat thread send nothing: a test's frozen host."""
@@ -200,6 +202,24 @@ class HostDriver:
     @heartbeat_enabled.setter
     def heartbeat_enabled(self, enabled: bool) -> None:
         self._state.heartbeat_enabled = enabled
+
+    @contextmanager
+    def holding_link(self) -> Iterator[None]:
+        """Hold the link's turn: no other thread (the heartbeat) sends a command until the
+        block ends, while this thread's own calls go through. For tests that arm a fault
+        and need the next exchange on the wire to be their own."""
+        with self._io_lock:
+            yield
+
+    @property
+    def link_failed(self) -> bool:
+        """True once a link failure is latched (by a call or by the heartbeat)."""
+        return self._state.link_failed()
+
+    @property
+    def heartbeat_alive(self) -> bool:
+        """True while the heartbeat thread runs."""
+        return self._heartbeat is not None and self._heartbeat.is_alive()
 
     def close(self) -> None:
         """Stop a running move, stop the heartbeat, close the link. Never raises."""
@@ -259,7 +279,7 @@ class HostDriver:
             self._expect_ack(self._transact(Command(Op.MOVE, steps)), "move")
         return Operation(self, "move", steps)
 
-    def stop(self, timeout_s: float = 60.0) -> Status:
+    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> Status:
         """Controlled stop along the path; returns the status once still."""
         self._expect_ack(self._transact(Command(Op.STOP)), "stop")
         deadline = self.now_s() + timeout_s
@@ -273,7 +293,13 @@ class HostDriver:
             self.sleep(self.poll_s)
 
     def estop(self) -> None:
-        """Emergency stop: sent at once on the wire's real-time path; latches the driver."""
+        """Emergency stop: sent at once on the wire's real-time path; latches the driver.
+
+        Sends nothing once the device said another host controls it (NotController):
+        that rig is not this host's to stop, and nothing of this host's moves on it.
+        """
+        if not self._state.estop_allowed():
+            return
         self.link.send_estop()  # first, and without waiting for the link's turn
         self._state.latch_device_fault(MotionAborted("emergency stop sent by the host"))
 
@@ -329,7 +355,7 @@ class HostDriver:
 
     def _transact(self, command: Command, *, by_heartbeat: bool = False) -> Reply:
         """One command on the link, in turn. `by_heartbeat` only from the heartbeat thread's
-        loop: it decides who gets a link failure's report (see `_SharedState`)."""
+        loop: it decides who gets a link failure's report (see `SharedState`)."""
         with self._io_lock:
             # Checked in turn: the link may have failed while this call waited for it.
             error = self._state.link_error(by_heartbeat=by_heartbeat)
@@ -341,8 +367,8 @@ class HostDriver:
                 lost = LinkLost(f"link to {self.link.name} lost: {exc}")
                 raise self._fail(lost, by_heartbeat) from None
             except ReplyTimeout as exc:
-                raise self._fail(self._classify_timeout(command, exc), by_heartbeat) from None
-            self._state.note_traffic()
+                error = self._classify_timeout(command, exc)  # e-stopped already
+                raise self._fail(error, by_heartbeat, estop=False) from None
             if reply.nak in (Nak.STALE, Nak.CONTROLLER) and command.op in ACTING | {Op.HEARTBEAT}:
                 raise self._out_of_step(command, reply.nak, by_heartbeat)
             return reply
@@ -351,11 +377,20 @@ class HostDriver:
         """The device refused a command for its number or its connection: nothing of it
         was executed and the host cannot go on without a new HELLO (reconnect)."""
         op = command.op.name
+        error: DriverError
         if nak is Nak.CONTROLLER:
+            # No e-stop: the rig is another host's (or no one's, after 5 s of our silence,
+            # longer than the watchdog: nothing of ours still moves on it).
             device = self.identity.device if self.identity else self.link.name
-            error = DeviceFault(f"{op} refused: another host controls {device}")
-        else:
-            error = DeviceFault(f"{op} refused: sequence out of step with {self.link.name}")
+            error = NotController(
+                f"{op} refused: another host controls {device}; nothing sent to its rig"
+            )
+            self._state.latch_link_failure(error, by_heartbeat=by_heartbeat)
+            return error
+        error = SequenceOutOfStep(
+            f"{op} refused: sequence out of step with {self.link.name}"
+            + ("; e-stopped" if command.op is Op.STOP else "")
+        )
         self._state.latch_link_failure(error, by_heartbeat=by_heartbeat)
         if command.op is Op.STOP:
             self.link.send_estop()  # the stop was not taken: the movers must still stop
@@ -370,27 +405,29 @@ class HostDriver:
             pass
 
     def _classify_timeout(self, command: Command, exc: ReplyTimeout) -> DriverError:
+        """After a command's last attempt: the e-stop once, then one HEARTBEAT, once."""
         # Whatever the cause, the host can no longer supervise motion: e-stop first.
         self.link.send_estop()
         op = command.op.name
-        if exc.corrupt_frames:
+        try:  # is the device still there? (not a motion command; one attempt)
+            probe = self.link.probe()
+        except TransportClosed:
+            probe = ProbeResult.SILENT
+        damaged = exc.corrupt_frames + (probe is ProbeResult.DAMAGED)
+        if damaged:
             return CorruptLink(
-                f"{op}: {exc.corrupt_frames} replies from {self.link.name} failed their CRC; "
-                "e-stopped"
+                f"{op}: {damaged} exchanges with {self.link.name} arrived damaged (CRC); e-stopped"
             )
-        try:  # is the device still there? (not a motion command)
-            self.link.transact(Command(Op.HEARTBEAT))
-        except (ReplyTimeout, TransportClosed):
+        if probe is ProbeResult.SILENT:
             return LinkLost(f"{self.link.name} went silent ({op} unanswered); e-stopped")
         return DriverTimeout(f"{op}: no reply from {self.link.name} after retries; e-stopped")
 
-    def _fail(self, error: DriverError, by_heartbeat: bool) -> DriverError:
-        """Latch a link failure (the movers are e-stopped next); returns the error to raise."""
+    def _fail(self, error: DriverError, by_heartbeat: bool, estop: bool = True) -> DriverError:
+        """Latch a link failure and e-stop the movers (unless done already); returns the
+        error to raise."""
         self._state.latch_link_failure(error, by_heartbeat=by_heartbeat)
-        try:
-            self.link.send_estop()
-        except Exception:
-            pass
+        if estop:
+            self.link.send_estop()  # never raises
         return error
 
     def _fault_error(self, status: Status) -> DriverError:
@@ -411,14 +448,24 @@ class HostDriver:
         return DeviceFault(f"device fault {fault.name}{where}", axis)
 
     def _heartbeat_loop(self) -> None:
+        """HEARTBEAT once the link has sent nothing for a period: decided in the link's
+        turn, so a heartbeat never follows another command's frames sooner."""
         period = self.link.heartbeat_period_s
         assert period is not None
-        while not self._closing.wait(period / 2):
+        wait_s = period / 2
+        while not self._closing.wait(wait_s):
+            wait_s = period / 2
             if not self._state.heartbeat_enabled or self._state.link_failed():
                 continue
-            if self._state.quiet_for_s() < period:
-                continue  # other traffic already fed the device's watchdog
-            try:
-                self._transact(Command(Op.HEARTBEAT), by_heartbeat=True)
-            except DriverError:
-                return  # latched and kept for the caller: its next call raises it
+            due_s = period - self.link.quiet_for_s()
+            if due_s > 0:
+                wait_s = max(due_s, _BEAT_CHECK_S)
+                continue
+            with self._io_lock:
+                if self._closing.is_set() or self.link.quiet_for_s() < period:
+                    wait_s = _BEAT_CHECK_S
+                    continue  # other traffic fed the device's watchdog meanwhile
+                try:
+                    self._transact(Command(Op.HEARTBEAT), by_heartbeat=True)
+                except DriverError:
+                    return  # latched and kept for the caller: its next call raises it

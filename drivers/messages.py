@@ -67,19 +67,28 @@ ACK = Reply()
 
 
 class SequenceNumbers:
-    """The host's side of the sequence rule: which number each command carries.
+    """The host's side of the numbering rule: which number each command carries.
 
-    HELLO carries 0 and its reply gives NEXT. An acting command carries NEXT;
-    once its exchange ends with a reply other than NAK STALE or NAK CONTROLLER
-    (the device accepted it: OK or a refusal of its own), NEXT advances by one,
-    0xFF to 0x00. Read-only commands carry NEXT without consuming it.
+    Acting commands carry NEXT (the device's, from HELLO's reply); once an
+    exchange ends with a reply other than NAK STALE or NAK CONTROLLER (the
+    device accepted it: OK or a refusal of its own), NEXT advances by one, 0xFF
+    to 0x00. Read-only commands (HELLO, HEARTBEAT, STATUS), which the device
+    answers whatever their number, carry the host's own count of read-only
+    exchanges: 0 for the HELLO that opens the session, then one more for each
+    (0xFF to 0x00). So no two read-only exchanges within 256 of each other share
+    a number, and a late answer to one is never taken for another's.
     """
 
     def __init__(self) -> None:
         self.next = 1  # NEXT at the device's power-up, until a HELLO says otherwise
+        self.read_only = 0  # the number of the next read-only exchange
 
-    def number(self, command: Command) -> int:
-        return 0 if command.op is Op.HELLO else self.next
+    def take(self, command: Command) -> int:
+        """The number `command`'s exchange carries (a read-only one consumes its number)."""
+        if command.op in ACTING:
+            return self.next
+        seq, self.read_only = self.read_only, (self.read_only + 1) % 256
+        return seq
 
     def settle(self, command: Command, reply: Reply) -> None:
         """The exchange of `command` ended with `reply`: adopt or consume NEXT."""

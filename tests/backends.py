@@ -8,12 +8,12 @@ import os
 import time
 from dataclasses import dataclass, field
 
-import can
-
 from drivers.can.codec import CommandAssembler
 from drivers.can.firmware import CanFirmwareServer
 from drivers.host import HostDriver
+from drivers.link import ESTOP_SENT, RetryingLink
 from drivers.messages import Command, Op
+from drivers.options import CanOptions, SerialOptions
 from drivers.serial.codec import decode_command
 from drivers.serial.servers import PtyServer, TcpServer
 from drivers.sim.clock import ScaledClock
@@ -41,6 +41,7 @@ class Rigged:
     driver: HostDriver
     device: DeviceCore
     sent: list[Command] = field(default_factory=list)
+    trace: list[tuple[float, str, object]] = field(default_factory=list)  # (time, who, frame)
     server: object = None
     closers: list = field(default_factory=list)
 
@@ -56,36 +57,25 @@ class Rigged:
             close()
 
 
-def _record_serial(driver: HostDriver, sent: list[Command]) -> None:
-    ser = driver.link._ser  # type: ignore[attr-defined]
-    original = ser.write
-    pending = bytearray()
-
-    def write(data):
-        pending.extend(data)
-        while b"\n" in pending:
-            line, _, rest = bytes(pending).partition(b"\n")
-            pending[:] = rest
-            line = line.replace(b"\x18", b"")
-            _, command = decode_command(line)
-            sent.append(command)
-        return original(data)
-
-    ser.write = write
-
-
-def _record_can(driver: HostDriver, sent: list[Command]) -> None:
-    link = driver.link
-    original = link._send  # type: ignore[attr-defined]
+def _recorder(kind: str, sent: list[Command], trace: list[tuple[float, str, object]]):
+    """A wire tap (drivers.link.WireTap) keeping every frame with its time, and the host's
+    commands as they went on the wire."""
     assembler = CommandAssembler()
 
-    def send(frame: can.Message) -> None:
-        result = assembler.feed(frame, time.monotonic())
-        if result is not None and isinstance(result[2], Command):
-            sent.append(result[2])
-        original(frame)
+    def tap(who: str, frame: object) -> None:
+        trace.append((time.monotonic(), who, frame))
+        if who != "host" or frame == ESTOP_SENT:
+            return
+        if kind == "sim":
+            sent.append(frame[1])  # type: ignore[index]
+        elif kind == "can":
+            result = assembler.feed(frame, time.monotonic())  # type: ignore[arg-type]
+            if result is not None and isinstance(result[2], Command):
+                sent.append(result[2])
+        else:
+            sent.append(decode_command(frame.rstrip(b"\n"))[1])  # type: ignore[union-attr]
 
-    link._send = send  # type: ignore[attr-defined]
+    return tap
 
 
 def start(
@@ -98,22 +88,16 @@ def start(
     home: bool = True,
     params: SimParams | None = None,
 ) -> Rigged:
+    wire = {"reply_timeout_s": reply_timeout_s, "heartbeat_period_s": 0.05}
     clock = ScaledClock(scale)
     params = params or SimParams(initial_mm=initial_mm)
     device = sim_device(RIG, clock, params, heartbeat_timeout_s=heartbeat_timeout_s)
     sent: list[Command] = []
+    trace: list[tuple[float, str, object]] = []
     closers: list = []
     server = None
     if kind == "sim":
-        link = SimLink(device, clock)
-        original = device.handle
-
-        def handle(seq, command, connection=0):
-            sent.append(command)
-            return original(seq, command, connection)
-
-        device.handle = handle  # type: ignore[method-assign]
-        driver = HostDriver(link, RIG)
+        driver = HostDriver(SimLink(device, clock), RIG)
     elif kind in ("serial-pty", "serial-tcp"):
         if kind == "serial-pty":
             server = PtyServer(device).start()
@@ -122,22 +106,19 @@ def start(
             server = TcpServer(device, 0).start()
             spec = f"serial:socket://127.0.0.1:{server.port}"
         closers.append(server.close)
-        driver = make_driver(spec, RIG, reply_timeout_s=reply_timeout_s, heartbeat_period_s=0.05)
+        driver = make_driver(spec, RIG, options=SerialOptions(**wire))
     elif kind == "can":
         channel = unique_channel()
         server = CanFirmwareServer(device, "virtual", channel).start()
         closers.append(server.close)
-        driver = make_driver(
-            f"can:virtual:{channel}", RIG, reply_timeout_s=reply_timeout_s, heartbeat_period_s=0.05
-        )
+        driver = make_driver(f"can:virtual:{channel}", RIG, options=CanOptions(**wire))
     else:
         raise ValueError(kind)
+    link = driver.link
+    assert isinstance(link, RetryingLink)
+    link.taps.append(_recorder("serial" if kind.startswith("serial") else kind, sent, trace))
     driver.connect()
-    if kind.startswith("serial"):
-        _record_serial(driver, sent)
-    if kind == "can":
-        _record_can(driver, sent)
-    rigged = Rigged(driver, device, sent, server, closers)
+    rigged = Rigged(driver, device, sent, trace, server, closers)
     if home:
         driver.home().wait(timeout_s=10.0)
     return rigged

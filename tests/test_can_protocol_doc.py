@@ -12,7 +12,9 @@ from pathlib import Path
 import can
 import pytest
 
-from drivers.can.codec import DB, decode
+from drivers.can.codec import dbc, decode
+
+DB = dbc()
 from drivers.can.crc import crc8
 from drivers.messages import Nak, Op
 from drivers.status import SWITCH_NAMES, Fault, State

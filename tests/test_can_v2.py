@@ -11,7 +11,6 @@ import pytest
 
 from cts_core.steps import StepTargets
 from drivers.can.codec import (
-    PAIR_TIMEOUT_S,
     ReplyAssembler,
     decode,
     encode,
@@ -24,6 +23,7 @@ from drivers.sim.clock import VirtualClock
 from drivers.sim.device import DeviceCore
 from drivers.sim.model import RigModel, SimParams
 from drivers.status import Fault, State
+from drivers.timeouts import PAIR_TIMEOUT_S
 from schemas.rig import load_rig
 
 RIG = load_rig("ttp")
@@ -385,7 +385,7 @@ def test_the_host_recovers_a_lost_move_ack_through_last_without_resending():
     try:
         # The link held from before the fault to the MOVE's ack: no heartbeat goes between
         # them to take the lost Ack (this thread can be held up that long on a loaded machine).
-        with rigged.driver._io_lock:
+        with rigged.driver.holding_link():
             rigged.device.link_faults.drop_replies = 1  # the MOVE's Ack
             mark = len(rigged.sent)
             rigged.driver.move_to(StepTargets(*FAR))

@@ -11,12 +11,13 @@ from hypothesis import settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
 
-from drivers.can.codec import PAIR_TIMEOUT_S, decode, encode_command, estop_frame
+from drivers.can.codec import decode, encode_command, estop_frame
 from drivers.can.firmware import CanFirmware
 from drivers.messages import Command, Op
 from drivers.sim.clock import VirtualClock
 from drivers.sim.device import DeviceCore
 from drivers.sim.model import RigModel, SimParams
+from drivers.timeouts import PAIR_TIMEOUT_S
 from schemas.rig import load_rig
 
 RIG = load_rig("ttp")

@@ -102,7 +102,7 @@ def test_lost_replies_to_a_move_raise_timeout_and_e_stop(kind):
         # The link held from before the fault to the end of the move's retries: a heartbeat
         # already on its way is answered first, and one that had passed its check before the
         # switch finds the link failed when it gets its turn, so it never goes on the wire.
-        with rigged.driver._io_lock:
+        with rigged.driver.holding_link():
             # The first try, and all three retries with the STATUS asked before each.
             rigged.device.link_faults.drop_replies = 7
             mark = len(rigged.sent)
@@ -198,7 +198,7 @@ def test_a_link_loss_seen_first_by_the_heartbeat_reaches_the_caller_once(kind):
     try:
         mark = len(rigged.sent)
         rigged.device.link_faults.lose_link_after_commands = 0
-        wait_until(lambda: rigged.driver._state.link_failed(), what="heartbeat failure")
+        wait_until(lambda: rigged.driver.link_failed, what="heartbeat failure")
         with pytest.raises(LinkLost):
             rigged.driver.status()
         with pytest.raises(DriverFailed):

@@ -35,7 +35,7 @@ VALID_LINES = [
         ),
     ),
 ]
-HOST_IDS = [m.frame_id for m in can_codec.DB.messages if m.frame_id < 0x180 and m.frame_id != 1]
+HOST_IDS = [m.frame_id for m in can_codec.dbc().messages if m.frame_id < 0x180 and m.frame_id != 1]
 
 
 def referenced_device():

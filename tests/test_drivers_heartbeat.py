@@ -2,7 +2,7 @@
 
 A link double whose commands block on events the test opens decides where the
 heartbeat's transaction stands when the caller calls. The rule (drivers.host,
-_SharedState): a link failure the heartbeat sees first reaches the caller's
+SharedState): a link failure the heartbeat sees first reaches the caller's
 next call once, as the original typed error; later calls get DriverFailed;
 the heartbeat never takes that report; commands never overlap on the link;
 and estop() never waits for a transaction in progress.
@@ -11,6 +11,7 @@ and estop() never waits for a transaction in progress.
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable
 
 import pytest
@@ -18,8 +19,8 @@ from backends import RIG, wait_until
 
 from cts_core.steps import StepTargets
 from drivers.errors import DriverFailed, LinkLost
-from drivers.host import HostDriver, _SharedState
-from drivers.link import HOST_TIME, TransportClosed
+from drivers.host import HostDriver, SharedState
+from drivers.link import HOST_TIME, ProbeResult, TransportClosed
 from drivers.messages import ACK, Command, Op, Reply
 from drivers.status import Fault, Identity, PotCounts, State, Status, Switches
 
@@ -71,6 +72,7 @@ class GatedLink:
         self.overlaps = 0
         self._in_flight = 0
         self._mutex = threading.Lock()
+        self._last_sent_s = time.monotonic()
 
     def open(self) -> None:
         pass
@@ -84,6 +86,8 @@ class GatedLink:
         try:
             if gate is not None:
                 gate.pass_through()
+            with self._mutex:
+                self._last_sent_s = time.monotonic()
             if command.op is Op.HELLO:
                 return Reply(identity=Identity("gated", "2.0.0", 2, 0.3))
             if command.op is Op.STATUS:
@@ -92,6 +96,13 @@ class GatedLink:
         finally:
             with self._mutex:
                 self._in_flight -= 1
+
+    def probe(self) -> ProbeResult:
+        return ProbeResult.SILENT  # the double's failures are the port's: nothing answers
+
+    def quiet_for_s(self) -> float:
+        with self._mutex:
+            return time.monotonic() - self._last_sent_s
 
     def send_estop(self) -> None:
         with self._mutex:
@@ -158,10 +169,8 @@ def gated():
     driver.close()
 
 
-def heartbeat_thread(driver: HostDriver) -> threading.Thread:
-    thread = driver._heartbeat
-    assert thread is not None
-    return thread
+def heartbeat_ended(driver: HostDriver) -> None:
+    wait_until(lambda: not driver.heartbeat_alive, WAIT_S, "the heartbeat thread's end")
 
 
 def assert_reported_once_then_failed(driver: HostDriver, first: BaseException | None) -> None:
@@ -194,11 +203,10 @@ def test_a_failure_the_heartbeat_saw_reaches_the_callers_next_call_once(gated, c
     else:
         beat.opened.set()
         estop.opened.set()
-        heartbeat_thread(driver).join(WAIT_S)
+        heartbeat_ended(driver)
         caller = InThread(lambda: CALLS[call](driver))
     assert_reported_once_then_failed(driver, caller.result())
-    heartbeat_thread(driver).join(WAIT_S)
-    assert not heartbeat_thread(driver).is_alive()
+    heartbeat_ended(driver)
     assert link.ops_after(after_failure) == []  # nothing sent after the failure
     assert link.estops == 1 and link.overlaps == 0
 
@@ -210,7 +218,7 @@ def test_a_failure_the_caller_saw_is_not_reported_again(gated):
     caller = InThread(driver.status)
     status.wait_entered()  # the caller's transaction holds the link
     # Let the heartbeat come due (and queue for its turn) before the caller fails.
-    wait_until(lambda: driver._state.quiet_for_s() > 5 * PERIOD_S, what="heartbeat due")
+    wait_until(lambda: link.quiet_for_s() > 5 * PERIOD_S, what="heartbeat due")
     after_failure = len(link.calls)
     status.opened.set()
     assert_reported_once_then_failed(driver, caller.result())
@@ -232,7 +240,7 @@ def test_estop_does_not_wait_for_the_heartbeats_transaction(gated):
 
 
 def test_the_heartbeat_never_takes_the_callers_report():
-    state = _SharedState()
+    state = SharedState()
     lost = LinkLost("unplugged")
     assert state.latch_link_failure(lost, by_heartbeat=True) is lost
     assert state.latch_link_failure(LinkLost("later"), by_heartbeat=False).args == ("later",)
@@ -244,6 +252,6 @@ def test_the_heartbeat_never_takes_the_callers_report():
 
 
 def test_no_error_before_a_failure():
-    state = _SharedState()
+    state = SharedState()
     assert state.link_error(by_heartbeat=False) is None
     assert not state.link_failed()

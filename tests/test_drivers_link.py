@@ -7,6 +7,7 @@ from drivers.can.link import CanLink
 from drivers.link import RESEND, ReplyTimeout, RetryingLink
 from drivers.messages import ACK, Command, FrameError, Nak, Op, Reply
 from drivers.serial.link import SerialLink
+from drivers.sim.link import SimLink
 
 BAD_CRC = object()
 GARBAGE = object()
@@ -67,7 +68,8 @@ def test_invalid_and_late_frames_are_ignored_within_one_attempt():
 def test_a_bad_crc_or_a_resend_request_resends_at_once():
     link = ScriptedLink([[BAD_CRC, ACK], [RESEND, ACK], [ACK]])
     assert link.transact(Command(Op.STATUS)) is ACK
-    assert link.sent == ["1:STATUS:a", "1:STATUS:b"] * 3  # one sequence number for all
+    # A read-only exchange carries the host's own count (0 first), one number for all.
+    assert link.sent == ["0:STATUS:a", "0:STATUS:b"] * 3
 
 
 def test_silence_after_every_retry_raises_reply_timeout_with_the_corrupt_count():
@@ -86,6 +88,8 @@ def test_the_e_stop_never_raises():
     assert link.estops == 1
 
 
-def test_both_wired_links_use_the_shared_loop():
+def test_every_link_uses_the_shared_loop():
     assert issubclass(SerialLink, RetryingLink) and issubclass(CanLink, RetryingLink)
     assert SerialLink.transact is RetryingLink.transact is CanLink.transact
+    assert issubclass(SimLink, RetryingLink)  # the in-process one: the same host rules
+    assert SimLink._exchange is RetryingLink._exchange

@@ -16,6 +16,7 @@ from drivers.errors import (
     InvalidTarget,
     MotionAborted,
 )
+from drivers.options import SimOptions
 from drivers.sim.adc import AdcParams
 from drivers.sim.clock import VirtualClock
 from drivers.sim.local import sim_device
@@ -107,7 +108,7 @@ def test_limit_switches_sit_beyond_the_stroke_ends():
 
 @pytest.fixture
 def sim():
-    with open_driver("sim:inf", RIG, params=SimParams()) as driver:
+    with open_driver("sim:inf", RIG, options=SimOptions(params=SimParams())) as driver:
         driver.home().wait(timeout_s=5)
         yield driver
 
@@ -178,7 +179,7 @@ def test_targets_outside_the_stroke_are_refused_before_sending(sim):
 
 
 def test_the_device_refuses_moves_before_home_and_while_busy():
-    with open_driver("sim:inf", RIG, params=SimParams()) as driver:
+    with open_driver("sim:inf", RIG, options=SimOptions(params=SimParams())) as driver:
         with pytest.raises(CommandRefused, match="not referenced") as info:
             driver.move_to(StepTargets(100, 0, 0))
         assert info.value.code == "NOT_REFERENCED"
@@ -200,7 +201,7 @@ def test_the_device_enforces_its_own_stroke_limits():
 
 
 def test_scaled_sim_runs_faster_than_real_time():
-    with open_driver("sim:1000", RIG, params=SimParams()) as driver:
+    with open_driver("sim:1000", RIG, options=SimOptions(params=SimParams())) as driver:
         driver.home().wait(timeout_s=5)
         st = driver.move_to(StepTargets(2000, 0, 0)).wait(timeout_s=30)  # 10 mm, 2.25 s
         assert st.steps_mm(RIG)[0] == 10.0

@@ -83,8 +83,8 @@ def test_serial_e_stop_byte_acts_inside_a_line_and_the_line_survives():
 
 
 def test_dbc_puts_the_e_stop_on_the_highest_priority_identifier():
-    ids = [m.frame_id for m in can_codec.DB.messages]
-    assert can_codec.ESTOP_ID == min(ids) == 0x001
+    ids = [m.frame_id for m in can_codec.dbc().messages]
+    assert can_codec.estop_id() == min(ids) == 0x001
     assert can_codec.DBC_PATH.name == "cts.dbc"
 
 
@@ -128,7 +128,7 @@ def test_end_to_end_handshake_home_move_status(wired):
     assert final.steps_mm(RIG) == (50.0, 10.0, -15.0)
     assert final.pot_mm(RIG) == pytest.approx((50.0, 10.0, -15.0), abs=0.03)
     assert final.last_seq >= 0
-    assert wired.ops_sent()[0] is Op.HOME  # recorded from after the handshake
+    assert wired.ops_sent()[:2] == [Op.HELLO, Op.HOME]  # the handshake, then homing
     moves = [c for c in wired.sent if c.op is Op.MOVE]
     assert moves == [Command(Op.MOVE, (10000, 2000, -3000))]
 

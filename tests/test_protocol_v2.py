@@ -10,9 +10,9 @@ import pytest
 from backends import RIG
 
 from cts_core.steps import StepTargets
-from drivers.errors import DeviceFault
+from drivers.errors import DeviceFault, SequenceOutOfStep
 from drivers.host import HostDriver
-from drivers.link import ReplyTimeout, RetryingLink
+from drivers.link import ProbeResult, ReplyTimeout, RetryingLink
 from drivers.messages import ACK, Command, Nak, Op, Reply, SequenceNumbers
 from drivers.sim.clock import VirtualClock
 from drivers.sim.device import PROTOCOL_VERSION, DeviceCore
@@ -42,10 +42,9 @@ class Wall:
 def device(wall: Wall | None = None, heartbeat_timeout_s: float | None = None) -> DeviceCore:
     clock = VirtualClock()
     params = SimParams(initial_mm=(10.0, 0.0, 0.0))
-    dev = sim_device(RIG, clock, params, heartbeat_timeout_s=heartbeat_timeout_s)
-    if wall is not None:
-        dev._wall_s = wall
-    return dev
+    if wall is None:
+        return sim_device(RIG, clock, params, heartbeat_timeout_s=heartbeat_timeout_s)
+    return sim_device(RIG, clock, params, heartbeat_timeout_s=heartbeat_timeout_s, wall_s=wall)
 
 
 def referenced(wall: Wall | None = None) -> tuple[DeviceCore, int]:
@@ -227,17 +226,25 @@ def test_closing_or_idling_releases_the_controller_role():
 # --- the host: numbering, lost replies, e-stop during an exchange ------------------------
 
 
-def test_host_numbering_acting_commands_consume_and_read_only_commands_carry_next():
+def test_host_numbering_acting_commands_consume_next_and_read_only_ones_count_their_own():
     numbers = SequenceNumbers()
-    assert numbers.number(HELLO) == 0
+    assert numbers.take(HELLO) == 0  # the HELLO that opens the session
     numbers.settle(HELLO, Reply(identity=Identity("d", "2.0.0", 2, 0.5, next_seq=0xFF)))
-    assert numbers.number(STATUS) == 0xFF
+    assert numbers.take(STATUS) == 1  # read-only: the host's own count, not NEXT
     numbers.settle(STATUS, Reply())
-    assert numbers.number(HOME) == 0xFF
+    assert numbers.take(HOME) == 0xFF
     numbers.settle(HOME, Reply(nak=Nak.BUSY))  # accepted: its own refusal
-    assert numbers.number(HOME) == 0x00
+    assert numbers.take(HOME) == 0x00
     numbers.settle(HOME, Reply(nak=Nak.STALE))  # not accepted: the number stays
-    assert numbers.number(HOME) == 0x00
+    assert numbers.take(HOME) == 0x00
+    assert numbers.take(Command(Op.HEARTBEAT)) == 2  # every read-only exchange a new one
+
+
+def test_two_read_only_exchanges_within_256_never_share_a_number():
+    numbers = SequenceNumbers()
+    taken = [numbers.take(STATUS if n % 3 else Command(Op.HEARTBEAT)) for n in range(256)]
+    assert sorted(taken) == list(range(256))
+    assert numbers.take(STATUS) == taken[0]  # the 257th: the count wraps, FF to 00
 
 
 def sim_driver(dev: DeviceCore) -> HostDriver:
@@ -267,24 +274,26 @@ def test_a_lost_ok_is_recovered_through_last_without_a_second_frame():
 
 
 class ScriptedWire(RetryingLink[str, object]):
-    """Each attempt reads the next list of `script`; an exhausted list is the deadline."""
+    """Each attempt reads the next list of `script`; an exhausted list is the deadline.
+    `on_receive` runs as the host starts reading an attempt's answer (outside the link's
+    locks: another thread's moment)."""
 
     def __init__(self, script: list[list[object]]) -> None:
         super().__init__("scripted", reply_timeout_s=0.01, retries=3, heartbeat_period_s=None)
         self.script = list(script)
         self.sent: list[str] = []
         self._incoming: list[object] = []
-        self.on_send = lambda: None
+        self.on_receive = lambda: None
 
     def _encode(self, seq: int, command: Command) -> list[str]:
         return [f"{seq:02X} {command.op.name}"]
 
     def _send(self, frame: str) -> None:
         self.sent.append(frame)
-        self.on_send()
         self._incoming = list(self.script.pop(0)) if self.script else []
 
     def _receive(self, deadline: float) -> object | None:
+        self.on_receive()
         return self._incoming.pop(0) if self._incoming else None
 
     def _reply_reader(self, seq: int, command: Command):  # type: ignore[no-untyped-def]
@@ -293,45 +302,76 @@ class ScriptedWire(RetryingLink[str, object]):
     def _send_estop_frame(self) -> None:
         self.sent.append("ESTOP")
 
+    def now_s(self) -> float:
+        return 0.0
+
 
 def a_status(state: State, last_seq: int) -> Reply:
     status = device().status()
     return Reply(status=Status(**{**status.__dict__, "state": state, "last_seq": last_seq}))
 
 
+def an_id(next_seq: int, role: str = CONTROLLER) -> Reply:
+    return Reply(identity=Identity("scripted", "2.0.0", 2, 0.5, next_seq=next_seq, role=role))
+
+
 def test_the_link_asks_status_before_resending_and_takes_last_as_the_ok():
     wire = ScriptedWire([[], [a_status(State.MOVING, 1)]])
     assert wire.transact(FAR) is ACK
-    assert wire.sent == ["01 MOVE", "01 STATUS"]
+    assert wire.sent == ["01 MOVE", "00 STATUS"]  # the probe: a read-only number of its own
     wire.script = [[ACK]]
-    assert wire.transact(STATUS) is ACK  # the next number: 02, the MOVE consumed 01
-    assert wire.sent[-1] == "02 STATUS"
+    assert wire.transact(HOME) is ACK  # the next number: 02, the MOVE consumed 01
+    assert wire.sent[-1] == "02 HOME"
 
 
 def test_the_link_resends_when_last_is_another_number():
     wire = ScriptedWire([[], [a_status(State.IDLE, -1)], [ACK]])
     assert wire.transact(FAR) is ACK
-    assert wire.sent == ["01 MOVE", "01 STATUS", "01 MOVE"]
+    assert wire.sent == ["01 MOVE", "00 STATUS", "01 MOVE"]
 
 
-def test_a_lost_move_reply_is_never_resent_once_the_device_is_estopped():
-    wire = ScriptedWire([[], [a_status(State.ESTOP, -1)]])
-    assert wire.transact(FAR).nak is Nak.ESTOP
-    assert wire.sent == ["01 MOVE", "01 STATUS"]
+def test_a_status_that_goes_unanswered_settles_nothing_and_the_command_is_resent():
+    wire = ScriptedWire([[], [], [ACK]])  # the MOVE's reply lost, then the STATUS's too
+    assert wire.transact(FAR) is ACK
+    assert wire.sent == ["01 MOVE", "00 STATUS", "01 MOVE"]  # one STATUS, then the resend
+
+
+@pytest.mark.parametrize("state", [State.ESTOP, State.FAULT])
+@pytest.mark.parametrize("device_next", [1, 2], ids=["never-arrived", "reply-lost"])
+def test_a_lost_move_reply_then_estop_or_fault_rereads_next_with_hello(state, device_next):
+    """Issue 24 #9: `03 MOVE` lost, `STATUS` says FAULT; the host cannot know whether the
+    device took 03. It sends HELLO next and numbers from the NEXT it reports."""
+    wire = ScriptedWire([[], [a_status(state, -1)], [an_id(device_next)], [ACK]])
+    assert wire.transact(FAR).nak is Nak[state.name]  # that state's NAK, never resent
+    assert wire.sent == ["01 MOVE", "00 STATUS", "01 HELLO"]
+    assert wire.transact(RESET) is ACK
+    assert wire.sent[-1] == f"{device_next:02X} RESET"  # the device's NEXT, whichever it was
 
 
 def test_a_move_is_never_resent_after_the_host_sent_the_estop_during_its_exchange():
-    wire = ScriptedWire([[]])
-    wire.on_send = lambda: wire.send_estop() if wire.sent == ["01 MOVE"] else None
+    wire = ScriptedWire([[], [an_id(1)]])
+    wire.on_receive = lambda: wire.send_estop() if wire.sent == ["01 MOVE"] else None
     assert wire.transact(FAR).nak is Nak.ESTOP
-    assert wire.sent == ["01 MOVE", "ESTOP"]
+    assert wire.sent == ["01 MOVE", "ESTOP", "00 HELLO"]  # no resend; NEXT read again
+
+
+def test_a_hello_that_finds_another_controller_turns_the_answer_into_controller():
+    wire = ScriptedWire([[], [a_status(State.ESTOP, -1)], [an_id(9, OBSERVER)]])
+    assert wire.transact(FAR).nak is Nak.CONTROLLER
 
 
 def test_read_only_commands_are_resent_without_asking():
     wire = ScriptedWire([[], [], [], []])
     with pytest.raises(ReplyTimeout):
         wire.transact(STATUS)
-    assert wire.sent == ["01 STATUS"] * 4
+    assert wire.sent == ["00 STATUS"] * 4
+
+
+def test_the_probe_after_the_last_retry_is_one_heartbeat_once():
+    for answers, result in (([ACK], ProbeResult.ANSWERED), ([], ProbeResult.SILENT)):
+        wire = ScriptedWire([answers])
+        assert wire.probe() is result
+        assert wire.sent == ["00 HEARTBEAT"]
 
 
 def test_the_host_refuses_protocol_1_and_the_observer_role():
@@ -353,7 +393,11 @@ def test_a_stale_answer_latches_the_host_and_a_stale_stop_is_followed_by_the_est
     dev = device()
     driver = sim_driver(dev)
     driver.home().wait(timeout_s=5)
-    dev._n = (dev._n + 7) % 256  # the device's numbering jumps: the host is out of step
-    with pytest.raises(DeviceFault, match="sequence out of step"):
+    # A second host on the same line (one connection: the device cannot tell them apart)
+    # reads NEXT and sends its own commands: the first host's numbering is out of step.
+    other = SimLink(dev, dev.model.clock)
+    for _ in range(7):
+        assert other.transact(STOP).ok
+    with pytest.raises(SequenceOutOfStep, match="sequence out of step"):
         driver.stop()
     assert dev.model.state is State.ESTOP

@@ -17,13 +17,15 @@ from drivers.messages import Command, Nak, Op, Reply
 from drivers.serial import codec
 from drivers.serial.codec import encode_command, frame
 from drivers.serial.crc import crc16
-from drivers.serial.firmware import LINE_TIMEOUT_S, SerialFirmware
+from drivers.serial.firmware import SerialFirmware
 from drivers.serial.servers import TcpServer
 from drivers.sim.clock import ScaledClock, VirtualClock
 from drivers.sim.device import DeviceCore
 from drivers.sim.local import sim_device
 from drivers.sim.model import SimParams
 from drivers.status import CONTROLLER, OBSERVER, State
+from drivers.timeouts import LINE_TIMEOUT_S
+from drivers.options import SerialOptions
 from drivers.uri import make_driver
 
 NAK_SYNTAX = b"-- NAK SYNTAX*864C\n"
@@ -36,9 +38,11 @@ def test_the_line_level_naks_have_these_crcs():
 
 
 def greeted(wall: list[float] | None = None) -> tuple[DeviceCore, SerialFirmware]:
-    dev = sim_device(RIG, VirtualClock(), SimParams(initial_mm=(10.0, 0.0, 0.0)))
-    if wall is not None:
-        dev._wall_s = lambda: wall[0]
+    params = SimParams(initial_mm=(10.0, 0.0, 0.0))
+    if wall is None:
+        dev = sim_device(RIG, VirtualClock(), params)
+    else:
+        dev = sim_device(RIG, VirtualClock(), params, wall_s=lambda: wall[0])
     fw = SerialFirmware(dev)
     assert b" ID " in fw.feed(encode_command(0, Command(Op.HELLO)), 0.0)
     return dev, fw
@@ -132,14 +136,14 @@ def test_which_lines_feed_the_watchdog():
     ):
         wall[0] = 1.0 * (n + 1)  # within the idle timeout: connection 0 stays controller
         fw.feed(line, wall[0])
-        assert dev._last_heard_s == wall[0], line  # passed its CRC: fed (any answer)
+        assert dev.watchdog_fed_s == wall[0], line  # passed its CRC: fed (any answer)
     for line in [b"01 HOME\n", GOOD[:-4] + b"0000\n", b"\x18"]:
         wall[0] += 1.0
         fw.feed(line, wall[0])
-        assert dev._last_heard_s == 4.0, line  # damaged, or the e-stop byte: not fed
+        assert dev.watchdog_fed_s == 4.0, line  # damaged, or the e-stop byte: not fed
     observer = SerialFirmware(dev, connection=9)
     observer.feed(frame("00 HELLO") + frame("00 STATUS") + frame("01 HB"), wall[0])
-    assert dev._last_heard_s == 4.0
+    assert dev.watchdog_fed_s == 4.0
 
 
 # --- the state machine: nothing but a fresh valid MOVE ever starts a move ----------------
@@ -251,7 +255,7 @@ def test_a_lost_ok_is_recovered_through_last_without_a_double_move():
         # The link held from before the fault to the MOVE's ack: no heartbeat goes between
         # them to take the lost reply (on a loaded machine this thread can be held up for
         # longer than a heartbeat period right here).
-        with rigged.driver._io_lock:
+        with rigged.driver.holding_link():
             mark = len(rigged.sent)
             rigged.device.link_faults.drop_replies = 1
             op = rigged.driver.move_to(StepTargets(8000, 0, 0))
@@ -380,7 +384,9 @@ def test_an_idle_connection_is_closed_and_releases_the_controller(tcp):
 def test_a_host_keeps_the_role_with_its_heartbeat_and_replays_of_its_session_are_stale(tcp):
     device, server = tcp
     spec = f"serial:socket://127.0.0.1:{server.port}"
-    driver = make_driver(spec, RIG, reply_timeout_s=0.2, heartbeat_period_s=0.05)
+    driver = make_driver(
+        spec, RIG, options=SerialOptions(reply_timeout_s=0.2, heartbeat_period_s=0.05)
+    )
     driver.connect()
     driver.home().wait(timeout_s=10)
     time.sleep(0.6)  # twice the idle timeout: the heartbeat keeps the connection

@@ -7,6 +7,7 @@ of CAN's own CRC, against gateways, buggy stacks and misrouted frames.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,36 +19,79 @@ from cts_core.steps import StepTargets
 
 from ..messages import ACK, Command, FrameError, Nak, Op, Reply
 from ..status import Fault, Identity, PotCounts, State, Status, Switches
+from ..timeouts import PAIR_TIMEOUT_S
 from .crc import crc8
 
 DBC_PATH = Path(__file__).with_name("cts.dbc")
 
 
-def _load_dbc(path: Path) -> cantools.database.can.Database:
-    db = cantools.database.load_file(str(path))
+@functools.cache
+def dbc() -> cantools.database.can.Database:
+    """cts.dbc, parsed the first time a frame is encoded or decoded (never at import)."""
+    db = cantools.database.load_file(str(DBC_PATH))
     if not isinstance(db, cantools.database.can.Database):  # load_file also reads CDD files
-        raise TypeError(f"{path} is not a CAN database")
+        raise TypeError(f"{DBC_PATH} is not a CAN database")
     return db
 
 
-DB = _load_dbc(DBC_PATH)
-ESTOP_ID = DB.get_message_by_name("CTS_EStop").frame_id
+@dataclass(frozen=True)
+class FrameLimits:
+    """What the frames can carry, read from the DBC's signals (its single source)."""
+
+    steps_min: int  # the signed 24-bit step fields' range
+    steps_max: int
+    pot_max: int  # the unsigned 16-bit potentiometer fields' top
+    heartbeat_unit_ms: int  # Id_HeartbeatTimeout's scale
+    heartbeat_max_ms: int  # and its largest value
+
+
+def _signal(frame: str, signal: str) -> cantools.database.can.Signal:
+    return dbc().get_message_by_name(frame).get_signal_by_name(signal)
+
+
+def _whole(value: float | None, what: str) -> int:
+    if value is None:
+        raise TypeError(f"cts.dbc gives no {what}")
+    return int(value)
+
+
+@functools.cache
+def frame_limits() -> FrameLimits:
+    """The limits of the frame format, from cts.dbc."""
+    steps, pot = _signal("CTS_MoveA", "MoveA_DX"), _signal("CTS_Pots", "Pot_DX")
+    heartbeat = _signal("CTS_Ident", "Id_HeartbeatTimeout")
+    return FrameLimits(
+        steps_min=_whole(steps.minimum, "MoveA_DX minimum"),
+        steps_max=_whole(steps.maximum, "MoveA_DX maximum"),
+        pot_max=_whole(pot.maximum, "Pot_DX maximum"),
+        heartbeat_unit_ms=_whole(heartbeat.scale, "Id_HeartbeatTimeout scale"),
+        heartbeat_max_ms=_whole(heartbeat.maximum, "Id_HeartbeatTimeout maximum"),
+    )
+
+
+@functools.cache
+def estop_id() -> int:
+    """CTS_EStop's identifier."""
+    return int(dbc().get_message_by_name("CTS_EStop").frame_id)
+
+
+@functools.cache
+def reply_ids() -> tuple[int, ...]:
+    """The identifiers of every frame the device sends (the host's receive filter)."""
+    return tuple(
+        dbc().get_message_by_name(n).frame_id
+        for n in ("CTS_Ack", "CTS_Status", "CTS_StepsA", "CTS_StepsB", "CTS_Pots", "CTS_Ident")
+    )
+
+
 # St_FaultAxis in cts.dbc: 0 NONE, then the movers in AXIS_NAMES order (1 DX, 2 DYF, 3 DYM).
 _AXIS_CODES: dict[str | None, int] = {
     None: 0,
     **{name: code for code, name in enumerate(AXIS_NAMES, start=1)},
 }
 _AXIS_BY_CODE = {code: name for name, code in _AXIS_CODES.items()}
-REPLY_IDS = tuple(
-    DB.get_message_by_name(n).frame_id
-    for n in ("CTS_Ack", "CTS_Status", "CTS_StepsA", "CTS_StepsB", "CTS_Pots", "CTS_Ident")
-)
-STEPS_LIMIT = (1 << 23) - 1  # 24-bit signed step fields
-POT_LIMIT = (1 << 16) - 1  # 16-bit potentiometer fields
 _STATUS_PARTS = ("CTS_Status", "CTS_StepsA", "CTS_StepsB", "CTS_Pots")
 _HOST_FRAMES = ("CTS_Command", "CTS_MoveA", "CTS_MoveB")
-HEARTBEAT_TIMEOUT_UNIT_MS = 10  # Id_HeartbeatTimeout's scale in cts.dbc
-HEARTBEAT_TIMEOUT_MAX_S = 255 * HEARTBEAT_TIMEOUT_UNIT_MS / 1000
 
 
 def _crc_input(frame_id: int, data: bytes) -> bytes:
@@ -56,7 +100,7 @@ def _crc_input(frame_id: int, data: bytes) -> bytes:
 
 def encode(name: str, signals: dict[str, int]) -> can.Message:
     """One frame by its DBC name; the CRC signal is filled in here."""
-    message = DB.get_message_by_name(name)
+    message = dbc().get_message_by_name(name)
     crc_signal = next(s.name for s in message.signals if s.name.endswith("_Crc"))
     data = bytearray(message.encode({**signals, crc_signal: 0}, strict=True))
     data[7] = crc8(_crc_input(message.frame_id, bytes(data)))
@@ -68,7 +112,7 @@ def decode(msg: can.Message) -> tuple[str, dict[str, int]]:
     if msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
         raise FrameError("not a standard data frame")
     try:
-        message = DB.get_message_by_frame_id(msg.arbitration_id)
+        message = dbc().get_message_by_frame_id(msg.arbitration_id)
     except KeyError:
         raise FrameError(f"unknown identifier 0x{msg.arbitration_id:03X}") from None
     data = bytes(msg.data)
@@ -92,7 +136,7 @@ def decode(msg: can.Message) -> tuple[str, dict[str, int]]:
 
 def estop_frame() -> can.Message:
     """The e-stop the host sends: standard identifier 0x001, one data byte 0x01."""
-    return can.Message(arbitration_id=ESTOP_ID, data=b"\x01", is_extended_id=False)
+    return can.Message(arbitration_id=estop_id(), data=b"\x01", is_extended_id=False)
 
 
 def is_estop(msg: can.Message) -> bool:
@@ -102,7 +146,7 @@ def is_estop(msg: can.Message) -> bool:
     (29-bit) frames are not part of the protocol, whatever their identifier, and error
     frames carry no identifier at all.
     """
-    return msg.arbitration_id == ESTOP_ID and not msg.is_extended_id and not msg.is_error_frame
+    return msg.arbitration_id == estop_id() and not msg.is_extended_id and not msg.is_error_frame
 
 
 # --- host -> device ---------------------------------------------------------------------
@@ -118,11 +162,6 @@ def encode_command(seq: int, command: Command) -> list[can.Message]:
             encode("CTS_MoveB", {"MoveB_Seq": seq, "MoveB_DYM": dym}),
         ]
     return [encode("CTS_Command", {"Cmd_Seq": seq, "Cmd_Opcode": int(command.op)})]
-
-
-PAIR_TIMEOUT_S = 0.05
-"""How long the device holds a MoveA waiting for its MoveB (the host sends them back to
-back: a MoveB later than this belongs to a pair that was broken on the way)."""
 
 
 @dataclass(frozen=True)
@@ -180,14 +219,17 @@ class CommandAssembler:
 
 def heartbeat_timeout_ms(timeout_s: float | None) -> int:
     """Id_HeartbeatTimeout in ms (0: no watchdog); ValueError unless it is a whole number of
-    10 ms units up to 2550 ms (the device must never announce another timeout than its own)."""
+    the DBC's units (10 ms) up to its top (2550 ms): the device must never announce another
+    timeout than its own."""
     if timeout_s is None:
         return 0
+    limits = frame_limits()
+    unit, top = limits.heartbeat_unit_ms, limits.heartbeat_max_ms
     ms = round(timeout_s * 1000)
-    if not (0 < ms <= HEARTBEAT_TIMEOUT_MAX_S * 1000) or ms % HEARTBEAT_TIMEOUT_UNIT_MS:
+    if not (0 < ms <= top) or ms % unit:
         raise ValueError(
             f"a heartbeat timeout of {timeout_s} s cannot be announced on CAN: "
-            f"give a multiple of {HEARTBEAT_TIMEOUT_UNIT_MS} ms up to {HEARTBEAT_TIMEOUT_MAX_S} s"
+            f"give a multiple of {unit} ms up to {top / 1000:g} s"
         )
     return ms
 

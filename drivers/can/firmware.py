@@ -10,6 +10,7 @@ import can
 
 from ..messages import ACTING, Command, FrameError, Nak, Op, Reply
 from ..sim.device import DeviceCore
+from .bus import BusReader
 from .codec import CommandAssembler, LoneMoveB, encode_reply, heartbeat_timeout_ms, is_estop
 
 _TICK_S = 0.002
@@ -45,6 +46,8 @@ class CanFirmware:
             result = self._assembler.feed(msg, time.monotonic() if now_s is None else now_s)
         except FrameError:
             return []  # not for us, or damaged: never acted on, does not feed the watchdog
+        if result is not None and faults.take_lost_command():
+            return []  # the command's frames were lost on the way in: never seen
         # A frame on 0x101-0x103 of the right length with a good CRC feeds the watchdog,
         # whatever its answer (a held MoveA included).
         self.device.heard(CONNECTION)
@@ -104,11 +107,20 @@ class CanFirmwareServer:
         return self
 
     def _run(self) -> None:
+        # The frames on a thread of their own: the watchdog ticks on time whatever the
+        # interface's own read timeout (python-can's serial interface: 0.1 s a read).
+        reader = BusReader(self.bus, "cts-can-firmware-rx")
+        try:
+            self._serve(reader)
+        finally:
+            reader.stop()
+
+    def _serve(self, reader: BusReader) -> None:
         while not self._stop.is_set():
             self.device.tick()
             try:
-                msg = self.bus.recv(timeout=_TICK_S)
-            except (can.CanError, OSError, ValueError):
+                msg = reader.get(time.monotonic() + _TICK_S)
+            except Exception:  # the bus failed, whatever the interface raised
                 return
             if msg is None:
                 continue

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -11,34 +10,48 @@ import can
 from cts_core.rig import AXIS_NAMES, Rig
 
 from ..errors import InvalidDriverSpec
-from ..link import RESEND, Resend, RetryingLink, TransportClosed
+from ..link import RESEND, Resend, RetryingLink, TransportClosed, WallClock
 from ..messages import Command, Nak, Reply
-from .codec import POT_LIMIT, REPLY_IDS, STEPS_LIMIT, ReplyAssembler, encode_command, estop_frame
+from ..timeouts import (
+    ESTOP_SEND_TIMEOUT_S,
+    HEARTBEAT_PERIOD_S,
+    REPLY_TIMEOUT_S,
+    RETRIES,
+    WRITE_TIMEOUT_S,
+)
+from .bus import BusReader
+from .codec import ReplyAssembler, encode_command, estop_frame, frame_limits, reply_ids
 
 
 def check_rig_fits(rig: Rig) -> None:
-    """The CAN frames carry 24-bit step counts and 16-bit potentiometers: refuse rigs beyond."""
+    """The CAN frames carry 24-bit step counts and 16-bit potentiometers (the DBC's ranges):
+    refuse rigs beyond."""
+    limits = frame_limits()
     for name, axis in zip(AXIS_NAMES, rig.axes, strict=True):
-        steps = max(abs(axis.stroke_mm.min), abs(axis.stroke_mm.max)) * axis.steps_per_mm
-        if steps > STEPS_LIMIT:
-            raise InvalidDriverSpec(
-                f"rig {rig.name}: {name} spans {steps:.0f} steps, beyond the CAN protocol's "
-                f"24-bit step fields (±{STEPS_LIMIT}); use the serial backend"
-            )
-        if (1 << axis.pot.adc_bits) - 1 > POT_LIMIT:
+        for end_mm in (axis.stroke_mm.min, axis.stroke_mm.max):
+            steps = end_mm * axis.steps_per_mm
+            if not limits.steps_min <= steps <= limits.steps_max:
+                raise InvalidDriverSpec(
+                    f"rig {rig.name}: {name} reaches {steps:.0f} steps, beyond the CAN "
+                    f"protocol's 24-bit step fields ({limits.steps_min}..{limits.steps_max}); "
+                    "use the serial backend"
+                )
+        if (1 << axis.pot.adc_bits) - 1 > limits.pot_max:
             raise InvalidDriverSpec(
                 f"rig {rig.name}: {name} has a {axis.pot.adc_bits}-bit ADC, beyond the CAN "
                 "protocol's 16-bit potentiometer fields"
             )
 
 
-class CanLink(RetryingLink[can.Message, can.Message]):
+class CanLink(RetryingLink[can.Message, can.Message], WallClock):
     """Protocol 2 on a python-can bus: the frames of docs/can-protocol.md; the numbering
     (NEXT from `Id_Next`), the LAST check before a resend and the bounded retries are
     `RetryingLink`'s, shared with the serial link.
 
     `can.Bus(interface=..., channel=...)` reads python-can's own configuration
-    (config file, CAN_* environment variables) for everything not given here.
+    (config file, CAN_* environment variables) for everything not given here. The
+    frames are read on a thread of their own (`BusReader`), so the reply timeout holds
+    whatever the interface's own read timeout.
     """
 
     def __init__(
@@ -46,25 +59,27 @@ class CanLink(RetryingLink[can.Message, can.Message]):
         interface: str,
         channel: str | None,
         rig: Rig,
-        reply_timeout_s: float = 0.25,
-        retries: int = 3,
-        heartbeat_period_s: float = 0.1,
+        reply_timeout_s: float = REPLY_TIMEOUT_S,
+        retries: int = RETRIES,
+        heartbeat_period_s: float = HEARTBEAT_PERIOD_S,
         **bus_kwargs: Any,  # python-can's own options for the interface (bitrate...)
     ) -> None:
         if interface not in can.VALID_INTERFACES:
             known = ", ".join(sorted(can.VALID_INTERFACES))
             raise InvalidDriverSpec(f"unknown python-can interface {interface!r} (known: {known})")
         check_rig_fits(rig)
-        super().__init__(
-            f"can:{interface}:{channel or ''}", reply_timeout_s, retries, heartbeat_period_s
+        RetryingLink.__init__(
+            self, f"can:{interface}:{channel or ''}", reply_timeout_s, retries, heartbeat_period_s
         )
+        WallClock.__init__(self)
         self.interface = interface
         self.channel = channel
         self._bus_kwargs = bus_kwargs
         self._bus: can.BusABC | None = None
+        self._reader: BusReader | None = None
 
     def open(self) -> None:
-        filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in REPLY_IDS]
+        filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in reply_ids()]
         try:
             self._bus = can.Bus(
                 interface=self.interface,
@@ -74,6 +89,7 @@ class CanLink(RetryingLink[can.Message, can.Message]):
             )
         except (can.CanError, OSError, ValueError, ImportError, TypeError) as exc:
             raise TransportClosed(str(exc)) from None
+        self._reader = BusReader(self._bus, f"cts-can-rx-{self.name}")
 
     # --- the wire, for RetryingLink -----------------------------------------------------
 
@@ -85,16 +101,18 @@ class CanLink(RetryingLink[can.Message, can.Message]):
     def _send(self, frame: can.Message) -> None:
         bus = self._require()
         try:
-            with self._tx_lock:
-                bus.send(frame, timeout=1.0)
+            bus.send(frame, timeout=WRITE_TIMEOUT_S)
         except (can.CanError, OSError, ValueError) as exc:
             raise TransportClosed(str(exc)) from None
 
     def _receive(self, deadline: float) -> can.Message | None:
-        remaining = deadline - time.monotonic()
-        if remaining <= 0:
-            return None
-        return self._recv(remaining)
+        reader = self._reader
+        if reader is None:
+            raise TransportClosed("bus not open")
+        try:
+            return reader.get(deadline)
+        except Exception as exc:  # whatever the interface raised: the bus failed
+            raise TransportClosed(str(exc) or type(exc).__name__) from None
 
     def _reply_reader(
         self, seq: int, command: Command
@@ -116,14 +134,7 @@ class CanLink(RetryingLink[can.Message, can.Message]):
     def _send_estop_frame(self) -> None:
         bus = self._bus
         if bus is not None:
-            bus.send(estop_frame(), timeout=0.1)
-
-    def _recv(self, timeout_s: float) -> can.Message | None:
-        bus = self._require()
-        try:
-            return bus.recv(timeout=timeout_s)
-        except (can.CanError, OSError, ValueError) as exc:
-            raise TransportClosed(str(exc)) from None
+            bus.send(estop_frame(), timeout=ESTOP_SEND_TIMEOUT_S)
 
     def _require(self) -> can.BusABC:
         if self._bus is None:
@@ -131,6 +142,9 @@ class CanLink(RetryingLink[can.Message, can.Message]):
         return self._bus
 
     def close(self) -> None:
+        reader, self._reader = self._reader, None
+        if reader is not None:
+            reader.stop()
         bus, self._bus = self._bus, None
         if bus is not None:
             try:

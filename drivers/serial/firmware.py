@@ -12,10 +12,10 @@ from collections.abc import Callable
 
 from ..messages import FrameError, Nak, Op, Reply
 from ..sim.device import DeviceCore
+from ..timeouts import LINE_TIMEOUT_S
 from .codec import ESTOP_BYTE, MAX_LINE_BYTES, check_line, encode_reply, parse_command
 from .codec import encode_estop_notice as _estop_notice
 
-LINE_TIMEOUT_S = 0.1  # a partial line silent this long is discarded (answered NAK SYNTAX)
 _SYNTAX = Reply(nak=Nak.SYNTAX)
 _CRC = Reply(nak=Nak.CRC)
 
@@ -94,6 +94,8 @@ class SerialFirmware:
             # A damaged line may have been anything: it is never executed, never feeds the
             # watchdog, and the NAK makes the host resend at once.
             return self._send(None, _CRC if exc.crc else _SYNTAX)
+        if self.device.link_faults.take_lost_command():
+            return b""  # lost on the way in: the device never saw it
         # It passed its CRC: it came from this connection's host (watchdog, idle time).
         self.device.heard(self.connection)
         try:

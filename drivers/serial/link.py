@@ -8,14 +8,15 @@ from collections.abc import Callable
 
 import serial
 
-from ..link import RESEND, Resend, RetryingLink, TransportClosed
+from ..link import RESEND, Resend, RetryingLink, TransportClosed, WallClock
 from ..messages import Command, Nak, Reply
+from ..timeouts import HEARTBEAT_PERIOD_S, REPLY_TIMEOUT_S, RETRIES, WRITE_TIMEOUT_S
 from .codec import ESTOP_BYTE, MAX_LINE_BYTES, decode_answer, encode_command
 
 _READ_SLICE_S = 0.005  # each read blocks at most this long; reconfiguring it costs a syscall
 
 
-class SerialLink(RetryingLink[bytes, bytes]):
+class SerialLink(RetryingLink[bytes, bytes], WallClock):
     """Frames, sequence numbers, CRC and bounded retries on a pyserial port or URL.
 
     The retry loop is `RetryingLink`'s. Every read runs against this link's own
@@ -27,12 +28,13 @@ class SerialLink(RetryingLink[bytes, bytes]):
         self,
         port: str,
         baudrate: int = 115200,
-        reply_timeout_s: float = 0.25,
-        retries: int = 3,
-        heartbeat_period_s: float = 0.1,
-        write_timeout_s: float = 1.0,
+        reply_timeout_s: float = REPLY_TIMEOUT_S,
+        retries: int = RETRIES,
+        heartbeat_period_s: float = HEARTBEAT_PERIOD_S,
+        write_timeout_s: float = WRITE_TIMEOUT_S,
     ) -> None:
-        super().__init__(f"serial:{port}", reply_timeout_s, retries, heartbeat_period_s)
+        RetryingLink.__init__(self, f"serial:{port}", reply_timeout_s, retries, heartbeat_period_s)
+        WallClock.__init__(self)
         self.port = port
         self.baudrate = baudrate
         self.write_timeout_s = write_timeout_s
@@ -61,8 +63,7 @@ class SerialLink(RetryingLink[bytes, bytes]):
     def _send(self, frame: bytes) -> None:
         ser = self._require()
         try:
-            with self._tx_lock:
-                ser.write(frame)
+            ser.write(frame)
         except serial.SerialTimeoutException:
             raise TransportClosed(f"write timed out after {self.write_timeout_s:g} s") from None
         except (serial.SerialException, OSError) as exc:

@@ -11,7 +11,8 @@ import tty
 from dataclasses import dataclass
 from typing import Self
 
-from ..sim.device import IDLE_TIMEOUT_S, DeviceCore
+from ..sim.device import DeviceCore
+from ..timeouts import IDLE_TIMEOUT_S
 from .firmware import SerialFirmware
 
 _TICK_S = 0.002  # the firmware loop's period: watchdog, line timeouts, events this often

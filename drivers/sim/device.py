@@ -18,12 +18,12 @@ from cts_core.steps import StepTargets
 
 from ..messages import ACK, ACTING, Command, Nak, Op, Reply
 from ..status import CONTROLLER, OBSERVER, Fault, Identity, State, Status
+from ..timeouts import IDLE_TIMEOUT_S
 from .faults import LinkFaults
 from .model import RigModel
 
 FIRMWARE_VERSION = "2.0.0"
 PROTOCOL_VERSION = 2
-IDLE_TIMEOUT_S = 5.0  # a connection silent this long loses the controller role (TCP: closed)
 
 # A stored OK of these is never answered again once the device was e-stopped or faulted.
 _MOTION = (Op.HOME, Op.MOVE)
@@ -134,10 +134,17 @@ class DeviceCore:
         is the controller, the watchdog is fed. The firmware calls this for every such
         frame (a wire-level refusal too); `handle` calls it for decoded commands."""
         with self.lock:
+            self._expire_controller()  # a frame after the idle timeout finds the role gone
             now = self._wall_s()
             self._heard_s[connection] = now
             if self._controller == connection:
                 self._last_heard_s = now
+
+    @property
+    def watchdog_fed_s(self) -> float | None:
+        """The wall time (`wall_s`) the controller last fed the watchdog; None before."""
+        with self.lock:
+            return self._last_heard_s
 
     def _expire_controller(self) -> None:
         controller = self._controller

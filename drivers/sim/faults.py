@@ -27,10 +27,12 @@ class SwitchAt:
 
 
 class LinkFaults:
-    """Counters the device side of a link consumes: drop or corrupt replies, go silent."""
+    """Counters the device side of a link consumes: lose commands on their way in, drop or
+    corrupt replies, go silent."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
+        self.lose_commands = 0  # the next N commands never reach the device (not executed)
         self.drop_replies = 0  # the next N replies are not sent
         self.corrupt_replies = 0  # the next N replies are sent with a bad CRC
         self.lose_link_after_commands: int | None = None  # then deaf and mute for good
@@ -43,6 +45,9 @@ class LinkFaults:
                 setattr(self, name, left - 1)
                 return True
             return False
+
+    def take_lost_command(self) -> bool:
+        return self._take("lose_commands")
 
     def take_drop(self) -> bool:
         return self._take("drop_replies")

@@ -2,31 +2,42 @@
 
 from __future__ import annotations
 
-import threading
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
 
-from ..link import ReplyTimeout, resend_allowed, settled_by_status
-from ..messages import ACTING, Command, Nak, Op, Reply, SequenceNumbers
+from ..link import RetryingLink
+from ..messages import Command, FrameError, Nak, Op, Reply
 from ..status import TimeBase
+from ..timeouts import RETRIES
 from .clock import Clock
 from .device import DeviceCore
 
 
-class SimLink:
+@dataclass(frozen=True)
+class SimReply:
+    """One answer of the in-process device: the number and command it answers, and the
+    reply; `damaged` when a link fault corrupted it on the way."""
+
+    seq: int
+    op: Op
+    reply: Reply
+    damaged: bool = False
+
+
+class SimLink(RetryingLink[tuple[int, Command], SimReply]):
     """No wire, but the same link faults as the wired simulators (drops, corruption,
-    silence) and the same host rules as the wired links: HELLO first, numbering from
-    NEXT, a lost reply recovered through STATUS's LAST before any resend."""
+    silence) and the same host rules (`RetryingLink`): HELLO first, numbering, a lost
+    reply recovered through STATUS's LAST before any resend. A frame is a call of the
+    device: its answer is there at once or never, so nothing waits."""
 
-    heartbeat_period_s: float | None = None  # no wire, no watchdog: no heartbeat thread
-
-    def __init__(self, device: DeviceCore, clock: Clock, retries: int = 3, name: str = "sim"):
+    def __init__(self, device: DeviceCore, clock: Clock, retries: int = RETRIES, name: str = "sim"):
+        # No wire, no watchdog: no heartbeat thread.
+        super().__init__(name, reply_timeout_s=0.0, retries=retries, heartbeat_period_s=None)
         self.device = device
         self.clock = clock
-        self.retries = retries
-        self.name = name
-        self._numbers = SequenceNumbers()
+        self._answers: deque[SimReply] = deque()
         self._greeted = False  # a HELLO was answered
-        self._estops = 0  # e-stops sent so far (any thread)
-        self._estop_lock = threading.Lock()
 
     def open(self) -> None:
         pass
@@ -35,60 +46,47 @@ class SimLink:
         if command.op is not Op.HELLO and not self._greeted:
             # HELLO first, as on every wire: it takes the controller role and NEXT.
             self.transact(Command(Op.HELLO))
-        seq = self._numbers.number(command)
-        reply = self._exchange(seq, command)
-        self._numbers.settle(command, reply)
+        reply = super().transact(command)
         if reply.identity is not None:
             self._greeted = True
         return reply
 
-    def _exchange(self, seq: int, command: Command) -> Reply:
-        with self._estop_lock:
-            estops_before = self._estops
-        corrupt = 0
-        timed_out = False  # the previous reply was lost, not damaged
-        for attempt in range(1 + self.retries):
-            if attempt and command.op in ACTING:
-                with self._estop_lock:
-                    estopped = self._estops != estops_before
-                if not resend_allowed(command, estopped):
-                    return Reply(nak=Nak.ESTOP)
-            if timed_out and command.op in ACTING:
-                probe, damaged = self._attempt(seq, Command(Op.STATUS))
-                corrupt += damaged
-                if probe is not None and probe.status is not None:
-                    settled = settled_by_status(seq, command, probe.status)
-                    if settled is not None:
-                        return settled
-            reply, damaged = self._attempt(seq, command)
-            corrupt += damaged
-            if reply is not None:
-                return reply
-            timed_out = not damaged
-        raise ReplyTimeout(f"no reply to {command.op.name} from {self.name}", corrupt)
+    # --- the "wire", for RetryingLink ---------------------------------------------------
 
-    def _attempt(self, seq: int, command: Command) -> tuple[Reply | None, int]:
-        """One frame to the device: its reply, or None if lost; and 1 if it was damaged."""
+    def _encode(self, seq: int, command: Command) -> list[tuple[int, Command]]:
+        return [(seq, command)]
+
+    def _send(self, frame: tuple[int, Command]) -> None:
+        seq, command = frame
         faults = self.device.link_faults
         if faults.link_dead:
-            return None, 0
+            return
         faults.count_command()
-        if faults.link_dead:
-            return None, 0
+        if faults.link_dead or faults.take_lost_command():
+            return
         reply = self.device.handle(seq, command)
         if faults.take_drop():
-            return None, 0
-        if faults.take_corrupt():
-            return None, 1
-        if reply.nak is Nak.CRC:
-            return None, 0
-        return reply, 0
+            return
+        self._answers.append(SimReply(seq, command.op, reply, damaged=faults.take_corrupt()))
 
-    def send_estop(self) -> None:
-        with self._estop_lock:
-            self._estops += 1
+    def _receive(self, deadline: float) -> SimReply | None:
+        return self._answers.popleft() if self._answers else None
+
+    def _reply_reader(self, seq: int, command: Command) -> Callable[[SimReply], Reply | None]:
+        def read(answer: SimReply) -> Reply | None:
+            if answer.damaged:
+                raise FrameError("CRC mismatch", Nak.CRC)
+            if answer.seq != seq or answer.op is not command.op:
+                return None  # a late answer to another exchange
+            return answer.reply
+
+        return read
+
+    def _send_estop_frame(self) -> None:
         if not self.device.link_faults.link_dead:
             self.device.estop()
+
+    # --- the rig's clock ------------------------------------------------------------------
 
     @property
     def time_base(self) -> TimeBase:
