@@ -5,17 +5,20 @@ different `Link`, so they behave identically; open one with
 `drivers.uri.open_driver(spec, rig)`. Typical use by the campaign runner::
 
     with open_driver("sim:inf", rig) as drv:      # connected, heartbeat running
-        drv.home().wait(timeout_s=10)              # reference on the potentiometers
-        op = drv.move_to(to_steps(movers, rig.steps_per_mm))
-        while not op.done():                       # or op.wait(timeout_s=...)
+        drv.home().wait(HOME_TIMEOUT_S)            # reference on the potentiometers
+        op = drv.move_to(movers_to_steps(movers, rig.steps_per_mm))
+        while not op.done():                       # or op.wait(move_timeout_s(planned_s))
             st = drv.status()                      # pot_counts, steps, switches...
-            drv.sleep(0.02)                        # 50 Hz on the rig's clock
+            drv.sleep(drv.poll_s)                  # on the rig's clock
         drv.sleep(settle_s)
 
+(`HOME_TIMEOUT_S`, `move_timeout_s`: drivers.timeouts, the one place of every timing.)
+
 Errors (drivers.errors): DriverTimeout, LinkLost (HeartbeatLost), CorruptLink,
-LimitSwitchTripped, PresenceTripped, Stall, DeviceFault, MotionAborted,
-CommandRefused and InvalidTarget (nothing moved), DriverFailed (latched, nothing
-sent). After a link failure the host has already e-stopped the movers.
+LimitSwitchTripped, PresenceTripped, Stall, DeviceFault (SequenceOutOfStep,
+NotController), MotionAborted, CommandRefused and InvalidTarget (nothing moved),
+DriverFailed (latched, nothing sent). After a link failure the host has already
+e-stopped the movers, except after NotController: that rig is another host's.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from cts_core.steps import StepTargets
 
 from .operation import Operation
 from .status import Identity, Status, TimeBase
+from .timeouts import STOP_TIMEOUT_S
 
 
 @runtime_checkable
@@ -35,6 +39,7 @@ class Driver(Protocol):
 
     rig: Rig
     identity: Identity | None
+    poll_s: float  # how often a wait asks STATUS, on the driver's clock (drivers.timeouts)
 
     def connect(self) -> Identity:
         """Open the link and shake hands (identity, protocol version); start the heartbeat."""
@@ -68,12 +73,14 @@ class Driver(Protocol):
         """
         ...
 
-    def stop(self, timeout_s: float = 60.0) -> Status:
+    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> Status:
         """Controlled stop along the current path; returns once the movers are still."""
         ...
 
     def estop(self) -> None:
-        """Emergency stop on the wire's real-time path (never queued behind a command)."""
+        """Emergency stop on the wire's real-time path (never queued behind a command).
+
+        Sends nothing once the device said another host controls it (NotController)."""
         ...
 
     def reset_fault(self) -> Status:

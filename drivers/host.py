@@ -462,7 +462,9 @@ class HostDriver:
                 wait_s = max(due_s, _BEAT_CHECK_S)
                 continue
             with self._io_lock:
-                if self._closing.is_set() or self.link.quiet_for_s() < period:
+                if not self._state.heartbeat_enabled or self._closing.is_set():
+                    continue
+                if self.link.quiet_for_s() < period:
                     wait_s = _BEAT_CHECK_S
                     continue  # other traffic fed the device's watchdog meanwhile
                 try:

@@ -205,7 +205,7 @@ class RetryingLink(Generic[TxFrame, RxFrame]):
         self.retries = retries
         self.heartbeat_period_s = heartbeat_period_s
         self.taps: list[WireTap] = []  # a wire trace for tests and diagnostics
-        self._tx_lock = threading.Lock()
+        self._tx_lock = threading.RLock()  # re-entrant: an e-stop from inside a send
         self._numbers = SequenceNumbers()
         self._estops = 0  # e-stops sent so far, from any thread (under _tx_lock)
         self._last_sent_s = time.monotonic()
@@ -294,18 +294,18 @@ class RetryingLink(Generic[TxFrame, RxFrame]):
 
     def _put(self, frame: TxFrame) -> None:
         with self._tx_lock:
-            self._send(frame)
-            self._last_sent_s = time.monotonic()
             for tap in self.taps:
                 tap("host", frame)
+            self._send(frame)
+            self._last_sent_s = time.monotonic()
 
     def send_estop(self) -> None:
         try:
             with self._tx_lock:
                 self._estops += 1  # first: a MOVE in flight is never resent after this
-                self._send_estop_frame()
                 for tap in self.taps:
                     tap("host", ESTOP_SENT)
+                self._send_estop_frame()
         except Exception:  # the e-stop is best effort on a failing port or bus; never raise
             pass
 

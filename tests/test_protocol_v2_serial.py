@@ -14,6 +14,7 @@ from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, 
 
 from cts_core.steps import StepTargets
 from drivers.messages import Command, Nak, Op, Reply
+from drivers.options import SerialOptions
 from drivers.serial import codec
 from drivers.serial.codec import encode_command, frame
 from drivers.serial.crc import crc16
@@ -25,7 +26,6 @@ from drivers.sim.local import sim_device
 from drivers.sim.model import SimParams
 from drivers.status import CONTROLLER, OBSERVER, State
 from drivers.timeouts import LINE_TIMEOUT_S
-from drivers.options import SerialOptions
 from drivers.uri import make_driver
 
 NAK_SYNTAX = b"-- NAK SYNTAX*864C\n"

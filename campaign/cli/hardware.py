@@ -25,15 +25,16 @@ from campaign.cli.options import (
 from campaign.errors import InvalidInput, RunFailed
 
 if TYPE_CHECKING:
+    from campaign.runner.measurement import PoseMovers
     from cts_core.rig import Rig
-    from drivers.host import HostDriver
+    from drivers.base import Driver
     from drivers.status import Status
 
 
 @contextmanager
 def connected(
     spec: str, rig: Rig, sim_firmware: bool = False, sim_truth: Path | None = None
-) -> Iterator[HostDriver]:
+) -> Iterator[Driver]:
     """A connected driver for `--driver`; every driver failure becomes one stderr line."""
     from drivers.errors import DriverError, InvalidDriverSpec
     from drivers.uri import make_driver, parse_driver_spec
@@ -61,21 +62,18 @@ def connected(
 
 
 def _status_json(rig: Rig, st: Status, theta_deg: float | None) -> dict[str, object]:
-    from campaign.runner.measurement import measured_of
     from cts_core.rig import AXIS_NAMES as names
+    from drivers.status import steps_tuple
 
-    pose = measured_of(rig, st.pot_mm(rig), 0.0 if theta_deg is None else theta_deg)
-
-    steps = (int(st.steps.dx_steps), int(st.steps.dyf_steps), int(st.steps.dym_steps))
-    pots = (st.pot_counts.dx, st.pot_counts.dyf, st.pot_counts.dym)
+    pose = _pose(rig, st, theta_deg)
     return {
         "rig": rig.name,
         "state": st.state.name,
         "fault": st.fault.name,
         "fault_axis": st.fault_axis,
-        **{f"{n}_steps": v for n, v in zip(names, steps, strict=True)},
+        **{f"{n}_steps": v for n, v in zip(names, steps_tuple(st.steps), strict=True)},
         **{f"{n}_mm": v for n, v in zip(names, st.steps_mm(rig), strict=True)},
-        **{f"{n}_pot_counts": v for n, v in zip(names, pots, strict=True)},
+        **{f"{n}_pot_counts": v for n, v in zip(names, _pots(st), strict=True)},
         **{f"{n}_pot_mm": v for n, v in zip(names, st.pot_mm(rig), strict=True)},
         "switches_tripped": st.switches.tripped(),
         "last_seq": st.last_seq,
@@ -88,33 +86,44 @@ def _status_json(rig: Rig, st: Status, theta_deg: float | None) -> dict[str, obj
     }
 
 
+def _pose(rig: Rig, st: Status, theta_deg: float | None) -> PoseMovers | None:
+    from campaign.runner.measurement import measured_of
+
+    return measured_of(rig, st.pot_mm(rig), 0.0 if theta_deg is None else theta_deg)
+
+
+def _pots(st: Status) -> tuple[int, int, int]:
+    return st.pot_counts.dx, st.pot_counts.dyf, st.pot_counts.dym
+
+
 def print_status(
     title: str, rig: Rig, st: Status, as_json: bool, theta_deg: float | None = None
 ) -> None:
     """The status as a table (or JSON), with the model pose the potentiometers give."""
     from cts_core.rig import AXIS_NAMES
+    from drivers.status import steps_tuple
 
-    d = _status_json(rig, st, theta_deg)
     if as_json:
-        output.print_json(d)
+        output.print_json(_status_json(rig, st, theta_deg))
         return
     f = output.fmt
-    rows = [("state", str(d["state"]), ""), ("fault", str(d["fault"]), str(d["fault_axis"] or ""))]
-    for n in AXIS_NAMES:
-        rows.append((f"{n} steps", str(d[f"{n}_steps"]), f"= {f(d[f'{n}_mm'])} mm"))  # type: ignore[arg-type]
-        rows.append(
-            (f"{n} potentiometer", str(d[f"{n}_pot_counts"]), f"counts = {f(d[f'{n}_pot_mm'])} mm")  # type: ignore[arg-type]
-        )
+    rows = [("state", st.state.name, ""), ("fault", st.fault.name, st.fault_axis or "")]
+    steps, pots = steps_tuple(st.steps), _pots(st)
+    steps_mm, pot_mm = st.steps_mm(rig), st.pot_mm(rig)
+    for i, n in enumerate(AXIS_NAMES):
+        rows.append((f"{n} steps", str(steps[i]), f"= {f(steps_mm[i])} mm"))
+        rows.append((f"{n} potentiometer", str(pots[i]), f"counts = {f(pot_mm[i])} mm"))
     rows.append(("switches tripped", ", ".join(st.switches.tripped()) or "none", ""))
     rows.append(("last acting command answered OK", str(st.last_seq), "seq (LAST)"))
-    theta_note = "deg (assumed: give --theta)" if d["theta_assumed"] else "deg (given)"
-    rows.append(("theta (sting tip)", f(d["theta_deg"], 2), theta_note))  # type: ignore[arg-type]
-    if d["x_mm"] is None:
+    theta_note = "deg (given)" if theta_deg is not None else "deg (assumed: give --theta)"
+    rows.append(("theta (sting tip)", f(theta_deg or 0.0, 2), theta_note))
+    pose = _pose(rig, st, theta_deg)
+    if pose is None:
         rows.append(("model pose", "none", "the potentiometers give no reachable pose"))
     else:
-        rows.append(("model x (potentiometers)", f(d["x_mm"], 3), "mm"))  # type: ignore[arg-type]
-        rows.append(("model y (potentiometers)", f(d["y_mm"], 3), "mm"))  # type: ignore[arg-type]
-        rows.append(("model alpha (potentiometers)", f(d["alpha_deg"], 3), "deg"))  # type: ignore[arg-type]
+        rows.append(("model x (potentiometers)", f(pose.x_mm, 3), "mm"))
+        rows.append(("model y (potentiometers)", f(pose.y_mm, 3), "mm"))
+        rows.append(("model alpha (potentiometers)", f(pose.alpha_deg, 3), "deg"))
     output.stdout.print(output.key_value_table(f"{title} ({rig.name})", rows))
 
 
@@ -168,8 +177,18 @@ def firmware_sim(
     ] = None,
     scale: Annotated[float, typer.Option("--scale", help="Rig clock speed-up.")] = 1.0,
     heartbeat_timeout_s: Annotated[
-        float, typer.Option("--heartbeat-timeout-s", help="Stop when the host is silent, s.")
+        float,
+        typer.Option(
+            "--heartbeat-timeout-s", help="Stop when the host is silent this long, s (0: never)."
+        ),
     ] = 0.5,
+    ideal: Annotated[
+        bool,
+        typer.Option(
+            "--ideal",
+            help="An ideal rig: no scatter, noise or drift, so every answer is reproducible.",
+        ),
+    ] = False,
     rig: RigOption = "ttp",
 ) -> None:
     """Run the simulated controller firmware until interrupted (Ctrl-C)."""
@@ -177,22 +196,24 @@ def firmware_sim(
         raise InvalidInput("give exactly one of --serial, --tcp PORT, --can INTERFACE:CHANNEL")
     if not (math.isfinite(scale) and scale > 0):
         raise InvalidInput("--scale must be a positive number")
-    if not (math.isfinite(heartbeat_timeout_s) and heartbeat_timeout_s > 0):
-        raise InvalidInput("--heartbeat-timeout-s must be a positive number")
-    if tcp is not None and not 0 < tcp < 65536:
-        raise InvalidInput(f"--tcp {tcp}: not a TCP port")
+    if not (math.isfinite(heartbeat_timeout_s) and heartbeat_timeout_s >= 0):
+        raise InvalidInput("--heartbeat-timeout-s must be a number >= 0 (0: no watchdog)")
+    if tcp is not None and not 0 <= tcp < 65536:
+        raise InvalidInput(f"--tcp {tcp}: not a TCP port (0: any free one)")
     from drivers.errors import DriverError
     from drivers.sim.clock import ScaledClock
     from drivers.sim.device import PROTOCOL_VERSION
+    from drivers.sim.local import ideal as ideal_params
     from drivers.sim.local import sim_device
     from drivers.sim.model import SimParams
 
     the_rig = open_rig(rig)
+    params = SimParams(initial_mm=the_rig.park_mm)  # powered up where the rig is left
     device = sim_device(
         the_rig,
         ScaledClock(scale),
-        SimParams(initial_mm=the_rig.park_mm),
-        heartbeat_timeout_s=heartbeat_timeout_s,
+        ideal_params(params) if ideal else params,
+        heartbeat_timeout_s=heartbeat_timeout_s or None,
     )
     try:
         server, where = _start_firmware(device, serial, tcp, can_bus)

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from campaign.runner.progress import Motion
     from cts_core.kinematics import Movers3
     from cts_core.rig import Rig
-    from drivers.host import HostDriver
+    from drivers.base import Driver
     from drivers.status import Status
 
 # Where no --theta is given, a park move is proven clear at the ends of the rig's theta
@@ -63,7 +63,7 @@ def check_path(rig: Rig, start_mm: Movers3, target_mm: Movers3, thetas_deg: list
             raise SafetyRefusal(f"refused, nothing moved: {reason} (theta {theta:g} deg)")
 
 
-def _referenced(drv: HostDriver, reference: bool) -> Status:
+def _referenced(drv: Driver, reference: bool) -> Status:
     from drivers.timeouts import HOME_TIMEOUT_S
 
     current = drv.status()
@@ -74,7 +74,7 @@ def _referenced(drv: HostDriver, reference: bool) -> Status:
     return current
 
 
-def _move(drv: HostDriver, rig: Rig, target_mm: Movers3, motion: Motion) -> Status:
+def _move(drv: Driver, rig: Rig, target_mm: Movers3, motion: Motion) -> Status:
     """Send the move and show the live line until the movers are still."""
     from rich.live import Live
     from rich.text import Text
