@@ -97,7 +97,10 @@ def parse_command(payload: str) -> tuple[int, Command]:
     seq, words = _words(payload)
     if seq is None:
         raise FrameError("a command needs a sequence number", Nak.SYNTAX)
-    if not words or words[0] not in _OPS:
+    if not words or "" in words:
+        # No verb, or an empty word: two spaces in a row, a trailing space.
+        raise FrameError("words are separated by exactly one space", Nak.SYNTAX, seq)
+    if words[0] not in _OPS:
         raise FrameError("unknown command", Nak.UNKNOWN, seq)
     op = _OPS[words[0]]
     args = words[1:]

@@ -79,6 +79,13 @@ class DeviceCore:
         self._min_steps = tuple(math.ceil(v - 1e-9) for v in lo)
         self._max_steps = tuple(math.floor(v + 1e-9) for v in hi)
 
+    @property
+    def step_limits(self) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+        """The lowest and highest step targets a MOVE may carry (RANGE beyond): each
+        mover's stroke in whole steps, rounded inwards."""
+        lo, hi = self._min_steps, self._max_steps
+        return (lo[0], lo[1], lo[2]), (hi[0], hi[1], hi[2])
+
     # --- sessions ------------------------------------------------------------------------
 
     @property
