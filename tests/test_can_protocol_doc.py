@@ -6,18 +6,21 @@ firmware simulator, frame for frame."""
 from __future__ import annotations
 
 import re
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import can
 import pytest
+from firmware_sim_support import PtyCanBus, firmware_sim
 
-from drivers.can.codec import dbc, decode
-
-DB = dbc()
+from drivers import timeouts
+from drivers.can.codec import dbc, decode, frame_limits
 from drivers.can.crc import crc8
 from drivers.messages import Nak, Op
 from drivers.status import SWITCH_NAMES, Fault, State
+
+DB = dbc()
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "can-protocol.md"
 
@@ -205,23 +208,55 @@ def test_example_session_frames_are_valid():
         assert DB.get_message_by_name(name).senders == ["HOST" if who == "host" else "CTS"]
 
 
-def test_example_session_is_what_the_firmware_simulator_answers():
-    from drivers.can.firmware import CanFirmware
-    from drivers.sim.clock import VirtualClock
-    from drivers.sim.device import DeviceCore
-    from drivers.sim.model import RigModel, SimParams
-    from schemas.rig import load_rig
-
-    clock, wall = VirtualClock(), [0.0]
-    model = RigModel(load_rig("ttp"), clock, SimParams(initial_mm=(10.0, 0.0, 0.0)))
-    firmware = CanFirmware(DeviceCore(model, heartbeat_timeout_s=0.5, wall_s=lambda: wall[0]))
+def test_example_session_is_what_cts_firmware_sim_answers():
+    """The page's session, host frame by host frame, each at least its time after the
+    previous one, against `cts firmware-sim --can serial:PTY --ideal` in its own process;
+    the device's frames must be exactly the page's."""
+    assert "`cts firmware-sim --can socketcan:vcan0 --ideal`" in TEXT
+    session = _session()
+    steps: list[tuple[float, can.Message, int]] = []  # a host frame, and device frames after it
+    for t, frame, who in session:
+        if who == "host":
+            steps.append((t, frame, 0))
+        else:
+            t0, f0, n = steps[-1]
+            steps[-1] = (t0, f0, n + 1)
+    bus = PtyCanBus()
     answered: list[tuple[int, bytes]] = []
-    listed: list[tuple[int, bytes]] = []
-    for t, frame, who in _session():
-        if who == "device":
-            listed.append((frame.arbitration_id, bytes(frame.data)))
-            continue
-        clock.sleep(t - clock.now_s())
-        wall[0] = t
-        answered += [(f.arbitration_id, bytes(f.data)) for f in firmware.feed(frame, t)]
+    try:
+        with firmware_sim("--can", f"serial:{bus.path}", "--ideal"):
+            previous_t, previous_sent = 0.0, time.monotonic()
+            for t, frame, expect in steps:
+                time.sleep(max(previous_sent + (t - previous_t) - time.monotonic(), 0.0))
+                previous_t, previous_sent = t, time.monotonic()
+                bus.send(frame)
+                answered += [(f.arbitration_id, bytes(f.data)) for f in bus.frames(expect)]
+    finally:
+        bus.close()
+    listed = [(f.arbitration_id, bytes(f.data)) for _, f, who in session if who == "device"]
     assert answered == listed
+
+
+def test_the_page_states_the_timings_of_drivers_timeouts():
+    text = " ".join(TEXT.split())
+    for name, seconds in (
+        ("PAIR_TIMEOUT_S", timeouts.PAIR_TIMEOUT_S),
+        ("IDLE_TIMEOUT_S", timeouts.IDLE_TIMEOUT_S),
+        ("HEARTBEAT_PERIOD_S", timeouts.HEARTBEAT_PERIOD_S),
+        ("REPLY_TIMEOUT_S", timeouts.REPLY_TIMEOUT_S),
+    ):
+        shown = f"{seconds * 1000:g} ms" if seconds < 1 else f"{seconds:g} s"
+        assert re.search(rf"{re.escape(shown)}\**[^.]*?`{name}`", text), (name, shown)
+    assert f"**{timeouts.RETRIES} resends**" in text
+
+
+def test_the_limits_of_the_frame_format_are_the_dbcs():
+    limits = frame_limits()
+    assert (limits.steps_min, limits.steps_max) == (-(1 << 23), (1 << 23) - 1)
+    assert limits.pot_max == 65535
+    assert (limits.heartbeat_unit_ms, limits.heartbeat_max_ms) == (10, 2550)
+    text = " ".join(TEXT.split())
+    assert "−8 388 608 .. +8 388 607 steps" in text and "0 .. 65 535 counts" in text
+    assert "0 .. 2 550 ms in 10 ms units" in text
+    steps = [(s.minimum, s.maximum) for m in DB.messages for s in m.signals if s.unit == "steps"]
+    assert set(steps) == {(limits.steps_min, limits.steps_max)}  # every step field alike

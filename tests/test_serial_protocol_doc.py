@@ -5,9 +5,8 @@ sessions are what `cts firmware-sim` answers, started from the command line."""
 from __future__ import annotations
 
 import re
-from pathlib import Path
-
 import time
+from pathlib import Path
 
 from backends import RIG
 from firmware_sim_support import LineClient, firmware_sim
