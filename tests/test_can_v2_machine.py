@@ -17,7 +17,7 @@ from drivers.messages import Command, Op
 from drivers.sim.clock import VirtualClock
 from drivers.sim.device import DeviceCore
 from drivers.sim.model import RigModel, SimParams
-from drivers.timeouts import PAIR_TIMEOUT_S
+from drivers.timeouts import IDLE_TIMEOUT_S, PAIR_TIMEOUT_S
 from schemas.rig import load_rig
 
 RIG = load_rig("ttp")
@@ -34,7 +34,9 @@ class CanProtocol(RuleBasedStateMachine):
         self.clock = VirtualClock()
         self.wall = 0.0
         model = RigModel(RIG, self.clock, SimParams(initial_mm=(10.0, 0.0, 0.0)))
-        self.device = DeviceCore(model, wall_s=lambda: self.wall, idle_timeout_s=None)
+        self.device = DeviceCore(model, wall_s=lambda: self.wall, idle_timeout_s=IDLE_TIMEOUT_S)
+        self.controller = False  # the model's: is the bus the controller? (HELLO makes it)
+        self.heard = 0.0  # when the device last heard a valid frame
         self.firmware = CanFirmware(self.device)
         self.n = 0  # the oracle's N: the Seq of the last acting command accepted
         self.sent: list[list[can.Message]] = []  # every exchange's frames, for replays
@@ -67,8 +69,13 @@ class CanProtocol(RuleBasedStateMachine):
             self.previous = previous  # invalid: neither completes nor drops a MoveA
             return None
         self.previous = (frame, self.wall)
+        if self.controller and self.wall - self.heard > IDLE_TIMEOUT_S:
+            self.controller = False  # 5 s without a valid frame: the role is gone
+        self.heard = self.wall
+        if name == "CTS_Command" and s["Cmd_Opcode"] == int(Op.HELLO):
+            self.controller = True
         seq = next(v for k, v in s.items() if k.endswith("_Seq"))
-        if seq != (self.n + 1) % 256:
+        if seq != (self.n + 1) % 256 or not self.controller:
             return None
         if name == "CTS_Command" and s["Cmd_Opcode"] in ACTING_OPCODES:
             self.n = seq
@@ -133,6 +140,11 @@ class CanProtocol(RuleBasedStateMachine):
     @rule()
     def hello(self):
         self.feed(encode_command(0, Command(Op.HELLO)))
+
+    @rule(wall_s=st.sampled_from([4.9, 5.5, 20.0]))
+    def silence(self, wall_s):
+        """Nothing on the bus for a while: past 5 s the bus loses the controller role."""
+        self.wall += wall_s
 
     @rule(rig_s=st.floats(0.0, 30.0), wall_s=st.floats(0.0, 0.2))
     def time_passes(self, rig_s, wall_s):

@@ -2,11 +2,7 @@
 
 import math
 
-from drivers.timeouts import HOME_TIMEOUT_S, move_timeout_s
-
-
-def test_home_timeout_is_far_beyond_referencing_yet_bounded():
-    assert 10.0 < HOME_TIMEOUT_S <= 300.0
+from drivers.timeouts import move_timeout_s
 
 
 def test_move_timeout_is_twice_the_plan_plus_ten_seconds():

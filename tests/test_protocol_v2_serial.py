@@ -25,7 +25,7 @@ from drivers.sim.device import DeviceCore
 from drivers.sim.local import sim_device
 from drivers.sim.model import SimParams
 from drivers.status import CONTROLLER, OBSERVER, State
-from drivers.timeouts import LINE_TIMEOUT_S
+from drivers.timeouts import IDLE_TIMEOUT_S, LINE_TIMEOUT_S
 from drivers.uri import make_driver
 
 NAK_SYNTAX = b"-- NAK SYNTAX*864C\n"
@@ -156,13 +156,19 @@ LOST = st.sampled_from([False, False, False, True])  # a command lost on the way
 class SequenceMachine(RuleBasedStateMachine):
     """A host that sends fresh commands, loses them and their replies, resends them,
     replays any old line in any order, e-stops and lets time pass, with an observer
-    beside it; the device (DeviceCore + SerialFirmware) starts a move only for a
-    MOVE that carried NEXT."""
+    beside it, and falls silent past the idle timeout; the device (DeviceCore +
+    SerialFirmware) starts a move only for a MOVE that carried NEXT from the
+    controller, and a line after 5 s of its silence finds the role gone."""
 
     def __init__(self) -> None:
         super().__init__()
         clock = VirtualClock()
-        self.device = sim_device(RIG, clock, SimParams(initial_mm=(10.0, 0.0, 0.0)))
+        self.wall = 0.0
+        self.device = sim_device(
+            RIG, clock, SimParams(initial_mm=(10.0, 0.0, 0.0)), wall_s=lambda: self.wall
+        )
+        self.controller = True  # the model's: does connection 0 hold the role?
+        self.heard = 0.0  # when the device last heard connection 0
         self.fw = SerialFirmware(self.device)
         self.observer = SerialFirmware(self.device, connection=5)
         self.next = 1
@@ -173,10 +179,19 @@ class SequenceMachine(RuleBasedStateMachine):
         self._deliver(1, Command(Op.HOME))  # referenced, so fresh MOVEs can start
         self.time_passes(1.0)
 
+    def _hear(self) -> None:
+        """A line of connection 0 passing its CRC arrives now."""
+        if self.controller and self.wall - self.heard > IDLE_TIMEOUT_S:
+            self.controller = False  # 5 s of silence: the role is gone
+        self.heard = self.wall
+
     def _deliver(self, seq: int, command: Command) -> bytes:
         before = len(self.device.model.moves_started)
-        fresh = seq == self.next
+        self._hear()
+        fresh = seq == self.next and self.controller
         out = self.fw.feed(encode_command(seq, command), 0.0)
+        if not self.controller and out:
+            assert out == frame(f"{seq:02X} NAK CONTROLLER {codec.VERBS[command.op]}")
         started = len(self.device.model.moves_started) - before
         if fresh:
             self.next = (self.next + 1) % 256
@@ -222,8 +237,15 @@ class SequenceMachine(RuleBasedStateMachine):
     def estop(self) -> None:
         self.fw.feed(b"\x18", 0.0)
 
+    @rule(seconds=st.sampled_from([1.0, 4.9, 5.5, 30.0]))
+    def silence(self, seconds: float) -> None:
+        """The host says nothing for a while (wall time: the idle timeout's)."""
+        self.wall += seconds
+
     @rule()
     def hello_again(self) -> None:
+        self._hear()
+        self.controller = True  # the role was free or ours: the observer never asks again
         out = self.fw.feed(encode_command(0, Command(Op.HELLO)), 0.0)
         if out:  # else its reply was lost
             ident = codec.decode_answer(out.rstrip(b"\n")).reply.identity
