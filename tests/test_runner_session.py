@@ -299,3 +299,28 @@ def test_second_ctrl_c_aborts_cleanly_with_the_log_finished(tmp_path):
     assert raw.complete
     assert decisions(rig.log_path) == [("R1", 1, "aborted")]
     assert not rig.driver.status().moving
+
+
+def test_a_ctrl_c_whose_stop_is_answered_stale_is_reported_as_out_of_step(tmp_path):
+    """Issue 24 #13: not "Interrupted: the movers are stopped" but what it is; the driver
+    is latched (nothing more can be sent), so the campaign stops there."""
+    from drivers.messages import Nak, Op, Reply
+
+    rig = sim_session(tmp_path)
+    device = rig.driver.link.device
+    original = device.handle
+
+    def handle(seq, command, connection=0):
+        if command.op is Op.STOP:
+            return Reply(nak=Nak.STALE)
+        return original(seq, command, connection)
+
+    device.handle = handle
+    rig.driver = InterruptOnce(rig.driver, at_call=20)
+    operator = ScriptedOperator(recoveries=["retry"])
+    outcome = rig.run(operator)
+    assert outcome.aborted
+    assert not any("Interrupted: the movers are stopped" in q for q in operator.asked)
+    faults = [message for kind, message in events(rig.log_path) if kind == "fault"]
+    assert faults and "the stop failed" in faults[0] and "sequence out of step" in faults[0]
+    assert device.model.state is State.ESTOP  # the STOP was not taken: the e-stop was sent

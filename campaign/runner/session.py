@@ -42,11 +42,19 @@ from campaign.runner.progress import pose_text
 from campaign.runner.tunnel import TunnelSteps
 from cts_core.gate import MoveGate
 from drivers.base import Driver
-from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
+from drivers.errors import (
+    CorruptLink,
+    DriverError,
+    DriverFailed,
+    LinkLost,
+    NotController,
+    SequenceOutOfStep,
+)
 from drivers.status import State, Status, steps_tuple
 from drivers.timeouts import HOME_TIMEOUT_S
 
-_UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed)
+# Nothing more can be sent on the link after these (the driver is latched: reconnect).
+_UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed, SequenceOutOfStep, NotController)
 
 
 @dataclass(frozen=True)
@@ -423,28 +431,21 @@ class Session:
             result = self._measure(planned, attempt, tally)
         except KeyboardInterrupt:
             MACHINE.interrupted()  # from here a second Ctrl-C aborts
-            self._stop_motion()
-            self.log.event("interrupt", f"Ctrl-C at {where}: movers stopped", "warning")
-            problem = "Interrupted: the movers are stopped (Ctrl-C again aborts)."
-            return self._after_problem(planned, attempt, problem, tally)
+            failed = self._stop_motion()
+            if failed is None:
+                self.log.event("interrupt", f"Ctrl-C at {where}: movers stopped", "warning")
+                problem = "Interrupted: the movers are stopped (Ctrl-C again aborts)."
+                return self._after_problem(planned, attempt, problem, tally)
+            # The stop itself failed (a STOP answered STALE: the sequence is out of step):
+            # say what it is, not that the movers were stopped by it.
+            return self._fault(planned, attempt, failed, tally, "Interrupted; the stop failed: ")
         except UnsafeMove as exc:
             self.log.event("refused", f"{where}: move refused: {exc}", "error")
             problem = f"MOVE REFUSED: {exc}. Nothing moved."
             return self._after_problem(planned, attempt, problem, tally)
         except DriverError as exc:
             self._stop_motion()
-            kind = type(exc).__name__
-            self.log.event("fault", f"{where}: {kind}: {exc}", "error")
-            problem = f"FAULT ({kind}): {exc}. The movers are stopped."
-            if isinstance(exc, _UNRECOVERABLE):
-                # Nothing more can be sent on this link: no question, the campaign stops here.
-                answer = Answer(
-                    Decision.ABORTED, reason=f"{problem} Resume the campaign with --resume."
-                )
-                self.display.message(answer.reason)
-                self._decide(planned, attempt, answer, None, tally)
-                return answer
-            return self._after_problem(planned, attempt, problem, tally)
+            return self._fault(planned, attempt, exc, tally)
         self.display.point_measured(result)
         ended = self.tunnel.at_point(result, "every-attempt")  # before the operator decides
         if ended is not None:
@@ -567,18 +568,45 @@ class Session:
 
     # --- stopping and recovering --------------------------------------------------------
 
-    def _stop_motion(self) -> None:
-        """Controlled stop; if even that fails, the emergency stop. No signal cuts it short:
-        a second Ctrl-C during the stop aborts once the movers are stopped."""
+    def _fault(
+        self,
+        planned: PlannedPoint,
+        attempt: int,
+        exc: DriverError,
+        tally: Tally,
+        before: str = "",
+    ) -> Answer:
+        """The driver failed at this point: log it, then ask, or abort when nothing more
+        can be sent on the link."""
+        where = f"{planned.point.run} point {planned.point.index}"
+        kind = type(exc).__name__
+        self.log.event("fault", f"{where}: {before}{kind}: {exc}", "error")
+        problem = f"{before}FAULT ({kind}): {exc}. The movers are stopped."
+        if isinstance(exc, _UNRECOVERABLE):
+            # Nothing more can be sent on this link: no question, the campaign stops here.
+            answer = Answer(
+                Decision.ABORTED, reason=f"{problem} Resume the campaign with --resume."
+            )
+            self.display.message(answer.reason)
+            self._decide(planned, attempt, answer, None, tally)
+            return answer
+        return self._after_problem(planned, attempt, problem, tally)
+
+    def _stop_motion(self) -> DriverError | None:
+        """Controlled stop; if even that fails, the emergency stop (the driver's error is
+        returned: the stop did not happen as asked). No signal cuts it short: a second
+        Ctrl-C during the stop aborts once the movers are stopped."""
         self.executor.forget_position()
         with shielded():
             try:
                 self.driver.stop()
-            except (DriverError, KeyboardInterrupt):  # KeyboardInterrupt: no handler installed
+            except (DriverError, KeyboardInterrupt) as exc:  # no handler installed: Ctrl-C
                 try:
                     self.driver.estop()
                 except DriverError:
                     pass
+                return exc if isinstance(exc, DriverError) else None
+        return None
 
     def _where(self, theta_deg: float) -> str:
         """Where the rig is now, for the operator before a question after a stop: the pose
