@@ -92,4 +92,4 @@ def test_every_link_uses_the_shared_loop():
     assert issubclass(SerialLink, RetryingLink) and issubclass(CanLink, RetryingLink)
     assert SerialLink.transact is RetryingLink.transact is CanLink.transact
     assert issubclass(SimLink, RetryingLink)  # the in-process one: the same host rules
-    assert SimLink._exchange is RetryingLink._exchange
+    assert SimLink.probe is RetryingLink.probe

@@ -272,14 +272,19 @@ def test_step_counts_are_0_at_power_up_and_kept_after_reset_from_estop():
     assert ask(fw, "02 STATUS").startswith(b"02 ST UNREFERENCED 3000 100 -100 ")
 
 
-def test_a_stop_decelerates_at_the_moves_own_acceleration():
-    dev, fw, _ = serial()
+def cruising() -> tuple[DeviceCore, SerialFirmware, Wall]:
+    """A device 2 s into a move of dx only, 10 -> 60 mm: at the 5 mm/s limit since 0.25 s."""
+    dev, fw, wall = serial()
     ask(fw, "01 HOME")
     settle(dev)
-    # dx only, 10 -> 60 mm: cruising at the 5 mm/s limit after 0.25 s.
     ask(fw, "02 MOVE 12000 0 0")
     dev.model.clock.sleep(2.0)
     dev.tick()
+    return dev, fw, wall
+
+
+def test_a_stop_decelerates_at_the_moves_own_acceleration():
+    dev, fw, _ = cruising()
     at_stop = dev.status().steps.dx_steps
     assert ask(fw, "03 STOP") == frame("03 OK STOP")
     settle(dev)
@@ -289,11 +294,7 @@ def test_a_stop_decelerates_at_the_moves_own_acceleration():
 
 
 def test_a_watchdog_expiry_while_stopping_after_a_stop_changes_nothing():
-    dev, fw, wall = serial()
-    ask(fw, "01 HOME")
-    settle(dev)
-    ask(fw, "02 MOVE 12000 0 0")
-    dev.model.clock.sleep(2.0)
+    dev, fw, wall = cruising()
     ask(fw, "03 STOP")
     wall.t += 1.0  # the host falls silent past the watchdog while stopping
     dev.tick()
