@@ -41,8 +41,16 @@ class Driver(Protocol):
     identity: Identity | None
     poll_s: float  # how often a wait asks STATUS, on the driver's clock (drivers.timeouts)
 
-    def connect(self) -> Identity:
-        """Open the link and shake hands (identity, protocol version); start the heartbeat."""
+    def connect(self, read_only: bool = False) -> Identity:
+        """Open the link and shake hands (identity, protocol version); start the heartbeat.
+
+        `read_only`: to look, never act: an OBSERVER role is accepted, and only read-only
+        commands are ever sent (status); every other call raises DriverFailed."""
+        ...
+
+    @property
+    def read_only(self) -> bool:
+        """True when connected with `read_only`."""
         ...
 
     def status(self) -> Status:

@@ -154,6 +154,7 @@ class HostDriver:
         self._state = SharedState()
         self._closing = threading.Event()
         self._heartbeat: threading.Thread | None = None
+        self._read_only = False
         limits = [
             (
                 math.ceil(a.stroke_mm.min * a.steps_per_mm - 1e-9),
@@ -165,8 +166,12 @@ class HostDriver:
 
     # --- lifecycle -------------------------------------------------------------------
 
-    def connect(self) -> Identity:
-        """Open the link and shake hands; starts the heartbeat the device watches."""
+    def connect(self, read_only: bool = False) -> Identity:
+        """Open the link and shake hands; starts the heartbeat the device watches.
+
+        `read_only`: look, never act (`cts status`): an OBSERVER role is accepted (another
+        host controls the device, a campaign); only read-only commands are ever sent (no
+        heartbeat, no stop at close, no e-stop: nothing of this host's moves)."""
         try:
             self.link.open()
         except TransportClosed as exc:
@@ -181,10 +186,13 @@ class HostDriver:
                 f"{self.link.name} speaks protocol {identity.protocol_version}, "
                 f"this host speaks {HOST_PROTOCOL_VERSION}: update the firmware or cts"
             )
-        if identity.role == OBSERVER:
+        if identity.role == OBSERVER and not read_only:
             self._refuse_device()
             raise DeviceFault(f"another host controls {identity.device}; nothing sent")
         self.identity = identity
+        self._read_only = read_only
+        if read_only:
+            return identity
         if self.link.heartbeat_period_s is not None and self._heartbeat is None:
             self._heartbeat = threading.Thread(
                 target=self._heartbeat_loop, name="cts-heartbeat", daemon=True
@@ -212,6 +220,11 @@ class HostDriver:
             yield
 
     @property
+    def read_only(self) -> bool:
+        """True when connected to look only (`connect(read_only=True)`)."""
+        return self._read_only
+
+    @property
     def link_failed(self) -> bool:
         """True once a link failure is latched (by a call or by the heartbeat)."""
         return self._state.link_failed()
@@ -224,7 +237,7 @@ class HostDriver:
     def close(self) -> None:
         """Stop a running move, stop the heartbeat, close the link. Never raises."""
         self._closing.set()
-        if not self._state.link_failed():
+        if not self._state.link_failed() and not self._read_only:
             try:
                 status = self._transact(Command(Op.STATUS)).status
                 if status is not None and status.moving:
@@ -281,6 +294,7 @@ class HostDriver:
 
     def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> Status:
         """Controlled stop along the path; returns the status once still."""
+        self._refuse_if_read_only()
         self._expect_ack(self._transact(Command(Op.STOP)), "stop")
         deadline = self.now_s() + timeout_s
         while True:
@@ -298,13 +312,13 @@ class HostDriver:
         Sends nothing once the device said another host controls it (NotController):
         that rig is not this host's to stop, and nothing of this host's moves on it.
         """
-        if not self._state.estop_allowed():
+        if not self._send_estop():
             return
-        self.link.send_estop()  # first, and without waiting for the link's turn
         self._state.latch_device_fault(MotionAborted("emergency stop sent by the host"))
 
     def reset_fault(self) -> Status:
         """Clear a device fault or e-stop once its cause is gone; returns the new status."""
+        self._refuse_if_read_only()
         with self._io_lock:
             self._expect_ack(self._transact(Command(Op.RESET)), "reset")
             self._state.clear_device_fault()
@@ -327,7 +341,20 @@ class HostDriver:
 
     # --- internals -----------------------------------------------------------------------
 
+    def _send_estop(self) -> bool:
+        """The e-stop on the link, unless this host may not stop the rig: it only looks
+        (read-only), or the device said another host controls it. True when sent."""
+        if self._read_only or not self._state.estop_allowed():
+            return False
+        self.link.send_estop()  # first, and without waiting for the link's turn; never raises
+        return True
+
+    def _refuse_if_read_only(self) -> None:
+        if self._read_only:
+            raise DriverFailed("refused, nothing sent: connected read-only (to look, not act)")
+
     def _refuse_if_failed(self) -> None:
+        self._refuse_if_read_only()
         error = self._state.link_error(by_heartbeat=False)
         if error is not None:
             raise error
@@ -393,7 +420,7 @@ class HostDriver:
         )
         self._state.latch_link_failure(error, by_heartbeat=by_heartbeat)
         if command.op is Op.STOP:
-            self.link.send_estop()  # the stop was not taken: the movers must still stop
+            self._send_estop()  # the stop was not taken: the movers must still stop
         return error
 
     def _refuse_device(self) -> None:
@@ -407,7 +434,7 @@ class HostDriver:
     def _classify_timeout(self, command: Command, exc: ReplyTimeout) -> DriverError:
         """After a command's last attempt: the e-stop once, then one HEARTBEAT, once."""
         # Whatever the cause, the host can no longer supervise motion: e-stop first.
-        self.link.send_estop()
+        self._send_estop()
         op = command.op.name
         try:  # is the device still there? (not a motion command; one attempt)
             probe = self.link.probe()
@@ -427,7 +454,7 @@ class HostDriver:
         error to raise."""
         self._state.latch_link_failure(error, by_heartbeat=by_heartbeat)
         if estop:
-            self.link.send_estop()  # never raises
+            self._send_estop()
         return error
 
     def _fault_error(self, status: Status) -> DriverError:

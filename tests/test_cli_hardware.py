@@ -21,7 +21,9 @@ def run(capsys, *args):
 
 def test_status_json_on_the_default_sim(capsys):
     code, out, err = run(capsys, "status", "--json")
-    assert code in (0, None) and err == ""
+    assert code in (0, None)
+    # Said plainly: not a running campaign's simulator (issue 23 #18), one line.
+    assert err.count("\n") == 1 and "fresh simulator" in err and "not a running campaign" in err
     data = json.loads(out)
     # The simulated rig powers up at the rig's park position, dx 275 mm.
     assert data["state"] == "UNREFERENCED" and data["dx_pot_counts"] == 10000 + 275 * 180
@@ -156,3 +158,28 @@ def test_firmware_sim_serial_prints_the_pty_path_first_and_serves_it():
     finally:
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def test_status_beside_a_campaign_is_an_observer_and_sends_nothing_but_status(capsys):
+    """Issue 23 #18: over TCP a second `cts status` is an observer: it shows the rig
+    read-only while the campaign's host keeps the role, its numbering undisturbed."""
+    from backends import start
+
+    from cts_core.steps import StepTargets
+
+    campaign = start("serial-tcp", scale=50.0)  # the controller: homed, heartbeat running
+    try:
+        moves_before = list(campaign.device.model.moves_started)
+        received_before = len(campaign.device.received)
+        spec = f"serial:socket://127.0.0.1:{campaign.server.port}"
+        code, out, err = run(capsys, "status", "--driver", spec, "--json")
+        assert code in (0, None), err
+        assert "another host controls this rig" in err and "read-only" in err
+        assert json.loads(out)["state"] == "IDLE"
+        assert len(campaign.device.received) == received_before  # no acting command
+        assert campaign.device.model.moves_started == moves_before
+        # The campaign's host goes on with its own numbering: nothing was stale.
+        campaign.driver.move_to(StepTargets(3000, 0, 0)).wait(timeout_s=30)
+        assert campaign.device.model.moves_started[-1] == (3000, 0, 0)
+    finally:
+        campaign.close()

@@ -21,7 +21,7 @@ from drivers.errors import (
     NotController,
     SequenceOutOfStep,
 )
-from drivers.link import ESTOP_SENT
+from drivers.link import ESTOP_SENT, TransportClosed
 from drivers.messages import Command, Nak, Op, Reply
 from drivers.sim.faults import LinkFaults
 from drivers.status import Fault, State
@@ -283,3 +283,51 @@ def test_the_can_reply_wait_has_the_hosts_deadline_whatever_the_interfaces_read(
     finally:
         bus.release.set()
         reader.stop()
+
+
+# --- read-only: a second host beside a campaign (issue 23 #18) ------------------------------
+
+
+@pytest.mark.parametrize("kind", ["serial-tcp", "can"])
+def test_a_read_only_host_beside_a_campaign_sends_nothing_but_read_only_commands(kind):
+    """On a TCP connection it is an observer; on CAN (one bus, one connection) the device
+    cannot tell it apart, so it must never act: HELLO and STATUS only, no heartbeat, no
+    stop at close even while the campaign's move runs, no e-stop on a failure."""
+    from drivers.options import CanOptions, SerialOptions
+    from drivers.uri import make_driver
+
+    campaign = start(kind, scale=1.0)
+    try:
+        if kind == "can":
+            spec, options = campaign.driver.link.name, CanOptions()  # type: ignore[attr-defined]
+        else:
+            spec, options = f"serial:socket://127.0.0.1:{campaign.server.port}", SerialOptions()
+        op = campaign.driver.move_to(FAR)  # seconds of motion
+        before = len(campaign.device.received)
+        looker = make_driver(spec, campaign.driver.rig, options=options)
+        looker.connect(read_only=True)
+        assert looker.status().state is State.MOVING
+        for act in (lambda: looker.move_to(NEAR), looker.stop, looker.reset_fault):
+            with pytest.raises(DriverFailed, match="read-only"):
+                act()
+        looker.estop()  # nothing: it only looks
+        looker.close()  # and no STOP, though the rig moves
+        assert len(campaign.device.received) == before  # not one acting command
+        assert campaign.device.model.state is State.MOVING
+        campaign.driver.stop()  # the campaign's host: still in step
+        assert op.target == (12000, 2000, 4000)
+    finally:
+        campaign.close()
+
+
+def test_a_serial_line_is_one_hosts_a_second_open_is_refused_plainly():
+    from drivers.serial.link import SerialLink
+
+    rig = start("serial-pty", scale=50.0)
+    try:
+        second = SerialLink(rig.driver.link.port)  # type: ignore[attr-defined]
+        with pytest.raises(TransportClosed, match="open in another program"):
+            second.open()
+        assert rig.driver.status().state is State.IDLE  # the first host undisturbed
+    finally:
+        rig.close()

@@ -33,9 +33,14 @@ if TYPE_CHECKING:
 
 @contextmanager
 def connected(
-    spec: str, rig: Rig, sim_firmware: bool = False, sim_truth: Path | None = None
+    spec: str,
+    rig: Rig,
+    sim_firmware: bool = False,
+    sim_truth: Path | None = None,
+    read_only: bool = False,
 ) -> Iterator[Driver]:
-    """A connected driver for `--driver`; every driver failure becomes one stderr line."""
+    """A connected driver for `--driver`; every driver failure becomes one stderr line.
+    `read_only`: to look, never act (`cts status`), beside a campaign that controls it."""
     from drivers.errors import DriverError, InvalidDriverSpec
     from drivers.uri import make_driver, parse_driver_spec
 
@@ -55,7 +60,7 @@ def connected(
             raise InvalidInput(str(exc)) from None
         stack.callback(driver.close)
         try:
-            driver.connect()
+            driver.connect(read_only=read_only)
             yield driver
         except DriverError as exc:
             raise RunFailed(f"{spec}: {exc}") from None
@@ -146,8 +151,21 @@ def status(
     if theta is not None and not math.isfinite(theta):
         raise InvalidInput("--theta must be finite")
     the_rig = open_rig(rig)
-    with connected(driver, the_rig, sim_firmware, sim_truth) as drv:
-        print_status("Status", the_rig, drv.status(), as_json, theta)
+    with connected(driver, the_rig, sim_firmware, sim_truth, read_only=True) as drv:
+        title = "Status"
+        if drv.identity is not None and drv.identity.role == "OBSERVER":
+            title = "Status (observer, read-only)"
+            output.message(
+                "cts: another host controls this rig (a campaign?): shown read-only, "
+                "nothing sent but STATUS"
+            )
+        if drv.time_base.source == "rig":  # the in-process simulator: its own clock
+            output.message(
+                "cts: --driver sim is a fresh simulator in this process, powered up now at "
+                "the park position: not a running campaign's (each process has its own; to "
+                "watch a campaign, run it against `cts firmware-sim --tcp PORT`)"
+            )
+        print_status(title, the_rig, drv.status(), as_json, theta)
 
 
 def home(

@@ -48,8 +48,17 @@ class SerialLink(RetryingLink[bytes, bytes], WallClock):
                 baudrate=self.baudrate,
                 timeout=_READ_SLICE_S,
                 write_timeout=self.write_timeout_s,
+                # One host per serial line: a second program on the port would take half
+                # of the first one's bytes. (TCP connections are the device's to sort.)
+                exclusive=True,
             )
         except (serial.SerialException, OSError, ValueError) as exc:
+            if "exclusively lock" in str(exc):
+                raise TransportClosed(
+                    f"{self.port} is open in another program (a campaign?): one host per "
+                    "serial line; watch a campaign's rig over TCP (firmware-sim --tcp, or a "
+                    "serial-over-IP bridge)"
+                ) from None
             raise TransportClosed(str(exc)) from None
         sock = getattr(self._ser, "_socket", None)  # socket:// URLs: no Nagle delay on frames
         if sock is not None:
