@@ -210,7 +210,7 @@ def test_example_session_frames_are_valid():
 
 def test_example_session_is_what_cts_firmware_sim_answers():
     """The page's session, host frame by host frame, each at least its time after the
-    previous one, against `cts firmware-sim --can serial:PTY --ideal` in its own process;
+    previous one was answered, against `cts firmware-sim --can serial:PTY --ideal` in its own process;
     the device's frames must be exactly the page's."""
     assert "`cts firmware-sim --can socketcan:vcan0 --ideal`" in TEXT
     session = _session()
@@ -225,12 +225,15 @@ def test_example_session_is_what_cts_firmware_sim_answers():
     answered: list[tuple[int, bytes]] = []
     try:
         with firmware_sim("--can", f"serial:{bus.path}", "--ideal"):
-            previous_t, previous_sent = 0.0, time.monotonic()
+            previous_t, answered_at = 0.0, time.monotonic()
             for t, frame, expect in steps:
-                time.sleep(max(previous_sent + (t - previous_t) - time.monotonic(), 0.0))
-                previous_t, previous_sent = t, time.monotonic()
+                # The time shown since the previous host frame, counted from when the
+                # device had answered it (its answer comes after it acted).
+                time.sleep(max(answered_at + (t - previous_t) - time.monotonic(), 0.0))
+                previous_t = t
                 bus.send(frame)
                 answered += [(f.arbitration_id, bytes(f.data)) for f in bus.frames(expect)]
+                answered_at = time.monotonic()
     finally:
         bus.close()
     listed = [(f.arbitration_id, bytes(f.data)) for _, f, who in session if who == "device"]

@@ -301,8 +301,8 @@ class ReplyAssembler:
             return None  # a late answer to an earlier command
         if name == "CTS_Ack":
             if s["Ack_Opcode"] != int(self.op):
-                # A late Ack with this Seq to another command (a STATUS probe carries the
-                # number of the acting command it checks on): never this one's answer.
+                # A late Ack with this Seq to another command (acting and read-only
+                # commands are numbered apart, so they may share one): never this one's.
                 return None
             if s["Ack_Result"] not in (0, *Nak._value2member_map_):
                 raise FrameError(f"unknown Ack_Result {s['Ack_Result']}")

@@ -223,7 +223,8 @@ class RigModel:
         self._move = move
         self._move_t0_s, self._move_end_s = now, None
         self.state = State.MOVING
-        self.moves_started.append(tuple(int(v) for v in target_steps))  # type: ignore[arg-type]
+        dx, dyf, dym = target_steps
+        self.moves_started.append((int(dx), int(dyf), int(dym)))
         self.advance()
 
     def stop(self, fault: Fault = Fault.NONE) -> None:
@@ -277,8 +278,8 @@ class RigModel:
             if t_event is None or t_event > now:
                 break
             move.events.remove(event)
-            if event.kind == "stall_begin":
-                move.stalled_at[event.axis] = event.u  # type: ignore[index]
+            if event.kind == "stall_begin" and event.axis is not None:
+                move.stalled_at[event.axis] = event.u
                 continue
             self._settle(move, event.u, t_event)
             axis = None if event.axis is None else AXIS_NAMES[event.axis]
