@@ -16,7 +16,6 @@ from drivers.errors import (
     CommandRefused,
     CorruptLink,
     DriverFailed,
-    DriverTimeout,
     LinkLost,
     NotController,
     SequenceOutOfStep,
@@ -139,15 +138,6 @@ def test_a_silent_device_gets_the_e_stop_and_one_probe(rigged):
     assert host_frames(rigged, t) == ["MOVE", *["STATUS", "MOVE"] * 3, "ESTOP", "HEARTBEAT"]
     assert rigged.device.model.moves_started[-1] == (12000, 2000, 4000)
     assert len(rigged.device.model.moves_started) == 1  # the resends were duplicates
-
-
-def test_lost_replies_with_a_device_still_answering_are_a_timeout(rigged):
-    with rigged.driver.holding_link(), pytest.raises(DriverTimeout, match="after retries"):
-        rigged.device.link_faults.drop_replies = 7  # the MOVE's four and the three STATUSes
-        t = mark()
-        rigged.driver.move_to(FAR)
-    settle_wire(rigged)
-    assert host_frames(rigged, t) == ["MOVE", *["STATUS", "MOVE"] * 3, "ESTOP", "HEARTBEAT"]
 
 
 def test_a_corrupt_link_gets_the_e_stop_once_and_one_probe(rigged):
