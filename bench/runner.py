@@ -131,7 +131,15 @@ def runner_overhead(n: int, folder: Path, approach: int) -> tuple[float, float, 
     options = RunOptions(approach=Approach(approach))
     timed = TimedDriver(driver)
     with LogWriter(folder / f"run{approach}.mcap") as log:
-        session = Session(inputs, plan, timed, log, AutoOperator(), NoDisplay(), options)
+        session = Session(
+            inputs=inputs,
+            plan=plan,
+            driver=timed,
+            log=log,
+            operator=AutoOperator(),
+            display=NoDisplay(),
+            options=options,
+        )
         t0 = time.perf_counter()
         outcome = session.run()
         elapsed = time.perf_counter() - t0

@@ -71,11 +71,11 @@ def gain_log(
     try:
         cli_run.run_campaign(
             cli_run.RunRequest(
-                matrix,
-                None,
-                "sim:inf",
-                log,
-                ScriptedOperator(reviews=list(reviews or [])),
+                matrix=matrix,
+                rig=None,
+                driver="sim:inf",
+                log=log,
+                operator=ScriptedOperator(reviews=list(reviews or [])),
                 yes=True,
                 resume=resume,
             )

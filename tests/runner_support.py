@@ -129,15 +129,15 @@ class Rig:
         plan = plan_matrix(self.inputs.matrix, self.inputs.rig)
         with LogWriter(self.log_path) as log:
             session = Session(
-                self.inputs,
-                plan,
-                self.driver,
-                log,
-                operator,
-                display or QuietDisplay(),
-                options or RunOptions(),
-                done,
-                attempts,
+                inputs=self.inputs,
+                plan=plan,
+                driver=self.driver,
+                log=log,
+                operator=operator,
+                display=display or QuietDisplay(),
+                options=options or RunOptions(),
+                done=done,
+                attempts=attempts,
             )
             return session.run()
 

@@ -130,7 +130,13 @@ def run_on_truth(folder: Path, matrix: Path, rig: str | None, truth: SimTruth) -
             # 10 Hz is plenty for the stall check, and keeps the test fast.
             options = RunOptions(sample_hz=10.0)
             session = Session(
-                inputs, plan, driver, log, AutoOperator(simulator=True), display, options
+                inputs=inputs,
+                plan=plan,
+                driver=driver,
+                log=log,
+                operator=AutoOperator(simulator=True),
+                display=display,
+                options=options,
             )
             outcome = session.run()
     finally:

@@ -60,11 +60,11 @@ def live_run(tmp_path_factory):
         client.stdin.flush()
 
     request = RunRequest(
-        write_matrix(folder),
-        None,
-        "sim:inf",
-        folder / "run.mcap",
-        AutoOperator(simulator=True),
+        matrix=write_matrix(folder),
+        rig=None,
+        driver="sim:inf",
+        log=folder / "run.mcap",
+        operator=AutoOperator(simulator=True),
         yes=True,
         live="127.0.0.1:0",
     )

@@ -88,13 +88,13 @@ def test_the_session_stops_the_movers_and_keeps_every_decision_before(tmp_path, 
             log.publish()  # as after the header
             opened = counter.writes
             outcome = Session(
-                inputs,
-                plan,
-                driver,
-                log,
-                ScriptedOperator(),
-                QuietDisplay(),
-                RunOptions(sample_hz=float(HZ)),
+                inputs=inputs,
+                plan=plan,
+                driver=driver,
+                log=log,
+                operator=ScriptedOperator(),
+                display=QuietDisplay(),
+                options=RunOptions(sample_hz=float(HZ)),
             ).run()
             ran = counter.writes
         return outcome, driver, opened, ran

@@ -316,7 +316,15 @@ def run_session(inputs, driver, operator, log, done=None, attempts=None):
     plan = plan_matrix(inputs.matrix, inputs.rig)
     with LogWriter(log) as writer:
         s = Session(
-            inputs, plan, driver, writer, operator, QuietDisplay(), RunOptions(), done, attempts
+            inputs=inputs,
+            plan=plan,
+            driver=driver,
+            log=writer,
+            operator=operator,
+            display=QuietDisplay(),
+            options=RunOptions(),
+            done=done,
+            attempts=attempts,
         )
         return plan, s.run()
 
@@ -442,13 +450,24 @@ def test_after_a_resume_the_banner_counts_only_what_is_left_and_it_is_what_happe
     with pytest.raises(RunFailed):  # aborted at the third point's review
         run_campaign(
             RunRequest(
-                matrix, None, "sim:inf", first, ScriptedOperator(reviews=["a", "a", "b"]), yes=True
+                matrix=matrix,
+                rig=None,
+                driver="sim:inf",
+                log=first,
+                operator=ScriptedOperator(reviews=["a", "a", "b"]),
+                yes=True,
             )
         )
     capsys.readouterr()
     run_campaign(
         RunRequest(
-            matrix, None, "sim:inf", second, AutoOperator(simulator=True), yes=True, resume=first
+            matrix=matrix,
+            rig=None,
+            driver="sim:inf",
+            log=second,
+            operator=AutoOperator(simulator=True),
+            yes=True,
+            resume=first,
         )
     )
     out = capsys.readouterr().out

@@ -299,3 +299,20 @@ def test_second_ctrl_c_aborts_cleanly_with_the_log_finished(tmp_path):
     assert raw.complete
     assert decisions(rig.log_path) == [("R1", 1, "aborted")]
     assert not rig.driver.status().moving
+
+
+def test_a_run_request_and_a_session_take_their_arguments_by_name_only():
+    """Three of a RunRequest's fields are safety flags (yes, skip_unsafe,
+    yes_on_real_hardware): a misplaced positional argument must not set one."""
+    from pathlib import Path
+
+    from campaign.runner import RunRequest, Session
+
+    with pytest.raises(TypeError):
+        RunRequest(Path("m.yaml"), None, "sim:inf", None, AutoOperator(), True)
+    request = RunRequest(
+        matrix=Path("m.yaml"), rig=None, driver="sim:inf", log=None, operator=AutoOperator()
+    )
+    assert (request.yes, request.skip_unsafe, request.yes_on_real_hardware) == (False, False, False)
+    with pytest.raises(TypeError):
+        Session(None, None, None, None, None, None, None)

@@ -184,11 +184,11 @@ def test_a_real_rig_homed_by_a_person_runs_under_yes(tmp_path, capsys, serial_ri
 def test_an_operator_for_a_simulator_cannot_drive_a_real_rig(tmp_path):
     matrix = write_matrix(tmp_path, NEAR_PARK)
     request = RunRequest(
-        matrix,
-        None,
-        "serial:/nonexistent/tty",
-        tmp_path / "x.mcap",
-        AutoOperator(simulator=True),
+        matrix=matrix,
+        rig=None,
+        driver="serial:/nonexistent/tty",
+        log=tmp_path / "x.mcap",
+        operator=AutoOperator(simulator=True),
         yes=True,
         yes_on_real_hardware=True,
     )

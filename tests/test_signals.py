@@ -69,7 +69,13 @@ def session(tmp_path, monkeypatch, plan, recoveries=("retry", "retry")):
     path = tmp_path / "log.mcap"
     with injecting(monkeypatch, injector), LogWriter(path) as log:
         run = Session(
-            inputs, planned, driver, log, operator, QuietDisplay(), RunOptions(sample_hz=SHORT_HZ)
+            inputs=inputs,
+            plan=planned,
+            driver=driver,
+            log=log,
+            operator=operator,
+            display=QuietDisplay(),
+            options=RunOptions(sample_hz=SHORT_HZ),
         )
         outcome = run.run()
         injector.plan = {}  # the close is the caller's (see the command-line tests)

@@ -86,11 +86,11 @@ def test_analyze_recovers_the_injected_positioning_scatter(tmp_path, capsys):
         options = RunOptions(sample_hz=10.0)  # fewer samples: a faster test, same statistics
         cli_run.run_campaign(
             cli_run.RunRequest(
-                matrix,
-                None,
-                "sim:inf",
-                log,
-                AutoOperator(simulator=True),
+                matrix=matrix,
+                rig=None,
+                driver="sim:inf",
+                log=log,
+                operator=AutoOperator(simulator=True),
                 yes=True,
                 options=options,
             )

@@ -99,18 +99,18 @@ def run(
     options = RunOptions(sample_hz=sample_hz, approach=Approach(APPROACH_DIRECTION[approach]))
     run_campaign(
         RunRequest(
-            matrix,
-            rig,
-            driver,
-            log,
-            who,
-            yes,
-            resume,
-            skip_unsafe,
-            order.value,
-            options,
-            sim_firmware,
-            yes_on_real_hardware,
+            matrix=matrix,
+            rig=rig,
+            driver=driver,
+            log=log,
+            operator=who,
+            yes=yes,
+            resume=resume,
+            skip_unsafe=skip_unsafe,
+            order=order.value,
+            options=options,
+            sim_firmware=sim_firmware,
+            yes_on_real_hardware=yes_on_real_hardware,
             sim_truth=sim_truth,
             live=live,
             redo_skipped=redo_skipped,
@@ -137,4 +137,8 @@ def demo(
             f"cts demo runs on the simulator only (--driver sim, sim:SCALE or sim:inf), not "
             f"{driver}; on a real rig use cts run"
         )
-    run_campaign(RunRequest(DEMO_MATRIX, None, driver, log, AutoOperator(simulator=True), yes=True))
+    operator = AutoOperator(simulator=True)
+    request = RunRequest(
+        matrix=DEMO_MATRIX, rig=None, driver=driver, log=log, operator=operator, yes=True
+    )
+    run_campaign(request)

@@ -12,6 +12,12 @@ Every operator answer and every outcome is a /cts/point message written
 durably (flushed and fsynced) before the next move starts. Faults and Ctrl-C
 stop the movers first, then ask. The caller owns the driver and the log and
 closes both on every path out.
+
+The pieces it is made of, each reusable by another way of walking the rig (a
+captive trajectory): `moving.GatedMover` (a leg through the gate and moved;
+settling and measuring), `campaign.steps.SessionSteps` (a point's steps),
+`ledger.Ledger` (a decision recorded durably, and what is left to do) and
+`recovery.RigRecovery` (stopping, resetting and homing, park after an abort).
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from campaign.interrupts import MACHINE, AbortSignal, checkpoint, shielded, waiting
-from campaign.log import CONDITIONS, OUTCOME_METADATA, POINT, LogFailed, LogWriter, finite_or_none
+from campaign.log import CONDITIONS, OUTCOME_METADATA, LogFailed, LogWriter
 from campaign.output import estimate, wall_time_s
 from campaign.planning import (
     Approach,
@@ -29,22 +35,23 @@ from campaign.planning import (
     Leg,
     Plan,
     PlannedPoint,
-    PointKey,
     Route,
     Stops,
     plan_route,
 )
 from campaign.runner.display import Display
 from campaign.runner.execute import Attempt, Executor, Tally
-from campaign.runner.measurement import PointResult, commanded_of, evaluate
-from campaign.runner.operator import Action, Answer, Decision, Operator, Recovery
-from campaign.runner.progress import pose_text
+from campaign.runner.ledger import Ledger
+from campaign.runner.ledger import Outcome as Outcome
+from campaign.runner.measurement import PointResult
+from campaign.runner.moving import GatedMover, UnsafeMove
+from campaign.runner.operator import Answer, Decision, Operator, Recovery
+from campaign.runner.recovery import Aborted, RigRecovery
 from campaign.steps import STEP_KINDS, SessionSteps, StepContext, StepKind
 from cts_core.gate import MoveGate
 from drivers.base import Driver
 from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
-from drivers.status import State, Status, steps_tuple
-from drivers.timeouts import HOME_TIMEOUT_S
+from schemas.expand import PointKey
 
 _UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed)
 
@@ -56,35 +63,8 @@ class RunOptions:
     approach: Approach = field(default_factory=Approach)  # Approach(0): no compensation
 
 
-@dataclass
-class Outcome:
-    accepted: int = 0
-    skipped: int = 0
-    repeated: int = 0
-    out_of_tolerance_accepted: int = 0
-    aborted: bool = False
-    refused: bool = False  # the route from where the movers were was unsafe: nothing moved
-    reason: str = ""
-    log_failed: LogFailed | None = None  # the disk refused a log write: the session stopped
-    saved: int = 0  # decisions written durably by this session
-    last_saved: str = ""  # the last of them ("R1 point 2: accepted")
-
-
-class Aborted(Exception):
-    """The campaign stops here; the reason is logged and shown. `park`: the operator
-    chose to end with the movers at park (a checked move) rather than where they are."""
-
-    def __init__(self, reason: str, park: bool = False) -> None:
-        super().__init__(reason)
-        self.park = park
-
-
 class RouteRefused(Aborted):
     """The route from where the movers are is unsafe before anything moved."""
-
-
-class UnsafeMove(Exception):
-    """The route or the safety gate refused a move; nothing was sent."""
 
 
 @dataclass
@@ -98,8 +78,20 @@ class _Progress:
 
 
 class Session:
+    """One session of a campaign: the plan's pending points walked along a route from
+    where the movers are, each attempt moved, settled, measured, its steps run and its
+    decision recorded; re-routed whenever the movers are not where the route goes on.
+
+    `run()` is the whole session and returns its `Outcome`; `left_s()` the rig time
+    still to come. `done` and `attempts` come from the logs it resumes (every point
+    decided for good, and the attempts so far at each), as does `acquired` (the
+    acquisitions so far, for the `acquire` step); `steps` are the kinds of step a point
+    may run (campaign.steps). The caller owns the driver and the log.
+    """
+
     def __init__(
         self,
+        *,
         inputs: Inputs,
         plan: Plan,
         driver: Driver,
@@ -107,34 +99,38 @@ class Session:
         operator: Operator,
         display: Display,
         options: RunOptions,
-        done: set[tuple[str, int]] | None = None,
-        attempts: dict[tuple[str, int], int] | None = None,
+        done: set[PointKey] | None = None,
+        attempts: dict[PointKey, int] | None = None,
         gate: MoveGate | None = None,
-        acquired: dict[tuple[str, int], tuple[int, bool]] | None = None,
+        acquired: dict[PointKey, tuple[int, bool]] | None = None,
         steps: Sequence[StepKind] = STEP_KINDS,
     ) -> None:
-        self.inputs = inputs
         self.rig = inputs.rig
         self.plan = plan
         self.driver = driver
         self.log = log
         self.operator = operator
         self.display = display
-        self.done = set(done or ())
-        self.attempts = dict(attempts or {})
-        self.outcome = Outcome()
         self.options = options
         self.gate = gate or MoveGate(self.rig)
         self.executor = Executor(
             driver, self.rig, log, options.sample_hz, options.stall_threshold_mm, display.sample
         )
-        # What is left to do, in the plan's visiting order; a point leaves it once decided.
-        self._pending = [p for p in plan.points if p.ok and _key(p) not in self.done]
-        self._planned = {_key(p): p for p in plan.points}
-        self._pending_settle_s = sum(p.point.settle_s for p in self._pending)
+        self.mover = GatedMover(rig=self.rig, executor=self.executor, gate=self.gate)
+        self.ledger = Ledger(plan=plan, log=log, operator=operator, done=done, attempts=attempts)
+        self.outcome = self.ledger.outcome
+        self.recovery = RigRecovery(
+            driver=driver,
+            executor=self.executor,
+            mover=self.mover,
+            log=log,
+            operator=operator,
+            display=display,
+        )
+        self._planned = {p.point.key: p for p in plan.points}
         self.route = Route(legs=())
         self._left_move_s: list[float] = [0.0]  # move time from leg i of the route to its end
-        self.progress = _Progress(total=len(self._pending))
+        self.progress = _Progress(total=len(self.ledger.pending))
         # The steps of each settled point: the tunnel's conditions, its data acquisition, ...
         context = StepContext(inputs.matrix.campaign, log, operator, display, acquired or {})
         self.tunnel = SessionSteps(context, steps)
@@ -154,7 +150,7 @@ class Session:
             except LogFailed as exc:
                 # Nothing more can be logged: stop, and let the caller say what was saved.
                 MACHINE.aborting("the log could not be written")
-                self._stop_motion()
+                self.recovery.stop()
                 self.outcome.aborted = True
                 self.outcome.log_failed = exc
                 self.outcome.reason = f"the log could not be written: {exc.cause.strerror or exc}"
@@ -163,7 +159,7 @@ class Session:
     def _run(self, announce: Callable[[Session], None] | None) -> None:
         try:
             with waiting():  # a reset or homing may take long: Ctrl-C stops it at once
-                self._prepare()
+                self.recovery.prepare()
             self._skip_refused()
             self._reroute(again=self._resumed_attempt())
             self._refuse_unsafe_start()
@@ -171,41 +167,37 @@ class Session:
                 announce(self)
             self._walk()
             checkpoint()  # a signal that came after the last move still ends the session
-            self.log.event("finished", self._summary())
+            self.log.event("finished", self.ledger.summary())
             self._ended("completed", "")
         except RouteRefused as exc:
             self.outcome.refused = True
             self._abort(str(exc))
         except Aborted as exc:
             if exc.park:
-                self._park_on_abort()
+                self.recovery.park_after_abort(self.options.approach, self.progress.theta_deg)
             self._abort(str(exc))
         except DriverError as exc:  # outside a point: referencing, the reset of a fault
-            self._stop_motion()
+            self.recovery.stop()
             self._abort(f"CTS fault ({type(exc).__name__}): {exc}; resume with --resume")
         except (KeyboardInterrupt, AbortSignal):
-            self._stop_motion()
+            self.recovery.stop()
             self._abort(MACHINE.abort_reason("Ctrl-C: aborted by the operator"))
         except OSError as exc:  # the terminal or stdout is gone (EPIPE, EIO): nobody sees it
-            self._stop_motion()
+            self.recovery.stop()
             self._abort(f"the terminal or stdout was lost ({exc.strerror or exc}): aborted")
 
     def left_s(self) -> float:
         """Rig time still to come: every leg of the route from here, and every settle."""
-        return self._left_move_s[0] + self._pending_settle_s
-
-    def _summary(self) -> str:
-        o = self.outcome
-        return f"{o.accepted} accepted, {o.skipped} skipped, {o.repeated} repeated"
+        return self._left_move_s[0] + self.ledger.pending_settle_s
 
     def _abort(self, reason: str) -> None:
         MACHINE.aborting(reason)  # from here every signal is ignored: the log gets its end
         self.outcome.aborted = True
         self.outcome.reason = reason
         current = self.progress.current
-        if current is not None and _key(current) not in self.done:
+        if current is not None and current.point.key not in self.ledger.done:
             answer = Answer(Decision.ABORTED, reason=reason)
-            self._decide(current, self.progress.attempt, answer, None)
+            self.ledger.decide(current, self.progress.attempt, answer, None)
         self.log.event("aborted", reason, "error")
         self._ended("aborted", reason)
 
@@ -222,26 +214,19 @@ class Session:
                     "accepted": str(o.accepted),
                     "skipped": str(o.skipped),
                     "repeated": str(o.repeated),
-                    "not_done": str(len(self._pending)),
+                    "not_done": str(len(self.ledger.pending)),
                 },
             )
             self.log.flush(durable=True)
 
     # --- before any motion ------------------------------------------------------------
 
-    def _prepare(self) -> None:
-        status = self.driver.status()
-        if status.state in (State.FAULT, State.ESTOP):
-            status = self._reset(status, "before the campaign")
-        if status.state is State.UNREFERENCED:
-            self._home("before the campaign")
-
     def _skip_refused(self) -> None:
         """Points the plan refused (only with --skip-unsafe): logged as skipped, never moved to."""
         for p in self.plan.points:
-            if not p.ok and _key(p) not in self.done:
+            if not p.ok and p.point.key not in self.ledger.done:
                 answer = Answer(Decision.SKIPPED, reason=f"refused by the plan: {p.reason}")
-                self._decide(p, self._next_attempt(p), answer, None)
+                self.ledger.decide(p, self.ledger.next_attempt(p), answer, None)
 
     def _refuse_unsafe_start(self) -> None:
         """From where the movers are, the route must be as safe as the plan: else nothing moves."""
@@ -260,12 +245,13 @@ class Session:
         `again`: the first pending point is attempted again, so its movers back off
         first. Every leg is checked (by the shared gate) before anything moves.
         """
+        pending = self.ledger.pending
         stops = Stops.build(
-            keys=[_key(p) for p in self._pending],
-            theta_deg=[p.point.theta_deg for p in self._pending],
-            target_mm=[p.movers_mm for p in self._pending],
-            allowed=[True] * len(self._pending),
-            again=[again and k == 0 for k in range(len(self._pending))],
+            keys=[p.point.key for p in pending],
+            theta_deg=[p.point.theta_deg for p in pending],
+            target_mm=[p.movers_mm for p in pending],
+            allowed=[True] * len(pending),
+            again=[again and k == 0 for k in range(len(pending))],
         )
         start = self.executor.position_steps()
         self.route = plan_route(
@@ -279,7 +265,8 @@ class Session:
     def _resumed_attempt(self) -> bool:
         """Whether the next point was attempted before (in an earlier session): then it is
         approached again, every mover backing off first, as for a repeat."""
-        return bool(self._pending) and self.attempts.get(_key(self._pending[0]), 0) >= 1
+        pending = self.ledger.pending
+        return bool(pending) and self.ledger.attempts.get(pending[0].point.key, 0) >= 1
 
     def _walk(self) -> None:
         """Execute the route leg by leg; re-route wherever the movers are not where it starts."""
@@ -290,7 +277,7 @@ class Session:
                 # A new route refused the next point: never skipped silently, the operator
                 # is told why and decides (retry, skip, abort), as for any refused move.
                 self._visit(refused)
-                i = self._index_after(_key(refused))
+                i = self._index_after(refused.point.key)
                 continue
             if i >= len(self.route.legs):
                 return
@@ -305,12 +292,13 @@ class Session:
                 continue
             planned = self._planned[leg.point]
             self._visit(planned)
-            i = self._index_after(_key(planned))
+            i = self._index_after(planned.point.key)
 
     def _next_refused(self) -> PlannedPoint | None:
         """The next pending point, if the current route refuses it."""
-        if self._pending and _key(self._pending[0]) in self.route.refused:
-            return self._pending[0]
+        pending = self.ledger.pending
+        if pending and pending[0].point.key in self.route.refused:
+            return pending[0]
         return None
 
     def _visit(self, planned: PlannedPoint) -> None:
@@ -331,7 +319,7 @@ class Session:
     def _legs_for(self, planned: PlannedPoint, attempt: int) -> tuple[tuple[Leg, ...], int]:
         """The legs of this attempt (a new route when the movers are not where the current
         one starts the point, or for a repeated attempt) and where they start in the route."""
-        key = _key(planned)
+        key = planned.point.key
         legs = self.route.by_point.get(key)
         if attempt > 1 or not legs or legs[0].start_steps != self.executor.position_steps():
             self._reroute(again=attempt > 1)
@@ -348,22 +336,13 @@ class Session:
         self.display.message(f"Moving to the park position {what}; about {left} of moves left.")
         at = Attempt("park", 0, 0, leg.theta_deg)
         try:
-            self._move(leg, at, Tally())
+            self.mover.move(leg, at, Tally())
         except (DriverError, UnsafeMove) as exc:
-            self._stop_motion()
+            self.recovery.stop()
             self.log.event("fault", f"move to park: {exc}", "error")
             raise Aborted(
                 f"could not reach the park position: {exc}; the movers are stopped"
             ) from None
-
-    def _move(self, leg: Leg, at: Attempt, tally: Tally) -> None:
-        """One leg, after the gate's last check from the real step counts."""
-        start = self.executor.position_steps()
-        check = self.gate.check(start, leg.end_steps, leg.theta_deg)
-        if start != leg.start_steps or not check.ok:
-            # Never expected on a clean campaign: the route is made from these counts.
-            raise UnsafeMove(check.reason or f"the movers are at {start}, not {leg.start_steps}")
-        self.executor.move(leg, at, tally)
 
     # --- one run: one tunnel condition ------------------------------------------------
 
@@ -396,15 +375,10 @@ class Session:
 
     # --- one point: attempts until a final decision -------------------------------------
 
-    def _next_attempt(self, planned: PlannedPoint) -> int:
-        key = _key(planned)
-        self.attempts[key] = self.attempts.get(key, 0) + 1
-        return self.attempts[key]
-
     def _point(self, planned: PlannedPoint) -> None:
         self.progress.current = planned
         while True:
-            attempt = self._next_attempt(planned)
+            attempt = self.ledger.next_attempt(planned)
             self.progress.attempt = attempt
             answer = self._attempt(planned, attempt)
             if answer.decision is Decision.REPEATED:
@@ -425,7 +399,7 @@ class Session:
             result = self._measure(planned, attempt, tally)
         except KeyboardInterrupt:
             MACHINE.interrupted()  # from here a second Ctrl-C aborts
-            self._stop_motion()
+            self.recovery.stop()
             self.log.event("interrupt", f"Ctrl-C at {where}: movers stopped", "warning")
             problem = "Interrupted: the movers are stopped (Ctrl-C again aborts)."
             return self._after_problem(planned, attempt, problem, tally)
@@ -434,7 +408,7 @@ class Session:
             problem = f"MOVE REFUSED: {exc}. Nothing moved."
             return self._after_problem(planned, attempt, problem, tally)
         except DriverError as exc:
-            self._stop_motion()
+            self.recovery.stop()
             kind = type(exc).__name__
             self.log.event("fault", f"{where}: {kind}: {exc}", "error")
             problem = f"FAULT ({kind}): {exc}. The movers are stopped."
@@ -444,13 +418,13 @@ class Session:
                     Decision.ABORTED, reason=f"{problem} Resume the campaign with --resume."
                 )
                 self.display.message(answer.reason)
-                self._decide(planned, attempt, answer, None, tally)
+                self.ledger.decide(planned, attempt, answer, None, tally)
                 return answer
             return self._after_problem(planned, attempt, problem, tally)
         self.display.point_measured(result)
         ended = self.tunnel.at_point(result, "every-attempt").end  # before the operator decides
         if ended is not None:
-            self._decide(planned, attempt, ended, result, tally)
+            self.ledger.decide(planned, attempt, ended, result, tally)
             return ended
         if self.operator.interactive:
             self.log.flush()  # the samples are on disk before we wait for a person
@@ -460,7 +434,7 @@ class Session:
             answer = self.tunnel.at_point(result, "accepted-only").end or answer
         if answer.decision is Decision.ACCEPTED and not result.in_tolerance:
             self.outcome.out_of_tolerance_accepted += 1
-        self._decide(planned, attempt, answer, result, tally)
+        self.ledger.decide(planned, attempt, answer, result, tally)
         return answer
 
     def _after_problem(
@@ -468,19 +442,19 @@ class Session:
     ) -> Answer:
         """Retry, skip or abort; retrying or going on first resets the CTS (and homes it)."""
         self.display.message(problem)
-        self.display.message(self._where(planned.point.theta_deg))
+        self.display.message(self.recovery.where(planned.point.theta_deg))
         with waiting():
             choice = self.operator.recover(problem)
         if choice in (Recovery.ABORT, Recovery.ABORT_AND_PARK):
             park = choice is Recovery.ABORT_AND_PARK
             answer = Answer(Decision.ABORTED, reason=problem, park=park)
-        elif failed := self._recover():
+        elif failed := self.recovery.recover():
             answer = Answer(Decision.ABORTED, reason=f"{problem} {failed}")
         elif choice is Recovery.RETRY:
             answer = Answer(Decision.REPEATED, reason=f"retried after: {problem}")
         else:
             answer = Answer(Decision.SKIPPED, reason=problem)
-        self._decide(planned, attempt, answer, None, tally)
+        self.ledger.decide(planned, attempt, answer, None, tally)
         if answer.decision is not Decision.ABORTED:
             MACHINE.handled()  # the operator answered: the next Ctrl-C is a first one
         return answer
@@ -495,199 +469,10 @@ class Session:
             attempt,
             self.progress.done + 1,
             self.progress.total,
-            wall_time_s(self._left_move_s[first] + self._pending_settle_s, self.driver.time_base),
+            wall_time_s(
+                self._left_move_s[first] + self.ledger.pending_settle_s, self.driver.time_base
+            ),
         )
         for leg in legs:
-            self._move(leg, at, tally)
-        samples = self.executor.settle(p.settle_s, at)
-        wall_s = time.monotonic() - started
-        return evaluate(self.rig, planned, attempt, samples, tally.move_s, wall_s, p.settle_s)
-
-    def _decide(
-        self,
-        planned: PlannedPoint,
-        attempt: int,
-        answer: Answer,
-        result: PointResult | None,
-        tally: Tally | None = None,
-    ) -> None:
-        # Whole or not at all: a decision logged but not counted would be logged again.
-        with shielded():
-            self._record(planned, attempt, answer, result, tally)
-
-    def _record(
-        self,
-        planned: PlannedPoint,
-        attempt: int,
-        answer: Answer,
-        result: PointResult | None,
-        tally: Tally | None,
-    ) -> None:
-        p = planned.point
-        # A skipped point has no measurement to analyse and no verdict: null, never 0 or true
-        # (its samples stay on /cts/samples).
-        verdict = None if answer.decision is Decision.SKIPPED else result
-        error = None if verdict is None or verdict.error is None else verdict.error.as_json()
-        moved = tally or Tally()
-        self.log.write_durable(
-            POINT,
-            {
-                "run": p.run,
-                "index": p.index,
-                "repeat": p.repeat,
-                "point": p.point,
-                "attempt": attempt,
-                "decision": answer.decision.value,
-                "mach": p.mach,
-                "pressure_bar": p.pressure_bar,
-                "theta_deg": p.theta_deg,
-                "commanded": _finite(commanded_of(planned).as_json()),
-                "measured": _measured(verdict),
-                "error": error,
-                "in_tolerance": None if verdict is None else verdict.in_tolerance,
-                "note": answer.note,
-                "operator": self.operator.name,
-                "mode": "interactive" if self.operator.interactive else "auto",
-                "reason": answer.reason or planned.reason,
-                "move_s": moved.move_s,
-                "wall_s": moved.wall_s if result is None else result.wall_s,
-                "settle_s": 0.0 if result is None else result.settle_s,
-            },
-        )
-        self.outcome.saved += 1
-        self.outcome.last_saved = f"{p.run} point {p.index}: {answer.decision.value}"
-        if answer.decision is Decision.ACCEPTED:
-            self.outcome.accepted += 1
-        elif answer.decision is Decision.SKIPPED:
-            self.outcome.skipped += 1
-        if answer.decision in (Decision.ACCEPTED, Decision.SKIPPED):
-            key = _key(planned)
-            self.done.add(key)
-            if planned in self._pending:
-                self._pending.remove(planned)
-                self._pending_settle_s -= p.settle_s
-
-    # --- stopping and recovering --------------------------------------------------------
-
-    def _stop_motion(self) -> None:
-        """Controlled stop; if even that fails, the emergency stop. No signal cuts it short:
-        a second Ctrl-C during the stop aborts once the movers are stopped."""
-        self.executor.forget_position()
-        with shielded():
-            try:
-                self.driver.stop()
-            except (DriverError, KeyboardInterrupt):  # KeyboardInterrupt: no handler installed
-                try:
-                    self.driver.estop()
-                except DriverError:
-                    pass
-
-    def _where(self, theta_deg: float) -> str:
-        """Where the rig is now, for the operator before a question after a stop: the pose
-        the potentiometers give and the clearance of the standing pose to the nearest part."""
-        try:
-            status = self.driver.status()
-        except DriverError as exc:
-            return f"Where the rig is cannot be read: {exc}"
-        pose = pose_text(self.rig, status.pot_mm(self.rig), theta_deg)
-        check = self.gate.check_positions([(steps_tuple(status.steps), theta_deg)])[0]
-        clear = (
-            f"{check.min_clearance_mm:.1f} mm clear of the nearest part ({check.nearest})"
-            if check.ok
-            else check.reason
-        )
-        return f"The rig is at {pose} (potentiometers); {clear}."
-
-    def _park_on_abort(self) -> None:
-        """The operator aborted choosing park: one checked route from where the movers are
-        to park, no point on it. A refusal or a fault leaves them where they are."""
-        try:
-            start = self.executor.position_steps()
-            empty = Stops.build(keys=[], theta_deg=[], target_mm=[], allowed=[])
-            route = plan_route(
-                empty, self.rig, self.options.approach, start, self.progress.theta_deg, self.gate
-            )
-            legs = [leg for leg in route.legs if leg.point is None]
-            if route.problems or not legs:
-                why = "; ".join(route.problems) or "no route to park"
-                self.log.event("refused", f"park after the abort refused: {why}", "error")
-                self.display.message(f"Park refused ({why}): the movers stay where they are.")
-                return
-            self.log.event("park", f"to park after the abort ({self._decided()})")
-            for leg in legs:
-                self._move(leg, Attempt("park", 0, 0, leg.theta_deg), Tally())
-        except (DriverError, UnsafeMove, KeyboardInterrupt, AbortSignal) as exc:
-            self._stop_motion()
-            self.log.event("fault", f"park after the abort stopped: {exc}", "error")
-            self.display.message(f"The move to park stopped ({exc}); the movers are stopped.")
-
-    def _recover(self) -> str:
-        """The reset (and homing) after a problem, '' once done, else why not; Ctrl-C there
-        aborts at once."""
-        with waiting():
-            return self._recover_driver()
-
-    def _recover_driver(self) -> str:
-        """Clear the fault (and the host's latch) and reference again if the rig lost it,
-        each on the operator's word; '' once done, else why the CTS is not recovered."""
-        self.executor.forget_position()
-        try:
-            status = self.driver.status()
-            if status.state in (State.FAULT, State.ESTOP):
-                status = self._reset(status, "after the fault")
-            else:  # a controlled stop: only the host's latch, if any, to clear
-                self.log.event("reset", f"clearing the host's latch ({self._decided()})")
-                status = self.driver.reset_fault()
-            if status.state is State.UNREFERENCED:
-                self._home("again after the fault")
-            return ""
-        except Aborted as exc:  # the operator would not: a sentence after the problem's
-            reason = str(exc)
-            return f"{reason[:1].upper()}{reason[1:]}."
-        except DriverError as exc:
-            self.log.event("fault", f"reset failed: {exc}", "error")
-            return "The CTS could not be reset."
-
-    def _reset(self, status: Status, when: str) -> Status:
-        """Reset a fault or an e-stop on the operator's deliberate word, logged first with
-        who decided it (the log holds the decision even if the reset fails)."""
-        what = f"{status.state.name} ({status.fault.name})"
-        if not self.operator.permit(Action.RESET, f"The CTS reports {what}."):
-            raise Aborted(self._refusal(f"the CTS is in {what} and was not reset", Action.RESET))
-        self.log.event("reset", f"resetting the CTS from {what} {when} ({self._decided()})")
-        return self.driver.reset_fault()
-
-    def _home(self, when: str) -> None:
-        """Reference the movers on the operator's deliberate word, logged with who decided."""
-        if not self.operator.permit(Action.HOME, "The movers are not referenced."):
-            raise Aborted(self._refusal("the movers are not referenced", Action.HOME))
-        self.log.event(
-            "home", f"referencing the movers on the potentiometers {when} ({self._decided()})"
-        )
-        self.driver.home().wait(timeout_s=HOME_TIMEOUT_S)
-
-    def _decided(self) -> str:
-        auto = "" if self.operator.interactive else " (--yes)"
-        return f"decided by {self.operator.name}{auto}"
-
-    def _refusal(self, what: str, action: Action) -> str:
-        """Why the session stops; under --yes, also how a person does what it would not."""
-        if self.operator.interactive:
-            return what
-        how = {
-            Action.RESET: "reset it at the terminal: cts run without --yes, and type 'reset'",
-            Action.HOME: "home them with cts home, or cts run without --yes and type 'home'",
-        }[action]
-        return f"{what}: --yes never does that without a person; {how}"
-
-
-def _key(planned: PlannedPoint) -> tuple[str, int]:
-    return (planned.point.run, planned.point.index)
-
-
-def _measured(result: PointResult | None) -> dict[str, float] | None:
-    return None if result is None or result.measured is None else result.measured.as_json()
-
-
-def _finite(values: dict[str, float]) -> dict[str, float | None]:
-    return {k: finite_or_none(v) for k, v in values.items()}
+            self.mover.move(leg, at, tally)
+        return self.mover.measure(planned, attempt, tally, started)

@@ -163,9 +163,9 @@ def _relative(path: Path, base: Path) -> str:
         return str(path.resolve())
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RunRequest:
-    """What `cts run` was asked to do."""
+    """What `cts run` was asked to do (by name only: three of these are safety flags)."""
 
     matrix: Path
     rig: str | None
@@ -306,13 +306,13 @@ def _session(
             )
             log.event("started", f"campaign {inputs.matrix.campaign}, operator {operator.name}")
             session = Session(
-                inputs,
-                plan,
-                driver,
-                log,
-                operator,
-                display,
-                request.options,
+                inputs=inputs,
+                plan=plan,
+                driver=driver,
+                log=log,
+                operator=operator,
+                display=display,
+                options=request.options,
                 done=done,
                 attempts=prior.attempts if prior else None,
                 gate=gate,
