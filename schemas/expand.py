@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
+from pydantic import BaseModel
+
 from cts_core.rig import Rig
 
-from .common import Strict
 from .files import MAX_YAML_BYTES, FileRefused, read_bounded_text
 from .matrix import AxisRange, CsvPoints, GridPoints, Overrides, PosePoint, RunMatrix, matrix_model
 from .source import Problem, SourceDoc, SourceError, join_path, load_yaml
@@ -29,7 +30,7 @@ DEFAULT_SETTLE_S = 1.0
 DEFAULT_TOLERANCE_POSITION_MM = 0.05
 DEFAULT_TOLERANCE_ALPHA_DEG = 0.01
 
-S = TypeVar("S", bound=Strict)
+S = TypeVar("S", bound=BaseModel)
 # A point of the matrix by name: its run's id and its index in the run (MatrixPoint.key).
 PointKey = tuple[str, int]
 
@@ -72,7 +73,7 @@ class PointSteps:
     `StepSchema.order`) and the settings they read (merged through the layers)."""
 
     specs: tuple[StepSpec, ...] = ()
-    settings: tuple[tuple[str, Strict], ...] = ()  # (StepSetting.key, merged value)
+    settings: tuple[tuple[str, BaseModel], ...] = ()  # (StepSetting.key, merged value)
 
     def get(self, kind: str) -> StepSpec | None:
         """The step of this kind, if the point has one."""
@@ -264,7 +265,7 @@ class _Expander:
         """Every kind's step and settings: the innermost layer setting a step wins (the
         whole step); a setting's fields are merged, the innermost set field winning."""
         specs: dict[str, StepSpec] = {}
-        settings: dict[str, Strict] = {}
+        settings: dict[str, BaseModel] = {}
         for layer, path in layers:  # outermost first
             for kind in self.kinds:
                 step = getattr(layer, kind.key, None)
@@ -440,9 +441,10 @@ class _Expander:
         return runs
 
 
-def _merged(outer: Strict, inner: Strict) -> Strict:
+def _merged(outer: BaseModel, inner: BaseModel) -> BaseModel:
     """`outer` with every field `inner` sets."""
-    return outer.model_copy(update={k: v for k, v in inner if v is not None})
+    set_fields = {k: getattr(inner, k) for k in type(inner).model_fields}
+    return outer.model_copy(update={k: v for k, v in set_fields.items() if v is not None})
 
 
 def _grid_poses(item: GridPoints) -> list[tuple[float, float, float]]:

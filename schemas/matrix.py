@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar
 
 from pydantic import (
     BaseModel,
+    ConfigDict,
     Discriminator,
     Field,
     ModelWrapValidatorHandler,
@@ -61,6 +62,9 @@ class Overrides(Strict):
     """Settings that the campaign defaults give and any run or point may override. The
     steps of a point (`acquire`, `conditions`, ...) are among them too: `matrix_model` adds
     one field per kind of step in `schemas.steps.STEP_SCHEMAS`."""
+
+    # Built only when used: the models a file is validated with are matrix_model()'s.
+    model_config = ConfigDict(**Strict.model_config, defer_build=True)
 
     settle_s: NonNegative | None = None
     tolerance: Tolerance | None = None
@@ -197,11 +201,13 @@ class Run(Overrides):
 class RunMatrix(Strict):
     """A run-matrix file as written on disk."""
 
+    model_config = ConfigDict(**Strict.model_config, defer_build=True)
+
     campaign: str = Field(pattern=NAME_PATTERN, max_length=100)
     rig: str | None = Field(
         default=None, description="Built-in rig name or path relative to this file"
     )
-    defaults: Defaults = Defaults()
+    defaults: Defaults = Field(default_factory=Defaults)
     runs: list[Run] = Field(min_length=1)
 
 

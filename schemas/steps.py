@@ -15,7 +15,7 @@ import re
 from dataclasses import dataclass
 from typing import Annotated, Generic, Literal, TypeVar
 
-from pydantic import Field, model_validator
+from pydantic import BaseModel, Field, model_validator
 
 from .common import Number, Positive, Strict
 
@@ -24,7 +24,7 @@ MAX_STEP_TIMEOUT_S = 3600.0
 DEFAULT_CONDITIONS_MACH = 0.005
 DEFAULT_CONDITIONS_PRESSURE_BAR = 0.01
 
-S = TypeVar("S", bound=Strict, covariant=True)
+S = TypeVar("S", bound=BaseModel, covariant=True)
 
 
 class Step(Strict):
@@ -68,7 +68,8 @@ class ConditionsTolerance(Strict):
 @dataclass(frozen=True)
 class StepSetting(Generic[S]):
     """A key a kind of step reads beside its own (`conditions_tolerance`): inherited field
-    by field, from the defaults to a run to a point item, the innermost set field winning."""
+    by field, from the defaults to a run to a point item, the innermost set field winning
+    (a field that holds a whole table, such as a RootModel's, is replaced whole)."""
 
     key: str
     model: type[S]
@@ -82,7 +83,7 @@ class StepSchema:
     key: str  # its YAML key in `defaults`, a run or a point item; also the kind's name
     order: int  # at a settled point the steps run by increasing order
     model: type[Step] = Step  # `Step`, or a subclass with the kind's own fields
-    settings: tuple[StepSetting[Strict], ...] = ()
+    settings: tuple[StepSetting[BaseModel], ...] = ()
 
 
 CONDITIONS_TOLERANCE: StepSetting[ConditionsTolerance] = StepSetting(
