@@ -24,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .geometry import CtsGeometry
-from .kinematics import forward
+from .kinematics import AXIS_NAMES, forward
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -108,9 +108,7 @@ PARAM_NAMES = (
     "sting_sx_mm",
     "sting_sy_mm",
     "sting_tip_mm",
-    "dx_zero_mm",
-    "dyf_zero_mm",
-    "dym_zero_mm",
+    *(f"{name}_zero_mm" for name in AXIS_NAMES),
     "theta_offset_deg",
 )
 """The geometry fit's parameters, in the order of every parameter vector here."""

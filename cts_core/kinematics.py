@@ -46,6 +46,8 @@ Number = float | FloatArray
 Movers3 = tuple[float, float, float]
 # The movers' names, in the order of every Movers3.
 AXIS_NAMES = ("dx", "dyf", "dym")
+# Their displacements as fields of a record (a log message, a CSV, a table): dx_mm, ...
+MOVER_FIELDS_MM = tuple(f"{name}_mm" for name in AXIS_NAMES)
 
 _DEG = math.pi / 180.0
 _RAD = 180.0 / math.pi

@@ -70,6 +70,11 @@ class PotCounts:
     dyf: int
     dym: int
 
+    def as_tuple(self) -> tuple[int, int, int]:
+        """The counts in the order of AXIS_NAMES."""
+        dx, dyf, dym = (int(getattr(self, name)) for name in AXIS_NAMES)
+        return dx, dyf, dym
+
 
 CONTROLLER = "CONTROLLER"  # the connection whose commands the device executes
 OBSERVER = "OBSERVER"  # any other connection: HELLO and STATUS only (and the e-stop)

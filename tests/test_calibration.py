@@ -370,3 +370,10 @@ def test_a_key_missing_from_a_flow_mapping_is_refused_not_guessed():
     text = "axes:\n  dx:\n    pot: {counts_at_zero: 10000, adc_bits: 16}\n"
     with pytest.raises(KeyError, match=r"axes\.dx\.pot\.counts_per_mm"):
         apply_changes(text, [Change(("axes", "dx", "pot", "counts_per_mm"), 180.5, "")], "C")
+
+
+def test_the_axis_choices_of_cts_calibrate_pots_are_the_mover_names():
+    from campaign.cli.calibrate import AxisChoice
+    from cts_core.kinematics import AXIS_NAMES
+
+    assert [c.value for c in AxisChoice] == [*AXIS_NAMES, "all"]

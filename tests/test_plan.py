@@ -309,7 +309,7 @@ def test_move_time_of_a_single_long_x_move(tmp_path):
     inputs = open_inputs(write(tmp_path, text), None)
     plan = plan_matrix(inputs.matrix, inputs.rig, approach=Approach(0))
     # Straight moves (no backlash compensation): from park (dx 275) 100 mm upstream at 5 mm/s with 20 mm/s^2 ramps: 100/5 + 5/20, there and back.
-    assert plan.points[0].dx_mm == pytest.approx(175.0)
+    assert plan.points[0].movers_mm[0] == pytest.approx(175.0)  # dx
     assert plan.points[0].move_s == pytest.approx(20.25)
     assert plan.total_move_s == pytest.approx(40.5)
     assert plan.total_s == pytest.approx(40.5 + 0.5)

@@ -13,6 +13,7 @@ from campaign.analysis.load import CampaignData
 from campaign.analysis.plots import plot_acquisition, plot_errors, plot_traces, plot_xy
 from campaign.analysis.report import write_report
 from campaign.analysis.stats import Summary, final_mask
+from cts_core.kinematics import MOVER_FIELDS_MM
 
 POINT_KEYS = (
     "session",
@@ -28,7 +29,7 @@ POINT_KEYS = (
     "pressure_bar",
     "theta_deg",
 )
-POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")
+POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", *MOVER_FIELDS_MM)
 POINT_TAIL = (
     "error_position_mm",
     "in_tolerance",

@@ -34,11 +34,7 @@ from campaign.log import (
 )
 from campaign.planning import Plan
 from campaign.steps import STEP_KINDS, StepKind, step_schemas
-from cts_core.rig import AXIS_NAMES, Rig
-
-AXES = AXIS_NAMES
-POSE = ("x_mm", "y_mm", "alpha_deg")
-MOVERS = ("dx_mm", "dyf_mm", "dym_mm")
+from cts_core.rig import Rig
 
 
 class AnalysisError(Exception):

@@ -22,9 +22,10 @@ import pandas as pd
 
 from campaign.analysis.acquisition import FailedAcquisition, failed_acquisitions
 from campaign.analysis.load import CampaignData, LogInfo
+from cts_core.kinematics import MOVER_FIELDS_MM
 
-ERROR_QUANTITIES = ("dx_mm", "dyf_mm", "dym_mm", "x_mm", "y_mm", "alpha_deg", "position_mm")
-MEASURED = ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")
+ERROR_QUANTITIES = (*MOVER_FIELDS_MM, "x_mm", "y_mm", "alpha_deg", "position_mm")
+MEASURED = ("x_mm", "y_mm", "alpha_deg", *MOVER_FIELDS_MM)
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from campaign.calibration.rigtext import Change, apply_changes
 from campaign.errors import InvalidInput
 from cts_core.calibration import (
     PARAM_NAMES,
+    ZERO_PARAMS,
     GeometryFit,
     fit_geometry,
     optimal_design,
@@ -33,11 +34,11 @@ from cts_core.calibration import (
     pose_model,
 )
 from cts_core.gate import check_moves
-from cts_core.kinematics import AXIS_NAMES, forward
+from cts_core.kinematics import AXIS_NAMES, MOVER_FIELDS_MM, forward
 from cts_core.limits import check_movers
 from cts_core.rig import Rig
 
-COLUMNS = ("dx_mm", "dyf_mm", "dym_mm", "theta_deg", "x_mm", "y_mm", "alpha_deg")
+COLUMNS = (*MOVER_FIELDS_MM, "theta_deg", "x_mm", "y_mm", "alpha_deg")
 SIGMA = (0.02, 0.02, 0.005)  # the instrument's default noise: x, y (mm), alpha (deg)
 
 
@@ -167,8 +168,8 @@ def geometry_changes(rig: Rig, fit: GeometryFit) -> list[Change]:
         if k not in free:
             continue
         se = fit.standard_error[k]
-        if name in AXIS_NAMES_ZERO:
-            axis = AXIS_NAMES[AXIS_NAMES_ZERO.index(name)]
+        if name in ZERO_PARAMS:
+            axis = AXIS_NAMES[ZERO_PARAMS.index(name)]
             pot = list(rig.axes)[AXIS_NAMES.index(axis)].pot
             # The mover's zero moves by z: its counts at zero by -z * counts_per_mm.
             value = pot.counts_at_zero - fit.params[k] * pot.counts_per_mm
@@ -181,9 +182,6 @@ def geometry_changes(rig: Rig, fit: GeometryFit) -> list[Change]:
             Change(("geometry", name), round(float(fit.params[k]), digits), f"se {se:.4f} {unit}")
         )
     return changes
-
-
-AXIS_NAMES_ZERO = ("dx_zero_mm", "dyf_zero_mm", "dym_zero_mm")
 
 
 def calibrate_geometry(request: GeometryRequest) -> GeometryResult:

@@ -33,6 +33,7 @@ from cts_core.gate import check_moves
 from cts_core.kinematics import AXIS_NAMES, Movers3
 from cts_core.rig import Rig
 from cts_core.steps import movers_to_steps
+from drivers.status import steps_tuple
 
 if TYPE_CHECKING:
     from drivers.base import Driver
@@ -133,8 +134,7 @@ class _Mover:
             raise SafetyRefusal(f"refused, nothing moved: {check.reason}")
         start = movers_to_steps(start_mm, self.rig.steps_per_mm)
         target = movers_to_steps(target_mm, self.rig.steps_per_mm)
-        start_steps = (start.dx_steps, start.dyf_steps, start.dym_steps)
-        target_steps = (target.dx_steps, target.dyf_steps, target.dym_steps)
+        start_steps, target_steps = steps_tuple(start), steps_tuple(target)
         delta = (
             target_mm[0] - start_mm[0],
             target_mm[1] - start_mm[1],
@@ -170,11 +170,11 @@ def _sample(mover: _Mover, request: PotsRequest, axis: int, index: int) -> tuple
     status = driver.status()
     for _ in range(request.samples):
         status = driver.status()
-        pots = (status.pot_counts.dx, status.pot_counts.dyf, status.pot_counts.dym)
+        pots = status.pot_counts.as_tuple()
         counts.append(int(pots[axis]))
         mover.log.write(SAMPLE, encode_sample(RUN, index, 0, "settle", pots, status.pot_mm(rig)))
         driver.sleep(request.sample_period_s)
-    steps = (status.steps.dx_steps, status.steps.dyf_steps, status.steps.dym_steps)[axis]
+    steps = steps_tuple(status.steps)[axis]
     values = np.array(counts, dtype=np.float64)
     return int(steps), float(values.mean()), float(values.std(ddof=1))
 

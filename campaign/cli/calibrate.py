@@ -17,6 +17,8 @@ from campaign.errors import InvalidInput
 
 
 class AxisChoice(StrEnum):
+    # The mover names of cts_core.kinematics.AXIS_NAMES, written out: importing it would
+    # load numpy with every command (a test holds the two equal).
     dx = "dx"
     dyf = "dyf"
     dym = "dym"
@@ -65,6 +67,7 @@ def pots(
     from campaign.calibration import PotsRequest, calibrate_pots
     from campaign.calibration.pots import report_rows
     from campaign.cli.common import open_rig
+    from cts_core.kinematics import AXIS_NAMES
 
     the_rig = open_rig(rig)
     truth = None
@@ -79,7 +82,7 @@ def pots(
     request = PotsRequest(
         rig=rig,
         driver=driver,
-        axes=("dx", "dyf", "dym") if axis is AxisChoice.all else (axis.value,),
+        axes=AXIS_NAMES if axis is AxisChoice.all else (axis.value,),
         points=points,
         samples=samples,
         settle_s=settle_s,

@@ -63,11 +63,12 @@ def connected(
 def _status_json(rig: Rig, st: Status, theta_deg: float | None) -> dict[str, object]:
     from campaign.runner.measurement import measured_of
     from cts_core.rig import AXIS_NAMES as names
+    from drivers.status import steps_tuple
 
     pose = measured_of(rig, st.pot_mm(rig), 0.0 if theta_deg is None else theta_deg)
 
-    steps = (int(st.steps.dx_steps), int(st.steps.dyf_steps), int(st.steps.dym_steps))
-    pots = (st.pot_counts.dx, st.pot_counts.dyf, st.pot_counts.dym)
+    steps = steps_tuple(st.steps)
+    pots = st.pot_counts.as_tuple()
     return {
         "rig": rig.name,
         "state": st.state.name,

@@ -16,16 +16,16 @@ from functools import cache, lru_cache
 from pathlib import Path
 from typing import Any
 
-from cts_core.kinematics import Movers3
-from cts_core.rig import AXIS_NAMES
+from cts_core.kinematics import AXIS_NAMES, MOVER_FIELDS_MM, Movers3
 
 _NUMBER = {"type": "number"}
 _INT = {"type": "integer"}
 _TEXT = {"type": "string"}
+_POSE_MOVERS_FIELDS = ("x_mm", "y_mm", "alpha_deg", *MOVER_FIELDS_MM)
 _POSE_MOVERS = {
     "type": "object",
-    "properties": {k: _NUMBER for k in ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")},
-    "required": ["x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm"],
+    "properties": {k: _NUMBER for k in _POSE_MOVERS_FIELDS},
+    "required": list(_POSE_MOVERS_FIELDS),
 }
 _NULLABLE_POSE = {"anyOf": [_POSE_MOVERS, {"type": "null"}]}
 
@@ -119,12 +119,8 @@ SAMPLE = Channel(
             "index",
             "attempt",
             "phase",
-            "dx_counts",
-            "dyf_counts",
-            "dym_counts",
-            "dx_mm",
-            "dyf_mm",
-            "dym_mm",
+            *(f"{a}_counts" for a in AXIS_NAMES),
+            *MOVER_FIELDS_MM,
         ],
     ),
 )
@@ -155,10 +151,17 @@ def encode_sample(
         raise ValueError(f"non-finite potentiometer reading {mm}")
     c0, c1, c2 = (int(c) for c in counts)
     m0, m1, m2 = (float(v) for v in mm)
-    return (
-        f'{_sample_prefix(run, index, attempt, phase)}"dx_counts":{c0},"dyf_counts":{c1},'
-        f'"dym_counts":{c2},"dx_mm":{m0!r},"dyf_mm":{m1!r},"dym_mm":{m2!r}}}'
-    ).encode()
+    tail = _SAMPLE_TAIL.format(c0, c1, c2, m0, m1, m2)
+    return (_sample_prefix(run, index, attempt, phase) + tail).encode()
+
+
+# The rest of a /cts/samples message: each mover's counts, then each one's millimetres.
+_SAMPLE_TAIL = (
+    ",".join(
+        [*(f'"{a}_counts":{{}}' for a in AXIS_NAMES), *(f'"{a}_mm":{{!r}}' for a in AXIS_NAMES)]
+    )
+    + "}}"
+)
 
 
 def encode_pose(time_ns: int, x_mm: float, y_mm: float, alpha_deg: float) -> bytes:

@@ -11,6 +11,7 @@ from rich.table import Table
 
 from campaign.output import duration
 from campaign.planning.plan import Plan
+from cts_core.kinematics import AXIS_NAMES, MOVER_FIELDS_MM
 
 CSV_COLUMNS = (
     "run",
@@ -22,12 +23,8 @@ CSV_COLUMNS = (
     "x_mm",
     "y_mm",
     "alpha_deg",
-    "dx_mm",
-    "dyf_mm",
-    "dym_mm",
-    "dx_steps",
-    "dyf_steps",
-    "dym_steps",
+    *MOVER_FIELDS_MM,
+    *(f"{name}_steps" for name in AXIS_NAMES),
     "move_s",
     "settle_s",
     "min_clearance_mm",

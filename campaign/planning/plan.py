@@ -5,6 +5,7 @@ leg takes. No hardware is touched.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -15,9 +16,10 @@ from campaign.errors import InvalidInput
 from campaign.planning.approach import Approach
 from campaign.planning.inputs import Inputs
 from campaign.planning.ordering import shortest_sequence
+from campaign.planning.poses import mover_fields
 from campaign.planning.route import Leg, Route, Stops, park_steps, plan_route
-from cts_core.gate import MoveCheck, MoveGate
-from cts_core.kinematics import Movers, Movers3, inverse
+from cts_core.gate import MoveCheck, MoveGate, Steps3
+from cts_core.kinematics import AXIS_NAMES, Movers, Movers3, inverse
 from cts_core.limits import check_movers
 from cts_core.rig import Rig
 from cts_core.steps import to_steps
@@ -30,12 +32,8 @@ Order = Literal["as-written", "shortest"]
 @dataclass(frozen=True)
 class PlannedPoint:
     point: MatrixPoint
-    dx_mm: float
-    dyf_mm: float
-    dym_mm: float
-    dx_steps: int
-    dyf_steps: int
-    dym_steps: int
+    movers_mm: Movers3  # the movers' targets (NaN where the pose has none)
+    steps: Steps3  # the whole motor steps they are commanded
     status: Literal["ok", "refused"]
     reason: str
     legs: tuple[Leg, ...] = ()  # the route's legs into this point, in order (none if refused)
@@ -68,9 +66,13 @@ class PlannedPoint:
     def ok(self) -> bool:
         return self.status == "ok"
 
-    @property
-    def movers_mm(self) -> Movers3:
-        return (self.dx_mm, self.dyf_mm, self.dym_mm)
+    def _movers_json(self) -> dict[str, object]:
+        """The movers' fields, null for a mover with no target (a pose with no solution)."""
+        fields: dict[str, object] = dict(mover_fields(self.movers_mm, self.steps))
+        for name, mm in zip(AXIS_NAMES, self.movers_mm, strict=True):
+            if not math.isfinite(mm):
+                fields[f"{name}_mm"] = fields[f"{name}_steps"] = None
+        return fields
 
     def as_json(self) -> dict[str, object]:
         p = self.point
@@ -84,12 +86,7 @@ class PlannedPoint:
             "x_mm": p.x_mm,
             "y_mm": p.y_mm,
             "alpha_deg": p.alpha_deg,
-            "dx_mm": _finite(self.dx_mm),
-            "dyf_mm": _finite(self.dyf_mm),
-            "dym_mm": _finite(self.dym_mm),
-            "dx_steps": self.dx_steps if np.isfinite(self.dx_mm) else None,
-            "dyf_steps": self.dyf_steps if np.isfinite(self.dyf_mm) else None,
-            "dym_steps": self.dym_steps if np.isfinite(self.dym_mm) else None,
+            **self._movers_json(),
             "move_s": self.move_s,
             "settle_s": p.settle_s,
             "min_clearance_mm": _finite(self.min_clearance_mm),
@@ -243,12 +240,8 @@ def plan_matrix(
         planned.append(
             PlannedPoint(
                 point=points[i],
-                dx_mm=float(targets[i, 0]),
-                dyf_mm=float(targets[i, 1]),
-                dym_mm=float(targets[i, 2]),
-                dx_steps=int(dx_steps[i]),
-                dyf_steps=int(dyf_steps[i]),
-                dym_steps=int(dym_steps[i]),
+                movers_mm=(float(targets[i, 0]), float(targets[i, 1]), float(targets[i, 2])),
+                steps=(int(dx_steps[i]), int(dyf_steps[i]), int(dym_steps[i])),
                 status="refused" if reason else "ok",
                 reason=reason,
                 legs=legs.get(key, ()),

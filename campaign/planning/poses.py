@@ -5,7 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TypedDict
 
-from cts_core.kinematics import Movers, Pose, nodes
+from cts_core.gate import Steps3
+from cts_core.kinematics import Movers, Movers3, Pose, nodes
 from cts_core.rig import Rig, solve_movers, solve_pose
 from cts_core.steps import StepTargets, achieved_pose, rounding_bound, to_steps
 
@@ -18,7 +19,32 @@ class PoseJson(TypedDict):
     alpha_deg: float
 
 
-class PoseSolutionJson(TypedDict):
+class MoverFieldsJson(TypedDict):
+    """The movers as JSON fields: each one's displacement and the whole motor steps it is
+    commanded (in a plan, a `cts ik` report, a plan's CSV row)."""
+
+    dx_mm: float
+    dyf_mm: float
+    dym_mm: float
+    dx_steps: int
+    dyf_steps: int
+    dym_steps: int
+
+
+def mover_fields(movers_mm: Movers3, steps: Steps3) -> MoverFieldsJson:
+    """The movers' displacements and motor steps as MoverFieldsJson (AXIS_NAMES' order)."""
+    (dx, dyf, dym), (dx_steps, dyf_steps, dym_steps) = movers_mm, steps
+    return {
+        "dx_mm": float(dx),
+        "dyf_mm": float(dyf),
+        "dym_mm": float(dym),
+        "dx_steps": int(dx_steps),
+        "dyf_steps": int(dyf_steps),
+        "dym_steps": int(dym_steps),
+    }
+
+
+class PoseSolutionJson(MoverFieldsJson):
     """What `PoseSolution.as_json` returns (and `cts ik` / `cts fk --json` print)."""
 
     rig: str
@@ -27,12 +53,6 @@ class PoseSolutionJson(TypedDict):
     alpha_deg: float
     theta_deg: float
     beta_deg: float
-    dx_mm: float
-    dyf_mm: float
-    dym_mm: float
-    dx_steps: int
-    dyf_steps: int
-    dym_steps: int
     mobile_rail_mm: float
     achieved: PoseJson
     rounding_error: PoseJson
@@ -61,12 +81,10 @@ class PoseSolution:
             "alpha_deg": float(p.alpha_deg),
             "theta_deg": self.theta_deg,
             "beta_deg": float(p.beta_deg),
-            "dx_mm": float(m.dx_mm),
-            "dyf_mm": float(m.dyf_mm),
-            "dym_mm": float(m.dym_mm),
-            "dx_steps": int(s.dx_steps),
-            "dyf_steps": int(s.dyf_steps),
-            "dym_steps": int(s.dym_steps),
+            **mover_fields(
+                (float(m.dx_mm), float(m.dyf_mm), float(m.dym_mm)),
+                (int(s.dx_steps), int(s.dyf_steps), int(s.dym_steps)),
+            ),
             "mobile_rail_mm": self.mobile_rail_mm,
             "achieved": {
                 "x_mm": float(a.x_mm),

@@ -42,9 +42,9 @@ from cts_core.motion import move_time_s
 from cts_core.rig import Rig
 from cts_core.scene import scene_for
 from cts_core.steps import movers_to_step_rows, step_rows_to_movers
+from schemas.expand import PointKey as PointKey  # a point by name (run, index)
 
 Purpose = Literal["park", "point", "approach", "overshoot", "backoff", "detour", "theta-change"]
-PointKey = tuple[str, int]  # (run, index)
 MAX_DETOUR_SEARCHES = 50  # a detour search costs tens of ms; enough to guide the engineer
 
 

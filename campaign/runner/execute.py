@@ -130,8 +130,7 @@ class Executor:
         status = self.driver.status()
         self._still_steps = None if status.moving else steps_tuple(status.steps)
         pot = status.pot_mm(self.rig)
-        c = status.pot_counts
-        counts = (c.dx, c.dyf, c.dym)
+        counts = status.pot_counts.as_tuple()
         self.log.write(SAMPLE, encode_sample(at.run, at.index, at.attempt, phase, counts, pot))
         now_s = self.driver.now_s()
         if now_s - self._last_pose_s >= POSE_PERIOD_S or phase != self._last_phase:
@@ -202,8 +201,8 @@ class Executor:
         status: Status | None = None
         self._still_steps = None
         target = StepTargets(*leg.end_steps)
-        dx, dyf, dym = achieved_movers(target, self.rig.steps_per_mm)
-        goal = (float(dx), float(dyf), float(dym))
+        dx, dyf, dym = (float(v) for v in achieved_movers(target, self.rig.steps_per_mm))
+        goal = (dx, dyf, dym)
         self._begin(Motion(leg.purpose, goal, at.theta_deg, leg.move_s))
         self._log_commanded(goal, at)
         try:
@@ -249,12 +248,8 @@ class Executor:
                 "run": at.run,
                 "index": at.index,
                 "attempt": at.attempt,
-                "dx_steps": e[0],
-                "dyf_steps": e[1],
-                "dym_steps": e[2],
-                "from_dx_steps": s[0],
-                "from_dyf_steps": s[1],
-                "from_dym_steps": s[2],
+                **{f"{a}_steps": e[k] for k, a in enumerate(AXIS_NAMES)},
+                **{f"from_{a}_steps": s[k] for k, a in enumerate(AXIS_NAMES)},
                 "planned_move_s": leg.move_s,
                 "move_s": move_s,
                 "wall_s": wall_s,

@@ -51,6 +51,7 @@ from cts_core.gate import MoveGate
 from drivers.errors import DriverError, InvalidDriverSpec
 from drivers.status import TimeBase
 from drivers.uri import open_driver
+from schemas.expand import PointKey
 
 if TYPE_CHECKING:
     from campaign.log.live import LiveView
@@ -257,7 +258,7 @@ def _session(
     inputs: Inputs,
     plan: Plan,
     prior: Prior | None,
-    done: set[tuple[str, int]],
+    done: set[PointKey],
     path: Path,
     csvs: dict[str, bytes],
     live: LiveView | None,
