@@ -8,7 +8,7 @@ the points against a rig is the planner's job.
 from __future__ import annotations
 
 from functools import cache
-from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar, cast
 
 from pydantic import (
     BaseModel,
@@ -222,10 +222,13 @@ def step_fields(steps: tuple[StepSchema, ...]) -> dict[str, Any]:
     return fields
 
 
-def _with(base: type[M], fields: dict[str, Any]) -> type[M]:
-    """`base` with these fields after its own (a subclass: isinstance still holds)."""
+def _with(base: type[M], fields: dict[str, Any], *bases: type[BaseModel]) -> type[M]:
+    """`base` with these fields (a subclass: isinstance still holds). Their fields come
+    after those of `bases` and before `base`'s own (pydantic orders the fields of a
+    class by its MRO, from the last base)."""
+    parents: tuple[type[M], ...] = (base, *(cast("type[M]", b) for b in bases))
     return create_model(
-        base.__name__, __base__=base, __module__=__name__, __doc__=base.__doc__, **fields
+        base.__name__, __base__=parents, __module__=__name__, __doc__=base.__doc__, **fields
     )
 
 
@@ -233,16 +236,17 @@ def _with(base: type[M], fields: dict[str, Any]) -> type[M]:
 def matrix_model(steps: tuple[StepSchema, ...] = STEP_SCHEMAS) -> type[RunMatrix]:
     """The model of a run-matrix file whose defaults, runs and point items may hold these
     kinds of step (each its `StepSchema.key`, and its settings)."""
-    fields = step_fields(steps)
-    pose, grid, csv = (_with(m, fields) for m in (PosePoint, GridPoints, CsvPoints))
+    # Every layer with the steps' fields right after settle_s and tolerance, as written.
+    layer = _with(Overrides, step_fields(steps))
+    pose, grid, csv = (_with(m, {}, layer) for m in (PosePoint, GridPoints, CsvPoints))
     item: Any = Annotated[
         Annotated[pose, Tag("<pose>")]
         | Annotated[grid, Tag("<grid>")]
         | Annotated[csv, Tag("<csv>")],
         _POINT_ITEM,
     ]
-    run: Any = _with(Run, {**fields, "points": (list[item], Field(min_length=1))})
-    defaults = _with(Defaults, fields)
+    run: Any = _with(Run, {"points": (list[item], Field(min_length=1))}, layer)
+    defaults = _with(Defaults, {}, layer)
     return _with(
         RunMatrix, {"defaults": (defaults, defaults()), "runs": (list[run], Field(min_length=1))}
     )
