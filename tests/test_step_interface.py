@@ -213,3 +213,18 @@ def test_the_worked_example_in_the_architecture_page_is_the_tested_kind():
     section = page.split("## Adding a kind of step", 1)[1]
     block = re.search(r"```python\n(.*?)```", section, re.S).group(1)
     assert block == (REPO / "tests/camera_step.py").read_text()
+
+
+def test_a_log_not_opened_with_a_kinds_channel_registers_it_at_its_first_message(tmp_path):
+    from camera_step import CAMERA_CHANNEL
+
+    path = tmp_path / "log.mcap"
+    with LogWriter(path) as log:  # opened with the log's own channels only
+        log.publish()
+        log.write(CAMERA_CHANNEL, {"run": "R1", "index": 1, "attempt": 1, "frames": 2})
+        log.flush(durable=True)
+        cut = read_log(path)  # the file as a crash would leave it: no footer yet
+    assert not cut.complete
+    assert cut.decode("/cts/camera") == [{"run": "R1", "index": 1, "attempt": 1, "frames": 2}]
+    finished = read_log(path)
+    assert finished.complete and finished.decode("/cts/camera")[0]["frames"] == 2
