@@ -8,10 +8,11 @@ the points against a rig is the planner's job.
 from __future__ import annotations
 
 from functools import cache
-from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar, cast
 
 from pydantic import (
     BaseModel,
+    ConfigDict,
     Discriminator,
     Field,
     ModelWrapValidatorHandler,
@@ -61,6 +62,9 @@ class Overrides(Strict):
     """Settings that the campaign defaults give and any run or point may override. The
     steps of a point (`acquire`, `conditions`, ...) are among them too: `matrix_model` adds
     one field per kind of step in `schemas.steps.STEP_SCHEMAS`."""
+
+    # Built only when used: the models a file is validated with are matrix_model()'s.
+    model_config = ConfigDict(**Strict.model_config, defer_build=True)
 
     settle_s: NonNegative | None = None
     tolerance: Tolerance | None = None
@@ -197,11 +201,13 @@ class Run(Overrides):
 class RunMatrix(Strict):
     """A run-matrix file as written on disk."""
 
+    model_config = ConfigDict(**Strict.model_config, defer_build=True)
+
     campaign: str = Field(pattern=NAME_PATTERN, max_length=100)
     rig: str | None = Field(
         default=None, description="Built-in rig name or path relative to this file"
     )
-    defaults: Defaults = Defaults()
+    defaults: Defaults = Field(default_factory=Defaults)
     runs: list[Run] = Field(min_length=1)
 
 
@@ -216,10 +222,13 @@ def step_fields(steps: tuple[StepSchema, ...]) -> dict[str, Any]:
     return fields
 
 
-def _with(base: type[M], fields: dict[str, Any]) -> type[M]:
-    """`base` with these fields after its own (a subclass: isinstance still holds)."""
+def _with(base: type[M], fields: dict[str, Any], *bases: type[BaseModel]) -> type[M]:
+    """`base` with these fields (a subclass: isinstance still holds). Their fields come
+    after those of `bases` and before `base`'s own (pydantic orders the fields of a
+    class by its MRO, from the last base)."""
+    parents: tuple[type[M], ...] = (base, *(cast("type[M]", b) for b in bases))
     return create_model(
-        base.__name__, __base__=base, __module__=__name__, __doc__=base.__doc__, **fields
+        base.__name__, __base__=parents, __module__=__name__, __doc__=base.__doc__, **fields
     )
 
 
@@ -227,16 +236,17 @@ def _with(base: type[M], fields: dict[str, Any]) -> type[M]:
 def matrix_model(steps: tuple[StepSchema, ...] = STEP_SCHEMAS) -> type[RunMatrix]:
     """The model of a run-matrix file whose defaults, runs and point items may hold these
     kinds of step (each its `StepSchema.key`, and its settings)."""
-    fields = step_fields(steps)
-    pose, grid, csv = (_with(m, fields) for m in (PosePoint, GridPoints, CsvPoints))
+    # Every layer with the steps' fields right after settle_s and tolerance, as written.
+    layer = _with(Overrides, step_fields(steps))
+    pose, grid, csv = (_with(m, {}, layer) for m in (PosePoint, GridPoints, CsvPoints))
     item: Any = Annotated[
         Annotated[pose, Tag("<pose>")]
         | Annotated[grid, Tag("<grid>")]
         | Annotated[csv, Tag("<csv>")],
         _POINT_ITEM,
     ]
-    run: Any = _with(Run, {**fields, "points": (list[item], Field(min_length=1))})
-    defaults = _with(Defaults, fields)
+    run: Any = _with(Run, {"points": (list[item], Field(min_length=1))}, layer)
+    defaults = _with(Defaults, {}, layer)
     return _with(
         RunMatrix, {"defaults": (defaults, defaults()), "runs": (list[run], Field(min_length=1))}
     )
