@@ -324,3 +324,20 @@ def test_a_ctrl_c_whose_stop_is_answered_stale_is_reported_as_out_of_step(tmp_pa
     faults = [message for kind, message in events(rig.log_path) if kind == "fault"]
     assert faults and "the stop failed" in faults[0] and "sequence out of step" in faults[0]
     assert device.model.state is State.ESTOP  # the STOP was not taken: the e-stop was sent
+
+
+def test_a_run_request_and_a_session_take_their_arguments_by_name_only():
+    """Three of a RunRequest's fields are safety flags (yes, skip_unsafe,
+    yes_on_real_hardware): a misplaced positional argument must not set one."""
+    from pathlib import Path
+
+    from campaign.runner import RunRequest, Session
+
+    with pytest.raises(TypeError):
+        RunRequest(Path("m.yaml"), None, "sim:inf", None, AutoOperator(), True)
+    request = RunRequest(
+        matrix=Path("m.yaml"), rig=None, driver="sim:inf", log=None, operator=AutoOperator()
+    )
+    assert (request.yes, request.skip_unsafe, request.yes_on_real_hardware) == (False, False, False)
+    with pytest.raises(TypeError):
+        Session(None, None, None, None, None, None, None)

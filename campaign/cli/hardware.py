@@ -78,7 +78,7 @@ def _status_json(rig: Rig, st: Status, theta_deg: float | None) -> dict[str, obj
         "fault_axis": st.fault_axis,
         **{f"{n}_steps": v for n, v in zip(names, steps_tuple(st.steps), strict=True)},
         **{f"{n}_mm": v for n, v in zip(names, st.steps_mm(rig), strict=True)},
-        **{f"{n}_pot_counts": v for n, v in zip(names, _pots(st), strict=True)},
+        **{f"{n}_pot_counts": v for n, v in zip(names, st.pot_counts.as_tuple(), strict=True)},
         **{f"{n}_pot_mm": v for n, v in zip(names, st.pot_mm(rig), strict=True)},
         "switches_tripped": st.switches.tripped(),
         "last_seq": st.last_seq,
@@ -97,10 +97,6 @@ def _pose(rig: Rig, st: Status, theta_deg: float | None) -> PoseMovers | None:
     return measured_of(rig, st.pot_mm(rig), 0.0 if theta_deg is None else theta_deg)
 
 
-def _pots(st: Status) -> tuple[int, int, int]:
-    return st.pot_counts.dx, st.pot_counts.dyf, st.pot_counts.dym
-
-
 def print_status(
     title: str, rig: Rig, st: Status, as_json: bool, theta_deg: float | None = None
 ) -> None:
@@ -113,7 +109,7 @@ def print_status(
         return
     f = output.fmt
     rows = [("state", st.state.name, ""), ("fault", st.fault.name, st.fault_axis or "")]
-    steps, pots = steps_tuple(st.steps), _pots(st)
+    steps, pots = steps_tuple(st.steps), st.pot_counts.as_tuple()
     steps_mm, pot_mm = st.steps_mm(rig), st.pot_mm(rig)
     for i, n in enumerate(AXIS_NAMES):
         rows.append((f"{n} steps", str(steps[i]), f"= {f(steps_mm[i])} mm"))
