@@ -378,3 +378,10 @@ def test_a_key_missing_from_a_flow_mapping_is_added_inside_it():
         "  # C: counts_per_mm was absent, n\n"
     )
     assert yaml.safe_load(new)["axes"]["dx"]["pot"]["counts_per_mm"] == 180.5
+
+
+def test_the_axis_choices_of_cts_calibrate_pots_are_the_mover_names():
+    from campaign.cli.calibrate import AxisChoice
+    from cts_core.kinematics import AXIS_NAMES
+
+    assert [c.value for c in AxisChoice] == [*AXIS_NAMES, "all"]

@@ -14,6 +14,7 @@ from campaign.analysis.plots import plot_acquisition, plot_errors, plot_traces, 
 from campaign.analysis.report import write_report
 from campaign.analysis.stats import Summary, final_mask
 from campaign.analysis.truth import verdict_of
+from cts_core.kinematics import MOVER_FIELDS_MM
 
 POINT_KEYS = (
     "session",
@@ -29,7 +30,7 @@ POINT_KEYS = (
     "pressure_bar",
     "theta_deg",
 )
-POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")
+POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", *MOVER_FIELDS_MM)
 POINT_TAIL = (
     "error_position_mm",
     "in_tolerance",

@@ -33,6 +33,7 @@ from campaign.errors import InvalidInput, SafetyRefusal
 from campaign.files import check_outputs, write_whole
 from cts_core.calibration import (
     PARAM_NAMES,
+    ZERO_PARAMS,
     GeometryFit,
     fit_geometry,
     fit_problems,
@@ -128,9 +129,6 @@ def _propagated_sigma(fit: GeometryFit, q: np.ndarray, th: np.ndarray) -> tuple[
     return float(np.sqrt(np.mean(var[:, 0] + var[:, 1]))), float(np.sqrt(np.mean(var[:, 2])))
 
 
-AXIS_NAMES_ZERO = ("dx_zero_mm", "dyf_zero_mm", "dym_zero_mm")
-
-
 def geometry_changes(rig: Rig, fit: GeometryFit) -> list[Change]:
     """The fitted values on their lines: the geometry, and each fitted mover zero z as its
     potentiometer's counts_at_zero - z * counts_per_mm."""
@@ -140,8 +138,8 @@ def geometry_changes(rig: Rig, fit: GeometryFit) -> list[Change]:
         if k not in free:
             continue
         se = fit.standard_error[k]
-        if name in AXIS_NAMES_ZERO:
-            axis = AXIS_NAMES[AXIS_NAMES_ZERO.index(name)]
+        if name in ZERO_PARAMS:
+            axis = AXIS_NAMES[ZERO_PARAMS.index(name)]
             pot = list(rig.axes)[AXIS_NAMES.index(axis)].pot
             # The mover's zero moves by z: its counts at zero by -z * counts_per_mm.
             value = pot.counts_at_zero - fit.params[k] * pot.counts_per_mm
@@ -195,7 +193,7 @@ def _stand_ins(rig: Rig, request: GeometryRequest) -> list[Change]:
     values = [
         Change(("geometry", name), float(prior[k]), "")
         for k, name in enumerate(PARAM_NAMES)
-        if name not in AXIS_NAMES_ZERO
+        if name not in ZERO_PARAMS
     ]
     values += [
         Change(("axes", a, "pot", "counts_at_zero"), list(rig.axes)[i].pot.counts_at_zero, "")

@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from campaign.errors import InvalidInput
-from cts_core.kinematics import AXIS_NAMES
+from cts_core.kinematics import AXIS_NAMES, MOVER_FIELDS_MM
 from cts_core.rig import Rig
 
-COLUMNS = ("dx_mm", "dyf_mm", "dym_mm", "theta_deg", "x_mm", "y_mm", "alpha_deg")
+COLUMNS = (*MOVER_FIELDS_MM, "theta_deg", "x_mm", "y_mm", "alpha_deg")
 SIGMA = (0.02, 0.02, 0.005)  # the instrument's default noise: x, y (mm), alpha (deg)
 
 

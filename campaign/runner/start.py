@@ -53,6 +53,7 @@ from cts_core.uncertainty import assumed_parts
 from drivers.errors import DriverError, InvalidDriverSpec
 from drivers.status import TimeBase
 from drivers.uri import open_driver
+from schemas.expand import PointKey
 
 if TYPE_CHECKING:
     from campaign.log.live import LiveView
@@ -187,9 +188,9 @@ def _relative(path: Path, base: Path) -> str:
         return str(path.resolve())
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RunRequest:
-    """What `cts run` was asked to do."""
+    """What `cts run` was asked to do (by name only: three of these are safety flags)."""
 
     matrix: Path
     rig: str | None
@@ -281,7 +282,7 @@ def _session(
     inputs: Inputs,
     plan: Plan,
     prior: Prior | None,
-    done: set[tuple[str, int]],
+    done: set[PointKey],
     path: Path,
     csvs: dict[str, bytes],
     live: LiveView | None,
@@ -333,13 +334,13 @@ def _session(
             if assumed:
                 log.event("calibration", assumed, "warning")
             session = Session(
-                inputs,
-                plan,
-                driver,
-                log,
-                operator,
-                display,
-                request.options,
+                inputs=inputs,
+                plan=plan,
+                driver=driver,
+                log=log,
+                operator=operator,
+                display=display,
+                options=request.options,
                 done=done,
                 attempts=prior.attempts if prior else None,
                 gate=gate,
