@@ -363,7 +363,8 @@ def identifiability(
     combinations: list[tuple[tuple[int, float], ...]] = [((c, 1.0),) for c in held]
     while free:
         scaled = j[:, free] / np.linalg.norm(j[:, free], axis=0)
-        _, sv, vt = np.linalg.svd(scaled, full_matrices=True)
+        # The full V only when there are fewer rows than parameters (U is then small).
+        _, sv, vt = np.linalg.svd(scaled, full_matrices=scaled.shape[0] < len(free))
         # Beyond the rows there are no singular values: those directions are unseen.
         if len(sv) >= len(free) and sv[-1] >= rcond * sv[0]:
             break

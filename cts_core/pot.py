@@ -39,6 +39,8 @@ class Spline:
 
     xs: tuple[float, ...]
     coefficients: tuple[tuple[float, float, float, float], ...]  # (a, b, c, d) per segment
+    first: float  # the values at the ends, held beyond them
+    last: float
 
     @classmethod
     def through(cls, xs: tuple[float, ...], ys: tuple[float, ...]) -> Spline:
@@ -71,7 +73,7 @@ class Spline:
             )
             for k in range(n - 1)
         )
-        return cls(tuple(xs), coefficients)
+        return cls(tuple(xs), coefficients, ys[0], ys[-1])
 
     def _segment(self, x: float) -> tuple[float, tuple[float, float, float, float]] | None:
         xs = self.xs
@@ -83,11 +85,7 @@ class Spline:
     def __call__(self, x: float) -> float:
         found = self._segment(x)
         if found is None:  # the end values held
-            end = self.coefficients[0] if x <= self.xs[0] else self.coefficients[-1]
-            if x <= self.xs[0]:
-                return end[0]
-            t = self.xs[-1] - self.xs[-2]
-            return end[0] + t * (end[1] + t * (end[2] + t * end[3]))
+            return self.first if x <= self.xs[0] else self.last
         t, (a, b, c, d) = found
         return a + t * (b + t * (c + t * d))
 

@@ -49,18 +49,21 @@ class Uneditable(ValueError):
 
 def number(value: float) -> str:
     """A value as written in the file: as short as it stays exact to 1e-9 relative (fixed
-    point where that is short, else with an exponent: a covariance's 1.28683e-05)."""
+    point, or with an exponent where that is shorter: a covariance's 1.28683e-05)."""
     if value == int(value) and abs(value) < 1e15:
         return str(int(value))
+    found = []
     for digits in range(1, 13):
         text = f"{value:.{digits}f}".rstrip("0")
         if abs(float(text) - value) <= 1e-9 * abs(value):
-            return text
+            found.append(text)
+            break
     for digits in range(1, 18):
         text = f"{value:.{digits}g}"
         if abs(float(text) - value) <= 1e-9 * abs(value):
-            return text
-    return repr(value)
+            found.append(text)
+            break
+    return min(found, key=len) if found else repr(value)
 
 
 def _split_comment(rest: str) -> tuple[str, str]:
