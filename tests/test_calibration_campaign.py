@@ -1,19 +1,23 @@
-"""Issue 16's end-to-end target: a campaign on the perturbed simulator, measured against the
-simulator's truth, has pose errors at least 10 times smaller once the calibrated rig file is
-used (docs/calibration.md, "A campaign before and after").
+"""The calibration's end-to-end targets, on the perturbed simulator against its truth.
+
+Issue 16: a campaign's pose errors at least 10 times smaller once the calibrated rig file is
+used. Issue 21: what the log then calls measured is where the model really is, within
+0.02 mm RMS and 0.003 deg, and its verdicts the truth's (docs/calibration.md, "A campaign
+before and after").
 
 The procedure is the one an operator follows, in process on `sim:inf`: the campaign with the
-rig file as assumed; `cts calibrate pots`; `cts calibrate plan-geometry`; the plan visited by
-`cts run` with the external instrument simulated from the truth (its noise 0.02 mm /
-0.005 deg); `cts calibrate geometry`; the campaign again with the calibrated rig file. The
-simulator's truth is the issue's: each potentiometer's gain 1 % off, its offset 50 counts,
-its INL 0.05 % of the span, its noise 2 counts; every geometry parameter and mover zero off
-by up to 2 mm, the sting tip by 0.2 deg.
+rig file as assumed; `cts calibrate pots`; `cts calibrate plan-geometry` with the `instrument`
+step; the plan visited by `cts run`, the simulated instrument reading the truth (its noise
+0.02 mm / 0.005 deg); `cts calibrate geometry LOG.mcap`; the campaign again with the
+calibrated rig file. The simulator's truth is the issue's: each potentiometer's gain 1 % off,
+its offset 50 counts, its INL 0.05 % of the span, its noise 2 counts; every geometry
+parameter and mover zero off by up to 2 mm, the sting tip by 0.2 deg.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -27,16 +31,14 @@ from campaign.calibration.geometry import (
     calibrate_geometry,
     plan_geometry,
 )
-from campaign.calibration.measurements import Measurements, write_measurements
 from campaign.calibration.pots import PotsRequest, calibrate_pots
+from campaign.daq import InstrumentFrame, instrument_reply, serve_tcp
 from campaign.log.reader import read_log
 from campaign.log.writer import LogWriter
 from campaign.planning.inputs import open_inputs
 from campaign.planning.plan import plan_matrix
-from campaign.runner.measurement import PointResult
 from campaign.runner.operator import AutoOperator
 from campaign.runner.session import RunOptions, Session
-from drivers.host import HostDriver
 from drivers.sim.truth import SimTruth, targets_example
 from drivers.uri import open_driver
 from schemas.rig import load_rig
@@ -71,6 +73,13 @@ runs:
 """
 
 
+# The calibrated campaign's tolerance; it settles 0.5 s: 25 samples, the median of 13.
+TIGHT = (
+    ("settle_s: 0.2", "settle_s: 0.5"),
+    ("position_mm: 5, alpha_deg: 1", "position_mm: 0.05, alpha_deg: 0.01"),
+)
+
+
 def issue_truth(seed: int = 16) -> SimTruth:
     """The issue's targets: the pots of `targets_example`, every geometry parameter and mover
     zero off by up to 2 mm (uniform, this seed), the sting tip by 0.2 deg."""
@@ -94,89 +103,101 @@ def issue_truth(seed: int = 16) -> SimTruth:
 
 @dataclass
 class Visit:
-    """One point of a campaign: what the log says was commanded, where the model really was."""
+    """One point of a campaign: what the log says, and where the model really was."""
 
     commanded: tuple[float, float, float]  # /cts/point's commanded x_mm, y_mm, alpha_deg
-    movers_mm: tuple[float, float, float]  # /cts/point's commanded movers
-    theta_deg: float
-    true: tuple[float, float, float]  # the truth's pose with the movers settled there
+    measured: tuple[float, float, float]  # its measured pose: what the potentiometers say
+    true: tuple[float, float, float]  # /sim/true_pose at the point: where the model was
+    verdict: object  # its in_tolerance: True, False or "undecided"
+    tolerance: tuple[float, float]  # position mm, alpha deg
 
 
-class TruthDisplay(QuietDisplay):
-    """Takes the truth's pose where each point is measured: the movers are settled there."""
-
-    def __init__(self, driver: HostDriver) -> None:
-        super().__init__()
-        self.model = driver.link.device.model  # type: ignore[attr-defined]
-        self.true: list[tuple[float, float, float]] = []
-
-    def point_measured(self, result: PointResult) -> None:
-        self.true.append(self.model.true_pose(result.planned.point.theta_deg))
-
-
-def run_on_truth(folder: Path, matrix: Path, rig: str | None, truth: SimTruth) -> list[Visit]:
+def run_on_truth(
+    folder: Path, matrix: Path, rig: str | None, truth: SimTruth, sample_hz: float = 10.0
+) -> list[Visit]:
     """The campaign of `matrix` on a simulator of this truth, powered up at park and
-    referenced by the session (as `cts run --sim-truth` does), every point accepted."""
+    referenced by the session (as `cts run --sim-truth` does), every point accepted; its
+    points with the truth the log holds beside them (/sim/true_pose)."""
     folder.mkdir()
     inputs = open_inputs(matrix, rig)
     plan = plan_matrix(inputs.matrix, inputs.rig)
     assert not plan.refused
     driver = open_driver("sim:inf", inputs.rig, truth)  # where `cts run --sim-truth` builds it
-    display = TruthDisplay(driver)
     log_path = folder / "log.mcap"
     try:
         with LogWriter(log_path) as log:
-            # 10 Hz is plenty for the stall check, and keeps the test fast.
-            options = RunOptions(sample_hz=10.0)
+            # 10 Hz is plenty for the stall check, and keeps the test fast; a measurement to
+            # be judged at 0.05 mm takes the runner's 50 Hz.
+            options = RunOptions(sample_hz=sample_hz)
             session = Session(
                 inputs=inputs,
                 plan=plan,
                 driver=driver,
                 log=log,
                 operator=AutoOperator(simulator=True),
-                display=display,
+                display=QuietDisplay(),
                 options=options,
             )
             outcome = session.run()
     finally:
         driver.close()
     assert outcome.accepted == len(plan.points) and not outcome.aborted
-    points = read_log(log_path).decode("/cts/point")
-    assert len(points) == len(display.true)
+    raw = read_log(log_path)
+    true = {
+        (t["run"], t["index"], t["attempt"]): (t["x_mm"], t["y_mm"], t["alpha_deg"])
+        for t in raw.decode("/sim/true_pose")
+        if t["kind"] == "point"
+    }
+    tolerance = {(p.point.run, p.point.index): p.point for p in plan.points}
     visits = []
-    for p, true in zip(points, display.true, strict=True):
-        c = p["commanded"]
+    for p in raw.decode("/cts/point"):
+        if p["decision"] != "accepted":
+            continue
+        c, m = p["commanded"], p["measured"]
+        point = tolerance[(p["run"], p["index"])]
         visits.append(
             Visit(
                 (c["x_mm"], c["y_mm"], c["alpha_deg"]),
-                (c["dx_mm"], c["dyf_mm"], c["dym_mm"]),
-                p["theta_deg"],
-                true,
+                (m["x_mm"], m["y_mm"], m["alpha_deg"]),
+                true[(p["run"], p["index"], p["attempt"])],
+                p["in_tolerance"],
+                (point.tolerance_position_mm, point.tolerance_alpha_deg),
             )
         )
     return visits
 
 
-def pose_errors(visits: list[Visit]) -> tuple[float, float]:
-    """RMS over the points of the truth's pose minus the commanded one: the distance in the
-    plane (mm) and alpha (deg)."""
-    d = np.array([np.subtract(v.true, v.commanded) for v in visits])
+def rms(rows: list[tuple[tuple[float, ...], tuple[float, ...]]]) -> tuple[float, float]:
+    """RMS over the rows of a - b: the distance in the plane (mm) and alpha (deg)."""
+    d = np.array([np.subtract(a, b) for a, b in rows])
     return float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))), float(
         np.sqrt(np.mean(d[:, 2] ** 2))
     )
 
 
-def test_a_campaign_on_the_perturbed_rig_is_ten_times_better_calibrated(tmp_path):
+def truly_in(v: Visit) -> bool:
+    e = np.subtract(v.true, v.commanded)
+    return bool(math.hypot(e[0], e[1]) <= v.tolerance[0] and abs(e[2]) <= v.tolerance[1])
+
+
+def test_the_command_line_procedure_makes_the_log_say_where_the_model_is(tmp_path):
+    """The procedure of docs/calibration.md on the issue's truth: the campaign with the rig
+    file as assumed; `cts calibrate pots`; `plan-geometry` with the `instrument` step (the
+    simulated instrument, over TCP here to spare a process a reading); the poses visited;
+    `cts calibrate geometry LOG.mcap`; the campaign again, at 0.05 mm.
+
+    Issue 16: the model's pose error at least 10 times smaller. Issue 21: the potentiometers'
+    measured pose within 0.02 mm RMS and 0.003 deg of the truth, and at least 95 % of the
+    verdicts the truth's (an undecided one counts against)."""
     truth = issue_truth()
     matrix = tmp_path / "campaign.yaml"
     matrix.write_text(CAMPAIGN)
-    before = pose_errors(run_on_truth(tmp_path / "before", matrix, "ttp", truth))
+    before = run_on_truth(tmp_path / "before", matrix, "ttp", truth)
 
     pots = calibrate_pots(
         PotsRequest(
             driver="sim:inf",
             truth=truth,
-            points=7,
             samples=8,
             settle_s=0.1,
             out=tmp_path / "rig-pots.yaml",
@@ -184,32 +205,44 @@ def test_a_campaign_on_the_perturbed_rig_is_ten_times_better_calibrated(tmp_path
         )
     )
     assert pots.written is not None
-    plan = plan_geometry(
-        PlanRequest(rig=str(pots.written), count=12, per_axis=5, out=tmp_path / "poses.yaml")
-    )
-    visits = run_on_truth(tmp_path / "measure", tmp_path / "poses.yaml", None, truth)
-    rng = np.random.default_rng(2026)
-    measured = np.array([v.true for v in visits]) + rng.normal(0, 1, (len(visits), 3)) * SIGMA
-    csv = tmp_path / "measured.csv"
-    write_measurements(
-        csv,
-        Measurements(
-            np.array([v.movers_mm for v in visits]),
-            np.array([v.theta_deg for v in visits]),
-            measured,
-        ),
-    )
+    frame = InstrumentFrame(noise_mm=SIGMA[0], noise_deg=SIGMA[2], seed=2026)
+    server, where = serve_tcp(responder=lambda request: instrument_reply(request, frame))
+    try:
+        plan = plan_geometry(
+            PlanRequest(
+                rig=str(pots.written),
+                count=16,
+                per_axis=5,
+                out=tmp_path / "poses.yaml",
+                instrument_tcp=where,
+            )
+        )
+        run_on_truth(tmp_path / "measure", tmp_path / "poses.yaml", None, truth)
+    finally:
+        server.shutdown()
+        server.server_close()
     geometry = calibrate_geometry(
-        GeometryRequest([csv], rig=str(pots.written), out=tmp_path / "rig-cal.yaml", frame="model")
+        GeometryRequest(
+            [tmp_path / "measure" / "log.mcap"],
+            rig=str(pots.written),
+            out=tmp_path / "rig-cal.yaml",
+            frame="model",  # the simulated instrument reads in the model frame here
+        )
     )
     assert geometry.written is not None
-    after = pose_errors(run_on_truth(tmp_path / "after", matrix, str(geometry.written), truth))
+    check = tmp_path / "check.yaml"
+    check.write_text(CAMPAIGN.replace(*TIGHT[0]).replace(*TIGHT[1]))
+    after = run_on_truth(tmp_path / "after", check, str(geometry.written), truth, 50.0)
     assert plan.held == ("p02_offset_x_mm", "p02_offset_y_mm")  # never seen in the model frame
-    # Measured on this truth (docs/calibration.md): 7.5 mm / 0.82 deg before, 0.008 mm /
-    # 0.0014 deg after. The issue's target is the ratio; the bounds say what it rests on.
-    assert before[0] > 2.0 and before[1] > 0.2
-    assert after[0] < 0.05 and after[1] < 0.005
-    assert after[0] * 10 <= before[0] and after[1] * 10 <= before[1]
+
+    model_before = rms([(v.true, v.commanded) for v in before])
+    model_after = rms([(v.true, v.commanded) for v in after])
+    assert model_before[0] > 2.0 and model_before[1] > 0.2
+    assert model_after[0] * 10 <= model_before[0] and model_after[1] * 10 <= model_before[1]
+    measured = rms([(v.measured, v.true) for v in after])
+    assert measured[0] < 0.02 and measured[1] < 0.003  # 0.0093 mm, 0.0016 deg measured
+    agree = [v.verdict is truly_in(v) for v in after]
+    assert sum(agree) >= 0.95 * len(agree)
 
 
 # --- `--sim-truth` on `cts run`, `cts status` -------------------------------------------------

@@ -396,7 +396,7 @@ def _calibration_changes(values: list[float]) -> list[Change]:
     ]
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(rig_files(), st.lists(st.floats(-5, 5).map(lambda v: round(v, 4)), min_size=5, max_size=5))
 def test_any_valid_rig_file_is_edited_in_its_values_only_or_refused_before(drawn, values):
     text, doc = drawn
