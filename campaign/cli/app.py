@@ -18,12 +18,22 @@ from campaign.cli import analyze, calibrate, daq, hardware, kinematics, matrix, 
 HELP = "Control and data logging for wind-tunnel Captive Trajectory Systems."
 
 
-def _root(
-    version: Annotated[bool, typer.Option("--version", help="Print the version and exit.")] = False,
-) -> None:
-    if version:
+def _print_version(value: bool) -> None:
+    """`--version` is eager: it answers before Typer asks for a command."""
+    if value:
         print(f"cts {__version__}")
         raise typer.Exit(0)
+
+
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", help="Print the version and exit.", is_eager=True, callback=_print_version
+        ),
+    ] = False,
+) -> None:
+    """Every option of the root is handled by its callback."""
 
 
 def build_app() -> typer.Typer:
