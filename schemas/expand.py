@@ -126,8 +126,11 @@ class ExpandedMatrix:
         return [p for run in self.runs for p in run.points]
 
 
-def load_matrix(path: Path) -> ExpandedMatrix:
-    """Read, validate and expand a matrix file; raises SourceError with every problem."""
+def load_matrix(path: Path, check_programs: bool = True) -> ExpandedMatrix:
+    """Read, validate and expand a matrix file; raises SourceError with every problem.
+
+    `check_programs=False` skips checking that the steps' programs exist: a reader of a
+    log's attached matrix (the analysis) needs its points, not the tunnel's programs."""
     shown = str(path)
     try:
         text = read_bounded_text(path, MAX_YAML_BYTES)
@@ -139,7 +142,7 @@ def load_matrix(path: Path) -> ExpandedMatrix:
         raise SourceError([Problem(shown, 0, 0, f"cannot read: {exc}")]) from None
     doc = load_yaml(text, shown)
     matrix = validate_doc(RunMatrix, doc)
-    return expand(matrix, doc, path, text)
+    return expand(matrix, doc, path, text, check_programs)
 
 
 def resolve_program(program: str, folder: Path) -> str | None:
@@ -178,8 +181,11 @@ def _as_list(value: float | list[float]) -> list[float]:
 
 
 class _Expander:
-    def __init__(self, matrix: RunMatrix, doc: SourceDoc, file: Path) -> None:
+    def __init__(
+        self, matrix: RunMatrix, doc: SourceDoc, file: Path, check_programs: bool = True
+    ) -> None:
         self.matrix = matrix
+        self.check_programs = check_programs
         self.doc = doc
         self.base_dir = file.parent
         self.problems: list[Problem] = []
@@ -200,7 +206,8 @@ class _Expander:
             folder=Path(os.path.abspath(self.base_dir)),
             origin=_origin(self.doc, path),
         )
-        if spec.command and resolve_program(spec.command[0], self.base_dir) is None:
+        checked = self.check_programs and bool(spec.command)
+        if checked and resolve_program(spec.command[0], self.base_dir) is None:
             program = spec.command[0]
             where = (
                 ""
@@ -453,9 +460,11 @@ def _make_run(
     )
 
 
-def expand(matrix: RunMatrix, doc: SourceDoc, file: Path, text: str) -> ExpandedMatrix:
+def expand(
+    matrix: RunMatrix, doc: SourceDoc, file: Path, text: str, check_programs: bool = True
+) -> ExpandedMatrix:
     """Every point of the matrix, in the order written; raises SourceError with every problem."""
-    expander = _Expander(matrix, doc, file)
+    expander = _Expander(matrix, doc, file, check_programs)
     runs = expander.expand()
     if expander.problems:
         raise SourceError(expander.problems)

@@ -461,3 +461,24 @@ def test_steps_are_inherited_and_the_innermost_wins(tmp_path):
     assert second.steps.acquire.tcp == "h:9" and not second.steps.acquire.command
     assert (second.steps.tolerance_mach, second.steps.tolerance_pressure_bar) == (0.02, 0.5)
     assert first.steps.acquire.folder == tmp_path
+
+
+def test_analyze_rebuilds_the_plan_when_the_daq_is_a_program_beside_the_matrix(
+    tmp_path, capsys
+):
+    # The log carries the matrix, not the DAQ's program: analysis needs the matrix only, so
+    # a program the scratch folder lacks must not stop the plan from being rebuilt.
+    from campaign.analysis import load, points_table
+
+    steps = f"  acquire: {json.dumps({'command': [daq(tmp_path, loads_body())]})}"
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(MATRIX.format(steps=steps))
+    log = tmp_path / "run.mcap"
+    with pytest.raises(SystemExit) as info:
+        main(["run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)])
+    assert info.value.code in (0, None), capsys.readouterr().err
+    data = load([log])
+    assert data.plan is not None, data.context.note
+    table = points_table(data)
+    assert list(table["tolerance_position_mm"]) == [0.05, 0.05]
+    assert table["planned_move_s"].notna().all() and (table["planned_move_s"] > 0).all()

@@ -64,7 +64,8 @@ def rebuild(raw: RawLog) -> Context:
         if not matrices:
             return Context(rig, None, "the log has no run-matrix attachment")
         try:
-            matrix = load_matrix(folder / Path(matrices[0][0]).name)
+            # The tunnel's programs stayed on the tunnel's computer: only the points count.
+            matrix = load_matrix(folder / Path(matrices[0][0]).name, check_programs=False)
             plan = plan_matrix(
                 matrix, rig, "shortest" if order == "shortest" else "as-written", approach
             )
