@@ -3,6 +3,11 @@
 `stdout` and `stderr` are rich Consoles, made on first use (module `__getattr__`):
 rich costs tens of milliseconds to import, and `cts ik --json`, `cts validate` or a
 one-line error never need it.
+
+Nothing printed is ever cut: on a pipe or a file (`cts plan m.yaml | tee plan.txt`)
+stdout has no width to fit, so every table keeps its full width; on a narrow terminal
+`print_table` wraps the headers and the text first and folds a value onto the next
+line only where nothing else fits.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ import errno
 import json
 import math
 import sys
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -21,6 +27,10 @@ if TYPE_CHECKING:
 
     stdout: Console
     stderr: Console
+
+# The width of stdout when it is not a terminal: wider than any table cts prints, so that
+# none is ever fitted (cut) to the 80 columns rich assumes for a pipe.
+UNCUT_WIDTH = 100_000
 
 
 def __getattr__(name: str) -> Any:
@@ -37,7 +47,11 @@ def __getattr__(name: str) -> Any:
             raise BrokenPipeError(errno.EPIPE, "stdout was closed")
 
     consoles = globals()
-    consoles.setdefault("stdout", _Console(highlight=False))
+    if "stdout" not in consoles:
+        console = _Console(highlight=False)
+        if not console.is_terminal:
+            console.width = UNCUT_WIDTH
+        consoles["stdout"] = console
     consoles.setdefault("stderr", _Console(stderr=True, highlight=False, soft_wrap=True))
     return consoles[name]
 
@@ -79,11 +93,56 @@ def duration(seconds: float) -> str:
     return f"{seconds:.1f} s"
 
 
+def print_table(table: Table, notes: Sequence[str] = ()) -> None:
+    """A table on stdout that is never cut, its title before it and `notes` after it as
+    plain lines (a terminal wraps those itself; a file keeps them whole)."""
+    console = __getattr__("stdout")
+    if table.title:
+        plain(str(table.title))
+        table.title = None
+    _fit(table, console)
+    console.print(table)
+    for note in notes:
+        plain(note)
+
+
+def _fit(table: Table, console: Console) -> None:
+    """Column widths for the console: where the table is too wide, the widest columns
+    give way first, down to their longest word (a header wraps, a sentence wraps), and
+    only then does rich fold a value; no cell is ever cut short with an ellipsis."""
+    from rich.measure import Measurement
+
+    for column in table.columns:
+        column.overflow, column.no_wrap = "fold", False
+    options = console.options.update_width(UNCUT_WIDTH)  # measured unfitted
+    whole = Measurement.get(console, options, table).maximum
+    if whole <= console.width:
+        return
+    # One space between columns instead of two (rich's collapse_padding would do it, but
+    # it measures a column one space narrower than it draws it).
+    table.padding = (0, 1, 0, 0)
+    spans = [
+        [Measurement.get(console, options, cell) for cell in (column.header, *column.cells)]
+        for column in table.columns
+    ]
+    low = [max(m.minimum for m in cells) for cells in spans]
+    width = [max(m.maximum for m in cells) for cells in spans]
+    room = console.width - (Measurement.get(console, options, table).maximum - sum(width))
+    while sum(width) > room:
+        slack = [w - m for w, m in zip(width, low, strict=True)]
+        if max(slack) <= 0:
+            break  # every column at its longest word: rich folds what is left
+        widest = max((w, i) for i, w in enumerate(width) if slack[i] > 0)[1]
+        width[widest] -= 1
+    for column, w in zip(table.columns, width, strict=True):
+        column.width = w
+
+
 def key_value_table(title: str, rows: list[tuple[str, str, str]]) -> Table:
     """A three-column table: quantity, value, unit."""
     from rich.table import Table
 
-    table = Table(title=title, title_justify="left", show_header=True, header_style="bold")
+    table = Table(title=title, show_header=True, header_style="bold")
     table.add_column("quantity")
     table.add_column("value", justify="right")
     table.add_column("unit")

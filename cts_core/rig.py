@@ -70,6 +70,18 @@ class Axes:
 
 
 @dataclass(frozen=True)
+class TunnelTimes:
+    """How long the tunnel keeps the CTS waiting, in seconds: bringing it to a new Mach
+    number, to a new pressure, changing the sting tip (the tunnel stopped, the tip
+    changed, the tunnel started again), and one data acquisition at a point."""
+
+    mach_change_s: float = 0.0
+    pressure_change_s: float = 0.0
+    theta_change_s: float = 0.0
+    acquisition_s: float = 0.0
+
+
+@dataclass(frozen=True)
 class Rig:
     name: str
     geometry: CtsGeometry
@@ -85,6 +97,8 @@ class Rig:
     # Where the movers wait while the tunnel is set up and the sting tip is
     # changed: every plan starts and ends there and passes there to change theta.
     park_mm: Movers3 = (0.0, 0.0, 0.0)
+    # The tunnel's own times, for the entry's time estimate (a matrix may override them).
+    tunnel_times: TunnelTimes = TunnelTimes()
 
     def __post_init__(self) -> None:
         refusal = check_movers(self.workspace, *self.park_mm, self.theta_deg.min)[0]

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, model_validator
+from dataclasses import replace
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, model_validator
+
+from cts_core.rig import TunnelTimes
 
 
 class Strict(BaseModel):
@@ -20,3 +25,31 @@ class RangeSpec(Strict):
         if self.min > self.max:
             raise ValueError(f"min ({self.min:g}) must not exceed max ({self.max:g})")
         return self
+
+
+# A number written as a number (a quoted "5" is refused, not guessed), zero or more.
+NonNegativeNumber = Annotated[StrictFloat | StrictInt, Field(ge=0)]
+
+
+class TunnelTimesSpec(Strict):
+    """The tunnel's times for the entry's estimate, in seconds (rig file `tunnel.times`,
+    run matrix `tunnel_times`); a field left out is inherited: the matrix's from the rig
+    file's, the rig file's from 0."""
+
+    mach_change_s: NonNegativeNumber | None = Field(
+        default=None, description="Bringing the tunnel to a new Mach number"
+    )
+    pressure_change_s: NonNegativeNumber | None = Field(
+        default=None, description="Bringing the tunnel to a new pressure"
+    )
+    theta_change_s: NonNegativeNumber | None = Field(
+        default=None, description="Stopping the tunnel, changing the sting tip, starting again"
+    )
+    acquisition_s: NonNegativeNumber | None = Field(
+        default=None, description="One data acquisition at a point (where `acquire` is given)"
+    )
+
+    def over(self, base: TunnelTimes) -> TunnelTimes:
+        """`base` with every field this spec gives replaced."""
+        given = {k: float(v) for k, v in self.model_dump().items() if v is not None}
+        return replace(base, **given)

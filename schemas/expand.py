@@ -14,8 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cts_core.rig import Rig
+from cts_core.rig import Rig, TunnelTimes
 
+from .common import TunnelTimesSpec
 from .files import MAX_YAML_BYTES, FileRefused, read_bounded_text
 from .matrix import AxisRange, CsvPoints, GridPoints, Overrides, PosePoint, RunMatrix, Step
 from .source import Problem, SourceDoc, SourceError, join_path, load_yaml
@@ -120,6 +121,13 @@ class ExpandedMatrix:
     text: str  # the exact file, for hashes and log attachments
     runs: tuple[MatrixRun, ...]
     csv_files: tuple[Path, ...]
+    tunnel_times: TunnelTimesSpec | None = None  # as written; over the rig file's
+
+    def tunnel_times_on(self, rig: Rig) -> TunnelTimes:
+        """The tunnel's times for this entry: the matrix's, else the rig file's."""
+        if self.tunnel_times is None:
+            return rig.tunnel_times
+        return self.tunnel_times.over(rig.tunnel_times)
 
     @property
     def points(self) -> list[MatrixPoint]:
@@ -475,6 +483,7 @@ def expand(
         text=text,
         runs=tuple(runs),
         csv_files=tuple(expander.csv_cache),
+        tunnel_times=matrix.tunnel_times,
     )
 
 

@@ -21,7 +21,7 @@ from pydantic import (
     model_validator,
 )
 
-from .common import Strict
+from .common import Strict, TunnelTimesSpec
 
 NAME_PATTERN = r"^[A-Za-z0-9._-]+$"
 
@@ -247,3 +247,5 @@ class RunMatrix(Strict):
     )
     defaults: Defaults = Defaults()
     runs: list[Run] = Field(min_length=1)
+    # The tunnel's times for the estimate, over the rig file's `tunnel.times`.
+    tunnel_times: TunnelTimesSpec | None = None

@@ -9,11 +9,11 @@ from pydantic import Field, PositiveFloat, PositiveInt, field_validator, model_v
 
 from cts_core.geometry import CtsGeometry
 from cts_core.limits import Range
-from cts_core.rig import Axes, AxisConfig, PotCalibration, Rig
+from cts_core.rig import Axes, AxisConfig, PotCalibration, Rig, TunnelTimes
 from cts_core.scene import AccessHole, CollisionModel, FixedBody, SectionWalls, StingShape
 from cts_core.shapes import BodyOfRevolution, PolygonOutline, Shape
 
-from .common import RangeSpec, Strict
+from .common import RangeSpec, Strict, TunnelTimesSpec
 from .files import MAX_YAML_BYTES, FileRefused, read_bounded_text
 from .source import Problem, SourceError, load_yaml
 from .validation import validate_doc
@@ -68,6 +68,7 @@ class AxesSpec(Strict):
 class TunnelSpec(Strict):
     mach: RangeSpec
     pressure_bar: RangeSpec
+    times: TunnelTimesSpec = TunnelTimesSpec()  # for the entry's time estimate
 
 
 class SectionSpec(Strict):
@@ -195,6 +196,7 @@ class RigFile(Strict):
             pressure_bar=Range(self.tunnel.pressure_bar.min, self.tunnel.pressure_bar.max),
             collision=None if self.collision is None else self.collision.to_model(),
             park_mm=(self.park.dx_mm, self.park.dyf_mm, self.park.dym_mm),
+            tunnel_times=self.tunnel.times.over(TunnelTimes()),
         )
 
 

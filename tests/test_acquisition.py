@@ -463,9 +463,7 @@ def test_steps_are_inherited_and_the_innermost_wins(tmp_path):
     assert first.steps.acquire.folder == tmp_path
 
 
-def test_analyze_rebuilds_the_plan_when_the_daq_is_a_program_beside_the_matrix(
-    tmp_path, capsys
-):
+def test_analyze_rebuilds_the_plan_when_the_daq_is_a_program_beside_the_matrix(tmp_path, capsys):
     # The log carries the matrix, not the DAQ's program: analysis needs the matrix only, so
     # a program the scratch folder lacks must not stop the plan from being rebuilt.
     from campaign.analysis import load, points_table

@@ -1,7 +1,16 @@
 """The command line's output as a user meets it: the version, and tables that are never cut."""
 
+import fcntl
+import json
+import os
+import pty
+import re
+import select
+import struct
 import subprocess
 import sys
+import termios
+from pathlib import Path
 
 import pytest
 
@@ -26,3 +35,137 @@ def test_version_is_one_line_from_the_installed_command():
         [sys.executable, "-m", "campaign", "--version"], capture_output=True, text=True, timeout=60
     )
     assert done.returncode == 0 and done.stdout == f"cts {__version__}\n", done.stderr
+
+
+# --- output that is never cut (issue 23 item 5) ----------------------------------------
+
+REPO = Path(__file__).resolve().parent.parent
+STORE = REPO / "examples" / "store-separation.yaml"
+ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
+
+# Long run ids (a Mach and pressure list) and a refused point with a long reason.
+LONG = """\
+campaign: long-ids
+runs:
+  - id: GRID
+    mach: [0.6, 0.8]
+    pressure_bar: [0.9, 1.1]
+    theta_deg: 0
+    settle_s: 0
+    points:
+      - {x_mm: 0, y_mm: -10, alpha_deg: 0}
+      - {x_mm: 20, y_mm: -40, alpha_deg: 1}
+"""
+
+
+def cts(*args, cwd=None):
+    """The installed command's stdout, on a pipe."""
+    done = subprocess.run(
+        [sys.executable, "-m", "campaign", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=cwd,
+    )
+    return done.returncode, done.stdout, done.stderr
+
+
+def on_terminal(columns, *args, cwd=None):
+    """The command's screen on a pseudo-terminal `columns` wide."""
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 60, columns, 0, 0))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "campaign", *args],
+        stdin=slave,
+        stdout=slave,
+        stderr=slave,
+        cwd=cwd,
+        close_fds=True,
+    )
+    os.close(slave)
+    seen = b""
+    while True:
+        ready, _, _ = select.select([master], [], [], 60)
+        if not ready:
+            break
+        try:
+            chunk = os.read(master, 65536)
+        except OSError:  # the child closed the terminal
+            break
+        if not chunk:
+            break
+        seen += chunk
+    os.close(master)
+    proc.wait(timeout=60)
+    return ANSI.sub("", seen.decode()).replace("\r\n", "\n")
+
+
+def rows(text):
+    """The cells of every table row, stripped: [[cell, ...], ...]."""
+    return [
+        [c.strip() for c in line.strip().strip("│┃").split("│")]
+        for line in text.splitlines()
+        if line.startswith("│")
+    ]
+
+
+def expected_plan_rows():
+    code, out, _ = cts("plan", str(STORE), "--format", "json")
+    assert code == 0
+    points = json.loads(out)["points"]
+    return [
+        [str(p["index"]), f"{p['dx_mm']:.3f}", f"{p['dyf_mm']:.3f}", f"{p['dym_mm']:.3f}"]
+        for p in points
+    ]
+
+
+def point_rows(table_rows):
+    return [[r[0], r[4], r[5], r[6]] for r in table_rows if r[0].isdigit()]
+
+
+def test_a_piped_plan_is_never_cut(tmp_path):
+    code, out, err = cts("plan", str(STORE))
+    assert code == 0, err
+    assert "…" not in out
+    table = rows(out)
+    assert point_rows(table) == expected_plan_rows()
+    assert all(r[-1] in ("ok", "theta 6", "end") for r in table)  # the status column is there
+    assert "Run GRID-M0.6-P0.9: Mach 0.6, 0.9 bar, theta 0 deg, 17 points\n" in out
+    # A refusal's whole reason, after its table.
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(
+        LONG.replace("x_mm: 0, y_mm: -10", "x_mm: -40, y_mm: -5").replace(
+            "x_mm: 20, y_mm: -40, alpha_deg: 1", "x_mm: 120, y_mm: 10, alpha_deg: 0"
+        )
+    )
+    code, out, _ = cts("plan", str(matrix))
+    assert code == 3 and "…" not in out
+    reason = r"point leg: path comes within [\d.]+ mm of parent pylon .* proposed detour through"
+    assert re.search(rf"GRID-M0\.8-P1\.1 point 2 refused: {reason}", out)
+
+
+def test_a_plan_at_80_columns_wraps_rather_than_cuts():
+    screen = on_terminal(80, "plan", str(STORE))
+    assert "…" not in screen
+    assert max(len(line) for line in screen.splitlines() if line.startswith(("│", "┃"))) <= 80
+    # Every value whole on its row: the headers wrap to make room, the values do not.
+    table = [r for r in rows(screen) if r[0]]
+    assert point_rows(table) == expected_plan_rows()
+
+
+def test_a_piped_analysis_and_one_at_80_columns_are_never_cut(tmp_path, capsys):
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(LONG)
+    log = tmp_path / "run.mcap"
+    code, _, err = run(
+        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)
+    )
+    assert code == 0, err
+    code, out, err = cts("analyze", str(log))
+    assert code == 0, err
+    assert "…" not in out
+    worst = [r[-1] for r in rows(out) if r[0].startswith(("dx", "dyf", "x ["))]
+    assert worst and all(re.fullmatch(r"GRID-M0\.[68]-P(0\.9|1\.1) #[12]", w) for w in worst)
+    screen = on_terminal(80, "analyze", str(log))
+    assert "…" not in screen and "GRID-M0." in screen
+    assert max(len(line) for line in screen.splitlines() if line.startswith(("│", "┃"))) <= 80

@@ -122,7 +122,8 @@ def test_the_plans_legs_follow_the_documented_rules(capsys):
 
 
 XS = st.sampled_from([0.0, 10.0, 20.0, 30.0, 40.0, 60.0])
-YS = st.sampled_from([-5.0, -10.0, -20.0, -40.0, -60.0])
+# -100 mm at alpha 0 is the Y strokes' lower end: no room below for the positive approach.
+YS = st.sampled_from([-5.0, -10.0, -20.0, -40.0, -60.0, -100.0])
 ALPHAS = st.sampled_from([-1.0, 0.0, 1.0, 2.0])
 THETAS = st.sampled_from([0, 2, 4])
 
@@ -179,6 +180,21 @@ runs:
 """
 
 
+AT_STROKE_END = """\
+campaign: generated
+runs:
+  - id: R0
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    repeat: 2
+    tolerance: {position_mm: 1.0, alpha_deg: 0.5}
+    points:
+      - {x_mm: 20.0, y_mm: -100.0, alpha_deg: 0.0}
+      - {x_mm: 0.0, y_mm: -5.0, alpha_deg: 1.0}
+"""
+
+
 # capsys is read (and so emptied) on every call: sharing it between examples is harmless.
 # Each example is a whole campaign: a dozen here, more in CI.
 @pytest.mark.long_running
@@ -194,6 +210,8 @@ runs:
 # Found by the search: a route whose move to park passes within the margin of the pylon
 # (the run is refused whole, nothing starts).
 @example((UNSAFE_PARK, None), "shortest", "off")
+# A point at the Y strokes' lower end, repeated: approached from above, every pass.
+@example((AT_STROKE_END, None), "shortest", "positive")
 def test_the_run_commands_exactly_the_plans_legs_for_any_matrix(
     tmp_path_factory, capsys, generated, order, approach
 ):
@@ -211,11 +229,19 @@ def test_the_run_commands_exactly_the_plans_legs_for_any_matrix(
     if commands is None:
         return
     assert commands == planned(plan)
-    # With the approach on, every mover makes its last move of a point in that direction.
+    # With the approach on, every mover makes its last move of a point in its direction:
+    # the written one, unless the plan says the written side has no room (a stroke's end).
     sign = {"positive": 1, "negative": -1, "off": 0}[approach]
-    for purpose, _, start, end in commands:
+    sides = {(p["run"], p["index"]): p["approach"] for p in plan["points"]}
+    for purpose, key, start, end in commands:
         if purpose == "point" and sign:
-            assert all((e - s) * sign >= 0 for s, e in zip(start, end, strict=True))
+            side = [sides[key][axis] for axis in ("dx", "dyf", "dym")]
+            assert all((e - s) * d >= 0 for s, e, d in zip(start, end, side, strict=True))
+    for p in plan["points"]:
+        if p["status"] == "ok" and sign:
+            for axis, stroke in zip(("dx", "dyf", "dym"), TTP.axes, strict=True):
+                room = stroke.stroke_mm.contains(p[f"{axis}_mm"] - sign * 0.5)
+                assert p["approach"][axis] == (sign if room else -sign), (p, axis)
 
 
 # --- unsafe approach legs and unsafe re-routes ---------------------------------------
@@ -498,3 +524,70 @@ def test_a_point_the_reroute_refuses_is_put_to_the_operator_never_skipped_silent
     assert all(c["index"] != 2 for c in commands)
     assert any("MOVE REFUSED" in q for q in operator.asked)
     driver.close()
+
+
+# --- a point at the end of a stroke (issue 23 item 17) --------------------------------
+
+STROKE_END = """\
+campaign: stroke-end
+runs:
+  - id: S
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    settle_s: 0.1
+    repeat: 2
+    points:
+      - {x_mm: 0, y_mm: 0, alpha_deg: 0}
+      - {x_mm: 0, y_mm: -100, alpha_deg: 0}
+      - {x_mm: 20, y_mm: -99.8, alpha_deg: 0}
+"""
+
+
+def test_a_point_at_a_stroke_end_is_approached_from_the_side_with_room(tmp_path, capsys):
+    # y -100 at alpha 0 is dyf = dym = -100 mm, the strokes' lower end: the positive
+    # approach has no room below it, so those two movers arrive moving negative instead.
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(STROKE_END)
+    code, out, err = cli(capsys, "plan", str(matrix), "--format", "json")
+    assert code == 0, err
+    plan = json.loads(out)
+    assert [p["status"] for p in plan["points"]] == ["ok"] * 6
+    low = [p for p in plan["points"] if p["y_mm"] < -99]
+    for p in low:
+        assert p["approach"] == {"dx": 1, "dyf": -1, "dym": -1}
+        assert "dyf, dym approached moving negative" in p["approach_note"]
+        point_leg = p["legs"][-1]
+        assert point_leg["purpose"] == "point"
+        # The nut never leaves the stroke: -100 mm is -20000 steps.
+        assert point_leg["dyf_steps"] >= -20_000 and point_leg["dym_steps"] >= -20_000
+    # Every other mover keeps the written side; the note is empty where nothing changed.
+    assert all(p["approach"] == {"dx": 1, "dyf": 1, "dym": 1} for p in plan["points"][:1])
+    assert plan["points"][0]["approach_note"] == ""
+    # The legs are those the documented rules give, and what the run commands.
+    ok = [p for p in plan["points"] if p["status"] == "ok"]
+    expected = expected_legs(TTP, ok)
+    assert [leg[:3] for leg in plan_legs(plan)] == [leg[:3] for leg in expected]
+    _, commands = plan_then_run(capsys, matrix, tmp_path / "log.mcap")
+    assert commands == planned(plan)
+    for purpose, key, start, end in commands:
+        if purpose != "point":
+            continue
+        want = next(p["approach"] for p in plan["points"] if (p["run"], p["index"]) == key)
+        for axis, s, e in zip(("dx", "dyf", "dym"), start, end, strict=True):
+            assert (e - s) * want[axis] >= 0, (key, axis)
+
+
+def test_the_plan_table_says_which_movers_approach_from_the_other_side(tmp_path, capsys):
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(STROKE_END)
+    code, out, _ = cli(capsys, "plan", str(matrix))
+    assert code == 0
+    assert "S point 2: dyf, dym approached moving negative" in out
+
+
+def test_a_point_no_approach_can_reach_is_still_refused(tmp_path, capsys):
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(STROKE_END.replace("y_mm: -100,", "y_mm: -100.2,"))
+    code, _, err = cli(capsys, "validate", str(matrix))
+    assert code == 2 and "dyf_mm=-100.200 outside the fixed Y mover stroke" in err

@@ -12,31 +12,24 @@ from campaign.cli.options import Format
 from campaign.errors import InvalidInput
 
 if TYPE_CHECKING:
-    from rich.table import Table
-
     from campaign.analysis import TextTable
 
 
-def _rich(t: TextTable) -> Table | str:
-    """A rich table (cells are text, never markup: "[mm]" stays); an empty one is one line."""
+def _print(t: TextTable) -> None:
+    """A table of the summary on stdout, never cut (cells are text, never markup: "[mm]"
+    stays); its note after it; an empty one is one line."""
     from rich.markup import escape
     from rich.table import Table
 
     if not t.rows:
-        return escape(f"{t.title}.")
-    caption = escape(t.note) if t.note else None
-    table = Table(
-        title=escape(t.title),
-        title_justify="left",
-        header_style="bold",
-        caption=caption,
-        caption_justify="left",
-    )
+        output.plain(f"{t.title}.")
+        return
+    table = Table(title=t.title, header_style="bold")
     for k, name in enumerate(t.columns):
         table.add_column(escape(name), justify="left" if k == 0 else "right")
     for row in t.rows:
         table.add_row(*(escape(v) for v in row))
-    return table
+    output.print_table(table, [t.note] if t.note else [])
 
 
 def analyze(
@@ -84,7 +77,7 @@ def analyze(
         output.plain(points_table(data).to_csv(index=False).rstrip("\n"))
     else:
         for table in all_tables(summary):
-            output.stdout.print(_rich(table))
+            _print(table)
     if out is not None:
         try:
             written = write_all(data, summary, out)

@@ -124,7 +124,7 @@ def pots(
     else:
         for sweep in result.sweeps:
             title = f"Potentiometer {sweep.axis} on rig '{the_rig.name}'"
-            output.stdout.print(output.key_value_table(title, report_rows(sweep, the_rig)))
+            output.print_table(output.key_value_table(title, report_rows(sweep, the_rig)))
     written = f"rig file {result.written}, " if result.written else "no rig file (no --out), "
     output.message(f"cts: {written}plot {result.plot}, log {result.log}")
 
@@ -174,7 +174,7 @@ def geometry(
             }
         )
     else:
-        output.stdout.print(output.key_value_table("Geometry fit", geometry_report(result)))
+        output.print_table(output.key_value_table("Geometry fit", geometry_report(result)))
     written = f"rig file {result.written}, " if result.written else "no rig file (no --out), "
     output.message(f"cts: {written}plot {result.plot}")
 

@@ -115,7 +115,7 @@ def print_status(
         rows.append(("model x (potentiometers)", f(d["x_mm"], 3), "mm"))  # type: ignore[arg-type]
         rows.append(("model y (potentiometers)", f(d["y_mm"], 3), "mm"))  # type: ignore[arg-type]
         rows.append(("model alpha (potentiometers)", f(d["alpha_deg"], 3), "deg"))  # type: ignore[arg-type]
-    output.stdout.print(output.key_value_table(f"{title} ({rig.name})", rows))
+    output.print_table(output.key_value_table(f"{title} ({rig.name})", rows))
 
 
 def status(

@@ -46,7 +46,7 @@ def _print_solution(title: str, sol: PoseSolution, as_json: bool) -> None:
             f"deg (worst {bound['alpha_deg']:.6f})",
         ),
     ]
-    output.stdout.print(output.key_value_table(f"{title} on rig '{sol.rig}'", rows))
+    output.print_table(output.key_value_table(f"{title} on rig '{sol.rig}'", rows))
 
 
 def _report(title: str, solve: Callable[[], PoseSolution], as_json: bool) -> None:

@@ -68,10 +68,11 @@ def validate(
         limits = any(not p.ok and p.refusal is None for p in plan.points)
         raise InvalidInput(text) if limits else SafetyRefusal(text)
     runs = len(inputs.matrix.runs)
+    estimate = plan.estimate
     output.plain(
         f"{matrix}: valid: campaign '{plan.campaign}' on rig '{plan.rig}', "
         f"{_count(runs, 'run')}, {_count(len(plan.points), 'point')}, "
-        f"about {output.duration(plan.total_s)}"
+        f"about {output.duration(estimate.total_s)} ({estimate.parts()})"
     )
 
 
@@ -95,8 +96,8 @@ def plan(
         output.plain(
             f"Plan of campaign '{result.campaign}' on rig '{result.rig}' ({result.order} order)"
         )
-        for table in plan_tables(result):
-            output.stdout.print(table)
+        for run in plan_tables(result):
+            output.print_table(run.table, run.notes)
         for line in plan_summary(result):
             output.plain(line)
     _safety_exit(result)

@@ -11,6 +11,8 @@ from campaign._exports import lazy_exports
 
 EXPORTS = {
     "Approach": "approach",
+    "Estimate": "estimate",
+    "estimate_time": "estimate",
     "Inputs": "inputs",
     "open_inputs": "inputs",
     "open_inputs_or_exit": "inputs",
@@ -44,6 +46,7 @@ if TYPE_CHECKING:
     from campaign.planning.approach import Approach
     from campaign.planning.envelope import draw_plan
     from campaign.planning.envelope_plot import PlannedPoints, draw_fixed_parts, plot_envelope
+    from campaign.planning.estimate import Estimate, estimate_time
     from campaign.planning.inputs import Inputs, open_inputs, open_inputs_or_exit
     from campaign.planning.output import plan_csv, plan_summary, plan_tables
     from campaign.planning.plan import (

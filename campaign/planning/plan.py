@@ -5,21 +5,22 @@ leg takes. No hardware is touched.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
 from campaign.errors import InvalidInput
-from campaign.planning.approach import Approach
+from campaign.planning.approach import Approach, direction_note, directions
+from campaign.planning.estimate import Estimate, estimate_time
 from campaign.planning.inputs import Inputs
 from campaign.planning.ordering import shortest_sequence
 from campaign.planning.route import Leg, Route, Stops, park_steps, plan_route
 from cts_core.gate import MoveCheck, MoveGate
-from cts_core.kinematics import Movers, Movers3, inverse
+from cts_core.kinematics import AXIS_NAMES, Movers, Movers3, inverse
 from cts_core.limits import check_movers
-from cts_core.rig import Rig
+from cts_core.rig import Rig, TunnelTimes
 from cts_core.steps import to_steps
 from schemas.expand import ExpandedMatrix, MatrixPoint
 from schemas.source import Problem
@@ -40,6 +41,10 @@ class PlannedPoint:
     reason: str
     legs: tuple[Leg, ...] = ()  # the route's legs into this point, in order (none if refused)
     refusal: MoveCheck | None = None  # the verdict on the unsafe leg, where the route refused it
+    # The direction each mover finally moves in towards the point (approach.directions),
+    # and the plan's words where one is not the written direction.
+    approach: tuple[int, int, int] = (1, 1, 1)
+    approach_note: str = ""
 
     @property
     def move_s(self) -> float:
@@ -98,6 +103,8 @@ class PlannedPoint:
             "reason": self.reason,
             "source": str(p.origin),
             "legs": [leg.as_json() for leg in self.legs],
+            "approach": dict(zip(AXIS_NAMES, self.approach, strict=True)),
+            "approach_note": self.approach_note,
         }
 
 
@@ -113,6 +120,8 @@ class Plan:
     points: tuple[PlannedPoint, ...]
     route: Route  # every leg from park and back, the approach legs included
     written_order_move_s: float  # total move time had the points been taken as written
+    tunnel_times: TunnelTimes = field(default_factory=TunnelTimes)  # the matrix's, else the rig's
+    park_mm: Movers3 = (0.0, 0.0, 0.0)  # the rig's park position, where theta is changed
 
     @property
     def park_legs(self) -> tuple[Leg, ...]:
@@ -147,7 +156,14 @@ class Plan:
 
     @property
     def total_s(self) -> float:
-        return self.total_move_s + sum(p.point.settle_s for p in self.points if p.ok)
+        """Positioning only: every move and every settle (`estimate` adds the tunnel)."""
+        return self.estimate.positioning_s
+
+    @property
+    def estimate(self) -> Estimate:
+        """The whole entry's time, the tunnel's changes and acquisitions included."""
+        visited = [p.point for p in self.points if p.ok]
+        return estimate_time(self.route.legs, visited, self.tunnel_times)
 
     def as_json(self) -> dict[str, object]:
         return {
@@ -163,6 +179,8 @@ class Plan:
             "park_problems": list(self.park_problems),
             "written_order_move_s": self.written_order_move_s,
             "refused": self.refused,
+            "estimate": self.estimate.as_json(),
+            "tunnel_times": asdict(self.tunnel_times),
         }
 
 
@@ -235,6 +253,7 @@ def plan_matrix(
         np.asarray(s) for s in (steps.dx_steps, steps.dyf_steps, steps.dym_steps)
     )
     legs = route.by_point
+    sides = directions(approach, rig, targets)
     planned = []
     for i in sequence:
         key = (points[i].run, points[i].index)
@@ -253,6 +272,8 @@ def plan_matrix(
                 reason=reason,
                 legs=legs.get(key, ()),
                 refusal=None if refusal is None else refusal.check,
+                approach=_t3(sides[i]),
+                approach_note="" if reason else direction_note(approach, _t3(sides[i])),
             )
         )
     return Plan(
@@ -262,7 +283,13 @@ def plan_matrix(
         points=tuple(planned),
         route=route,
         written_order_move_s=written_s,
+        tunnel_times=matrix.tunnel_times_on(rig),
+        park_mm=rig.park_mm,
     )
+
+
+def _t3(row: np.ndarray) -> tuple[int, int, int]:
+    return (int(row[0]), int(row[1]), int(row[2]))
 
 
 def _stops(

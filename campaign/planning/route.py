@@ -12,7 +12,9 @@ skip, a resume). So what is planned, checked and shown is what is commanded.
 The legs of one point, in order:
 - `approach` (or `backoff` on a repeated attempt): to a waypoint short of the
   target on every mover that would otherwise arrive from the wrong side for
-  backlash compensation (campaign.planning.approach); only where needed;
+  backlash compensation (campaign.planning.approach: a mover whose target has
+  no room on the written side, at a stroke's end, approaches from the other);
+  only where needed;
 - `point`: onto the target; its step counts include the backlash overshoot
   (the nut leads the carriage by half the backlash).
 Between runs with different sting tip angles a `theta-change` leg goes to
@@ -35,7 +37,7 @@ from typing import Literal
 
 import numpy as np
 
-from campaign.planning.approach import Approach, nut_targets_mm, waypoints
+from campaign.planning.approach import Approach, directions, nut_targets_mm, waypoints
 from cts_core.detour import find_detour
 from cts_core.gate import MoveCheck, MoveGate, MoveKey, Steps3
 from cts_core.motion import move_time_s
@@ -193,7 +195,8 @@ def _layout(
         begin = park
     elif not k and mounted_theta_deg is not None:
         park_legs.append((-1, "park", start_t, _t(park), mounted_theta_deg))
-    end = movers_to_step_rows(nut_targets_mm(approach, rig, target), scale)
+    direction = directions(approach, rig, target)  # per mover: the side with room
+    end = movers_to_step_rows(nut_targets_mm(approach, rig, target, direction), scale)
     # Where each point's nut and carriage come from: the previous point kept, or, at a
     # segment's first point, the route's start (park after a theta change). Where only
     # the nut is known, the carriage is taken to be there too (the safe assumption).
@@ -205,7 +208,7 @@ def _layout(
         later = first.copy()
         later[0] = False
         nut_from[later], carriage_from[later] = park, step_rows_to_movers(park, scale)
-    via_mm, has_via = waypoints(approach, carriage_from, target, stops.again[kept])
+    via_mm, has_via = waypoints(approach, carriage_from, target, stops.again[kept], direction)
     via = movers_to_step_rows(via_mm, scale)
     point_start = np.where(has_via[:, None], via, nut_from)
     for j in range(k):

@@ -46,6 +46,10 @@ axes:
 tunnel:                         # the TTP's operating envelope (paper, abstract)
   mach: {min: 0.2, max: 1.3}
   pressure_bar: {min: 0.5, max: 1.2}
+  # ASSUMED: how long the tunnel keeps the CTS waiting, for the entry's time estimate:
+  # a new Mach number, a new pressure, a sting tip change (the tunnel stopped, the tip
+  # changed, the tunnel started again) and one data acquisition at a point.
+  times: {mach_change_s: 120, pressure_change_s: 60, theta_change_s: 900, acquisition_s: 10}  # ASSUMED
 
 # The software collision envelope (docs/collision.md), in the model frame:
 # origin at P_M with all torpedoes at zero and theta = 0, X downstream, Y up.
