@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cts_core.limits import Range
 from cts_core.rig import Rig, TunnelTimes
 
 from .common import TunnelTimesSpec
@@ -139,6 +140,13 @@ def load_matrix(path: Path, check_programs: bool = True) -> ExpandedMatrix:
 
     `check_programs=False` skips checking that the steps' programs exist: a reader of a
     log's attached matrix (the analysis) needs its points, not the tunnel's programs."""
+    text, doc = read_matrix_doc(path)
+    matrix = validate_doc(RunMatrix, doc)
+    return expand(matrix, doc, path, text, check_programs)
+
+
+def read_matrix_doc(path: Path) -> tuple[str, SourceDoc]:
+    """A matrix file's exact text and its YAML (not yet validated); raises SourceError."""
     shown = str(path)
     try:
         text = read_bounded_text(path, MAX_YAML_BYTES)
@@ -148,9 +156,7 @@ def load_matrix(path: Path, check_programs: bool = True) -> ExpandedMatrix:
         raise SourceError([Problem(shown, 0, 0, str(exc))]) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise SourceError([Problem(shown, 0, 0, f"cannot read: {exc}")]) from None
-    doc = load_yaml(text, shown)
-    matrix = validate_doc(RunMatrix, doc)
-    return expand(matrix, doc, path, text, check_programs)
+    return text, load_yaml(text, shown)
 
 
 def resolve_program(program: str, folder: Path) -> str | None:
@@ -492,11 +498,7 @@ def check_conditions(matrix: ExpandedMatrix, rig: Rig) -> list[Problem]:
     problems: list[Problem] = []
     reported: set[tuple[str, str]] = set()
     for run in matrix.runs:
-        for key, value, allowed, unit in (
-            ("mach", run.mach, rig.mach, ""),
-            ("pressure_bar", run.pressure_bar, rig.pressure_bar, " bar"),
-            ("theta_deg", run.theta_deg, rig.theta_deg, " deg"),
-        ):
+        for key, value, allowed, unit in _ranges(run, rig):
             if allowed.contains(value) or (run.written_id, f"{key}={value}") in reported:
                 continue
             reported.add((run.written_id, f"{key}={value}"))
@@ -507,6 +509,19 @@ def check_conditions(matrix: ExpandedMatrix, rig: Rig) -> list[Problem]:
                 )
             )
     return problems
+
+
+def run_in_range(run: MatrixRun, rig: Rig) -> bool:
+    """Whether a run's Mach, pressure and theta are all within the rig's ranges."""
+    return all(allowed.contains(value) for _, value, allowed, _ in _ranges(run, rig))
+
+
+def _ranges(run: MatrixRun, rig: Rig) -> tuple[tuple[str, float, Range, str], ...]:
+    return (
+        ("mach", run.mach, rig.mach, ""),
+        ("pressure_bar", run.pressure_bar, rig.pressure_bar, " bar"),
+        ("theta_deg", run.theta_deg, rig.theta_deg, " deg"),
+    )
 
 
 def _count(n: int) -> str:

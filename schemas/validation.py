@@ -72,10 +72,13 @@ def problem_for(doc: SourceDoc, error: ErrorDetails, fields: set[str]) -> Proble
     elif kind == "finite_number":
         mark = doc.mark_for(path)
         message = f"{where}: must be a finite number, got {value!r}"
-    elif kind in ("float_type", "float_parsing", "int_type", "int_parsing", "int_from_float"):
+    elif kind in _NUMBER_KINDS:
         mark = doc.mark_for(path)
         expected = "a whole number" if kind.startswith("int") else "a number"
-        message = f"{where}: expected {expected}, got {value!r}"
+        message = f"{where}: expected {expected}, got {_got(value)}"
+    elif kind in _SHAPE_KINDS:  # the matrix's own "a number or a list" discriminators
+        mark = doc.mark_for(path)
+        message = f"{where}: {error['msg']}, got {_got(value)}"
     else:
         mark = doc.mark_for(path)
         text = error["msg"]
@@ -85,14 +88,60 @@ def problem_for(doc: SourceDoc, error: ErrorDetails, fields: set[str]) -> Proble
     return Problem(doc.file, mark.line, mark.column, message)
 
 
+_NUMBER_KINDS = ("float_type", "float_parsing", "int_type", "int_parsing", "int_from_float")
+_SHAPE_KINDS = ("number_or_list", "axis_value")
+
+
+def _got(value: Any) -> str:
+    """What was written instead, in the words of the file: a quoted number is text."""
+    if isinstance(value, str):
+        hint = " (write numbers without quotes)" if _looks_numeric(value) else ""
+        return f"text {value!r}{hint}"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if value is None:
+        return "nothing (null)"
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return "a list"
+    return repr(value)
+
+
+def _looks_numeric(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def validate_doc(model: type[M], doc: SourceDoc, context: dict[str, Any] | None = None) -> M:
     """Validate plain data against `model`; raises SourceError with every problem."""
     try:
         return model.model_validate(doc.data, context=context)
     except ValidationError as exc:
-        fields = known_fields(model)
-        problems = [problem_for(doc, err, fields) for err in exc.errors()]
-        raise SourceError(_unique(problems)) from None
+        raise SourceError(problems_of(model, doc, exc)) from None
+
+
+def problems_of(model: type[BaseModel], doc: SourceDoc, exc: ValidationError) -> list[Problem]:
+    """Every problem of a failed validation, once each, in the file's order."""
+    fields = known_fields(model)
+    return _unique([problem_for(doc, err, fields) for err in _one_per_number(exc.errors())])
+
+
+def error_paths(exc: ValidationError) -> list[Path]:
+    """Where in the data each problem of a failed validation is (keys and list indices)."""
+    return [_clean_loc(err["loc"]) for err in exc.errors()]
+
+
+def _one_per_number(errors: list[ErrorDetails]) -> list[ErrorDetails]:
+    """A number field is a float-or-int union: pydantic reports both members' errors; the
+    whole-number one is dropped where the same place also has the number one."""
+    floats = {_clean_loc(e["loc"]) for e in errors if e["type"].startswith("float")}
+    return [
+        e for e in errors if not (e["type"].startswith("int") and _clean_loc(e["loc"]) in floats)
+    ]
 
 
 def _unique(problems: list[Problem]) -> list[Problem]:

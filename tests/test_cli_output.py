@@ -169,3 +169,52 @@ def test_a_piped_analysis_and_one_at_80_columns_are_never_cut(tmp_path, capsys):
     screen = on_terminal(80, "analyze", str(log))
     assert "…" not in screen and "GRID-M0." in screen
     assert max(len(line) for line in screen.splitlines() if line.startswith(("│", "┃"))) <= 80
+
+
+# --- one machine-readable convention: --format json and --json everywhere -------------
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["ik", "--x", "20", "--y", "-10", "--alpha", "2"],
+        ["fk", "--dx", "10", "--dyf", "-5", "--dym", "-5"],
+        ["status", "--driver", "sim:inf"],
+        ["home", "--driver", "sim:inf"],
+        ["plan", str(REPO / "examples" / "quick-demo.yaml")],
+        ["validate", str(REPO / "examples" / "quick-demo.yaml")],
+    ],
+)
+def test_json_and_format_json_give_the_same_document(capsys, args):
+    docs = []
+    for flag in (["--json"], ["--format", "json"]):
+        code, out, err = run(capsys, *args, *flag)
+        assert code == 0, err
+        docs.append(json.loads(out))
+    assert docs[0] == docs[1] and docs[0]
+
+
+def test_analyze_takes_json_as_format_json(tmp_path, capsys):
+    log = tmp_path / "demo.mcap"
+    code, _, err = run(capsys, "demo", "--driver", "sim:inf", "--log", str(log))
+    assert code == 0, err
+    docs = []
+    for flag in (["--json"], ["--format", "json"]):
+        code, out, err = run(capsys, "analyze", str(log), *flag)
+        assert code == 0, err
+        docs.append(json.loads(out))
+    assert docs[0] == docs[1] and docs[0]["counts"]["accepted"] == 4
+
+
+@pytest.mark.parametrize(
+    "command, usage",
+    [
+        ("validate", "Usage: cts validate [OPTIONS] MATRIX.yaml"),
+        ("run", "Usage: cts run [OPTIONS] MATRIX.yaml"),
+        ("analyze", "Usage: cts analyze [OPTIONS] LOG.mcap..."),
+        ("calibrate geometry", "Usage: cts calibrate geometry [OPTIONS] MEASUREMENTS.csv"),
+    ],
+)
+def test_usage_lines_name_the_arguments_without_braces(capsys, command, usage):
+    code, out, _ = run(capsys, *command.split(), "--help")
+    assert code == 0 and out.splitlines()[0] == usage and "{" not in out.splitlines()[0]

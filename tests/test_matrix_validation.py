@@ -119,8 +119,9 @@ def where(lines, path):
             "      - {x_mm: 0, y_mm: 0, alpha_deg: 0}",
             "      - {x_mm: 400, y_mm: 0, alpha_deg: 0}",
             13,
-            "run R01-M0.8-P0.9 point 1 (x_mm=400, y_mm=0, alpha_deg=0) refused: "
-            "dx_mm=400.000 outside the X mover stroke",
+            # One pose refused alike in both expanded runs: one problem naming both.
+            "runs R01-M0.8-P0.9, R01-M0.8-P1.1 point 1 (x_mm=400, y_mm=0, alpha_deg=0) "
+            "refused: dx_mm=400.000 outside the X mover stroke",
         ),
         (
             "      - {x_mm: 0, y_mm: 0, alpha_deg: 0}",
@@ -196,3 +197,118 @@ def test_missing_file(tmp_path, capsys):
         main(["validate", str(tmp_path / "nope.yaml")])
     assert info.value.code == 2
     assert "nope.yaml: no such file" in capsys.readouterr().err
+
+
+# --- every independent problem at once, grouped, in the file's words (issue 23) ------
+
+BAD2 = """\
+campaign: bad2
+runs:
+  - id: R1
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 40
+    points:
+      - {x_mm: 0, y_mm: -10, alpha_deg: 0}
+  - id: R2
+    mach: [0.6, 0.8, 0.9]
+    pressure_bar: 1.0
+    theta_deg: 0
+    points:
+      - grid: {x_mm: {start: 0, stop: 20, step: -10}, y_mm: -10, alpha_deg: 0}
+      - {x_mm: 0, y_mm: -130, alpha_deg: 0}
+      - {x_mm: 10, y_mm: -10, alpha_deg: 0}
+"""
+
+
+def test_validation_reports_every_kind_of_problem_at_once(tmp_path, capsys):
+    # A step sign (the format), a theta out of the rig's range (another run) and an
+    # unreachable y (a third point): three independent problems, one listing.
+    code, _, lines, path = validate(tmp_path, capsys, BAD2)
+    assert code == 2
+    assert where(lines, path) == [
+        (14, 22, "runs[1].points[0].grid.x_mm: step -10 has the wrong sign to go from 0 to 20"),
+        (6, 16, "run R1: theta_deg 40 is outside rig 'ttp' range [-15, 15] deg"),
+        (
+            15,
+            9,
+            "runs R2-M0.6-P1, R2-M0.8-P1, R2-M0.9-P1 (x_mm=0, y_mm=-130, alpha_deg=0) "
+            "refused: dyf_mm=-130.000 outside the fixed Y mover stroke [-100, 100] mm",
+        ),
+    ]
+    # `cts plan` and `cts run` list the same, and stop (exit 2).
+    for command in ("plan", "run"):
+        with pytest.raises(SystemExit) as info:
+            main([command, path, "--driver", "sim:inf"] if command == "run" else [command, path])
+        err = capsys.readouterr().err.splitlines()
+        assert info.value.code == 2 and len(err) == 3 and "theta_deg 40" in err[1]
+
+
+def test_one_unreachable_pose_in_every_expanded_run_is_one_problem(tmp_path, capsys):
+    text = BAD2.replace("theta_deg: 40", "theta_deg: 4").replace("step: -10", "step: 10")
+    text = text.replace("    theta_deg: 0\n", "    theta_deg: 0\n    repeat: 2\n")
+    code, _, lines, path = validate(tmp_path, capsys, text)
+    assert code == 2 and len(lines) == 1
+    assert "runs R2-M0.6-P1, R2-M0.8-P1, R2-M0.9-P1 points 4 and 9 (x_mm=0, y_mm=-130" in lines[0]
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        (
+            "mach: 0.8",
+            'mach: "0.95"',
+            "runs[0].mach: expected a number or a non-empty list of "
+            "numbers, got text '0.95' (write numbers without quotes)",
+        ),
+        (
+            "pressure_bar: [0.9, 1.1]",
+            'pressure_bar: [0.9, "1.1"]',
+            "runs[0].pressure_bar[1]: "
+            "expected a number, got text '1.1' (write numbers without quotes)",
+        ),
+        (
+            "  settle_s: 1.0",
+            '  settle_s: "1"',
+            "defaults.settle_s: expected a number, got text '1' (write numbers without quotes)",
+        ),
+        ("repeat: 1", 'repeat: "2"', "runs[0].repeat: expected a whole number, got text '2'"),
+        (
+            "alpha_deg: 0}\n      - csv",
+            'alpha_deg: "zero"}\n      - csv',
+            "grid.alpha_deg: "
+            "expected a number, a non-empty list of numbers, or {start, stop, step}, got text "
+            "'zero'\n",
+        ),
+    ],
+)
+def test_a_quoted_number_is_said_to_be_text_once(tmp_path, capsys, old, new, message):
+    assert old in GOOD
+    code, _, lines, path = validate(tmp_path, capsys, GOOD.replace(old, new, 1))
+    assert code == 2
+    # One line for one problem: the number field's two union members are one problem.
+    assert len(lines) == 1 and (message.rstrip("\n") in lines[0]), lines
+    if message.endswith("\n"):
+        assert lines[0].endswith(message.rstrip("\n"))
+
+
+def test_validate_has_machine_output_in_both_spellings(tmp_path, capsys):
+    import json
+
+    path = tmp_path / "bad2.yaml"
+    path.write_text(BAD2)
+    outs = []
+    for flag in (["--json"], ["--format", "json"]):
+        with pytest.raises(SystemExit) as info:
+            main(["validate", str(path), *flag])
+        out, _ = capsys.readouterr()
+        assert info.value.code == 2
+        outs.append(json.loads(out))
+    assert outs[0] == outs[1]
+    assert outs[0]["verdict"] == "invalid" and len(outs[0]["problems"]) == 3
+    assert outs[0]["problems"][1] == {
+        "file": str(path),
+        "line": 6,
+        "column": 16,
+        "message": "run R1: theta_deg 40 is outside rig 'ttp' range [-15, 15] deg",
+    }

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from campaign import output
-from campaign.cli.options import Format
+from campaign.cli.options import Format, JsonOption, TableFormatOption, chosen_format
 from campaign.errors import InvalidInput
 
 if TYPE_CHECKING:
@@ -38,6 +38,7 @@ def analyze(
         typer.Argument(
             help="Campaign logs (.mcap): one, or every log of a resumed campaign.",
             show_default=False,
+            metavar="LOG.mcap",
         ),
     ],
     out: Annotated[
@@ -48,11 +49,11 @@ def analyze(
             "PNG plots and report.html here.",
         ),
     ] = None,
-    fmt: Annotated[
-        Format, typer.Option("--format", help="Output format on stdout.")
-    ] = Format.table,
+    fmt: TableFormatOption = Format.table,
+    as_json: JsonOption = False,
 ) -> None:
     """Summarise a campaign: points, errors, tolerance, repeatability, times against the plan."""
+    fmt = chosen_format(as_json, fmt)
     # pandas and pyarrow load here, for this command only.
     from campaign.analysis import (
         AnalysisError,

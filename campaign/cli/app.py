@@ -8,14 +8,31 @@ pandas, matplotlib or the drivers.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
+from typer.core import TyperArgument, TyperCommand
 
 from campaign import __version__
 from campaign.cli import analyze, calibrate, daq, hardware, kinematics, matrix, motion, run
 
 HELP = "Control and data logging for wind-tunnel Captive Trajectory Systems."
+
+
+class _Command(TyperCommand):
+    """A command whose usage line names its arguments the usual way,
+    `cts validate [OPTIONS] MATRIX.yaml` (Typer writes a required one as `{matrix}`)."""
+
+    def collect_usage_pieces(self, ctx: Any) -> list[str]:  # a click Context
+        pieces = [self.options_metavar] if self.options_metavar else []
+        for param in self.get_params(ctx):
+            if isinstance(param, TyperArgument):
+                name = param.metavar or (param.name or "").upper()
+                name = name if param.required else f"[{name}]"
+                pieces.append(name + ("..." if param.nargs != 1 else ""))
+            else:
+                pieces.extend(param.get_usage_pieces(ctx))
+        return pieces
 
 
 def _print_version(value: bool) -> None:
@@ -65,7 +82,7 @@ def build_app() -> typer.Typer:
         ("analyze", analyze.analyze),
     )
     for name, function in commands:
-        app.command(name)(function)
+        app.command(name, cls=_Command)(function)
     calibration = typer.Typer(
         help="Measure what the rig file only assumes: potentiometers, backlash, geometry.",
         no_args_is_help=True,
@@ -77,6 +94,6 @@ def build_app() -> typer.Typer:
         ("plan-geometry", calibrate.plan_geometry),
     )
     for name, function in calibrate_commands:
-        calibration.command(name)(function)
+        calibration.command(name, cls=_Command)(function)
     app.add_typer(calibration, name="calibrate")
     return app

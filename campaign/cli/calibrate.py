@@ -12,7 +12,14 @@ from typing import Annotated
 import typer
 
 from campaign import output
-from campaign.cli.options import DriverOption, JsonOption, RigOption
+from campaign.cli.options import (
+    DriverOption,
+    JsonOption,
+    ReportFormat,
+    ReportFormatOption,
+    RigOption,
+    json_wanted,
+)
 from campaign.errors import InvalidInput
 
 
@@ -60,8 +67,10 @@ def pots(
         typer.Option("--sim-truth", help="Simulator only: how the simulated rig really is (YAML)."),
     ] = None,
     as_json: JsonOption = False,
+    fmt: ReportFormatOption = ReportFormat.table,
 ) -> None:
     """Calibrate the potentiometers and measure the backlash against the step counts."""
+    as_json = json_wanted(as_json, fmt)
     from campaign.calibration import PotsRequest, calibrate_pots
     from campaign.calibration.pots import report_rows
     from campaign.cli.common import open_rig
@@ -131,7 +140,11 @@ def pots(
 
 def geometry(
     measurements: Annotated[
-        Path, typer.Argument(help="CSV: dx_mm,dyf_mm,dym_mm,theta_deg,x_mm,y_mm,alpha_deg.")
+        Path,
+        typer.Argument(
+            help="CSV: dx_mm,dyf_mm,dym_mm,theta_deg,x_mm,y_mm,alpha_deg.",
+            metavar="MEASUREMENTS.csv",
+        ),
     ],
     rig: RigOption = "ttp",
     out: OutOption = None,
@@ -143,8 +156,10 @@ def geometry(
         float, typer.Option("--sigma-deg", help="The instrument's angle noise, deg.")
     ] = 0.005,
     as_json: JsonOption = False,
+    fmt: ReportFormatOption = ReportFormat.table,
 ) -> None:
     """Fit the rig's kinematic geometry to externally measured poses."""
+    as_json = json_wanted(as_json, fmt)
     from campaign.calibration import GeometryRequest, calibrate_geometry
     from campaign.calibration.geometry import geometry_report
     from cts_core.calibration import PARAM_NAMES

@@ -18,9 +18,12 @@ from campaign.cli.common import open_rig
 from campaign.cli.options import (
     DriverOption,
     JsonOption,
+    ReportFormat,
+    ReportFormatOption,
     RigOption,
     SimFirmwareOption,
     SimTruthOption,
+    json_wanted,
 )
 from campaign.errors import InvalidInput, RunFailed
 
@@ -132,8 +135,10 @@ def status(
     sim_firmware: SimFirmwareOption = False,
     sim_truth: SimTruthOption = None,
     as_json: JsonOption = False,
+    fmt: ReportFormatOption = ReportFormat.table,
 ) -> None:
     """Print the rig's status: state, step counts, potentiometers, model pose, switches."""
+    as_json = json_wanted(as_json, fmt)
     if theta is not None and not math.isfinite(theta):
         raise InvalidInput("--theta must be finite")
     the_rig = open_rig(rig)
@@ -147,8 +152,10 @@ def home(
     sim_firmware: SimFirmwareOption = False,
     sim_truth: SimTruthOption = None,
     as_json: JsonOption = False,
+    fmt: ReportFormatOption = ReportFormat.table,
 ) -> None:
     """Reference the step counts on the potentiometers (nothing moves)."""
+    as_json = json_wanted(as_json, fmt)
     from drivers.timeouts import HOME_TIMEOUT_S
 
     the_rig = open_rig(rig)

@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from campaign import output
 from campaign.cli.common import open_rig
-from campaign.cli.options import JsonOption, RigOption
+from campaign.cli.options import (
+    JsonOption,
+    ReportFormat,
+    ReportFormatOption,
+    RigOption,
+    json_wanted,
+)
 from campaign.errors import InvalidInput
 
 if TYPE_CHECKING:
@@ -67,12 +74,14 @@ def ik(
     theta: Annotated[float, typer.Option("--theta", help="Sting tip angle, deg.")] = 0.0,
     rig: RigOption = "ttp",
     as_json: JsonOption = False,
+    fmt: ReportFormatOption = ReportFormat.table,
 ) -> None:
     """Inverse kinematics: mover displacements and steps for a model pose."""
     from campaign.planning import solve_ik
 
     the_rig = open_rig(rig)
-    _report("Inverse kinematics", lambda: solve_ik(the_rig, x, y, alpha, theta), as_json)
+    solve = partial(solve_ik, the_rig, x, y, alpha, theta)
+    _report("Inverse kinematics", solve, json_wanted(as_json, fmt))
 
 
 def fk(
@@ -82,9 +91,11 @@ def fk(
     theta: Annotated[float, typer.Option("--theta", help="Sting tip angle, deg.")] = 0.0,
     rig: RigOption = "ttp",
     as_json: JsonOption = False,
+    fmt: ReportFormatOption = ReportFormat.table,
 ) -> None:
     """Forward kinematics: model pose for mover displacements."""
     from campaign.planning import solve_fk
 
     the_rig = open_rig(rig)
-    _report("Forward kinematics", lambda: solve_fk(the_rig, dx, dyf, dym, theta), as_json)
+    solve = partial(solve_fk, the_rig, dx, dyf, dym, theta)
+    _report("Forward kinematics", solve, json_wanted(as_json, fmt))

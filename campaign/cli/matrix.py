@@ -15,15 +15,22 @@ from campaign.cli.options import (
     ApproachChoice,
     ApproachOption,
     Format,
+    JsonOption,
     MatrixArg,
     MatrixRigOption,
     OrderChoice,
     OrderOption,
+    ReportFormat,
+    ReportFormatOption,
+    TableFormatOption,
+    chosen_format,
+    json_wanted,
 )
 from campaign.errors import InvalidInput, SafetyRefusal
 
 if TYPE_CHECKING:
     from campaign.planning import Approach, Plan
+    from campaign.planning.check import Checked
 
 
 def _approach(choice: ApproachChoice) -> Approach:
@@ -52,38 +59,67 @@ def validate(
     rig: MatrixRigOption = None,
     order: OrderOption = OrderChoice.as_written,
     approach: ApproachOption = ApproachChoice.positive,
+    as_json: JsonOption = False,
+    fmt: ReportFormatOption = ReportFormat.table,
 ) -> None:
     """Check a run matrix: format, ranges, and that the rig can reach every pose safely.
 
-    Exit 2 for a matrix that is invalid or asks for poses outside the workspace;
-    exit 3 when the only problems are unsafe legs of the route (collisions).
+    Every independent problem is listed at once. Exit 2 for a matrix that is invalid or
+    asks for poses outside the workspace; exit 3 when the only problems are unsafe legs
+    of the route (collisions).
     """
-    from campaign.planning import plan_or_exit, refusal_problems
+    from campaign.planning.check import check_matrix
 
-    inputs = open_matrix(matrix, rig)
-    plan = plan_or_exit(inputs, order.value, _approach(approach))
-    problems = refusal_problems(plan, matrix)
-    if problems:
-        text = "\n".join(str(p) for p in problems)
-        limits = any(not p.ok and p.refusal is None for p in plan.points)
-        raise InvalidInput(text) if limits else SafetyRefusal(text)
-    runs = len(inputs.matrix.runs)
-    estimate = plan.estimate
-    output.plain(
-        f"{matrix}: valid: campaign '{plan.campaign}' on rig '{plan.rig}', "
-        f"{_count(runs, 'run')}, {_count(len(plan.points), 'point')}, "
-        f"about {output.duration(estimate.total_s)} ({estimate.parts()})"
-    )
+    checked = check_matrix(matrix, rig, order.value, _approach(approach))
+    if json_wanted(as_json, fmt):
+        output.print_json(_validation_json(matrix, checked))
+    if checked.problems:
+        text = "\n".join(str(p) for p in checked.problems)
+        raise InvalidInput(text) if checked.invalid else SafetyRefusal(text)
+    plan = checked.plan
+    assert plan is not None  # no problem: everything was planned
+    if not json_wanted(as_json, fmt):
+        estimate = plan.estimate
+        output.plain(
+            f"{matrix}: valid: campaign '{plan.campaign}' on rig '{plan.rig}', "
+            f"{_count(_runs(plan), 'run')}, {_count(len(plan.points), 'point')}, "
+            f"about {output.duration(estimate.total_s)} ({estimate.parts()})"
+        )
+
+
+def _runs(plan: Plan) -> int:
+    return len({p.point.run for p in plan.points})
+
+
+def _validation_json(matrix: Path, checked: Checked) -> dict[str, object]:
+    """`cts validate --json`: the verdict, every problem, and the entry's size and time."""
+    plan = checked.plan
+    verdict = "valid" if not checked.problems else "invalid" if checked.invalid else "unsafe"
+    return {
+        "matrix": str(matrix),
+        "verdict": verdict,
+        "problems": [
+            {"file": p.file, "line": p.line, "column": p.column, "message": p.message}
+            for p in checked.problems
+        ],
+        "campaign": None if plan is None else plan.campaign,
+        "rig": None if plan is None else plan.rig,
+        "runs": None if plan is None or checked.problems else _runs(plan),
+        "points": None if plan is None or checked.problems else len(plan.points),
+        "estimate": None if plan is None or checked.problems else plan.estimate.as_json(),
+    }
 
 
 def plan(
     matrix: MatrixArg,
     rig: MatrixRigOption = None,
-    fmt: Annotated[Format, typer.Option("--format", help="Output format.")] = Format.table,
+    fmt: TableFormatOption = Format.table,
     order: OrderOption = OrderChoice.as_written,
     approach: ApproachOption = ApproachChoice.positive,
+    as_json: JsonOption = False,
 ) -> None:
     """Dry run: every point with its legs, mover targets, move time and status. No hardware."""
+    fmt = chosen_format(as_json, fmt)
     from campaign.planning import plan_csv, plan_or_exit, plan_summary, plan_tables
 
     inputs = open_matrix(matrix, rig)

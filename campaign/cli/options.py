@@ -14,8 +14,17 @@ from drivers.spec_help import DRIVER_HELP
 
 
 class Format(StrEnum):
+    """`--format` where the output is a table of rows (plan, analyze)."""
+
     table = "table"
     csv = "csv"
+    json = "json"
+
+
+class ReportFormat(StrEnum):
+    """`--format` where the output is one report (ik, fk, status, home, calibrate, validate)."""
+
+    table = "table"
     json = "json"
 
 
@@ -39,8 +48,37 @@ APPROACH_DIRECTION = {
 RigOption = Annotated[
     str, typer.Option("--rig", help="Built-in rig name or path to a rig YAML file.")
 ]
-JsonOption = Annotated[bool, typer.Option("--json", help="One JSON object on stdout.")]
-MatrixArg = Annotated[Path, typer.Argument(help="Run-matrix YAML file.", show_default=False)]
+# One convention for machine-readable output on every command that has it: `--format json`,
+# and `--json` for the same (the older spelling of ik, fk, status and calibrate).
+JsonOption = Annotated[
+    bool, typer.Option("--json", help="One JSON document on stdout (the same as --format json).")
+]
+ReportFormatOption = Annotated[
+    ReportFormat,
+    typer.Option("--format", help="table for people, json for tools (--json is the same)."),
+]
+TableFormatOption = Annotated[
+    Format,
+    typer.Option(
+        "--format", help="table for people; csv or json for tools (--json is --format json)."
+    ),
+]
+
+
+def json_wanted(as_json: bool, fmt: Format | ReportFormat) -> bool:
+    """Whether `--json` or `--format json` was given."""
+    return as_json or fmt.value == "json"
+
+
+def chosen_format(as_json: bool, fmt: Format) -> Format:
+    """The format of a table command: `--json` is `--format json`."""
+    return Format.json if as_json else fmt
+
+
+MatrixArg = Annotated[
+    Path,
+    typer.Argument(help="Run-matrix YAML file.", show_default=False, metavar="MATRIX.yaml"),
+]
 MatrixRigOption = Annotated[
     str | None,
     typer.Option("--rig", help="Rig name or file; default: the matrix's own rig, else ttp."),

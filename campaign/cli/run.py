@@ -12,6 +12,7 @@ from campaign.cli.options import (
     ApproachChoice,
     ApproachOption,
     DriverOption,
+    MatrixArg,
     MatrixRigOption,
     OrderChoice,
     SimFirmwareOption,
@@ -20,7 +21,7 @@ from campaign.cli.options import (
 
 
 def run(
-    matrix: Annotated[Path, typer.Argument(help="Run-matrix YAML file.", show_default=False)],
+    matrix: MatrixArg,
     rig: MatrixRigOption = None,
     driver: DriverOption = "sim",
     log: Annotated[

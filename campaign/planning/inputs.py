@@ -31,17 +31,21 @@ def open_inputs(matrix_path: Path, rig_option: str | None) -> Inputs:
     outside the rig's ranges.
     """
     matrix = load_matrix(matrix_path)
-    if rig_option is not None:
-        spec, path, text = load_rig_file(rig_option)
-    elif matrix.rig is not None:
-        spec, path, text = _rig_from_matrix(matrix, matrix.rig)
-    else:
-        spec, path, text = load_rig_file(DEFAULT_RIG)
+    spec, path, text = open_rig_file(matrix, rig_option)
     rig = spec.to_rig()
     problems = check_conditions(matrix, rig)
     if problems:
         raise SourceError(problems)
     return Inputs(matrix=matrix, rig=rig, rig_path=path, rig_text=text)
+
+
+def open_rig_file(matrix: ExpandedMatrix, rig_option: str | None) -> tuple[RigFile, Path, str]:
+    """The rig a matrix runs on: `--rig` if given, else the matrix's own, else ttp."""
+    if rig_option is not None:
+        return load_rig_file(rig_option)
+    if matrix.rig is not None:
+        return _rig_from_matrix(matrix, matrix.rig)
+    return load_rig_file(DEFAULT_RIG)
 
 
 def _rig_from_matrix(matrix: ExpandedMatrix, rig_name: str) -> tuple[RigFile, Path, str]:
@@ -55,8 +59,12 @@ def _rig_from_matrix(matrix: ExpandedMatrix, rig_name: str) -> tuple[RigFile, Pa
 
 
 def open_inputs_or_exit(matrix_path: Path, rig_option: str | None) -> Inputs:
-    """`open_inputs` for a command: every problem as FILE:LINE:COLUMN, exit 2."""
+    """`open_inputs` for a command: every problem as FILE:LINE:COLUMN, exit 2; not only
+    the first kind found, but every independent one (campaign.planning.check)."""
     try:
         return open_inputs(matrix_path, rig_option)
-    except SourceError as exc:
-        raise InvalidInput(str(exc)) from None
+    except SourceError:
+        from campaign.planning.check import check_matrix  # it plans: only when needed
+
+        problems = check_matrix(matrix_path, rig_option).problems
+        raise InvalidInput(str(SourceError(problems))) from None

@@ -316,15 +316,41 @@ def plan_or_exit(
         raise InvalidInput(f"{inputs.rig_path}: {exc}") from None
 
 
-def refusal_problems(plan: Plan, file: Path) -> list[Problem]:
-    """Each refused point as a FILE:LINE:COLUMN problem at the place it was written."""
+def refusal_problems(plan: Plan, file: Path, numbered: bool = True) -> list[Problem]:
+    """Each refused point as a FILE:LINE:COLUMN problem at the place it was written; one
+    pose refused for the same reason in several runs (a Mach list, repeats) is one
+    problem naming them all. `numbered=False` leaves out the points' indices (the
+    matrix was read without some of its parts, so they are not the file's)."""
     problems = [Problem(str(file), 0, 0, problem) for problem in plan.park_problems]
+    groups: dict[tuple[object, ...], list[MatrixPoint]] = {}
     for p in plan.points:
-        if p.ok:
-            continue
-        m = p.point
-        pose = f"x_mm={m.x_mm:g}, y_mm={m.y_mm:g}, alpha_deg={m.alpha_deg:g}"
-        problems.append(
-            m.origin.problem(f"run {m.run} point {m.index} ({pose}) refused: {p.reason}")
-        )
+        if not p.ok:
+            m = p.point
+            groups.setdefault((m.origin, m.x_mm, m.y_mm, m.alpha_deg, p.reason), []).append(m)
+    for (_, x, y, alpha, reason), points in groups.items():
+        pose = f"x_mm={x:g}, y_mm={y:g}, alpha_deg={alpha:g}"
+        where = _where(points, numbered)
+        problems.append(points[0].origin.problem(f"{where} ({pose}) refused: {reason}"))
     return problems
+
+
+def _where(points: list[MatrixPoint], numbered: bool) -> str:
+    """`run R1 point 2`, `runs R1-M0.6, R1-M0.8 point 2`, `run R1 points 2 and 5`, ..."""
+    runs: dict[str, list[int]] = {}
+    for m in points:
+        runs.setdefault(m.run, []).append(m.index)
+    names = ", ".join(runs)
+    label = f"run {names}" if len(runs) == 1 else f"runs {names}"
+    if not numbered:
+        return label
+    indices = set(map(tuple, runs.values()))
+    if len(indices) == 1:
+        (same,) = indices
+        return f"{label} {_points(list(same))}"
+    return "; ".join(f"run {run} {_points(ix)}" for run, ix in runs.items())
+
+
+def _points(indices: list[int]) -> str:
+    if len(indices) == 1:
+        return f"point {indices[0]}"
+    return f"points {', '.join(map(str, indices[:-1]))} and {indices[-1]}"
