@@ -9,6 +9,11 @@ from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, model
 
 from cts_core.rig import TunnelTimes
 
+# Numbers must be written as numbers: a quoted "0.8" is refused rather than guessed.
+Number = StrictFloat | StrictInt
+NonNegative = Annotated[Number, Field(ge=0)]
+Positive = Annotated[Number, Field(gt=0)]
+
 
 class Strict(BaseModel):
     """Refuse unknown keys (a typo must never be ignored) and NaN or infinities."""
@@ -27,25 +32,21 @@ class RangeSpec(Strict):
         return self
 
 
-# A number written as a number (a quoted "5" is refused, not guessed), zero or more.
-NonNegativeNumber = Annotated[StrictFloat | StrictInt, Field(ge=0)]
-
-
 class TunnelTimesSpec(Strict):
     """The tunnel's times for the entry's estimate, in seconds (rig file `tunnel.times`,
     run matrix `tunnel_times`); a field left out is inherited: the matrix's from the rig
     file's, the rig file's from 0."""
 
-    mach_change_s: NonNegativeNumber | None = Field(
+    mach_change_s: NonNegative | None = Field(
         default=None, description="Bringing the tunnel to a new Mach number"
     )
-    pressure_change_s: NonNegativeNumber | None = Field(
+    pressure_change_s: NonNegative | None = Field(
         default=None, description="Bringing the tunnel to a new pressure"
     )
-    theta_change_s: NonNegativeNumber | None = Field(
+    theta_change_s: NonNegative | None = Field(
         default=None, description="Stopping the tunnel, changing the sting tip, starting again"
     )
-    acquisition_s: NonNegativeNumber | None = Field(
+    acquisition_s: NonNegative | None = Field(
         default=None, description="One data acquisition at a point (where `acquire` is given)"
     )
 

@@ -19,8 +19,9 @@ from typing import Any
 from pydantic import ValidationError
 
 from .expand import ExpandedMatrix, expand, read_matrix_doc
-from .matrix import RunMatrix
+from .matrix import RunMatrix, matrix_model
 from .source import Mark, Path, Problem, SourceDoc, SourceError
+from .steps import STEP_SCHEMAS, StepSchema
 from .validation import error_paths, problems_of
 
 MAX_ROUNDS = 4  # a cut can leave a run with no points, then a matrix with no runs
@@ -35,31 +36,33 @@ class Salvaged:
     cut: bool  # parts were cut away: the points' indices are not the file's
 
 
-def load_matrix_salvaged(path: FilePath) -> Salvaged:
+def load_matrix_salvaged(path: FilePath, steps: tuple[StepSchema, ...] = STEP_SCHEMAS) -> Salvaged:
     """`schemas.expand.load_matrix`, but keeping what is valid instead of stopping."""
     try:
         text, doc = read_matrix_doc(path)
     except SourceError as exc:
         return Salvaged(None, exc.problems, False)
-    matrix, kept, problems = _validate(doc)
+    matrix, kept, problems = _validate(doc, matrix_model(steps))
     if matrix is None:
         return Salvaged(None, problems, bool(problems))
     try:
-        expanded = expand(matrix, kept, path, text)
+        expanded = expand(matrix, kept, path, text, steps)
     except SourceError as exc:  # CSV files, duplicate ids, programs, the size: stop here
         return Salvaged(None, problems + exc.problems, bool(problems))
     return Salvaged(expanded, problems, bool(problems))
 
 
-def _validate(doc: SourceDoc) -> tuple[RunMatrix | None, SourceDoc, list[Problem]]:
+def _validate(
+    doc: SourceDoc, model: type[RunMatrix]
+) -> tuple[RunMatrix | None, SourceDoc, list[Problem]]:
     problems: list[Problem] = []
     current = doc
     for round_ in range(MAX_ROUNDS):
         try:
-            return RunMatrix.model_validate(current.data), current, problems
+            return model.model_validate(current.data), current, problems
         except ValidationError as exc:
             if round_ == 0:  # later rounds only meet what the cuts made
-                problems = problems_of(RunMatrix, current, exc)
+                problems = problems_of(model, current, exc)
             cuts = {_part(path) for path in error_paths(exc)}
             if None in cuts or not isinstance(current.data, dict):
                 return None, current, problems

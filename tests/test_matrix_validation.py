@@ -247,7 +247,7 @@ def test_validation_reports_every_kind_of_problem_at_once(tmp_path, capsys):
 def test_one_unreachable_pose_in_every_expanded_run_is_one_problem(tmp_path, capsys):
     text = BAD2.replace("theta_deg: 40", "theta_deg: 4").replace("step: -10", "step: 10")
     text = text.replace("    theta_deg: 0\n", "    theta_deg: 0\n    repeat: 2\n")
-    code, _, lines, path = validate(tmp_path, capsys, text)
+    code, _, lines, _ = validate(tmp_path, capsys, text)
     assert code == 2 and len(lines) == 1
     assert "runs R2-M0.6-P1, R2-M0.8-P1, R2-M0.9-P1 points 4 and 9 (x_mm=0, y_mm=-130" in lines[0]
 
@@ -284,7 +284,7 @@ def test_one_unreachable_pose_in_every_expanded_run_is_one_problem(tmp_path, cap
 )
 def test_a_quoted_number_is_said_to_be_text_once(tmp_path, capsys, old, new, message):
     assert old in GOOD
-    code, _, lines, path = validate(tmp_path, capsys, GOOD.replace(old, new, 1))
+    code, _, lines, _ = validate(tmp_path, capsys, GOOD.replace(old, new, 1))
     assert code == 2
     # One line for one problem: the number field's two union members are one problem.
     assert len(lines) == 1 and (message.rstrip("\n") in lines[0]), lines

@@ -20,6 +20,7 @@ from cts_core.rig import Rig
 from schemas.expand import load_matrix
 from schemas.rig import load_rig_file
 from schemas.source import SourceError
+from schemas.steps import STEP_SCHEMAS, StepSchema
 
 
 @dataclass(frozen=True)
@@ -39,8 +40,9 @@ def _attached(raw: RawLog, role: str) -> list[tuple[str, bytes]]:
     ]
 
 
-def rebuild(raw: RawLog) -> Context:
-    """Rig and plan from the attachments of one log (the newest of a campaign)."""
+def rebuild(raw: RawLog, steps: tuple[StepSchema, ...] = STEP_SCHEMAS) -> Context:
+    """Rig and plan from the attachments of one log (the newest of a campaign), its matrix
+    read with these kinds of step."""
     rigs, matrices = _attached(raw, "rig"), _attached(raw, "matrix")
     if raw.damaged:  # a flipped bit in the matrix would change every tolerance: never guess
         return Context(None, None, f"the log is damaged: {raw.damaged[0]}")
@@ -65,7 +67,7 @@ def rebuild(raw: RawLog) -> Context:
             return Context(rig, None, "the log has no run-matrix attachment")
         try:
             # The tunnel's programs stayed on the tunnel's computer: only the points count.
-            matrix = load_matrix(folder / Path(matrices[0][0]).name, check_programs=False)
+            matrix = load_matrix(folder / Path(matrices[0][0]).name, steps, check_programs=False)
             plan = plan_matrix(
                 matrix, rig, "shortest" if order == "shortest" else "as-written", approach
             )

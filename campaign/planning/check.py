@@ -20,6 +20,7 @@ from cts_core.errors import CtsCoreError
 from schemas.expand import check_conditions, run_in_range
 from schemas.salvage import load_matrix_salvaged
 from schemas.source import Problem, SourceError
+from schemas.steps import STEP_SCHEMAS, StepSchema
 
 
 @dataclass(frozen=True)
@@ -37,9 +38,11 @@ def check_matrix(
     rig_option: str | None,
     order: Order = "as-written",
     approach: Approach | None = None,
+    steps: tuple[StepSchema, ...] = STEP_SCHEMAS,
 ) -> Checked:
-    """Every problem of the matrix and its rig, of every kind, in one list."""
-    salvaged = load_matrix_salvaged(matrix_path)
+    """Every problem of the matrix (its points may hold these kinds of step) and its rig,
+    of every kind, in one list."""
+    salvaged = load_matrix_salvaged(matrix_path, steps)
     problems = list(salvaged.problems)
     matrix = salvaged.matrix
     if matrix is None:
