@@ -21,10 +21,18 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Rectangle
 
 from campaign.planning import draw_fixed_parts  # the test section and parent, drawn one way only )
+from campaign.planning.plot_labels import label_places
 from cts_core.rig import Rig
 from cts_core.scene import scene_for
 
 _AXIS_COLOURS = {"dx": "#1f77b4", "dyf": "#ff7f0e", "dym": "#2ca02c"}
+# The two Y movers often move together (alpha 0): dyf is drawn broad and pale, dym thin and
+# dashed on top of it, so that neither hides the other.
+_TRACE_STYLES: dict[str, dict[str, object]] = {
+    "dx": {"linewidth": 1.2},
+    "dyf": {"linewidth": 3.4, "alpha": 0.5},
+    "dym": {"linewidth": 1.2, "linestyle": (0, (4, 2))},
+}
 _BAD = "#d62728"
 _BAND = "#2ca02c"
 # One colour convention with the envelope's clearance bar (campaign.planning.envelope_plot):
@@ -158,37 +166,6 @@ def _zoom_extent(x: np.ndarray, y: np.ndarray) -> tuple[tuple[float, float], tup
     return (cx - half_x, cx + half_x), (cy - half_y, cy + half_y)
 
 
-MAX_LABELS = 40  # labels on the zoomed panel: every point up to this many, else one in k
-
-
-def _label_points(
-    ax: Axes, final: pd.DataFrame, x: np.ndarray, y: np.ndarray, outside: np.ndarray
-) -> None:
-    """Run and index beside each point where the labels fit; points at one place (repeat
-    passes) share one label, +N."""
-    places: dict[tuple[float, float], list[int]] = {}
-    for i in range(len(x)):
-        if np.isfinite(x[i]) and np.isfinite(y[i]):
-            places.setdefault((round(float(x[i]), 1), round(float(y[i]), 1)), []).append(i)
-    every = max(1, int(np.ceil(len(places) / MAX_LABELS)))
-    runs, index = final["run"].tolist(), final["index"].tolist()
-    for k, group in enumerate(places.values()):
-        i = next((j for j in group if outside[j]), group[0])
-        if k % every and not outside[i]:
-            continue
-        more = f" +{len(group) - 1}" if len(group) > 1 else ""
-        ax.annotate(
-            f"{runs[i]}/{index[i]}{more}",
-            (x[i], y[i]),
-            xytext=(5, 4),
-            textcoords="offset points",
-            fontsize=6.5,
-            clip_on=True,
-            color=_BAD if outside[i] else "0.15",
-            zorder=9,
-        )
-
-
 def _error_norm(final: pd.DataFrame) -> Normalize:
     """One scale for the colour of the position error on every panel: 0 (dark, close to the
     commanded point) to the largest tolerance or error (bright, far)."""
@@ -260,7 +237,6 @@ def plot_xy(
     _draw_points(ax, final, outside, gain, norm)
     zoom_gain = _gain(final, zx[1] - zx[0])
     mappable = _draw_points(zoom, final, outside, zoom_gain, norm)
-    _label_points(zoom, final, mx, my, outside)
     box = Rectangle(
         (zx[0], zy[0]),
         zx[1] - zx[0],
@@ -321,19 +297,24 @@ def plot_xy(
     ax.legend(
         handles=handles,
         loc="upper center",
-        bbox_to_anchor=(0.5, -0.12),
+        bbox_to_anchor=(0.5, -0.2),  # below the axis label
         ncol=3,
         fontsize=8,
         frameon=False,
     )
     ax.set_title("commanded and measured pose in the X-Y plane", fontsize=10)
-    zoom.set_title(
-        f"the points, zoomed (dashed box at left): {zx[1] - zx[0]:.0f} mm wide", fontsize=10
-    )
     _error_plane(err, final, outside, norm)
     bar = fig.colorbar(mappable, ax=[zoom, err], fraction=0.03, pad=0.02, shrink=0.8)
-    bar.set_label("position error [mm]: dark is close to the commanded point, bright is far")
+    bar.set_label("position error [mm]: dark is close, bright is far")
     fig.suptitle(title, fontsize=11)
+    # Once the layout is final: the labels are placed on the drawn figure.
+    names = [f"{r}/{i}" for r, i in zip(final["run"], final["index"], strict=True)]
+    drawn, places = label_places(zoom, mx, my, names, outside)
+    zoom.set_title(
+        f"the points, zoomed (dashed box at left): {zx[1] - zx[0]:.0f} mm wide\n"
+        f"labels at {drawn} of {places} places",
+        fontsize=10,
+    )
     fig.savefig(out_png, bbox_inches="tight")
     return out_png
 
@@ -382,28 +363,48 @@ def _signed(value: float) -> str:
     return f"{round(float(value), 4) + 0.0:+.4f}"
 
 
+def rig_times_s(phases: np.ndarray, move_s: float, settle_s: float) -> np.ndarray:
+    """Each sample's time on the rig's clock from the attempt's start: the runner samples
+    at a fixed period of the rig's clock (a move's first sample one period after it is
+    sent, its last the one that shows it ended; a settle's first at its start, its last at
+    its end), so the move samples spread over the logged `move_s` and the settle samples
+    over `settle_s`. The host's times would show a simulator's scaled clock instead."""
+    t = np.full(len(phases), np.nan)
+    move, settle = phases == "move", phases == "settle"
+    n_move, n_settle = int(move.sum()), int(settle.sum())
+    if n_move:
+        t[move] = np.arange(1, n_move + 1) * (move_s / n_move)
+    if n_settle:
+        step = settle_s / (n_settle - 1) if n_settle > 1 else 0.0
+        t[settle] = move_s + np.arange(n_settle) * step
+    return t
+
+
 def plot_traces(samples: pd.DataFrame, row: pd.Series, out_png: Path, title: str) -> Path:
     """The potentiometer traces of one attempt (move, then settle) against its commanded
-    mover targets; below, the settle phase on its own time axis, as the deviation from the
-    target (a 1 s settle after a 49 s move is otherwise a sliver)."""
+    mover targets, on the rig's clock; below, the settle phase on its own time axis, as the
+    deviation from the target (a 1 s settle after a 49 s move is otherwise a sliver)."""
     same = [samples[k] == row[k] for k in ("session", "run", "index", "attempt")]
     mine = samples[same[0] & same[1] & same[2] & same[3]]
+    mine = mine[mine["phase"].isin(["move", "settle"])]
     fig = Figure(figsize=(12, 8), dpi=100)  # savefig renders with Agg: no pyplot
     top, low = fig.subplots(2, 1)
     if len(mine) == 0:
         top.text(
             0.5, 0.5, "no samples of this attempt in the log", ha="center", transform=top.transAxes
         )
-    t = mine["t_s"].to_numpy(float) - (mine["t_s"].iloc[0] if len(mine) else 0.0)
+    move_s, settle_s = float(row["move_s"]), float(row["settle_s"])
+    t = rig_times_s(mine["phase"].to_numpy(), move_s, settle_s)
     settle = (mine["phase"] == "settle").to_numpy()
-    t_settle = t[settle] - (t[settle][0] if settle.any() else 0.0)
+    t_settle = t[settle] - move_s
     if settle.any():
         top.axvspan(t[settle][0], t[settle][-1], color="0.92", zorder=0)
     for axis, colour in _AXIS_COLOURS.items():
         values = mine[f"{axis}_mm"].to_numpy(float)
         target = float(row[f"commanded_{axis}_mm"])
-        top.plot(t, values, color=colour, linewidth=1.2, label=f"{axis} potentiometer")
-        top.axhline(target, color=colour, linewidth=0.8, linestyle="--")
+        style = _TRACE_STYLES[axis]
+        top.plot(t, values, color=colour, label=f"{axis} potentiometer", **style)
+        top.axhline(target, color=colour, linewidth=0.8, linestyle=":")
         measured = _signed(row[f"measured_{axis}_mm"] - target)
         low.plot(
             t_settle,
@@ -411,21 +412,19 @@ def plot_traces(samples: pd.DataFrame, row: pd.Series, out_png: Path, title: str
             color=colour,
             marker=".",
             markersize=4,
-            linewidth=0.8,
             label=f"{axis}: measured {measured} mm",
+            **style,
         )
     handles = top.get_legend_handles_labels()[0] + [
-        Line2D([], [], color="0.3", linestyle="--", label="commanded target (dashed)"),
+        Line2D([], [], color="0.3", linestyle=":", label="commanded target (dotted)"),
         Patch(color="0.92", label="settle phase (grey; drawn below on its own time axis)"),
     ]
     top.legend(handles=handles, loc="best", fontsize=8, ncol=2)
     top.set_ylabel("mover position [mm]")
     low.axhline(0, color="0.4", linewidth=0.6)
     low.set_ylabel("settle: potentiometer - target [mm]")
-    planned_s = float(row["move_s"]) + float(row["settle_s"])
-    fast = len(t) > 1 and t[-1] < 0.5 * planned_s  # a simulator run faster than real time
-    clock = "host clock" + ("; this log ran faster than real time: a simulator" if fast else "")
-    top.set_xlabel(f"time since the first sample of the attempt [s] ({clock})")
+    clock = "the rig's clock: the samples at the runner's fixed period over the logged times"
+    top.set_xlabel(f"time since the attempt's first move was sent [s] ({clock})")
     low.set_xlabel(f"time since the settle phase began [s] ({clock})")
     low.legend(
         loc="best", fontsize=8, title="measured = median of the second half", title_fontsize=7
@@ -443,8 +442,10 @@ _POSE_AXES = (("x_mm", "x [mm]"), ("y_mm", "y [mm]"), ("alpha_deg", "alpha [deg]
 
 
 def plot_acquisition(final: pd.DataFrame, out_png: Path, title: str) -> Path:
-    """Each value the DAQ returned (a row, the first six) against the measured pose (x, y,
-    alpha: the columns), at the final measurement of every point; one colour per run."""
+    """Each value the DAQ returned (a row, the first six) against the commanded pose (x, y,
+    alpha: the columns), at the final measurement of every point; one colour per run. The
+    commanded pose, not the measured one: a measured alpha scatters by a thousandth of a
+    degree around the commanded, which on an axis of its own is only noise."""
     names = [c for c in final.columns if c.startswith("value_")][:MAX_VALUE_ROWS]
     runs = list(dict.fromkeys(final["run"].tolist()))
     colours = {run: f"C{k % 10}" for k, run in enumerate(runs)}
@@ -454,7 +455,7 @@ def plot_acquisition(final: pd.DataFrame, out_png: Path, title: str) -> Path:
         values = final[name].to_numpy(float)
         for c, (axis, label) in enumerate(_POSE_AXES):
             ax = axes[r][c]
-            pose = final[f"measured_{axis}"].to_numpy(float)
+            pose = final[f"commanded_{axis}"].to_numpy(float)
             for run in runs:
                 mine = (final["run"] == run).to_numpy()
                 ax.scatter(pose[mine], values[mine], s=18, color=colours[run], label=run)
@@ -462,7 +463,7 @@ def plot_acquisition(final: pd.DataFrame, out_png: Path, title: str) -> Path:
             if c == 0:
                 ax.set_ylabel(name.removeprefix("value_"), fontsize=9)
             if r == len(names) - 1:
-                ax.set_xlabel(f"measured {label}")
+                ax.set_xlabel(f"commanded {label}")
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="upper right", fontsize=8, title="run", title_fontsize=8)
     more = len([c for c in final.columns if c.startswith("value_")]) - len(names)

@@ -214,10 +214,11 @@ def calibrate_geometry(request: GeometryRequest) -> GeometryResult:
         workspace_sigma=_propagated_sigma(fit, m, request.sigma, q, th),
         points=len(m.pose),
     )
-    from campaign.calibration.plot import draw_geometry_residuals
+    from campaign.calibration.plot import draw_geometry_residuals, pose_labels
 
     result.plot = request.plot or request.csv.with_suffix(".png")
-    draw_geometry_residuals(fit.residual_before, fit.residual_after, [], result.plot)
+    labels = pose_labels(m.pose, m.theta_deg)
+    draw_geometry_residuals(fit.residual_before, fit.residual_after, labels, result.plot)
     if request.out is not None:
         _check_and_write(result.rig_text, request.out)
         result.written = request.out

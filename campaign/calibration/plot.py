@@ -43,13 +43,23 @@ def draw_pot_residuals(sweeps: list[AxisSweep], path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
+def pose_labels(pose: np.ndarray, theta_deg: np.ndarray) -> list[str]:
+    """Each measurement named by its pose, `x 20 y -30 a 2 th 0` (mm, deg; as measured)."""
+    rows = np.asarray(pose, dtype=float).reshape(-1, 3)
+    return [
+        f"x {x:.0f} y {y:.0f} a {a:.0f} th {t:g}"
+        for (x, y, a), t in zip(rows, np.asarray(theta_deg, dtype=float).reshape(-1), strict=True)
+    ]
+
+
 def draw_geometry_residuals(
     before: np.ndarray, after: np.ndarray, labels: list[str], path: Path
 ) -> None:
-    """Pose residuals per measurement before and after the geometry fit."""
+    """Pose residuals per measurement before and after the geometry fit; each measurement
+    named by its pose (`labels`, from `pose_labels`; numbered where none are given)."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(8, 6.5), layout="constrained")
+    fig = Figure(figsize=(max(8.0, 0.22 * len(before) + 2.0), 7.5), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     n = np.arange(len(before))
     for k, (ax, unit) in enumerate(zip(axes, ("x (mm)", "y (mm)", "alpha (deg)"), strict=True)):
@@ -63,7 +73,10 @@ def draw_geometry_residuals(
         ax.grid(True, lw=0.3)
     axes[0].legend(fontsize=7)
     axes[0].set_title("measured minus model pose per measurement", fontsize=9)
-    axes[-1].set_xlabel("measurement")
-    axes[-1].set_xticks(n[:: max(1, len(n) // 15)])
-    _ = labels
+    if labels:
+        axes[-1].set_xlabel("measurement, by its pose (x, y mm; a = alpha, th = theta deg)")
+        axes[-1].set_xticks(n, labels, rotation=90, fontsize=6)
+    else:
+        axes[-1].set_xlabel("measurement")
+        axes[-1].set_xticks(n[:: max(1, len(n) // 15)])
     fig.savefig(path, dpi=110)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from campaign.planning.envelope_plot import PlannedPoints, plot_envelope
+from campaign.planning.envelope_plot import PlannedPoints, clearance_top_mm, plot_envelope
 from campaign.planning.plan import Plan, PlannedPoint
 from campaign.planning.route import Leg
 from cts_core.rig import Rig
@@ -67,6 +67,8 @@ def _legs_mm(rig: Rig, legs: list[Leg]) -> np.ndarray:
 def draw_plan(rig: Rig, plan: Plan, out_png: Path) -> list[Path]:
     """OUT.png for the first theta of the plan, OUT-theta<deg>.png for each other one."""
     written = []
+    # One colour bar for every picture: a colour is the same clearance at every theta.
+    top = clearance_top_mm(np.array([p.min_clearance_mm for p in plan.points if p.ok]))
     for n, (theta, blocks) in enumerate(_groups_by_theta(plan).items()):
         out = (
             out_png
@@ -81,5 +83,5 @@ def draw_plan(rig: Rig, plan: Plan, out_png: Path) -> list[Path]:
         )
         legs = [leg for leg in plan.route.legs if leg.theta_deg == theta]
         points = planned_points(rig, blocks, theta, legs)
-        written.append(plot_envelope(rig, points, out, title))
+        written.append(plot_envelope(rig, points, out, title, top))
     return written

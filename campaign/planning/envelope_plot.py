@@ -23,6 +23,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Polygon, Rectangle
 
+from campaign.planning.plot_labels import label_places
 from cts_core.clearance import store_vertices
 from cts_core.kinematics import Number, forward, nodes
 from cts_core.rig import Rig
@@ -231,12 +232,27 @@ def _draw_paths(
     return lines, ends, None if home_xy is None else (home_xy.x_mm, home_xy.y_mm)
 
 
-def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str = "") -> Path:
+def clearance_top_mm(clearance_mm: np.ndarray) -> float:
+    """The top of the clearance colour bar: the 95th percentile of the clearances (at
+    least 20 mm), so that the close ones, which matter, get most of the colours."""
+    finite = clearance_mm[np.isfinite(clearance_mm)]
+    return max(20.0, float(np.percentile(finite, 95))) if finite.size else 20.0
+
+
+def plot_envelope(
+    rig: Rig,
+    plan: PlannedPoints,
+    out_png: str | Path,
+    title: str = "",
+    clearance_top: float | None = None,
+) -> Path:
     """Draw the envelope and the plan to a PNG; returns its path.
 
     Two panels: the whole test section, and the same drawing at the extent of the
     points, labelled run and point where the labels fit (a campaign's points sit
-    in a few tens of millimetres of a section a metre long).
+    in a few tens of millimetres of a section a metre long). `clearance_top` is the
+    top of the colour bar (`clearance_top_mm`): one for every picture of a plan, so that
+    a colour means the same clearance in each; default this plan's own.
     """
     scene = scene_for(rig)
     s = scene.model.section
@@ -246,9 +262,9 @@ def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str
     full, zoom = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.7, 1.0]})
     xlim = (s.upstream_x_mm - 60, s.downstream_x_mm + 260)
     ylim = (s.floor_y_mm - 40, s.ceiling_y_mm + s.upper_wall_thickness_mm + 110)
-    clearance = np.asarray(plan.min_clearance_mm, dtype=np.float64)[~refused]
-    top = max(20.0, float(np.nanpercentile(clearance, 95))) if clearance.size else 20.0
-    norm = Normalize(vmin=0.0, vmax=top)
+    if clearance_top is None:
+        clearance_top = clearance_top_mm(np.asarray(plan.min_clearance_mm)[~refused])
+    norm = Normalize(vmin=0.0, vmax=clearance_top)
     lines = _draw_panel(full, rig, scene, plan, q, refused, norm, xlim, ylim)
     n_bad = int(refused.sum())
     shown = min(len(q), MAX_OUTLINES) if len(q) else 0
@@ -261,7 +277,6 @@ def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str
     if len(q):
         zx, zy = zoom_extent(scene, plan, q)
         _draw_panel(zoom, rig, scene, plan, q, refused, norm, zx, zy)
-        _label_points(zoom, scene, plan, q, refused, zx, zy)
         box = Rectangle(
             (zx[0], zy[0]),
             zx[1] - zx[0],
@@ -273,9 +288,6 @@ def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str
             zorder=10,
         )
         full.add_patch(box)
-        zoom.set_title(
-            f"the points, zoomed (dashed box at left): {zx[1] - zx[0]:.0f} mm wide", fontsize=10
-        )
     else:
         zoom.set_visible(False)
     if lines is not None:
@@ -285,6 +297,12 @@ def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str
             f"(red line: margin {scene.margin_mm:g})"
         )
         bar.ax.axhline(scene.margin_mm, color="#d62728", linewidth=2)
+    if len(q):  # once the layout is final: the labels are placed on the drawn figure
+        labelled = _label_points(zoom, scene, plan, q, refused)
+        zoom.set_title(
+            f"the points, zoomed (dashed box at left): {zx[1] - zx[0]:.0f} mm wide\n{labelled}",
+            fontsize=10,
+        )
     full.legend(
         handles=_legend(plan.theta_deg, n_bad),
         loc="upper center",
@@ -296,10 +314,6 @@ def plot_envelope(rig: Rig, plan: PlannedPoints, out_png: str | Path, title: str
     out = Path(out_png)
     fig.savefig(out, bbox_inches="tight")
     return out
-
-
-# Labels on the zoomed panel: every point up to this many, else one in every k.
-MAX_LABELS = 40
 
 
 def zoom_extent(
@@ -319,41 +333,15 @@ def zoom_extent(
 
 
 def _label_points(
-    ax: Axes,
-    scene: Scene,
-    plan: PlannedPoints,
-    q: np.ndarray,
-    refused: np.ndarray,
-    xlim: tuple[float, float],
-    ylim: tuple[float, float],
-) -> None:
+    ax: Axes, scene: Scene, plan: PlannedPoints, q: np.ndarray, refused: np.ndarray
+) -> str:
+    """Run and point beside each place where the label fits; the words for the title."""
     if plan.labels is None:
-        return
+        return "no labels"
     p = forward(q[:, 0], q[:, 1], q[:, 2], plan.theta_deg, scene.geometry)
     x, y = np.asarray(p.x_mm, dtype=float), np.asarray(p.y_mm, dtype=float)
-    # Points at one place (a grid repeated at several Mach numbers) share one label.
-    places: dict[tuple[float, float], list[int]] = {}
-    for i in range(len(q)):
-        if np.isfinite(x[i]) and np.isfinite(y[i]):
-            places.setdefault((round(x[i], 1), round(y[i], 1)), []).append(i)
-    every = max(1, int(np.ceil(len(places) / MAX_LABELS)))
-    for k, group in enumerate(places.values()):
-        i = next((j for j in group if refused[j]), group[0])
-        if k % every and not refused[i]:
-            continue
-        if not (xlim[0] <= x[i] <= xlim[1] and ylim[0] <= y[i] <= ylim[1]):
-            continue
-        more = f" +{len(group) - 1}" if len(group) > 1 else ""
-        ax.annotate(
-            f"{plan.labels[i]}{more}",
-            (x[i], y[i]),
-            xytext=(4, 3),
-            textcoords="offset points",
-            fontsize=6.5,
-            clip_on=True,
-            color="#d62728" if refused[i] else "0.15",
-            zorder=9,
-        )
+    drawn, places = label_places(ax, x, y, plan.labels, refused)
+    return f"labels at {drawn} of {places} places"
 
 
 def _draw_panel(
