@@ -218,3 +218,22 @@ def test_analyze_takes_json_as_format_json(tmp_path, capsys):
 def test_usage_lines_name_the_arguments_without_braces(capsys, command, usage):
     code, out, _ = run(capsys, *command.split(), "--help")
     assert code == 0 and out.splitlines()[0] == usage and "{" not in out.splitlines()[0]
+
+
+def test_the_readmes_live_line_is_what_the_runner_prints():
+    # The README's session shows the live line of D01 point 1's approach leg halfway: the
+    # same line from the same numbers through the runner's own function.
+    import numpy as np
+
+    from campaign.planning import open_inputs, plan_matrix
+    from campaign.runner.progress import Motion, progress_line
+    from cts_core.steps import step_rows_to_movers
+
+    inputs = open_inputs(REPO / "examples" / "quick-demo.yaml", None)
+    leg = plan_matrix(inputs.matrix, inputs.rig).points[0].legs[0]
+    end = step_rows_to_movers(np.array(leg.end_steps, dtype=float), inputs.rig.steps_per_mm)
+    target = (float(end[0]), float(end[1]), float(end[2]))
+    motion = Motion(leg.purpose, target, 0.0, leg.move_s)
+    line = progress_line(inputs.rig, motion, (137.82, -5.037, -5.037), leg.move_s - 27.8)
+    session = (REPO / "README.md").read_text().split("```")[1]
+    assert line in session.splitlines(), line
