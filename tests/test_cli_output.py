@@ -52,6 +52,7 @@ runs:
     pressure_bar: [0.9, 1.1]
     theta_deg: 0
     settle_s: 0
+    repeat: 2
     points:
       - {x_mm: 0, y_mm: -10, alpha_deg: 0}
       - {x_mm: 20, y_mm: -40, alpha_deg: 1}
@@ -165,7 +166,12 @@ def test_a_piped_analysis_and_one_at_80_columns_are_never_cut(tmp_path, capsys):
     assert code == 0, err
     assert "…" not in out
     worst = [r[-1] for r in rows(out) if r[0].startswith(("dx", "dyf", "x ["))]
-    assert worst and all(re.fullmatch(r"GRID-M0\.[68]-P(0\.9|1\.1) #[12]", w) for w in worst)
+    assert worst and all(re.fullmatch(r"GRID-M0\.[68]-P(0\.9|1\.1) #[1-4]", w) for w in worst)
+    # The repeatability table names every run whole (8 groups: 4 runs, 2 points a pass).
+    passes = [r for r in rows(out) if r[0] == "passes"]
+    assert len(passes) == 8 and {r[1] for r in passes} == {
+        f"GRID-M{m}-P{p}" for m in ("0.6", "0.8") for p in ("0.9", "1.1")
+    }
     screen = on_terminal(80, "analyze", str(log))
     assert "…" not in screen and "GRID-M0." in screen
     assert max(len(line) for line in screen.splitlines() if line.startswith(("│", "┃"))) <= 80
