@@ -111,12 +111,13 @@ def rows(text):
 
 
 def expected_plan_rows():
-    code, out, _ = cts("plan", str(STORE), "--format", "json")
-    assert code == 0
-    points = json.loads(out)["points"]
+    """Each point of the example's plan: its index and mover targets as the table writes them."""
+    from campaign.planning import open_inputs, plan_matrix
+
+    inputs = open_inputs(STORE, None)
     return [
-        [str(p["index"]), f"{p['dx_mm']:.3f}", f"{p['dyf_mm']:.3f}", f"{p['dym_mm']:.3f}"]
-        for p in points
+        [str(p.point.index), *(f"{v:.3f}" for v in p.movers_mm)]
+        for p in plan_matrix(inputs.matrix, inputs.rig).points
     ]
 
 
