@@ -12,6 +12,7 @@ from rich.table import Table
 from campaign.output import duration
 from campaign.planning.plan import Plan, PlannedPoint
 from campaign.planning.route import Leg
+from cts_core.kinematics import AXIS_NAMES, MOVER_FIELDS_MM
 from cts_core.rig import TunnelTimes
 from schemas.expand import MatrixPoint
 
@@ -25,12 +26,8 @@ CSV_COLUMNS = (
     "x_mm",
     "y_mm",
     "alpha_deg",
-    "dx_mm",
-    "dyf_mm",
-    "dym_mm",
-    "dx_steps",
-    "dyf_steps",
-    "dym_steps",
+    *MOVER_FIELDS_MM,
+    *(f"{name}_steps" for name in AXIS_NAMES),
     "move_s",
     "settle_s",
     "min_clearance_mm",
