@@ -301,6 +301,31 @@ def test_second_ctrl_c_aborts_cleanly_with_the_log_finished(tmp_path):
     assert not rig.driver.status().moving
 
 
+def test_a_ctrl_c_whose_stop_is_answered_stale_is_reported_as_out_of_step(tmp_path):
+    """Issue 24 #13: not "Interrupted: the movers are stopped" but what it is; the driver
+    is latched (nothing more can be sent), so the campaign stops there."""
+    from drivers.messages import Nak, Op, Reply
+
+    rig = sim_session(tmp_path)
+    device = rig.driver.link.device
+    original = device.handle
+
+    def handle(seq, command, connection=0):
+        if command.op is Op.STOP:
+            return Reply(nak=Nak.STALE)
+        return original(seq, command, connection)
+
+    device.handle = handle
+    rig.driver = InterruptOnce(rig.driver, at_call=20)
+    operator = ScriptedOperator(recoveries=["retry"])
+    outcome = rig.run(operator)
+    assert outcome.aborted
+    assert not any("Interrupted: the movers are stopped" in q for q in operator.asked)
+    faults = [message for kind, message in events(rig.log_path) if kind == "fault"]
+    assert faults and "the stop failed" in faults[0] and "sequence out of step" in faults[0]
+    assert device.model.state is State.ESTOP  # the STOP was not taken: the e-stop was sent
+
+
 def test_a_run_request_and_a_session_take_their_arguments_by_name_only():
     """Three of a RunRequest's fields are safety flags (yes, skip_unsafe,
     yes_on_real_hardware): a misplaced positional argument must not set one."""

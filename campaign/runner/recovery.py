@@ -53,18 +53,21 @@ class RigRecovery:
         self.operator = operator
         self.display = display
 
-    def stop(self) -> None:
-        """Controlled stop; if even that fails, the emergency stop. No signal cuts it short:
-        a second Ctrl-C during the stop aborts once the movers are stopped."""
+    def stop(self) -> DriverError | None:
+        """Controlled stop; if even that fails, the emergency stop (the driver's error is
+        returned: the stop did not happen as asked). No signal cuts it short: a second
+        Ctrl-C during the stop aborts once the movers are stopped."""
         self.executor.forget_position()
         with shielded():
             try:
                 self.driver.stop()
-            except (DriverError, KeyboardInterrupt):  # KeyboardInterrupt: no handler installed
+            except (DriverError, KeyboardInterrupt) as exc:  # no handler installed: Ctrl-C
                 try:
                     self.driver.estop()
                 except DriverError:
                     pass
+                return exc if isinstance(exc, DriverError) else None
+        return None
 
     def prepare(self) -> None:
         """Before the campaign: a fault or an e-stop reset, the movers referenced."""

@@ -50,10 +50,18 @@ from campaign.runner.recovery import Aborted, RigRecovery
 from campaign.steps import STEP_KINDS, SessionSteps, StepContext, StepKind
 from cts_core.gate import MoveGate
 from drivers.base import Driver
-from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
+from drivers.errors import (
+    CorruptLink,
+    DriverError,
+    DriverFailed,
+    LinkLost,
+    NotController,
+    SequenceOutOfStep,
+)
 from schemas.expand import PointKey
 
-_UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed)
+# Nothing more can be sent on the link after these (the driver is latched: reconnect).
+_UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed, SequenceOutOfStep, NotController)
 
 
 @dataclass(frozen=True)
@@ -399,28 +407,21 @@ class Session:
             result = self._measure(planned, attempt, tally)
         except KeyboardInterrupt:
             MACHINE.interrupted()  # from here a second Ctrl-C aborts
-            self.recovery.stop()
-            self.log.event("interrupt", f"Ctrl-C at {where}: movers stopped", "warning")
-            problem = "Interrupted: the movers are stopped (Ctrl-C again aborts)."
-            return self._after_problem(planned, attempt, problem, tally)
+            failed = self.recovery.stop()
+            if failed is None:
+                self.log.event("interrupt", f"Ctrl-C at {where}: movers stopped", "warning")
+                problem = "Interrupted: the movers are stopped (Ctrl-C again aborts)."
+                return self._after_problem(planned, attempt, problem, tally)
+            # The stop itself failed (a STOP answered STALE: the sequence is out of step):
+            # say what it is, not that the movers were stopped by it.
+            return self._fault(planned, attempt, failed, tally, "Interrupted; the stop failed: ")
         except UnsafeMove as exc:
             self.log.event("refused", f"{where}: move refused: {exc}", "error")
             problem = f"MOVE REFUSED: {exc}. Nothing moved."
             return self._after_problem(planned, attempt, problem, tally)
         except DriverError as exc:
             self.recovery.stop()
-            kind = type(exc).__name__
-            self.log.event("fault", f"{where}: {kind}: {exc}", "error")
-            problem = f"FAULT ({kind}): {exc}. The movers are stopped."
-            if isinstance(exc, _UNRECOVERABLE):
-                # Nothing more can be sent on this link: no question, the campaign stops here.
-                answer = Answer(
-                    Decision.ABORTED, reason=f"{problem} Resume the campaign with --resume."
-                )
-                self.display.message(answer.reason)
-                self.ledger.decide(planned, attempt, answer, None, tally)
-                return answer
-            return self._after_problem(planned, attempt, problem, tally)
+            return self._fault(planned, attempt, exc, tally)
         self.display.point_measured(result)
         ended = self.tunnel.at_point(result, "every-attempt").end  # before the operator decides
         if ended is not None:
@@ -436,6 +437,30 @@ class Session:
             self.outcome.out_of_tolerance_accepted += 1
         self.ledger.decide(planned, attempt, answer, result, tally)
         return answer
+
+    def _fault(
+        self,
+        planned: PlannedPoint,
+        attempt: int,
+        exc: DriverError,
+        tally: Tally,
+        before: str = "",
+    ) -> Answer:
+        """The driver failed at this point: log it, then ask, or abort when nothing more
+        can be sent on the link."""
+        where = f"{planned.point.run} point {planned.point.index}"
+        kind = type(exc).__name__
+        self.log.event("fault", f"{where}: {before}{kind}: {exc}", "error")
+        problem = f"{before}FAULT ({kind}): {exc}. The movers are stopped."
+        if isinstance(exc, _UNRECOVERABLE):
+            # Nothing more can be sent on this link: no question, the campaign stops here.
+            answer = Answer(
+                Decision.ABORTED, reason=f"{problem} Resume the campaign with --resume."
+            )
+            self.display.message(answer.reason)
+            self.ledger.decide(planned, attempt, answer, None, tally)
+            return answer
+        return self._after_problem(planned, attempt, problem, tally)
 
     def _after_problem(
         self, planned: PlannedPoint, attempt: int, problem: str, tally: Tally
