@@ -6,14 +6,15 @@ leg takes. No hardware is touched.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
 from campaign.errors import InvalidInput
-from campaign.planning.approach import Approach
+from campaign.planning.approach import Approach, direction_note, directions
+from campaign.planning.estimate import Estimate, estimate_time
 from campaign.planning.inputs import Inputs
 from campaign.planning.ordering import shortest_sequence
 from campaign.planning.poses import mover_fields
@@ -21,7 +22,7 @@ from campaign.planning.route import Leg, Route, Stops, park_steps, plan_route
 from cts_core.gate import MoveCheck, MoveGate, Steps3
 from cts_core.kinematics import AXIS_NAMES, Movers, Movers3, inverse
 from cts_core.limits import check_movers
-from cts_core.rig import Rig
+from cts_core.rig import Rig, TunnelTimes
 from cts_core.steps import to_steps
 from schemas.expand import ExpandedMatrix, MatrixPoint
 from schemas.source import Problem
@@ -38,6 +39,10 @@ class PlannedPoint:
     reason: str
     legs: tuple[Leg, ...] = ()  # the route's legs into this point, in order (none if refused)
     refusal: MoveCheck | None = None  # the verdict on the unsafe leg, where the route refused it
+    # The direction each mover finally moves in towards the point (approach.directions),
+    # and the plan's words where one is not the written direction.
+    approach: tuple[int, int, int] = (1, 1, 1)
+    approach_note: str = ""
 
     @property
     def move_s(self) -> float:
@@ -95,6 +100,8 @@ class PlannedPoint:
             "reason": self.reason,
             "source": str(p.origin),
             "legs": [leg.as_json() for leg in self.legs],
+            "approach": dict(zip(AXIS_NAMES, self.approach, strict=True)),
+            "approach_note": self.approach_note,
         }
 
 
@@ -110,6 +117,8 @@ class Plan:
     points: tuple[PlannedPoint, ...]
     route: Route  # every leg from park and back, the approach legs included
     written_order_move_s: float  # total move time had the points been taken as written
+    tunnel_times: TunnelTimes = field(default_factory=TunnelTimes)  # the matrix's, else the rig's
+    park_mm: Movers3 = (0.0, 0.0, 0.0)  # the rig's park position, where theta is changed
 
     @property
     def park_legs(self) -> tuple[Leg, ...]:
@@ -144,7 +153,14 @@ class Plan:
 
     @property
     def total_s(self) -> float:
-        return self.total_move_s + sum(p.point.settle_s for p in self.points if p.ok)
+        """Positioning only: every move and every settle (`estimate` adds the tunnel)."""
+        return self.estimate.positioning_s
+
+    @property
+    def estimate(self) -> Estimate:
+        """The whole entry's time, the tunnel's changes and acquisitions included."""
+        visited = [p.point for p in self.points if p.ok]
+        return estimate_time(self.route.legs, visited, self.tunnel_times)
 
     def as_json(self) -> dict[str, object]:
         return {
@@ -160,6 +176,8 @@ class Plan:
             "park_problems": list(self.park_problems),
             "written_order_move_s": self.written_order_move_s,
             "refused": self.refused,
+            "estimate": self.estimate.as_json(),
+            "tunnel_times": asdict(self.tunnel_times),
         }
 
 
@@ -232,6 +250,7 @@ def plan_matrix(
         np.asarray(s) for s in (steps.dx_steps, steps.dyf_steps, steps.dym_steps)
     )
     legs = route.by_point
+    sides = directions(approach, rig, targets)
     planned = []
     for i in sequence:
         key = (points[i].run, points[i].index)
@@ -246,6 +265,8 @@ def plan_matrix(
                 reason=reason,
                 legs=legs.get(key, ()),
                 refusal=None if refusal is None else refusal.check,
+                approach=_t3(sides[i]),
+                approach_note="" if reason else direction_note(approach, _t3(sides[i])),
             )
         )
     return Plan(
@@ -255,7 +276,13 @@ def plan_matrix(
         points=tuple(planned),
         route=route,
         written_order_move_s=written_s,
+        tunnel_times=matrix.tunnel_times_on(rig),
+        park_mm=rig.park_mm,
     )
+
+
+def _t3(row: np.ndarray) -> tuple[int, int, int]:
+    return (int(row[0]), int(row[1]), int(row[2]))
 
 
 def _stops(
@@ -282,15 +309,41 @@ def plan_or_exit(
         raise InvalidInput(f"{inputs.rig_path}: {exc}") from None
 
 
-def refusal_problems(plan: Plan, file: Path) -> list[Problem]:
-    """Each refused point as a FILE:LINE:COLUMN problem at the place it was written."""
+def refusal_problems(plan: Plan, file: Path, numbered: bool = True) -> list[Problem]:
+    """Each refused point as a FILE:LINE:COLUMN problem at the place it was written; one
+    pose refused for the same reason in several runs (a Mach list, repeats) is one
+    problem naming them all. `numbered=False` leaves out the points' indices (the
+    matrix was read without some of its parts, so they are not the file's)."""
     problems = [Problem(str(file), 0, 0, problem) for problem in plan.park_problems]
+    groups: dict[tuple[object, ...], list[MatrixPoint]] = {}
     for p in plan.points:
-        if p.ok:
-            continue
-        m = p.point
-        pose = f"x_mm={m.x_mm:g}, y_mm={m.y_mm:g}, alpha_deg={m.alpha_deg:g}"
-        problems.append(
-            m.origin.problem(f"run {m.run} point {m.index} ({pose}) refused: {p.reason}")
-        )
+        if not p.ok:
+            m = p.point
+            groups.setdefault((m.origin, m.x_mm, m.y_mm, m.alpha_deg, p.reason), []).append(m)
+    for (_, x, y, alpha, reason), points in groups.items():
+        pose = f"x_mm={x:g}, y_mm={y:g}, alpha_deg={alpha:g}"
+        where = _where(points, numbered)
+        problems.append(points[0].origin.problem(f"{where} ({pose}) refused: {reason}"))
     return problems
+
+
+def _where(points: list[MatrixPoint], numbered: bool) -> str:
+    """`run R1 point 2`, `runs R1-M0.6, R1-M0.8 point 2`, `run R1 points 2 and 5`, ..."""
+    runs: dict[str, list[int]] = {}
+    for m in points:
+        runs.setdefault(m.run, []).append(m.index)
+    names = ", ".join(runs)
+    label = f"run {names}" if len(runs) == 1 else f"runs {names}"
+    if not numbered:
+        return label
+    indices = set(map(tuple, runs.values()))
+    if len(indices) == 1:
+        (same,) = indices
+        return f"{label} {_points(list(same))}"
+    return "; ".join(f"run {run} {_points(ix)}" for run, ix in runs.items())
+
+
+def _points(indices: list[int]) -> str:
+    if len(indices) == 1:
+        return f"point {indices[0]}"
+    return f"points {', '.join(map(str, indices[:-1]))} and {indices[-1]}"
