@@ -16,8 +16,10 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel
 
-from cts_core.rig import Rig
+from cts_core.limits import Range
+from cts_core.rig import Rig, TunnelTimes
 
+from .common import TunnelTimesSpec
 from .files import MAX_YAML_BYTES, FileRefused, read_bounded_text
 from .matrix import AxisRange, CsvPoints, GridPoints, Overrides, PosePoint, RunMatrix, matrix_model
 from .source import Problem, SourceDoc, SourceError, join_path, load_yaml
@@ -159,15 +161,34 @@ class ExpandedMatrix:
     text: str  # the exact file, for hashes and log attachments
     runs: tuple[MatrixRun, ...]
     csv_files: tuple[Path, ...]
+    tunnel_times: TunnelTimesSpec | None = None  # as written; over the rig file's
+
+    def tunnel_times_on(self, rig: Rig) -> TunnelTimes:
+        """The tunnel's times for this entry: the matrix's, else the rig file's."""
+        if self.tunnel_times is None:
+            return rig.tunnel_times
+        return self.tunnel_times.over(rig.tunnel_times)
 
     @property
     def points(self) -> list[MatrixPoint]:
         return [p for run in self.runs for p in run.points]
 
 
-def load_matrix(path: Path, steps: tuple[StepSchema, ...] = STEP_SCHEMAS) -> ExpandedMatrix:
+def load_matrix(
+    path: Path, steps: tuple[StepSchema, ...] = STEP_SCHEMAS, check_programs: bool = True
+) -> ExpandedMatrix:
     """Read, validate and expand a matrix file whose points may hold these kinds of step;
-    raises SourceError with every problem."""
+    raises SourceError with every problem.
+
+    `check_programs=False` skips checking that the steps' programs exist: a reader of a
+    log's attached matrix (the analysis) needs its points, not the tunnel's programs."""
+    text, doc = read_matrix_doc(path)
+    matrix = validate_doc(matrix_model(steps), doc)
+    return expand(matrix, doc, path, text, steps, check_programs)
+
+
+def read_matrix_doc(path: Path) -> tuple[str, SourceDoc]:
+    """A matrix file's exact text and its YAML (not yet validated); raises SourceError."""
     shown = str(path)
     try:
         text = read_bounded_text(path, MAX_YAML_BYTES)
@@ -177,9 +198,7 @@ def load_matrix(path: Path, steps: tuple[StepSchema, ...] = STEP_SCHEMAS) -> Exp
         raise SourceError([Problem(shown, 0, 0, str(exc))]) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise SourceError([Problem(shown, 0, 0, f"cannot read: {exc}")]) from None
-    doc = load_yaml(text, shown)
-    matrix = validate_doc(matrix_model(steps), doc)
-    return expand(matrix, doc, path, text, steps)
+    return text, load_yaml(text, shown)
 
 
 def resolve_program(program: str, folder: Path) -> str | None:
@@ -219,10 +238,16 @@ def _as_list(value: float | list[float]) -> list[float]:
 
 class _Expander:
     def __init__(
-        self, matrix: RunMatrix, doc: SourceDoc, file: Path, steps: tuple[StepSchema, ...]
+        self,
+        matrix: RunMatrix,
+        doc: SourceDoc,
+        file: Path,
+        steps: tuple[StepSchema, ...],
+        check_programs: bool = True,
     ) -> None:
         self.matrix = matrix
         self.kinds = steps
+        self.check_programs = check_programs
         self.doc = doc
         self.base_dir = file.parent
         self.problems: list[Problem] = []
@@ -244,7 +269,8 @@ class _Expander:
             origin=_origin(self.doc, path),
             model=step,
         )
-        if spec.command and resolve_program(spec.command[0], self.base_dir) is None:
+        checked = self.check_programs and bool(spec.command)
+        if checked and resolve_program(spec.command[0], self.base_dir) is None:
             program = spec.command[0]
             where = (
                 ""
@@ -514,9 +540,10 @@ def expand(
     file: Path,
     text: str,
     steps: tuple[StepSchema, ...] = STEP_SCHEMAS,
+    check_programs: bool = True,
 ) -> ExpandedMatrix:
     """Every point of the matrix, in the order written; raises SourceError with every problem."""
-    expander = _Expander(matrix, doc, file, steps)
+    expander = _Expander(matrix, doc, file, steps, check_programs)
     runs = expander.expand()
     if expander.problems:
         raise SourceError(expander.problems)
@@ -527,6 +554,7 @@ def expand(
         text=text,
         runs=tuple(runs),
         csv_files=tuple(expander.csv_cache),
+        tunnel_times=matrix.tunnel_times,
     )
 
 
@@ -535,11 +563,7 @@ def check_conditions(matrix: ExpandedMatrix, rig: Rig) -> list[Problem]:
     problems: list[Problem] = []
     reported: set[tuple[str, str]] = set()
     for run in matrix.runs:
-        for key, value, allowed, unit in (
-            ("mach", run.mach, rig.mach, ""),
-            ("pressure_bar", run.pressure_bar, rig.pressure_bar, " bar"),
-            ("theta_deg", run.theta_deg, rig.theta_deg, " deg"),
-        ):
+        for key, value, allowed, unit in _ranges(run, rig):
             if allowed.contains(value) or (run.written_id, f"{key}={value}") in reported:
                 continue
             reported.add((run.written_id, f"{key}={value}"))
@@ -550,6 +574,19 @@ def check_conditions(matrix: ExpandedMatrix, rig: Rig) -> list[Problem]:
                 )
             )
     return problems
+
+
+def run_in_range(run: MatrixRun, rig: Rig) -> bool:
+    """Whether a run's Mach, pressure and theta are all within the rig's ranges."""
+    return all(allowed.contains(value) for _, value, allowed, _ in _ranges(run, rig))
+
+
+def _ranges(run: MatrixRun, rig: Rig) -> tuple[tuple[str, float, Range, str], ...]:
+    return (
+        ("mach", run.mach, rig.mach, ""),
+        ("pressure_bar", run.pressure_bar, rig.pressure_bar, " bar"),
+        ("theta_deg", run.theta_deg, rig.theta_deg, " deg"),
+    )
 
 
 def _count(n: int) -> str:

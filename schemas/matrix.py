@@ -23,7 +23,7 @@ from pydantic import (
     model_validator,
 )
 
-from .common import NonNegative, Number, Positive, Strict
+from .common import NonNegative, Number, Positive, Strict, TunnelTimesSpec
 from .steps import STEP_SCHEMAS, StepSchema
 
 NAME_PATTERN = r"^[A-Za-z0-9._-]+$"
@@ -209,6 +209,8 @@ class RunMatrix(Strict):
     )
     defaults: Defaults = Field(default_factory=Defaults)
     runs: list[Run] = Field(min_length=1)
+    # The tunnel's times for the estimate, over the rig file's `tunnel.times`.
+    tunnel_times: TunnelTimesSpec | None = None
 
 
 def step_fields(steps: tuple[StepSchema, ...]) -> dict[str, Any]:

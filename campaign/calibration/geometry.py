@@ -263,12 +263,13 @@ def calibrate_geometry(request: GeometryRequest) -> GeometryResult:
     )
     if problems:  # nothing is written: the report says what the fit came to, and why not
         raise GeometryRefused(f"refused, nothing written: {'; '.join(problems)}", result)
-    from campaign.calibration.plot import draw_geometry_residuals
+    from campaign.calibration.plot import draw_geometry_residuals, pose_labels
 
     if request.out is not None:  # the rig file first: it is what the fit is for
         result.written = rig_output.write(result.rig_text)
+    labels = pose_labels(m.pose, m.theta_deg)
     draw_geometry_residuals(
-        fit.residual_before, fit.residual_after, [], plot, replace=request.force
+        fit.residual_before, fit.residual_after, labels, plot, replace=request.force
     )
     result.plot = plot
     return result

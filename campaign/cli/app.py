@@ -8,9 +8,10 @@ pandas, matplotlib or the drivers.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
+from typer.core import TyperArgument, TyperCommand
 
 from campaign import __version__
 from campaign.cli import analyze, calibrate, daq, hardware, kinematics, matrix, motion, run
@@ -18,12 +19,38 @@ from campaign.cli import analyze, calibrate, daq, hardware, kinematics, matrix, 
 HELP = "Control and data logging for wind-tunnel Captive Trajectory Systems."
 
 
-def _root(
-    version: Annotated[bool, typer.Option("--version", help="Print the version and exit.")] = False,
-) -> None:
-    if version:
+class _Command(TyperCommand):
+    """A command whose usage line names its arguments the usual way,
+    `cts validate [OPTIONS] MATRIX.yaml` (Typer writes a required one as `{matrix}`)."""
+
+    def collect_usage_pieces(self, ctx: Any) -> list[str]:  # a click Context
+        pieces = [self.options_metavar] if self.options_metavar else []
+        for param in self.get_params(ctx):
+            if isinstance(param, TyperArgument):
+                name = param.metavar or (param.name or "").upper()
+                name = name if param.required else f"[{name}]"
+                pieces.append(name + ("..." if param.nargs != 1 else ""))
+            else:
+                pieces.extend(param.get_usage_pieces(ctx))
+        return pieces
+
+
+def _print_version(value: bool) -> None:
+    """`--version` is eager: it answers before Typer asks for a command."""
+    if value:
         print(f"cts {__version__}")
         raise typer.Exit(0)
+
+
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", help="Print the version and exit.", is_eager=True, callback=_print_version
+        ),
+    ] = False,
+) -> None:
+    """Every option of the root is handled by its callback."""
 
 
 def build_app() -> typer.Typer:
@@ -56,7 +83,7 @@ def build_app() -> typer.Typer:
         ("analyze", analyze.analyze),
     )
     for name, function in commands:
-        app.command(name)(function)
+        app.command(name, cls=_Command)(function)
     calibration = typer.Typer(
         help="Measure what the rig file only assumes: potentiometers, backlash, geometry.",
         no_args_is_help=True,
@@ -68,6 +95,6 @@ def build_app() -> typer.Typer:
         ("plan-geometry", calibrate.plan_geometry),
     )
     for name, function in calibrate_commands:
-        calibration.command(name)(function)
+        calibration.command(name, cls=_Command)(function)
     app.add_typer(calibration, name="calibrate")
     return app

@@ -12,7 +12,14 @@ from typing import Annotated
 import typer
 
 from campaign import output
-from campaign.cli.options import DriverOption, JsonOption, RigOption
+from campaign.cli.options import (
+    DriverOption,
+    JsonOption,
+    ReportFormat,
+    ReportFormatOption,
+    RigOption,
+    json_wanted,
+)
 from campaign.errors import InvalidInput
 
 
@@ -68,8 +75,10 @@ def pots(
         typer.Option("--sim-truth", help="Simulator only: how the simulated rig really is (YAML)."),
     ] = None,
     as_json: JsonOption = False,
+    fmt: ReportFormatOption = ReportFormat.table,
 ) -> None:
     """Calibrate the potentiometers and measure the backlash against the step counts."""
+    as_json = json_wanted(as_json, fmt)
     from campaign.calibration import PotsRequest, calibrate_pots
     from campaign.calibration.pots import report_rows
     from campaign.cli.common import open_rig
@@ -133,7 +142,7 @@ def pots(
     else:
         for sweep in result.sweeps:
             title = f"Potentiometer {sweep.axis} on rig '{the_rig.name}'"
-            output.stdout.print(output.key_value_table(title, report_rows(sweep, the_rig)))
+            output.print_table(output.key_value_table(title, report_rows(sweep, the_rig)))
     written = f"rig file {result.written}, " if result.written else "no rig file (no --out), "
     output.message(f"cts: {written}plot {result.plot}, log {result.log}")
 
@@ -148,7 +157,8 @@ def geometry(
         list[Path],
         typer.Argument(
             help="The instrument's readings: campaign logs (LOG.mcap, the `instrument` step) "
-            "or CSVs (dx_mm,dyf_mm,dym_mm,theta_deg,x_mm,y_mm,alpha_deg)."
+            "or CSVs (dx_mm,dyf_mm,dym_mm,theta_deg,x_mm,y_mm,alpha_deg).",
+            metavar="LOG.mcap|MEASUREMENTS.csv ...",
         ),
     ],
     rig: RigOption = "ttp",
@@ -172,8 +182,10 @@ def geometry(
         bool, typer.Option("--force", help="Replace an existing --out or plot.")
     ] = False,
     as_json: JsonOption = False,
+    fmt: ReportFormatOption = ReportFormat.table,
 ) -> None:
     """Fit the rig's kinematic geometry to externally measured poses."""
+    as_json = json_wanted(as_json, fmt)
     from campaign.calibration import GeometryRequest, calibrate_geometry
     from campaign.calibration.geometry import GeometryRefused, geometry_report
 
@@ -187,7 +199,7 @@ def geometry(
     except GeometryRefused as refused:  # the report first: it shows what the data could not
         if not as_json:
             table = geometry_report(refused.result)
-            output.stdout.print(output.key_value_table("Geometry fit (REFUSED)", table))
+            output.print_table(output.key_value_table("Geometry fit (REFUSED)", table))
         raise
     fit = result.fit
     names = fit.names
@@ -214,7 +226,7 @@ def geometry(
             }
         )
     else:
-        output.stdout.print(output.key_value_table("Geometry fit", geometry_report(result)))
+        output.print_table(output.key_value_table("Geometry fit", geometry_report(result)))
     for hint in result.hints:
         output.message(f"cts: {hint}")
     written = f"rig file {result.written}, " if result.written else "no rig file (no --out), "
