@@ -219,7 +219,7 @@ def test_analyze_takes_json_as_format_json(tmp_path, capsys):
         ("validate", "Usage: cts validate [OPTIONS] MATRIX.yaml"),
         ("run", "Usage: cts run [OPTIONS] MATRIX.yaml"),
         ("analyze", "Usage: cts analyze [OPTIONS] LOG.mcap..."),
-        ("calibrate geometry", "Usage: cts calibrate geometry [OPTIONS] MEASUREMENTS.csv"),
+        ("calibrate geometry", "Usage: cts calibrate geometry [OPTIONS] LOG.mcap|CSV..."),
     ],
 )
 def test_usage_lines_name_the_arguments_without_braces(capsys, command, usage):

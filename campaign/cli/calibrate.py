@@ -158,7 +158,7 @@ def geometry(
         typer.Argument(
             help="The instrument's readings: campaign logs (LOG.mcap, the `instrument` step) "
             "or CSVs (dx_mm,dyf_mm,dym_mm,theta_deg,x_mm,y_mm,alpha_deg).",
-            metavar="LOG.mcap|MEASUREMENTS.csv ...",
+            metavar="LOG.mcap|CSV",
         ),
     ],
     rig: RigOption = "ttp",
