@@ -351,7 +351,7 @@ def identifiability(
     Columns are scaled to unit norm first, so that millimetres and degrees compare; a
     singular value below rcond times the largest is a combination the data cannot see,
     and so is every direction beyond the M rows (M < P: fewer equations than parameters).
-    For each such combination one parameter is held (zero columns first): the first of
+    For each such combination one parameter is held (zero columns first): the heaviest of
     `hold_first` that weighs in it (a tenth of the largest weight or more), else the one
     weighing most; until the rest has full rank.
     """
@@ -371,8 +371,10 @@ def identifiability(
         vector = vt[-1]
         order = np.argsort(-np.abs(vector))
         combinations.append(tuple((free[k], float(vector[k])) for k in order))
+        # `order` is by weight, largest first: the first of those that weigh in and are to be
+        # held first, else the heaviest.
         weighs = [free[k] for k in order if abs(vector[k]) >= 0.1 * abs(vector[order[0]])]
-        pick = next((p for p in hold_first if p in weighs), free[int(order[0])])
+        pick = next((p for p in weighs if p in hold_first), free[int(order[0])])
         held.append(pick)
         free.remove(pick)
     scaled_all = j[:, free] / np.linalg.norm(j[:, free], axis=0) if free else j[:, :0]

@@ -37,6 +37,7 @@ from cts_core.calibration import (
     GeometryFit,
     fit_geometry,
     fit_problems,
+    measured_jacobian,
     optimal_design,
     params_of,
     pose_jacobian,
@@ -105,6 +106,9 @@ class GeometryResult:
     workspace_sigma: tuple[float, float]  # RMS 1-sigma of the fitted pose, over the workspace
     points: int
     frame: str = "instrument"
+    # The same as the instrument sees it (its frame's fitted parameters with the rig's): the
+    # instrument frame's fit predicts its readings far better than the rig alone its poses.
+    seen_sigma: tuple[float, float] | None = None
     hints: list[str] = field(default_factory=list)
 
 
@@ -121,10 +125,18 @@ def rig_covariance(fit: GeometryFit) -> tuple[list[int], np.ndarray]:
     return [free[k] for k in keep], fit.covariance[np.ix_(keep, keep)]
 
 
-def _propagated_sigma(fit: GeometryFit, q: np.ndarray, th: np.ndarray) -> tuple[float, float]:
-    """RMS over (q, th) of the fitted pose's 1-sigma, from the fit's covariance."""
-    idx, cov = rig_covariance(fit)
-    jac = pose_jacobian(fit.rig_params, q, th)[:, :, idx]
+def _propagated_sigma(
+    fit: GeometryFit, q: np.ndarray, th: np.ndarray, seen: bool = False
+) -> tuple[float, float]:
+    """RMS over (q, th) of the fitted pose's 1-sigma, from the fit's covariance: in the
+    model frame (the rig's own parameters), or `seen` by the instrument (with its frame's)."""
+    if seen:
+        free = list(fit.identifiability.free)
+        jac = measured_jacobian(fit.params, q, th)[:, :, free]
+        cov = fit.covariance
+    else:
+        idx, cov = rig_covariance(fit)
+        jac = pose_jacobian(fit.rig_params, q, th)[:, :, idx]
     var = np.einsum("nki,ij,nkj->nk", jac, cov, jac)
     return float(np.sqrt(np.mean(var[:, 0] + var[:, 1]))), float(np.sqrt(np.mean(var[:, 2])))
 
@@ -257,6 +269,7 @@ def calibrate_geometry(request: GeometryRequest) -> GeometryResult:
         data_rms_after=_rms(fit.residual_after),
         workspace_change=_rms(change),
         workspace_sigma=_propagated_sigma(fit, q, th),
+        seen_sigma=_propagated_sigma(fit, q, th, seen=True) if fit.frame else None,
         points=len(m.pose),
         frame=request.frame,
         hints=_hints(fit),
@@ -333,6 +346,14 @@ def geometry_report(result: GeometryResult) -> list[tuple[str, str, str]]:
             f"{result.workspace_sigma[1]:.5f} deg (RMS)",
         ),
     ]
+    if result.seen_sigma is not None:
+        rows.append(
+            (
+                "workspace: as the instrument sees it",
+                f"{result.seen_sigma[0]:.4f} mm",
+                f"{result.seen_sigma[1]:.5f} deg (RMS, its frame)",
+            )
+        )
     return rows
 
 

@@ -25,10 +25,11 @@ def save_png(fig: Figure, path: Path, replace: bool) -> None:
 
 
 def draw_pot_residuals(sweeps: list[AxisSweep], path: Path, replace: bool = False) -> None:
-    """One panel per axis: the fit's residual (mm) at each position, by direction."""
+    """One panel per axis: the straight line's residual (mm) at each position, by direction
+    (the INL); the linearity table's correction through them, and what it leaves."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(8, 2.6 * len(sweeps) + 0.6), layout="constrained")
+    fig = Figure(figsize=(9.5, 2.8 * len(sweeps) + 0.6), layout="constrained")
     axes = fig.subplots(len(sweeps), 1, squeeze=False)[:, 0]
     for ax, sweep in zip(axes, sweeps, strict=True):
         fit = sweep.fit
@@ -43,16 +44,26 @@ def draw_pot_residuals(sweeps: list[AxisSweep], path: Path, replace: bool = Fals
         sigma = fit.noise_counts / abs(fit.counts_per_mm)
         ax.axhspan(-sigma, sigma, color="0.85", label="noise ±1σ (one sample)")
         ax.axhline(0.0, color="0.4", lw=0.8)
+        left = ""
+        table = sweep.linearity
+        if table is not None:  # the correction it writes, and what is left after it
+            b, a = fit.counts_per_mm, fit.counts_at_zero
+            counts = np.linspace(*table.range_counts, 600)
+            inl = np.array([table.inl_at(c) for c in counts])
+            ax.plot((counts - inl - a) / b, inl / b, "-", color="k", lw=0.8, label="correction")
+            after = fit.residual_mm - np.array([table.inl_at(c) for c in sweep.counts_mean]) / b
+            ax.plot(x, after, "x", color="tab:red", ms=3, label="left after it")
+            left = f"; left after the table: {np.sqrt(np.mean(after**2)):.4f} mm RMS"
         ax.set_title(
             f"{sweep.axis}: {fit.counts_per_mm:.3f} counts/mm, {fit.counts_at_zero:.1f} at 0; "
-            f"backlash {fit.backlash_mm:.4f} mm; INL max {fit.inl_max_mm:.4f}, "
-            f"RMS {fit.inl_rms_mm:.4f} mm",
-            fontsize=9,
+            f"backlash {fit.backlash_mm:.4f} mm\nINL max {fit.inl_max_mm:.4f}, "
+            f"RMS {fit.inl_rms_mm:.4f} mm{left}",
+            fontsize=8,
         )
         ax.set_xlabel(f"{sweep.axis} position from the step counts (mm)")
         ax.set_ylabel("residual (mm)")
         ax.grid(True, lw=0.3)
-        ax.legend(fontsize=7, loc="best")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # off the data
     save_png(fig, path, replace)
 
 

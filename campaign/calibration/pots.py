@@ -543,6 +543,21 @@ def _outputs(
     return result
 
 
+def _linearity_rows(sweep: AxisSweep, gain: float) -> list[tuple[str, str, str]]:
+    table = sweep.linearity
+    if table is None:
+        return [("linearity table", "none", "")]
+    lo, hi = table.range_counts
+    return [
+        ("linearity table", f"{len(table.counts)} knots", f"counts {lo:.0f} .. {hi:.0f}"),
+        (
+            "INL left after it",
+            f"{table.residual_counts:.2f}",
+            f"counts ({table.residual_counts / abs(gain):.4f} mm, sigma)",
+        ),
+    ]
+
+
 def report_rows(sweep: AxisSweep, rig: Rig) -> list[tuple[str, str, str]]:
     config = list(rig.axes)[AXIS_NAMES.index(sweep.axis)]
     fit = sweep.fit
@@ -562,6 +577,7 @@ def report_rows(sweep: AxisSweep, rig: Rig) -> list[tuple[str, str, str]]:
         ("INL max", f"{fit.inl_max_mm:.4f}", "mm"),
         ("INL RMS", f"{fit.inl_rms_mm:.4f}", "mm"),
         ("noise at rest", f"{fit.noise_counts:.2f}", "counts (sigma)"),
+        *_linearity_rows(sweep, fit.counts_per_mm),
         ("verdict", "accepted" if sweep.accepted else "REFUSED", "; ".join(sweep.problems)),
     ]
     return rows

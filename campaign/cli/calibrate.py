@@ -129,6 +129,14 @@ def pots(
                                 "inl_max_mm": s.fit.inl_max_mm,
                                 "inl_rms_mm": s.fit.inl_rms_mm,
                                 "noise_counts": s.fit.noise_counts,
+                                "linearity": None
+                                if s.linearity is None
+                                else {
+                                    "knots": len(s.linearity.counts),
+                                    "range_counts": list(s.linearity.range_counts),
+                                    "residual_counts": s.linearity.residual_counts,
+                                    "uncorrected_counts": s.linearity.uncorrected_counts,
+                                },
                             }
                         ),
                     }

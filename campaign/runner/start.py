@@ -176,7 +176,7 @@ def assumed_note(rig: Rig) -> str:
     listed = named[0] if len(named) == 1 else f"{', '.join(named[:-1])} and {named[-1]}"
     return (
         f"CALIBRATION ASSUMED for {listed} of rig '{rig.name}' "
-        "(cts calibrate measures them): the measured poses and their stated uncertainty "
+        "(not measured by cts calibrate): the measured poses and their stated uncertainty "
         "leave that out"
     )
 
