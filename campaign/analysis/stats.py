@@ -143,7 +143,8 @@ class Summary:
         doc = asdict(self)
         for log in doc["logs"]:
             log["path"] = str(log["path"])
-        return _finite(doc)
+        plain: dict[str, Any] = _finite(doc)
+        return plain
 
 
 def _finite(value: Any) -> Any:

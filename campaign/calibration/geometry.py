@@ -20,8 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from campaign import output
-from campaign.calibration.pots import _check_and_write, stamp
-from campaign.calibration.rigtext import Change, apply_changes
+from campaign.calibration.rigtext import Change, apply_changes, stamp, write_checked
 from campaign.errors import InvalidInput
 from cts_core.calibration import (
     PARAM_NAMES,
@@ -219,7 +218,7 @@ def calibrate_geometry(request: GeometryRequest) -> GeometryResult:
     result.plot = request.plot or request.csv.with_suffix(".png")
     draw_geometry_residuals(fit.residual_before, fit.residual_after, [], result.plot)
     if request.out is not None:
-        _check_and_write(result.rig_text, request.out)
+        write_checked(result.rig_text, request.out)
         result.written = request.out
     return result
 
@@ -345,7 +344,7 @@ def _refused_rows(text: str, rig: Rig) -> list[int]:
     import re
     import tempfile
 
-    from campaign.planning.plan import plan_matrix
+    from campaign.planning import plan_matrix
     from schemas.expand import load_matrix
 
     with tempfile.TemporaryDirectory() as folder:

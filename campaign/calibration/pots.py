@@ -17,21 +17,22 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from campaign import output
-from campaign.calibration.rigtext import Change, apply_changes, number
+from campaign.calibration.rigtext import Change, apply_changes, number, stamp, write_checked
 from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
-from campaign.log.channels import (
+from campaign.log import (
     CALIBRATION_CHANNELS,
     CALIBRATION_FIT,
     CALIBRATION_POINT,
     COMMAND,
     SAMPLE,
+    LogWriter,
     encode_sample,
+    sha256,
 )
-from campaign.log.writer import LogWriter, sha256
 from cts_core.calibration import PotFit, fit_pot
 from cts_core.gate import check_moves
 from cts_core.kinematics import AXIS_NAMES, Movers3
-from cts_core.rig import Rig
+from cts_core.rig import AxisConfig, Rig
 from cts_core.steps import movers_to_steps
 
 if TYPE_CHECKING:
@@ -287,10 +288,6 @@ def changes_for(sweeps: list[AxisSweep]) -> list[Change]:
     return changes
 
 
-def stamp(command: str) -> str:
-    return f"CALIBRATED {_dt.date.today().isoformat()} by cts calibrate {command}"
-
-
 def calibrate_pots(request: PotsRequest) -> PotsResult:
     from drivers.errors import DriverError, InvalidDriverSpec
     from drivers.uri import make_driver, parse_driver_spec
@@ -356,11 +353,11 @@ def _reference(driver: Driver, log: LogWriter) -> None:
         log.event("home", "referenced on the potentiometers")
 
 
-def _log_fit(log: LogWriter, sweep: AxisSweep, config: object) -> None:
+def _log_fit(log: LogWriter, sweep: AxisSweep, config: AxisConfig) -> None:
     fit = sweep.fit
     if fit is None:
         return
-    pot = config.pot  # type: ignore[attr-defined]
+    pot = config.pot
     log.write_durable(
         CALIBRATION_FIT,
         {
@@ -373,7 +370,7 @@ def _log_fit(log: LogWriter, sweep: AxisSweep, config: object) -> None:
             "noise_counts": fit.noise_counts,
             "previous_counts_at_zero": pot.counts_at_zero,
             "previous_counts_per_mm": pot.counts_per_mm,
-            "previous_backlash_mm": config.backlash_mm,  # type: ignore[attr-defined]
+            "previous_backlash_mm": config.backlash_mm,
             "clear_min_mm": sweep.clear_mm[0],
             "clear_max_mm": sweep.clear_mm[1],
             "accepted": sweep.accepted,
@@ -399,22 +396,9 @@ def _outputs(request: PotsRequest, sweeps: list[AxisSweep], text: str, log: Path
         raise SafetyRefusal(
             f"refused to write {request.out}: {'; '.join(refused)} (--force writes it anyway)"
         )
-    _check_and_write(new_text, request.out)
+    write_checked(new_text, request.out)
     result.written = request.out
     return result
-
-
-def _check_and_write(text: str, out: Path) -> None:
-    """The new rig file, validated as any rig file is, then written."""
-    from schemas.rig import RigFile
-    from schemas.source import SourceError, load_yaml
-    from schemas.validation import validate_doc
-
-    try:
-        validate_doc(RigFile, load_yaml(text, str(out))).to_rig()
-    except (SourceError, ValueError) as exc:
-        raise RunFailed(f"the calibrated rig file would not load: {exc}") from None
-    out.write_text(text)
 
 
 def report_rows(sweep: AxisSweep, rig: Rig) -> list[tuple[str, str, str]]:

@@ -11,8 +11,12 @@ added as a line at the end of its block.
 
 from __future__ import annotations
 
+import datetime
 import re
 from dataclasses import dataclass
+from pathlib import Path
+
+from campaign.errors import RunFailed
 
 _KEY = re.compile(r"^(?P<indent>\s*)(?P<key>[A-Za-z_][\w]*):(?P<rest>.*)$")
 
@@ -136,3 +140,21 @@ def _add_line(
     line = f"{indent}{change.path[-1]}: {number(change.value)}\n"
     lines.insert(last + 1, line)
     return last + 1
+
+
+def stamp(command: str) -> str:
+    """The comment's opening for today's calibration by `cts calibrate COMMAND`."""
+    return f"CALIBRATED {datetime.date.today().isoformat()} by cts calibrate {command}"
+
+
+def write_checked(text: str, out: Path) -> None:
+    """The new rig file, validated as any rig file is, then written."""
+    from schemas.rig import RigFile
+    from schemas.source import SourceError, load_yaml
+    from schemas.validation import validate_doc
+
+    try:
+        validate_doc(RigFile, load_yaml(text, str(out))).to_rig()
+    except (SourceError, ValueError) as exc:
+        raise RunFailed(f"the calibrated rig file would not load: {exc}") from None
+    out.write_text(text)

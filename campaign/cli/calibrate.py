@@ -62,8 +62,7 @@ def pots(
     as_json: JsonOption = False,
 ) -> None:
     """Calibrate the potentiometers and measure the backlash against the step counts."""
-    from campaign.calibration import PotsRequest, calibrate_pots
-    from campaign.calibration.pots import report_rows
+    from campaign.calibration import PotsRequest, calibrate_pots, report_rows
     from campaign.cli.common import open_rig
 
     the_rig = open_rig(rig)
@@ -145,8 +144,7 @@ def geometry(
     as_json: JsonOption = False,
 ) -> None:
     """Fit the rig's kinematic geometry to externally measured poses."""
-    from campaign.calibration import GeometryRequest, calibrate_geometry
-    from campaign.calibration.geometry import geometry_report
+    from campaign.calibration import GeometryRequest, calibrate_geometry, geometry_report
     from cts_core.calibration import PARAM_NAMES
 
     if not (sigma_mm > 0 and sigma_deg > 0):
@@ -191,8 +189,7 @@ def plan_geometry(
     ] = CriterionChoice.I,
 ) -> None:
     """Propose the mover positions to measure for `cts calibrate geometry` (a run matrix)."""
-    from campaign.calibration import PlanRequest, plan_geometry
-    from campaign.calibration.geometry import print_plan
+    from campaign.calibration import PlanRequest, plan_geometry, print_plan
 
     if count < 1:
         raise InvalidInput("--count must be positive")

@@ -61,7 +61,7 @@ def connected(
 
 
 def _status_json(rig: Rig, st: Status, theta_deg: float | None) -> dict[str, object]:
-    from campaign.runner.measurement import measured_of
+    from campaign.runner import measured_of
     from cts_core.rig import AXIS_NAMES as names
 
     pose = measured_of(rig, st.pot_mm(rig), 0.0 if theta_deg is None else theta_deg)

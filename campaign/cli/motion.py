@@ -24,7 +24,7 @@ from campaign.cli.options import (
 from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
 
 if TYPE_CHECKING:
-    from campaign.runner.progress import Motion
+    from campaign.runner import Motion
     from cts_core.kinematics import Movers3
     from cts_core.rig import Rig
     from drivers.host import HostDriver
@@ -79,7 +79,7 @@ def _move(drv: HostDriver, rig: Rig, target_mm: Movers3, motion: Motion) -> Stat
     from rich.live import Live
     from rich.text import Text
 
-    from campaign.runner.progress import progress_line
+    from campaign.runner import progress_line
     from cts_core.steps import movers_to_steps
     from drivers.timeouts import move_timeout_s
 
@@ -179,7 +179,7 @@ def _checked_move(
     as_json: bool,
     sim_truth: Path | None = None,
 ) -> None:
-    from campaign.runner.progress import Motion
+    from campaign.runner import Motion
     from cts_core.motion import move_time_one_s
 
     with connected(spec, rig, sim_firmware, sim_truth) as drv:

@@ -1,73 +1,55 @@
 """The campaign log: its channels, the crash-safe writer, the reader, resuming (docs/log-format.md).
 
-What the other rooms use, by name (each imported when first asked for):
+What the other rooms use is this room's face: the imports below, each name
+imported when it is first asked for (campaign/_exports.py). To add a name, add its line.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from campaign._exports import lazy_exports
-
-EXPORTS = {
-    "ACQUISITION": "channels",
-    "COMMAND": "channels",
-    "CONDITIONS": "channels",
-    "EVENT": "channels",
-    "OUTCOME_METADATA": "channels",
-    "POINT": "channels",
-    "POSE_TRANSFORM": "channels",
-    "POSE_COMMANDED": "channels",
-    "FRAME": "channels",
-    "SCENE": "channels",
-    "MARKERS": "channels",
-    "SAMPLE": "channels",
-    "Channel": "channels",
-    "encode_pose": "channels",
-    "encode_sample": "channels",
-    "LogFailed": "writer",
-    "LogWriter": "writer",
-    "PartialLogExists": "writer",
-    "finite_or_none": "writer",
-    "sha256": "writer",
-    "LogFormatError": "reader",
-    "RawLog": "reader",
-    "read_log": "reader",
-    "CampaignLocked": "lock",
-    "locked_chain": "lock",
-    "Prior": "resume",
-    "ResumeError": "resume",
-    "describe_changes": "resume",
-    "read_prior": "resume",
-}
-__getattr__ = lazy_exports(__name__, EXPORTS)
-__all__ = sorted(EXPORTS)
-
 if TYPE_CHECKING:
-    from campaign.log.channels import (
-        ACQUISITION,
-        COMMAND,
-        CONDITIONS,
-        EVENT,
-        FRAME,
-        MARKERS,
-        OUTCOME_METADATA,
-        POINT,
-        POSE_COMMANDED,
-        POSE_TRANSFORM,
-        SAMPLE,
-        SCENE,
-        Channel,
-        encode_pose,
-        encode_sample,
-    )
-    from campaign.log.lock import CampaignLocked, locked_chain
-    from campaign.log.reader import LogFormatError, RawLog, read_log
-    from campaign.log.resume import Prior, ResumeError, describe_changes, read_prior
-    from campaign.log.writer import (
-        LogFailed,
-        LogWriter,
-        PartialLogExists,
-        finite_or_none,
-        sha256,
-    )
+    from campaign.log.channels import ACQUISITION as ACQUISITION
+    from campaign.log.channels import CALIBRATION_CHANNELS as CALIBRATION_CHANNELS
+    from campaign.log.channels import CALIBRATION_FIT as CALIBRATION_FIT
+    from campaign.log.channels import CALIBRATION_POINT as CALIBRATION_POINT
+    from campaign.log.channels import COMMAND as COMMAND
+    from campaign.log.channels import CONDITIONS as CONDITIONS
+    from campaign.log.channels import EVENT as EVENT
+    from campaign.log.channels import FRAME as FRAME
+    from campaign.log.channels import MARKERS as MARKERS
+    from campaign.log.channels import OUTCOME_METADATA as OUTCOME_METADATA
+    from campaign.log.channels import POINT as POINT
+    from campaign.log.channels import POSE_COMMANDED as POSE_COMMANDED
+    from campaign.log.channels import POSE_TRANSFORM as POSE_TRANSFORM
+    from campaign.log.channels import SAMPLE as SAMPLE
+    from campaign.log.channels import SCENE as SCENE
+    from campaign.log.channels import Channel as Channel
+    from campaign.log.channels import encode_pose as encode_pose
+    from campaign.log.channels import encode_sample as encode_sample
+    from campaign.log.foxglove_scene import COMMANDED_FRAME as COMMANDED_FRAME
+    from campaign.log.foxglove_scene import encode_pose_frame as encode_pose_frame
+    from campaign.log.foxglove_scene import scene_update as scene_update
+    from campaign.log.foxglove_scene import upright_frame as upright_frame
+    from campaign.log.live import LiveAddressError as LiveAddressError
+    from campaign.log.live import LiveView as LiveView
+    from campaign.log.live import is_loopback as is_loopback
+    from campaign.log.live import parse_address as parse_address
+    from campaign.log.lock import CampaignLocked as CampaignLocked
+    from campaign.log.lock import locked_chain as locked_chain
+    from campaign.log.reader import LogFormatError as LogFormatError
+    from campaign.log.reader import RawLog as RawLog
+    from campaign.log.reader import read_log as read_log
+    from campaign.log.resume import Prior as Prior
+    from campaign.log.resume import ResumeError as ResumeError
+    from campaign.log.resume import describe_changes as describe_changes
+    from campaign.log.resume import read_prior as read_prior
+    from campaign.log.writer import LogFailed as LogFailed
+    from campaign.log.writer import LogWriter as LogWriter
+    from campaign.log.writer import PartialLogExists as PartialLogExists
+    from campaign.log.writer import finite_or_none as finite_or_none
+    from campaign.log.writer import sha256 as sha256
+else:
+    from campaign._exports import lazy_exports
+
+    __getattr__, __dir__ = lazy_exports(__name__, __file__)

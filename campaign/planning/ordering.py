@@ -80,7 +80,8 @@ def _reversal_costs(cost: np.ndarray, p: np.ndarray, i: int) -> np.ndarray:
     """For every j, what running the edges of p[i..j] backwards adds (index j)."""
     gain = cost[p[1:], p[:-1]] - cost[p[:-1], p[1:]]  # edge k runs p[k] -> p[k+1]
     total = np.concatenate([[0.0], np.cumsum(gain)])
-    return total - total[i]
+    added: np.ndarray = total - total[i]
+    return added
 
 
 def shortest_order(

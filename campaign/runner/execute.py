@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from campaign.interrupts import checkpoint
 from campaign.log import (
     COMMAND,
+    COMMANDED_FRAME,
     FRAME,
     POSE_COMMANDED,
     POSE_TRANSFORM,
@@ -36,11 +37,8 @@ from campaign.log import (
     SCENE,
     LogWriter,
     encode_pose,
-    encode_sample,
-)
-from campaign.log.foxglove_scene import (
-    COMMANDED_FRAME,
     encode_pose_frame,
+    encode_sample,
     scene_update,
     upright_frame,
 )

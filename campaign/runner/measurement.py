@@ -80,7 +80,8 @@ def settled_movers(samples_mm: list[Movers3]) -> Movers3:
     if not samples_mm:
         raise ValueError("no potentiometer samples")
     tail = samples_mm[len(samples_mm) // 2 :]
-    return tuple(float(statistics.median(axis)) for axis in zip(*tail, strict=True))  # type: ignore[return-value]
+    dx, dyf, dym = (float(statistics.median(axis)) for axis in zip(*tail, strict=True))
+    return dx, dyf, dym
 
 
 def evaluate(

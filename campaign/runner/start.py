@@ -49,7 +49,7 @@ from drivers.status import TimeBase
 from drivers.uri import open_driver
 
 if TYPE_CHECKING:
-    from campaign.log.live import LiveView
+    from campaign.log import LiveView
 
 DEMO_MATRIX = Path(__file__).resolve().parent.parent / "demo" / "quick-demo.yaml"
 
@@ -231,7 +231,7 @@ def _run_campaign(request: RunRequest) -> Outcome:
 
 def _live_view(address: str) -> LiveView:
     """The live view's server, started before anything moves (docs/log-format.md)."""
-    from campaign.log.live import LiveAddressError, LiveView, is_loopback, parse_address
+    from campaign.log import LiveAddressError, LiveView, is_loopback, parse_address
 
     try:
         host, port = parse_address(address)
