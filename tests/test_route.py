@@ -71,35 +71,48 @@ def planned(plan_json):
     ]
 
 
-def plan_then_run(capsys, matrix: Path, log: Path, *options: str):
-    """The plan's JSON and the commands of a `--yes` run (None when the run was refused)."""
-    code, out, err = cli(capsys, "plan", str(matrix), "--format", "json", *options)
-    assert code in (0, 3), err
-    plan = json.loads(out)
-    code, _, err = cli(
-        capsys,
-        "run",
-        str(matrix),
-        "--driver",
-        "sim:inf",
-        "--yes",
-        "--skip-unsafe",
-        "--log",
-        str(log),
-        *options,
+# The runner's potentiometer sampling in the tests that walk whole campaigns in process:
+# the legs it commands do not depend on it, and at the default 50 Hz of rig time most of
+# such a test's time is spent sampling (one CLI case keeps the default).
+SAMPLE_HZ = 5.0
+APPROACH = {"positive": 1, "negative": -1, "off": 0}
+
+
+def plan_then_run(capsys, matrix: Path, log: Path, order: str, approach: str = "positive"):
+    """The plan's JSON (`cts plan`) and the commands of the same campaign run in process as
+    `cts run --driver sim:inf --yes --skip-unsafe` does (None when the run was refused)."""
+    from campaign.errors import SafetyRefusal
+    from campaign.runner import AutoOperator, RunRequest, run_campaign
+
+    plan = plan_json(capsys, matrix, "--order", order, "--approach", approach)
+    request = RunRequest(
+        matrix=matrix,
+        rig=None,
+        driver="sim:inf",
+        log=log,
+        operator=AutoOperator(simulator=True),
+        yes=True,
+        skip_unsafe=True,
+        order=order,
+        options=RunOptions(sample_hz=SAMPLE_HZ, approach=Approach(APPROACH[approach])),
     )
     if plan["park_problems"]:  # an unsafe move to park cannot be skipped: nothing starts
-        assert code == 3 and "to park" in err and not log.exists(), err
+        with pytest.raises(SafetyRefusal, match="to park"):
+            run_campaign(request)
+        assert not log.exists()
         return plan, None
-    assert code == 0, err
+    run_campaign(request)
+    capsys.readouterr()
     return plan, commanded(log)
 
 
-@pytest.mark.long_running
-@pytest.mark.parametrize("name", ["quick-demo.yaml", "store-separation.yaml"])
-@pytest.mark.parametrize("order", ["as-written", "shortest"])
-def test_the_run_commands_exactly_the_plans_legs_for_the_examples(tmp_path, capsys, name, order):
-    plan, commands = plan_then_run(capsys, EXAMPLES / name, tmp_path / "log.mcap", "--order", order)
+def plan_json(capsys, matrix: Path, *options: str):
+    code, out, err = cli(capsys, "plan", str(matrix), "--format", "json", *options)
+    assert code in (0, 3), err
+    return json.loads(out)
+
+
+def assert_the_examples_legs(plan, commands, name):
     legs = planned(plan)
     assert commands == legs
     # Every kind of leg the examples need is there, and checked.
@@ -108,6 +121,34 @@ def test_the_run_commands_exactly_the_plans_legs_for_the_examples(tmp_path, caps
         assert "theta-change" in {p for p, *_ in legs}
     for p in plan["points"]:
         assert all(leg["min_clearance_mm"] >= 3.0 for leg in p["legs"])
+
+
+@pytest.mark.long_running
+@pytest.mark.parametrize("name", ["quick-demo.yaml", "store-separation.yaml"])
+@pytest.mark.parametrize("order", ["as-written", "shortest"])
+def test_the_run_commands_exactly_the_plans_legs_for_the_examples(tmp_path, capsys, name, order):
+    plan, commands = plan_then_run(capsys, EXAMPLES / name, tmp_path / "log.mcap", order)
+    assert_the_examples_legs(plan, commands, name)
+
+
+def test_the_cts_run_command_commands_exactly_the_plans_legs(tmp_path, capsys):
+    """The one whole-CLI case: `cts plan` against `cts run`, every option as a user gives it."""
+    matrix, log = EXAMPLES / "quick-demo.yaml", tmp_path / "log.mcap"
+    plan = plan_json(capsys, matrix, "--order", "shortest")
+    code, _, err = cli(
+        capsys,
+        "run",
+        str(matrix),
+        "--driver",
+        "sim:inf",
+        "--yes",
+        "--log",
+        str(log),
+        "--order",
+        "shortest",
+    )
+    assert code == 0, err
+    assert_the_examples_legs(plan, commanded(log), "quick-demo.yaml")
 
 
 def test_the_plans_legs_follow_the_documented_rules(capsys):
@@ -203,16 +244,14 @@ def test_the_run_commands_exactly_the_plans_legs_for_any_matrix(
     if csv_rows is not None:
         lines = [f"{x},{y},{a}" for x, y, a in csv_rows]
         (folder / "traj.csv").write_text("x_mm,y_mm,alpha_deg\n" + "\n".join(lines) + "\n")
-    plan, commands = plan_then_run(
-        capsys, folder / "m.yaml", folder / "log.mcap", "--order", order, "--approach", approach
-    )
+    plan, commands = plan_then_run(capsys, folder / "m.yaml", folder / "log.mcap", order, approach)
     # --order shortest is never worse than the written order, counting every leg.
     assert plan["total_move_s"] <= plan["written_order_move_s"] + 1e-9
     if commands is None:
         return
     assert commands == planned(plan)
     # With the approach on, every mover makes its last move of a point in that direction.
-    sign = {"positive": 1, "negative": -1, "off": 0}[approach]
+    sign = APPROACH[approach]
     for purpose, _, start, end in commands:
         if purpose == "point" and sign:
             assert all((e - s) * sign >= 0 for s, e in zip(start, end, strict=True))
