@@ -6,9 +6,9 @@ point (a process start).
 
 The whole `cts run --yes --driver sim:inf` command line is timed as a user runs
 it, on the same matrix with and without `acquire:` (settle_s 0, and the ttp rig
-with movers a thousand times faster, so that few samples are taken and what
-differs is the acquisition: the DAQ's process start, its request and reply, and
-the two durable /cts/acquisition records); the best of REPEATS runs of each.
+with movers a million times faster, bench/fast_rig.py, so that few samples are
+taken and what differs is the acquisition: the DAQ's process start, its request
+and reply, and the two durable /cts/acquisition records); the best of REPEATS runs of each.
 The DAQ is `echo` printing one JSON object. Then `run_step` alone, in process,
 the median of 200 calls: the process start and exchange without the log.
 """
@@ -16,13 +16,14 @@ the median of 200 calls: the process start and exchange without the log.
 from __future__ import annotations
 
 import math
-import re
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from fast_rig import FAST_RIG, write_fast_rig
 
 from campaign.daq import run_step
 from campaign.log import read_log
@@ -36,7 +37,7 @@ def matrix_text(n: int, acquire: bool) -> str:
     step = f"  acquire: {{command: [echo, '{REPLY}'], timeout_s: 5}}\n" if acquire else ""
     return f"""\
 campaign: bench-acquisition
-rig: fast-ttp.yaml
+rig: {FAST_RIG}
 defaults:
   settle_s: 0
 {step}runs:
@@ -50,14 +51,6 @@ defaults:
           y_mm: {{start: -20, stop: {-20 - 1 * (side - 1)}, step: -1}}
           alpha_deg: 0
 """
-
-
-def fast_rig(folder: Path) -> None:
-    """The ttp rig with movers a thousand times faster (motion takes few samples)."""
-    text = (Path(__file__).resolve().parent.parent / "schemas/rigs/ttp.yaml").read_text()
-    text = re.sub(r"max_speed_mm_s: [0-9.]+", "max_speed_mm_s: 5000", text)
-    text = re.sub(r"max_accel_mm_s2: [0-9.]+", "max_accel_mm_s2: 20000000", text)
-    (folder / "fast-ttp.yaml").write_text(text)
 
 
 def cli_run_s(folder: Path, acquire: bool, n: int, k: int) -> float:
@@ -111,7 +104,7 @@ def main(n: int = 225, repeats: int = 5) -> None:
     points = points_of(n)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        fast_rig(folder)
+        write_fast_rig(folder)
         runs: dict[bool, list[float]] = {False: [], True: []}
         for k in range(repeats):  # interleaved: both see the same load on the machine
             for acquire in (False, True):

@@ -9,10 +9,10 @@ the difference between a 1,000-point and a 10-point campaign (the best of five
 of each, taken in turn); its CPU share is printed beside it, as the rest is the
 disk's fsync of every decision.
 
-Zero motion time: the ttp rig with movers a million times faster and no
-settle time, on sim:inf, so what is timed is the runner itself: the path
-check of every move, the commands, the potentiometer samples, the
-measurement, the durable (fsynced) decision.
+Zero motion time: the ttp rig with movers a million times faster
+(bench/fast_rig.py) and no settle time, on sim:inf, so what is timed is the
+runner itself: the path check of every move, the commands, the potentiometer
+samples, the measurement, the durable (fsynced) decision.
 """
 
 from __future__ import annotations
@@ -25,15 +25,14 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
 
+from fast_rig import FAST_RIG, write_fast_rig
 from mcap.writer import CompressionType, Writer
 
 from campaign.log import SAMPLE, LogWriter, encode_sample
-from campaign.planning import Approach, Inputs, open_inputs, plan_matrix
+from campaign.planning import Approach, open_inputs, plan_matrix
 from campaign.runner import AutoOperator, RunOptions, Session
-from cts_core.rig import Axes
 from drivers.host import HostDriver
 from drivers.sim.local import sim_link
 from drivers.sim.model import SimParams
@@ -98,6 +97,7 @@ def matrix_text(n: int) -> str:
     side = math.ceil(math.sqrt(n))
     return f"""\
 campaign: bench-runner
+rig: {FAST_RIG}
 defaults: {{settle_s: 0}}
 runs:
   - id: B
@@ -112,17 +112,12 @@ runs:
 """
 
 
-def fast(inputs: Inputs) -> Inputs:
-    """The same rig with movers that take no time (so the runner alone is measured)."""
-    axes = Axes(*(replace(a, max_speed_mm_s=1e6, max_accel_mm_s2=1e12) for a in inputs.rig.axes))
-    return replace(inputs, rig=replace(inputs.rig, axes=axes))
-
-
 def runner_overhead(n: int, folder: Path, approach: int) -> tuple[float, float, int]:
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"m{approach}.yaml"
     path.write_text(matrix_text(n))
-    inputs = fast(open_inputs(path, None))
+    write_fast_rig(folder)
+    inputs = open_inputs(path, None)
     plan = plan_matrix(inputs.matrix, inputs.rig)
     rig = inputs.rig
     driver = HostDriver(sim_link(rig, math.inf, SimParams(initial_mm=rig.park_mm)), rig)
@@ -140,22 +135,12 @@ def runner_overhead(n: int, folder: Path, approach: int) -> tuple[float, float, 
     return elapsed / n_points, (elapsed - timed.inside_s) / n_points, outcome.accepted
 
 
-def fast_rig_text() -> str:
-    """The ttp rig file with movers that take no time, for the command-line measurement."""
-    from schemas.rig import BUILTIN_DIR
-
-    text = (BUILTIN_DIR / "ttp.yaml").read_text()
-    text = text.replace("max_speed_mm_s: 5 ", "max_speed_mm_s: 1000000 ")
-    return text.replace("max_accel_mm_s2: 20 ", "max_accel_mm_s2: 1000000000000 ")
-
-
 def cli_seconds(n: int, folder: Path) -> tuple[float, float]:
     """Wall and CPU time (user + system) of a whole `cts run --yes` process on a zero-time
     rig, logging on. The CPU time leaves out the waits for fsync."""
-    (folder / "fast.yaml").write_text(fast_rig_text())
+    write_fast_rig(folder)
     matrix = folder / f"cli{n}.yaml"
-    header = "campaign: bench-runner\n"
-    matrix.write_text(matrix_text(n).replace(header, header + "rig: fast.yaml\n"))
+    matrix.write_text(matrix_text(n))
     log = folder / f"cli{n}-{time.monotonic_ns()}.mcap"
     cts = shutil.which("cts") or "cts"
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
