@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import difflib
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
-from pydantic_core import ErrorDetails
 
 from .source import Path, Problem, SourceDoc, SourceError, join_path
+
+if TYPE_CHECKING:
+    from pydantic_core import ErrorDetails  # pydantic's own, installed with it
 
 M = TypeVar("M", bound=BaseModel)
 
