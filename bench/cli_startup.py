@@ -1,24 +1,30 @@
 """CLI start-up: five `cts` commands as whole processes against a bare Typer app.
 
 Run: python bench/cli_startup.py [REPEATS]
-Target (issue "A house a newcomer can walk"): each command <= 1.5x the bare Typer app.
+Targets: `cts ik` within 1.5x of the bare Typer app (issue 25 item 13), and each of the
+small commands as near it as can be (issue "A house a newcomer can walk": 1.5x).
 
-Every figure is the wall time of a whole process (subprocess, start to exit), repeated;
-the median and the minimum are printed. The bare app is a Typer application with two
-commands, written to a temporary file and run by the same Python interpreter as the
-installed `cts` (read from its `#!` line), so both sides pay the same interpreter start.
-This prints figures only: no asserts, the exit status says nothing about the target.
+Each figure is a whole process of the installed `cts` (subprocess, start to exit), in
+pairs: every repeat runs the bare app and then each command, so that a pair sees the
+same load on the machine, and the ratio printed is the median of the pairs' ratios. Both
+the CPU time (user + system, what the process itself costs) and the wall time are
+given. The bare app is a Typer application with two commands, written to a temporary
+file and run by the same Python interpreter as the installed `cts` (read from its `#!`
+line), so both sides pay the same interpreter start. This prints figures only: no
+asserts, the exit status says nothing about the target.
 """
 
 from __future__ import annotations
 
 import os
+import resource
 import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 TARGET = 1.5
@@ -81,50 +87,70 @@ def interpreter_of(script: str) -> str:
     return sys.executable
 
 
-def time_process(argv: list[str], repeats: int) -> tuple[float, float, int]:
-    """Median and minimum wall time of `argv` as a whole process, and its last exit code."""
-    times = []
-    code = 0
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        done = subprocess.run(
-            argv, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False
-        )
-        times.append(time.perf_counter() - t0)
-        code = done.returncode
-    return statistics.median(times), min(times), code
+@dataclass(frozen=True)
+class Run:
+    wall_s: float
+    cpu_s: float
+    code: int
 
 
-def main(repeats: int = 9) -> None:
+def run_once(argv: list[str]) -> Run:
+    """One whole process: its wall time, its CPU time (user + system) and exit code."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    done = subprocess.run(
+        argv, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False
+    )
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return Run(wall, cpu, done.returncode)
+
+
+def main(repeats: int = 15) -> None:
     cts, where = find_cts()
     python = interpreter_of(cts)
     print(f"cts          {cts}  ({where})")
     print(f"interpreter  {python}")
-    print(f"repeats      {repeats} (whole processes, wall time)")
+    print(f"repeats      {repeats} pairs (whole processes)")
     print()
 
     with tempfile.TemporaryDirectory() as tmp:
         bare = Path(tmp) / "bare_typer.py"
         bare.write_text(BARE_APP)
+        bare_argv = [python, str(bare), "hello"]
         # One untimed run each first, so that neither side pays for cold bytecode.
-        subprocess.run([python, str(bare), "--help"], capture_output=True, check=False)
+        run_once(bare_argv)
         for args in COMMANDS:
-            subprocess.run([cts, *args], cwd=REPO, capture_output=True, check=False)
-        base_med, base_min, base_code = time_process([python, str(bare), "hello"], repeats)
+            run_once([cts, *args])
+        bare_runs: list[Run] = []
+        runs: dict[str, list[Run]] = {" ".join(args): [] for args in COMMANDS}
+        for _ in range(repeats):
+            bare_runs.append(run_once(bare_argv))
+            for args in COMMANDS:
+                runs[" ".join(args)].append(run_once([cts, *args]))
 
-        rows = [("bare typer app (2 commands)", base_med, base_min, base_code)]
-        for args in COMMANDS:
-            med, low, code = time_process([cts, *args], repeats)
-            rows.append(("cts " + " ".join(args), med, low, code))
+    def med(values: list[float]) -> float:
+        return statistics.median(values)
 
-    print(f"{'command':<52} {'median':>8} {'min':>8} {'x bare':>7} {'exit':>4}")
-    for name, med, low, code in rows:
-        ratio = med / base_med
-        mark = "" if name.startswith("bare") else ("  ok" if ratio <= TARGET else "  over")
-        print(f"{name:<52} {med * 1e3:6.0f}ms {low * 1e3:6.0f}ms {ratio:6.2f}x {code:>4}{mark}")
+    print(f"{'command':<48} {'cpu':>7} {'wall':>7} {'x bare cpu':>10} {'x wall':>7} {'exit':>4}")
+    b_cpu, b_wall = med([r.cpu_s for r in bare_runs]), med([r.wall_s for r in bare_runs])
+    print(f"{'bare typer app (2 commands)':<48} {b_cpu * 1e3:5.0f}ms {b_wall * 1e3:5.0f}ms")
+    for name, these in runs.items():
+        cpu_ratio = med([r.cpu_s / b.cpu_s for r, b in zip(these, bare_runs, strict=True)])
+        wall_ratio = med([r.wall_s / b.wall_s for r, b in zip(these, bare_runs, strict=True)])
+        cpu, wall = med([r.cpu_s for r in these]), med([r.wall_s for r in these])
+        mark = "  ok" if cpu_ratio <= TARGET else "  over"
+        print(
+            f"{'cts ' + name:<48} {cpu * 1e3:5.0f}ms {wall * 1e3:5.0f}ms {cpu_ratio:9.2f}x "
+            f"{wall_ratio:6.2f}x {these[-1].code:>4}{mark}"
+        )
     print()
-    print(f"target: each cts command <= {TARGET}x the bare typer app (ratio of medians)")
+    print(
+        f"target: cts ik <= {TARGET}x the bare typer app (median of the paired CPU-time "
+        "ratios; the wall-time ratio beside it)"
+    )
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 9)
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 15)

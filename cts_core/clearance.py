@@ -15,14 +15,17 @@ the samples of its paths are checked in a few numpy passes.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
-from .kinematics import BoolArray, FloatArray, IntArray, Number, nodes
+from .kinematics import nodes
 from .scene import LOWER_WALL, MOVING_STING, MOVING_TIP, CodedOutline, Scene
 from .shapes import points_in_polygon
+
+if TYPE_CHECKING:
+    from .kinematics import BoolArray, FloatArray, IntArray, Number
 
 # Poses are checked in chunks so the (poses x edges x edges) arrays stay small.
 _CHUNK = 4096

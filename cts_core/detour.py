@@ -9,15 +9,18 @@ intermediate pose against the workspace limits.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
-from .kinematics import FloatArray, forward, inverse
+from .kinematics import forward, inverse
 from .limits import Workspace, check_movers
 from .paths import END_UNSAFE, START_UNSAFE, PathClearance, path_clearance
 from .scene import Scene
+
+if TYPE_CHECKING:
+    from .kinematics import FloatArray
 
 # Where to look, in pose space around the two end points: retreat in y by
 # these amounts (mm), and alpha 0 as well as the end points' alphas.

@@ -21,26 +21,33 @@ The paper's printed D_XT (its last equation) has S_X where (S_X - 150)
 belongs; docs/kinematics.md shows the derivation and the check.
 
 Every function takes scalars or numpy arrays (broadcast together). Scalars run
-through `math` (a few microseconds a call); arrays through numpy.
+through `math` (a few microseconds a call, and numpy is not even imported:
+cts_core/lazy_numpy.py); arrays through numpy. The formulas are written once for
+both: only the functions they call (sin, sqrt, ...) come from one or the other.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
-
-import numpy as np
-import numpy.typing as npt
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 from .errors import KinematicsError
 from .geometry import TTP_GEOMETRY, CtsGeometry
 
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
-IntArray = npt.NDArray[np.int64]
-# A scalar or an array of values, broadcast together by every function here.
-Number = float | FloatArray
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
+
+    # The array types, for annotations only (import them under TYPE_CHECKING too).
+    FloatArray: TypeAlias = npt.NDArray[np.float64]
+    BoolArray: TypeAlias = npt.NDArray[np.bool_]
+    IntArray: TypeAlias = npt.NDArray[np.int64]
+    # A scalar or an array of values, broadcast together by every function here.
+    Number: TypeAlias = float | FloatArray
+    Row3: TypeAlias = tuple[Number, Number, Number]  # a row of the Jacobian
+else:
+    from .lazy_numpy import np
 # One value per mover, in this order (dx, dyf, dym): positions, offsets or limits
 # in mm (mm/s, mm/s^2). The scalar form of Movers.
 Movers3 = tuple[float, float, float]
@@ -278,10 +285,16 @@ def nodes(
     it also serves as an independent check of the closed form in `forward`.
     """
     g = geometry
-    dx, dyf, dym, theta = (_asarray(v) for v in (dx_mm, dyf_mm, dym_mm, theta_deg))
-    pose = forward(dx, dyf, dym, theta, g)  # validates the input
-    beta = np.asarray(pose.beta_deg) * _DEG
-    s, c = np.sin(beta), np.cos(beta)
+    pose = forward(dx_mm, dyf_mm, dym_mm, theta_deg, g)  # validates the input
+    scalar = _scalars(dx_mm, dyf_mm, dym_mm, theta_deg) is not None
+    sin, cos = (math.sin, math.cos) if scalar else (np.sin, np.cos)
+    dx, dyf, dym, theta = (
+        (dx_mm, dyf_mm, dym_mm, theta_deg)
+        if scalar
+        else np.broadcast_arrays(*(_asarray(v) for v in (dx_mm, dyf_mm, dym_mm, theta_deg)))
+    )
+    beta = pose.beta_deg * _DEG
+    s, c = sin(beta), cos(beta)
     # Shift from the X mover's plane to the model frame.
     x0, y0 = g.pm_rest_absolute_mm
     fixed_x = dx - g.p02_offset_x_mm - g.half_support_mm - x0  # eqs. 7, 9
@@ -294,21 +307,21 @@ def nodes(
     p2_x = p1_x - g.sting_sx_mm * c + g.sting_sy_mm * s  # eq. 24
     p2_y = p1_y - g.sting_sy_mm * c - g.sting_sx_mm * s  # eq. 25
     tip = beta - (theta + g.theta_offset_deg) * _DEG
-    pm_x = p2_x - g.sting_tip_mm * np.cos(tip)  # eq. 28
-    pm_y = p2_y - g.sting_tip_mm * np.sin(tip)  # eq. 29
+    pm_x = p2_x - g.sting_tip_mm * cos(tip)  # eq. 28
+    pm_y = p2_y - g.sting_tip_mm * sin(tip)  # eq. 29
     return Nodes(
         fixed_pin_x_mm=fixed_x,
-        fixed_pin_y_mm=np.broadcast_to(fixed_y, np.shape(p1_x)).copy(),
+        fixed_pin_y_mm=fixed_y,
         mobile_pin_x_mm=mobile_x,
-        mobile_pin_y_mm=np.broadcast_to(mobile_y, np.shape(p1_x)).copy(),
+        mobile_pin_y_mm=mobile_y,
         p1_x_mm=p1_x,
         p1_y_mm=p1_y,
         p2_x_mm=p2_x,
         p2_y_mm=p2_y,
         pm_x_mm=pm_x,
         pm_y_mm=pm_y,
-        alpha_deg=np.asarray(pose.alpha_deg),
-        beta_deg=np.asarray(pose.beta_deg),
+        alpha_deg=pose.alpha_deg,
+        beta_deg=pose.beta_deg,
         mobile_rail_mm=c_x - g.support_length_mm,
     )
 
@@ -324,29 +337,47 @@ def jacobian(
 
     Used to bound pose errors from step rounding and from mover errors.
     """
+    rows = jacobian_rows(dx_mm, dyf_mm, dym_mm, theta_deg, geometry)
+    shape = np.shape(rows[0][1])
+    jac = np.zeros((*shape, 3, 3))
+    for i, row in enumerate(rows):
+        for j, entry in enumerate(row):
+            jac[..., i, j] = entry
+    return jac
+
+
+def jacobian_rows(
+    dx_mm: Number,
+    dyf_mm: Number,
+    dym_mm: Number,
+    theta_deg: Number,
+    geometry: CtsGeometry = TTP_GEOMETRY,
+) -> tuple[Row3, Row3, Row3]:
+    """The entries of `jacobian`, row by row: floats for scalar input, else arrays."""
     g = geometry
-    dx, dyf, dym, theta = np.broadcast_arrays(
-        *(_asarray(v) for v in (dx_mm, dyf_mm, dym_mm, theta_deg))
+    pose = forward(dx_mm, dyf_mm, dym_mm, theta_deg, g)  # validates the input
+    scalar = _scalars(dx_mm, dyf_mm, dym_mm, theta_deg) is not None
+    sin, cos, sqrt = (math.sin, math.cos, math.sqrt) if scalar else (np.sin, np.cos, np.sqrt)
+    dyf, dym = (
+        (dyf_mm, dym_mm)
+        if scalar
+        else np.broadcast_arrays(*(_asarray(v) for v in (dx_mm, dyf_mm, dym_mm, theta_deg)))[1:3]
     )
-    pose = forward(dx, dyf, dym, theta, g)
     s = (dym - dyf) / g.support_length_mm
-    c = np.sqrt(1.0 - s * s)
-    alpha = np.asarray(pose.alpha_deg) * _DEG
+    c = sqrt(1.0 - s * s)
+    alpha = pose.alpha_deg * _DEG
     h = g.half_support_mm
     # Derivatives with respect to s = sin(beta); d(alpha)/ds = -1/c.
-    dx_ds = -(h - g.sting_sx_mm) * s / c + g.sting_sy_mm - g.sting_tip_mm * np.sin(alpha) / c
-    dy_ds = g.sting_sy_mm * s / c - g.sting_sx_mm - g.sting_tip_mm * np.cos(alpha) / c
+    dx_ds = -(h - g.sting_sx_mm) * s / c + g.sting_sy_mm - g.sting_tip_mm * sin(alpha) / c
+    dy_ds = g.sting_sy_mm * s / c - g.sting_sx_mm - g.sting_tip_mm * cos(alpha) / c
     da_ds = -_RAD / c
     inv_l = 1.0 / g.support_length_mm
-    jac = np.zeros((*np.shape(s), 3, 3))
-    jac[..., 0, 0] = 1.0
-    jac[..., 0, 1] = -dx_ds * inv_l
-    jac[..., 0, 2] = dx_ds * inv_l
-    jac[..., 1, 1] = 0.5 - dy_ds * inv_l
-    jac[..., 1, 2] = 0.5 + dy_ds * inv_l
-    jac[..., 2, 1] = -da_ds * inv_l
-    jac[..., 2, 2] = da_ds * inv_l
-    return jac
+    zero, one = 0.0 * s, 1.0 + 0.0 * s  # shaped like s
+    return (
+        (one, -dx_ds * inv_l, dx_ds * inv_l),
+        (zero, 0.5 - dy_ds * inv_l, 0.5 + dy_ds * inv_l),
+        (zero, -da_ds * inv_l, da_ds * inv_l),
+    )
 
 
 def _reach_reason(diff_mm: float, length_mm: float) -> str:

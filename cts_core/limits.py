@@ -3,14 +3,19 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import overload
-
-import numpy as np
+from typing import TYPE_CHECKING, Any, overload
 
 from .errors import LimitError
-from .kinematics import AXIS_NAMES, BoolArray, FloatArray, Number
+from .kinematics import AXIS_NAMES
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from .kinematics import BoolArray, FloatArray, Number
+else:
+    from .lazy_numpy import np
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,91 @@ class Workspace:
 _LABELS = dict(zip(AXIS_NAMES, ("X mover", "fixed Y mover", "mobile Y mover"), strict=True))
 
 
+@dataclass(frozen=True)
+class _Check:
+    """One limit, over one target (`violated` a bool) or many (a bool array)."""
+
+    limit: str
+    violated: bool | BoolArray
+    shown: tuple[Number, ...]  # what the reason names, shaped like `violated`
+    reason: Callable[..., str]  # the reason, given `shown` at one target
+
+
+@dataclass(frozen=True)
+class _Ops:
+    """The few functions the checks call, from `math` for one target or numpy for many."""
+
+    not_finite: Callable[[Any], Any]
+    abs: Callable[[Any], Any]
+    sqrt: Callable[[Any], Any]
+    clip: Callable[[Any], Any]  # to [-1, 1]
+
+
+_ONE = _Ops(
+    not_finite=lambda v: not math.isfinite(v),
+    abs=abs,
+    sqrt=math.sqrt,
+    clip=lambda v: max(-1.0, min(1.0, v)),
+)
+_MANY = _Ops(
+    not_finite=lambda v: ~np.isfinite(v),
+    abs=lambda v: np.abs(v),
+    sqrt=lambda v: np.sqrt(v),
+    clip=lambda v: np.clip(v, -1.0, 1.0),
+)
+
+
+def _checks(
+    ws: Workspace, dx: Number, dyf: Number, dym: Number, theta: Number, ops: _Ops
+) -> Iterator[_Check]:
+    """Every limit, in the order of precedence: the first one failed is the one named.
+
+    The same checks for one target and for many: only `ops` differs. Lazy, so that one
+    target stops at its first failure (nothing is computed from a NaN).
+    """
+    for name, v in (("dx_mm", dx), ("dyf_mm", dyf), ("dym_mm", dym), ("theta_deg", theta)):
+        yield _Check(
+            "finite", ops.not_finite(v), (v,), f"{name}={{}} is not a finite number".format
+        )
+    theta_range = ws.theta_deg
+    yield _Check(
+        "theta_range",
+        (theta < theta_range.min) | (theta > theta_range.max),
+        (theta,),
+        lambda t: f"theta_deg={t:g} outside the sting tip range {theta_range} deg",
+    )
+    diff = dym - dyf
+    length = ws.support_length_mm
+    yield _Check(
+        "support_reach",
+        ops.abs(diff) >= length,
+        (diff,),
+        lambda d: (
+            f"|dym_mm - dyf_mm| = {abs(d):.3f} mm is not below the support length {length:g} mm"
+        ),
+    )
+    s = ops.clip(diff / length)
+    slide = length * (1.0 - ops.sqrt(1.0 - s * s))
+    yield _Check(
+        "rail_travel",
+        slide > ws.mobile_rail_travel_mm,
+        (slide, diff),
+        lambda sl, d: (
+            f"the mobile Y torpedo would slide {sl:.3f} mm on its rail "
+            f"(|dym - dyf| = {abs(d):.3f} mm), beyond its travel of "
+            f"{ws.mobile_rail_travel_mm:g} mm (|beta| <= {ws.max_beta_deg:.3f} deg)"
+        ),
+    )
+    for (axis, label), v in zip(_LABELS.items(), (dx, dyf, dym), strict=True):
+        stroke: Range = getattr(ws, f"{axis}_mm")
+        yield _Check(
+            f"{axis}_stroke",
+            (v < stroke.min) | (v > stroke.max),
+            (v,),
+            f"{axis}_mm={{:.3f}} outside the {label} stroke {stroke} mm".format,
+        )
+
+
 def check_movers(
     ws: Workspace, dx_mm: Number, dyf_mm: Number, dym_mm: Number, theta_deg: Number
 ) -> list[LimitError | None]:
@@ -76,66 +166,29 @@ def check_movers(
     )
     dx, dyf, dym, theta = (a.ravel() for a in arrays)
     result: list[LimitError | None] = [None] * dx.size
-
-    def refuse(mask: BoolArray, limit: str, reason: Callable[[int], str]) -> None:
-        for i in np.flatnonzero(mask):
-            if result[i] is None:
-                result[i] = LimitError(limit, reason(int(i)))
-
-    # The order below is the order of precedence: the first failed check is named.
-    for name, v in (("dx_mm", dx), ("dyf_mm", dyf), ("dym_mm", dym), ("theta_deg", theta)):
-
-        def not_finite(i: int, name: str = name, v: FloatArray = v) -> str:
-            return f"{name}={v[i]} is not a finite number"
-
-        refuse(~np.isfinite(v), "finite", not_finite)
     with np.errstate(invalid="ignore"):
-        refuse(
-            ~ws.theta_deg.contains(theta),
-            "theta_range",
-            lambda i: f"theta_deg={theta[i]:g} outside the sting tip range {ws.theta_deg} deg",
-        )
-        diff = dym - dyf
-        length = ws.support_length_mm
-        refuse(
-            np.abs(diff) >= length,
-            "support_reach",
-            lambda i: (
-                f"|dym_mm - dyf_mm| = {abs(diff[i]):.3f} mm is not below the support "
-                f"length {length:g} mm"
-            ),
-        )
-        s = np.clip(diff / length, -1.0, 1.0)
-        slide = length * (1.0 - np.sqrt(1.0 - s * s))
-        refuse(
-            slide > ws.mobile_rail_travel_mm,
-            "rail_travel",
-            lambda i: (
-                f"the mobile Y torpedo would slide {slide[i]:.3f} mm on its rail "
-                f"(|dym - dyf| = {abs(diff[i]):.3f} mm), beyond its travel of "
-                f"{ws.mobile_rail_travel_mm:g} mm (|beta| <= {ws.max_beta_deg:.3f} deg)"
-            ),
-        )
-        for (axis, label), v in zip(_LABELS.items(), (dx, dyf, dym), strict=True):
-            stroke: Range = getattr(ws, f"{axis}_mm")
-
-            def outside(
-                i: int,
-                v: FloatArray = v,
-                axis: str = axis,
-                label: str = label,
-                stroke: Range = stroke,
-            ) -> str:
-                return f"{axis}_mm={v[i]:.3f} outside the {label} stroke {stroke} mm"
-
-            refuse(~stroke.contains(v), f"{axis}_stroke", outside)
+        for check in _checks(ws, dx, dyf, dym, theta, _MANY):
+            for i in np.flatnonzero(check.violated):
+                if result[i] is None:
+                    shown = (np.broadcast_to(v, dx.shape)[i] for v in check.shown)
+                    result[i] = LimitError(check.limit, check.reason(*shown))
     return result
+
+
+def first_refusal(
+    ws: Workspace, dx_mm: float, dyf_mm: float, dym_mm: float, theta_deg: float
+) -> LimitError | None:
+    """The first limit a single target violates (as `check_movers` names it), or None."""
+    for check in _checks(ws, dx_mm, dyf_mm, dym_mm, theta_deg, _ONE):
+        if check.violated:
+            return LimitError(check.limit, check.reason(*check.shown))
+    return None
 
 
 def check_movers_one(
     ws: Workspace, dx_mm: float, dyf_mm: float, dym_mm: float, theta_deg: float
 ) -> None:
     """Raise the first LimitError for a single target; return None when it is inside."""
-    refusal = check_movers(ws, dx_mm, dyf_mm, dym_mm, theta_deg)[0]
+    refusal = first_refusal(ws, dx_mm, dyf_mm, dym_mm, theta_deg)
     if refusal is not None:
         raise refusal

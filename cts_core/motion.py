@@ -18,19 +18,22 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
-from .kinematics import FloatArray, Movers3, Number
+from .kinematics import Movers3
+
+if TYPE_CHECKING:
+    from .kinematics import FloatArray, Number
 
 # Below a nanometre a mover counts as still (and its limit as none), which
 # also keeps 1/d finite.
 STILL_MM = 1e-6
 
 # Progress rates: one float for one move, or an array of them for many.
-Rate = TypeVar("Rate", float, FloatArray)
+Rate = TypeVar("Rate", float, "FloatArray")  # a forward reference: FloatArray is the type checker's
 
 
 @dataclass(frozen=True)

@@ -29,13 +29,16 @@ Why sampling cannot miss a violation (docs/collision.md has the derivation):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
 from .clearance import PoseClearance, pose_clearance
-from .kinematics import BoolArray, FloatArray, IntArray
 from .scene import Scene
+
+if TYPE_CHECKING:
+    from .kinematics import BoolArray, FloatArray, IntArray
 
 SAFE, START_UNSAFE, END_UNSAFE, PATH_UNSAFE, UNPROVEN = range(5)
 

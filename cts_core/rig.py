@@ -8,14 +8,17 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 from .errors import KinematicsError, LimitError
 from .geometry import CtsGeometry
 from .kinematics import AXIS_NAMES as AXIS_NAMES  # re-exported: the drivers read it here
 from .kinematics import Movers, Movers3, Pose, forward, inverse
-from .limits import Range, Workspace, check_movers, check_movers_one
-from .scene import CollisionModel
+from .limits import Range, Workspace, check_movers_one, first_refusal
 from .steps import StepsPerMm, StepTargets, to_steps
+
+if TYPE_CHECKING:
+    from .scene import CollisionModel
 
 
 @dataclass(frozen=True)
@@ -87,7 +90,7 @@ class Rig:
     park_mm: Movers3 = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        refusal = check_movers(self.workspace, *self.park_mm, self.theta_deg.min)[0]
+        refusal = first_refusal(self.workspace, *self.park_mm, self.theta_deg.min)
         if refusal is not None and refusal.limit != "theta_range":
             raise ValueError(f"park position: {refusal.reason}")
         for name, axis in zip(AXIS_NAMES, self.axes, strict=True):

@@ -18,14 +18,18 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Protocol
-
-import numpy as np
+from typing import TYPE_CHECKING, Protocol
 
 from .errors import CtsCoreError
 from .geometry import CtsGeometry
-from .kinematics import FloatArray, IntArray
 from .shapes import Outline, PolygonOutline, Shape, outline_of
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from .kinematics import FloatArray, IntArray
+else:
+    from .lazy_numpy import np
 
 # The upper wall is a plate along the whole tunnel but for the access hole;
 # "the whole tunnel" is this far up- and downstream of the section. The lower

@@ -15,10 +15,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
-from .kinematics import BoolArray, FloatArray
+    from .kinematics import BoolArray, FloatArray
+else:
+    from .lazy_numpy import np
 
 
 @dataclass(frozen=True)
@@ -57,12 +61,14 @@ class PolygonOutline:
     vertices_mm: tuple[tuple[float, float], ...]
 
     def __post_init__(self) -> None:
+        # In plain Python: a rig file's polygons are checked as it loads, before (and
+        # without) any numpy.
         if len(self.vertices_mm) < 3:
             raise ValueError("polygon: at least 3 vertices are needed")
-        v = np.asarray(self.vertices_mm, dtype=np.float64)
-        if v.shape != (len(self.vertices_mm), 2) or not np.isfinite(v).all():
+        pairs = all(isinstance(p, tuple | list) and len(p) == 2 for p in self.vertices_mm)
+        if not pairs or not all(math.isfinite(c) for p in self.vertices_mm for c in p):
             raise ValueError("polygon: vertices must be finite [x, y] pairs")
-        if abs(_signed_area(v)) <= 1e-9:
+        if abs(_signed_area(self.vertices_mm)) <= 1e-9:
             raise ValueError("polygon: the vertices enclose no area")
 
 
@@ -84,9 +90,11 @@ class Outline:
     tolerance_mm: float
 
 
-def _signed_area(v: FloatArray) -> float:
-    x, y = v[:, 0], v[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+def _signed_area(vertices: tuple[tuple[float, float], ...]) -> float:
+    """The shoelace formula: positive counter-clockwise."""
+    following = (*vertices[1:], vertices[0])
+    edges = zip(vertices, following, strict=True)
+    return 0.5 * math.fsum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in edges)
 
 
 def outline_of(shape: Shape, nose_segments: int = 8) -> Outline:

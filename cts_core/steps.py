@@ -2,22 +2,19 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from .geometry import CtsGeometry
-from .kinematics import (
-    AXIS_NAMES,
-    FloatArray,
-    IntArray,
-    Movers,
-    Movers3,
-    Number,
-    Pose,
-    forward,
-    jacobian,
-)
+from .kinematics import AXIS_NAMES, Movers, Movers3, Pose, forward, jacobian_rows
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from .kinematics import FloatArray, IntArray, Number
+else:
+    from .lazy_numpy import np
 
 
 @dataclass(frozen=True)
@@ -38,7 +35,7 @@ class StepsPerMm:
     def __post_init__(self) -> None:
         for name in AXIS_NAMES:
             value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
+            if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"steps_per_mm of {name} must be positive, got {value!r}")
 
 
@@ -122,7 +119,10 @@ def rounding_bound(
     Exact to first order (the steps are micrometres, the curvature of the
     chain over such a span is negligible).
     """
-    jac = jacobian(movers.dx_mm, movers.dyf_mm, movers.dym_mm, theta_deg, geometry)
-    half_step = 0.5 / np.array([scale.dx, scale.dyf, scale.dym])
-    bound = np.abs(jac) @ half_step
-    return Resolution(x_mm=float(bound[0]), y_mm=float(bound[1]), alpha_deg=float(bound[2]))
+    rows = jacobian_rows(movers.dx_mm, movers.dyf_mm, movers.dym_mm, theta_deg, geometry)
+    half_step = (0.5 / scale.dx, 0.5 / scale.dyf, 0.5 / scale.dym)
+    x, y, alpha = (
+        sum(abs(float(entry)) * half for entry, half in zip(row, half_step, strict=True))
+        for row in rows
+    )
+    return Resolution(x_mm=x, y_mm=y, alpha_deg=alpha)

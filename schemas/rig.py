@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 from pydantic import Field, PositiveFloat, PositiveInt, field_validator, model_validator
@@ -15,11 +14,11 @@ from cts_core.shapes import BodyOfRevolution, PolygonOutline, Shape
 
 from .common import RangeSpec, Strict
 from .files import MAX_YAML_BYTES, FileRefused, read_bounded_text
+from .rig_cache import BUILTIN_DIR as BUILTIN_DIR
+from .rig_cache import NAME, resolve_rig_path
+from .rig_cache import builtin_rigs as builtin_rigs
 from .source import Problem, SourceError, load_yaml
 from .validation import validate_doc
-
-BUILTIN_DIR = Path(__file__).parent / "rigs"
-_NAME = re.compile(r"^[A-Za-z0-9._-]+$")
 
 
 class GeometrySpec(Strict):
@@ -161,7 +160,7 @@ class ParkSpec(Strict):
 class RigFile(Strict):
     """A rig file as written on disk."""
 
-    name: str = Field(pattern=_NAME.pattern)
+    name: str = Field(pattern=NAME.pattern)
     description: str = ""
     geometry: GeometrySpec
     theta_deg: RangeSpec
@@ -196,22 +195,6 @@ class RigFile(Strict):
             collision=None if self.collision is None else self.collision.to_model(),
             park_mm=(self.park.dx_mm, self.park.dyf_mm, self.park.dym_mm),
         )
-
-
-def builtin_rigs() -> list[str]:
-    return sorted(p.stem for p in BUILTIN_DIR.glob("*.yaml"))
-
-
-def resolve_rig_path(name_or_path: str, base_dir: Path | None = None) -> Path:
-    """A built-in name (`ttp`) or a path, relative to `base_dir` when given."""
-    if _NAME.match(name_or_path) and not name_or_path.endswith((".yaml", ".yml")):
-        builtin = BUILTIN_DIR / f"{name_or_path}.yaml"
-        if builtin.exists():
-            return builtin
-    path = Path(name_or_path)
-    if base_dir is not None and not path.is_absolute():
-        path = base_dir / path
-    return path
 
 
 def load_rig_file(name_or_path: str, base_dir: Path | None = None) -> tuple[RigFile, Path, str]:

@@ -17,6 +17,10 @@ from typing import Any
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
+from .problems import MAX_SHOWN as MAX_SHOWN
+from .problems import Problem as Problem
+from .problems import SourceError as SourceError
+
 Path = tuple[str | int, ...]
 
 _BOOL = "tag:yaml.org,2002:bool"
@@ -72,35 +76,6 @@ _Loader.add_constructor(_INT, _construct_int)
 class Mark:
     line: int
     column: int
-
-
-@dataclass(frozen=True)
-class Problem:
-    """One thing wrong with a file, at a place a person can jump to."""
-
-    file: str
-    line: int
-    column: int
-    message: str
-
-    def __str__(self) -> str:
-        if self.line <= 0:  # about the file as a whole (missing, unreadable)
-            return f"{self.file}: {self.message}"
-        return f"{self.file}:{self.line}:{self.column}: {self.message}"
-
-
-MAX_SHOWN = 100  # problems printed; the rest are counted
-
-
-class SourceError(Exception):
-    """A file that cannot be used; carries every problem found, not only the first."""
-
-    def __init__(self, problems: list[Problem]) -> None:
-        self.problems = problems
-        shown = [str(p) for p in problems[:MAX_SHOWN]]
-        if len(problems) > MAX_SHOWN:
-            shown.append(f"... and {len(problems) - MAX_SHOWN} more problems")
-        super().__init__("\n".join(shown))
 
 
 @dataclass

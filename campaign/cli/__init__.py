@@ -22,7 +22,8 @@ def main(argv: list[str] | None = None) -> None:
     try:
         from campaign.cli.app import build_app  # a Ctrl-C while loading is one line too
 
-        build_app()(args=argv, prog_name="cts")
+        words = sys.argv[1:] if argv is None else argv
+        build_app(only=words[0] if words else None)(args=argv, prog_name="cts")
     except CliFailure as exc:
         for line in exc.message.splitlines():
             output.message(f"cts: {line}")

@@ -2,20 +2,47 @@
 
 The command modules import only Typer and the option types at import time;
 each command imports what it needs when it runs, so `cts ik` never loads
-pandas, matplotlib or the drivers.
+pandas, matplotlib or the drivers. Typer turns the signature of every command it
+is given into options on each start, so `cts NAME ...` is given only NAME's
+(imported by name here): the small commands start fast however many there are.
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from typing import Annotated
 
 import typer
 
 from campaign import __version__
-from campaign.cli import analyze, calibrate, daq, hardware, kinematics, matrix, motion, run
 
 HELP = "Control and data logging for wind-tunnel Captive Trajectory Systems."
+
+# (command, its module in campaign.cli, its function there), in the order of `cts --help`.
+COMMANDS = (
+    ("ik", "kinematics", "ik"),
+    ("fk", "kinematics", "fk"),
+    ("validate", "matrix", "validate"),
+    ("plan", "matrix", "plan"),
+    ("schema", "matrix", "schema"),
+    ("envelope", "matrix", "envelope"),
+    ("run", "run", "run"),
+    ("demo", "run", "demo"),
+    ("status", "hardware", "status"),
+    ("home", "hardware", "home"),
+    ("jog", "motion", "jog"),
+    ("park", "motion", "park"),
+    ("firmware-sim", "hardware", "firmware_sim"),
+    ("daq-sim", "daq", "daq_sim"),
+    ("analyze", "analyze", "analyze"),
+)
+CALIBRATE = "calibrate"
+CALIBRATE_COMMANDS = (
+    ("pots", "calibrate", "pots"),
+    ("geometry", "calibrate", "geometry"),
+    ("plan-geometry", "calibrate", "plan_geometry"),
+)
 
 
 def _root(
@@ -26,8 +53,21 @@ def _root(
         raise typer.Exit(0)
 
 
-def build_app() -> typer.Typer:
-    """The `cts` application with every command, in the order `cts --help` lists them."""
+def _command(module: str, function: str) -> Callable[..., None]:
+    command: Callable[..., None] = getattr(
+        importlib.import_module(f"campaign.cli.{module}"), function
+    )
+    return command
+
+
+def build_app(only: str | None = None) -> typer.Typer:
+    """The `cts` application: every command, in the order `cts --help` lists them.
+
+    `only`: the first word of the command line; when it names a command, that command
+    alone is registered (what runs and what its --help shows are the same).
+    """
+    names = {name for name, _, _ in COMMANDS} | {CALIBRATE}
+    wanted = only if only in names else None
     app = typer.Typer(
         name="cts",
         help=HELP,
@@ -37,36 +77,16 @@ def build_app() -> typer.Typer:
         rich_markup_mode=None,
     )
     app.callback()(_root)
-    commands = (
-        ("ik", kinematics.ik),
-        ("fk", kinematics.fk),
-        ("validate", matrix.validate),
-        ("plan", matrix.plan),
-        ("schema", matrix.schema),
-        ("envelope", matrix.envelope),
-        ("run", run.run),
-        ("demo", run.demo),
-        ("status", hardware.status),
-        ("home", hardware.home),
-        ("jog", motion.jog),
-        ("park", motion.park),
-        ("firmware-sim", hardware.firmware_sim),
-        ("daq-sim", daq.daq_sim),
-        ("analyze", analyze.analyze),
-    )
-    for name, function in commands:
-        app.command(name)(function)
-    calibration = typer.Typer(
-        help="Measure what the rig file only assumes: potentiometers, backlash, geometry.",
-        no_args_is_help=True,
-        rich_markup_mode=None,
-    )
-    calibrate_commands: tuple[tuple[str, Callable[..., None]], ...] = (
-        ("pots", calibrate.pots),
-        ("geometry", calibrate.geometry),
-        ("plan-geometry", calibrate.plan_geometry),
-    )
-    for name, function in calibrate_commands:
-        calibration.command(name)(function)
-    app.add_typer(calibration, name="calibrate")
+    for name, module, function in COMMANDS:
+        if wanted in (None, name):
+            app.command(name)(_command(module, function))
+    if wanted in (None, CALIBRATE):
+        calibration = typer.Typer(
+            help="Measure what the rig file only assumes: potentiometers, backlash, geometry.",
+            no_args_is_help=True,
+            rich_markup_mode=None,
+        )
+        for name, module, function in CALIBRATE_COMMANDS:
+            calibration.command(name)(_command(module, function))
+        app.add_typer(calibration, name=CALIBRATE)
     return app

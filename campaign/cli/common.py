@@ -13,12 +13,16 @@ if TYPE_CHECKING:
 
 
 def open_rig(name_or_path: str) -> Rig:
-    """A built-in rig or a rig file; exit 2 naming every problem."""
-    from schemas.rig import load_rig
-    from schemas.source import SourceError
+    """A built-in rig or a rig file; exit 2 naming every problem.
+
+    Through the cache of validated rigs (schemas.rig_cache): the commands that open a
+    rig alone are the small ones a person types most.
+    """
+    from schemas.problems import SourceError
+    from schemas.rig_cache import load_rig_cached
 
     try:
-        return load_rig(name_or_path)
+        return load_rig_cached(name_or_path)
     except SourceError as exc:
         raise InvalidInput(str(exc)) from None
 

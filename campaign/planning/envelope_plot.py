@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TypedDict
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
 import numpy.typing as npt
@@ -24,9 +24,12 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Polygon, Rectangle
 
 from cts_core.clearance import store_vertices
-from cts_core.kinematics import Number, forward, nodes
+from cts_core.kinematics import forward, nodes
 from cts_core.rig import Rig
 from cts_core.scene import Scene, scene_for, upper_wall_outlines
+
+if TYPE_CHECKING:
+    from cts_core.kinematics import Number
 
 # More store outlines than this turn into a grey smear: draw every refused
 # point's outline and this many of the rest, evenly spread.
