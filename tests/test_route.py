@@ -135,18 +135,8 @@ def test_the_cts_run_command_commands_exactly_the_plans_legs(tmp_path, capsys):
     """The one whole-CLI case: `cts plan` against `cts run`, every option as a user gives it."""
     matrix, log = EXAMPLES / "quick-demo.yaml", tmp_path / "log.mcap"
     plan = plan_json(capsys, matrix, "--order", "shortest")
-    code, _, err = cli(
-        capsys,
-        "run",
-        str(matrix),
-        "--driver",
-        "sim:inf",
-        "--yes",
-        "--log",
-        str(log),
-        "--order",
-        "shortest",
-    )
+    unattended = ("--driver", "sim:inf", "--yes", "--log", str(log))
+    code, _, err = cli(capsys, "run", str(matrix), *unattended, "--order", "shortest")
     assert code == 0, err
     assert_the_examples_legs(plan, commanded(log), "quick-demo.yaml")
 
