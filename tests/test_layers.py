@@ -15,10 +15,11 @@ ROOMS = {  # within campaign: the rooms each room may import
     "planning": set(),
     "log": set(),
     "daq": set(),
-    "runner": {"planning", "log", "daq"},
-    "analysis": {"planning", "log"},
+    "steps": {"planning", "log", "daq"},
+    "runner": {"planning", "log", "daq", "steps"},
+    "analysis": {"planning", "log", "steps"},
     "calibration": {"planning", "log"},
-    "cli": {"planning", "log", "runner", "analysis", "calibration", "daq"},
+    "cli": {"planning", "log", "runner", "analysis", "calibration", "daq", "steps"},
 }
 
 
@@ -109,7 +110,7 @@ def test_another_rooms_modules_are_entered_by_its_face_only():
                 assert parts[1] == own, f"{path.relative_to(ROOT)} reaches past a face: {name}"
         for node in import_froms(path):
             parts = node.module.split(".")
-            if len(parts) == 2 and parts[0] == "campaign" and parts[1] in faces:
+            if len(parts) == 2 and parts[0] == "campaign" and parts[1] in faces and parts[1] != own:
                 for alias in node.names:
                     assert alias.name in faces[parts[1]], (
                         f"{path.relative_to(ROOT)}:{node.lineno}: campaign.{parts[1]} has no "

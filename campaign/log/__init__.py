@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from campaign.log.channels import ACQUISITION as ACQUISITION
+    from campaign.log.channels import ALL_CHANNELS as ALL_CHANNELS
     from campaign.log.channels import CALIBRATION_CHANNELS as CALIBRATION_CHANNELS
     from campaign.log.channels import CALIBRATION_FIT as CALIBRATION_FIT
     from campaign.log.channels import CALIBRATION_POINT as CALIBRATION_POINT
@@ -18,15 +19,18 @@ if TYPE_CHECKING:
     from campaign.log.channels import EVENT as EVENT
     from campaign.log.channels import FRAME as FRAME
     from campaign.log.channels import MARKERS as MARKERS
+    from campaign.log.channels import NAMED_NUMBERS as NAMED_NUMBERS
     from campaign.log.channels import OUTCOME_METADATA as OUTCOME_METADATA
     from campaign.log.channels import POINT as POINT
     from campaign.log.channels import POSE_COMMANDED as POSE_COMMANDED
     from campaign.log.channels import POSE_TRANSFORM as POSE_TRANSFORM
     from campaign.log.channels import SAMPLE as SAMPLE
     from campaign.log.channels import SCENE as SCENE
+    from campaign.log.channels import STEP_RUN_FIELDS as STEP_RUN_FIELDS
     from campaign.log.channels import Channel as Channel
     from campaign.log.channels import encode_pose as encode_pose
     from campaign.log.channels import encode_sample as encode_sample
+    from campaign.log.channels import object_schema as object_schema
     from campaign.log.foxglove_scene import COMMANDED_FRAME as COMMANDED_FRAME
     from campaign.log.foxglove_scene import encode_pose_frame as encode_pose_frame
     from campaign.log.foxglove_scene import scene_update as scene_update
