@@ -1,15 +1,15 @@
 """Rig files already validated, kept as the rig they gave, for the commands a person types most.
 
-`cts ik`, `cts fk`, `cts status`, `cts jog` and `cts park` each solve a pose or two
-against a rig; validating the rig file (its YAML and the pydantic models of
-`schemas.rig`) costs them more than all the rest of their work. So the first time a
-rig file is opened this way it is validated as every rig file is (`schemas.rig`, the
-format's one definition), and the `cts_core.rig.Rig` it gave is kept as JSON in the
-user's cache folder (`$XDG_CACHE_HOME/cts/rigs`, else `~/.cache/cts/rigs`), named by
-the SHA-256 of the file's text and of the source of the code that turns a text into a
-rig. The next time the same text is opened by the same code, the rig is rebuilt from
-that JSON through the same constructors (`cts_core`'s own checks run again), without
-YAML or pydantic.
+`cts ik`, `cts fk`, `cts status`, `cts home`, `cts jog`, `cts park` and
+`cts firmware-sim` open a rig and do little else (docs/rig-file.md); validating the
+rig file (its YAML and the pydantic models of `schemas.rig`) costs them more than all
+the rest of their work. So the first time a rig file is opened this way it is
+validated as every rig file is (`schemas.rig`, the format's one definition), and the
+`cts_core.rig.Rig` it gave is kept as JSON in the user's cache folder
+(`$XDG_CACHE_HOME/cts/rigs`, else `~/.cache/cts/rigs`), named by the SHA-256 of the
+file's text and of the source of the code that turns a text into a rig. The next time
+the same text is opened by the same code, the rig is rebuilt from that JSON through
+the same constructors (`cts_core`'s own checks run again), without YAML or pydantic.
 
 A file with any problem is never kept (it is validated each time, and its problems
 reported as usual); a cache folder that cannot be read or written is passed over.
