@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from campaign.runner.measurement import PoseMovers as PoseMovers
     from campaign.runner.measurement import measured_of as measured_of
     from campaign.runner.operator import Answer as Answer
     from campaign.runner.operator import AutoOperator as AutoOperator

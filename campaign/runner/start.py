@@ -51,6 +51,7 @@ from cts_core.gate import MoveGate
 from drivers.errors import DriverError, InvalidDriverSpec
 from drivers.status import TimeBase
 from drivers.uri import open_driver
+from schemas.expand import PointKey
 
 if TYPE_CHECKING:
     from campaign.log import LiveView
@@ -163,9 +164,9 @@ def _relative(path: Path, base: Path) -> str:
         return str(path.resolve())
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RunRequest:
-    """What `cts run` was asked to do."""
+    """What `cts run` was asked to do (by name only: three of these are safety flags)."""
 
     matrix: Path
     rig: str | None
@@ -257,7 +258,7 @@ def _session(
     inputs: Inputs,
     plan: Plan,
     prior: Prior | None,
-    done: set[tuple[str, int]],
+    done: set[PointKey],
     path: Path,
     csvs: dict[str, bytes],
     live: LiveView | None,
@@ -306,13 +307,13 @@ def _session(
             )
             log.event("started", f"campaign {inputs.matrix.campaign}, operator {operator.name}")
             session = Session(
-                inputs,
-                plan,
-                driver,
-                log,
-                operator,
-                display,
-                request.options,
+                inputs=inputs,
+                plan=plan,
+                driver=driver,
+                log=log,
+                operator=operator,
+                display=display,
+                options=request.options,
                 done=done,
                 attempts=prior.attempts if prior else None,
                 gate=gate,
