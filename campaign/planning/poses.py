@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TypedDict
+from typing import TYPE_CHECKING, TypedDict
 
-from cts_core.gate import Steps3
 from cts_core.kinematics import Movers, Movers3, Pose, nodes
 from cts_core.rig import Rig, solve_movers, solve_pose
 from cts_core.steps import StepTargets, achieved_pose, rounding_bound, to_steps
+
+if TYPE_CHECKING:
+    from cts_core.gate import Steps3  # an annotation: the gate (and numpy) is not for one pose
 
 
 class PoseJson(TypedDict):
