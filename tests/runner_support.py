@@ -11,6 +11,7 @@ from campaign.planning.inputs import Inputs, open_inputs
 from campaign.planning.plan import plan_matrix
 from campaign.runner.operator import Answer, ConditionsChoice, Decision, Recovery
 from campaign.runner.session import Outcome, RunOptions, Session
+from campaign.runner.start import RunRequest
 from drivers.host import HostDriver
 from drivers.sim.local import sim_link
 from drivers.sim.model import SimParams
@@ -149,3 +150,18 @@ def sim_session(folder: Path, params: SimParams | None = None, text: str = MATRI
     driver = HostDriver(sim_link(inputs.rig, math.inf, params), inputs.rig)
     driver.connect()
     return Rig(inputs, driver, folder / "log.mcap")
+
+
+def unattended(matrix: Path, log: Path, **fields) -> RunRequest:
+    """What `cts run MATRIX --driver sim:inf --yes --log LOG` asks, with `fields` beside."""
+    from campaign.runner.operator import AutoOperator
+
+    return RunRequest(
+        matrix=matrix,
+        rig=None,
+        driver="sim:inf",
+        log=log,
+        operator=AutoOperator(simulator=True),
+        yes=True,
+        **fields,
+    )

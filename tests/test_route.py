@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from route_reference import expected_legs, plan_legs
-from runner_support import QuietDisplay, ScriptedOperator
+from runner_support import QuietDisplay, ScriptedOperator, unattended
 
 from campaign.cli import main
 from campaign.log.reader import read_log
@@ -82,20 +82,11 @@ def plan_then_run(capsys, matrix: Path, log: Path, order: str, approach: str = "
     """The plan's JSON (`cts plan`) and the commands of the same campaign run in process as
     `cts run --driver sim:inf --yes --skip-unsafe` does (None when the run was refused)."""
     from campaign.errors import SafetyRefusal
-    from campaign.runner import AutoOperator, RunRequest, run_campaign
+    from campaign.runner import run_campaign
 
     plan = plan_json(capsys, matrix, "--order", order, "--approach", approach)
-    request = RunRequest(
-        matrix=matrix,
-        rig=None,
-        driver="sim:inf",
-        log=log,
-        operator=AutoOperator(simulator=True),
-        yes=True,
-        skip_unsafe=True,
-        order=order,
-        options=RunOptions(sample_hz=SAMPLE_HZ, approach=Approach(APPROACH[approach])),
-    )
+    options = RunOptions(sample_hz=SAMPLE_HZ, approach=Approach(APPROACH[approach]))
+    request = unattended(matrix, log, skip_unsafe=True, order=order, options=options)
     if plan["park_problems"]:  # an unsafe move to park cannot be skipped: nothing starts
         with pytest.raises(SafetyRefusal, match="to park"):
             run_campaign(request)
@@ -471,7 +462,6 @@ def test_after_a_resume_the_banner_counts_only_what_is_left_and_it_is_what_happe
     from runner_support import MATRIX, write_matrix
 
     from campaign.errors import RunFailed
-    from campaign.runner.operator import AutoOperator
     from campaign.runner.start import RunRequest, run_campaign
 
     matrix = write_matrix(tmp_path, MATRIX)  # 5 points, two thetas
@@ -488,17 +478,7 @@ def test_after_a_resume_the_banner_counts_only_what_is_left_and_it_is_what_happe
             )
         )
     capsys.readouterr()
-    run_campaign(
-        RunRequest(
-            matrix=matrix,
-            rig=None,
-            driver="sim:inf",
-            log=second,
-            operator=AutoOperator(simulator=True),
-            yes=True,
-            resume=first,
-        )
-    )
+    run_campaign(unattended(matrix, second, resume=first))
     out = capsys.readouterr().out
     banner = next(line for line in out.splitlines() if "to go;" in line)
     assert "3 of 5 points to do" in banner
