@@ -8,35 +8,28 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from campaign import output
-from campaign.cli.options import Format
+from campaign.cli.options import Format, JsonOption, TableFormatOption, chosen_format
 from campaign.errors import InvalidInput
 
 if TYPE_CHECKING:
-    from rich.table import Table
-
     from campaign.analysis import TextTable
 
 
-def _rich(t: TextTable) -> Table | str:
-    """A rich table (cells are text, never markup: "[mm]" stays); an empty one is one line."""
+def _print(t: TextTable) -> None:
+    """A table of the summary on stdout, never cut (cells are text, never markup: "[mm]"
+    stays); its note after it; an empty one is one line."""
     from rich.markup import escape
     from rich.table import Table
 
     if not t.rows:
-        return escape(f"{t.title}.")
-    caption = escape(t.note) if t.note else None
-    table = Table(
-        title=escape(t.title),
-        title_justify="left",
-        header_style="bold",
-        caption=caption,
-        caption_justify="left",
-    )
+        output.plain(f"{t.title}.")
+        return
+    table = Table(title=t.title, header_style="bold")
     for k, name in enumerate(t.columns):
         table.add_column(escape(name), justify="left" if k == 0 else "right")
     for row in t.rows:
         table.add_row(*(escape(v) for v in row))
-    return table
+    output.print_table(table, [t.note] if t.note else [])
 
 
 def analyze(
@@ -45,6 +38,7 @@ def analyze(
         typer.Argument(
             help="Campaign logs (.mcap): one, or every log of a resumed campaign.",
             show_default=False,
+            metavar="LOG.mcap",
         ),
     ],
     out: Annotated[
@@ -55,11 +49,11 @@ def analyze(
             "PNG plots and report.html here.",
         ),
     ] = None,
-    fmt: Annotated[
-        Format, typer.Option("--format", help="Output format on stdout.")
-    ] = Format.table,
+    fmt: TableFormatOption = Format.table,
+    as_json: JsonOption = False,
 ) -> None:
     """Summarise a campaign: points, errors, tolerance, repeatability, times against the plan."""
+    fmt = chosen_format(as_json, fmt)
     # pandas and pyarrow load here, for this command only.
     from campaign.analysis import (
         AnalysisError,
@@ -84,7 +78,7 @@ def analyze(
         output.plain(points_table(data).to_csv(index=False).rstrip("\n"))
     else:
         for table in all_tables(summary):
-            output.stdout.print(_rich(table))
+            _print(table)
     if out is not None:
         try:
             written = write_all(data, summary, out)

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
+from typer.core import TyperArgument, TyperCommand
 
 from campaign import __version__
 
@@ -45,12 +46,38 @@ CALIBRATE_COMMANDS = (
 )
 
 
-def _root(
-    version: Annotated[bool, typer.Option("--version", help="Print the version and exit.")] = False,
-) -> None:
-    if version:
+class _Command(TyperCommand):
+    """A command whose usage line names its arguments the usual way,
+    `cts validate [OPTIONS] MATRIX.yaml` (Typer writes a required one as `{matrix}`)."""
+
+    def collect_usage_pieces(self, ctx: Any) -> list[str]:  # a click Context
+        pieces = [self.options_metavar] if self.options_metavar else []
+        for param in self.get_params(ctx):
+            if isinstance(param, TyperArgument):
+                name = param.metavar or (param.name or "").upper()
+                name = name if param.required else f"[{name}]"
+                pieces.append(name + ("..." if param.nargs != 1 else ""))
+            else:
+                pieces.extend(param.get_usage_pieces(ctx))
+        return pieces
+
+
+def _print_version(value: bool) -> None:
+    """`--version` is eager: it answers before Typer asks for a command."""
+    if value:
         print(f"cts {__version__}")
         raise typer.Exit(0)
+
+
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", help="Print the version and exit.", is_eager=True, callback=_print_version
+        ),
+    ] = False,
+) -> None:
+    """Every option of the root is handled by its callback."""
 
 
 def _command(module: str, function: str) -> Callable[..., None]:
@@ -79,7 +106,7 @@ def build_app(only: str | None = None) -> typer.Typer:
     app.callback()(_root)
     for name, module, function in COMMANDS:
         if wanted in (None, name):
-            app.command(name)(_command(module, function))
+            app.command(name, cls=_Command)(_command(module, function))
     if wanted in (None, CALIBRATE):
         calibration = typer.Typer(
             help="Measure what the rig file only assumes: potentiometers, backlash, geometry.",
@@ -87,6 +114,6 @@ def build_app(only: str | None = None) -> typer.Typer:
             rich_markup_mode=None,
         )
         for name, module, function in CALIBRATE_COMMANDS:
-            calibration.command(name)(_command(module, function))
+            calibration.command(name, cls=_Command)(_command(module, function))
         app.add_typer(calibration, name=CALIBRATE)
     return app

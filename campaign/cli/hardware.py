@@ -18,9 +18,12 @@ from campaign.cli.common import open_rig
 from campaign.cli.options import (
     DriverOption,
     JsonOption,
+    ReportFormat,
+    ReportFormatOption,
     RigOption,
     SimFirmwareOption,
     SimTruthOption,
+    json_wanted,
 )
 from campaign.errors import InvalidInput, RunFailed
 
@@ -125,7 +128,7 @@ def print_status(
         rows.append(("model x (potentiometers)", f(pose.x_mm, 3), "mm"))
         rows.append(("model y (potentiometers)", f(pose.y_mm, 3), "mm"))
         rows.append(("model alpha (potentiometers)", f(pose.alpha_deg, 3), "deg"))
-    output.stdout.print(output.key_value_table(f"{title} ({rig.name})", rows))
+    output.print_table(output.key_value_table(f"{title} ({rig.name})", rows))
 
 
 def status(
@@ -142,8 +145,10 @@ def status(
     sim_firmware: SimFirmwareOption = False,
     sim_truth: SimTruthOption = None,
     as_json: JsonOption = False,
+    fmt: ReportFormatOption = ReportFormat.table,
 ) -> None:
     """Print the rig's status: state, step counts, potentiometers, model pose, switches."""
+    as_json = json_wanted(as_json, fmt)
     if theta is not None and not math.isfinite(theta):
         raise InvalidInput("--theta must be finite")
     the_rig = open_rig(rig)
@@ -170,8 +175,10 @@ def home(
     sim_firmware: SimFirmwareOption = False,
     sim_truth: SimTruthOption = None,
     as_json: JsonOption = False,
+    fmt: ReportFormatOption = ReportFormat.table,
 ) -> None:
     """Reference the step counts on the potentiometers (nothing moves)."""
+    as_json = json_wanted(as_json, fmt)
     from drivers.timeouts import HOME_TIMEOUT_S
 
     the_rig = open_rig(rig)

@@ -10,10 +10,14 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from campaign.planning.approach import Approach as Approach
+    from campaign.planning.check import Checked as Checked
+    from campaign.planning.check import check_matrix as check_matrix
     from campaign.planning.envelope import draw_plan as draw_plan
     from campaign.planning.envelope_plot import PlannedPoints as PlannedPoints
     from campaign.planning.envelope_plot import draw_fixed_parts as draw_fixed_parts
     from campaign.planning.envelope_plot import plot_envelope as plot_envelope
+    from campaign.planning.estimate import Estimate as Estimate
+    from campaign.planning.estimate import estimate_time as estimate_time
     from campaign.planning.inputs import Inputs as Inputs
     from campaign.planning.inputs import open_inputs as open_inputs
     from campaign.planning.inputs import open_inputs_or_exit as open_inputs_or_exit
@@ -26,6 +30,7 @@ if TYPE_CHECKING:
     from campaign.planning.plan import plan_matrix as plan_matrix
     from campaign.planning.plan import plan_or_exit as plan_or_exit
     from campaign.planning.plan import refusal_problems as refusal_problems
+    from campaign.planning.plot_labels import label_places as label_places
     from campaign.planning.poses import PoseSolution as PoseSolution
     from campaign.planning.poses import solve_fk as solve_fk
     from campaign.planning.poses import solve_ik as solve_ik
