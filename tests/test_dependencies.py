@@ -57,35 +57,38 @@ def runtime_imports(path: Path) -> set[str]:
     return found
 
 
-def distributions_imported(folders: list[str]) -> dict[str, str]:
-    """Each third-party distribution the files under `folders` import -> one file that does."""
+def distributions_imported(folders: list[str]) -> dict[frozenset[str], str]:
+    """The distributions that provide each third-party module the files under `folders`
+    import (one module may come from several: typer and typer-slim) -> a file that does."""
     local = set(PRODUCT)
     for folder in ("tests", "bench", "examples"):
         local |= {p.stem for p in (ROOT / folder).glob("*.py")}
     owners = packages_distributions()
-    found: dict[str, str] = {}
+    found: dict[frozenset[str], str] = {}
     for folder in folders:
         for path in (ROOT / folder).rglob("*.py"):
             for name in runtime_imports(path) - local - set(sys.stdlib_module_names):
                 assert name in owners, f"{path.relative_to(ROOT)} imports {name}: not installed"
-                for distribution in owners[name]:
-                    found.setdefault(normal(distribution), str(path.relative_to(ROOT)))
+                providers = frozenset(normal(d) for d in owners[name])
+                found.setdefault(providers, str(path.relative_to(ROOT)))
     return found
+
+
+def undeclared(imported: dict[frozenset[str], str], allowed: set[str]) -> dict[str, str]:
+    return {"/".join(sorted(d)): where for d, where in imported.items() if not d & allowed}
 
 
 def test_the_product_declares_every_package_it_imports_and_no_other():
     imported = distributions_imported(PRODUCT)
-    undeclared = {d: where for d, where in imported.items() if d not in declared()}
-    assert not undeclared, f"imported but not in [project] dependencies: {undeclared}"
-    assert declared() - set(imported) == set(), "declared but imported by nothing"
+    missing = undeclared(imported, declared())
+    assert not missing, f"imported but not in [project] dependencies: {missing}"
+    assert declared() - set().union(*imported) == set(), "declared but imported by nothing"
 
 
 def test_the_suite_and_the_benchmarks_import_only_what_is_declared():
     imported = distributions_imported(["tests", "bench", "examples"])
-    undeclared = {d: where for d, where in imported.items() if d not in declared("suite")}
-    assert not undeclared, (
-        f"imported but not declared (dependencies or the suite extra): {undeclared}"
-    )
+    missing = undeclared(imported, declared("suite"))
+    assert not missing, f"imported but not declared (dependencies or the suite extra): {missing}"
 
 
 def test_the_minimum_versions_job_pins_every_floor_that_is_declared():
