@@ -19,51 +19,25 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib
 import json
 import os
 import re
 from pathlib import Path
 from typing import Any
 
-from cts_core.geometry import CtsGeometry
-from cts_core.limits import Range
-from cts_core.rig import Axes, AxisConfig, PotCalibration, Rig
-from cts_core.scene import AccessHole, CollisionModel, FixedBody, SectionWalls, StingShape
-from cts_core.shapes import BodyOfRevolution, PolygonOutline
+from cts_core.rig import Rig
 
 from .files import MAX_YAML_BYTES, FileRefused, read_bounded_text
 
 BUILTIN_DIR = Path(__file__).parent / "rigs"
 NAME = re.compile(r"^[A-Za-z0-9._-]+$")
 
-# Every class a Rig is made of: what the JSON may name, nothing else.
-_CLASSES: dict[str, type[Any]] = {
-    cls.__name__: cls
-    for cls in (
-        Rig,
-        Axes,
-        AxisConfig,
-        PotCalibration,
-        Range,
-        CtsGeometry,
-        CollisionModel,
-        SectionWalls,
-        AccessHole,
-        StingShape,
-        FixedBody,
-        BodyOfRevolution,
-        PolygonOutline,
-    )
-}
 # The code between a rig file's text and its Rig: a change to any of it is a new key.
 _SCHEMAS = Path(__file__).parent
 _CORE = _SCHEMAS.parent / "cts_core"
-_CODE = [
-    *(_SCHEMAS / name for name in ("rig.py", "common.py", "source.py", "validation.py")),
-    *(_SCHEMAS / name for name in ("files.py", "rig_cache.py")),
-    *(_CORE / name for name in ("rig.py", "geometry.py", "limits.py", "kinematics.py")),
-    *(_CORE / name for name in ("scene.py", "shapes.py", "steps.py")),
-]
+# A Rig is made of cts_core's frozen dataclasses only: the JSON may name no other class.
+_CORE_PACKAGE = "cts_core"
 
 
 def builtin_rigs() -> list[str]:
@@ -113,7 +87,7 @@ def cache_folder() -> Path:
 def _kept(text: str) -> Path | None:
     digest = hashlib.sha256(text.encode())
     try:
-        for source in _CODE:
+        for source in sorted((*_SCHEMAS.glob("*.py"), *_CORE.glob("*.py"))):
             digest.update(source.read_bytes())
     except OSError:
         return None  # installed without its sources: nothing to key the cache on
@@ -141,7 +115,8 @@ def _write(kept: Path, rig: Rig) -> None:
 def _encode(value: Any) -> Any:
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         fields = {f.name: _encode(getattr(value, f.name)) for f in dataclasses.fields(value)}
-        return {"class": type(value).__name__, "fields": fields}
+        cls = type(value)
+        return {"class": f"{cls.__module__}:{cls.__qualname__}", "fields": fields}
     if isinstance(value, tuple):
         return {"tuple": [_encode(item) for item in value]}
     if value is None or isinstance(value, str | int | float):
@@ -153,8 +128,19 @@ def _decode(tree: Any) -> Any:
     if isinstance(tree, dict):
         if "tuple" in tree:
             return tuple(_decode(item) for item in tree["tuple"])
-        cls = _CLASSES[tree["class"]]
+        cls = _core_dataclass(tree["class"])
         return cls(**{name: _decode(value) for name, value in tree["fields"].items()})
     if tree is None or isinstance(tree, str | int | float):
         return tree
     raise TypeError(f"rig cache: unexpected {type(tree).__name__}")
+
+
+def _core_dataclass(name: str) -> type[Any]:
+    """`cts_core.MODULE:CLASS`, a dataclass of cts_core; KeyError for anything else."""
+    module, _, qualname = name.partition(":")
+    if module.split(".")[0] != _CORE_PACKAGE or not qualname.isidentifier():
+        raise KeyError(name)
+    cls = getattr(importlib.import_module(module), qualname, None)
+    if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
+        raise KeyError(name)
+    return cls

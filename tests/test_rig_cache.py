@@ -63,14 +63,20 @@ def test_a_file_with_a_problem_is_never_kept(tmp_path, cache):
 
 
 @pytest.mark.parametrize(
-    "damage", ["{not json", '{"class": "os.system", "fields": {}}', '{"class": "Range"}']
+    "damage",
+    [
+        "{not json",
+        '{"class": "os:system", "fields": {}}',
+        '{"class": "cts_core.errors:LimitError", "fields": {}}',
+        '{"class": "cts_core.limits:Range"}',
+    ],
 )
 def test_a_damaged_or_foreign_entry_is_validated_again_and_replaced(cache, damage):
     load_rig_cached("ttp")
     (entry,) = kept(cache)
     entry.write_text(damage)
     assert load_rig_cached("ttp") == load_rig("ttp")
-    assert json.loads(entry.read_text())["class"] == "Rig"
+    assert json.loads(entry.read_text())["class"] == "cts_core.rig:Rig"
 
 
 def test_an_entry_that_breaks_a_rule_of_the_rig_is_refused_by_its_constructor(cache):

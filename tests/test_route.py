@@ -78,7 +78,9 @@ SAMPLE_HZ = 5.0
 APPROACH = {"positive": 1, "negative": -1, "off": 0}
 
 
-def plan_then_run(capsys, matrix: Path, log: Path, order: str, approach: str = "positive"):
+def plan_then_run(
+    capsys, matrix: Path, log: Path, order: str = "as-written", approach: str = "positive"
+):
     """The plan's JSON (`cts plan`) and the commands of the same campaign run in process as
     `cts run --driver sim:inf --yes --skip-unsafe` does (None when the run was refused)."""
     from campaign.errors import SafetyRefusal
