@@ -8,8 +8,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 # One value per potentiometer (dx, dyf, dym); None for one not measured.
 PerAxis = tuple[float | None, float | None, float | None]
 
@@ -23,6 +21,8 @@ class GeometryCovariance:
     covariance: tuple[tuple[float, ...], ...]
 
     def __post_init__(self) -> None:
+        import numpy as np  # on first use: `cts ik` loads no numpy (cts_core.lazy_numpy)
+
         from .calibration import PARAM_NAMES
 
         n = len(self.parameters)

@@ -20,8 +20,10 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Rectangle
 
-from campaign.planning import draw_fixed_parts  # the test section and parent, drawn one way only )
-from campaign.planning.plot_labels import label_places
+from campaign.planning import (
+    draw_fixed_parts,  # the test section and parent, drawn one way only )
+    label_places,
+)
 from cts_core.rig import Rig
 from cts_core.scene import scene_for
 

@@ -27,8 +27,7 @@ from campaign.calibration.measurements import (
     read_measurements,
 )
 from campaign.calibration.outputs import RigOutput
-from campaign.calibration.pots import stamp
-from campaign.calibration.rigtext import Change
+from campaign.calibration.rigtext import Change, stamp
 from campaign.errors import InvalidInput, SafetyRefusal
 from campaign.files import check_outputs, write_whole
 from cts_core.calibration import (
@@ -452,7 +451,7 @@ def _refused_rows(text: str, rig: Rig) -> list[int]:
     import re
     import tempfile
 
-    from campaign.planning.plan import plan_matrix
+    from campaign.planning import plan_matrix
     from schemas.expand import load_matrix
 
     with tempfile.TemporaryDirectory() as folder:

@@ -20,23 +20,24 @@ import numpy as np
 
 from campaign import output
 from campaign.calibration.outputs import RigOutput
-from campaign.calibration.rigtext import Change, number
+from campaign.calibration.rigtext import Change, number, stamp
 from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
 from campaign.files import check_outputs
-from campaign.log.channels import (
+from campaign.log import (
     CALIBRATION_CHANNELS,
     CALIBRATION_FIT,
     CALIBRATION_POINT,
     COMMAND,
     SAMPLE,
+    LogWriter,
     encode_sample,
+    sha256,
 )
-from campaign.log.writer import LogWriter, sha256
 from cts_core.calibration import PotFit, fit_linearity, fit_pot
 from cts_core.gate import check_moves
 from cts_core.kinematics import AXIS_NAMES, Movers3
 from cts_core.pot import Linearity
-from cts_core.rig import Rig
+from cts_core.rig import AxisConfig, Rig
 from cts_core.steps import movers_to_steps
 from drivers.status import steps_tuple
 
@@ -379,10 +380,6 @@ def pots_record(
     }
 
 
-def stamp(command: str) -> str:
-    return f"CALIBRATED {_dt.date.today().isoformat()} by cts calibrate {command}"
-
-
 def calibrate_pots(request: PotsRequest) -> PotsResult:
     from drivers.errors import DriverError, InvalidDriverSpec
     from drivers.uri import make_driver, parse_driver_spec
@@ -476,11 +473,11 @@ def _reference(driver: Driver, log: LogWriter) -> None:
         log.event("home", "referenced on the potentiometers")
 
 
-def _log_fit(log: LogWriter, sweep: AxisSweep, config: object) -> None:
+def _log_fit(log: LogWriter, sweep: AxisSweep, config: AxisConfig) -> None:
     fit = sweep.fit
     if fit is None:
         return
-    pot = config.pot  # type: ignore[attr-defined]
+    pot = config.pot
     log.write_durable(
         CALIBRATION_FIT,
         {
@@ -493,7 +490,7 @@ def _log_fit(log: LogWriter, sweep: AxisSweep, config: object) -> None:
             "noise_counts": fit.noise_counts,
             "previous_counts_at_zero": pot.counts_at_zero,
             "previous_counts_per_mm": pot.counts_per_mm,
-            "previous_backlash_mm": config.backlash_mm,  # type: ignore[attr-defined]
+            "previous_backlash_mm": config.backlash_mm,
             "clear_min_mm": sweep.clear_mm[0],
             "clear_max_mm": sweep.clear_mm[1],
             "accepted": sweep.accepted,

@@ -21,6 +21,7 @@ values, so a command knows before the rig moves.
 from __future__ import annotations
 
 import copy
+import datetime
 import json
 import math
 from dataclasses import dataclass
@@ -433,3 +434,8 @@ def render_whole(text: str, changes: list[Change], header: str) -> str:
     for key, value in doc.items():
         lines += block(key, value, 0)
     return "\n".join(lines) + "\n"
+
+
+def stamp(command: str) -> str:
+    """The comment's opening for today's calibration by `cts calibrate COMMAND`."""
+    return f"CALIBRATED {datetime.date.today().isoformat()} by cts calibrate {command}"

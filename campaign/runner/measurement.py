@@ -98,7 +98,8 @@ def settled_movers(samples_mm: list[Movers3]) -> Movers3:
     The median, unlike the mean, ignores an occasional noise spike on an ADC.
     """
     tail = settled_tail(samples_mm)
-    return tuple(float(statistics.median(axis)) for axis in zip(*tail, strict=True))  # type: ignore[return-value]
+    dx, dyf, dym = (float(statistics.median(axis)) for axis in zip(*tail, strict=True))
+    return dx, dyf, dym
 
 
 def sample_sigma(samples_mm: list[Movers3]) -> Movers3 | None:
