@@ -24,8 +24,10 @@ import numpy as np
 import numpy.typing as npt
 
 from .geometry import CtsGeometry
-from .kinematics import AXIS_NAMES, forward
+from .kinematics import forward
 from .pot import Linearity
+from .record import FRAME_NAMES as FRAME_NAMES  # the parameters' names, kept numpy-free
+from .record import PARAM_NAMES as PARAM_NAMES
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -148,22 +150,8 @@ def fit_linearity(
 
 # --- geometry ------------------------------------------------------------------------------
 
-PARAM_NAMES = (
-    "support_length_mm",
-    "p02_offset_x_mm",
-    "p02_offset_y_mm",
-    "sting_sx_mm",
-    "sting_sy_mm",
-    "sting_tip_mm",
-    *(f"{name}_zero_mm" for name in AXIS_NAMES),
-    "theta_offset_deg",
-)
-"""The geometry fit's parameters, in the order of every parameter vector here."""
 GEOMETRY_PARAMS = PARAM_NAMES[:6] + PARAM_NAMES[9:]  # the CtsGeometry fields among them
 ZERO_PARAMS = PARAM_NAMES[6:9]  # the movers' zero offsets (the pots' counts_at_zero)
-FRAME_NAMES = ("frame_x_mm", "frame_y_mm", "frame_rotation_deg")
-"""The instrument's frame (`fit_geometry(frame=True)`): instrument = R(rotation) model +
-(x, y), alpha_instrument = alpha + rotation; after PARAM_NAMES in a parameter vector."""
 ALL_NAMES = PARAM_NAMES + FRAME_NAMES
 # Which parameter of a combination the data cannot see is held, first in this order: the
 # P0.2 offsets (never in the pose), then the movers' zeros, which an instrument's frame offset

@@ -6,7 +6,26 @@ The record itself (when, from which logs, the residuals) is the rig file's
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+PARAM_NAMES = (
+    "support_length_mm",
+    "p02_offset_x_mm",
+    "p02_offset_y_mm",
+    "sting_sx_mm",
+    "sting_sy_mm",
+    "sting_tip_mm",
+    "dx_zero_mm",
+    "dyf_zero_mm",
+    "dym_zero_mm",
+    "theta_offset_deg",
+)
+"""The geometry fit's parameters (cts_core.calibration), in the order of every parameter
+vector there; here, where the record that names them is read without numpy."""
+FRAME_NAMES = ("frame_x_mm", "frame_y_mm", "frame_rotation_deg")
+"""The instrument's frame (`fit_geometry(frame=True)`): instrument = R(rotation) model +
+(x, y), alpha_instrument = alpha + rotation; after PARAM_NAMES in a parameter vector."""
 
 # One value per potentiometer (dx, dyf, dym); None for one not measured.
 PerAxis = tuple[float | None, float | None, float | None]
@@ -21,21 +40,42 @@ class GeometryCovariance:
     covariance: tuple[tuple[float, ...], ...]
 
     def __post_init__(self) -> None:
-        import numpy as np  # on first use: `cts ik` loads no numpy (cts_core.lazy_numpy)
-
-        from .calibration import PARAM_NAMES
-
         n = len(self.parameters)
         unknown = [p for p in self.parameters if p not in PARAM_NAMES]
         if unknown:
             raise ValueError(f"unknown geometry parameters {unknown}")
-        if len(self.covariance) != n or any(len(row) != n for row in self.covariance):
+        c = self.covariance
+        if len(c) != n or any(len(row) != n for row in c):
             raise ValueError(f"the covariance must be {n} by {n}, one row per parameter")
-        c = np.array(self.covariance, dtype=np.float64)
-        if not np.all(np.isfinite(c)) or not np.allclose(c, c.T, rtol=1e-6, atol=1e-12):
-            raise ValueError("the covariance must be finite and symmetric")
-        if n and np.min(np.linalg.eigvalsh((c + c.T) / 2.0)) < -1e-9 * max(1.0, np.max(c)):
+        if not all(math.isfinite(v) for row in c for v in row):
+            raise ValueError("the covariance must be finite")
+        scale = max((abs(v) for row in c for v in row), default=0.0)
+        for i in range(n):
+            for j in range(i):
+                if abs(c[i][j] - c[j][i]) > 1e-6 * max(abs(c[i][j]), abs(c[j][i])) + 1e-12:
+                    raise ValueError("the covariance must be symmetric")
+        if not _semi_definite(c, 1e-9 * max(scale, 1e-300)):
             raise ValueError("the covariance must be positive semi-definite")
+
+
+def _semi_definite(c: tuple[tuple[float, ...], ...], tolerance: float) -> bool:
+    """Whether a small symmetric matrix is positive semi-definite (a Cholesky factorisation,
+    pivots down to -tolerance taken as zero): pure Python, so that a rig file with a
+    calibration record loads without numpy."""
+    n = len(c)
+    lower = [[0.0] * n for _ in range(n)]
+    for j in range(n):
+        pivot = c[j][j] - sum(lower[j][k] ** 2 for k in range(j))
+        if pivot < -tolerance:
+            return False
+        lower[j][j] = math.sqrt(max(pivot, 0.0))
+        for i in range(j + 1, n):
+            rest = c[i][j] - sum(lower[i][k] * lower[j][k] for k in range(j))
+            if lower[j][j] > 0.0:
+                lower[i][j] = rest / lower[j][j]
+            elif abs(rest) > tolerance:
+                return False  # a zero pivot with a column that is not: indefinite
+    return True
 
 
 @dataclass(frozen=True)

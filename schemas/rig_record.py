@@ -13,8 +13,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from cts_core.calibration import PARAM_NAMES
-from cts_core.record import Calibration, GeometryCovariance
+from cts_core.record import FRAME_NAMES, PARAM_NAMES, Calibration, GeometryCovariance
 
 from .common import Strict
 
@@ -74,7 +73,8 @@ class GeometryRecordSpec(Strict):
 
     @model_validator(mode="after")
     def _consistent(self) -> GeometryRecordSpec:
-        unknown = [p for p in (*self.parameters, *self.held) if p not in PARAM_NAMES]
+        unknown = [p for p in self.parameters if p not in PARAM_NAMES]
+        unknown += [p for p in self.held if p not in (*PARAM_NAMES, *FRAME_NAMES)]
         if unknown:
             raise ValueError(f"unknown parameters {unknown} (known: {', '.join(PARAM_NAMES)})")
         if (self.transform is None) != (self.frame == "model"):
