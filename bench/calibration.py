@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import subprocess
 import sys
 import tempfile
@@ -36,6 +35,7 @@ from campaign.calibration.geometry import clear_candidates  # noqa: E402
 from campaign.calibration.pots import PotsRequest, calibrate_pots  # noqa: E402
 from cts_core.calibration import (  # noqa: E402
     fit_geometry,
+    frame_zeroed_at,
     measured_model,
     params_of,
     pose_model,
@@ -129,10 +129,8 @@ def frame_fit(seed: int, rest: bool) -> tuple[float, float, float]:
     q, th = clear_candidates(RIG, 9, 3, 5.0)
     pick = rng.choice(len(q), 40, replace=False)
     q, th = q[pick], th[pick]
-    if rest:
-        r = pose_model(truth, np.zeros((1, 3)), np.zeros(1))[0]
-        c, s = math.cos(math.radians(-r[2])), math.sin(math.radians(-r[2]))
-        frame = np.array([-(c * r[0] - s * r[1]), -(s * r[0] + c * r[1]), -r[2]])
+    if rest:  # its origin P_M with the movers at zero, alpha reading 0 there
+        frame = frame_zeroed_at(pose_model(truth, np.zeros((1, 3)), np.zeros(1))[0])
     else:
         frame = np.array([500.0, -200.0, 1.5])
     noise = rng.normal(0.0, 1.0, (40, 3)) * [0.02, 0.02, 0.005]

@@ -218,6 +218,14 @@ def from_frame(frame: FloatArray, pose: FloatArray) -> FloatArray:
     return np.column_stack((c * x + s * y, -s * x + c * y, pose[:, 2] - f[2]))
 
 
+def frame_zeroed_at(pose: FloatArray) -> FloatArray:
+    """The frame of an instrument zeroed on a pose (x_mm, y_mm, alpha_deg of the model
+    frame): that pose reads (0, 0, 0) in it, its X axis along the model's there."""
+    x, y, alpha = (float(v) for v in np.asarray(pose, dtype=np.float64).reshape(3))
+    c, s = math.cos(-alpha * _DEG), math.sin(-alpha * _DEG)
+    return np.array([-(c * x - s * y), -(s * x + c * y), -alpha])
+
+
 def measured_model(params: FloatArray, movers_mm: FloatArray, theta_deg: FloatArray) -> FloatArray:
     """What the instrument reads: `pose_model`, in its frame when `params` has the frame's
     three parameters after the rig's ten."""

@@ -9,7 +9,6 @@ rig file whose calibration is ASSUMED.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +24,7 @@ from campaign.log.reader import read_log
 from cts_core.calibration import (
     fit_geometry,
     fit_problems,
+    frame_zeroed_at,
     measured_model,
     params_of,
     pose_model,
@@ -256,9 +256,7 @@ def _random_fit(seed: int, zeroed_at_rest: bool):
     q, th = q[pick], th[pick]
     if zeroed_at_rest:  # its origin at P_M with the movers at zero, its X along the model's
         rest = pose_model(truth, np.zeros((1, 3)), np.zeros(1))[0]
-        turn = -rest[2]  # so that alpha reads 0 there, and P_M (0, 0)
-        c, s = math.cos(math.radians(turn)), math.sin(math.radians(turn))
-        frame = np.array([-(c * rest[0] - s * rest[1]), -(s * rest[0] + c * rest[1]), turn])
+        frame = frame_zeroed_at(rest)
         assert np.allclose(to_frame(frame, rest[None, :]), 0.0, atol=1e-9)
     else:
         frame = TRACKER

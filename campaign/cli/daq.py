@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import time
-from typing import Annotated
+from collections.abc import Callable
+from typing import Annotated, Any
 
 import typer
 
@@ -29,19 +30,34 @@ def daq_sim(
     conditions) on HOST:PORT until Ctrl-C: one JSON line in, one JSON line out."""
     from functools import partial
 
-    from campaign.daq import serve_tcp, simulated_reply
+    from campaign.daq import simulated_reply
+
+    served = _serve(
+        host,
+        port,
+        partial(simulated_reply, mach_offset=mach_offset),
+        delay_s,
+        'simulated DAQ listening on {where} (in the matrix: tcp: "{where}"); Ctrl-C stops it',
+    )
+    output.message(f"simulated DAQ: {served} requests served")
+
+
+def _serve(
+    host: str,
+    port: int,
+    responder: Callable[[dict[str, Any]], dict[str, Any]],
+    delay_s: float,
+    banner: str,
+) -> int:
+    """Serve one JSON line in, one out, on HOST:PORT until Ctrl-C; how many were served."""
+    from campaign.daq import serve_tcp
+    from campaign.errors import InvalidInput
 
     try:
-        server, where = serve_tcp(
-            host, port, partial(simulated_reply, mach_offset=mach_offset), delay_s
-        )
+        server, where = serve_tcp(host, port, responder, delay_s)
     except OSError as exc:
-        from campaign.errors import InvalidInput
-
         raise InvalidInput(f"cannot listen on {host}:{port}: {exc}") from None
-    output.plain(
-        f'simulated DAQ listening on {where} (in the matrix: tcp: "{where}"); Ctrl-C stops it'
-    )
+    output.plain(banner.format(where=where))
     try:
         while True:
             time.sleep(3600)
@@ -50,7 +66,7 @@ def daq_sim(
     finally:
         server.shutdown()
         server.server_close()
-        output.message(f"simulated DAQ: {getattr(server, 'served', 0)} requests served")
+    return int(getattr(server, "served", 0))
 
 
 def instrument_sim(
@@ -79,7 +95,6 @@ def instrument_sim(
     stdin, one reply on stdout; with --port, a TCP service."""
     import json
     import sys
-    from functools import partial
 
     from campaign.daq import InstrumentFrame, NoTruth, instrument_reply
     from campaign.errors import InvalidInput
@@ -100,21 +115,11 @@ def instrument_sim(
         except NoTruth as exc:
             return {"status": "error", "message": str(exc)}
 
-    from campaign.daq import serve_tcp
-
-    try:
-        server, where = serve_tcp(host, port, partial(respond), 0.0)
-    except OSError as exc:
-        raise InvalidInput(f"cannot listen on {host}:{port}: {exc}") from None
-    output.plain(
-        f'simulated instrument on {where} (in the matrix: instrument: {{tcp: "{where}"}}); '
-        "Ctrl-C stops it"
+    _serve(
+        host,
+        port,
+        respond,
+        0.0,
+        'simulated instrument on {where} (in the matrix: instrument: {{tcp: "{where}"}}); '
+        "Ctrl-C stops it",
     )
-    try:
-        while True:
-            time.sleep(3600)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.shutdown()
-        server.server_close()
