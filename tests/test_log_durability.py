@@ -127,17 +127,26 @@ def test_cut_anywhere_keeps_every_decision_written_before(written, tmp_path_fact
     assert raw.bytes_read <= cut
 
 
-def test_corrupt_chunk_stops_reading_there(written, tmp_path):
+@pytest.mark.parametrize("finished", [True, False], ids=["finished", "cut-off"])
+def test_a_corrupt_chunk_is_said_with_what_it_held_and_the_rest_is_read(
+    written, tmp_path, finished
+):
     data, sizes = written
-    damaged = bytearray(data)
+    damaged = bytearray(data if finished else data[: sizes[-1]])
     middle = sizes[5] + 40  # inside the chunk written for decision 7
     damaged[middle] ^= 0xFF
     path = tmp_path / "bad.mcap"
     path.write_bytes(bytes(damaged))
     raw = read_log(path)
     notes = [d["note"] for d in raw.decode("/cts/point")]
-    assert notes == [f"n{k}" for k in range(1, 7)]
-    assert "damaged record" in raw.recovery_note or "cut off" in raw.recovery_note
+    assert notes == [f"n{k}" for k in (*range(1, 7), *range(8, 13))]
+    assert raw.complete == finished
+    [lost] = raw.lost
+    assert lost.kind == "chunk" and lost.start == sizes[5]
+    assert lost.held == {"/cts/point": 1, "/cts/markers": 1, "/cts/samples": 40}
+    assert raw.may_lack("/cts/point") and not raw.may_lack("/cts/event")
+    assert f"DAMAGED: chunk at bytes {sizes[5]:,}-" in raw.recovery_note
+    assert "it held 1 /cts/markers, 1 /cts/point, 40 /cts/samples" in raw.recovery_note
 
 
 def test_samples_reach_the_disk_within_the_flush_interval(tmp_path):

@@ -126,9 +126,10 @@ def test_resume_with_redo_skipped_runs_the_skipped_points_again(tmp_path, capsys
     # Plain resume: the skipped point is done, nothing is left.
     code, out, _ = run_cli(capsys, *run, "--resume", str(first), "--log", str(second))
     assert code == 0 and [d["decision"] for d in read_log(second).decode("/cts/point")] == []
-    # --redo-skipped: it is to do again (still refused by the plan, so skipped again).
+    # --redo-skipped (from the newest log): it is to do again (still refused by the plan,
+    # so skipped again).
     code, out, err = run_cli(
-        capsys, *run, "--resume", str(first), "--redo-skipped", "--log", str(third)
+        capsys, *run, "--resume", str(second), "--redo-skipped", "--log", str(third)
     )
     assert code == 0, err
     again = read_log(third).decode("/cts/point")
@@ -290,7 +291,8 @@ def test_resume_with_a_changed_trajectory_csv_is_refused_under_yes(tmp_path, cap
     code, _, err = run_cli(capsys, *resume, "--log", str(tmp_path / "same.mcap"))
     assert code == 0 and "since the logged session" not in err  # nothing to confirm
     csv.write_text("x_mm,y_mm,alpha_deg\n0,-5,0\n15,-10,0\n")
-    code, _, err = run_cli(capsys, *resume, "--log", str(tmp_path / "b.mcap"))
+    again = (*resume[:-1], str(tmp_path / "same.mcap"))  # the campaign's newest log
+    code, _, err = run_cli(capsys, *again, "--log", str(tmp_path / "b.mcap"))
     assert code == 2 and not (tmp_path / "b.mcap").exists()
     assert "the trajectory CSV traj/release.csv changed since the logged session" in err
     assert "-10,-10,0" in err and "+15,-10,0" in err

@@ -22,6 +22,7 @@ from campaign.analysis.acquisition import acquisitions_frame, conditions_reading
 from campaign.analysis.context import Context, rebuild
 from campaign.analysis.frames import to_frame
 from campaign.log import (
+    ACQUISITION,
     COMMAND,
     CONDITIONS,
     EVENT,
@@ -58,6 +59,7 @@ class LogInfo:
     samples: int
     start_time: str
     damaged: tuple[str, ...] = ()  # attachments that failed their CRC or recorded hash
+    lost: tuple[str, ...] = ()  # the parts of the log that could not be read, and what they held
 
 
 @dataclass
@@ -96,9 +98,14 @@ class CampaignData:
         return self.context.plan
 
 
+# The channels and attachments an analysis reads (the rest of a log is not held in memory).
+_TOPICS = tuple(c.topic for c in (POINT, SAMPLE, EVENT, CONDITIONS, COMMAND, ACQUISITION))
+_INPUTS = ("matrix/", "rig/", "csv/")
+
+
 def _read(path: Path) -> RawLog:
     try:
-        raw = read_log(path)
+        raw = read_log(path, _TOPICS, lambda name: name.startswith(_INPUTS))
     except FileNotFoundError:
         raise AnalysisError(f"{path}: no such log") from None
     except (OSError, LogFormatError) as exc:
@@ -124,8 +131,10 @@ def order_logs(raws: list[RawLog]) -> tuple[list[RawLog], list[str]]:
     missing = []
     for raw in ordered:
         earlier = raw.metadata["cts"].get("resumes", "")
-        if earlier and (raw.path.parent / earlier).resolve() not in given:
-            missing.append(str(raw.path.parent / earlier))
+        # Relative to the log's real folder (a log given through a link names its own).
+        named = raw.path.resolve().parent / earlier
+        if earlier and named.resolve() not in given:
+            missing.append(str(named))
     return ordered, missing
 
 
@@ -203,13 +212,19 @@ def load(paths: Iterable[Path | str], plan: bool = True) -> CampaignData:
             samples=int((samples["session"] == k).sum()),
             start_time=raw.metadata["cts"].get("start_time", ""),
             damaged=tuple(raw.damaged),
+            lost=tuple(part.describe() for part in raw.lost),
         )
         for k, raw in enumerate(raws)
     ]
-    acquisitions = acquisitions_frame(raws, t0)
-    tunnel_points = join_tunnel(
-        _plan_columns(points, context.plan), acquisitions, conditions_readings(raws, t0)
-    )
+    try:
+        acquisitions = acquisitions_frame(raws, t0)
+        readings = conditions_readings(raws, t0)
+    except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
+        raise AnalysisError(
+            f"a /cts/acquisition or /cts/conditions message is malformed ({type(exc).__name__}: "
+            f"{str(exc)[:200]}): the log is damaged or was not written by cts"
+        ) from None
+    tunnel_points = join_tunnel(_plan_columns(points, context.plan), acquisitions, readings)
     return CampaignData(
         campaign=raws[-1].metadata["cts"].get("campaign", ""),
         logs=logs,

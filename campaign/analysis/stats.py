@@ -334,7 +334,9 @@ def motion(data: CampaignData, plan_total_move_s: float | None) -> Motion | None
 
 
 def _warnings(data: CampaignData) -> list[str]:
-    notes = [f"{log.path}: {log.recovery_note}" for log in data.logs if not log.complete]
+    notes = [
+        f"{log.path}: {log.recovery_note}" for log in data.logs if not log.complete or log.lost
+    ]
     notes += [f"{log.path}: DAMAGED {what}" for log in data.logs for what in log.damaged]
     points = data.points
     if len(points):

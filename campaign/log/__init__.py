@@ -39,6 +39,12 @@ EXPORTS = {
     "ResumeError": "resume",
     "describe_changes": "resume",
     "read_prior": "resume",
+    "mark_resumed": "resume",
+    "newest_of": "resume",
+    "resumed_by": "resume",
+    "open_log": "reader",
+    "read_header": "reader",
+    "LostPart": "reader",
 }
 __getattr__ = lazy_exports(__name__, EXPORTS)
 __all__ = sorted(EXPORTS)
@@ -62,8 +68,23 @@ if TYPE_CHECKING:
         encode_sample,
     )
     from campaign.log.lock import CampaignLocked, locked_chain
-    from campaign.log.reader import LogFormatError, RawLog, read_log
-    from campaign.log.resume import Prior, ResumeError, describe_changes, read_prior
+    from campaign.log.reader import (
+        LogFormatError,
+        LostPart,
+        RawLog,
+        open_log,
+        read_header,
+        read_log,
+    )
+    from campaign.log.resume import (
+        Prior,
+        ResumeError,
+        describe_changes,
+        mark_resumed,
+        newest_of,
+        read_prior,
+        resumed_by,
+    )
     from campaign.log.writer import (
         LogFailed,
         LogWriter,

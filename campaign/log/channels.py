@@ -394,6 +394,22 @@ CALIBRATION_CHANNELS = (CALIBRATION_POINT, CALIBRATION_FIT)
 # The closing record of a session (MCAP metadata, written when it ends, fsynced):
 # ended (completed, aborted), cause, and the counts accepted, skipped, repeated, not_done.
 OUTCOME_METADATA = "cts.outcome"
+# Every channel's id and topic (MCAP metadata, beside the header): the channel records are
+# in the log's first chunk, and a reader still names the messages after damage to it.
+CHANNELS_METADATA = "cts.channels"
+# MCAP gives a metadata record no checksum: cts adds this key to each one it writes, the
+# CRC-32 of the others (`metadata_crc`), and a reader drops a record that fails it.
+METADATA_CRC_KEY = "crc32"
+
+
+def metadata_crc(values: dict[str, str]) -> str:
+    """The CRC-32 of a metadata record's keys and values (all but METADATA_CRC_KEY)."""
+    import zlib
+
+    items = sorted((k, v) for k, v in values.items() if k != METADATA_CRC_KEY)
+    text = "".join(f"{k}\0{v}\0" for k, v in items)
+    return f"{zlib.crc32(text.encode('utf-8', errors='surrogatepass')):08x}"
+
 
 ALL_CHANNELS = (
     POINT,

@@ -14,6 +14,8 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import BinaryIO
 
+from campaign.log.reader import open_log
+
 
 class CampaignLocked(Exception):
     """Another session holds this campaign's log."""
@@ -35,6 +37,6 @@ def locked_chain(paths: list[Path]) -> Iterator[None]:
     """Every log of a resumed chain locked while the block runs."""
     with ExitStack() as stack:
         for path in paths:
-            file = stack.enter_context(open(path, "rb"))
+            file = stack.enter_context(open_log(path))
             lock_file(file, path)
         yield

@@ -45,14 +45,17 @@ from campaign import __version__
 from campaign.interrupts import shielded
 from campaign.log.channels import (
     ALL_CHANNELS,
+    CHANNELS_METADATA,
     EVENT,
     FOXGLOVE_LEVEL,
     FOXGLOVE_LOG,
     MARKERS,
+    METADATA_CRC_KEY,
     POINT,
     POSE_TRANSFORM,
     SAMPLE,
     Channel,
+    metadata_crc,
 )
 from campaign.log.foxglove_scene import point_marker
 from campaign.log.lock import lock_file
@@ -199,6 +202,8 @@ class LogWriter:
         self._writer.start(profile=PROFILE, library=f"cts {__version__}")
         for channel in (*ALL_CHANNELS, *extra_channels):  # extra: e.g. the calibration's
             self._register(channel)
+        names = {str(number): topic for topic, number in self._channel_ids.items()}
+        self.metadata(CHANNELS_METADATA, names)
         self.flush(durable=True)
 
     def fail(self, cause: OSError) -> LogFailed:
@@ -227,7 +232,8 @@ class LogWriter:
 
     @_whole
     def metadata(self, name: str, values: dict[str, str]) -> None:
-        self._writer.add_metadata(name, values)
+        """A metadata record, with its checksum (campaign.log.channels.METADATA_CRC_KEY)."""
+        self._writer.add_metadata(name, {**values, METADATA_CRC_KEY: metadata_crc(values)})
 
     @_whole
     def attach(self, name: str, data: bytes, media_type: str = "application/yaml") -> None:

@@ -24,8 +24,10 @@ from campaign.log import (
     Prior,
     ResumeError,
     describe_changes,
-    locked_chain,
+    mark_resumed,
+    newest_of,
     read_prior,
+    resumed_by,
     sha256,
 )
 from campaign.output import estimate
@@ -59,14 +61,31 @@ def default_log_path(campaign: str) -> Path:
 
 
 def _prior(
-    resume: Path | None, inputs: Inputs, csvs: dict[str, bytes], operator: Operator, yes: bool
+    resume: Path | None,
+    inputs: Inputs,
+    csvs: dict[str, bytes],
+    operator: Operator,
+    yes: bool,
+    locks: ExitStack,
 ) -> Prior | None:
+    """The chain of logs to resume, each locked before it is read (held with `locks`), and
+    checked: not resumed already, its inputs unchanged, its decisions readable (the
+    operator decides otherwise; --yes refuses)."""
     if resume is None:
         return None
     try:
-        prior = read_prior(resume)
+        prior = read_prior(resume, locks)
+        later = resumed_by(resume)
     except ResumeError as exc:
         raise InvalidInput(str(exc)) from None
+    except CampaignLocked as exc:
+        raise InvalidInput(f"{exc}; nothing moved") from None
+    if later:
+        raise InvalidInput(
+            f"{resume} was resumed already, by {later[-1]}: resuming it again would do the "
+            f"points done there again; continue from the campaign's newest log: cts run "
+            f"{inputs.matrix.file} --resume {_newest(later[-1])}"
+        )
     if prior.campaign != inputs.matrix.campaign:
         raise InvalidInput(
             f"{resume} is a log of campaign '{prior.campaign}', not '{inputs.matrix.campaign}'"
@@ -81,6 +100,17 @@ def _prior(
     )
     for note in prior.notes:
         output.message(f"resume: {note}")
+    if prior.unproven:
+        if yes:
+            raise InvalidInput(
+                f"{prior.unproven[0]}: the log cannot prove what was decided there; resume "
+                "without --yes to decide"
+            )
+        if not operator.confirm(
+            "The log is damaged where decisions may have been: a point decided there is done "
+            "again. Resume?"
+        ):
+            raise InvalidInput("resume declined: the log is damaged")
     if changes:
         for line in changes:
             output.message(f"resume: {line}")
@@ -91,6 +121,13 @@ def _prior(
         if not operator.confirm("Resume with the changed inputs?"):
             raise InvalidInput("resume declined: the inputs changed")
     return prior
+
+
+def _newest(log: Path) -> Path:
+    try:
+        return newest_of(log)
+    except ResumeError:
+        return log
 
 
 def _csv_bytes(inputs: Inputs) -> dict[str, bytes]:
@@ -142,8 +179,8 @@ def _write_header(
         "resumes": "",
     }
     if prior is not None and resume is not None:
-        meta["resumes"] = _relative(resume, log_path.parent)
-        meta["resumes_sha256"] = sha256(resume.read_bytes())
+        meta["resumes"] = _relative(prior.logs[0], log_path.parent)
+        meta["resumes_sha256"] = prior.sha256  # of the very bytes read (and locked)
     log.metadata("cts", meta)
     log.attach(f"matrix/{inputs.matrix.file.name}", matrix_bytes)
     log.attach(f"rig/{inputs.rig_path.name}", rig_bytes)
@@ -211,22 +248,34 @@ def _run_campaign(request: RunRequest) -> Outcome:
             "(fix the matrix, or pass --skip-unsafe to log them as skipped)"
         )
     csvs = _csv_bytes(inputs)  # read once: compared on resume, then attached
-    prior = _prior(request.resume, inputs, csvs, operator, request.yes)
-    if request.redo_skipped and prior is None:
+    if request.redo_skipped and request.resume is None:
         raise InvalidInput("--redo-skipped continues a campaign: give --resume LOG")
-    # --redo-skipped: the points skipped before are to do again; only accepted ones are done.
-    done = (prior.accepted if request.redo_skipped else prior.done) if prior else set()
     path = request.log or default_log_path(inputs.matrix.campaign)
     with ExitStack() as stack:
+        # Every log of the chain locked before it is read, until the session ends.
+        prior = _prior(request.resume, inputs, csvs, operator, request.yes, stack)
+        # --redo-skipped: the points skipped before are to do again; only accepted ones are.
+        done = (prior.accepted if request.redo_skipped else prior.done) if prior else set()
         if prior is not None:
-            try:
-                stack.enter_context(locked_chain(prior.logs))
-            except CampaignLocked as exc:
-                raise InvalidInput(f"{exc}; nothing moved") from None
+            _mark_resumed(prior, path)
         if request.sim_firmware:
             stack.enter_context(in_process_can_firmware(driver_spec, inputs.rig))
         live = None if request.live is None else stack.enter_context(_live_view(request.live))
         return _session(request, inputs, plan, prior, done, path, csvs, live, gate)
+
+
+def _mark_resumed(prior: Prior, path: Path) -> None:
+    """Beside the log resumed, that `path` resumes it: before `path` exists, so that no
+    later session can resume that log again without knowing (campaign.log.resume)."""
+    try:
+        mark_resumed(prior.logs[0], path)
+    except OSError as exc:
+        raise InvalidInput(
+            f"cannot record beside {prior.logs[0]} that this session resumes it "
+            f"({exc.strerror or exc}): without it a later resume of that log would do this "
+            "session's points again; copy the campaign's logs to a folder you can write; "
+            "nothing moved"
+        ) from None
 
 
 def _live_view(address: str) -> LiveView:
