@@ -28,3 +28,10 @@ class SafetyRefusal(CliFailure):
 
 class RunFailed(CliFailure):
     code = EXIT_FAILED
+
+
+class StdoutClosed(CliFailure):
+    """stdout was closed under a command (piped into `head`): it stops there, and says so."""
+
+    def __init__(self) -> None:
+        super().__init__("stdout was closed (broken pipe): the output stopped there")

@@ -347,9 +347,11 @@ def test_a_closed_terminal_sighup_during_a_move_stops_and_logs_why(tmp_path, mon
     assert raw.ending.startswith("aborted: SIGHUP (the terminal closed): aborted")
 
 
-def test_stdout_closed_under_a_run_stops_the_movers_and_logs_it(tmp_path):
-    """`cts run ... | head -1`: the pipe closes after the first line; the campaign must not
-    end silently (rich would exit the process), nor go on unseen."""
+@pytest.mark.parametrize("lines", [1, 3])
+def test_stdout_closed_under_a_run_stops_the_movers_and_logs_it(tmp_path, lines):
+    """`cts run ... | head -N`: the pipe closes after N lines; the campaign must not end
+    silently (rich would exit the process; click swallows a broken pipe and exits 1 without a
+    word), nor go on unseen: the movers stop, the log says why, and so does stderr."""
     import subprocess
     import sys
 
@@ -373,11 +375,31 @@ def test_stdout_closed_under_a_run_stops_the_movers_and_logs_it(tmp_path):
         cwd=tmp_path,
     )
     assert run.stdout is not None
-    run.stdout.readline()
-    run.stdout.close()  # what `head -1` does
+    for _ in range(lines):
+        run.stdout.readline()
+    run.stdout.close()  # what `head -N` does
     _, err = run.communicate(timeout=60)
     assert run.returncode == 1 and b"Traceback" not in err
     raw = read_log(log)
     assert raw.complete and raw.ending.startswith("aborted: the terminal or stdout was lost")
     kinds = [e["kind"] for e in raw.decode("/cts/event")]
     assert kinds[-1] == "aborted"
+    said = err.decode().strip().splitlines()
+    assert said[-1].startswith("cts: aborted: the terminal or stdout was lost"), err
+    assert f"--resume {log}" in said[-1]
+
+
+def test_any_command_whose_stdout_closes_says_so_on_stderr(monkeypatch, capsys):
+    """click turns a broken pipe into a silent exit 1: every command says why it stopped."""
+    import campaign.output
+
+    def closed(*args, **kwargs):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(campaign.output, "print_json", closed)
+    with pytest.raises(SystemExit) as info:
+        main(["ik", "--x", "10", "--y", "-5", "--alpha", "0", "--json"])
+    assert info.value.code == 1
+    assert capsys.readouterr().err == (
+        "cts: stdout was closed (broken pipe): the output stopped there\n"
+    )

@@ -24,6 +24,7 @@ def main(argv: list[str] | None = None) -> None:
 
         build_app()(args=argv, prog_name="cts")
     except CliFailure as exc:
+        _quiet_if_closed()
         for line in exc.message.splitlines():
             output.message(f"cts: {line}")
         sys.exit(exc.code)
@@ -39,6 +40,19 @@ def main(argv: list[str] | None = None) -> None:
     except BrokenPipeError:
         # stdout was closed (piped into `head`): what is left goes nowhere, quietly, and
         # the run (if any) has already stopped the movers and logged why.
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        _to_nowhere()
         output.message("cts: stdout was closed (broken pipe)")
         sys.exit(EXIT_FAILED)
+
+
+def _quiet_if_closed() -> None:
+    """stdout closed under the command: what Python still holds for it goes nowhere, so that
+    the exit says one line, not an `Exception ignored ... BrokenPipeError`."""
+    try:
+        sys.stdout.flush()
+    except OSError:
+        _to_nowhere()
+
+
+def _to_nowhere() -> None:
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -7,13 +7,15 @@ pandas, matplotlib or the drivers.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
 from campaign import __version__
 from campaign.cli import analyze, calibrate, daq, hardware, kinematics, matrix, motion, run
+from campaign.errors import StdoutClosed
 
 HELP = "Control and data logging for wind-tunnel Captive Trajectory Systems."
 
@@ -24,6 +26,20 @@ def _root(
     if version:
         print(f"cts {__version__}")
         raise typer.Exit(0)
+
+
+def _said(function: Callable[..., None]) -> Callable[..., None]:
+    """A command whose stdout closes under it (`cts plan ... | head`) stops with a line on
+    stderr: click would swallow the broken pipe and exit 1 without a word."""
+
+    @functools.wraps(function)
+    def command(*args: Any, **kwargs: Any) -> None:
+        try:
+            function(*args, **kwargs)
+        except BrokenPipeError:
+            raise StdoutClosed() from None
+
+    return command
 
 
 def build_app() -> typer.Typer:
@@ -55,7 +71,7 @@ def build_app() -> typer.Typer:
         ("analyze", analyze.analyze),
     )
     for name, function in commands:
-        app.command(name)(function)
+        app.command(name)(_said(function))
     calibration = typer.Typer(
         help="Measure what the rig file only assumes: potentiometers, backlash, geometry.",
         no_args_is_help=True,
@@ -67,6 +83,6 @@ def build_app() -> typer.Typer:
         ("plan-geometry", calibrate.plan_geometry),
     )
     for name, function in calibrate_commands:
-        calibration.command(name)(function)
+        calibration.command(name)(_said(function))
     app.add_typer(calibration, name="calibrate")
     return app

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 import math
-from typing import Protocol
+from collections.abc import Callable
+from typing import Concatenate, ParamSpec, Protocol
 
 from rich.console import Console
 from rich.live import Live
@@ -83,6 +85,29 @@ def compact_line(result: PointResult, done: int, total: int) -> str:
     )
 
 
+_P = ParamSpec("_P")
+
+
+def _unless_lost(
+    method: Callable[Concatenate[ConsoleDisplay, _P], None],
+) -> Callable[Concatenate[ConsoleDisplay, _P], None]:
+    """A write of the display; once one failed (stdout closed: EPIPE, the terminal gone:
+    EIO), every later one is dropped: the first failure stops the session, and what it
+    says next goes to stderr, not to a pipe that is gone (docs/runner.md, "Signals")."""
+
+    @functools.wraps(method)
+    def guarded(self: ConsoleDisplay, *args: _P.args, **kwargs: _P.kwargs) -> None:
+        if self.lost:
+            return
+        try:
+            method(self, *args, **kwargs)
+        except OSError:
+            self.lost = True
+            raise
+
+    return guarded
+
+
 class ConsoleDisplay:
     """Live progress on a terminal; plain lines otherwise (logs, CI, pipes).
 
@@ -103,11 +128,14 @@ class ConsoleDisplay:
         self._header = ""
         self._count = (0, 0)
         self._shown_motion: Motion | None = None
+        self.lost = False  # a write failed: stdout or the terminal is gone
 
+    @_unless_lost
     def message(self, text: str) -> None:
         self._stop_live()
         self.console.print(text, markup=False, highlight=False, soft_wrap=True)
 
+    @_unless_lost
     def point_started(
         self, planned: PlannedPoint, attempt: int, done: int, total: int, left_s: float
     ) -> None:
@@ -122,6 +150,7 @@ class ConsoleDisplay:
         )
         self.console.print(self._header, markup=False, highlight=False, soft_wrap=True)
 
+    @_unless_lost
     def sample(self, motion: Motion, pot_mm: Movers3, elapsed_s: float) -> None:
         if not self.live_enabled:
             return
@@ -134,6 +163,7 @@ class ConsoleDisplay:
         self._shown_motion = motion
         self._live.update(Text(progress_line(self.rig, motion, pot_mm, elapsed_s)), refresh=first)
 
+    @_unless_lost
     def point_measured(self, result: PointResult) -> None:
         self._stop_live()
         if self.compact:  # plain text: rich's rendering would cost more than the point
@@ -148,5 +178,6 @@ class ConsoleDisplay:
             self._live.stop()
             self._live = None
 
+    @_unless_lost
     def close(self) -> None:
         self._stop_live()
