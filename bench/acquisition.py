@@ -68,6 +68,7 @@ def cli_run_s(folder: Path, acquire: bool, n: int, k: int) -> float:
     done = subprocess.run(
         [
             sys.executable,
+            "-P",  # the current directory is not importable (issue 26, item 13)
             "-m",
             "campaign",
             "run",

@@ -184,7 +184,7 @@ def _peak_mb(method: str, path: Path) -> tuple[float, float]:
         f"{call}; print(b.peak_rss_mb(), before)"
     )
     out = subprocess.run(
-        [sys.executable, "-c", code],
+        [sys.executable, "-P", "-c", code],  # -P: only bench/ named, not the cwd
         capture_output=True,
         text=True,
         check=True,

@@ -9,9 +9,9 @@ Rules (docs/log-format.md, "Live view"):
 - `/cts/samples` and `/cts/pose` go to the viewers at most 10 Hz of the
   host's clock (the log has every one: `campaign.log.writer`);
 - no viewer can delay the campaign. The server runs in a process of its own
-  (`python -m campaign.log.live`), so neither its sockets nor its locks nor
-  its interpreter lock are the runner's, and there is no thread in the
-  runner's process. The log writer collects the messages and hands them over
+  (`python -I`, `server_command`: nothing is imported from the current
+  directory), so neither its sockets nor its locks nor its interpreter lock
+  are the runner's, and there is no thread in the runner's process. The log writer collects the messages and hands them over
   five times a second as one batch (`send`: one marshal, one non-blocking write
   to the server's pipe); while the server has not taken the last batch, the
   next is dropped whole. The SDK's per-client queues drop in their turn, so a
@@ -90,20 +90,36 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+# The server's process: isolated (-I: no PYTHON* variable, no user site, and neither the
+# current directory nor a script's folder on sys.path), given the runner's own import path.
+_BOOT = (
+    "import json, sys; sys.path[:0] = json.loads(sys.argv[1]); "
+    "from campaign.log.live import main; sys.exit(main(sys.argv[2:]))"
+)
+
+
+def server_command(host: str, port: int) -> list[str]:
+    """How the server is started: `python -I`, so that no module in the current directory
+    (a `foxglove.py` there) is ever imported, with the runner's import path less every
+    entry that is the current directory or relative to it, and this package's folder last
+    (it names only what the path before it does not have)."""
+    here = os.path.realpath(os.getcwd())
+    path = [p for p in sys.path if p and os.path.isabs(p) and os.path.realpath(p) != here]
+    path.append(str(Path(__file__).resolve().parents[2]))  # this very campaign package
+    return [sys.executable, "-I", "-c", _BOOT, json.dumps(path), host, str(port)]
+
+
 class LiveView:
     """The runner's side of the live view: a server process fed from the log writer
     (`LogWriter(live=...)`) without ever waiting for it."""
 
     def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT) -> None:
         self.host = host
-        root = str(Path(__file__).resolve().parents[2])  # this very campaign package
-        path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "campaign.log.live", host, str(port)],
+            server_command(host, port),
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
-            env={**os.environ, "PYTHONPATH": path},
             start_new_session=True,  # the operator's Ctrl-C is the runner's, not the server's
         )
         assert self._proc.stdin is not None and self._proc.stdout is not None
@@ -287,5 +303,10 @@ def serve(host: str, port: int, stream: BinaryIO, out: Any) -> int:
     return 0
 
 
-if __name__ == "__main__":  # python -m campaign.log.live HOST PORT (started by LiveView)
-    sys.exit(serve(sys.argv[1], int(sys.argv[2]), sys.stdin.buffer, sys.stdout))
+def main(argv: list[str]) -> int:
+    """The server's process: `HOST PORT` (started by LiveView, `server_command`)."""
+    return serve(argv[0], int(argv[1]), sys.stdin.buffer, sys.stdout)
+
+
+if __name__ == "__main__":  # python -m campaign.log.live HOST PORT
+    sys.exit(main(sys.argv[1:]))
