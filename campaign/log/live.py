@@ -11,7 +11,8 @@ Rules (docs/log-format.md, "Live view"):
 - no viewer can delay the campaign. The server runs in a process of its own
   (`python -I`, `server_command`: nothing is imported from the current
   directory), so neither its sockets nor its locks nor its interpreter lock
-  are the runner's, and there is no thread in the runner's process. The log writer collects the messages and hands them over
+  are the runner's, and there is no thread in the runner's process. The log writer
+  collects the messages and hands them over
   five times a second as one batch (`send`: one marshal, one non-blocking write
   to the server's pipe); while the server has not taken the last batch, the
   next is dropped whole. The SDK's per-client queues drop in their turn, so a
@@ -26,7 +27,6 @@ The Foxglove SDK is imported only in the server's process.
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import ipaddress
 import json
@@ -46,6 +46,10 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
 START_TIMEOUT_S = 20.0
 READ_PERIOD_S = 0.05  # the server reads the pipe this often
+SUBSCRIPTION_BURST = 40.0  # subscription changes a client may make at once...
+SUBSCRIPTION_RATE = 10.0  # ... and a second after that; beyond, it is ignored
+RESEND_PERIOD_S = 1.0  # a topic's latched messages go again at most this often
+SERVER_NICENESS = 10  # the server yields the CPU to the campaign
 _PIPE_BYTES = 1 << 20  # the pipe's buffer where the system allows (Linux F_SETPIPE_SZ)
 _LAST = (FRAME.topic, SCENE.topic)  # sent again to a late subscriber: the last one
 _ALL = (MARKERS.topic,)  # ... every one
@@ -240,17 +244,61 @@ class _PolledPipe:
         return data
 
 
+class Subscriptions:
+    """What one client's subscriptions may cost the server: each client has a budget of
+    subscription changes (SUBSCRIPTION_BURST, refilled at SUBSCRIPTION_RATE a second); a
+    client beyond it is ignored (its subscribing sends nothing again) until the budget
+    refills. The latched messages a late subscriber gets are sent again at most once every
+    RESEND_PERIOD_S per topic, however many clients subscribe meanwhile."""
+
+    def __init__(self) -> None:
+        self._budget: dict[int, tuple[float, float]] = {}  # client -> (tokens, at)
+        self._due: dict[str, float] = {}  # topic -> when it may be sent again
+        self.pending: set[str] = set()
+        self.ignored = 0  # subscription changes beyond a client's budget
+
+    def change(self, client: int, topic: str | None, now: float) -> None:
+        """A subscribe (topic: what to send again) or an unsubscribe (None) by a client."""
+        tokens, at = self._budget.get(client, (SUBSCRIPTION_BURST, now))
+        tokens = min(SUBSCRIPTION_BURST, tokens + (now - at) * SUBSCRIPTION_RATE)
+        if tokens < 1:
+            self._budget[client] = (tokens, now)
+            self.ignored += 1
+            return
+        self._budget[client] = (tokens - 1, now)
+        if topic is not None:
+            self.pending.add(topic)
+
+    def due(self, now: float) -> list[str]:
+        """The topics to send again now (each at most once every RESEND_PERIOD_S)."""
+        topics = [t for t in self.pending if self._due.get(t, 0.0) <= now]
+        for topic in topics:
+            self.pending.discard(topic)
+            self._due[topic] = now + RESEND_PERIOD_S
+        return sorted(topics)
+
+
 def serve(host: str, port: int, stream: BinaryIO, out: Any) -> int:
     """Serve the records read from `stream` until it ends; `ok PORT` on `out` once listening."""
+    with contextlib.suppress(OSError):
+        os.nice(SERVER_NICENESS)  # the campaign before any viewer, whatever a client does
     try:
+        import threading
+
         import foxglove
 
-        resend: collections.deque[str] = collections.deque()
+        subscriptions = Subscriptions()
+        lock = threading.Lock()  # the SDK calls the listener on its own threads
 
         class Listener(foxglove.websocket.ServerListener):
             def on_subscribe(self, client: Any, channel: Any) -> None:
-                if channel.topic in (*_LAST, *_ALL):
-                    resend.append(channel.topic)
+                resent = channel.topic if channel.topic in (*_LAST, *_ALL) else None
+                with lock:
+                    subscriptions.change(client.id, resent, time.monotonic())
+
+            def on_unsubscribe(self, client: Any, channel: Any) -> None:
+                with lock:
+                    subscriptions.change(client.id, None, time.monotonic())
 
         context = foxglove.Context()
         server = foxglove.start_server(
@@ -274,8 +322,9 @@ def serve(host: str, port: int, stream: BinaryIO, out: Any) -> int:
             body = pipe.read(n)
             if body is None:
                 break
-            while resend:
-                topic = resend.popleft()
+            with lock:
+                again = subscriptions.due(time.monotonic())
+            for topic in again:
                 for data, t in list(latched[topic]):
                     channels[topic].log(data, log_time=t)
             if kind == b"C":
