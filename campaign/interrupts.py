@@ -27,7 +27,9 @@ States and transitions (a signal is SIGINT or SIGTERM):
 | `finishing` (the session is over: log, driver) | ignored | ignored |
 
 `interrupted` goes back to `running` when the operator answers retry or skip
-(`handled()`). Whatever pair of signals lands wherever, the session ends by
+(`handled()`). A command with nobody to ask (`installed(asks=False)`: `cts calibrate
+pots`, through `campaign.log.log_command`) goes from `running` to `aborting` at the
+first signal. Whatever pair of signals lands wherever, the session ends by
 writing its `aborted` (or `finished`) event and the log is closed: the signals
 that could have stopped that are ignored by then.
 """
@@ -85,6 +87,11 @@ class Machine:
     _waiting: int = 0
     _installs: int = 0
     _previous: dict[int, Any] = field(default_factory=dict)
+    asks: bool = True  # a first Ctrl-C asks the operator (cts run); False: it stops
+    # Set by the command line for a command's run: a log may then only be written under
+    # the machine (campaign.log.writer checks it), so that no new command forgets it.
+    logs_need_it: bool = False
+    logs: list[str] = field(default_factory=list)  # every log created, in order
 
     # --- the handler: records, and raises only where that is safe -----------------
 
@@ -95,7 +102,9 @@ class Machine:
         if self.state in (State.ABORTING, State.FINISHING, State.IDLE):
             self.ignored += 1
             return
-        if signum == signal.SIGINT and self.state is State.RUNNING:
+        if not self.asks:  # nobody to ask: the first signal stops the command
+            self._abort(f"{name}: stopped")
+        elif signum == signal.SIGINT and self.state is State.RUNNING:
             self.state = State.INTERRUPTED
             self._pending = KeyboardInterrupt()
         else:
@@ -176,10 +185,20 @@ class Machine:
 
     # --- installing -----------------------------------------------------------------
 
+    def opening(self, path: object) -> None:
+        """A log is about to be created: under the command line, only under the machine."""
+        if self.logs_need_it and not self._installs:
+            raise RuntimeError(
+                f"{path}: a command writes a log without campaign.interrupts: run it under "
+                "campaign.log.log_command() (docs/architecture.md)"
+            )
+        self.logs.append(str(path))
+
     @contextmanager
-    def installed(self, state: State = State.RUNNING) -> Iterator[Machine]:
+    def installed(self, state: State = State.RUNNING, asks: bool = True) -> Iterator[Machine]:
         """The handlers for this block (re-entrant; only in the main thread, where Python
-        runs signal handlers; elsewhere the block runs under the handlers it has)."""
+        runs signal handlers; elsewhere the block runs under the handlers it has). With
+        `asks` False nobody is asked: the first signal aborts."""
         if threading.current_thread() is not threading.main_thread():
             yield self
             return
@@ -188,6 +207,7 @@ class Machine:
             self._previous = {s: signal.getsignal(s) for s in _SIGNALS}
             self.reason, self.ignored, self._pending = "", 0, None
             self._asking = False
+            self.asks = asks
             self.state = state
             for s in _SIGNALS:
                 signal.signal(s, self.on_signal)
@@ -200,6 +220,7 @@ class Machine:
                 for signum, handler in self._previous.items():
                     signal.signal(signum, handler)
                 self.state, self._pending, self._shield, self._waiting = State.IDLE, None, 0, 0
+                self.asks = True
 
 
 class _Shield:

@@ -19,6 +19,9 @@ def main(argv: list[str] | None = None) -> None:
 
     Usage errors (unknown option, bad number) are Typer's own, exit code 2.
     """
+    from campaign.interrupts import MACHINE
+
+    MACHINE.logs_need_it = True  # every log a command writes is under the signal machine
     try:
         from campaign.cli.app import build_app  # a Ctrl-C while loading is one line too
 
@@ -43,6 +46,8 @@ def main(argv: list[str] | None = None) -> None:
         _to_nowhere()
         output.message("cts: stdout was closed (broken pipe)")
         sys.exit(EXIT_FAILED)
+    finally:
+        MACHINE.logs_need_it = False  # a test's own LogWriter after an in-process main()
 
 
 def _quiet_if_closed() -> None:

@@ -92,7 +92,10 @@ def pots(
         log=log,
         truth=truth,
     )
-    result = calibrate_pots(request)
+    from campaign.log import log_command
+
+    with log_command("cts calibrate pots"):  # no signal tears its log; the first one stops it
+        result = calibrate_pots(request)
     if as_json:
         output.print_json(
             {

@@ -45,6 +45,7 @@ EXPORTS = {
     "open_log": "reader",
     "read_header": "reader",
     "LostPart": "reader",
+    "log_command": "command",
 }
 __getattr__ = lazy_exports(__name__, EXPORTS)
 __all__ = sorted(EXPORTS)
@@ -67,6 +68,7 @@ if TYPE_CHECKING:
         encode_pose,
         encode_sample,
     )
+    from campaign.log.command import log_command
     from campaign.log.lock import CampaignLocked, locked_chain
     from campaign.log.reader import (
         LogFormatError,

@@ -42,7 +42,7 @@ from typing import IO, Any, BinaryIO, ParamSpec, Protocol, TypeVar, cast
 from mcap.writer import CompressionType, Writer
 
 from campaign import __version__
-from campaign.interrupts import shielded
+from campaign.interrupts import MACHINE, shielded
 from campaign.log.channels import (
     ALL_CHANNELS,
     CHANNELS_METADATA,
@@ -168,6 +168,7 @@ class LogWriter:
         self._live_due_ns = 0
         self._live_next_ns = {SAMPLE.topic: 0, POSE_TRANSFORM.topic: 0}
         self.flush_interval_s = flush_interval_s
+        MACHINE.opening(path)  # a command's log is written under campaign.interrupts
         if path.exists() or path.is_symlink():
             raise FileExistsError(f"{path} exists")  # never overwrite an earlier log
         self._partial = path.with_name(path.name + ".partial")
