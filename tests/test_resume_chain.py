@@ -71,9 +71,11 @@ def test_the_chain_is_locked_before_it_is_read_so_no_second_session_redoes_it(tm
         def confirm(self, question: str) -> bool:
             seen.append(
                 subprocess.run(
-                    [sys.executable, "-m", "campaign", "run", str(same / "matrix.yaml")]
-                    + ["--driver", "sim:inf", "--yes", "--resume", str(first)]
-                    + ["--log", str(tmp_path / "A.mcap")],
+                    [
+                        *(sys.executable, "-m", "campaign", "run", str(same / "matrix.yaml")),
+                        *("--driver", "sim:inf", "--yes", "--resume", str(first)),
+                        *("--log", str(tmp_path / "A.mcap")),
+                    ],
                     capture_output=True,
                     text=True,
                     timeout=120,

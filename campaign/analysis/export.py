@@ -13,6 +13,7 @@ from campaign.analysis.load import CampaignData
 from campaign.analysis.plots import plot_acquisition, plot_errors, plot_traces, plot_xy
 from campaign.analysis.report import write_report
 from campaign.analysis.stats import Summary, final_mask
+from cts_core.kinematics import MOVER_FIELDS_MM
 
 POINT_KEYS = (
     "session",
@@ -28,7 +29,7 @@ POINT_KEYS = (
     "pressure_bar",
     "theta_deg",
 )
-POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")
+POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", *MOVER_FIELDS_MM)
 POINT_TAIL = (
     "error_position_mm",
     "in_tolerance",
@@ -43,8 +44,6 @@ POINT_TAIL = (
     "operator",
     "reason",
 )
-# The tunnel's side, joined per attempt (campaign.analysis.acquisition).
-TUNNEL_PREFIXES = ("acquisition", "value_", "conditions_")
 
 
 @dataclass(frozen=True)
@@ -61,8 +60,8 @@ def points_table(data: CampaignData) -> pd.DataFrame:
     side_by_side = [
         f"{kind}_{f}" for f in POSE_FIELDS for kind in ("commanded", "measured", "error")
     ]
-    tunnel = [c for c in p.columns if c.startswith(TUNNEL_PREFIXES)]
-    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL, *tunnel]
+    # The kinds of step's columns, joined per attempt (campaign.analysis.acquisition).
+    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL, *data.step_columns]
     return p[[c for c in columns if c in p.columns]]
 
 

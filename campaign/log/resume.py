@@ -33,6 +33,7 @@ from campaign.log.reader import (
     read_header,
     read_log,
 )
+from schemas.expand import PointKey
 from schemas.files import read_bounded_text
 
 FINAL_DECISIONS = ("accepted", "skipped")
@@ -59,13 +60,13 @@ class Prior:
     matrix_text: str = ""
     rig_text: str = ""
     csv_texts: dict[str, str] = field(default_factory=dict)  # by path relative to the matrix
-    done: set[tuple[str, int]] = field(default_factory=set)
-    accepted: set[tuple[str, int]] = field(default_factory=set)  # done, less the skipped
-    attempts: dict[tuple[str, int], int] = field(default_factory=dict)
+    done: set[PointKey] = field(default_factory=set)
+    accepted: set[PointKey] = field(default_factory=set)  # done, less the skipped
+    attempts: dict[PointKey, int] = field(default_factory=dict)
     decisions: int = 0
     # Per point: the acquisitions started in any log, and whether the last one was left
     # without a decision (the session was killed during it or before the operator answered).
-    acquired: dict[tuple[str, int], tuple[int, bool]] = field(default_factory=dict)
+    acquired: dict[PointKey, tuple[int, bool]] = field(default_factory=dict)
     sha256: str = ""  # of the newest log, as read (the new log records it: resumes_sha256)
     # The damaged parts of the chain's logs that may have held decisions or acquisitions:
     # the logs cannot prove what was decided there.
@@ -193,11 +194,11 @@ def _count(value: Any) -> int:
 
 
 def _acquired(
-    chain: list[RawLog], attempts: dict[tuple[str, int], int]
-) -> dict[tuple[str, int], tuple[int, bool]]:
+    chain: list[RawLog], attempts: dict[PointKey, int]
+) -> dict[PointKey, tuple[int, bool]]:
     """How many acquisitions each point had, and whether the last one has no decision."""
-    counts: dict[tuple[str, int], int] = {}
-    last_attempt: dict[tuple[str, int], int] = {}
+    counts: dict[PointKey, int] = {}
+    last_attempt: dict[PointKey, int] = {}
     for raw in reversed(chain):
         try:
             for a in raw.decode(ACQUISITION.topic):
