@@ -38,7 +38,9 @@ def session(
     who = operator or (
         AutoOperator(name="t", simulator=True) if yes else ScriptedOperator(reviews=list(reviews))
     )
-    request = RunRequest(matrix, None, "sim:inf", log, who, yes=yes, resume=resume)  # type: ignore[arg-type]
+    request = RunRequest(
+        matrix=matrix, rig=None, driver="sim:inf", log=log, operator=who, yes=yes, resume=resume
+    )
     try:
         run_campaign(request)
     except CliFailure as exc:
