@@ -199,10 +199,16 @@ class _Builder:
             return [self.build(item, (*path, i)) for i, item in enumerate(node.value)]
         assert isinstance(node, ScalarNode)
         try:
-            return self.loader.construct_object(node, deep=True)
+            value = self.loader.construct_object(node, deep=True)
         except yaml.YAMLError as exc:
             self.problem(node, f"cannot read value: {getattr(exc, 'problem', exc)}")
             return None
+        if isinstance(value, str) and "\0" in value:
+            # No file name, program, argument or host can hold one: refused here, before
+            # any of them reaches the system (and after the rig moved, a run would crash).
+            self.problem(node, "text with a NUL character (\\0) in it: refused")
+            return None
+        return value
 
     def _mapping(self, node: MappingNode, path: Path) -> dict[str, Any]:
         result: dict[str, Any] = {}

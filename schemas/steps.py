@@ -46,6 +46,13 @@ class Step(Strict):
     timeout_s: Annotated[Number, Field(gt=0, le=MAX_STEP_TIMEOUT_S)] = 30.0
     when: Literal["every-attempt", "accepted-only"] = "every-attempt"
     attach: bool = Field(default=False, description="Attach the files the reply names to the log")
+    files_in: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=4096,
+        description="The folder the files a reply names must be in (default: the matrix's "
+        "folder); relative to the matrix's folder",
+    )
 
     @model_validator(mode="after")
     def _one_way(self) -> Step:

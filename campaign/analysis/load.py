@@ -97,14 +97,16 @@ class CampaignData:
         return self.context.plan
 
 
-# The channels and attachments an analysis reads (the rest of a log is not held in memory).
+# The channels and attachments an analysis reads, beside each kind of step's own channels
+# (the rest of a log is not held in memory).
 _TOPICS = tuple(c.topic for c in (POINT, SAMPLE, EVENT, CONDITIONS, COMMAND, ACQUISITION))
 _INPUTS = ("matrix/", "rig/", "csv/")
 
 
-def _read(path: Path) -> RawLog:
+def _read(path: Path, steps: Sequence[StepKind] = STEP_KINDS) -> RawLog:
+    topics = (*_TOPICS, *(channel.topic for kind in steps for channel in kind.channels))
     try:
-        raw = read_log(path, _TOPICS, lambda name: name.startswith(_INPUTS))
+        raw = read_log(path, topics, lambda name: name.startswith(_INPUTS))
     except FileNotFoundError:
         raise AnalysisError(f"{path}: no such log") from None
     except (OSError, LogFormatError) as exc:
@@ -194,7 +196,7 @@ def load(
         first = seen.setdefault(p.resolve(), p)
         if first is not p:  # its decisions would count twice
             raise AnalysisError(f"{p} is given twice (as {first} and {p})")
-    raws = [_read(Path(p)) for p in paths]
+    raws = [_read(Path(p), steps) for p in paths]
     if not raws:
         raise AnalysisError("no log given")
     raws, missing = order_logs(raws)

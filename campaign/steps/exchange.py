@@ -7,6 +7,7 @@ record, and the question after a failure: run it again, skip the point, or abort
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from typing import Any
@@ -46,9 +47,25 @@ def request(kind: str, context: StepContext, at: Settled, **number: int) -> dict
 
 def run(context: StepContext, spec: StepSpec, payload: dict[str, Any]) -> StepOutcome:
     """The step, where a Ctrl-C is taken at once (campaign.interrupts): the DAQ is
-    stopped and the operator asked; a SIGTERM or a second Ctrl-C aborts."""
-    with waiting():
-        return context.transport(spec, payload)
+    stopped and the operator asked; a SIGTERM or a second Ctrl-C aborts.
+
+    A first Ctrl-C is an interrupted step wherever it lands: inside the transport (which
+    reports it so itself: campaign.daq.run_step), or as the wait ends, the answer in hand."""
+    outcome: StepOutcome | None = None
+    try:
+        with waiting():
+            outcome = context.transport(spec, payload)
+    except KeyboardInterrupt:
+        return interrupted(outcome)
+    return outcome
+
+
+def interrupted(outcome: StepOutcome | None) -> StepOutcome:
+    """A step stopped by a first Ctrl-C, with what it had got (or nothing)."""
+    problem = "interrupted by Ctrl-C: the step was stopped"
+    if outcome is None:
+        return StepOutcome(False, problem, None, interrupted=True)
+    return dataclasses.replace(outcome, ok=False, problem=problem, interrupted=True)
 
 
 def record(
