@@ -378,3 +378,45 @@ def test_events_of_a_crafted_log_do_not_break_analyze(tmp_path):
     analyzed = cts("analyze", str(log))
     assert analyzed.returncode in (0, 2) and "Traceback" not in analyzed.stderr, analyzed.stderr
     assert os.path.getsize(log) > 0
+
+
+@pytest.fixture(scope="module")
+def campaign_log(tmp_path_factory: pytest.TempPathFactory) -> bytes:
+    """A real campaign's log, as `cts run` writes it (every channel, the attachments)."""
+    from campaign.runner.operator import AutoOperator
+    from campaign.runner.start import RunRequest, run_campaign
+
+    path = tmp_path_factory.mktemp("run") / "run.mcap"
+    run_campaign(
+        RunRequest(
+            matrix=ROOT / "examples" / "quick-demo.yaml",
+            rig=None,
+            driver="sim:inf",
+            log=path,
+            operator=AutoOperator(simulator=True),
+            yes=True,
+        )
+    )
+    return path.read_bytes()
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+@given(edits=EDITS)
+def test_analyze_and_resume_of_a_mutated_log_give_data_or_one_error(
+    campaign_log: bytes, tmp_path_factory: pytest.TempPathFactory, edits
+):
+    from campaign.analysis.load import AnalysisError, load
+    from campaign.log.resume import ResumeError, read_prior
+
+    path = tmp_path_factory.mktemp("m") / "m.mcap"
+    path.write_bytes(_mutate(campaign_log, edits)[0])
+    try:
+        data = load([path])
+        assert len(data.points) <= 4
+    except AnalysisError as exc:
+        assert str(exc) and "\n" not in str(exc)
+    try:
+        prior = read_prior(path)
+        assert prior.decisions <= 4 and prior.done <= {("D01", k) for k in range(1, 5)}
+    except ResumeError as exc:
+        assert str(exc) and "\n" not in str(exc)

@@ -234,3 +234,20 @@ def read_chunk(data: bytes, offset: int, length: int) -> bytes:
     (name_length,) = struct.unpack_from("<I", body, 28)
     start = 32 + name_length + 8
     return bytes(lz4.frame.decompress(body[start:]))
+
+
+def test_the_analysis_warns_of_two_logs_that_resume_one(tmp_path):
+    """Logs left by two resumes of one log before a log knew it was resumed (older cts)."""
+    from campaign.analysis.load import load
+    from campaign.analysis.stats import summarize
+
+    matrix = write_matrix(tmp_path)
+    first, second, third = (tmp_path / f"L{k}.mcap" for k in (1, 2, 3))
+    assert session(matrix, first, reviews="ab")[0] == 1
+    assert session(matrix, second, resume=first)[0] == 0
+    (tmp_path / "L1.mcap.resumed").unlink()  # as an older cts left it: no marker
+    assert session(matrix, third, resume=first)[0] == 0
+    warnings = summarize(load([first, second, third])).warnings
+    assert any(
+        f"2 of these logs resume {first}: the campaign was resumed twice" in w for w in warnings
+    )

@@ -351,6 +351,15 @@ def _warnings(data: CampaignData) -> list[str]:
                 "twice from one log? (the last measurement counts)"
             )
     notes += [f"earlier log named by 'resumes' but not given: {m}" for m in data.missing]
+    resumed = collections.Counter(
+        (log.path.resolve().parent / log.resumes).resolve() for log in data.logs if log.resumes
+    )
+    notes += [
+        f"{n} of these logs resume {earlier}: the campaign was resumed twice from one log "
+        "(its points after it may be done twice)"
+        for earlier, n in resumed.items()
+        if n > 1
+    ]
     return notes
 
 
