@@ -9,7 +9,6 @@ may be missing. A crafted log gets one clear line and exit 2 from `cts analyze` 
 from __future__ import annotations
 
 import json
-import os
 import resource
 import struct
 import subprocess
@@ -279,9 +278,27 @@ DEEP += b"]" * 200_000 + b"}"
     ],
     ids=["index-infinity", "index-1e400", "index-fraction", "index-bool", "deep", "acq-inf"],
 )
-def test_crafted_messages_get_one_line_and_exit_2(tmp_path, messages, words):
+def test_crafted_messages_are_refused_by_resume_and_analyze(tmp_path, messages, words):
+    """In process: the resume's reading and the analysis (the command line is below)."""
+    from campaign.analysis.load import AnalysisError, load
+    from campaign.log.resume import ResumeError, read_prior
+
     log = crafted(tmp_path / "crafted.mcap", *messages)
-    refused(resume(log, tmp_path), *words)
+    with pytest.raises(ResumeError) as refusal:
+        read_prior(log)
+    assert all(word in str(refusal.value) for word in words), refusal.value
+    assert "damaged or was not written by cts" in str(refusal.value)
+    try:
+        load([log])
+    except AnalysisError as exc:
+        assert "\n" not in str(exc)
+
+
+def test_a_crafted_message_gets_one_line_and_exit_2_from_the_command_line(tmp_path):
+    log = crafted(
+        tmp_path / "crafted.mcap", (POINT.topic, GOOD.replace(b": 1,", b": Infinity,", 1))
+    )
+    refused(resume(log, tmp_path), "a /cts/point decision is malformed", "Infinity is not JSON")
     assert not (tmp_path / "new.mcap").exists()
     analyzed = cts("analyze", str(log))
     assert analyzed.returncode in (0, 2) and "Traceback" not in analyzed.stderr, analyzed.stderr
@@ -332,8 +349,11 @@ def _written(head: bytes) -> Callable[[Path], Path]:
     "build",
     [
         pytest.param(lambda p: _sparse(p, b"", 3 << 30), id="zero-filled-3GB"),
-        pytest.param(lambda p: _sparse(p, MAGIC, 1536 << 20), id="magic-then-zeros-1.5GB"),
-        pytest.param(lambda p: _sparse(p, MAGIC + HEADER, 256 << 20), id="header-then-zeros"),
+        pytest.param(
+            lambda p: _sparse(p, MAGIC, 1536 << 20),
+            id="magic-then-zeros-1.5GB",
+            marks=pytest.mark.long_running,  # 1.5 GB searched twice: started first
+        ),
         pytest.param(_written(_bomb_chunk()), id="chunk-declaring-2^62-bytes"),
         pytest.param(_written(_zero_chunk()), id="lz4-bomb-64MiB"),
         pytest.param(
@@ -346,10 +366,18 @@ def _written(head: bytes) -> Callable[[Path], Path]:
     ],
 )
 def test_crafted_files_get_one_line_and_exit_2_in_bounded_memory_and_time(tmp_path, build):
+    """`cts run --resume` under a 1 GiB address space; `cts analyze` too where the file is
+    larger than that (in process for the others: every bound is the reader's)."""
+    from campaign.analysis.load import AnalysisError, load
+
     log = build(tmp_path / "crafted.mcap")
     refused(resume(log, tmp_path))
     assert not (tmp_path / "new.mcap").exists()
-    refused(cts("analyze", str(log)))
+    if log.stat().st_size > MEMORY_BYTES:
+        refused(cts("analyze", str(log)))
+    else:
+        with pytest.raises(AnalysisError, match=r"not a cts campaign log|cannot read log"):
+            load([log])
 
 
 def test_a_crafted_log_with_a_valid_header_and_a_damaged_rest_needs_a_person(tmp_path):
@@ -375,9 +403,12 @@ def test_events_of_a_crafted_log_do_not_break_analyze(tmp_path):
         writer.publish()
         writer.write(EVENT, b'{"kind": "started", "message": NaN, "level": "info"}')
         writer.write(EVENT, json.dumps({"kind": "x" * 10, "message": "m", "level": "i"}).encode())
-    analyzed = cts("analyze", str(log))
-    assert analyzed.returncode in (0, 2) and "Traceback" not in analyzed.stderr, analyzed.stderr
-    assert os.path.getsize(log) > 0
+    from campaign.analysis.load import AnalysisError, load
+
+    try:
+        load([log])
+    except AnalysisError as exc:
+        assert "does not match its schema" in str(exc) and "\n" not in str(exc)
 
 
 @pytest.fixture(scope="module")

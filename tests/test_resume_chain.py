@@ -15,14 +15,30 @@ import subprocess
 import sys
 from pathlib import Path
 
-from runner_support import MATRIX, POINTS, ScriptedOperator, write_matrix
+from runner_support import ScriptedOperator, write_matrix
 
 from campaign.errors import CliFailure
 from campaign.log.reader import read_log
 from campaign.runner.operator import AutoOperator
 from campaign.runner.start import RunRequest, run_campaign
 
-ALL = {("R1", 1), ("R1", 2), ("R1", 3), ("R2", 1), ("R2", 2)}
+# Four points near the park position: short moves, small logs, quick sessions.
+NEAR = """\
+campaign: chain
+runs:
+  - id: R1
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    settle_s: 0.05
+    points:
+      - {x_mm: 270, y_mm: -10, alpha_deg: 0}
+      - {x_mm: 265, y_mm: -12, alpha_deg: 0.2}
+      - {x_mm: 268, y_mm: -8, alpha_deg: -0.2}
+      - {x_mm: 262, y_mm: -10, alpha_deg: 0.1}
+"""
+ALL = {("R1", 1), ("R1", 2), ("R1", 3), ("R1", 4)}
+POINTS = len(ALL)
 
 
 def session(
@@ -60,13 +76,13 @@ def accepted(*logs: Path) -> list[tuple[str, int]]:
 def test_the_chain_is_locked_before_it_is_read_so_no_second_session_redoes_it(tmp_path):
     """B reads L1 and waits at "Resume with the changed inputs?"; A, resuming L1 with the
     logged inputs meanwhile, is refused at once instead of doing the points B then does."""
-    matrix = write_matrix(tmp_path)
+    matrix = write_matrix(tmp_path, NEAR)
     first = tmp_path / "L1.mcap"
     assert session(matrix, first, reviews="ab")[0] == 1  # one point accepted, then abort
     same = tmp_path / "same"
     same.mkdir()
     shutil.copy(matrix, same / "matrix.yaml")  # A's inputs: exactly the logged ones
-    matrix.write_text(MATRIX + "# a comment: B's inputs changed\n")
+    matrix.write_text(NEAR + "# a comment: B's inputs changed\n")
     seen: list[subprocess.CompletedProcess[str]] = []
 
     class B(ScriptedOperator):
@@ -97,7 +113,7 @@ def test_the_chain_is_locked_before_it_is_read_so_no_second_session_redoes_it(tm
 
 
 def test_a_log_resumed_once_refuses_a_second_resume_and_names_the_newest(tmp_path):
-    matrix = write_matrix(tmp_path)
+    matrix = write_matrix(tmp_path, NEAR)
     first, second, third = (tmp_path / f"L{k}.mcap" for k in (1, 2, 3))
     assert session(matrix, first, reviews="ab")[0] == 1
     assert session(matrix, second, resume=first)[0] == 0
@@ -119,7 +135,7 @@ def test_a_log_resumed_once_refuses_a_second_resume_and_names_the_newest(tmp_pat
 def test_a_later_log_that_was_never_written_does_not_hold_its_earlier_log(tmp_path):
     """The marker is written before the later log exists: a session killed in between (or
     refused) leaves a name that no log answers to, and the earlier log resumes as before."""
-    matrix = write_matrix(tmp_path)
+    matrix = write_matrix(tmp_path, NEAR)
     first = tmp_path / "L1.mcap"
     assert session(matrix, first, reviews="ab")[0] == 1
     other = tmp_path / "other.mcap"  # a log that resumes nothing
@@ -133,7 +149,7 @@ def test_a_later_log_that_was_never_written_does_not_hold_its_earlier_log(tmp_pa
 
 
 def test_a_replaced_earlier_log_fails_the_recorded_sha256(tmp_path):
-    matrix = write_matrix(tmp_path)
+    matrix = write_matrix(tmp_path, NEAR)
     first, second = tmp_path / "L1.mcap", tmp_path / "L2.mcap"
     assert session(matrix, first, reviews="ab")[0] == 1  # R1/1 accepted
     assert session(matrix, second, reviews="ab", resume=first)[0] == 1  # R1/2 accepted
@@ -150,7 +166,7 @@ def test_a_replaced_earlier_log_fails_the_recorded_sha256(tmp_path):
 
 
 def test_a_resume_through_a_link_follows_the_chain_from_the_real_folder(tmp_path):
-    matrix = write_matrix(tmp_path)
+    matrix = write_matrix(tmp_path, NEAR)
     real, elsewhere = tmp_path / "real", tmp_path / "elsewhere"
     real.mkdir()
     elsewhere.mkdir()
@@ -186,7 +202,7 @@ def test_a_flipped_bit_in_a_finished_log_loses_only_its_chunk(tmp_path):
     """The first chunk (before any decision) and offset 9000: every decision is still
     read, and a resume under --yes has nothing left to do; a chunk holding a decision: the
     log cannot prove what was decided, and --yes refuses."""
-    matrix = write_matrix(tmp_path)
+    matrix = write_matrix(tmp_path, NEAR)
     log = tmp_path / "L1.mcap"
     assert session(matrix, log)[0] == 0
     data = log.read_bytes()
@@ -241,7 +257,7 @@ def test_the_analysis_warns_of_two_logs_that_resume_one(tmp_path):
     from campaign.analysis.load import load
     from campaign.analysis.stats import summarize
 
-    matrix = write_matrix(tmp_path)
+    matrix = write_matrix(tmp_path, NEAR)
     first, second, third = (tmp_path / f"L{k}.mcap" for k in (1, 2, 3))
     assert session(matrix, first, reviews="ab")[0] == 1
     assert session(matrix, second, resume=first)[0] == 0
