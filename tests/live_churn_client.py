@@ -10,23 +10,14 @@ import json
 import sys
 import time
 
+from live_client import connected
 from websockets.exceptions import ConnectionClosed
-from websockets.sync.client import connect
 
-PROTOCOL = "foxglove.sdk.v1"
 TOPICS = ("/cts/markers", "/cts/scene")
 
 
 def main(port: int, seconds: float) -> None:
-    end = time.monotonic() + 30
-    while True:
-        try:
-            ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[PROTOCOL], open_timeout=1)
-            break
-        except OSError:
-            if time.monotonic() > end:
-                raise
-            time.sleep(0.01)
+    ws = connected(port)
     changes, received, closed = 0, {t: 0 for t in TOPICS}, False
     with ws:
         ids: dict[int, str] = {}

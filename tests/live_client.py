@@ -16,7 +16,7 @@ import struct
 import sys
 import time
 
-from websockets.sync.client import connect
+from websockets.sync.client import ClientConnection, connect
 
 from campaign.log.channels import ALL_CHANNELS
 
@@ -42,16 +42,20 @@ def stalled(port: int, channel_ids: list[int]) -> socket.socket:
     return s
 
 
-def main(port: int) -> None:
+def connected(port: int) -> ClientConnection:
+    """A connection to the server, retried until it listens (for 30 s at most)."""
     end = time.monotonic() + 30
     while True:
         try:
-            ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[PROTOCOL], open_timeout=1)
-            break
+            return connect(f"ws://127.0.0.1:{port}", subprotocols=[PROTOCOL], open_timeout=1)
         except OSError:
             if time.monotonic() > end:
                 raise
             time.sleep(0.01)
+
+
+def main(port: int) -> None:
+    ws = connected(port)
     with ws:
         info = json.loads(ws.recv(timeout=5))
         channels: dict[int, str] = {}

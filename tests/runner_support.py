@@ -37,6 +37,20 @@ runs:
       - {x_mm: 60, y_mm: -40, alpha_deg: 2}
 """
 POINTS = 5
+# Three points near the park position: short moves, a small log, a quick session.
+NEAR = """\
+campaign: near
+runs:
+  - id: R1
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    settle_s: 0.05
+    points:
+      - {x_mm: 270, y_mm: -10, alpha_deg: 0}
+      - {x_mm: 265, y_mm: -12, alpha_deg: 0.2}
+      - {x_mm: 268, y_mm: -8, alpha_deg: -0.2}
+"""
 
 
 def write_matrix(folder: Path, text: str = MATRIX) -> Path:

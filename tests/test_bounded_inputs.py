@@ -2,15 +2,13 @@
 exit 2, within a memory and time bound (each run in a subprocess with resource limits)."""
 
 import os
-import resource
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from bounded_support import ROOT, cts, resume
 
-ROOT = Path(__file__).resolve().parent.parent
-MEMORY_BYTES = 1 << 30  # 1 GiB of address space
 SECONDS = 20
 
 RUN = """\
@@ -22,22 +20,6 @@ runs:
     theta_deg: 0
     points:
 """
-
-
-def _limits() -> None:
-    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_BYTES, MEMORY_BYTES))
-
-
-def cts(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "campaign", *args],
-        capture_output=True,
-        text=True,
-        timeout=SECONDS,
-        preexec_fn=_limits,
-        cwd=ROOT,
-        check=False,
-    )
 
 
 def refused(done: subprocess.CompletedProcess, *words: str) -> None:
@@ -178,17 +160,7 @@ def test_special_files_as_logs_are_refused(tmp_path):
         (str(tmp_path), "a directory"),
     ):
         refused(cts("analyze", log), words)
-    resumed = cts(
-        "run",
-        "examples/quick-demo.yaml",
-        "--driver",
-        "sim:inf",
-        "--yes",
-        "--log",
-        str(tmp_path / "new.mcap"),
-        "--resume",
-        "/dev/zero",
-    )
+    resumed = resume(Path("/dev/zero"), tmp_path)
     refused(resumed, "a character device")
     assert not (tmp_path / "new.mcap").exists()
 
@@ -208,17 +180,7 @@ def test_crafted_logs_get_one_line_from_analyze_and_resume(tmp_path, payload):
         writer.write(POINT, payload)
     analyzed = cts("analyze", str(log))
     assert analyzed.returncode in (0, 2) and "Traceback" not in analyzed.stderr
-    resumed = cts(
-        "run",
-        "examples/quick-demo.yaml",
-        "--driver",
-        "sim:inf",
-        "--yes",
-        "--log",
-        str(tmp_path / "new.mcap"),
-        "--resume",
-        str(log),
-    )
+    resumed = resume(log, tmp_path)
     refused(resumed, "a /cts/point decision is malformed", "damaged or was not written by cts")
     if payload == b"not json at all":
         refused(analyzed, "does not match its schema")

@@ -23,7 +23,9 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from runner_support import sim_session
+from test_acquisition import MATRIX as ACQUIRING
+from test_acquisition import session as acquiring
+from test_daq_step import spec
 
 from campaign.daq.step import MAX_ATTACH_TOTAL_BYTES, Reply, StepOutcome, parse_reply, run_step
 from campaign.log.reader import read_log
@@ -32,19 +34,6 @@ from schemas.expand import Origin, StepSpec
 
 ROOT = Path(__file__).resolve().parent.parent
 REQUEST = {"step": "acquire", "campaign": "c", "run": "R1", "index": 1, "attempt": 1}
-
-
-def spec(folder: Path, command=(), tcp: str = "", timeout_s: float = 5.0, attach=False):
-    return StepSpec(
-        "acquire",
-        tuple(command),
-        tcp,
-        timeout_s,
-        "every-attempt",
-        attach,
-        folder,
-        Origin("m", 1, 1),
-    )
 
 
 class Replies(socketserver.ThreadingTCPServer):
@@ -145,20 +134,6 @@ def test_a_tcp_step_comes_back_as_an_outcome_for_any_reply(daq, tmp_path, data):
 
 # --- the tester's triggers, in a campaign: a failed acquisition and a decision --------------
 
-MATRIX = """\
-campaign: hostile
-defaults:
-  settle_s: 0
-  acquire: {acquire}
-runs:
-  - id: R1
-    mach: 0.8
-    pressure_bar: 1.0
-    theta_deg: 0
-    points:
-      - {{x_mm: 10, y_mm: -5, alpha_deg: 0.5}}
-"""
-
 
 @pytest.mark.parametrize(
     ("reply", "problem"),
@@ -172,8 +147,7 @@ runs:
 )
 def test_a_hostile_reply_is_a_failed_acquisition_with_its_decision(tmp_path, daq, reply, problem):
     daq.replies.append(reply)
-    acquire = json.dumps({"tcp": daq.where, "timeout_s": 5, "attach": True})
-    rig = sim_session(tmp_path, text=MATRIX.format(acquire=acquire))
+    rig = acquiring(tmp_path, acquire={"tcp": daq.where, "timeout_s": 5, "attach": True})
     outcome = rig.run(AutoOperator(simulator=True))
     assert outcome.aborted and problem in outcome.reason and "--yes aborts" in outcome.reason
     raw = read_log(rig.log_path)
@@ -185,7 +159,7 @@ def test_a_hostile_reply_is_a_failed_acquisition_with_its_decision(tmp_path, daq
 
 def test_validate_refuses_a_nul_in_a_command(tmp_path):
     matrix = tmp_path / "m.yaml"
-    matrix.write_text(MATRIX.format(acquire='{command: [python3, "-c\\0pass"]}'))
+    matrix.write_text(ACQUIRING.format(steps='  acquire: {command: [python3, "-c\\0pass"]}'))
     done = subprocess.run(
         [sys.executable, "-m", "campaign", "validate", str(matrix)],
         capture_output=True,
@@ -384,18 +358,21 @@ def test_a_ctrl_c_while_a_replied_file_is_hashed_asks_the_operator(tmp_path, daq
             return self.digest.hexdigest()
 
     monkeypatch.setattr(step, "hashlib", SimpleNamespace(sha256=Interrupted))
-    acquire = json.dumps({"tcp": daq.where, "timeout_s": 5})
-    rig = sim_session(tmp_path, text=MATRIX.format(acquire=acquire))
+    rig = acquiring(tmp_path, acquire={"tcp": daq.where, "timeout_s": 5})
     operator = ScriptedOperator(step_failures=["retry"])
     with MACHINE.installed(State.RUNNING):
         outcome = rig.run(operator)
-    assert fired and not outcome.aborted and outcome.accepted == 1, outcome.reason
+    assert fired and not outcome.aborted and outcome.accepted == 2, outcome.reason
     raw = read_log(rig.log_path)
     done = [a for a in raw.decode("/cts/acquisition") if a["phase"] == "done"]
-    assert [(a["ok"], a["interrupted"]) for a in done] == [(False, True), (True, False)]
+    assert [(a["index"], a["ok"], a["interrupted"]) for a in done] == [
+        (1, False, True),
+        (1, True, False),  # run again, as the operator chose
+        (2, True, False),
+    ]
     assert operator.step_failures == []  # asked: its one answer, retry, was taken
     assert [e["kind"] for e in raw.decode("/cts/event")].count("interrupt") == 1
-    assert [p["decision"] for p in raw.decode("/cts/point")] == ["accepted"]
+    assert [p["decision"] for p in raw.decode("/cts/point")] == ["accepted", "accepted"]
 
 
 def test_a_ctrl_c_as_the_step_returns_is_an_interrupted_step_not_an_abort(tmp_path):

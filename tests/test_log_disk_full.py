@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from runner_support import QuietDisplay, ScriptedOperator, write_matrix
+from runner_support import NEAR, QuietDisplay, ScriptedOperator, write_matrix
 
 from campaign.cli import main
 from campaign.log.reader import read_log
@@ -25,20 +25,6 @@ from drivers.sim.model import SimParams
 
 REPO = Path(__file__).resolve().parent.parent
 HZ = "2"  # few samples: the tests are about where the disk fills, not about sampling
-# Three points near the park position: short moves, a small log.
-NEAR = """\
-campaign: near
-runs:
-  - id: R1
-    mach: 0.8
-    pressure_bar: 1.0
-    theta_deg: 0
-    settle_s: 0.05
-    points:
-      - {x_mm: 270, y_mm: -10, alpha_deg: 0}
-      - {x_mm: 265, y_mm: -12, alpha_deg: 0.2}
-      - {x_mm: 268, y_mm: -8, alpha_deg: -0.2}
-"""
 POINTS = [("R1", 1), ("R1", 2), ("R1", 3)]
 
 

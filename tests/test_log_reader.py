@@ -9,58 +9,24 @@ may be missing. A crafted log gets one clear line and exit 2 from `cts analyze` 
 from __future__ import annotations
 
 import json
-import resource
 import struct
 import subprocess
-import sys
 import zlib
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from bounded_support import MEMORY_BYTES, ROOT, cts
+from bounded_support import resume as resume_within
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_log_durability import decision, sample
 
 from campaign.log.channels import ACQUISITION, EVENT, POINT, SAMPLE
 from campaign.log.reader import MAGIC, LogFormatError, read_log
 from campaign.log.writer import LogWriter
 
-ROOT = Path(__file__).resolve().parent.parent
-MEMORY_BYTES = 1 << 30  # 1 GiB of address space
 SECONDS = 60  # a bound, not a target: the big sparse files on a loaded machine
-
-
-def decision(k: int) -> dict[str, object]:
-    pose = {"x_mm": k, "y_mm": 0.0, "alpha_deg": 0.0, "dx_mm": k, "dyf_mm": 0.0, "dym_mm": 0.0}
-    return {
-        "run": "D01",
-        "index": k,
-        "attempt": 1,
-        "decision": "accepted",
-        "mach": 0.6,
-        "pressure_bar": 1.0,
-        "theta_deg": 0.0,
-        "commanded": pose,
-        "measured": pose,
-        "error": pose,
-        "in_tolerance": True,
-        "note": f"n{k}",
-    }
-
-
-def sample(i: int) -> dict[str, object]:
-    return {
-        "run": "D01",
-        "index": 1,
-        "attempt": 1,
-        "phase": "move",
-        "dx_counts": 2000 + i,
-        "dyf_counts": 32768,
-        "dym_counts": 32768,
-        "dx_mm": i * 0.005,
-        "dyf_mm": 0.0,
-        "dym_mm": 0.0,
-    }
 
 
 def write_log(path: Path, decisions: int = 6, finish: bool = True) -> list[int]:
@@ -202,22 +168,6 @@ def test_a_log_is_read_with_a_topic_filter_and_without_its_attachments(tmp_path)
 # --- crafted logs, each in a subprocess under a memory and a time limit ---------------------
 
 
-def _limits() -> None:
-    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_BYTES, MEMORY_BYTES))
-
-
-def cts(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "campaign", *args],
-        capture_output=True,
-        text=True,
-        timeout=SECONDS,
-        preexec_fn=_limits,
-        cwd=ROOT,
-        check=False,
-    )
-
-
 def refused(done: subprocess.CompletedProcess[str], *words: str) -> None:
     assert done.returncode == 2, done.stderr
     assert "Traceback" not in done.stderr, done.stderr
@@ -228,18 +178,8 @@ def refused(done: subprocess.CompletedProcess[str], *words: str) -> None:
         assert word in done.stderr
 
 
-def resume(log: Path, tmp_path: Path) -> subprocess.CompletedProcess[str]:
-    return cts(
-        "run",
-        "examples/quick-demo.yaml",
-        "--driver",
-        "sim:inf",
-        "--yes",
-        "--log",
-        str(tmp_path / "new.mcap"),
-        "--resume",
-        str(log),
-    )
+def resume(log: Path, folder: Path) -> subprocess.CompletedProcess[str]:
+    return resume_within(log, folder, SECONDS)
 
 
 def crafted(path: Path, *messages: tuple[str, bytes]) -> Path:
@@ -300,7 +240,7 @@ def test_a_crafted_message_gets_one_line_and_exit_2_from_the_command_line(tmp_pa
     )
     refused(resume(log, tmp_path), "a /cts/point decision is malformed", "Infinity is not JSON")
     assert not (tmp_path / "new.mcap").exists()
-    analyzed = cts("analyze", str(log))
+    analyzed = cts("analyze", str(log), seconds=SECONDS)
     assert analyzed.returncode in (0, 2) and "Traceback" not in analyzed.stderr, analyzed.stderr
 
 
@@ -374,7 +314,7 @@ def test_crafted_files_get_one_line_and_exit_2_in_bounded_memory_and_time(tmp_pa
     refused(resume(log, tmp_path))
     assert not (tmp_path / "new.mcap").exists()
     if log.stat().st_size > MEMORY_BYTES:
-        refused(cts("analyze", str(log)))
+        refused(cts("analyze", str(log), seconds=SECONDS))
     else:
         with pytest.raises(AnalysisError, match=r"not a cts campaign log|cannot read log"):
             load([log])

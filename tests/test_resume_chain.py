@@ -15,29 +15,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-from runner_support import ScriptedOperator, write_matrix
+from runner_support import NEAR, ScriptedOperator, write_matrix
 
 from campaign.errors import CliFailure
 from campaign.log.reader import read_log
 from campaign.runner.operator import AutoOperator
 from campaign.runner.start import RunRequest, run_campaign
 
-# Four points near the park position: short moves, small logs, quick sessions.
-NEAR = """\
-campaign: chain
-runs:
-  - id: R1
-    mach: 0.8
-    pressure_bar: 1.0
-    theta_deg: 0
-    settle_s: 0.05
-    points:
-      - {x_mm: 270, y_mm: -10, alpha_deg: 0}
-      - {x_mm: 265, y_mm: -12, alpha_deg: 0.2}
-      - {x_mm: 268, y_mm: -8, alpha_deg: -0.2}
-      - {x_mm: 262, y_mm: -10, alpha_deg: 0.1}
-"""
-ALL = {("R1", 1), ("R1", 2), ("R1", 3), ("R1", 4)}
+ALL = {("R1", 1), ("R1", 2), ("R1", 3)}
 POINTS = len(ALL)
 
 
