@@ -336,7 +336,9 @@ def motion(data: CampaignData, plan_total_move_s: float | None) -> Motion | None
 
 
 def _warnings(data: CampaignData) -> list[str]:
-    notes = [f"{log.path}: {log.recovery_note}" for log in data.logs if not log.complete]
+    notes = [
+        f"{log.path}: {log.recovery_note}" for log in data.logs if not log.complete or log.lost
+    ]
     notes += [f"{log.path}: DAMAGED {what}" for log in data.logs for what in log.damaged]
     points = data.points
     if len(points):
@@ -350,6 +352,15 @@ def _warnings(data: CampaignData) -> list[str]:
                 "twice from one log? (the last measurement counts)"
             )
     notes += [f"earlier log named by 'resumes' but not given: {m}" for m in data.missing]
+    resumed = collections.Counter(
+        (log.path.resolve().parent / log.resumes).resolve() for log in data.logs if log.resumes
+    )
+    notes += [
+        f"{n} of these logs resume {earlier}: the campaign was resumed twice from one log "
+        "(its points after it may be done twice)"
+        for earlier, n in resumed.items()
+        if n > 1
+    ]
     return notes
 
 

@@ -31,6 +31,7 @@ if TYPE_CHECKING:
     from campaign.log.channels import encode_pose as encode_pose
     from campaign.log.channels import encode_sample as encode_sample
     from campaign.log.channels import object_schema as object_schema
+    from campaign.log.command import log_command as log_command
     from campaign.log.foxglove_scene import COMMANDED_FRAME as COMMANDED_FRAME
     from campaign.log.foxglove_scene import encode_pose_frame as encode_pose_frame
     from campaign.log.foxglove_scene import scene_update as scene_update
@@ -42,12 +43,18 @@ if TYPE_CHECKING:
     from campaign.log.lock import CampaignLocked as CampaignLocked
     from campaign.log.lock import locked_chain as locked_chain
     from campaign.log.reader import LogFormatError as LogFormatError
+    from campaign.log.reader import LostPart as LostPart
     from campaign.log.reader import RawLog as RawLog
+    from campaign.log.reader import open_log as open_log
+    from campaign.log.reader import read_header as read_header
     from campaign.log.reader import read_log as read_log
     from campaign.log.resume import Prior as Prior
     from campaign.log.resume import ResumeError as ResumeError
     from campaign.log.resume import describe_changes as describe_changes
+    from campaign.log.resume import mark_resumed as mark_resumed
+    from campaign.log.resume import newest_of as newest_of
     from campaign.log.resume import read_prior as read_prior
+    from campaign.log.resume import resumed_by as resumed_by
     from campaign.log.writer import LogFailed as LogFailed
     from campaign.log.writer import LogWriter as LogWriter
     from campaign.log.writer import PartialLogExists as PartialLogExists
