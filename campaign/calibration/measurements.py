@@ -86,7 +86,7 @@ def _read_log(path: Path, rig: Rig | None) -> Measurements:
     from campaign.log import INSTRUMENT, LogFormatError, read_log
 
     try:
-        raw = read_log(path)
+        raw = read_log(path, (INSTRUMENT.topic,), lambda name: False)  # the readings only
     except (OSError, LogFormatError) as exc:
         raise InvalidInput(f"{path}: {exc}") from None
     rows, measured = [], []
