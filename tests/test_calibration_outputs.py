@@ -429,3 +429,30 @@ def _same(a, b) -> bool:
     if isinstance(a, float | int) and not isinstance(a, bool):
         return abs(a - b) <= 1e-9 * max(1.0, abs(a))
     return a == b
+
+
+def test_the_siblings_a_plot_and_a_report_are_not_replaced_unasked(tmp_path, capsys):
+    """`cts envelope --png` and `cts analyze --out` wrote over what was there."""
+    from runner_support import write_matrix
+
+    matrix = write_matrix(tmp_path)
+    picture = tmp_path / "e.png"
+    picture.write_bytes(b"mine")
+    code, _, err = run_cli(capsys, "envelope", str(matrix), "--png", str(picture))
+    assert code == 2 and "the picture exists; --force replaces it" in err
+    assert picture.read_bytes() == b"mine"
+    assert run_cli(capsys, "envelope", str(matrix), "--png", str(picture), "--force")[0] == 0
+    assert picture.read_bytes().startswith(b"\x89PNG")
+    log = tmp_path / "run.mcap"
+    assert (
+        run_cli(capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log))[0]
+        == 0
+    )
+    report = tmp_path / "report"
+    report.mkdir()
+    (report / "report.html").write_text("my notes")
+    code, _, err = run_cli(capsys, "analyze", str(log), "--out", str(report))
+    assert code == 2 and "report.html: the report's file exists; --force replaces it" in err
+    assert (report / "report.html").read_text() == "my notes"
+    assert run_cli(capsys, "analyze", str(log), "--out", str(report), "--force")[0] == 0
+    assert (report / "report.html").read_text().startswith("<!")

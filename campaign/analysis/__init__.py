@@ -12,6 +12,7 @@ its face is imported at once; a name here shares the name of its module `load`, 
 lazy face could not serve). To add a name, add its line.
 """
 
+from campaign.analysis.export import REPORT_FILES as REPORT_FILES
 from campaign.analysis.export import points_table as points_table
 from campaign.analysis.export import write_all as write_all
 from campaign.analysis.load import AnalysisError as AnalysisError

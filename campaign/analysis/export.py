@@ -123,6 +123,20 @@ def write_plots(
     return plots
 
 
+# Every file `write_all` may write into its folder: none is replaced unasked (--force).
+REPORT_FILES = (
+    "points.csv",
+    "points.parquet",
+    "samples.parquet",
+    "summary.json",
+    "errors.png",
+    "xy.png",
+    "traces.png",
+    "acquisition.png",
+    "report.html",
+)
+
+
 def write_all(data: CampaignData, summary: Summary, out: Path) -> Written:
     """points.csv, points.parquet, samples.parquet, summary.json, the PNGs and report.html."""
     out.mkdir(parents=True, exist_ok=True)

@@ -51,6 +51,9 @@ def analyze(
     ] = None,
     fmt: TableFormatOption = Format.table,
     as_json: JsonOption = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace the files an earlier --out left there.")
+    ] = False,
 ) -> None:
     """Summarise a campaign: points, errors, tolerance, repeatability, times against the plan."""
     fmt = chosen_format(as_json, fmt)
@@ -65,6 +68,11 @@ def analyze(
         write_all,
     )
 
+    if out is not None and out.is_dir():  # before anything is read: nothing replaced unasked
+        from campaign.analysis import REPORT_FILES
+        from campaign.files import check_outputs
+
+        check_outputs([("report's file", out / name) for name in REPORT_FILES], force)
     try:
         data = load(logs)
     except AnalysisError as exc:

@@ -144,15 +144,20 @@ def envelope(
     rig: MatrixRigOption = None,
     order: OrderOption = OrderChoice.as_written,
     approach: ApproachOption = ApproachChoice.positive,
+    force: Annotated[bool, typer.Option("--force", help="Replace existing PNGs.")] = False,
 ) -> None:
     """Draw the test section, parent, the store at every planned point and the paths."""
+    from campaign.files import check_outputs
     from campaign.planning import (
         draw_plan,  # matplotlib loads here, for this command
+        envelope_paths,
         plan_or_exit,
     )
 
     inputs = open_matrix(matrix, rig)
     result = plan_or_exit(inputs, order.value, _approach(approach))
+    if png.parent.is_dir():  # a folder still to make holds nothing to replace
+        check_outputs([("picture", p) for p in envelope_paths(result, png)], force)
     try:
         png.parent.mkdir(parents=True, exist_ok=True)
         written = draw_plan(inputs.rig, result, png)

@@ -13,6 +13,7 @@ if TYPE_CHECKING:
     from campaign.planning.check import Checked as Checked
     from campaign.planning.check import check_matrix as check_matrix
     from campaign.planning.envelope import draw_plan as draw_plan
+    from campaign.planning.envelope import envelope_paths as envelope_paths
     from campaign.planning.envelope_plot import PlannedPoints as PlannedPoints
     from campaign.planning.envelope_plot import draw_fixed_parts as draw_fixed_parts
     from campaign.planning.envelope_plot import plot_envelope as plot_envelope

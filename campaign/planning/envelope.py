@@ -64,17 +64,22 @@ def _legs_mm(rig: Rig, legs: list[Leg]) -> np.ndarray:
     return legs_mm
 
 
+def envelope_paths(plan: Plan, out_png: Path) -> list[Path]:
+    """The files `draw_plan` writes: OUT.png for the first theta of the plan,
+    OUT-theta<deg>.png for each other one."""
+    return [
+        out_png if n == 0 else out_png.with_name(f"{out_png.stem}-theta{theta:g}{out_png.suffix}")
+        for n, theta in enumerate(_groups_by_theta(plan))
+    ]
+
+
 def draw_plan(rig: Rig, plan: Plan, out_png: Path) -> list[Path]:
     """OUT.png for the first theta of the plan, OUT-theta<deg>.png for each other one."""
     written = []
     # One colour bar for every picture: a colour is the same clearance at every theta.
     top = clearance_top_mm(np.array([p.min_clearance_mm for p in plan.points if p.ok]))
-    for n, (theta, blocks) in enumerate(_groups_by_theta(plan).items()):
-        out = (
-            out_png
-            if n == 0
-            else out_png.with_name(f"{out_png.stem}-theta{theta:g}{out_png.suffix}")
-        )
+    paths = envelope_paths(plan, out_png)
+    for out, (theta, blocks) in zip(paths, _groups_by_theta(plan).items(), strict=True):
         refused = sum(1 for block in blocks for p in block if not p.ok)
         count = sum(len(block) for block in blocks)
         title = (
