@@ -97,17 +97,22 @@ def pose_uncertainty(
     rig: Rig,
     movers_mm: Movers3,
     theta_deg: float,
-    counts: tuple[float, float, float],
+    counts: tuple[float, float, float] | None = None,
     sample_sigma_mm: Movers3 | None = None,
     samples: int = 1,
 ) -> PoseUncertainty:
-    """The standard uncertainty of the pose the potentiometers give at `movers_mm`.
+    """The standard uncertainty of the pose the potentiometers give at `movers_mm`: the call
+    any measured pose makes (a campaign's point, a captive trajectory's step).
 
-    counts: the raw readings (where each lies against its linearity table);
-    sample_sigma_mm: one sample's spread per mover as observed (the settled samples'
-    standard deviation), else the calibration record's noise; samples: how many
-    samples the reading is the median of (1: a single sample).
+    counts: the raw readings (where each lies against its linearity table; None: those of
+    `movers_mm`, through each potentiometer's `mm_to_counts`); sample_sigma_mm: one
+    sample's spread per mover as observed (the settled samples' standard deviation), else
+    the calibration record's noise; samples: how many samples the reading is the median
+    of (1: a single sample).
     """
+    if counts is None:
+        dx, dyf, dym = (a.pot.mm_to_counts(v) for a, v in zip(rig.axes, movers_mm, strict=True))
+        counts = (dx, dyf, dym)
     from .calibration import PARAM_NAMES, params_of, pose_jacobian
 
     record = rig.calibration

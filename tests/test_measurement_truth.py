@@ -424,3 +424,20 @@ def test_an_assumed_calibration_is_said_in_the_banner_and_the_log(tmp_path, caps
     point = raw.decode("/cts/point")[0]
     assert point["uncertainty"]["assumed"] == ["potentiometers", "geometry"]
     assert point["uncertainty"]["position_mm"] > 0
+
+
+def test_yes_accepts_an_undecided_point_at_once():
+    """A repeat would be no surer: the uncertainty that leaves it undecided stays. An out
+    of tolerance one is repeated once, as before."""
+    from campaign.runner.operator import AutoOperator, Decision
+
+    class Result:
+        attempt, in_tolerance = 1, False
+
+        def __init__(self, verdict: Verdict) -> None:
+            self.verdict = verdict
+
+    undecided = AutoOperator().review(Result(Verdict.UNDECIDED))  # type: ignore[arg-type]
+    assert undecided.decision is Decision.ACCEPTED
+    assert undecided.reason == "undecided: accepted by --yes"
+    assert AutoOperator().review(Result(Verdict.OUT)).decision is Decision.REPEATED  # type: ignore[arg-type]

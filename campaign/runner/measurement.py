@@ -116,10 +116,8 @@ def measurement_uncertainty(
     rig: Rig, movers_mm: Movers3, theta_deg: float, samples_mm: list[Movers3]
 ) -> PoseUncertainty:
     """The standard uncertainty of the pose measured from these settle samples."""
-    counts = tuple(a.pot.mm_to_counts(v) for a, v in zip(rig.axes, movers_mm, strict=True))
     n = len(settled_tail(samples_mm))
-    sigma = sample_sigma(samples_mm)
-    return pose_uncertainty(rig, movers_mm, theta_deg, counts, sigma, n)  # type: ignore[arg-type]
+    return pose_uncertainty(rig, movers_mm, theta_deg, None, sample_sigma(samples_mm), n)
 
 
 def evaluate(
