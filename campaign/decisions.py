@@ -9,6 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from schemas.expand import PointKey
 
 
 class Decision(StrEnum):
@@ -47,3 +51,36 @@ class Answer:
     note: str = ""
     reason: str = ""
     park: bool = False  # an abort that moves to park (checked) before the session ends
+    retry: bool = False  # a repeated attempt the runner makes after a problem (not a repeat)
+
+
+class Aborted(Exception):
+    """The campaign stops here; the reason is logged and shown. `park`: the operator
+    chose to end with the movers at park (a checked move) rather than where they are."""
+
+    def __init__(self, reason: str, park: bool = False, note: str = "") -> None:
+        super().__init__(reason)
+        self.park = park
+        self.note = note  # what the operator typed at the point, kept in its decision
+
+
+class PromptAborted(Aborted):
+    """A Ctrl-C at a question, and the operator chose to abort (park or stay) rather
+    than go back to the question."""
+
+
+class Control(StrEnum):
+    """A run-control command the operator types at the decision prompt or while settling."""
+
+    PAUSE = "pause"  # hold the rig at the point until the operator goes on
+    SKIP_AHEAD = "skip-ahead"  # the next point is skipped before it is moved to
+    GO_TO = "go-to"  # the next point moved to is this one (its legs checked as any)
+
+
+@dataclass(frozen=True)
+class RunCommand:
+    """One run-control command: what, and for `go-to` the point; for `skip-ahead` why."""
+
+    control: Control
+    target: PointKey | None = None
+    reason: str = ""

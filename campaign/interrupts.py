@@ -77,7 +77,7 @@ class Machine:
     """The process's one signal state (signals are per process); see the module's table."""
 
     state: State = State.IDLE
-    reason: str = ""  # why the campaign aborts, once `aborting`
+    reason: str = ""  # why the campaign aborts, once `aborting` (a signal: its name)
     ignored: int = 0  # signals that arrived while aborting or finishing
     _pending: BaseException | None = None
     _asking: bool = False  # a first Ctrl-C is being handled: stopping, then asking
@@ -99,8 +99,7 @@ class Machine:
             self.state = State.INTERRUPTED
             self._pending = KeyboardInterrupt()
         else:
-            second = signum == signal.SIGINT
-            self._abort("second Ctrl-C: aborted by the operator" if second else f"{name}: aborted")
+            self._abort("second Ctrl-C" if signum == signal.SIGINT else name)
         if self._waiting and not self._shield:
             self._deliver()
 
@@ -157,11 +156,12 @@ class Machine:
         self._pending = None
 
     def abort_reason(self, default: str) -> str:
-        """Why a KeyboardInterrupt or AbortSignal ended the session."""
+        """Which signal ended the session ("second Ctrl-C", "SIGTERM", ...) when a
+        KeyboardInterrupt or AbortSignal did; the caller says who and where."""
         if self.state is State.ABORTING and self.reason:
             return self.reason
         if self._asking:  # a KeyboardInterrupt while a first one was being handled
-            return "second Ctrl-C: aborted by the operator"
+            return "second Ctrl-C"
         return default
 
     def enter(self, state: State) -> None:

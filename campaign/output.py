@@ -98,10 +98,13 @@ def wall_time_s(rig_s: float, time_base: TimeBase) -> float:
     return 0.0 if math.isinf(scale) else rig_s / scale
 
 
-def estimate(rig_s: float, time_base: TimeBase) -> str:
-    """A time to go for the operator: wall time, with the rig's own where they differ."""
-    if time_base.rig_per_wall == 1.0:
+def estimate(rig_s: float, time_base: TimeBase | None) -> str:
+    """A time to go for the operator, on one clock: the wall clock, named when the rig's
+    clock is scaled (a simulator at 10x); the rig's own when it is not waited for at all
+    (sim:inf). Every time the runner shows goes through here, so two never disagree."""
+    scale = 1.0 if time_base is None else time_base.rig_per_wall
+    if scale == 1.0:
         return duration(rig_s)
-    scale = time_base.rig_per_wall
-    speed = "no waiting" if math.isinf(scale) else f"{scale:g}x"
-    return f"{duration(wall_time_s(rig_s, time_base))} ({duration(rig_s)} of rig time at {speed})"
+    if math.isinf(scale):
+        return f"{duration(rig_s)} of rig time (not waited for)"
+    return f"{duration(rig_s / scale)} (wall clock; the rig's runs {scale:g}x)"

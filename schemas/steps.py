@@ -58,6 +58,56 @@ class Step(Strict):
         return self
 
 
+MAX_LIMITS = 1000  # as many as a reply may hold values
+
+
+class ValueLimit(Strict):
+    """The range one named value of the `acquire` reply must fall in (OpenHTF's
+    measurement limits): `min`, `max` or both; `stop: true` for a value that must stop
+    the campaign at once (a balance overload)."""
+
+    min: Number | None = None
+    max: Number | None = None
+    stop: bool = Field(
+        default=False,
+        description="Outside the range: stop the campaign at once, the rig held (--yes aborts)",
+    )
+
+    @model_validator(mode="after")
+    def _a_range(self) -> ValueLimit:
+        if self.min is None and self.max is None:
+            raise ValueError("give min, max or both")
+        if self.min is not None and self.max is not None and self.min > self.max:
+            raise ValueError(f"min ({self.min:g}) must not exceed max ({self.max:g})")
+        return self
+
+    def problem(self, name: str, value: float | None) -> str:
+        """'' when the value is within the range, else what is wrong, in one phrase."""
+        if value is None:
+            return f"{name}: not in the reply (limited to {self.range_text()})"
+        if self.min is not None and value < self.min:
+            return f"{name} {value:g} below its minimum {self.min:g}"
+        if self.max is not None and value > self.max:
+            return f"{name} {value:g} above its maximum {self.max:g}"
+        return ""
+
+    def range_text(self) -> str:
+        low = "" if self.min is None else f"{self.min:g}"
+        high = "" if self.max is None else f"{self.max:g}"
+        return f"[{low}, {high}]"
+
+
+class AcquireStep(Step):
+    """The `acquire` step: the transport's fields, and limits on the values it returns."""
+
+    limits: dict[Annotated[str, Field(min_length=1, max_length=100)], ValueLimit] | None = Field(
+        default=None,
+        max_length=MAX_LIMITS,
+        description="Named values of the reply and the range each must fall in; a value "
+        "outside it makes the point a failed one the operator decides on",
+    )
+
+
 class ConditionsTolerance(Strict):
     """How far the tunnel's measured conditions may be from the requested ones."""
 
@@ -92,7 +142,7 @@ CONDITIONS_TOLERANCE: StepSetting[ConditionsTolerance] = StepSetting(
     ConditionsTolerance(mach=DEFAULT_CONDITIONS_MACH, pressure_bar=DEFAULT_CONDITIONS_PRESSURE_BAR),
 )
 
-ACQUIRE = StepSchema("acquire", order=20)
+ACQUIRE = StepSchema("acquire", order=20, model=AcquireStep)
 CONDITIONS = StepSchema(
     "conditions",
     order=10,  # the conditions are read before the data is taken

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,6 +54,8 @@ class ScriptedOperator:
     recoveries: list[str] = field(default_factory=list)  # "retry", "skip", "abort"
     step_failures: list[str] = field(default_factory=list)  # "retry", "skip", "abort"
     conditions: list[str] = field(default_factory=list)  # "wait", "accept", "skip", "abort"
+    holds: list[str] = field(default_factory=list)  # "skip", "abort", "abort-and-park"
+    polls: list = field(default_factory=list)  # RunCommand (or None) after each settle
     name: str = "script"
     asked: list[str] = field(default_factory=list)
     interactive: bool = True
@@ -95,6 +98,17 @@ class ScriptedOperator:
             else (ConditionsChoice.ABORT)
         )
 
+    def held(self, problem: str) -> Recovery:
+        self.asked.append(problem)
+        return Recovery(self.holds.pop(0)) if self.holds else Recovery.ABORT
+
+    def poll(self):
+        return self.polls.pop(0) if self.polls else None
+
+    def paused(self, situation: str):
+        self.asked.append(situation)
+        return None
+
 
 class QuietDisplay:
     def __init__(self) -> None:
@@ -112,6 +126,11 @@ class QuietDisplay:
 
     def point_measured(self, result) -> None:
         pass
+
+    @contextmanager
+    def running(self, what, timeout_s):
+        self.messages.append(f"running {what} (timeout {timeout_s:g} s)")
+        yield
 
     def close(self) -> None:
         pass

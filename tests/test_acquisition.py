@@ -129,7 +129,12 @@ def test_a_failed_acquisition_aborts_under_yes_and_is_logged(tmp_path, body, pro
     timeout = 0.5 if "sleep" in body else 10
     rig = session(tmp_path, acquire={"command": [daq(tmp_path, body)], "timeout_s": timeout})
     outcome = rig.run(AutoOperator(simulator=True))
-    assert outcome.aborted and problem in outcome.reason and "--yes aborts" in outcome.reason
+    assert outcome.aborted and problem in outcome.reason
+    # Who aborted and where the rig was left (issue 23 item 2).
+    assert outcome.reason.startswith("acquisition 1 at R1 point 1: ")
+    assert "; aborted by --yes (nothing is retried without a person); the rig stayed at x " in (
+        outcome.reason
+    )
     _raw, _started, done, points = log_of(rig)
     assert points == [(1, 1, "aborted")]  # the decision is not lost
     assert len(done) == 1 and done[0]["ok"] is False and problem in done[0]["problem"]
@@ -152,7 +157,7 @@ def test_retry_then_skip_after_failures(tmp_path):
     ]
     assert sum("ACQUISITION FAILED: exited with code 2" in q for q in operator.asked) == 2
     skipped = raw.decode("/cts/point")[1]
-    assert skipped["reason"].startswith("acquisition 1: exited with code 2")
+    assert skipped["reason"] == "acquisition 1 at R1 point 2: exited with code 2; skipped by script"
     assert skipped["measured"] is None  # a skip has no measurement and no verdict (issue 13)
     # cts analyze lists both failures (the log here has no header: read its acquisitions)
     from campaign.analysis.acquisition import acquisitions_frame, failed_acquisitions
@@ -238,7 +243,10 @@ def test_conditions_out_of_tolerance_wait_and_read_again(tmp_path):
     assert measured[0]["measured_mach"] == pytest.approx(0.82)
     assert measured[0]["values"]["total_temperature_K"] == 290.0
     assert measured[0]["mach"] == 0.8 and measured[0]["tolerance_mach"] == 0.005
-    assert "OUT OF TOLERANCE: Mach 0.82, requested 0.8 (tolerance 0.005)" in operator.asked[-1]
+    # Which quantity, by how much, against which tolerance (issue 23 item 9).
+    assert operator.asked[-1] == (
+        "OUT OF TOLERANCE: Mach 0.8200 (requested 0.8): off by +0.02, beyond the tolerance ±0.005"
+    )
     acknowledged = [c for c in raw.decode("/cts/conditions") if "kind" not in c]
     assert [(c["run"], c["mach"]) for c in acknowledged] == [("R1", 0.8)]  # as before
 
@@ -358,7 +366,11 @@ def test_the_example_end_to_end_under_yes_then_analyzed(tmp_path, capsys):
         main(["run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)])
     out, err = capsys.readouterr()
     assert info.value.code in (0, None), err
-    assert "7 accepted" in out and "Tunnel conditions: Mach 0.8012" in out
+    assert "7 accepted" in out
+    assert (
+        "Tunnel conditions in tolerance: Mach 0.8012 (requested 0.8): off by +0.0012, within "
+        "±0.005; pressure 0.9969 bar (requested 1 bar): off by -0.0031 bar, within ±0.01 bar"
+    ) in out
     raw = read_log(log)
     assert not raw.damaged
     done = [a for a in raw.decode("/cts/acquisition") if a["phase"] == "done"]

@@ -35,7 +35,8 @@ def test_run_under_yes_logs_a_complete_campaign(tmp_path, capsys):
         capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)
     )
     assert code == 0, err
-    assert f"{POINTS} accepted (0 out of tolerance), 0 skipped, 0 repeated; log: {log}" in out
+    closing = f"{POINTS} accepted (0 out of tolerance), 0 skipped, 0 repeated, 0 retried"
+    assert f"{closing}; log: {log}" in out
     # Scripted: one compact line per point, no tables.
     lines = [line for line in out.splitlines() if line.startswith("[")]
     assert [line.split(":")[0] for line in lines] == [

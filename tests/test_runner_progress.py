@@ -36,7 +36,11 @@ def test_every_motion_of_a_session_has_its_live_line_park_included(tmp_path):
     display.close()
     assert outcome.accepted == 5
     shown = screen.getvalue()
-    for purpose in ("approach", "point", "settle", "park", "theta-change"):
+    # Each leg named, with the point it serves (issue 23 item 14); park legs serve none.
+    for purpose in ("approach", "point"):
+        assert f"  {purpose} leg to R1 point 1: x " in shown, purpose
+    assert "  settle at R1 point 1: x " in shown
+    for purpose in ("park", "theta-change"):
         assert f"  {purpose}: x " in shown, purpose
     assert "mm to go" in shown and " left" in shown
 

@@ -6,6 +6,7 @@ command follows the fault unless the operator retried.
 """
 
 import math
+import re
 
 import pytest
 from runner_support import POINTS, QuietDisplay, ScriptedOperator, sim_session
@@ -114,15 +115,31 @@ def test_every_operator_answer_is_logged(tmp_path):
     assert moves(rig.log_path) == [("R1", 1), ("R1", 1), ("R1", 2), ("R1", 3)]
     assert events(rig.log_path)[-1][0] == "aborted"
     # The closing record says how it ended and what is left (R1 3 aborted, R2 not started).
-    assert raw.metadata["cts.outcome"] == {
+    outcome = dict(raw.metadata["cts.outcome"])
+    cause = outcome.pop("cause")
+    assert outcome == {
         "ended": "aborted",
-        "cause": "aborted by the operator",
         "accepted": "1",
         "skipped": "1",
         "repeated": "1",
+        "retried": "0",
         "not_done": "3",
     }
-    assert raw.ending == "aborted: aborted by the operator (1 accepted, 1 skipped, 3 not done)"
+    # Who aborted, at which point, and where the rig was left (issue 23 item 2).
+    assert cause.startswith("aborted by script at R1 point 3; the rig stayed at x ")
+    assert left_at(cause) == pytest.approx((40.0, -30.0, 0.0), abs=0.05)
+    assert raw.ending == f"aborted: {cause} (1 accepted, 1 skipped, 3 not done)"
+    # The aborted point's decision keeps what it measured, and says where the rig stays.
+    aborted = raw.decode("/cts/point")[3]
+    assert aborted["measured"] is not None and aborted["in_tolerance"] is True
+    assert aborted["reason"].startswith("aborted by script at R1 point 3; the rig stays at x ")
+
+
+def left_at(reason):
+    """The pose a reason says the rig was left at: (x, y, alpha)."""
+    found = re.search(r"at x (-?[\d.]+) y (-?[\d.]+) mm alpha (-?[\d.]+) deg$", reason)
+    assert found, reason
+    return tuple(float(v) for v in found.groups())
 
 
 @pytest.mark.parametrize(
@@ -185,7 +202,9 @@ def test_a_fault_is_reset_only_on_the_operators_word(tmp_path):
     assert outcome.aborted and outcome.accepted == 0
     assert decisions(rig.log_path) == [("R1", 1, "aborted")]
     note = read_log(rig.log_path).decode("/cts/point")[0]["reason"]
-    assert note.endswith("The movers are stopped. The CTS is in FAULT (STALL) and was not reset.")
+    assert note.startswith("FAULT (Stall) during the approach leg to R1 point 1: ")
+    assert "; the movers stopped at x " in note
+    assert "; the CTS is in FAULT (STALL) and was not reset; the rig stays at x " in note
     assert rig.driver.link.device.model.state is State.FAULT  # nothing reset it
     assert [k for k, _ in events(rig.log_path)] == ["home", "fault", "aborted"]
     assert moves(rig.log_path) == [("R1", 1)]

@@ -106,6 +106,8 @@ def test_operator_answers_every_prompt_on_a_terminal(tmp_path):
     term.expect("Abort the campaign?")
     term.send("p")
     term.expect("-> aborting: the movers go to park")
+    # Who aborted, where, and where the rig was left (issue 23 item 2).
+    term.expect("cts: aborted: aborted by alice at R2 point 1; the rig parked; continue with:")
     assert term.wait() == 1
 
     raw = read_log(log)
@@ -120,7 +122,10 @@ def test_operator_answers_every_prompt_on_a_terminal(tmp_path):
     assert points[0]["note"] == "transition looked rough"
     # What the operator typed is the note; the cause is the reason.
     assert (points[3]["note"], points[3]["reason"]) == ("", "too close to the pylon")
-    assert (points[4]["note"], points[4]["reason"]) == ("", "aborted by the operator")
+    assert (points[4]["note"], points[4]["reason"]) == (
+        "",
+        "aborted by alice at R2 point 1; the rig goes to park (a checked move)",
+    )
     assert {p["operator"] for p in points} == {"alice"}
     assert {p["mode"] for p in points} == {"interactive"}
     # The abort chose park: one checked move there, logged, after R2 point 1.

@@ -8,9 +8,11 @@ decisions, every decision the session counted is in it, the movers are still
 and nothing is e-stopped for a second Ctrl-C.
 """
 
+import getpass
 import itertools
 import math
 import os
+import re
 import signal
 from functools import cache
 
@@ -40,9 +42,19 @@ from drivers.host import HostDriver
 from drivers.sim.local import sim_link
 from drivers.sim.model import SimParams
 
-SECOND = "second Ctrl-C: aborted by the operator"
-FIRST = "Ctrl-C: aborted by the operator"  # a Ctrl-C at a question (nothing moving)
+SECOND = "second Ctrl-C: aborted by script"
+FIRST = "Ctrl-C: aborted by script"  # a Ctrl-C at a question (nothing moving)
 SIGTERM = "SIGTERM: aborted"
+
+
+def cause_of(reason):
+    """What aborted, without where (R1 point 1) or where the rig was left, which every
+    abort's reason ends with: checked here, its pose in test_runner_session."""
+    cause, sep, left = reason.partition("; the rig ")
+    assert not reason or (sep and left.startswith(("stayed at x ", "parked"))), reason
+    return re.sub(r" at (R1 point 1|run R1)$", "", cause)
+
+
 POINTS = 1
 
 
@@ -184,9 +196,10 @@ def test_a_ctrl_c_inside_any_write_never_tears_the_log(tmp_path, monkeypatch, cl
         folder = tmp_path / str(n)
         folder.mkdir()
         outcome, _ = session(folder, monkeypatch, {n: [INT]})
-        interrupted += outcome.repeated
+        interrupted += outcome.retried  # a retry is not a repeat (issue 23 item 7)
+        assert outcome.repeated == 0
         if outcome.aborted:  # a Ctrl-C at a park leg aborts; never a torn log
-            assert outcome.reason == FIRST
+            assert cause_of(outcome.reason) == FIRST
     assert interrupted >= 5  # those in the point's moves and settling: stopped, retried
 
 
@@ -215,12 +228,12 @@ def test_every_pair_of_signals_at_every_phase(tmp_path, monkeypatch, clean_event
         assert outcome.aborted, phase
         # Both came before either could be taken: the second decides, nobody is asked.
         if TERM in (first, second):
-            assert outcome.reason == SIGTERM, phase
+            assert cause_of(outcome.reason) == SIGTERM, phase
         else:
-            assert outcome.reason == SECOND, phase
+            assert cause_of(outcome.reason) == SECOND, phase
         # A decision being written is written whole and counts; nothing is repeated.
         decided = n >= events.index("/cts/point") + 1
-        assert (outcome.repeated, outcome.accepted) == (0, int(decided)), phase
+        assert (outcome.retried, outcome.repeated, outcome.accepted) == (0, 0, int(decided))
 
 
 @pytest.mark.parametrize("second", [INT, TERM])
@@ -246,13 +259,13 @@ def test_a_second_signal_at_every_phase_after_a_first_ctrl_c(
         outcome, _ = session(folder, monkeypatch, {n0: [INT], n: [second]})
         if n <= before_the_answer:  # still stopping and asking: the second signal aborts
             assert outcome.aborted, phase
-            assert outcome.reason == (SECOND if second == INT else SIGTERM), phase
+            assert cause_of(outcome.reason) == (SECOND if second == INT else SIGTERM), phase
             # The retry being logged is logged whole; it is never carried out.
-            assert (outcome.repeated, outcome.accepted) == (int(n >= point_at), 0), phase
+            assert (outcome.retried, outcome.accepted) == (int(n >= point_at), 0), phase
         elif second == TERM:
-            assert outcome.aborted and outcome.reason == SIGTERM, phase
+            assert outcome.aborted and cause_of(outcome.reason) == SIGTERM, phase
         else:  # after the answer (retry): a first Ctrl-C again, retried or at a question
-            assert outcome.reason in ("", FIRST), phase
+            assert cause_of(outcome.reason) in ("", FIRST), phase
 
 
 def test_sigterm_aborts_at_once_and_later_signals_change_nothing(tmp_path, monkeypatch):
@@ -262,7 +275,7 @@ def test_sigterm_aborts_at_once_and_later_signals_change_nothing(tmp_path, monke
     folder.mkdir()
     plan = {n: [TERM], n + 1: [INT], n + 2: [INT], n + 3: [TERM]}
     outcome, injector = session(folder, monkeypatch, plan)
-    assert outcome.aborted and outcome.reason == SIGTERM
+    assert outcome.aborted and cause_of(outcome.reason) == SIGTERM
     assert outcome.accepted == 0 and our_decisions(folder / "log.mcap") == [("R1", 1, "aborted")]
     assert "prompt:recover" not in injector.events  # nobody was asked
 
@@ -323,7 +336,14 @@ def test_two_signals_under_yes_exit_1_with_one_line_and_a_finished_log(
         assert (code, err) == (0, "")
         return
     assert code == 1
-    assert err == (f"cts: aborted: {reason}; continue with: cts run {matrix} --resume {log}\n")
+    # Who (the login name under --yes without --operator), where, and where the rig was left.
+    who = getpass.getuser()
+    reason = reason.replace("script", who)
+    head, _, tail = err.partition("; continue with: ")
+    assert tail == f"cts run {matrix} --resume {log}\n"
+    assert head.startswith("cts: aborted: ") and cause_of(head.removeprefix("cts: aborted: ")) == (
+        reason
+    )
 
 
 def test_a_ctrl_c_in_any_other_command_is_one_line_and_exit_1(monkeypatch, capsys):
@@ -347,7 +367,8 @@ def test_a_closed_terminal_sighup_during_a_move_stops_and_logs_why(tmp_path, mon
     folder = tmp_path / "hup"
     folder.mkdir()
     outcome, injector = session(folder, monkeypatch, {n: [signal.SIGHUP]})
-    assert outcome.aborted and outcome.reason == "SIGHUP (the terminal closed): aborted"
+    assert outcome.aborted
+    assert cause_of(outcome.reason) == "SIGHUP (the terminal closed): aborted"
     assert our_decisions(folder / "log.mcap") == [("R1", 1, "aborted")]
     raw = read_log(folder / "log.mcap")
     assert raw.ending.startswith("aborted: SIGHUP (the terminal closed): aborted")

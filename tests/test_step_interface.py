@@ -204,7 +204,11 @@ def test_a_failed_step_ends_the_attempt_with_its_answer_under_yes(tmp_path):
         done = SessionSteps(context).at_point(at, "every-attempt")
     (result,) = done.results
     assert done.end is result.end and done.end.decision is Decision.ABORTED
-    assert done.end.reason.startswith("acquisition 1: exited with code 3 (--yes aborts")
+    assert done.end.reason == (
+        "acquisition 1 at R1 point 1: exited with code 3; aborted by --yes (nothing is retried "
+        "without a person)"
+    )
+    assert result.failed == 1
     assert not result.ok and result.outcome.exit_code == 3
 
 

@@ -81,6 +81,9 @@ POINT = Channel(
             "operator": _TEXT,  # as named with --operator (else the login name), --yes too
             "mode": {"enum": ["interactive", "auto"]},  # auto: decided by --yes, not a person
             "reason": _TEXT,  # the cause: a skip's reason, why it aborted, what --yes decided
+            # A `repeated` attempt the runner made again after a fault, a Ctrl-C or a
+            # refused move (a retry), not the operator's repeat; absent in older logs.
+            "retry": {"type": "boolean"},
             "move_s": _NUMBER,  # the attempt's motion on the driver's clock (cts.time_base)
             "wall_s": _NUMBER,  # the attempt on the host's clock, operator waits excluded
             "settle_s": _NUMBER,
@@ -294,6 +297,22 @@ ACQUISITION = Channel(
                         "sha256": _TEXT,
                         "error": _TEXT,
                         "attachment": _TEXT,
+                    },
+                },
+            },
+            # Each limit the matrix sets on a value (docs/acquisition.md): the value read
+            # (null: not in the reply), its range, whether it stops the campaign, and ok.
+            "limits": {
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "properties": {
+                        "name": _TEXT,
+                        "value": {"type": ["number", "null"]},
+                        "min": {"type": ["number", "null"]},
+                        "max": {"type": ["number", "null"]},
+                        "stop": {"type": "boolean"},
+                        "ok": {"type": "boolean"},
                     },
                 },
             },

@@ -3,19 +3,25 @@
 from __future__ import annotations
 
 import math
-from typing import Protocol
+import time
+from collections.abc import Iterator
+from contextlib import AbstractContextManager, contextmanager
+from typing import TYPE_CHECKING, Protocol
 
 from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
-from campaign.output import duration
+from campaign.output import estimate
 from campaign.planning import PlannedPoint
 from campaign.runner.measurement import PointResult
 from campaign.runner.progress import Motion, progress_line
 from cts_core.kinematics import Movers3
 from cts_core.rig import Rig
+
+if TYPE_CHECKING:
+    from drivers.status import TimeBase
 
 
 class Display(Protocol):
@@ -23,7 +29,13 @@ class Display(Protocol):
 
     def point_started(
         self, planned: PlannedPoint, attempt: int, done: int, total: int, left_s: float
-    ) -> None: ...
+    ) -> None:
+        """A point's attempt begins; `left_s`: the rig time still to come (moves, settles)."""
+        ...
+
+    def running(self, what: str, timeout_s: float) -> AbstractContextManager[None]:
+        """A step of the tunnel's side runs in the block: a live line with its time."""
+        ...
 
     def sample(self, motion: Motion, pot_mm: Movers3, elapsed_s: float) -> None:
         """Every potentiometer sample of a motion (a leg, a settle): the live line."""
@@ -83,6 +95,17 @@ def compact_line(result: PointResult, done: int, total: int) -> str:
     )
 
 
+class _Running:
+    """The live line of a step that runs: its name, its time against its timeout."""
+
+    def __init__(self, what: str, timeout_s: float, start_s: float) -> None:
+        self.what, self.timeout_s, self.start_s = what, timeout_s, start_s
+
+    def __rich__(self) -> Text:
+        elapsed = time.monotonic() - self.start_s
+        return Text(f"  {self.what}: running, {elapsed:.1f} s of its {self.timeout_s:g} s timeout")
+
+
 class ConsoleDisplay:
     """Live progress on a terminal; plain lines otherwise (logs, CI, pipes).
 
@@ -93,10 +116,16 @@ class ConsoleDisplay:
     """
 
     def __init__(
-        self, console: Console, rig: Rig, live: bool | None = None, compact: bool | None = None
+        self,
+        console: Console,
+        rig: Rig,
+        live: bool | None = None,
+        compact: bool | None = None,
+        time_base: TimeBase | None = None,
     ) -> None:
         self.console = console
         self.rig = rig
+        self.time_base = time_base  # the driver's clock: every time shown is on it (estimate)
         self.live_enabled = console.is_terminal if live is None else live
         self.compact = not console.is_terminal if compact is None else compact
         self._live: Live | None = None
@@ -118,7 +147,7 @@ class ConsoleDisplay:
         again = f" (attempt {attempt})" if attempt > 1 else ""
         self._header = (
             f"[{done}/{total}] {p.run} point {p.index}{again}: x {p.x_mm:g} mm, y {p.y_mm:g} mm, "
-            f"alpha {p.alpha_deg:g} deg; about {duration(left_s)} left"
+            f"alpha {p.alpha_deg:g} deg; about {estimate(left_s, self.time_base)} left"
         )
         self.console.print(self._header, markup=False, highlight=False, soft_wrap=True)
 
@@ -132,7 +161,28 @@ class ConsoleDisplay:
         # simulator) may end before the 10 Hz refresh comes round.
         first = motion is not self._shown_motion
         self._shown_motion = motion
-        self._live.update(Text(progress_line(self.rig, motion, pot_mm, elapsed_s)), refresh=first)
+        line = progress_line(self.rig, motion, pot_mm, elapsed_s, self.time_base)
+        self._live.update(Text(line), refresh=first)
+
+    @contextmanager
+    def running(self, what: str, timeout_s: float) -> Iterator[None]:
+        """On a terminal, a live line while the step runs (rich redraws it four times a
+        second from its own thread: the step's wait is not ours to interrupt)."""
+        if not self.live_enabled:
+            yield
+            return
+        self._stop_live()
+        live = Live(
+            _Running(what, timeout_s, time.monotonic()),
+            console=self.console,
+            refresh_per_second=4,
+            transient=True,
+        )
+        live.start()
+        try:
+            yield
+        finally:
+            live.stop()
 
     def point_measured(self, result: PointResult) -> None:
         self._stop_live()

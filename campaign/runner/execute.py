@@ -83,6 +83,12 @@ class Attempt:
     index: int
     attempt: int
     theta_deg: float
+    target_mm: Movers3 | None = None  # the point's own targets (None: a park leg)
+
+    @property
+    def toward(self) -> str:
+        """The point the motion serves, for the operator ('' for park legs)."""
+        return "" if self.target_mm is None else f"{self.run} point {self.index}"
 
 
 class Executor:
@@ -121,6 +127,11 @@ class Executor:
             self._still_steps = None if status.moving else steps
             return steps
         return self._still_steps
+
+    @property
+    def motion(self) -> Motion | None:
+        """The motion under way, or the last one (None before the first)."""
+        return self._motion
 
     def forget_position(self) -> None:
         """After a stop, an e-stop, a reset or homing: ask the device where the movers are."""
@@ -193,6 +204,10 @@ class Executor:
         Raises the driver's typed error if anything stops it; a leg that takes
         far longer than planned is stopped and raises DriverTimeout.
         """
+        target = StepTargets(*leg.end_steps)
+        dx, dyf, dym = (float(v) for v in achieved_movers(target, self.rig.steps_per_mm))
+        goal = (dx, dyf, dym)
+        self._begin(Motion(leg.purpose, goal, at.theta_deg, leg.move_s, at.toward, at.target_mm))
         checkpoint()  # a Ctrl-C that came since the last move: before this one is sent
         limit_s = move_timeout_s(leg.move_s)
         self._off_count = [0, 0, 0]
@@ -200,10 +215,6 @@ class Executor:
         outcome = "interrupted"
         status: Status | None = None
         self._still_steps = None
-        target = StepTargets(*leg.end_steps)
-        dx, dyf, dym = (float(v) for v in achieved_movers(target, self.rig.steps_per_mm))
-        goal = (dx, dyf, dym)
-        self._begin(Motion(leg.purpose, goal, at.theta_deg, leg.move_s))
         self._log_commanded(goal, at)
         try:
             operation = self.driver.move_to(target)
@@ -260,7 +271,7 @@ class Executor:
     def settle(self, settle_s: float, at: Attempt) -> list[Movers3]:
         """Wait `settle_s`, sampling; at least one sample even for no settle time."""
         samples: list[Movers3] = []
-        self._begin(Motion("settle", None, at.theta_deg, settle_s))
+        self._begin(Motion("settle", None, at.theta_deg, settle_s, at.toward))
         end = self.driver.now_s() + settle_s
         while True:
             status, pot = self.sample("settle", at)

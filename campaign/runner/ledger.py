@@ -9,7 +9,7 @@ logged is never logged again.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from campaign.decisions import Answer, Decision
 from campaign.interrupts import shielded
@@ -27,14 +27,41 @@ class Outcome:
 
     accepted: int = 0
     skipped: int = 0
-    repeated: int = 0
+    repeated: int = 0  # the operator's choice (or --yes's): the attempt made again
+    retried: int = 0  # attempts made again after a fault, a Ctrl-C or a refusal
     out_of_tolerance_accepted: int = 0
+    # Per kind of step that ran ("acquire", ...): its runs that failed, and the accepted
+    # attempts whose step found something wrong that the operator accepted (the
+    # conditions out of tolerance).
+    step_failed: dict[str, int] = field(default_factory=dict)
+    step_waived: dict[str, int] = field(default_factory=dict)
     aborted: bool = False
     refused: bool = False  # the route from where the movers were was unsafe: nothing moved
     reason: str = ""
     log_failed: LogFailed | None = None  # the disk refused a log write: the session stopped
     saved: int = 0  # decisions written durably by this session
     last_saved: str = ""  # the last of them ("R1 point 2: accepted")
+
+
+# How the closing line names a kind of step's failed runs and the attempts accepted with
+# what it found wrong; a kind not named here reads "2 failed KIND steps".
+_FAILED_NOUN = {"acquire": "failed acquisition", "conditions": "failed conditions reading"}
+_WAIVED_TEXT = {"conditions": "accepted with the tunnel conditions out of tolerance"}
+
+
+def counts_line(o: Outcome) -> str:
+    """The session's closing line: the decisions, then what the steps found (each kind
+    that ran: its failed runs, and the points accepted despite what it found)."""
+    line = (
+        f"{o.accepted} accepted ({o.out_of_tolerance_accepted} out of tolerance), "
+        f"{o.skipped} skipped, {o.repeated} repeated, {o.retried} retried"
+    )
+    for kind, failed in o.step_failed.items():
+        noun = _FAILED_NOUN.get(kind, f"failed {kind} step")
+        line += f", {failed} {noun}{'' if failed == 1 else 's'}"
+        if kind in _WAIVED_TEXT:
+            line += f", {o.step_waived.get(kind, 0)} {_WAIVED_TEXT[kind]}"
+    return line
 
 
 class Ledger:
@@ -66,7 +93,20 @@ class Ledger:
 
     def summary(self) -> str:
         o = self.outcome
-        return f"{o.accepted} accepted, {o.skipped} skipped, {o.repeated} repeated"
+        counts = f"{o.accepted} accepted, {o.skipped} skipped"
+        return f"{counts}, {o.repeated} repeated, {o.retried} retried"
+
+    def reopen(self, planned: PlannedPoint) -> None:
+        """A point decided for good made to do again (the operator goes to it)."""
+        self.done.discard(planned.point.key)
+        if planned not in self.pending:
+            self.pending.append(planned)
+            self.pending_settle_s += planned.point.settle_s
+
+    def to_front(self, planned: PlannedPoint) -> None:
+        """This pending point is the next one visited; the others keep their order."""
+        self.pending.remove(planned)
+        self.pending.insert(0, planned)
 
     def decide(
         self,
@@ -115,6 +155,7 @@ class Ledger:
                 "operator": self.operator.name,
                 "mode": "interactive" if self.operator.interactive else "auto",
                 "reason": answer.reason or planned.reason,
+                "retry": answer.retry,
                 "move_s": moved.move_s,
                 "wall_s": moved.wall_s if result is None else result.wall_s,
                 "settle_s": 0.0 if result is None else result.settle_s,
@@ -130,6 +171,10 @@ class Ledger:
             self.outcome.accepted += 1
         elif answer.decision is Decision.SKIPPED:
             self.outcome.skipped += 1
+        elif answer.decision is Decision.REPEATED and answer.retry:
+            self.outcome.retried += 1
+        elif answer.decision is Decision.REPEATED:
+            self.outcome.repeated += 1
         if answer.decision in (Decision.ACCEPTED, Decision.SKIPPED):
             self.done.add(p.key)
             if planned in self.pending:

@@ -46,7 +46,7 @@ class GatedMover:
         """Settle for the point's settle_s, sampling, then commanded against measured;
         `started_s`: when the attempt began on the host's monotonic clock."""
         p = planned.point
-        at = Attempt(p.run, p.index, attempt, p.theta_deg)
+        at = Attempt(p.run, p.index, attempt, p.theta_deg, planned.movers_mm)
         samples = self.executor.settle(p.settle_s, at)
         wall_s = time.monotonic() - started_s
         return evaluate(self.rig, planned, attempt, samples, tally.move_s, wall_s, p.settle_s)

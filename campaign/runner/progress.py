@@ -1,5 +1,5 @@
-"""The one live line an operator watches during every motion: where the model is, where
-it is going, how far and how long to go.
+"""The one live line an operator watches during every motion: which leg, toward which
+point, where the model is, where the point is, how far and how long to go.
 
 The pose is the forward kinematics of the potentiometers (what the rig really
 did), not of the step counts (what it was told), so a mover that slips shows.
@@ -9,11 +9,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from campaign.output import duration
+from campaign.output import estimate
 from campaign.runner.measurement import measured_of
 from cts_core.kinematics import Movers3
 from cts_core.rig import Rig
+
+if TYPE_CHECKING:
+    from drivers.status import TimeBase
 
 
 @dataclass(frozen=True)
@@ -21,9 +25,12 @@ class Motion:
     """One motion as the operator sees it: a leg of the route, a jog, a settle."""
 
     what: str  # the leg's purpose ("approach", "point", "park"...), "jog" or "settle"
-    target_mm: Movers3 | None  # None while settling: nothing is going anywhere
+    target_mm: Movers3 | None  # where it ends (its step counts); None while settling
     theta_deg: float  # the sting tip mounted, for the pose
     planned_s: float  # how long it should take on the rig's clock
+    toward: str = ""  # the point it serves ("R1 point 2"); "" for park legs and jogs
+    # The point's own targets: shown, rather than the motors' backlash overshoot.
+    point_mm: Movers3 | None = None
 
 
 def pose_text(rig: Rig, movers_mm: Movers3, theta_deg: float) -> str:
@@ -34,12 +41,23 @@ def pose_text(rig: Rig, movers_mm: Movers3, theta_deg: float) -> str:
     return f"x {pose.x_mm:.3f} y {pose.y_mm:.3f} mm alpha {pose.alpha_deg:.3f} deg"
 
 
-def progress_line(rig: Rig, motion: Motion, pot_mm: Movers3, elapsed_s: float) -> str:
-    """One line: the measured pose, the target pose, the distance and the time to go."""
-    left = duration(max(motion.planned_s - elapsed_s, 0.0))
+def progress_line(
+    rig: Rig,
+    motion: Motion,
+    pot_mm: Movers3,
+    elapsed_s: float,
+    time_base: TimeBase | None = None,
+) -> str:
+    """One line: the leg and the point it serves, the measured pose, the point's pose,
+    the distance and the time to go (on the clock `campaign.output.estimate` names)."""
+    left = estimate(max(motion.planned_s - elapsed_s, 0.0), time_base)
     now = pose_text(rig, pot_mm, motion.theta_deg)
     if motion.target_mm is None:
-        return f"  {motion.what}: {now}; {left} left"
-    to_go_mm = math.dist(pot_mm, motion.target_mm)
-    target = pose_text(rig, motion.target_mm, motion.theta_deg)
-    return f"  {motion.what}: {now} -> {target}; {to_go_mm:.2f} mm to go, {left} left"
+        where = f" at {motion.toward}" if motion.toward else ""
+        return f"  {motion.what}{where}: {now}; {left} left"
+    name = f"{motion.what} leg to {motion.toward}" if motion.toward else motion.what
+    shown = motion.point_mm or motion.target_mm
+    # Onto the point, the distance to the point itself; on the way, to the leg's end.
+    to_go_mm = math.dist(pot_mm, shown if motion.what == "point" else motion.target_mm)
+    target = pose_text(rig, shown, motion.theta_deg)
+    return f"  {name}: {now} -> {target}; {to_go_mm:.2f} mm to go, {left} left"

@@ -10,6 +10,8 @@ it; a refusal or a fault leaves them where they are.
 
 from __future__ import annotations
 
+from campaign.decisions import Aborted as Aborted
+from campaign.decisions import PromptAborted
 from campaign.interrupts import AbortSignal, shielded, waiting
 from campaign.log import LogWriter
 from campaign.planning import Approach, Stops, plan_route
@@ -22,15 +24,6 @@ from drivers.base import Driver
 from drivers.errors import DriverError
 from drivers.status import State, Status, steps_tuple
 from drivers.timeouts import HOME_TIMEOUT_S
-
-
-class Aborted(Exception):
-    """The campaign stops here; the reason is logged and shown. `park`: the operator
-    chose to end with the movers at park (a checked move) rather than where they are."""
-
-    def __init__(self, reason: str, park: bool = False) -> None:
-        super().__init__(reason)
-        self.park = park
 
 
 class RigRecovery:
@@ -74,6 +67,15 @@ class RigRecovery:
         if status.state is State.UNREFERENCED:
             self._home("before the campaign")
 
+    def pose(self, theta_deg: float) -> str:
+        """The pose the potentiometers give now (`x 10.000 y -5.000 mm alpha 0.000 deg`),
+        for the log's reasons: where the rig stopped, where it was left."""
+        try:
+            status = self.driver.status()
+        except DriverError as exc:
+            return f"a pose that cannot be read ({exc})"
+        return pose_text(self.mover.rig, status.pot_mm(self.mover.rig), theta_deg)
+
     def where(self, theta_deg: float) -> str:
         """Where the rig is now, for the operator before a question after a stop: the pose
         the potentiometers give and the clearance of the standing pose to the nearest part."""
@@ -97,26 +99,34 @@ class RigRecovery:
         with waiting():
             return self._recover_driver()
 
-    def park_after_abort(self, approach: Approach, theta_deg: float | None) -> None:
+    def park_after_abort(self, approach: Approach, theta_deg: float | None) -> str:
         """The operator aborted choosing park: one checked route from where the movers are
-        to park, no point on it. A refusal or a fault leaves them where they are."""
+        to park, no point on it. A refusal or a fault leaves them where they are: '' once
+        parked, else why not."""
+        if theta_deg is None:  # no run started: the path cannot be checked at a known theta
+            why = "the sting tip mounted is not known yet"
+            self.log.event("refused", f"park after the abort refused: {why}", "error")
+            self.display.message(f"Park refused ({why}): the movers stay where they are.")
+            return f"park refused ({why})"
         try:
             start = self.executor.position_steps()
             empty = Stops.build(keys=[], theta_deg=[], target_mm=[], allowed=[])
             route = plan_route(empty, self.mover.rig, approach, start, theta_deg, self.mover.gate)
             legs = [leg for leg in route.legs if leg.point is None]
-            if route.problems or not legs:
-                why = "; ".join(route.problems) or "no route to park"
+            if route.problems:
+                why = "; ".join(route.problems)
                 self.log.event("refused", f"park after the abort refused: {why}", "error")
                 self.display.message(f"Park refused ({why}): the movers stay where they are.")
-                return
+                return f"park refused ({why})"
             self.log.event("park", f"to park after the abort ({self.decided()})")
             for leg in legs:
                 self.mover.move(leg, Attempt("park", 0, 0, leg.theta_deg), Tally())
+            return ""
         except (DriverError, UnsafeMove, KeyboardInterrupt, AbortSignal) as exc:
             self.stop()
             self.log.event("fault", f"park after the abort stopped: {exc}", "error")
             self.display.message(f"The move to park stopped ({exc}); the movers are stopped.")
+            return f"the move to park stopped ({exc or type(exc).__name__})"
 
     def decided(self) -> str:
         """Who decided, for the log: the operator's name, and whether --yes did."""
@@ -137,6 +147,8 @@ class RigRecovery:
             if status.state is State.UNREFERENCED:
                 self._home("again after the fault")
             return ""
+        except PromptAborted:  # a Ctrl-C at the question, and the operator aborted
+            raise
         except Aborted as exc:  # the operator would not: a sentence after the problem's
             reason = str(exc)
             return f"{reason[:1].upper()}{reason[1:]}."

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 from campaign.interrupts import MACHINE, AbortSignal, checkpoint, shielded, waiting
 from campaign.log import CONDITIONS, OUTCOME_METADATA, LogFailed, LogWriter
-from campaign.output import estimate, wall_time_s
+from campaign.output import estimate
 from campaign.planning import (
     Approach,
     Inputs,
@@ -45,9 +45,9 @@ from campaign.runner.ledger import Ledger
 from campaign.runner.ledger import Outcome as Outcome
 from campaign.runner.measurement import PointResult
 from campaign.runner.moving import GatedMover, UnsafeMove
-from campaign.runner.operator import Answer, Decision, Operator, Recovery
+from campaign.runner.operator import Answer, Control, Decision, Operator, Recovery, RunCommand
 from campaign.runner.recovery import Aborted, RigRecovery
-from campaign.steps import STEP_KINDS, SessionSteps, StepContext, StepKind
+from campaign.steps import STEP_KINDS, SessionSteps, StepContext, StepKind, StepsDone
 from cts_core.gate import MoveGate
 from drivers.base import Driver
 from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
@@ -75,6 +75,12 @@ class _Progress:
     attempt: int = 0
     theta_deg: float | None = None  # the sting tip mounted (None: not yet asked for)
     run: str | None = None  # the run whose tunnel conditions are set
+    # The current attempt: its motion so far and, once settled, its measurement (an
+    # abort at any moment keeps both in the point's decision).
+    tally: Tally = field(default_factory=Tally)
+    result: PointResult | None = None
+    waived: tuple[str, ...] = ()  # kinds of step whose finding the operator accepted
+    go_to: PlannedPoint | None = None  # the operator's next point, once this one is decided
 
 
 class Session:
@@ -131,6 +137,7 @@ class Session:
         self.route = Route(legs=())
         self._left_move_s: list[float] = [0.0]  # move time from leg i of the route to its end
         self.progress = _Progress(total=len(self.ledger.pending))
+        self._unreadable = False  # the link is lost: where the rig is cannot be asked
         # The steps of each settled point: the tunnel's conditions, its data acquisition, ...
         context = StepContext(inputs.matrix.campaign, log, operator, display, acquired or {})
         self.tunnel = SessionSteps(context, steps)
@@ -173,15 +180,15 @@ class Session:
             self.outcome.refused = True
             self._abort(str(exc))
         except Aborted as exc:
-            if exc.park:
-                self.recovery.park_after_abort(self.options.approach, self.progress.theta_deg)
-            self._abort(str(exc))
+            self._abort(str(exc), park=exc.park, note=exc.note)
         except DriverError as exc:  # outside a point: referencing, the reset of a fault
             self.recovery.stop()
-            self._abort(f"CTS fault ({type(exc).__name__}): {exc}; resume with --resume")
+            self._abort(f"CTS fault ({type(exc).__name__}): {exc}")
         except (KeyboardInterrupt, AbortSignal):
             self.recovery.stop()
-            self._abort(MACHINE.abort_reason("Ctrl-C: aborted by the operator"))
+            signal_name = MACHINE.abort_reason("Ctrl-C")
+            by = f" by {self.operator.name}" if "Ctrl-C" in signal_name else ""
+            self._abort(f"{signal_name}: aborted{by}")
         except OSError as exc:  # the terminal or stdout is gone (EPIPE, EIO): nobody sees it
             self.recovery.stop()
             self._abort(f"the terminal or stdout was lost ({exc.strerror or exc}): aborted")
@@ -190,16 +197,54 @@ class Session:
         """Rig time still to come: every leg of the route from here, and every settle."""
         return self._left_move_s[0] + self.ledger.pending_settle_s
 
-    def _abort(self, reason: str) -> None:
-        MACHINE.aborting(reason)  # from here every signal is ignored: the log gets its end
-        self.outcome.aborted = True
-        self.outcome.reason = reason
+    def _abort(self, cause: str, park: bool = False, note: str = "") -> None:
+        """The session ends here: `cause` says what happened and who decided. The current
+        point's decision (with what it measured) is on disk before the move to park, if the
+        operator chose park; the reason then says where the rig was left."""
+        MACHINE.aborting(cause)  # from here every signal is ignored: the log gets its end
+        cause = self._placed(cause)
         current = self.progress.current
         if current is not None and current.point.key not in self.ledger.done:
-            answer = Answer(Decision.ABORTED, reason=reason)
-            self.ledger.decide(current, self.progress.attempt, answer, None)
+            going = (
+                "the rig goes to park (a checked move)" if park else f"the rig stays {self._at()}"
+            )
+            answer = Answer(Decision.ABORTED, note, f"{cause}; {going}")
+            p = self.progress
+            self.ledger.decide(current, p.attempt, answer, p.result, p.tally)
+        mounted = self.progress.theta_deg  # park is checked at the sting tip on the rig
+        refused = self.recovery.park_after_abort(self.options.approach, mounted) if park else "-"
+        left = "the rig parked" if not refused else f"the rig stayed {self._at()}"
+        if park and refused:
+            left = f"{refused}: {left}"
+        reason = f"{cause}; {left}"
+        self.outcome.aborted = True
+        self.outcome.reason = reason
         self.log.event("aborted", reason, "error")
         self._ended("aborted", reason)
+
+    def _theta(self) -> float:
+        """The sting tip on the rig now (the point's, before its run is set; 0 at first)."""
+        if self.progress.theta_deg is not None:
+            return self.progress.theta_deg
+        current = self.progress.current
+        return current.point.theta_deg if current is not None else 0.0
+
+    def _at(self) -> str:
+        """`at x 10.000 y -5.000 mm alpha 0.000 deg` (the potentiometers'), for the log."""
+        if self._unreadable:
+            return "where the link was lost (the movers e-stopped; the pose cannot be read)"
+        return f"at {self.recovery.pose(self._theta())}"
+
+    def _placed(self, cause: str) -> str:
+        """The cause with the point it happened at, where it does not say it already."""
+        current = self.progress.current
+        if current is not None:
+            place = f"{current.point.run} point {current.point.index}"
+        elif self.progress.run is not None:
+            place = f"run {self.progress.run}"
+        else:
+            return cause
+        return cause if place in cause else f"{cause} at {place}"
 
     def _ended(self, how: str, cause: str) -> None:
         """The log's closing record (MCAP metadata `cts.outcome`): how the session ended
@@ -214,6 +259,7 @@ class Session:
                     "accepted": str(o.accepted),
                     "skipped": str(o.skipped),
                     "repeated": str(o.repeated),
+                    "retried": str(o.retried),
                     "not_done": str(len(self.ledger.pending)),
                 },
             )
@@ -282,7 +328,11 @@ class Session:
             if i >= len(self.route.legs):
                 return
             leg = self.route.legs[i]
-            if leg.start_steps != self.executor.position_steps():
+            # The movers are not where the leg starts, or the leg serves a point that is
+            # not the next to do (skipped ahead, or the operator went to another).
+            pending = self.ledger.pending
+            elsewhere = leg.point is not None and (not pending or leg.point != pending[0].point.key)
+            if leg.start_steps != self.executor.position_steps() or elsewhere:
                 self._reroute(again=self._resumed_attempt())
                 i = 0
                 continue
@@ -381,20 +431,19 @@ class Session:
             attempt = self.ledger.next_attempt(planned)
             self.progress.attempt = attempt
             answer = self._attempt(planned, attempt)
-            if answer.decision is Decision.REPEATED:
-                self.outcome.repeated += 1
-                continue
-            if answer.decision is Decision.ABORTED:  # already logged for this point
-                self.progress.current = None
-                raise Aborted(answer.reason or "aborted by the operator", park=answer.park)
-            break
+            if answer.decision is not Decision.REPEATED:
+                break
         self.progress.current = None
         self.progress.done += 1
+        target, self.progress.go_to = self.progress.go_to, None
+        if target is not None and target in self.ledger.pending:
+            self.ledger.to_front(target)  # the walk re-routes to it
 
     def _attempt(self, planned: PlannedPoint, attempt: int) -> Answer:
         """Move, measure, ask; on a fault or Ctrl-C stop first, then ask what to do."""
         where = f"{planned.point.run} point {planned.point.index}"
         tally = Tally()
+        self.progress.tally, self.progress.result, self.progress.waived = tally, None, ()
         try:
             result = self._measure(planned, attempt, tally)
         except KeyboardInterrupt:
@@ -402,11 +451,16 @@ class Session:
             self.recovery.stop()
             self.log.event("interrupt", f"Ctrl-C at {where}: movers stopped", "warning")
             problem = "Interrupted: the movers are stopped (Ctrl-C again aborts)."
-            return self._after_problem(planned, attempt, problem, tally)
+            by = f"Ctrl-C by {self.operator.name}"
+            cause = f"{by} {self._during()} {where}: the movers stopped {self._at()}"
+            return self._after_problem(planned, attempt, problem, cause, tally)
         except UnsafeMove as exc:
             self.log.event("refused", f"{where}: move refused: {exc}", "error")
             problem = f"MOVE REFUSED: {exc}. Nothing moved."
-            return self._after_problem(planned, attempt, problem, tally)
+            cause = (
+                f"the move to {where} was refused ({exc}): nothing moved, the rig is {self._at()}"
+            )
+            return self._after_problem(planned, attempt, problem, cause, tally)
         except DriverError as exc:
             self.recovery.stop()
             kind = type(exc).__name__
@@ -414,54 +468,103 @@ class Session:
             problem = f"FAULT ({kind}): {exc}. The movers are stopped."
             if isinstance(exc, _UNRECOVERABLE):
                 # Nothing more can be sent on this link: no question, the campaign stops here.
-                answer = Answer(
-                    Decision.ABORTED, reason=f"{problem} Resume the campaign with --resume."
-                )
-                self.display.message(answer.reason)
-                self.ledger.decide(planned, attempt, answer, None, tally)
-                return answer
-            return self._after_problem(planned, attempt, problem, tally)
+                self._unreadable = True
+                self.display.message(f"{problem} Resume the campaign with --resume.")
+                why = f"{exc}; nothing more can be sent (resume the campaign with --resume)"
+                raise Aborted(f"FAULT ({kind}) {self._during()} {where}: {why}") from None
+            cause = (
+                f"FAULT ({kind}) {self._during()} {where}: {exc}; the movers stopped {self._at()}"
+            )
+            return self._after_problem(planned, attempt, problem, cause, tally)
+        self.progress.result = result
         self.display.point_measured(result)
-        ended = self.tunnel.at_point(result, "every-attempt").end  # before the operator decides
-        if ended is not None:
-            self.ledger.decide(planned, attempt, ended, result, tally)
-            return ended
+        self._control(self.operator.poll(), planned)  # a command typed while it settled
+        done = self._steps(result, "every-attempt")  # before the operator decides
+        if done.end is not None:
+            return self._decided(planned, attempt, done.end, result, tally)
         if self.operator.interactive:
             self.log.flush()  # the samples are on disk before we wait for a person
-        with waiting():
-            answer = self.operator.review(result)
+        answer = self._review(planned, result)
         if answer.decision is Decision.ACCEPTED:
-            answer = self.tunnel.at_point(result, "accepted-only").end or answer
-        if answer.decision is Decision.ACCEPTED and not result.in_tolerance:
-            self.outcome.out_of_tolerance_accepted += 1
+            answer = self._steps(result, "accepted-only").end or answer
+        return self._decided(planned, attempt, answer, result, tally)
+
+    def _during(self) -> str:
+        """`during the point leg to` or `while settling at`, for a cause."""
+        motion = self.executor.motion
+        if motion is None:
+            return "at"
+        if motion.what == "settle":
+            return "while settling at"
+        return f"during the {motion.what} leg to"
+
+    def _steps(self, result: PointResult, when: str) -> StepsDone:
+        """The point's steps that run `when`, counted: their failed runs, what was waived."""
+        done = self.tunnel.at_point(result, when)
+        o = self.outcome
+        for r in done.results:
+            o.step_failed[r.kind] = o.step_failed.get(r.kind, 0) + r.failed
+            o.step_waived.setdefault(r.kind, 0)
+            if r.waived:
+                self.progress.waived += (r.kind,)
+        return done
+
+    def _decided(
+        self,
+        planned: PlannedPoint,
+        attempt: int,
+        answer: Answer,
+        result: PointResult,
+        tally: Tally,
+    ) -> Answer:
+        """The answer recorded (an abort is recorded by the session's end, `_abort`)."""
+        if answer.decision is Decision.ABORTED:
+            raise Aborted(
+                answer.reason or f"aborted by {self.operator.name}", answer.park, answer.note
+            )
+        if answer.decision is Decision.ACCEPTED:
+            if not result.in_tolerance:
+                self.outcome.out_of_tolerance_accepted += 1
+            for kind in self.progress.waived:
+                self.outcome.step_waived[kind] = self.outcome.step_waived.get(kind, 0) + 1
         self.ledger.decide(planned, attempt, answer, result, tally)
         return answer
 
+    def _review(self, planned: PlannedPoint, result: PointResult) -> Answer:
+        """The operator's decision; a run-control command is carried out, then asked again."""
+        while True:
+            with waiting():
+                answer = self.operator.review(result)
+            if isinstance(answer, Answer):
+                return answer
+            self._control(answer, planned)
+
     def _after_problem(
-        self, planned: PlannedPoint, attempt: int, problem: str, tally: Tally
+        self, planned: PlannedPoint, attempt: int, problem: str, cause: str, tally: Tally
     ) -> Answer:
-        """Retry, skip or abort; retrying or going on first resets the CTS (and homes it)."""
+        """Retry, skip or abort; retrying or going on first resets the CTS (and homes it).
+        `problem` is what the operator reads, `cause` what the log keeps: what happened, who
+        did it, and where the rig is."""
         self.display.message(problem)
         self.display.message(self.recovery.where(planned.point.theta_deg))
         with waiting():
             choice = self.operator.recover(problem)
+        who = self.operator.name
         if choice in (Recovery.ABORT, Recovery.ABORT_AND_PARK):
-            park = choice is Recovery.ABORT_AND_PARK
-            answer = Answer(Decision.ABORTED, reason=problem, park=park)
-        elif failed := self.recovery.recover():
-            answer = Answer(Decision.ABORTED, reason=f"{problem} {failed}")
-        elif choice is Recovery.RETRY:
-            answer = Answer(Decision.REPEATED, reason=f"retried after: {problem}")
+            raise Aborted(f"{cause}; aborted by {who}", park=choice is Recovery.ABORT_AND_PARK)
+        if failed := self.recovery.recover():  # a sentence: "The CTS could not be reset."
+            raise Aborted(f"{cause}; {failed[:1].lower()}{failed[1:].rstrip('.')}")
+        if choice is Recovery.RETRY:
+            answer = Answer(Decision.REPEATED, reason=f"retried after: {cause}", retry=True)
         else:
-            answer = Answer(Decision.SKIPPED, reason=problem)
+            answer = Answer(Decision.SKIPPED, reason=f"{cause}; skipped by {who}")
         self.ledger.decide(planned, attempt, answer, None, tally)
-        if answer.decision is not Decision.ABORTED:
-            MACHINE.handled()  # the operator answered: the next Ctrl-C is a first one
+        MACHINE.handled()  # the operator answered: the next Ctrl-C is a first one
         return answer
 
     def _measure(self, planned: PlannedPoint, attempt: int, tally: Tally) -> PointResult:
         p = planned.point
-        at = Attempt(p.run, p.index, attempt, p.theta_deg)
+        at = Attempt(p.run, p.index, attempt, p.theta_deg, planned.movers_mm)
         started = time.monotonic()
         legs, first = self._legs_for(planned, attempt)
         self.display.point_started(
@@ -469,10 +572,75 @@ class Session:
             attempt,
             self.progress.done + 1,
             self.progress.total,
-            wall_time_s(
-                self._left_move_s[first] + self.ledger.pending_settle_s, self.driver.time_base
-            ),
+            self._left_move_s[first] + self.ledger.pending_settle_s,
         )
         for leg in legs:
             self.mover.move(leg, at, tally)
         return self.mover.measure(planned, attempt, tally, started)
+
+    # --- run control: pause, skip ahead, go to a point ---------------------------------
+
+    def _control(self, command: RunCommand | None, planned: PlannedPoint) -> None:
+        """A command the operator typed at the decision prompt or while the point settled."""
+        if command is None:
+            return
+        if command.control is Control.PAUSE:
+            self._pause(planned)
+        elif command.control is Control.SKIP_AHEAD:
+            self._skip_ahead(planned, command.reason)
+        elif command.target is not None:
+            self._go_to(planned, command.target)
+
+    def _pause(self, planned: PlannedPoint) -> None:
+        """The rig holds at the point (nothing is sent) until the operator goes on."""
+        where = f"{planned.point.run} point {planned.point.index}"
+        held = f"the rig holds {self._at()}"
+        self.log.event("pause", f"paused by {self.operator.name} at {where}: {held}")
+        self.display.message(f"Paused at {where}: {held}.")
+        with waiting():
+            answer = self.operator.paused(f"Paused at {where}.")
+        if answer is not None:
+            raise Aborted(answer.reason, park=answer.park)
+        self.log.event("resume", f"{self.operator.name} went on at {where}")
+
+    def _upcoming(self, current: PlannedPoint) -> PlannedPoint | None:
+        """The point the walk goes to once the current one is decided."""
+        if self.progress.go_to is not None:
+            return self.progress.go_to
+        return next((p for p in self.ledger.pending if p is not current), None)
+
+    def _skip_ahead(self, current: PlannedPoint, reason: str) -> None:
+        """The next point is skipped before anything moves to it (logged, with the reason)."""
+        skipped = self._upcoming(current)
+        if skipped is None:
+            self.display.message("  No point is left after this one to skip.")
+            return
+        here = f"{current.point.run} point {current.point.index}"
+        there = f"{skipped.point.run} point {skipped.point.index}"
+        why = reason or f"skipped ahead by {self.operator.name}"
+        answer = Answer(Decision.SKIPPED, reason=f"{why} (at {here}, before it was moved to)")
+        self.ledger.decide(skipped, self.ledger.next_attempt(skipped), answer, None)
+        self.progress.done += 1
+        if self.progress.go_to is skipped:
+            self.progress.go_to = None
+        self.display.message(f"  -> skipped {there} ahead: it will not be moved to")
+
+    def _go_to(self, current: PlannedPoint, key: PointKey) -> None:
+        """The next point is this one, once the current one is decided; the points it
+        jumps over stay to do, right after it. Its legs are checked as every leg is."""
+        target = self._planned.get(key)
+        there = f"{key[0]} point {key[1]}"
+        if target is None:
+            self.display.message(f"  There is no {there} in this campaign.")
+            return
+        if target is current or not target.ok:
+            why = "it is the point here" if target is current else f"refused: {target.reason}"
+            self.display.message(f"  Not going to {there}: {why}.")
+            return
+        if key in self.ledger.done:
+            self.ledger.reopen(target)  # measured again: the last accepted decision counts
+            self.progress.total += 1
+        self.progress.go_to = target
+        here = f"{current.point.run} point {current.point.index}"
+        self.log.event("go-to", f"{self.operator.name} at {here}: {there} next")
+        self.display.message(f"  -> next: {there}, once {here} is decided (its legs checked)")

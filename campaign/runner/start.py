@@ -42,6 +42,7 @@ from campaign.planning import (
     refusal_problems,
 )
 from campaign.runner.display import ConsoleDisplay
+from campaign.runner.ledger import counts_line
 from campaign.runner.operator import Operator
 from campaign.runner.session import Outcome, RunOptions, Session
 from campaign.runner.sim_firmware import in_process_can_firmware
@@ -272,7 +273,10 @@ def _session(
     except DriverError as exc:
         raise RunFailed(f"cannot connect to the CTS ({driver_spec}): {exc}") from None
     display = ConsoleDisplay(
-        output.stdout, inputs.rig, compact=request.yes or not output.stdout.is_terminal
+        output.stdout,
+        inputs.rig,
+        compact=request.yes or not output.stdout.is_terminal,
+        time_base=driver.time_base,
     )
     outcome: Outcome | None = None
     try:
@@ -337,10 +341,7 @@ def _session(
         display.close()
         driver.close()
     o = outcome
-    display.message(
-        f"{o.accepted} accepted ({o.out_of_tolerance_accepted} out of tolerance), "
-        f"{o.skipped} skipped, {o.repeated} repeated; log: {path}"
-    )
+    display.message(f"{counts_line(o)}; log: {path}")
     if o.log_failed is not None:
         raise RunFailed(_log_failed(o.log_failed, matrix, o))
     if o.refused:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from campaign.daq import FileRecord, StepOutcome
@@ -21,7 +22,7 @@ from campaign.log import ACQUISITION, Channel, RawLog
 from campaign.steps import exchange
 from campaign.steps.kind import COLUMN_KEY, Settled, StepContext, StepResult, StepRunner
 from schemas.expand import MatrixPoint, PointKey, StepSpec
-from schemas.steps import ACQUIRE, StepSchema
+from schemas.steps import ACQUIRE, AcquireStep, StepSchema, ValueLimit
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -58,6 +59,7 @@ class _Acquisitions:
     def run(self, spec: StepSpec, at: Settled) -> StepResult:
         p = at.planned.point
         retry_of: int | None = None
+        failed = 0
         while True:
             count, undecided = self.acquired.get(p.key, (0, False))
             number = count + 1
@@ -65,25 +67,31 @@ class _Acquisitions:
             if resumed:
                 retry_of = count  # a killed session's acquisition, never decided upon
             self.acquired[p.key] = (number, False)  # the next one in this session is no repeat
-            outcome = self._once(spec, at, number, retry_of, resumed)
+            outcome, checks = self._once(spec, at, number, retry_of, resumed)
             values = dict(outcome.reply.values) if outcome.reply else {}
-            if outcome.ok:
-                return StepResult("acquire", True, values, outcome=outcome)
+            problem = _problem(outcome, checks)
+            if not problem:
+                return StepResult("acquire", True, values, outcome=outcome, failed=failed)
+            failed += 1
             if outcome.interrupted:
                 self.context.log.event(
                     "interrupt", f"Ctrl-C at {exchange.where(p)}: the DAQ was stopped", "warning"
                 )
-            recovery = exchange.ask_failed(self.context, f"ACQUISITION FAILED: {outcome.problem}")
+            where = f"acquisition {number} at {exchange.where(p)}"
+            if any(c.stop and c.problem for c in checks):
+                recovery = exchange.ask_held(self.context, f"LIMIT EXCEEDED: {where}: {problem}")
+            else:
+                recovery = exchange.ask_failed(self.context, f"ACQUISITION FAILED: {problem}")
             if recovery is not Recovery.RETRY:
-                problem = f"acquisition {number}: {outcome.problem}"
-                end = exchange.end(recovery, problem, self.context)
-                return StepResult("acquire", False, values, end, outcome)
+                end = exchange.end(recovery, f"{where}: {problem}", self.context)
+                return StepResult("acquire", False, values, end, outcome, failed=failed)
             retry_of = number
 
     def _once(
         self, spec: StepSpec, at: Settled, number: int, retry_of: int | None, resumed: bool
-    ) -> StepOutcome:
-        """One acquisition: its started record, the DAQ, its done record, its line."""
+    ) -> tuple[StepOutcome, list[LimitCheck]]:
+        """One acquisition: its started record, the DAQ, its limits checked, its done
+        record, its line."""
         p = at.planned.point
         request = exchange.request("acquire", self.context, at, acquisition=number)
         head = {
@@ -103,6 +111,8 @@ class _Acquisitions:
             self.context, ACQUISITION, {"phase": "started", **head, "request": request}, True
         )
         outcome = exchange.run(self.context, spec, request)
+        checks = check_limits(spec, outcome)
+        problem = _problem(outcome, checks)
         files = [
             self._attach(p, number, f) if spec.attach else exchange.file_json(f, "")
             for f in outcome.files
@@ -116,11 +126,12 @@ class _Acquisitions:
                 "request": request,
                 "reply": outcome.reply.as_json() if outcome.reply else None,
                 "files": files,
-                **exchange.run_fields(outcome, outcome.problem),
+                "limits": [c.as_json() for c in checks],
+                **exchange.run_fields(outcome, problem),
             },
         )
-        self.context.display.message(_line(number, outcome, resumed))
-        return outcome
+        self.context.display.message(_line(number, outcome, resumed, checks))
+        return outcome, checks
 
     def _attach(self, p: MatrixPoint, number: int, f: FileRecord) -> dict[str, Any]:
         if f.data is None:
@@ -130,7 +141,51 @@ class _Acquisitions:
         return exchange.file_json(f, name)
 
 
-def _line(number: int, outcome: StepOutcome, resumed: bool) -> str:
+@dataclass(frozen=True)
+class LimitCheck:
+    """One limit of the matrix against the value the DAQ returned."""
+
+    name: str
+    value: float | None  # None: not in the reply
+    limit: ValueLimit
+    problem: str  # '' within the range
+
+    @property
+    def stop(self) -> bool:
+        return self.limit.stop
+
+    def as_json(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "value": self.value,
+            "min": self.limit.min,
+            "max": self.limit.max,
+            "stop": self.limit.stop,
+            "ok": not self.problem,
+        }
+
+
+def check_limits(spec: StepSpec, outcome: StepOutcome) -> list[LimitCheck]:
+    """Every limit the step sets, against a reply that came (none checked without one)."""
+    limits = spec.model.limits if isinstance(spec.model, AcquireStep) else None
+    if not limits or not outcome.ok or outcome.reply is None:
+        return []
+    values = outcome.reply.values
+    return [
+        LimitCheck(name, values.get(name), limit, limit.problem(name, values.get(name)))
+        for name, limit in limits.items()
+    ]
+
+
+def _problem(outcome: StepOutcome, checks: list[LimitCheck]) -> str:
+    """Why the acquisition failed ('' when it did not): its run, else its limits."""
+    if outcome.problem:
+        return outcome.problem
+    out = [f"{c.problem}{' (stop)' if c.stop else ''}" for c in checks if c.problem]
+    return f"outside its limits: {'; '.join(out)}" if out else ""
+
+
+def _line(number: int, outcome: StepOutcome, resumed: bool, checks: list[LimitCheck]) -> str:
     again = " (again: the session before stopped during it)" if resumed else ""
     took = f"{outcome.duration_s:.2f} s"
     if not outcome.ok:
@@ -142,9 +197,13 @@ def _line(number: int, outcome: StepOutcome, resumed: bool) -> str:
     assert reply is not None
     message = f": {reply.message}" if reply.message else ""
     files = f"; {len(outcome.files)} file(s)" if outcome.files else ""
+    problem = _problem(outcome, checks)
+    limits = (
+        f"\n    OUT OF LIMITS: {problem.removeprefix('outside its limits: ')}" if problem else ""
+    )
     return (
         f"  DAQ acquisition {number}{again}: {reply.status} in {took}{message}\n"
-        f"    {exchange.values_text(reply.values) or 'no values'}{files}"
+        f"    {exchange.values_text(reply.values) or 'no values'}{files}{limits}"
     )
 
 

@@ -48,11 +48,13 @@ class _Readings:
 
     def run(self, spec: StepSpec, at: Settled) -> StepResult:
         p = at.planned.point
+        failed = 0
         while True:
             self.readings[p.key] = self.readings.get(p.key, 0) + 1
             outcome, problem, in_tolerance, measured = self._read(spec, at)
+            failed += in_tolerance is None
             if in_tolerance:
-                return StepResult("conditions", True, measured, outcome=outcome)
+                return StepResult("conditions", True, measured, outcome=outcome, failed=failed)
             if in_tolerance is False:  # read, and out of tolerance
                 choice = self._ask(problem)
                 if choice is ConditionsChoice.WAIT:
@@ -63,7 +65,9 @@ class _Readings:
                         f"{exchange.where(p)}: accepted out of tolerance: {problem}",
                         "warning",
                     )
-                    return StepResult("conditions", True, measured, outcome=outcome)
+                    return StepResult(
+                        "conditions", True, measured, outcome=outcome, failed=failed, waived=True
+                    )
                 recovery = Recovery.SKIP if choice is ConditionsChoice.SKIP else Recovery.ABORT
             else:
                 recovery = exchange.ask_failed(
@@ -72,7 +76,7 @@ class _Readings:
             if recovery is Recovery.RETRY:
                 continue
             end = exchange.end(recovery, f"tunnel conditions: {problem}", self.context)
-            return StepResult("conditions", False, measured, end, outcome)
+            return StepResult("conditions", False, measured, end, outcome, failed=failed)
 
     def _read(
         self, spec: StepSpec, at: Settled
@@ -125,16 +129,26 @@ def _verdict(p: MatrixPoint, outcome: StepOutcome) -> tuple[str, bool | None, di
     missing = [k for k in ("mach", "pressure_bar") if k not in values]
     if missing:
         return f"malformed reply: no values.{missing[0]}", None, values
+    off = [text for text, ok in _quantities(p, values) if not ok]
+    return "; ".join(f"OUT OF TOLERANCE: {o}" for o in off), not off, values
+
+
+def _quantities(p: MatrixPoint, values: dict[str, float]) -> list[tuple[str, bool]]:
+    """Each quantity read against its request and tolerance, named, and whether it is
+    within it: `Mach 0.8012 (requested 0.8): off by +0.0012, beyond the tolerance ±0.001`."""
     tolerance = p.steps.setting(CONDITIONS_TOLERANCE)
-    off = []
+    out = []
     for name, key, requested, tol, unit in (
         ("Mach", "mach", p.mach, float(tolerance.mach or 0.0), ""),
         ("pressure", "pressure_bar", p.pressure_bar, float(tolerance.pressure_bar or 0.0), " bar"),
     ):
         read = values[key]
-        if abs(read - requested) > tol:
-            off.append(f"{name} {read:g}{unit}, requested {requested:g}{unit} (tolerance {tol:g})")
-    return "; ".join(f"OUT OF TOLERANCE: {o}" for o in off), not off, values
+        off = read - requested
+        ok = abs(off) <= tol
+        against = f"within ±{tol:g}{unit}" if ok else f"beyond the tolerance ±{tol:g}{unit}"
+        text = f"{name} {read:.4f}{unit} (requested {requested:g}{unit}): off by {off:+.4g}{unit}"
+        out.append((f"{text}, {against}", ok))
+    return out
 
 
 def _line(
@@ -147,10 +161,8 @@ def _line(
     if in_tolerance is None:
         return f"  Tunnel conditions: reading FAILED: {problem}{exchange.stderr_hint(outcome)}"
     verdict = "in tolerance" if in_tolerance else "OUT OF TOLERANCE"
-    return (
-        f"  Tunnel conditions: Mach {values['mach']:.4f} (requested {p.mach:g}), "
-        f"{values['pressure_bar']:.4f} bar (requested {p.pressure_bar:g}): {verdict}"
-    )
+    quantities = "; ".join(text for text, _ in _quantities(p, values))
+    return f"  Tunnel conditions {verdict}: {quantities}"
 
 
 def conditions_readings(raws: Sequence[RawLog], t0_ns: int) -> pd.DataFrame:

@@ -46,8 +46,9 @@ def request(kind: str, context: StepContext, at: Settled, **number: int) -> dict
 
 def run(context: StepContext, spec: StepSpec, payload: dict[str, Any]) -> StepOutcome:
     """The step, where a Ctrl-C is taken at once (campaign.interrupts): the DAQ is
-    stopped and the operator asked; a SIGTERM or a second Ctrl-C aborts."""
-    with waiting():
+    stopped and the operator asked; a SIGTERM or a second Ctrl-C aborts. While it runs
+    the display shows the step, its program or service, and its time against the timeout."""
+    with context.display.running(f"{spec.kind} ({daq_text(spec)})", spec.timeout_s), waiting():
         return context.transport(spec, payload)
 
 
@@ -91,13 +92,28 @@ def ask_failed(context: StepContext, problem: str) -> Recovery:
     return recovery
 
 
+def ask_held(context: StepContext, problem: str) -> Recovery:
+    """A limit with `stop` exceeded: the campaign is stopped at once with the rig held
+    (nothing moves, no step runs again); logged, shown, then the operator skips the point
+    or aborts (under --yes: aborts, the rig held)."""
+    context.log.event("limit", f"{problem}: the campaign is stopped, the rig held", "error")
+    context.display.message(f"STOPPED: {problem}. The rig holds where it is.")
+    with waiting():
+        recovery = context.operator.held(problem)
+    if recovery is not Recovery.ABORT:
+        MACHINE.handled()  # answered: the next Ctrl-C is a first one again
+    return recovery
+
+
 def end(recovery: Recovery, problem: str, context: StepContext) -> Answer:
-    """The answer that ends the attempt after the operator skipped or aborted."""
+    """The answer that ends the attempt after the operator skipped or aborted: what
+    happened and who decided (the session adds where the rig was left)."""
+    operator = context.operator
     if recovery is Recovery.SKIP:
-        return Answer(Decision.SKIPPED, reason=problem)
-    yes = not context.operator.interactive
-    by = " (--yes aborts: nothing is retried without a person)" if yes else ""
-    return Answer(Decision.ABORTED, reason=f"{problem}{by}")
+        return Answer(Decision.SKIPPED, reason=f"{problem}; skipped by {operator.name}")
+    by = operator.name if operator.interactive else "--yes (nothing is retried without a person)"
+    park = recovery is Recovery.ABORT_AND_PARK
+    return Answer(Decision.ABORTED, reason=f"{problem}; aborted by {by}", park=park)
 
 
 def file_json(f: FileRecord, attachment: str) -> dict[str, Any]:

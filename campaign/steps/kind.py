@@ -18,6 +18,7 @@ the operator to run it again, skip or abort when it fails) and returns a
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -87,11 +88,19 @@ class StepOperator(Protocol):
         """Wait and read again, accept, skip or abort."""
         ...
 
+    def held(self, problem: str) -> Recovery:
+        """A limit with `stop` exceeded, the rig held: skip the point, or abort."""
+        ...
+
 
 class StepDisplay(Protocol):
     """Where a step tells the operator what it did (campaign.runner.display.Display)."""
 
     def message(self, text: str) -> None: ...
+
+    def running(self, what: str, timeout_s: float) -> AbstractContextManager[None]:
+        """While the block runs, a live line: `what`, and its time against `timeout_s`."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -117,6 +126,8 @@ class StepResult:
     values: Mapping[str, float] = field(default_factory=dict)  # the named values it read
     end: Answer | None = None  # None: the attempt goes on; else it ends so (skipped, aborted)
     outcome: StepOutcome | None = None  # its last run, as campaign.daq reports it
+    failed: int = 0  # its runs at this attempt that failed (the last one included)
+    waived: bool = False  # the operator accepted what it found wrong (conditions out)
 
 
 class StepRunner(Protocol):
