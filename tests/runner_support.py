@@ -147,6 +147,9 @@ class Rig:
     def run(self, operator, display=None, done=None, attempts=None, options=None) -> Outcome:
         plan = plan_matrix(self.inputs.matrix, self.inputs.rig)
         with LogWriter(self.log_path) as log:
+            # Enough of a header for campaign.analysis.load (the plan is not rebuilt).
+            campaign = self.inputs.matrix.campaign
+            log.metadata("cts", {"campaign": campaign, "points": str(len(plan.points))})
             session = Session(
                 inputs=self.inputs,
                 plan=plan,

@@ -4,6 +4,7 @@ the tunnel's conditions at every point, every failure asked about and logged, ki
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -473,3 +474,159 @@ def test_steps_are_inherited_and_the_innermost_wins(tmp_path):
     assert second.steps.acquire.tcp == "h:9" and not second.steps.acquire.command
     assert (second.steps.tolerance_mach, second.steps.tolerance_pressure_bar) == (0.02, 0.5)
     assert first.steps.acquire.folder == tmp_path
+
+
+def test_the_closing_line_and_the_analysis_count_failed_acquisitions_and_waived_conditions(
+    tmp_path,
+):
+    """Issue 23 item 10: two failed acquisitions (each run again) and conditions accepted out
+    of tolerance are in the session's closing line and in cts analyze's counts."""
+    from campaign.analysis import load, summarize
+    from campaign.analysis.tables import counts_table
+    from campaign.runner.ledger import counts_line
+
+    body = "if count(f'n{req[\"index\"]}') == 1: sys.exit(2)\n" + loads_body()
+    rig = session(
+        tmp_path,
+        acquire={"command": [daq(tmp_path, body)], "timeout_s": 10},
+        conditions={"command": [daq(tmp_path, CONDITIONS_BODY, "conditions.py")]},
+        tolerance={"mach": 0.005},
+    )
+    operator = ScriptedOperator(step_failures=["retry", "retry"], conditions=["accept"])
+    outcome = rig.run(operator)
+    assert outcome.accepted == 2 and not outcome.aborted
+    assert (outcome.step_failed, outcome.step_waived) == (
+        {"conditions": 0, "acquire": 2},
+        {"conditions": 1, "acquire": 0},
+    )
+    assert counts_line(outcome) == (
+        "2 accepted (0 out of tolerance), 0 skipped, 0 repeated, 0 retried, "
+        "0 failed conditions readings, 1 accepted with the tunnel conditions out of tolerance, "
+        "2 failed acquisitions"
+    )
+    summary = summarize(load([rig.log_path], plan=False))
+    assert summary.counts.accepted_conditions_out == 1
+    assert len(summary.failed_acquisitions) == 2
+    rows = dict(counts_table(summary).rows)
+    assert rows["failed acquisitions"] == "2"
+    assert rows["accepted at conditions out of tolerance"] == "1"
+
+
+LIMITED = {"normal_force_N": {"min": -50, "max": 80}}
+
+
+def limited_session(tmp_path, limits, alpha_force=100):
+    body = (
+        "print(json.dumps({'values': {'normal_force_N': "
+        f"{alpha_force} * req['commanded']['alpha_deg'], 'index': req['index']}}}}))"
+    )
+    return session(
+        tmp_path,
+        acquire={"command": [daq(tmp_path, body)], "timeout_s": 10, "limits": limits},
+    )
+
+
+def test_a_value_outside_its_limit_is_a_failed_point_the_operator_decides_on(tmp_path):
+    """Issue 23 item 11: R1 point 2 (alpha 1) reads 100 N, above its limit 80: a failed
+    acquisition, logged with its limit, asked about (skip), in the analysis."""
+    from campaign.analysis import load, points_table, summarize
+
+    rig = limited_session(tmp_path, LIMITED)
+    operator = ScriptedOperator(step_failures=["skip"])
+    outcome = rig.run(operator)
+    assert (outcome.accepted, outcome.skipped, outcome.aborted) == (1, 1, False)
+    raw, _started, done, points = log_of(rig)
+    assert points == [(1, 1, "accepted"), (2, 1, "skipped")]
+    assert [a["ok"] for a in done] == [True, False]
+    assert done[1]["limits"] == [
+        {
+            "name": "normal_force_N",
+            "value": 100.0,
+            "min": -50,
+            "max": 80,
+            "stop": False,
+            "ok": False,
+        }
+    ]
+    problem = "outside its limits: normal_force_N 100 above its maximum 80"
+    assert done[1]["problem"] == problem and done[0]["limits"][0]["ok"] is True
+    assert operator.asked[-1] == f"ACQUISITION FAILED: {problem}"
+    assert raw.decode("/cts/point")[1]["reason"] == (
+        f"acquisition 1 at R1 point 2: {problem}; skipped by script"
+    )
+    data = load([rig.log_path], plan=False)
+    table = points_table(data)
+    assert table["acquisition_out_of_limits"].tolist() == ["", "normal_force_N 100 > max 80"]
+    (failed,) = summarize(data).failed_acquisitions
+    assert (failed.index, failed.problem) == (2, problem)
+
+
+def test_a_limit_with_stop_holds_the_rig_and_under_yes_aborts_at_once(tmp_path):
+    """`stop: true` (a balance overload): the campaign stops at once with the rig held
+    (nothing moves after it, no step runs again), logged; under --yes it aborts."""
+    rig = limited_session(tmp_path, {"normal_force_N": {"max": 80, "stop": True}})
+    outcome = rig.run(AutoOperator(simulator=True))
+    assert outcome.aborted and outcome.accepted == 1
+    assert outcome.reason.startswith(
+        "acquisition 1 at R1 point 2: outside its limits: normal_force_N 100 above its maximum "
+        "80 (stop); aborted by --yes (nothing is retried without a person); the rig stayed at x "
+    )
+    raw, _started, done, points = log_of(rig)
+    assert points == [(1, 1, "accepted"), (2, 1, "aborted")]
+    assert len(done) == 2  # the DAQ was not run again
+    limit = [e for e in raw.decode("/cts/event") if e["kind"] == "limit"]
+    assert len(limit) == 1 and limit[0]["level"] == "error"
+    assert "the campaign is stopped, the rig held" in limit[0]["message"]
+    commands = raw.decode("/cts/command")
+    assert commands[-1]["index"] == 2 and commands[-1]["purpose"] == "point"  # no park
+
+
+def test_a_held_campaign_goes_on_only_on_the_operators_word(tmp_path):
+    rig = limited_session(tmp_path, {"normal_force_N": {"max": 80, "stop": True}})
+    operator = ScriptedOperator(holds=["skip"])
+    outcome = rig.run(operator)
+    assert (outcome.accepted, outcome.skipped, outcome.aborted) == (1, 1, False)
+    assert operator.asked[-1].startswith("LIMIT EXCEEDED: acquisition 1 at R1 point 2: ")
+    assert read_log(rig.log_path).decode("/cts/point")[1]["reason"].endswith("; skipped by script")
+
+
+def test_limits_are_checked_where_they_are_written(tmp_path):
+    from schemas.expand import load_matrix
+    from schemas.source import SourceError
+
+    for limit, message in (
+        ({"min": 5, "max": 1}, "min (5) must not exceed max (1)"),
+        ({"stop": True}, "give min, max or both"),
+        ({"max": "80"}, "max"),
+    ):
+        path = tmp_path / "m.yaml"
+        steps = f"  acquire: {json.dumps({'tcp': 'h:1', 'limits': {'f': limit}})}"
+        path.write_text(MATRIX.format(steps=steps))
+        with pytest.raises(SourceError) as info:
+            load_matrix(path)
+        text = str(info.value)
+        assert "m.yaml:4:" in text and message in text, text
+
+
+def test_the_daq_shows_a_live_line_with_its_time_against_the_timeout(tmp_path):
+    """Issue 23 item 8: while the DAQ runs, a live line names the step and its program and
+    counts its time against the timeout."""
+    import io
+
+    from rich.console import Console
+
+    from campaign.runner.display import ConsoleDisplay
+
+    body = "time.sleep(1.2)\n" + loads_body()
+    rig = session(tmp_path, acquire={"command": [daq(tmp_path, body)], "timeout_s": 20})
+    screen = io.StringIO()
+    display = ConsoleDisplay(Console(file=screen, force_terminal=True, width=200), rig.inputs.rig)
+    outcome = rig.run(AutoOperator(simulator=True), display)
+    display.close()
+    assert outcome.accepted == 2
+    shown = screen.getvalue()
+    lines = set(
+        re.findall(r"acquire \(\./daq\.py\): running, ([\d.]+) s of its 20 s timeout", shown)
+    )
+    assert lines, shown[-2000:]
+    assert max(float(t) for t in lines) >= 0.5  # it counts while the DAQ runs

@@ -302,6 +302,35 @@ def test_ctrl_c_stops_motion_then_asks(tmp_path):
     assert any("Interrupted" in q for q in operator.asked)
     assert any(kind == "interrupt" for kind, _ in events(rig.log_path))
     assert ("R1", 1, "repeated") in decisions(rig.log_path)
+    # A retry is not a repeat (issue 23 item 7): counted apart, in the log and the analysis.
+    assert (outcome.retried, outcome.repeated) == (1, 0)
+    retried = read_log(rig.log_path).decode("/cts/point")[0]
+    assert retried["retry"] is True
+    # It says who interrupted, during which leg, and where the movers stopped (item 2).
+    assert re.fullmatch(
+        r"retried after: Ctrl-C by script during the (approach|point) leg to R1 point 1: the "
+        r"movers stopped at x -?[\d.]+ y -?[\d.]+ mm alpha -?[\d.]+ deg",
+        retried["reason"],
+    )
+    from campaign.analysis import load, summarize
+    from campaign.analysis.tables import counts_table
+
+    counts = summarize(load([rig.log_path], plan=False)).counts
+    assert (counts.retried, counts.repeated, counts.accepted) == (1, 0, POINTS)
+    rows = dict(counts_table(summarize(load([rig.log_path], plan=False))).rows)
+    assert rows["retried attempts (after a fault, Ctrl-C or refusal)"] == "1"
+    assert rows["repeated attempts (the operator's)"] == "0"
+
+
+def test_an_operator_repeat_is_a_repeat_and_not_a_retry(tmp_path):
+    rig = sim_session(tmp_path)
+    outcome = rig.run(ScriptedOperator(reviews=["r"]))
+    assert (outcome.repeated, outcome.retried, outcome.accepted) == (1, 0, POINTS)
+    assert read_log(rig.log_path).decode("/cts/point")[0]["retry"] is False
+    from campaign.analysis import load, summarize
+
+    counts = summarize(load([rig.log_path], plan=False)).counts
+    assert (counts.repeated, counts.retried) == (1, 0)
 
 
 class InterruptingOperator(ScriptedOperator):

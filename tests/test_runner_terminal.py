@@ -1,11 +1,13 @@
 """A scripted operator at a real terminal (a pseudo-terminal) answers every prompt of `cts run`."""
 
+import fcntl
 import io
 import os
 import pty
 import select
 import subprocess
 import sys
+import termios
 import time
 
 import pytest
@@ -15,16 +17,33 @@ from campaign.log.reader import read_log
 from campaign.runner.operator import Action, TerminalOperator
 
 
+def _controlling_terminal():
+    """In the child: the pseudo-terminal (its stdin) becomes its controlling terminal, so
+    that a Ctrl-C typed there is the terminal's SIGINT to it, as at a real console."""
+    fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+
+
 class Terminal:
-    """A child process on a pseudo-terminal; `expect` waits for text, `send` types a line."""
+    """A child process on a pseudo-terminal; `expect` waits for text, `send` types a line,
+    `ctrl_c` types Ctrl-C (the terminal sends the SIGINT, as to an operator's cts)."""
 
     def __init__(self, args, cwd):
         self.master, slave = pty.openpty()
         self.proc = subprocess.Popen(
-            args, stdin=slave, stdout=slave, stderr=slave, cwd=cwd, close_fds=True
+            args,
+            stdin=slave,
+            stdout=slave,
+            stderr=slave,
+            cwd=cwd,
+            close_fds=True,
+            start_new_session=True,
+            preexec_fn=_controlling_terminal,
         )
         os.close(slave)
         self.seen = ""
+
+    def ctrl_c(self):
+        os.write(self.master, b"\x03")
 
     def expect(self, text, timeout_s=60.0):
         deadline = time.monotonic() + timeout_s
@@ -225,3 +244,98 @@ def test_the_tunnel_is_set_on_go_only():
     assert out.getvalue().count("Type 'go' when done") == 3
     operator, _ = operator_typing("\n")
     assert operator.set_conditions("Run R1: ...") is False  # end of input: abort
+
+
+def cts_run(tmp_path, *extra, operator="alice"):
+    matrix = write_matrix(tmp_path)
+    log = tmp_path / "session.mcap"
+    args = [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf"]
+    args += ["--log", str(log), "--operator", operator, *extra]
+    return Terminal(args, cwd=tmp_path), log, matrix
+
+
+CTRL_C_QUESTION = (
+    "Ctrl-C: abort the campaign? [p]ark the movers (checked move), [s]tay where they are, "
+    "or [c]ancel (back to the question; Ctrl-C again aborts):"
+)
+
+
+def test_a_ctrl_c_at_the_decision_prompt_asks_and_a_second_aborts_keeping_the_point(tmp_path):
+    """Issue 23 item 1: a Ctrl-C typed at the decision prompt asks (park, stay, cancel);
+    cancel asks the question again; a second Ctrl-C aborts, and the point just measured is
+    in the log with its measurement, who aborted and where the rig was left (item 2)."""
+    term, log, matrix = cts_run(tmp_path)
+    term.expect("Type 'home' to reference them, or 'abort':")
+    term.send("home")
+    term.expect("Type 'go' when done, or 'abort':")
+    term.send("go")
+    term.expect("a[b]ort?")  # R1 point 1
+    term.ctrl_c()
+    term.expect(CTRL_C_QUESTION)
+    term.send("c")  # cancel: the same question again, nothing decided
+    term.expect("a[b]ort?")
+    term.send("a")
+    term.expect("-> accepted R1 point 1, attempt 1")
+    term.expect("a[b]ort?")  # R1 point 2
+    term.ctrl_c()
+    term.expect(CTRL_C_QUESTION)
+    term.ctrl_c()  # a second Ctrl-C aborts, the movers where they are
+    term.expect("cts: aborted: second Ctrl-C: aborted by alice at R1 point 2; the rig stayed at x ")
+    term.expect(f"; continue with: cts run {matrix} --resume {log}")
+    assert term.wait() == 1
+    raw = read_log(log)
+    assert raw.complete
+    points = raw.decode("/cts/point")
+    assert [(p["run"], p["index"], p["decision"]) for p in points] == [
+        ("R1", 1, "accepted"),
+        ("R1", 2, "aborted"),
+    ]
+    aborted = points[1]
+    assert aborted["measured"] is not None and aborted["in_tolerance"] is True  # kept
+    assert aborted["measured"]["x_mm"] == pytest.approx(20.0, abs=0.05)
+    assert aborted["reason"].startswith(
+        "second Ctrl-C: aborted by alice at R1 point 2; the rig stays at x 20.0"
+    )
+    assert raw.ending.startswith("aborted: second Ctrl-C: aborted by alice at R1 point 2;")
+
+
+@pytest.mark.parametrize(
+    ("prompt", "answer", "what", "left"),
+    [
+        ("a[b]ort?", "p", "the decision prompt", "the rig parked"),
+        ("a[b]ort?", "s", "the decision prompt", "the rig stayed at x 10.0"),
+        ("Type 'go' when done, or 'abort':", "s", "the conditions prompt", "the rig stayed at x "),
+    ],
+)
+def test_a_ctrl_c_at_a_prompt_then_park_or_stay_aborts_as_chosen(
+    tmp_path, prompt, answer, what, left
+):
+    """The question after a Ctrl-C at a prompt is the interrupted move's: park (a checked
+    move, logged) or stay, and the abort says so, with the point's measurement kept."""
+    term, log, _ = cts_run(tmp_path)
+    term.expect("Type 'home' to reference them, or 'abort':")
+    term.send("home")
+    if prompt.startswith("a["):
+        term.expect("Type 'go' when done, or 'abort':")
+        term.send("go")
+    term.expect(prompt)
+    term.ctrl_c()
+    term.expect(CTRL_C_QUESTION)
+    term.send(answer)
+    term.expect(f"cts: aborted: Ctrl-C at {what}: aborted by alice")
+    term.expect(left)
+    assert term.wait() == 1
+    raw = read_log(log)
+    points = raw.decode("/cts/point")
+    if prompt.startswith("a["):
+        (point,) = points
+        assert (point["index"], point["decision"]) == (1, "aborted")
+        assert point["measured"]["x_mm"] == pytest.approx(10.0, abs=0.05)
+        going = "the rig goes to park (a checked move)" if answer == "p" else "the rig stays at x"
+        assert f"Ctrl-C at {what}: aborted by alice at R1 point 1; {going}" in point["reason"]
+    else:
+        assert points == []  # nothing was measured: the run had not started
+    kinds = [e["kind"] for e in raw.decode("/cts/event")]
+    assert kinds[-2:] == (["park", "aborted"] if answer == "p" else ["home", "aborted"])
+    if answer == "p":
+        assert raw.decode("/cts/command")[-1]["purpose"] == "park"

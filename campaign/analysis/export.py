@@ -43,6 +43,7 @@ POINT_TAIL = (
     "note",
     "operator",
     "reason",
+    "retry",
 )
 
 

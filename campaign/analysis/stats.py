@@ -48,9 +48,13 @@ class Counts:
     accepted: int  # points whose final decision is accepted
     skipped: int  # points whose final decision is skipped
     not_done: int | None  # planned points with no accepted or skipped decision
-    repeated: int  # `repeated` decisions (each one is an attempt done again)
+    repeated: int  # `repeated` decisions the operator chose (each an attempt done again)
     aborted: int  # `aborted` decisions
     accepted_unmeasured: int  # accepted with no measured pose (no forward solution)
+    retried: int = 0  # `repeated` decisions after a fault, a Ctrl-C or a refusal (a retry)
+    # Accepted decisions whose attempt read the tunnel's conditions out of tolerance
+    # (the operator accepted them); None when no point read the conditions.
+    accepted_conditions_out: int | None = None
 
 
 @dataclass(frozen=True)
@@ -199,16 +203,33 @@ def counts_of(data: CampaignData) -> Counts:
     accepted = int((final == "accepted").sum())
     skipped = int((final == "skipped").sum())
     unmeasured = (p["decision"] == "accepted") & p["measured_x_mm"].isna()
+    retried = retries(p)
+    conditions_out = None
+    if "conditions_in_tolerance" in p.columns:
+        out = p["conditions_in_tolerance"].astype(object) == False  # noqa: E712 (None stays out)
+        conditions_out = int(((p["decision"] == "accepted") & out).sum())
     return Counts(
         decisions=len(p),
         points_planned=planned,
         accepted=accepted,
         skipped=skipped,
         not_done=None if planned is None else planned - accepted - skipped,
-        repeated=int((p["decision"] == "repeated").sum()),
+        repeated=int(((p["decision"] == "repeated") & ~retried).sum()),
         aborted=int((p["decision"] == "aborted").sum()),
         accepted_unmeasured=int(unmeasured.sum()),
+        retried=int(retried.sum()),
+        accepted_conditions_out=conditions_out,
     )
+
+
+def retries(points: pd.DataFrame) -> pd.Series:
+    """The rows that are retries: `repeated` decisions the runner made after a problem
+    (their `retry`; before the field, the reason the runner gave them)."""
+    if not len(points):
+        return pd.Series(dtype=bool)
+    flagged = points["retry"].astype(object) == True if "retry" in points else False  # noqa: E712
+    said = points["reason"].fillna("").str.startswith("retried after:")
+    return (points["decision"] == "repeated") & (flagged | said)
 
 
 def errors_of(final: pd.DataFrame) -> list[ErrorStats]:

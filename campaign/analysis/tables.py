@@ -55,11 +55,16 @@ def counts_table(s: Summary) -> TextTable:
         ("accepted", str(c.accepted)),
         ("skipped", str(c.skipped)),
         ("not done", "-" if c.not_done is None else str(c.not_done)),
-        ("repeated attempts", str(c.repeated)),
+        ("repeated attempts (the operator's)", str(c.repeated)),
+        ("retried attempts (after a fault, Ctrl-C or refusal)", str(c.retried)),
         ("aborted", str(c.aborted)),
         ("accepted outside tolerance", str(len(s.out_of_tolerance))),
         ("decisions in the logs", str(c.decisions)),
     ]
+    if s.acquisitions:
+        rows.append(("failed acquisitions", str(len(s.failed_acquisitions))))
+    if c.accepted_conditions_out is not None:
+        rows.append(("accepted at conditions out of tolerance", str(c.accepted_conditions_out)))
     if c.accepted_unmeasured:
         rows.append(("accepted without a measured pose", str(c.accepted_unmeasured)))
     return TextTable("Points", ("", "count"), rows)

@@ -5,8 +5,10 @@ has a durable `started` record on /cts/acquisition before its program starts, so
 that a session killed during it is known on resume: the acquisition then runs again,
 once, marked `resumed` with `retry_of` the one left undecided. Its `done` record
 holds the request, the reply and how the DAQ ran; the reply's named values are the
-step's result. In the points table: `acquisition_status`, `acquisition_message`,
-`value_<name>` and `acquisitions` of each attempt.
+step's result. Limits on the reply's values (the step's `limits`) are checked before its done
+record: a value outside them fails the acquisition (`stop: true`: the campaign is
+held at once). In the points table: `acquisition_status`, `acquisition_message`,
+`acquisition_out_of_limits`, `value_<name>` and `acquisitions` of each attempt.
 """
 
 from __future__ import annotations
@@ -45,8 +47,18 @@ class Acquire:
         counts = acquisitions.groupby(COLUMN_KEY).size().rename("acquisitions").reset_index()
         values = [c for c in last.columns if c.startswith("value_")]
         status = last["status"].where(last["ok"], "failed")
-        joined = last.assign(acquisition_status=status, acquisition_message=last["message"])
-        columns = [*COLUMN_KEY, "acquisition_status", "acquisition_message", *values]
+        joined = last.assign(
+            acquisition_status=status,
+            acquisition_message=last["message"],
+            acquisition_out_of_limits=last["out_of_limits"],
+        )
+        columns = [
+            *COLUMN_KEY,
+            "acquisition_status",
+            "acquisition_message",
+            "acquisition_out_of_limits",
+            *values,
+        ]
         return joined[columns].merge(counts, on=COLUMN_KEY, how="left", validate="one_to_one")
 
 
@@ -207,6 +219,22 @@ def _line(number: int, outcome: StepOutcome, resumed: bool, checks: list[LimitCh
     )
 
 
+def limits_text(limits: Sequence[dict[str, Any]]) -> str:
+    """The values a record found outside their limits: `normal_force_N 100 > max 80`."""
+    out = []
+    for c in limits:
+        if c.get("ok", True):
+            continue
+        value = c.get("value")
+        if value is None:
+            out.append(f"{c['name']} missing")
+        elif c.get("max") is not None and value > c["max"]:
+            out.append(f"{c['name']} {value:g} > max {c['max']:g}")
+        else:
+            out.append(f"{c['name']} {value:g} < min {c['min']:g}")
+    return "; ".join(out)
+
+
 def acquisitions_frame(raws: Sequence[RawLog], t0_ns: int) -> pd.DataFrame:
     """One row per finished acquisition, campaign order; its values as value_<name>."""
     import pandas as pd
@@ -235,6 +263,7 @@ def acquisitions_frame(raws: Sequence[RawLog], t0_ns: int) -> pd.DataFrame:
                 "duration_s": a.get("duration_s"),
                 "exit_code": a.get("exit_code"),
                 "files": len(a.get("files") or ()),
+                "out_of_limits": limits_text(a.get("limits") or ()),
             }
             for name, value in (reply.get("values") or {}).items():
                 row[f"value_{name}"] = value
