@@ -630,3 +630,22 @@ def test_the_daq_shows_a_live_line_with_its_time_against_the_timeout(tmp_path):
     )
     assert lines, shown[-2000:]
     assert max(float(t) for t in lines) >= 0.5  # it counts while the DAQ runs
+
+
+def test_analyze_rebuilds_the_plan_when_the_daq_is_a_program_beside_the_matrix(tmp_path, capsys):
+    # The log carries the matrix, not the DAQ's program: analysis needs the matrix only, so
+    # a program the scratch folder lacks must not stop the plan from being rebuilt.
+    from campaign.analysis import load, points_table
+
+    steps = f"  acquire: {json.dumps({'command': [daq(tmp_path, loads_body())]})}"
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(MATRIX.format(steps=steps))
+    log = tmp_path / "run.mcap"
+    with pytest.raises(SystemExit) as info:
+        main(["run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)])
+    assert info.value.code in (0, None), capsys.readouterr().err
+    data = load([log])
+    assert data.plan is not None, data.context.note
+    table = points_table(data)
+    assert list(table["tolerance_position_mm"]) == [0.05, 0.05]
+    assert table["planned_move_s"].notna().all() and (table["planned_move_s"] > 0).all()

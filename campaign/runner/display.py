@@ -14,7 +14,7 @@ from rich.table import Table
 from rich.text import Text
 
 from campaign.output import estimate
-from campaign.planning import PlannedPoint
+from campaign.planning import Estimate, PlannedPoint
 from campaign.runner.measurement import PointResult
 from campaign.runner.progress import Motion, progress_line
 from cts_core.kinematics import Movers3
@@ -28,9 +28,10 @@ class Display(Protocol):
     def message(self, text: str) -> None: ...
 
     def point_started(
-        self, planned: PlannedPoint, attempt: int, done: int, total: int, left_s: float
+        self, planned: PlannedPoint, attempt: int, done: int, total: int, left: Estimate
     ) -> None:
-        """A point's attempt begins; `left_s`: the rig time still to come (moves, settles)."""
+        """A point's attempt begins; `left`: everything still to come (moves, settles, the
+        tunnel's changes and acquisitions: campaign.planning.estimate_time)."""
         ...
 
     def running(self, what: str, timeout_s: float) -> AbstractContextManager[None]:
@@ -138,7 +139,7 @@ class ConsoleDisplay:
         self.console.print(text, markup=False, highlight=False, soft_wrap=True)
 
     def point_started(
-        self, planned: PlannedPoint, attempt: int, done: int, total: int, left_s: float
+        self, planned: PlannedPoint, attempt: int, done: int, total: int, left: Estimate
     ) -> None:
         self._count = (done, total)
         if self.compact:
@@ -147,9 +148,13 @@ class ConsoleDisplay:
         again = f" (attempt {attempt})" if attempt > 1 else ""
         self._header = (
             f"[{done}/{total}] {p.run} point {p.index}{again}: x {p.x_mm:g} mm, y {p.y_mm:g} mm, "
-            f"alpha {p.alpha_deg:g} deg; about {estimate(left_s, self.time_base)} left"
+            f"alpha {p.alpha_deg:g} deg; about {self.time_text(left)} left"
         )
         self.console.print(self._header, markup=False, highlight=False, soft_wrap=True)
+
+    def time_text(self, left: Estimate) -> str:
+        """A time still to come, on the one clock every time on the screen is on."""
+        return estimate(left.positioning_s, self.time_base, left.tunnel_s)
 
     def sample(self, motion: Motion, pot_mm: Movers3, elapsed_s: float) -> None:
         if not self.live_enabled:

@@ -31,12 +31,14 @@ from campaign.log import CONDITIONS, OUTCOME_METADATA, LogFailed, LogWriter
 from campaign.output import estimate
 from campaign.planning import (
     Approach,
+    Estimate,
     Inputs,
     Leg,
     Plan,
     PlannedPoint,
     Route,
     Stops,
+    estimate_time,
     plan_route,
 )
 from campaign.runner.display import Display
@@ -50,10 +52,18 @@ from campaign.runner.recovery import Aborted, RigRecovery
 from campaign.steps import STEP_KINDS, SessionSteps, StepContext, StepKind, StepsDone
 from cts_core.gate import MoveGate
 from drivers.base import Driver
-from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
-from schemas.expand import PointKey
+from drivers.errors import (
+    CorruptLink,
+    DriverError,
+    DriverFailed,
+    LinkLost,
+    NotController,
+    SequenceOutOfStep,
+)
+from schemas.expand import MatrixPoint, PointKey
 
-_UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed)
+# Nothing more can be sent on the link after these (the driver is latched: reconnect).
+_UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed, SequenceOutOfStep, NotController)
 
 
 @dataclass(frozen=True)
@@ -89,8 +99,9 @@ class Session:
     decision recorded; re-routed whenever the movers are not where the route goes on.
 
     `run()` is the whole session and returns its `Outcome`; `left_s()` the rig time
-    still to come. `done` and `attempts` come from the logs it resumes (every point
-    decided for good, and the attempts so far at each), as does `acquired` (the
+    still to come, `time_left()` everything still to come (the tunnel's time too). `done`
+    and `attempts` come from the logs it resumes (every point decided for good, and the
+    attempts so far at each), as does `acquired` (the
     acquisitions so far, for the `acquire` step); `steps` are the kinds of step a point
     may run (campaign.steps). The caller owns the driver and the log.
     """
@@ -138,6 +149,7 @@ class Session:
         self._left_move_s: list[float] = [0.0]  # move time from leg i of the route to its end
         self.progress = _Progress(total=len(self.ledger.pending))
         self._unreadable = False  # the link is lost: where the rig is cannot be asked
+        self._tunnel_at: MatrixPoint | None = None  # a point of the run the tunnel is set to
         # The steps of each settled point: the tunnel's conditions, its data acquisition, ...
         context = StepContext(inputs.matrix.campaign, log, operator, display, acquired or {})
         self.tunnel = SessionSteps(context, steps)
@@ -196,6 +208,14 @@ class Session:
     def left_s(self) -> float:
         """Rig time still to come: every leg of the route from here, and every settle."""
         return self._left_move_s[0] + self.ledger.pending_settle_s
+
+    def time_left(self, first: int = 0) -> Estimate:
+        """Everything still to come from leg `first` of the route: its legs, the settling
+        of every point to do, and the tunnel's own time (its changes of conditions and sting
+        tip, the acquisitions: campaign.planning.estimate_time, as cts plan counts them)."""
+        points = [p.point for p in self.ledger.pending]
+        legs = self.route.legs[first:]
+        return estimate_time(legs, points, self.plan.tunnel_times, self._tunnel_at)
 
     def _abort(self, cause: str, park: bool = False, note: str = "") -> None:
         """The session ends here: `cause` says what happened and who decided. The current
@@ -412,6 +432,7 @@ class Session:
             raise Aborted(f"the operator aborted at the conditions of run {p.run}")
         self.progress.theta_deg = p.theta_deg
         self.progress.run = p.run
+        self._tunnel_at = p
         self.log.write_durable(
             CONDITIONS,
             {
@@ -448,7 +469,13 @@ class Session:
             result = self._measure(planned, attempt, tally)
         except KeyboardInterrupt:
             MACHINE.interrupted()  # from here a second Ctrl-C aborts
-            self.recovery.stop()
+            failed = self.recovery.stop()
+            if failed is not None:
+                # The stop itself failed (a STOP answered STALE: the sequence is out of step):
+                # say what it is, not that the movers were stopped by it.
+                return self._fault(
+                    planned, attempt, failed, tally, "Interrupted; the stop failed: "
+                )
             self.log.event("interrupt", f"Ctrl-C at {where}: movers stopped", "warning")
             problem = "Interrupted: the movers are stopped (Ctrl-C again aborts)."
             by = f"Ctrl-C by {self.operator.name}"
@@ -463,19 +490,7 @@ class Session:
             return self._after_problem(planned, attempt, problem, cause, tally)
         except DriverError as exc:
             self.recovery.stop()
-            kind = type(exc).__name__
-            self.log.event("fault", f"{where}: {kind}: {exc}", "error")
-            problem = f"FAULT ({kind}): {exc}. The movers are stopped."
-            if isinstance(exc, _UNRECOVERABLE):
-                # Nothing more can be sent on this link: no question, the campaign stops here.
-                self._unreadable = True
-                self.display.message(f"{problem} Resume the campaign with --resume.")
-                why = f"{exc}; nothing more can be sent (resume the campaign with --resume)"
-                raise Aborted(f"FAULT ({kind}) {self._during()} {where}: {why}") from None
-            cause = (
-                f"FAULT ({kind}) {self._during()} {where}: {exc}; the movers stopped {self._at()}"
-            )
-            return self._after_problem(planned, attempt, problem, cause, tally)
+            return self._fault(planned, attempt, exc, tally)
         self.progress.result = result
         self.display.point_measured(result)
         self._control(self.operator.poll(), planned)  # a command typed while it settled
@@ -539,6 +554,30 @@ class Session:
                 return answer
             self._control(answer, planned)
 
+    def _fault(
+        self,
+        planned: PlannedPoint,
+        attempt: int,
+        exc: DriverError,
+        tally: Tally,
+        before: str = "",
+    ) -> Answer:
+        """The driver failed at this point: log it, then ask, or abort when nothing more
+        can be sent on the link."""
+        where = f"{planned.point.run} point {planned.point.index}"
+        kind = type(exc).__name__
+        self.log.event("fault", f"{where}: {before}{kind}: {exc}", "error")
+        problem = f"{before}FAULT ({kind}): {exc}. The movers are stopped."
+        fault = f"{before}FAULT ({kind}) {self._during()} {where}: {exc}"
+        if isinstance(exc, _UNRECOVERABLE):
+            # Nothing more can be sent on this link: no question, the campaign stops here.
+            self._unreadable = True
+            self.display.message(f"{problem} Resume the campaign with --resume.")
+            why = "nothing more can be sent (resume the campaign with --resume)"
+            raise Aborted(f"{fault}; {why}") from None
+        cause = f"{fault}; the movers stopped {self._at()}"
+        return self._after_problem(planned, attempt, problem, cause, tally)
+
     def _after_problem(
         self, planned: PlannedPoint, attempt: int, problem: str, cause: str, tally: Tally
     ) -> Answer:
@@ -572,7 +611,7 @@ class Session:
             attempt,
             self.progress.done + 1,
             self.progress.total,
-            self._left_move_s[first] + self.ledger.pending_settle_s,
+            self.time_left(first),
         )
         for leg in legs:
             self.mover.move(leg, at, tally)

@@ -34,6 +34,7 @@ from campaign.log import (
 from campaign.output import estimate
 from campaign.planning import (
     Approach,
+    Estimate,
     Inputs,
     Order,
     Plan,
@@ -329,7 +330,7 @@ def _session(
                 display.message(
                     f"Campaign '{inputs.matrix.campaign}' on rig '{inputs.rig.name}' via "
                     f"{driver_spec}: {routed.progress.total} of {len(plan.points)} points to "
-                    f"do, about {estimate(routed.left_s(), driver.time_base)} to go; "
+                    f"do, about {_time_to_go(routed.time_left(), driver.time_base)} to go; "
                     f"logging to {path}"
                 )
 
@@ -349,6 +350,12 @@ def _session(
     if o.aborted:
         raise RunFailed(f"aborted: {o.reason}; continue with: cts run {matrix} --resume {path}")
     return o
+
+
+def _time_to_go(left: Estimate, time_base: TimeBase) -> str:
+    """The banner's time to go; with the tunnel's share, where it goes."""
+    text = estimate(left.positioning_s, time_base, left.tunnel_s)
+    return f"{text} ({left.parts()})" if left.tunnel_s else text
 
 
 def _step_channels(kinds: Sequence[StepKind]) -> tuple[Channel, ...]:
