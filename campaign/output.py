@@ -157,15 +157,19 @@ def wall_time_s(rig_s: float, time_base: TimeBase) -> float:
     return 0.0 if math.isinf(scale) else rig_s / scale
 
 
-def estimate(rig_s: float, time_base: TimeBase | None, tunnel_s: float = 0.0) -> str:
+def estimate(
+    rig_s: float, time_base: TimeBase | None, tunnel_s: float = 0.0, then: str = ""
+) -> str:
     """A time to go for the operator, on one clock: the wall clock, named when the rig's
     clock is scaled (a simulator at 10x), and the rig's own when it is not waited for at
     all (sim:inf). `tunnel_s` runs on the wall clock whatever the rig's (the tunnel's
-    changes, the acquisitions). Every time the runner shows goes through here."""
+    changes, the acquisitions); `then` follows the time, before the clock's name
+    (`5.5 s left (wall clock; the rig's runs 10x)`). Every time the runner shows goes
+    through here."""
     scale = 1.0 if time_base is None else time_base.rig_per_wall
     if scale == 1.0:
-        return duration(rig_s + tunnel_s)
+        return f"{duration(rig_s + tunnel_s)}{then}"
     if math.isinf(scale):
         what = "rig and tunnel time" if tunnel_s else "rig time"
-        return f"{duration(rig_s + tunnel_s)} of {what} (not waited for)"
-    return f"{duration(rig_s / scale + tunnel_s)} (wall clock; the rig's runs {scale:g}x)"
+        return f"{duration(rig_s + tunnel_s)} of {what}{then} (not waited for)"
+    return f"{duration(rig_s / scale + tunnel_s)}{then} (wall clock; the rig's runs {scale:g}x)"

@@ -4,12 +4,19 @@ from __future__ import annotations
 
 import io
 
+import pytest
 from rich.console import Console
-from runner_support import ScriptedOperator, sim_session
+from runner_support import QuietDisplay, ScriptedOperator, sim_session
 
+from campaign.output import duration
+from campaign.planning import Estimate
+from campaign.planning.inputs import open_inputs
+from campaign.planning.plan import plan_matrix
 from campaign.runner.display import ConsoleDisplay
 from campaign.runner.progress import Motion, progress_line
 from cts_core.kinematics import forward
+from cts_core.rig import TunnelTimes
+from drivers.status import TimeBase
 from schemas.rig import load_rig
 
 
@@ -51,3 +58,108 @@ def test_no_live_line_off_a_terminal(tmp_path):
     display = ConsoleDisplay(Console(file=screen, width=200), rig.inputs.rig)
     rig.run(ScriptedOperator(), display)
     assert "mm to go" not in screen.getvalue()
+
+
+SCALED = TimeBase("rig", 10.0)
+
+
+def test_the_live_line_shows_the_point_not_the_backlash_overshoot_and_names_the_leg():
+    """Issue 23 item 14: the motors' target is half the backlash past the point; the line
+    shows the point, names the leg and the point it serves, and measures onto the point."""
+    rig = load_rig("ttp")
+    point, nut = (10.0, -5.0, -5.0), (10.025, -4.975, -4.975)
+    pot = (10.0, -5.5, -5.5)
+    motion = Motion("point", nut, 0.0, 1.0, "R1 point 2", point)
+    line = progress_line(rig, motion, pot, 0.5)
+    to = forward(*point, 0.0, rig.geometry)
+    assert line.startswith("  point leg to R1 point 2: x ")
+    assert f"-> x {to.x_mm:.3f} y {to.y_mm:.3f} mm alpha {to.alpha_deg:.3f} deg;" in line
+    assert "; 0.71 mm to go" in line  # to the point itself, not to the motors' target
+    approach = Motion("approach", (10.0, -5.5, -5.5), 0.0, 1.0, "R1 point 2", point)
+    assert progress_line(rig, approach, pot, 0.5).startswith("  approach leg to R1 point 2: ")
+    settle = Motion("settle", None, 0.0, 1.0, "R1 point 2")
+    assert progress_line(rig, settle, pot, 0.5).startswith("  settle at R1 point 2: x ")
+
+
+def test_one_clock_on_screen_named_when_the_rig_is_scaled():
+    """Issue 23 item 13: at sim:10 the leg's time left and the point's countdown are both on
+    the wall clock, and say that the rig's runs 10x; at real speed nothing is added."""
+    rig = load_rig("ttp")
+    motion = Motion("approach", (13.0, -1.0, -4.0), 2.0, 55.3, "R1 point 1", (13.0, -1.0, -4.0))
+    line = progress_line(rig, motion, (10.0, -5.0, -4.0), 0.0, SCALED)
+    assert line.endswith("mm to go, 5.5 s left (wall clock; the rig's runs 10x)")
+    assert progress_line(rig, motion, (10.0, -5.0, -4.0), 0.0).endswith("55.3 s left")
+    left = Estimate(334.0, 0.0, 0, 0, 0, 0, TunnelTimes())
+    screen = io.StringIO()
+    display = ConsoleDisplay(
+        Console(file=screen, width=200), rig, live=False, compact=False, time_base=SCALED
+    )
+    planned = plan_matrix(open_inputs(write_matrix_at(), None).matrix, rig).points[0]
+    display.point_started(planned, 1, 1, 5, left)
+    assert "; about 33.4 s left (wall clock; the rig's runs 10x)" in screen.getvalue()
+
+
+def write_matrix_at():
+    import tempfile
+    from pathlib import Path
+
+    from runner_support import write_matrix
+
+    return write_matrix(Path(tempfile.mkdtemp()))
+
+
+def test_the_banner_and_the_countdown_include_the_tunnels_times(tmp_path, capsys):
+    """Issue 23 item 12 (the runner's half): with the tunnel's times in the matrix, the
+    banner's time to go and every point's countdown count them, as cts plan does (one
+    function: campaign.planning.estimate_time)."""
+    from runner_support import MATRIX, write_matrix
+
+    from campaign.cli import main
+    from campaign.planning import estimate_time
+
+    text = "tunnel_times: {mach_change_s: 600, pressure_change_s: 60, theta_change_s: 1200}\n"
+    matrix = write_matrix(tmp_path, text + MATRIX)
+    with pytest.raises(SystemExit) as info:
+        main(
+            ["run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(tmp_path / "l.mcap")]
+        )
+    assert info.value.code in (0, None)
+    out = capsys.readouterr().out
+    inputs = open_inputs(matrix, None)
+    plan = plan_matrix(inputs.matrix, inputs.rig)
+    whole = estimate_time(plan.route.legs, [p.point for p in plan.points], plan.tunnel_times)
+    # R1 and R2 from rest (Mach, pressure), R2 at another sting tip.
+    assert (whole.mach_changes, whole.pressure_changes, whole.theta_changes) == (2, 2, 1)
+    to_go = f"about {duration(whole.total_s)} of rig and tunnel time to go (not waited for)"
+    assert f"{to_go} ({whole.parts()})" in out
+    assert whole.tunnel_s == 2 * 600 + 2 * 60 + 1200
+
+
+class Countdown(QuietDisplay):
+    def __init__(self):
+        super().__init__()
+        self.left = []
+
+    def point_started(self, planned, attempt, done, total, left):
+        self.left.append((planned.point.key, left))
+
+
+def test_each_points_countdown_counts_the_tunnels_times_still_to_come(tmp_path):
+    from runner_support import MATRIX
+
+    text = "tunnel_times: {mach_change_s: 600, pressure_change_s: 60, theta_change_s: 1200}\n"
+    rig = sim_session(tmp_path, text=text + MATRIX)
+    display = Countdown()
+    rig.run(ScriptedOperator(), display)
+    tunnel = {key: left.tunnel_s for key, left in display.left}
+    # Each point starts once its run's conditions are set: in R1 only R2's change is still
+    # to come (its conditions from rest, its sting change), in R2 nothing more.
+    assert tunnel == {
+        ("R1", 1): 600 + 60 + 1200,
+        ("R1", 2): 600 + 60 + 1200,
+        ("R1", 3): 600 + 60 + 1200,
+        ("R2", 1): 0.0,
+        ("R2", 2): 0.0,
+    }
+    moves = [left.move_s for _, left in display.left]
+    assert moves == sorted(moves, reverse=True) and moves[-1] > 0

@@ -148,13 +148,13 @@ class ConsoleDisplay:
         again = f" (attempt {attempt})" if attempt > 1 else ""
         self._header = (
             f"[{done}/{total}] {p.run} point {p.index}{again}: x {p.x_mm:g} mm, y {p.y_mm:g} mm, "
-            f"alpha {p.alpha_deg:g} deg; about {self.time_text(left)} left"
+            f"alpha {p.alpha_deg:g} deg; about {self.time_text(left, ' left')}"
         )
         self.console.print(self._header, markup=False, highlight=False, soft_wrap=True)
 
-    def time_text(self, left: Estimate) -> str:
+    def time_text(self, left: Estimate, then: str = "") -> str:
         """A time still to come, on the one clock every time on the screen is on."""
-        return estimate(left.positioning_s, self.time_base, left.tunnel_s)
+        return estimate(left.positioning_s, self.time_base, left.tunnel_s, then)
 
     def sample(self, motion: Motion, pot_mm: Movers3, elapsed_s: float) -> None:
         if not self.live_enabled:

@@ -50,14 +50,14 @@ def progress_line(
 ) -> str:
     """One line: the leg and the point it serves, the measured pose, the point's pose,
     the distance and the time to go (on the clock `campaign.output.estimate` names)."""
-    left = estimate(max(motion.planned_s - elapsed_s, 0.0), time_base)
+    left = estimate(max(motion.planned_s - elapsed_s, 0.0), time_base, then=" left")
     now = pose_text(rig, pot_mm, motion.theta_deg)
     if motion.target_mm is None:
         where = f" at {motion.toward}" if motion.toward else ""
-        return f"  {motion.what}{where}: {now}; {left} left"
+        return f"  {motion.what}{where}: {now}; {left}"
     name = f"{motion.what} leg to {motion.toward}" if motion.toward else motion.what
     shown = motion.point_mm or motion.target_mm
     # Onto the point, the distance to the point itself; on the way, to the leg's end.
     to_go_mm = math.dist(pot_mm, shown if motion.what == "point" else motion.target_mm)
     target = pose_text(rig, shown, motion.theta_deg)
-    return f"  {name}: {now} -> {target}; {to_go_mm:.2f} mm to go, {left} left"
+    return f"  {name}: {now} -> {target}; {to_go_mm:.2f} mm to go, {left}"

@@ -403,7 +403,7 @@ class Session:
         """To the park position (before a theta change, and at the end), along a checked leg."""
         what = "for the sting change" if leg.purpose == "theta-change" else "at the end"
         left = estimate(self._left_move_s[i], self.driver.time_base)
-        self.display.message(f"Moving to the park position {what}; about {left} of moves left.")
+        self.display.message(f"Moving to the park position {what}; the moves left take {left}.")
         at = Attempt("park", 0, 0, leg.theta_deg)
         try:
             self.mover.move(leg, at, Tally())

@@ -330,7 +330,7 @@ def _session(
                 display.message(
                     f"Campaign '{inputs.matrix.campaign}' on rig '{inputs.rig.name}' via "
                     f"{driver_spec}: {routed.progress.total} of {len(plan.points)} points to "
-                    f"do, about {_time_to_go(routed.time_left(), driver.time_base)} to go; "
+                    f"do, about {_time_to_go(routed.time_left(), driver.time_base)}; "
                     f"logging to {path}"
                 )
 
@@ -354,7 +354,7 @@ def _session(
 
 def _time_to_go(left: Estimate, time_base: TimeBase) -> str:
     """The banner's time to go; with the tunnel's share, where it goes."""
-    text = estimate(left.positioning_s, time_base, left.tunnel_s)
+    text = estimate(left.positioning_s, time_base, left.tunnel_s, " to go")
     return f"{text} ({left.parts()})" if left.tunnel_s else text
 
 
