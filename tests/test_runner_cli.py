@@ -2,6 +2,7 @@
 
 import getpass
 import hashlib
+import io
 import json
 import os
 import random
@@ -124,9 +125,15 @@ def test_resume_with_redo_skipped_runs_the_skipped_points_again(tmp_path, capsys
     first, second, third = (tmp_path / f"{k}.mcap" for k in ("first", "second", "third"))
     run = ("run", str(matrix), "--driver", "sim:inf", "--yes", "--skip-unsafe")
     assert run_cli(capsys, *run, "--log", str(first))[0] == 0
-    # Plain resume: the skipped point is done, nothing is left.
-    code, out, _ = run_cli(capsys, *run, "--resume", str(first), "--log", str(second))
+    # Plain resume: the skipped point is done, nothing is left; the banner says so, and how
+    # to have it done again (issue 23 item 6).
+    code, out, err = run_cli(capsys, *run, "--resume", str(first), "--log", str(second))
     assert code == 0 and [d["decision"] for d in read_log(second).decode("/cts/point")] == []
+    assert (
+        "0 of 5 points to do (4 accepted before, 1 skipped before and not redone: "
+        "--redo-skipped runs them again)"
+    ) in out
+    assert f"resume: {first}: ended completed (4 accepted, 1 skipped, 0 not done)" in err
     # --redo-skipped: it is to do again (still refused by the plan, so skipped again).
     code, out, err = run_cli(
         capsys, *run, "--resume", str(first), "--redo-skipped", "--log", str(third)
@@ -137,6 +144,25 @@ def test_resume_with_redo_skipped_runs_the_skipped_points_again(tmp_path, capsys
         ("R2", 2, "skipped", 2)
     ]
     assert "0 accepted (0 out of tolerance), 1 skipped" in out
+    # (refused by the plan, it is logged as skipped again without being moved to)
+    assert "0 of 5 points to do (4 accepted before; the 1 skipped before are to do again)" in out
+
+
+def test_resume_says_how_an_aborted_log_ended(tmp_path, capsys, monkeypatch):
+    """Issue 23 item 6: not `finished cleanly` (the file's framing) but how the session
+    ended: aborted, why, by whom, where the rig was left, and what it left to do."""
+    matrix = write_matrix(tmp_path)
+    first, second = tmp_path / "first.mcap", tmp_path / "second.mcap"
+    monkeypatch.setattr("sys.stdin", io.StringIO("home\ngo\na\nb\ns\n"))  # abort at point 2
+    run = ("run", str(matrix), "--driver", "sim:inf", "--operator", "alice")
+    code, _, err = run_cli(capsys, *run, "--log", str(first))
+    assert code == 1 and "cts: aborted: aborted by alice at R1 point 2; the rig stayed at x" in err
+    code, out, err = run_cli(capsys, *run, "--yes", "--resume", str(first), "--log", str(second))
+    assert code == 0, err
+    assert "finished cleanly" not in err
+    assert f"resume: {first}: ended aborted: aborted by alice at R1 point 2; the rig stayed " in err
+    assert "(1 accepted, 0 skipped, 4 not done)" in err
+    assert "4 of 5 points to do (1 accepted before), about" in out
 
 
 def test_redo_skipped_needs_a_resume(tmp_path, capsys):

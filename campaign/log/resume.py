@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from campaign.log.channels import ACQUISITION, POINT
+from campaign.log.channels import ACQUISITION, OUTCOME_METADATA, POINT
 from campaign.log.reader import LogFormatError, RawLog, read_log
 from schemas.expand import PointKey
 
@@ -91,7 +91,7 @@ def read_prior(path: Path) -> Prior:
     }
     for raw in reversed(chain):
         prior.logs.insert(0, raw.path)
-        prior.notes.insert(0, f"{raw.path}: {raw.recovery_note}")
+        prior.notes.insert(0, f"{raw.path}: {_how_it_ended(raw)}")
         prior.notes[1:1] = [f"{raw.path}: DAMAGED {what}" for what in raw.damaged]
         if raw.metadata["cts"].get("campaign", "") != prior.campaign:
             raise ResumeError(f"{raw.path}: belongs to another campaign")
@@ -105,6 +105,13 @@ def read_prior(path: Path) -> Prior:
                 prior.accepted.add(key)
     prior.acquired = _acquired(chain, prior.attempts)
     return prior
+
+
+def _how_it_ended(raw: RawLog) -> str:
+    """How the session of a log ended, as it said (its closing record), and, for a log cut
+    off, how much of it was read: `ended aborted: ... (2 accepted, ...)`."""
+    ended = f"ended {raw.ending}" if OUTCOME_METADATA in raw.metadata else raw.ending
+    return ended if raw.complete else f"{raw.recovery_note}; {ended}"
 
 
 def _acquired(

@@ -330,8 +330,8 @@ def _session(
                 display.message(
                     f"Campaign '{inputs.matrix.campaign}' on rig '{inputs.rig.name}' via "
                     f"{driver_spec}: {routed.progress.total} of {len(plan.points)} points to "
-                    f"do, about {_time_to_go(routed.time_left(), driver.time_base)}; "
-                    f"logging to {path}"
+                    f"do{_done_before(plan, prior, request.redo_skipped)}, about "
+                    f"{_time_to_go(routed.time_left(), driver.time_base)}; logging to {path}"
                 )
 
             outcome = session.run(announce)
@@ -350,6 +350,22 @@ def _session(
     if o.aborted:
         raise RunFailed(f"aborted: {o.reason}; continue with: cts run {matrix} --resume {path}")
     return o
+
+
+def _done_before(plan: Plan, prior: Prior | None, redo_skipped: bool) -> str:
+    """After a resume, what the logs before did: how many accepted, how many skipped, and
+    whether the skipped are done again (--redo-skipped) or how to have them done again."""
+    if prior is None:
+        return ""
+    keys = {p.point.key for p in plan.points}
+    accepted = len(prior.accepted & keys)
+    skipped = len((prior.done - prior.accepted) & keys)
+    text = f" ({accepted} accepted before"
+    if not skipped:
+        return f"{text})"
+    if redo_skipped:
+        return f"{text}; the {skipped} skipped before are to do again)"
+    return f"{text}, {skipped} skipped before and not redone: --redo-skipped runs them again)"
 
 
 def _time_to_go(left: Estimate, time_base: TimeBase) -> str:
