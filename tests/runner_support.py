@@ -72,8 +72,10 @@ class ScriptedOperator:
         self.asked.append(f"{action}: {situation}")
         return True
 
-    def review(self, result) -> Answer:
+    def review(self, result):
         code = self.reviews.pop(0) if self.reviews else "a"
+        if not isinstance(code, str):  # a run-control command (campaign.decisions.RunCommand)
+            return code
         decision = {
             "a": Decision.ACCEPTED,
             "r": Decision.REPEATED,

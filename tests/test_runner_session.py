@@ -13,8 +13,9 @@ from runner_support import POINTS, QuietDisplay, ScriptedOperator, sim_session
 
 from campaign.log.reader import read_log
 from campaign.planning.approach import Approach
-from campaign.runner.operator import AutoOperator
+from campaign.runner.operator import AutoOperator, Control, RunCommand
 from campaign.runner.session import RunOptions
+from cts_core.gate import MoveGate
 from drivers.sim.faults import StallAt, SwitchAt
 from drivers.status import State
 
@@ -389,3 +390,132 @@ def test_a_run_request_and_a_session_take_their_arguments_by_name_only():
     assert (request.yes, request.skip_unsafe, request.yes_on_real_hardware) == (False, False, False)
     with pytest.raises(TypeError):
         Session(None, None, None, None, None, None, None)
+
+
+# --- run control: pause, skip ahead, go to a point (issue 23 item 15) ------------------
+
+
+class CheckedGate(MoveGate):
+    """The shared gate, recording every leg it was asked about and its verdict."""
+
+    def __init__(self, rig):
+        super().__init__(rig)
+        self.asked = {}
+
+    def check(self, start, end, theta_deg):
+        verdict = super().check(start, end, theta_deg)
+        self.asked[(tuple(start), tuple(end), theta_deg)] = verdict.ok
+        return verdict
+
+
+def run_with_gate(rig, operator):
+    from campaign.log.writer import LogWriter
+    from campaign.planning.plan import plan_matrix
+    from campaign.runner.session import Session
+
+    gate = CheckedGate(rig.inputs.rig)
+    plan = plan_matrix(rig.inputs.matrix, rig.inputs.rig, gate=gate)
+    with LogWriter(rig.log_path) as log:
+        session = Session(
+            inputs=rig.inputs,
+            plan=plan,
+            driver=rig.driver,
+            log=log,
+            operator=operator,
+            display=QuietDisplay(),
+            options=RunOptions(),
+            gate=gate,
+        )
+        return session.run(), gate
+
+
+def every_leg_was_checked(log_path, gate):
+    """Every leg the runner commanded was asked of the gate right before, and allowed."""
+    for c in read_log(log_path).decode("/cts/command"):
+        start = tuple(c[f"from_{a}_steps"] for a in ("dx", "dyf", "dym"))
+        end = tuple(c[f"{a}_steps"] for a in ("dx", "dyf", "dym"))
+        assert any(k[:2] == (start, end) and ok for k, ok in gate.asked.items()), c
+
+
+def test_pause_at_the_decision_prompt_holds_the_rig_then_goes_on(tmp_path):
+    rig = sim_session(tmp_path)
+    operator = ScriptedOperator(reviews=[RunCommand(Control.PAUSE), "a"])
+    outcome = rig.run(operator)
+    assert not outcome.aborted and outcome.accepted == POINTS
+    kinds = [k for k, _ in events(rig.log_path)]
+    assert kinds[kinds.index("pause") + 1] == "resume"
+    pause = dict(events(rig.log_path))["pause"]
+    assert pause.startswith("paused by script at R1 point 1: the rig holds at x 10.0")
+    assert any(q.startswith("Paused at R1 point 1.") for q in operator.asked)
+    assert decisions(rig.log_path)[0] == ("R1", 1, "accepted")  # asked again, then decided
+
+
+def test_skip_ahead_skips_the_next_point_before_it_is_moved_to(tmp_path):
+    rig = sim_session(tmp_path)
+    skip = RunCommand(Control.SKIP_AHEAD, reason="the pylon looks too close")
+    outcome, gate = run_with_gate(rig, ScriptedOperator(reviews=[skip, "a"]))
+    assert (outcome.accepted, outcome.skipped) == (POINTS - 1, 1)
+    assert decisions(rig.log_path)[:3] == [
+        ("R1", 2, "skipped"),  # decided at R1 point 1's prompt, before R1 point 1's own
+        ("R1", 1, "accepted"),
+        ("R1", 3, "accepted"),
+    ]
+    skipped = read_log(rig.log_path).decode("/cts/point")[0]
+    assert skipped["reason"] == "the pylon looks too close (at R1 point 1, before it was moved to)"
+    assert skipped["measured"] is None
+    assert ("R1", 2) not in moves(rig.log_path)  # never moved to
+    every_leg_was_checked(rig.log_path, gate)
+
+
+def test_skip_ahead_typed_while_settling_takes_the_next_point(tmp_path):
+    rig = sim_session(tmp_path)
+    operator = ScriptedOperator(polls=[RunCommand(Control.SKIP_AHEAD)])
+    outcome = rig.run(operator)
+    assert (outcome.accepted, outcome.skipped) == (POINTS - 1, 1)
+    skipped = read_log(rig.log_path).decode("/cts/point")[0]
+    assert (skipped["run"], skipped["index"], skipped["decision"]) == ("R1", 2, "skipped")
+    assert skipped["reason"] == "skipped ahead by script (at R1 point 1, before it was moved to)"
+
+
+def test_go_to_a_point_then_the_points_jumped_over_each_leg_checked(tmp_path):
+    rig = sim_session(tmp_path)
+    operator = ScriptedOperator(reviews=[RunCommand(Control.GO_TO, target=("R2", 2)), "a"])
+    outcome, gate = run_with_gate(rig, operator)
+    assert not outcome.aborted and outcome.accepted == POINTS
+    assert [(r, i) for r, i, _ in decisions(rig.log_path)] == [
+        ("R1", 1),
+        ("R2", 2),
+        ("R1", 2),
+        ("R1", 3),
+        ("R2", 1),
+    ]
+    # Each change of run sets its tunnel (and its sting tip) again.
+    conditions = [c["run"] for c in read_log(rig.log_path).decode("/cts/conditions")]
+    assert conditions == ["R1", "R2", "R1", "R2"]
+    every_leg_was_checked(rig.log_path, gate)
+    go = dict(events(rig.log_path))["go-to"]
+    assert go == "script at R1 point 1: R2 point 2 next"
+
+
+def test_go_to_a_point_already_accepted_measures_it_again(tmp_path):
+    rig = sim_session(tmp_path)
+    back = RunCommand(Control.GO_TO, target=("R1", 1))
+    outcome = rig.run(ScriptedOperator(reviews=["a", back, "a"]))
+    assert outcome.accepted == POINTS + 1
+    assert [(r, i) for r, i, _ in decisions(rig.log_path)][:3] == [
+        ("R1", 1),
+        ("R1", 2),
+        ("R1", 1),
+    ]
+    again = read_log(rig.log_path).decode("/cts/point")[2]
+    assert again["attempt"] == 2  # its attempts count on
+
+
+def test_go_to_an_unknown_or_refused_point_changes_nothing(tmp_path):
+    rig = sim_session(tmp_path)
+    display = QuietDisplay()
+    nowhere = RunCommand(Control.GO_TO, target=("R9", 1))
+    outcome = rig.run(ScriptedOperator(reviews=[nowhere, "a"]), display)
+    assert outcome.accepted == POINTS
+    assert "  There is no R9 point 1 in this campaign." in display.messages
+    assert [(r, i) for r, i, _ in decisions(rig.log_path)][:2] == [("R1", 1), ("R1", 2)]

@@ -366,8 +366,9 @@ def _warnings(data: CampaignData) -> list[str]:
             if n < 2:
                 continue
             notes.append(
-                f"run {run} point {index} was accepted {n} times: was the campaign resumed "
-                "twice from one log? (the last measurement counts)"
+                f"run {run} point {index} was accepted {n} times (the last measurement "
+                "counts): the operator went to it again, or the campaign was resumed twice "
+                "from one log"
             )
     notes += [f"earlier log named by 'resumes' but not given: {m}" for m in data.missing]
     return notes
