@@ -164,7 +164,7 @@ def estimate(
     clock is scaled (a simulator at 10x), and the rig's own when it is not waited for at
     all (sim:inf). `tunnel_s` runs on the wall clock whatever the rig's (the tunnel's
     changes, the acquisitions); `then` follows the time, before the clock's name
-    (`5.5 s left (wall clock; the rig's runs 10x)`). Every time the runner shows goes
+    (`5.5 s left (wall clock; rig at 10x)`). Every time the runner shows goes
     through here."""
     scale = 1.0 if time_base is None else time_base.rig_per_wall
     if scale == 1.0:
@@ -172,4 +172,4 @@ def estimate(
     if math.isinf(scale):
         what = "rig and tunnel time" if tunnel_s else "rig time"
         return f"{duration(rig_s + tunnel_s)} of {what}{then} (not waited for)"
-    return f"{duration(rig_s / scale + tunnel_s)}{then} (wall clock; the rig's runs {scale:g}x)"
+    return f"{duration(rig_s / scale + tunnel_s)}{then} (wall clock; rig at {scale:g}x)"

@@ -83,11 +83,11 @@ def test_the_live_line_shows_the_point_not_the_backlash_overshoot_and_names_the_
 
 def test_one_clock_on_screen_named_when_the_rig_is_scaled():
     """Issue 23 item 13: at sim:10 the leg's time left and the point's countdown are both on
-    the wall clock, and say that the rig's runs 10x; at real speed nothing is added."""
+    the wall clock, and name the rig's clock (at 10x); at real speed nothing is added."""
     rig = load_rig("ttp")
     motion = Motion("approach", (13.0, -1.0, -4.0), 2.0, 55.3, "R1 point 1", (13.0, -1.0, -4.0))
     line = progress_line(rig, motion, (10.0, -5.0, -4.0), 0.0, SCALED)
-    assert line.endswith("mm to go, 5.5 s left (wall clock; the rig's runs 10x)")
+    assert line.endswith("mm to go, 5.5 s left (wall clock; rig at 10x)")
     assert progress_line(rig, motion, (10.0, -5.0, -4.0), 0.0).endswith("55.3 s left")
     left = Estimate(334.0, 0.0, 0, 0, 0, 0, TunnelTimes())
     screen = io.StringIO()
@@ -96,7 +96,7 @@ def test_one_clock_on_screen_named_when_the_rig_is_scaled():
     )
     planned = plan_matrix(open_inputs(write_matrix_at(), None).matrix, rig).points[0]
     display.point_started(planned, 1, 1, 5, left)
-    assert "; about 33.4 s left (wall clock; the rig's runs 10x)" in screen.getvalue()
+    assert "; about 33.4 s left (wall clock; rig at 10x)" in screen.getvalue()
 
 
 def write_matrix_at():

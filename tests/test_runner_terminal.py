@@ -339,3 +339,60 @@ def test_a_ctrl_c_at_a_prompt_then_park_or_stay_aborts_as_chosen(
     assert kinds[-2:] == (["park", "aborted"] if answer == "p" else ["home", "aborted"])
     if answer == "p":
         assert raw.decode("/cts/command")[-1]["purpose"] == "park"
+
+
+NEAR_PARK = """\
+campaign: run-control
+runs:
+  - id: R1
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    settle_s: 60
+    points:
+      - {x_mm: 270, y_mm: -10, alpha_deg: 0}
+      - {x_mm: 265, y_mm: -10, alpha_deg: 0}
+      - {x_mm: 260, y_mm: -12, alpha_deg: 0}
+"""
+
+
+def test_pause_while_settling_and_skip_ahead_at_the_prompt_typed_at_a_terminal(tmp_path):
+    """Issue 23 item 15 as an operator types it: `p` while the point settles (3 s of the
+    wall clock at sim:20) holds the rig there until `go`; `k` at the decision prompt skips
+    the next point before it is moved to, with the reason typed."""
+    matrix = write_matrix(tmp_path, NEAR_PARK)
+    log = tmp_path / "session.mcap"
+    args = [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:20"]
+    term = Terminal([*args, "--log", str(log), "--operator", "alice"], cwd=tmp_path)
+    term.expect("Type 'home' to reference them, or 'abort':")
+    term.send("home")
+    term.expect("Type 'go' when done, or 'abort':")
+    term.send("go")
+    term.expect("settle at R1 point 1: x ")
+    term.send("p")  # typed while it settles
+    term.expect("Paused at R1 point 1: the rig holds at x 2")
+    term.expect("Paused at R1 point 1. Type 'go' to go on, or 'abort':")
+    term.send("go")
+    term.expect("([p]ause, s[k]ip ahead, [g]o to RUN INDEX)")
+    term.send("k")
+    term.expect("reason for skipping the next point (Enter for none):")
+    term.send("the pylon fairing is loose")
+    term.expect("-> skipped R1 point 2 ahead: it will not be moved to")
+    term.expect("a[b]ort?")  # R1 point 1's own decision, still to take
+    term.send("a")
+    term.expect("[3/3] R1 point 3")
+    term.expect("a[b]ort?")
+    term.send("a")
+    assert term.wait(timeout_s=120) == 0
+    raw = read_log(log)
+    assert [(p["index"], p["decision"]) for p in raw.decode("/cts/point")] == [
+        (2, "skipped"),
+        (1, "accepted"),
+        (3, "accepted"),
+    ]
+    assert raw.decode("/cts/point")[0]["reason"] == (
+        "the pylon fairing is loose (at R1 point 1, before it was moved to)"
+    )
+    kinds = [e["kind"] for e in raw.decode("/cts/event")]
+    assert kinds.index("pause") + 1 == kinds.index("resume")
+    assert all(c["index"] != 2 for c in raw.decode("/cts/command"))
