@@ -21,7 +21,16 @@ from cts_core.rig import Rig, TunnelTimes
 
 from .common import TunnelTimesSpec
 from .files import MAX_YAML_BYTES, FileRefused, read_bounded_text
-from .matrix import AxisRange, CsvPoints, GridPoints, Overrides, PosePoint, RunMatrix, matrix_model
+from .matrix import (
+    AxisRange,
+    CsvPoints,
+    GridPoints,
+    Overrides,
+    PosePoint,
+    RunMatrix,
+    WaypointItem,
+    matrix_model,
+)
 from .source import Problem, SourceDoc, SourceError, join_path, load_yaml
 from .steps import CONDITIONS_TOLERANCE, STEP_SCHEMAS, Step, StepSchema, StepSetting
 from .trajectory_csv import CsvPose, read_trajectory
@@ -110,8 +119,21 @@ NO_STEPS = PointSteps()
 
 # settle_s, tolerance_position_mm, tolerance_alpha_deg, the steps of a point.
 Settings = tuple[float, float, float, PointSteps]
-# x_mm, y_mm, alpha_deg, settings and origin of one pose of a pass.
-PassPose = tuple[float, float, float, Settings, Origin]
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A pose moved through on the way to the point after it (a `{waypoint: ...}` item),
+    never measured or decided: the detour a refusal proposes, taken."""
+
+    x_mm: float
+    y_mm: float
+    alpha_deg: float
+    origin: Origin
+
+
+# x_mm, y_mm, alpha_deg, settings, origin and the waypoints before it of one pose of a pass.
+PassPose = tuple[float, float, float, Settings, Origin, tuple[Waypoint, ...]]
 
 
 @dataclass(frozen=True)
@@ -131,6 +153,8 @@ class MatrixPoint:
     tolerance_alpha_deg: float
     origin: Origin
     steps: PointSteps = field(default=NO_STEPS, compare=False)
+    # The poses moved through on the way to it, in order (waypoint items before it).
+    waypoints: tuple[Waypoint, ...] = field(default=(), compare=False)
 
     @property
     def key(self) -> PointKey:
@@ -349,6 +373,8 @@ class _Expander:
     def item_count(self, item: Any, path: tuple[Any, ...]) -> int:
         if isinstance(item, PosePoint):
             return 1
+        if isinstance(item, WaypointItem):
+            return 0
         if isinstance(item, GridPoints):
             count = 1
             for axis in item.grid.order:
@@ -362,29 +388,44 @@ class _Expander:
         run = self.matrix.runs[run_index]
         poses: list[PassPose] = []
         blocks: list[tuple[int, int]] = []
+        ahead: list[Waypoint] = []  # waypoint items waiting for the point they lead to
         for i, item in enumerate(run.points):
             path = ("runs", run_index, "points", i)
+            if isinstance(item, WaypointItem):
+                w = item.waypoint
+                at = _origin(self.doc, (*path, "waypoint"))
+                ahead.append(Waypoint(float(w.x_mm), float(w.y_mm), float(w.alpha_deg), at))
+                continue
+            before, ahead = tuple(ahead), []
             steps = self.steps(
                 (self.matrix.defaults, ("defaults",)), (run, ("runs", run_index)), (item, path)
             )
             settings = self.settings(self.matrix.defaults, run, item, steps=steps)
+            first = len(poses)
             if isinstance(item, PosePoint):
                 origin = _origin(self.doc, path)
-                poses.append(
-                    (float(item.x_mm), float(item.y_mm), float(item.alpha_deg), settings, origin)
-                )
+                pose = (float(item.x_mm), float(item.y_mm), float(item.alpha_deg))
+                poses.append((*pose, settings, origin, ()))
             elif isinstance(item, GridPoints):
                 origin = _origin(self.doc, (*path, "grid"))
                 for pose in _grid_poses(item):
-                    poses.append((*pose, settings, origin))
+                    poses.append((*pose, settings, origin, ()))
             else:
                 _, rows = self.csv_poses(item, path)
                 shown = str(self.base_dir / item.csv)
                 blocks.append((len(poses), len(poses) + len(rows)))
                 for row in rows:
-                    poses.append(
-                        (row.x_mm, row.y_mm, row.alpha_deg, settings, Origin(shown, row.line, 1))
-                    )
+                    at = Origin(shown, row.line, 1)
+                    poses.append((row.x_mm, row.y_mm, row.alpha_deg, settings, at, ()))
+            if before and len(poses) > first:  # the waypoints lead to the item's first point
+                poses[first] = (*poses[first][:5], before)
+        if ahead:
+            self.problems.append(
+                ahead[-1].origin.problem(
+                    f"runs[{run_index}].points: a waypoint leads to the point after it in its "
+                    "run: give that point after it"
+                )
+            )
         return poses, tuple(blocks)
 
     def total_count(self) -> int:
@@ -498,7 +539,7 @@ def _make_run(
     points = []
     n = len(poses)
     for rep in range(1, repeat + 1):
-        for k, (x, y, alpha, (settle, tol_pos, tol_alpha, steps), origin) in enumerate(
+        for k, (x, y, alpha, (settle, tol_pos, tol_alpha, steps), origin, via) in enumerate(
             poses, start=1
         ):
             points.append(
@@ -518,6 +559,7 @@ def _make_run(
                     tolerance_alpha_deg=tol_alpha,
                     origin=origin,
                     steps=steps,
+                    waypoints=via,
                 )
             )
     return MatrixRun(

@@ -153,6 +153,21 @@ class GridPoints(Overrides):
     grid: Grid
 
 
+class WaypointPose(Strict):
+    x_mm: Number
+    y_mm: Number
+    alpha_deg: Number
+
+
+class WaypointItem(Strict):
+    """A pose moved through on the way to the point after it (a detour's intermediate
+    pose), never measured or decided; it has no settings of its own."""
+
+    waypoint: WaypointPose = Field(
+        description="Moved through on the way to the next point of the run; not measured"
+    )
+
+
 class CsvPoints(Overrides):
     csv: str = Field(
         min_length=1, description="Columns x_mm, y_mm, alpha_deg; path relative to the matrix"
@@ -166,18 +181,22 @@ def _point_kind(value: Any) -> str | None:
         return "<grid>"
     if "csv" in value:
         return "<csv>"
+    if "waypoint" in value:
+        return "<waypoint>"
     return "<pose>"
 
 
 _POINT_ITEM = Discriminator(
     _point_kind,
     custom_error_type="point_item",
-    custom_error_message="expected a point {x_mm, y_mm, alpha_deg}, a {grid: ...} or a {csv: FILE}",
+    custom_error_message="expected a point {x_mm, y_mm, alpha_deg}, a {grid: ...}, a {csv: FILE} "
+    "or a {waypoint: {x_mm, y_mm, alpha_deg}}",
 )
 PointItem = Annotated[
     Annotated[PosePoint, Tag("<pose>")]
     | Annotated[GridPoints, Tag("<grid>")]
-    | Annotated[CsvPoints, Tag("<csv>")],
+    | Annotated[CsvPoints, Tag("<csv>")]
+    | Annotated[WaypointItem, Tag("<waypoint>")],
     _POINT_ITEM,
 ]
 
@@ -244,7 +263,8 @@ def matrix_model(steps: tuple[StepSchema, ...] = STEP_SCHEMAS) -> type[RunMatrix
     item: Any = Annotated[
         Annotated[pose, Tag("<pose>")]
         | Annotated[grid, Tag("<grid>")]
-        | Annotated[csv, Tag("<csv>")],
+        | Annotated[csv, Tag("<csv>")]
+        | Annotated[WaypointItem, Tag("<waypoint>")],
         _POINT_ITEM,
     ]
     run: Any = _with(Run, {"points": (list[item], Field(min_length=1))}, layer)

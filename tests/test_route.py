@@ -138,9 +138,18 @@ def matrices(draw):
         kind = draw(st.sampled_from(["points", "grid", "csv"]))
         if kind == "points":
             pts = draw(st.lists(st.tuples(XS, YS, ALPHAS), min_size=1, max_size=4))
-            body = "\n".join(
-                f"      - {{x_mm: {x}, y_mm: {y}, alpha_deg: {a + theta}}}" for x, y, a in pts
+            # Before some points, a waypoint moved through (issue 23 item 16).
+            via = draw(
+                st.lists(st.none() | st.tuples(XS, YS), min_size=len(pts), max_size=len(pts))
             )
+            items = []
+            for (x, y, a), w in zip(pts, via, strict=True):
+                if w is not None:
+                    items.append(
+                        f"      - {{waypoint: {{x_mm: {w[0]}, y_mm: {w[1]}, alpha_deg: {theta}}}}}"
+                    )
+                items.append(f"      - {{x_mm: {x}, y_mm: {y}, alpha_deg: {a + theta}}}")
+            body = "\n".join(items)
         elif kind == "grid":
             xs = sorted(set(draw(st.lists(XS, min_size=1, max_size=2))))
             ys = sorted(set(draw(st.lists(YS, min_size=1, max_size=2))))
@@ -195,6 +204,22 @@ runs:
 """
 
 
+THROUGH_A_WAYPOINT = """\
+campaign: generated
+runs:
+  - id: R0
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    repeat: 2
+    tolerance: {position_mm: 1.0, alpha_deg: 0.5}
+    points:
+      - {x_mm: -40, y_mm: -5, alpha_deg: 0}
+      - {waypoint: {x_mm: 40.0, y_mm: -17.5, alpha_deg: 0.0}}
+      - {x_mm: 120, y_mm: 10, alpha_deg: 0}
+"""
+
+
 # capsys is read (and so emptied) on every call: sharing it between examples is harmless.
 # Each example is a whole campaign: a dozen here, more in CI.
 @pytest.mark.long_running
@@ -212,6 +237,8 @@ runs:
 @example((UNSAFE_PARK, None), "shortest", "off")
 # A point at the Y strokes' lower end, repeated: approached from above, every pass.
 @example((AT_STROKE_END, None), "shortest", "positive")
+# Round the pylon through a waypoint (the detour its refusal proposes), repeated.
+@example((THROUGH_A_WAYPOINT, None), "as-written", "positive")
 def test_the_run_commands_exactly_the_plans_legs_for_any_matrix(
     tmp_path_factory, capsys, generated, order, approach
 ):
@@ -497,11 +524,15 @@ def test_after_a_resume_the_banner_counts_only_what_is_left_and_it_is_what_happe
         )
     )
     out = capsys.readouterr().out
-    banner = next(line for line in out.splitlines() if "to go;" in line)
+    banner = next(line for line in out.splitlines() if line.startswith("Campaign "))
     assert "3 of 5 points to do" in banner
-    rig_time = re.search(r"\((.*) of rig time", banner).group(1)
+    # The rig's share of the time to go (the tunnel's is on top: the rig file's times).
+    moving, settling = re.search(
+        r"to go \(not waited for\) \((.*) moving, (.*) settling", banner
+    ).groups()
     shown_s = sum(
-        float(v) * {"min": 60, "s": 1}[u] for v, u in re.findall(r"([\d.]+) (min|s)\b", rig_time)
+        float(v) * {"min": 60, "s": 1}[u]
+        for v, u in re.findall(r"([\d.]+) (min|s)\b", f"{moving} {settling}")
     )
     commands = read_log(second).decode("/cts/command")
     points = read_log(second).decode("/cts/point")
@@ -537,7 +568,9 @@ def test_a_point_the_reroute_refuses_is_put_to_the_operator_never_skipped_silent
     assert plan.safe
     decisions = read_log(log).decode("/cts/point")
     assert [(d["index"], d["decision"]) for d in decisions[:2]] == [(1, "skipped"), (2, "skipped")]
-    assert "MOVE REFUSED: approach leg: path hits test block" in decisions[1]["reason"]
+    assert decisions[1]["reason"].startswith(
+        "the move to P point 2 was refused (approach leg: path hits test block"
+    )
     # Nothing moved towards the refused point: the stalled leg, then the third point.
     commands = read_log(log).decode("/cts/command")
     assert all(c["index"] != 2 for c in commands)
@@ -610,3 +643,104 @@ def test_a_point_no_approach_can_reach_is_still_refused(tmp_path, capsys):
     matrix.write_text(STROKE_END.replace("y_mm: -100,", "y_mm: -100.2,"))
     code, _, err = cli(capsys, "validate", str(matrix))
     assert code == 2 and "dyf_mm=-100.200 outside the fixed Y mover stroke" in err
+
+
+# --- a waypoint item: the detour a refusal proposes, taken (issue 23 item 16) --------------
+
+ROUND_THE_PYLON = """\
+campaign: waypoint
+runs:
+  - id: W
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    settle_s: 0.1
+    points:
+      - {x_mm: -40, y_mm: -5, alpha_deg: 0}
+      - {x_mm: 120, y_mm: 10, alpha_deg: 0}
+"""
+
+
+def test_a_waypoint_takes_the_detour_a_refusal_proposes_and_the_run_commands_the_plan(
+    tmp_path, capsys
+):
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(ROUND_THE_PYLON)
+    code, out, _ = cli(capsys, "plan", str(matrix), "--format", "json")
+    refused = json.loads(out)["points"][1]
+    assert code == 3 and "parent pylon" in refused["reason"]
+    item = re.search(r"put (\{waypoint: \{.*?\}\}) before this point in its run", refused["reason"])
+    assert item, refused["reason"]
+    # The engineer takes the proposal: the item, as proposed, before the refused point.
+    matrix.write_text(
+        ROUND_THE_PYLON.replace("      - {x_mm: 120", f"      - {item[1]}\n      - {{x_mm: 120")
+    )
+    code, _, err = cli(capsys, "validate", str(matrix))
+    assert code == 0, err
+    plan, commands = plan_then_run(capsys, matrix, tmp_path / "log.mcap")
+    legs = planned(plan)
+    assert commands == legs  # what is planned is what moves, the detour leg included
+    into_second = [purpose for purpose, key, *_ in legs if key == ("W", 2)]
+    assert into_second[0] == "detour" and into_second[-1] == "point"
+    (detour,) = [leg for leg in plan["points"][1]["legs"] if leg["purpose"] == "detour"]
+    assert detour["min_clearance_mm"] >= 3.0
+    # Moved through, never measured or decided: two points, two decisions.
+    assert len(plan["points"]) == 2
+    decisions = read_log(tmp_path / "log.mcap").decode("/cts/point")
+    assert [(d["index"], d["decision"]) for d in decisions] == [(1, "accepted"), (2, "accepted")]
+    # The waypoint is where the proposal put it: the forward kinematics of the detour's end.
+    x, y, alpha = (float(v) for v in re.findall(r"-?[\d.]+", item[1]))
+    pose = re.search(
+        r"detour through x=(-?[\d.]+) mm, y=(-?[\d.]+) mm, alpha=(-?[\d.]+) deg", refused["reason"]
+    )
+    assert (x, y, alpha) == pytest.approx(tuple(float(v) for v in pose.groups()), abs=0.06)
+
+
+def test_a_repeat_at_a_point_behind_a_waypoint_backs_off_without_the_detour(tmp_path):
+    text = ROUND_THE_PYLON.replace(
+        "      - {x_mm: 120",
+        "      - {waypoint: {x_mm: 120, y_mm: -30, alpha_deg: 0}}\n      - {x_mm: 120",
+    )
+    inputs, driver, operator = session(tmp_path, RIG_FILE, text, reviews=["a", "r", "a"])
+    log = tmp_path / "log.mcap"
+    plan, outcome = run_session(inputs, driver, operator, log)
+    assert plan.safe and outcome.accepted == 2 and outcome.repeated == 1
+    legs = [(c["purpose"], c["index"], c["attempt"]) for c in read_log(log).decode("/cts/command")]
+    assert ("detour", 2, 1) in legs and ("backoff", 2, 2) in legs
+    assert ("detour", 2, 2) not in legs  # the movers were at the point: nothing to go round
+    driver.close()
+
+
+def test_waypoints_are_checked_where_they_are_written(tmp_path, capsys):
+    from schemas.expand import load_matrix
+    from schemas.source import SourceError
+
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(ROUND_THE_PYLON + "      - {waypoint: {x_mm: 0, y_mm: -20, alpha_deg: 0}}\n")
+    with pytest.raises(SourceError) as info:
+        load_matrix(matrix)
+    assert f"{matrix}:11:" in str(info.value) and "a waypoint leads to the point after it" in str(
+        info.value
+    )
+    # A waypoint out of the workspace refuses its point, naming the waypoint's line.
+    matrix.write_text(
+        ROUND_THE_PYLON.replace(
+            "      - {x_mm: 120",
+            "      - {waypoint: {x_mm: 400, y_mm: 0, alpha_deg: 0}}\n      - {x_mm: 120",
+        )
+    )
+    code, out, _ = cli(capsys, "plan", str(matrix), "--format", "json")
+    point = json.loads(out)["points"][1]
+    assert code == 3 and point["reason"].startswith(
+        "its waypoint x_mm=400, y_mm=0, alpha_deg=0 (line 10): dx_mm="
+    )
+    # Before a grid, the waypoint leads to the grid's first point only.
+    matrix.write_text(
+        ROUND_THE_PYLON.replace(
+            "      - {x_mm: 120, y_mm: 10, alpha_deg: 0}\n",
+            "      - {waypoint: {x_mm: 0, y_mm: -20, alpha_deg: 0}}\n"
+            "      - {grid: {x_mm: [0, 10], y_mm: -20, alpha_deg: 0}}\n",
+        )
+    )
+    points = load_matrix(matrix).points
+    assert [len(p.waypoints) for p in points] == [0, 1, 0]

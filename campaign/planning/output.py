@@ -83,6 +83,11 @@ def plan_tables(plan: Plan) -> list[RunTable]:
             notes.append(f"{where} refused: {p.reason}")
         elif p.approach_note:
             notes.append(f"{where}: {p.approach_note}")
+        if p.ok and any(leg.purpose == "detour" for leg in p.legs):
+            through = "; ".join(
+                f"x {w.x_mm:g} mm, y {w.y_mm:g} mm, alpha {w.alpha_deg:g} deg" for w in m.waypoints
+            )
+            notes.append(f"{where}: reached through its waypoint(s) {through} (detour legs)")
         previous = p if p.ok else previous
     if tables:
         _park_row(*tables[-1], legs.until(len(plan.route.legs)), plan, None)

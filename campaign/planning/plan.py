@@ -25,6 +25,7 @@ from cts_core.limits import check_movers
 from cts_core.rig import Rig, TunnelTimes
 from cts_core.steps import to_steps
 from schemas.expand import ExpandedMatrix, MatrixPoint
+from schemas.matrix import POSE_AXES
 from schemas.source import Problem
 
 Order = Literal["as-written", "shortest"]
@@ -43,6 +44,9 @@ class PlannedPoint:
     # and the plan's words where one is not the written direction.
     approach: tuple[int, int, int] = (1, 1, 1)
     approach_note: str = ""
+    # The movers' targets of the point's waypoints (schemas.expand.Waypoint), in order:
+    # moved through (the `detour` legs) on the way to it, never measured.
+    waypoints_mm: tuple[Movers3, ...] = ()
 
     @property
     def move_s(self) -> float:
@@ -188,7 +192,14 @@ def _solve(rig: Rig, points: list[MatrixPoint]) -> tuple[np.ndarray, list[str]]:
     y = np.fromiter((p.y_mm for p in points), float, n)
     alpha = np.fromiter((p.alpha_deg for p in points), float, n)
     theta = np.fromiter((p.theta_deg for p in points), float, n)
-    reasons = [""] * n
+    return _solve_poses(rig, x, y, alpha, theta)
+
+
+def _solve_poses(
+    rig: Rig, x: np.ndarray, y: np.ndarray, alpha: np.ndarray, theta: np.ndarray
+) -> tuple[np.ndarray, list[str]]:
+    """Mover targets (N, 3) of poses, and why each cannot be reached ('' when it can)."""
+    reasons = [""] * len(x)
     # |theta - alpha| >= 90 deg has no inverse; solve the others and refuse these.
     foldable = ~(np.abs(theta - alpha) < 90.0)
     for i in np.flatnonzero(foldable):
@@ -204,6 +215,31 @@ def _solve(rig: Rig, points: list[MatrixPoint]) -> tuple[np.ndarray, list[str]]:
         if refusal is not None and not reasons[k]:
             reasons[k] = refusal.reason
     return targets, reasons
+
+
+def _solve_waypoints(rig: Rig, points: list[MatrixPoint]) -> tuple[list[np.ndarray], list[str]]:
+    """Each point's waypoints as mover targets ((k, 3), k = 0 without), and why a point
+    is refused for one of them ('' when every waypoint is reachable)."""
+    via: list[np.ndarray] = []
+    reasons: list[str] = []
+    for p in points:
+        if not p.waypoints:
+            via.append(np.zeros((0, 3)))
+            reasons.append("")
+            continue
+        x, y, alpha = (np.array([getattr(w, a) for w in p.waypoints]) for a in POSE_AXES)
+        targets, why = _solve_poses(rig, x, y, alpha, np.full(len(x), p.theta_deg))
+        bad = next((k for k, r in enumerate(why) if r), None)
+        via.append(targets)
+        if bad is None:
+            reasons.append("")
+            continue
+        w = p.waypoints[bad]
+        reasons.append(
+            f"its waypoint x_mm={w.x_mm:g}, y_mm={w.y_mm:g}, alpha_deg={w.alpha_deg:g} "
+            f"(line {w.origin.line}): {why[bad]}"
+        )
+    return via, reasons
 
 
 def plan_matrix(
@@ -223,15 +259,17 @@ def plan_matrix(
     gate = gate or MoveGate(rig)
     points = matrix.points
     targets, reasons = _solve(rig, points)
+    via, via_reasons = _solve_waypoints(rig, points)
+    reasons = [r or w for r, w in zip(reasons, via_reasons, strict=True)]
     ok = np.array([not r for r in reasons], dtype=bool)
     written = list(range(len(points)))
     sequence = shortest_sequence(matrix, rig, targets, ok) if order == "shortest" else written
     start = park_steps(rig)
-    route = plan_route(_stops(points, sequence, targets, ok), rig, approach, start, None, gate)
+    route = plan_route(_stops(points, sequence, targets, ok, via), rig, approach, start, None, gate)
     written_s = route.total_move_s
     if order == "shortest":
         written_s = plan_route(
-            _stops(points, written, targets, ok), rig, approach, start, None, gate
+            _stops(points, written, targets, ok, via), rig, approach, start, None, gate
         ).total_move_s
         if route.total_move_s > written_s:
             # The reordering minimises the moves between points; the legs it does not see
@@ -239,7 +277,7 @@ def plan_matrix(
             # the order given.
             sequence = written
             route = plan_route(
-                _stops(points, written, targets, ok), rig, approach, start, None, gate
+                _stops(points, written, targets, ok, via), rig, approach, start, None, gate
             )
     finite = np.where(np.isfinite(targets), targets, 0.0)
     steps = to_steps(
@@ -267,6 +305,7 @@ def plan_matrix(
                 refusal=None if refusal is None else refusal.check,
                 approach=_t3(sides[i]),
                 approach_note="" if reason else direction_note(approach, _t3(sides[i])),
+                waypoints_mm=tuple(_m3(row) for row in via[i]),
             )
         )
     return Plan(
@@ -285,14 +324,23 @@ def _t3(row: np.ndarray) -> tuple[int, int, int]:
     return (int(row[0]), int(row[1]), int(row[2]))
 
 
+def _m3(row: np.ndarray) -> Movers3:
+    return (float(row[0]), float(row[1]), float(row[2]))
+
+
 def _stops(
-    points: list[MatrixPoint], sequence: list[int], targets: np.ndarray, ok: np.ndarray
+    points: list[MatrixPoint],
+    sequence: list[int],
+    targets: np.ndarray,
+    ok: np.ndarray,
+    via: list[np.ndarray],
 ) -> Stops:
     return Stops.build(
         keys=[(points[i].run, points[i].index) for i in sequence],
         theta_deg=[points[i].theta_deg for i in sequence],
         target_mm=targets[sequence],
         allowed=ok[sequence],
+        via_mm=[via[i] for i in sequence],
     )
 
 

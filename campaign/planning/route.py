@@ -10,6 +10,7 @@ the same function whenever reality departs from it (a repeat, a retry, a
 skip, a resume). So what is planned, checked and shown is what is commanded.
 
 The legs of one point, in order:
+- `detour`: to each of its waypoints, in order, where the matrix gives any;
 - `approach` (or `backoff` on a repeated attempt): to a waypoint short of the
   target on every mover that would otherwise arrive from the wrong side for
   backlash compensation (campaign.planning.approach: a mover whose target has
@@ -19,9 +20,11 @@ The legs of one point, in order:
   (the nut leads the carriage by half the backlash).
 Between runs with different sting tip angles a `theta-change` leg goes to
 park at the old theta (the sting is changed there); a last `park` leg ends
-the route. Detours are never taken: an unsafe leg refuses its point, with
-the detour that would work named in the reason (`overshoot` and `detour` are
-reserved purposes that no route makes today).
+the route. Detours are never invented: an unsafe leg refuses its point, with
+the detour that would work named in the reason, and the waypoint item that takes
+it; a point with waypoints before it in the matrix (`{waypoint: {...}}`) is
+reached through them, a `detour` leg to each, before its approach (none on a
+repeat from the point itself). `overshoot` is a reserved purpose no route makes.
 
 A point is refused when any of its legs is unsafe; the next point's legs then
 start from the last point kept, as the rig would. Park and theta-change legs
@@ -43,7 +46,7 @@ from cts_core.gate import MoveCheck, MoveGate, MoveKey, Steps3
 from cts_core.motion import move_time_s
 from cts_core.rig import Rig
 from cts_core.scene import scene_for
-from cts_core.steps import movers_to_step_rows, step_rows_to_movers
+from cts_core.steps import StepsPerMm, movers_to_step_rows, step_rows_to_movers
 from schemas.expand import PointKey as PointKey  # a point by name (run, index)
 
 Purpose = Literal["park", "point", "approach", "overshoot", "backoff", "detour", "theta-change"]
@@ -101,6 +104,9 @@ class Stops:
     target_mm: np.ndarray  # (N, 3) carriage targets; NaN where unreachable
     allowed: np.ndarray  # (N,) False: refused before routing (limits); never moved to
     again: np.ndarray  # (N,) True: a repeated attempt, which backs every mover off first
+    # Per stop, the waypoints moved through on the way to it ((k, 3) mover targets, k = 0
+    # without): the `detour` legs, taken unless the movers are at the point already.
+    via_mm: Sequence[np.ndarray] = ()
 
     @classmethod
     def build(
@@ -110,15 +116,18 @@ class Stops:
         target_mm: Sequence[Sequence[float]] | np.ndarray,
         allowed: Sequence[bool] | np.ndarray,
         again: Sequence[bool] | np.ndarray | None = None,
+        via_mm: Sequence[Sequence[Sequence[float]] | np.ndarray] | None = None,
     ) -> Stops:
         n = len(keys)
         targets = np.asarray(target_mm, dtype=np.float64).reshape(n, 3)
+        via = [np.asarray(v, dtype=np.float64).reshape(-1, 3) for v in via_mm or [()] * n]
         return cls(
             keys=list(keys),
             theta_deg=np.asarray(theta_deg, dtype=np.float64).reshape(n),
             target_mm=targets,
             allowed=np.asarray(allowed, dtype=bool).reshape(n) & np.isfinite(targets).all(axis=1),
             again=np.zeros(n, dtype=bool) if again is None else np.asarray(again, dtype=bool),
+            via_mm=via,
         )
 
 
@@ -169,6 +178,8 @@ class _Layout:
     point_end: np.ndarray  # (K, 3) steps
     first_of_segment: np.ndarray  # (K,) the point starts from park or from the start
     park_legs: list[tuple[int, Purpose, Steps3, Steps3, float]]  # (after kept k, ...)
+    # Per kept point, its detour legs (start, end steps) through its waypoints, in order.
+    detours: list[list[tuple[Steps3, Steps3]]] = field(default_factory=list)
 
 
 def _layout(
@@ -208,6 +219,7 @@ def _layout(
         later = first.copy()
         later[0] = False
         nut_from[later], carriage_from[later] = park, step_rows_to_movers(park, scale)
+    detours = _detours(stops, kept, nut_from, carriage_from, end, scale)
     via_mm, has_via = waypoints(approach, carriage_from, target, stops.again[kept], direction)
     via = movers_to_step_rows(via_mm, scale)
     point_start = np.where(has_via[:, None], via, nut_from)
@@ -216,7 +228,33 @@ def _layout(
         if last_of_segment:
             purpose: Purpose = "park" if j == k - 1 else "theta-change"
             park_legs.append((j, purpose, _t(end[j]), _t(park), float(theta[j])))
-    return _Layout(kept, nut_from, via, has_via, point_start, end, first, park_legs)
+    return _Layout(kept, nut_from, via, has_via, point_start, end, first, park_legs, detours)
+
+
+def _detours(
+    stops: Stops,
+    kept: np.ndarray,
+    nut_from: np.ndarray,
+    carriage_from: np.ndarray,
+    end: np.ndarray,
+    scale: StepsPerMm,
+) -> list[list[tuple[Steps3, Steps3]]]:
+    """Each kept point's detour legs through its waypoints, from where its nut comes from;
+    `nut_from` and `carriage_from` are moved on to the last waypoint (the carriage taken to
+    be there, as after park). None for a repeat from the point itself: nothing to go round."""
+    detours: list[list[tuple[Steps3, Steps3]]] = []
+    for j, stop in enumerate(kept):
+        wps = stops.via_mm[stop] if len(stops.via_mm) else np.zeros((0, 3))
+        at_point = bool(stops.again[stop]) and bool((nut_from[j] == end[j]).all())
+        if not len(wps) or at_point:
+            detours.append([])
+            continue
+        rows = movers_to_step_rows(wps, scale)
+        ends = [_t(r) for r in rows]
+        detours.append(list(zip([_t(nut_from[j]), *ends[:-1]], ends, strict=True)))
+        nut_from[j] = rows[-1]
+        carriage_from[j] = step_rows_to_movers(rows[-1], scale)
+    return detours
 
 
 def park_steps(rig: Rig) -> Steps3:
@@ -228,17 +266,21 @@ def _t(row: np.ndarray) -> Steps3:
     return (int(row[0]), int(row[1]), int(row[2]))
 
 
-def _point_keys(layout: _Layout, stops: Stops) -> tuple[list[MoveKey], list[MoveKey | None]]:
+def _point_keys(
+    layout: _Layout, stops: Stops
+) -> tuple[list[MoveKey], list[MoveKey | None], list[list[MoveKey]]]:
     thetas = stops.theta_deg[layout.kept]
     point_keys: list[MoveKey] = []
     approach_keys: list[MoveKey | None] = []
+    detour_keys: list[list[MoveKey]] = []
     for j in range(len(layout.kept)):
         th = float(thetas[j])
         point_keys.append((_t(layout.point_start[j]), _t(layout.point_end[j]), th))
         approach_keys.append(
             (_t(layout.approach_start[j]), _t(layout.via[j]), th) if layout.has_via[j] else None
         )
-    return point_keys, approach_keys
+        detour_keys.append([(a, b, th) for a, b in layout.detours[j]])
+    return point_keys, approach_keys, detour_keys
 
 
 def plan_route(
@@ -264,13 +306,16 @@ def plan_route(
         layout = _layout(stops, kept_mask, rig, approach, start, mounted_theta_deg)
         if gate is None:
             break
-        point_keys, approach_keys = _point_keys(layout, stops)
+        point_keys, approach_keys, detour_keys = _point_keys(layout, stops)
         wanted = point_keys + [key for key in approach_keys if key is not None]
+        wanted += [key for keys in detour_keys for key in keys]
         verdicts = dict(zip(wanted, gate.check_many(wanted), strict=True))
         bad = np.array(
             [
-                not verdicts[pk].ok or (ak is not None and not verdicts[ak].ok)
-                for pk, ak in zip(point_keys, approach_keys, strict=True)
+                not verdicts[pk].ok
+                or (ak is not None and not verdicts[ak].ok)
+                or not all(verdicts[dk].ok for dk in dks)
+                for pk, ak, dks in zip(point_keys, approach_keys, detour_keys, strict=True)
             ],
             dtype=bool,
         )
@@ -284,10 +329,13 @@ def plan_route(
         for j, target in zip(refuse, targets, strict=True):
             ak, pk = approach_keys[j], point_keys[j]
             purpose = "backoff" if stops.again[layout.kept[j]] else "approach"
+            detour = next((dk for dk in detour_keys[j] if not verdicts[dk].ok), None)
             # A target that is itself unsafe is the fact the engineer needs, whatever the
             # waypoint before it does; otherwise the first unsafe leg is named.
             if not target.ok:
                 leg_key, leg_purpose, verdict = pk, "point", target
+            elif detour is not None:
+                leg_key, leg_purpose, verdict = detour, "detour", verdicts[detour]
             elif ak is not None and not verdicts[ak].ok:
                 leg_key, leg_purpose, verdict = ak, purpose, verdicts[ak]
             else:
@@ -302,9 +350,15 @@ def plan_route(
 
 
 def _detour_reason(rig: Rig, gate: MoveGate, key: MoveKey, verdict: MoveCheck) -> str:
+    """The verdict, with the detour that would make the leg safe where one is found, and
+    how to take it: a waypoint item before the point (the route then goes through it)."""
     begin, end = gate.to_mm(np.array(key[0])), gate.to_mm(np.array(key[1]))
     detour = find_detour(scene_for(rig), rig.workspace, begin, end, key[2])
-    return detour.reason if detour.kind == "detour" else verdict.reason
+    if detour.kind != "detour" or detour.via_pose is None:
+        return verdict.reason
+    x, y, alpha = detour.via_pose
+    item = f"{{waypoint: {{x_mm: {x:.1f}, y_mm: {y:.1f}, alpha_deg: {alpha:.2f}}}}}"
+    return f"{detour.reason}; to take it, put {item} before this point in its run"
 
 
 def _assemble(
@@ -326,6 +380,8 @@ def _assemble(
     for j, stop in enumerate(layout.kept):
         key = stops.keys[stop]
         th = float(thetas[j])
+        for a, b in layout.detours[j]:
+            raw.append(("detour", key, th, a, b))
         if layout.has_via[j]:
             purpose_a: Purpose = "backoff" if stops.again[stop] else "approach"
             raw.append((purpose_a, key, th, _t(layout.approach_start[j]), _t(layout.via[j])))

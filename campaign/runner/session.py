@@ -318,6 +318,7 @@ class Session:
             target_mm=[p.movers_mm for p in pending],
             allowed=[True] * len(pending),
             again=[again and k == 0 for k in range(len(pending))],
+            via_mm=[p.waypoints_mm for p in pending],
         )
         start = self.executor.position_steps()
         self.route = plan_route(
