@@ -4,7 +4,11 @@ server listens; `-` for PORT: the first line of its stdin gives the port), opens
 connection that subscribes to everything and then never reads (a stalled viewer), subscribes
 to everything itself, tries to advertise a channel of its own (a read-only server refuses),
 and prints one JSON line when the server closes: the messages received per topic, the first
-/cts/pose, the server's capabilities."""
+/cts/pose, the server's capabilities, and the events received (their kinds).
+
+`python live_client.py --snapshot SECONDS PORT`: a viewer that connects late (the campaign
+waits at a prompt): one connection, subscribed to everything, that reads for SECONDS and
+prints what it got (per topic, the events, conditions and points)."""
 
 from __future__ import annotations
 
@@ -77,6 +81,7 @@ def main(port: int) -> None:
         )
         received: dict[str, int] = {}
         first_pose = None
+        events: list[str] = []
         while True:
             try:
                 message = ws.recv(timeout=30)
@@ -88,17 +93,67 @@ def main(port: int) -> None:
                 received[topic] = received.get(topic, 0) + 1
                 if topic == "/cts/pose" and first_pose is None:
                     first_pose = json.loads(message[13:])
+                if topic == "/cts/event":
+                    events.append(json.loads(message[13:])["kind"])
             elif isinstance(message, str):
                 op = json.loads(message).get("op")
                 received[f"op:{op}"] = received.get(f"op:{op}", 0) + 1
         hung.close()
     print(
         json.dumps(
-            {"received": received, "pose": first_pose, "capabilities": info.get("capabilities")}
+            {
+                "received": received,
+                "pose": first_pose,
+                "capabilities": info.get("capabilities"),
+                "events": events,
+            }
+        ),
+        flush=True,
+    )
+
+
+def subscribed(port: int) -> tuple[object, dict[int, str]]:
+    """One connection with every channel the server advertised subscribed to."""
+    ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[PROTOCOL], open_timeout=5)
+    ws.recv(timeout=5)  # serverInfo
+    channels: dict[int, str] = {}
+    while len(channels) < len(ALL_CHANNELS):
+        message = json.loads(ws.recv(timeout=5))
+        if message["op"] == "advertise":
+            channels |= {c["id"]: c["topic"] for c in message["channels"]}
+    subscriptions = [{"id": i, "channelId": i} for i in channels]
+    ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
+    return ws, channels
+
+
+def snapshot(port: int, seconds: float) -> None:
+    ws, channels = subscribed(port)
+    received: dict[str, list[dict]] = {}
+    end = time.monotonic() + seconds
+    with ws:  # type: ignore[attr-defined]
+        while (left := end - time.monotonic()) > 0:
+            try:
+                message = ws.recv(timeout=left)  # type: ignore[attr-defined]
+            except TimeoutError:
+                break
+            if isinstance(message, bytes) and message[0] == 1:
+                (sid,) = struct.unpack("<I", message[1:5])
+                received.setdefault(channels[sid], []).append(json.loads(message[13:]))
+    print(
+        json.dumps(
+            {
+                "topics": {topic: len(m) for topic, m in received.items()},
+                "events": [e["kind"] for e in received.get("/cts/event", [])],
+                "conditions": received.get("/cts/conditions", []),
+                "points": [(p["run"], p["index"]) for p in received.get("/cts/point", [])],
+            }
         ),
         flush=True,
     )
 
 
 if __name__ == "__main__":
-    main(int(sys.stdin.readline() if sys.argv[1] == "-" else sys.argv[1]))
+    if sys.argv[1] == "--snapshot":
+        snapshot(int(sys.argv[3]), float(sys.argv[2]))
+    else:
+        main(int(sys.stdin.readline() if sys.argv[1] == "-" else sys.argv[1]))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -287,6 +288,12 @@ def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_not
     assert len(since_first) >= 2  # more than the first: a stream
     assert received.get("/cts/markers") == POINTS
     assert report["pose"]["child_frame_id"] == "store"
+    # Every event reaches the client, `finished` too (issue 23 item 19): those from its
+    # subscription on (the first one may be the latest one before it, sent on subscribing).
+    got = [k for i, k in enumerate(report["events"]) if i == 0 or k != report["events"][i - 1]]
+    kinds = [e["kind"] for e in logged.decode("/cts/event")]
+    assert got and got[-1] == "finished"
+    assert got == kinds[len(kinds) - len(got) :]
     messages = sum(len(m) for m in logged.messages.values())
     thinned = len(logged.messages["/cts/samples"]) + len(logged.messages["/cts/pose"])
     # Every message but the samples and poses beyond 10 Hz of the host's clock, none dropped.
@@ -328,3 +335,51 @@ def test_the_foxglove_layout_shows_only_what_the_log_has():
         return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
 
     assert sorted(leaves(layout["layout"])) == sorted(panels)
+
+
+def test_a_late_viewer_gets_the_state_at_once_while_the_campaign_waits(tmp_path):
+    """Issue 23 item 19: a viewer that connects while the operator is at the decision
+    prompt of R1 point 2 gets, at once (the campaign sends nothing meanwhile), the run's
+    acknowledged conditions, the scene, the last decision and the last event, and every
+    marker; then the campaign goes on and ends as usual."""
+    from terminal_support import Terminal
+
+    matrix = write_matrix(tmp_path)
+    log = tmp_path / "run.mcap"
+    args = [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf"]
+    term = Terminal([*args, "--log", str(log), "--live", "127.0.0.1:0"], cwd=tmp_path)
+    term.expect("cts: live view (read-only) on ws://127.0.0.1:")
+    term.expect(", open to")
+    port = int(re.search(r"ws://127\.0\.0\.1:(\d+)", term.shown).group(1))
+    term.expect("Type 'home' to reference them, or 'abort':")
+    term.send("home")
+    term.expect("Type 'go' when done, or 'abort':")
+    term.send("go")
+    term.expect("a[b]ort?")
+    term.send("a")
+    term.expect("a[b]ort?")  # R1 point 2: the campaign waits for the operator
+    viewer = subprocess.run(
+        [
+            sys.executable,
+            str(Path(__file__).with_name("live_client.py")),
+            "--snapshot",
+            "3",
+            str(port),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert viewer.returncode == 0, viewer.stderr
+    got = json.loads(viewer.stdout.strip().splitlines()[-1])
+    assert [(c["run"], c.get("kind", "acknowledged")) for c in got["conditions"]] == [
+        ("R1", "acknowledged")
+    ]
+    assert got["topics"]["/cts/scene"] == 1 and got["topics"]["/cts/frame"] == 1
+    assert got["points"] == [["R1", 1]] and got["topics"]["/cts/markers"] == 1
+    assert got["events"] == ["home"]  # the latest: `started`, then the homing
+    assert got["topics"]["/foxglove/log"] == 1
+    term.send("b")
+    term.expect("Abort the campaign?")
+    term.send("s")
+    assert term.wait() == 1

@@ -17,9 +17,16 @@ Rules (docs/log-format.md, "Live view"):
   next is dropped whole. The SDK's per-client queues drop in their turn, so a
   stalled viewer costs the others nothing either.
 
-A viewer that connects late still gets the scene: the server sends the last
-`/cts/frame` and `/cts/scene` and every `/cts/markers` message again when a
-client subscribes to them.
+Nothing but the samples and poses is ever dropped: a batch the server has not
+taken leaves its other messages (events, decisions, conditions, acquisitions,
+markers) queued for the next, and the close sends what is left. A viewer that
+connects late first gets the state: when a client subscribes to a state-like
+channel the server sends its latest message again (the last `/cts/frame`,
+`/cts/scene`, `/cts/point`, `/cts/event` and its `/foxglove/log` line,
+`/cts/acquisition`, the last `/cts/conditions` of each kind: acknowledged,
+measured) and every `/cts/markers` message. The SDK cannot send to one client
+alone, so a viewer already subscribed gets those once more: the latest state
+again, never an old one.
 
 The Foxglove SDK is imported only in the server's process.
 """
@@ -37,18 +44,37 @@ import struct
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any, BinaryIO
 
-from campaign.log.channels import FRAME, MARKERS, SCENE, Channel
+from campaign.log.channels import (
+    ACQUISITION,
+    CONDITIONS,
+    EVENT,
+    FOXGLOVE_LOG,
+    FRAME,
+    MARKERS,
+    POINT,
+    POSE_TRANSFORM,
+    SAMPLE,
+    SCENE,
+    Channel,
+)
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
 START_TIMEOUT_S = 20.0
 READ_PERIOD_S = 0.05  # the server reads the pipe this often
 _PIPE_BYTES = 1 << 20  # the pipe's buffer where the system allows (Linux F_SETPIPE_SZ)
-_LAST = (FRAME.topic, SCENE.topic)  # sent again to a late subscriber: the last one
+# Sent again to a late subscriber: the last message (of conditions, the last of each kind).
+_LAST = tuple(c.topic for c in (FRAME, SCENE, POINT, EVENT, FOXGLOVE_LOG, ACQUISITION, CONDITIONS))
 _ALL = (MARKERS.topic,)  # ... every one
+# What a batch the server has not taken may lose: a stream, thinned already to 10 Hz.
+_DROPPABLE = frozenset((SAMPLE.topic, POSE_TRANSFORM.topic))
+MAX_KEPT = 100_000  # messages kept for the server at most (hours of a campaign's events)
+CLOSE_TIMEOUT_S = 2.0  # the close waits this long at most for the server to take the rest
+LINGER_S = 0.5  # the server sends on this long after the campaign's last message
 
 # The pipe's records: a channel (kind C: length, JSON of its topic and schema) or a batch
 # of messages (kind B: length, marshal of a list of (topic, JSON, log time ns)).
@@ -117,8 +143,9 @@ class LiveView:
         os.set_blocking(fd, False)
         self._ids: dict[str, int] = {}
         self._pending = memoryview(b"")  # the part of a batch the pipe did not take yet
+        self._kept: list[tuple[str, bytes, int]] = []  # not sent yet: never to be dropped
         self.sent = 0  # messages written to the server's pipe
-        self.dropped = 0  # messages dropped because the server was behind
+        self.dropped = 0  # samples and poses dropped because the server was behind
         self.send_s = 0.0  # the runner's time in send(), on its thread's CPU clock
 
     def _started(self, out: IO[bytes]) -> int:
@@ -146,17 +173,27 @@ class LiveView:
         self._write(_CHANNEL.pack(b"C", len(doc)) + doc, force=True)
 
     def send(self, messages: list[tuple[str, bytes, int]]) -> None:
-        """Hand a batch of (topic, JSON, log time ns) over; returns at once. The batch is
-        dropped whole when the server has not taken the last one yet."""
+        """Hand a batch of (topic, JSON, log time ns) over; returns at once. When the server
+        has not taken the last batch yet, its samples and poses are dropped and the rest is
+        kept for the next (events, decisions, conditions: every one reaches the viewers)."""
         start = time.thread_time()
         if messages:
             if self._flush():
-                blob = marshal.dumps(messages)
-                self._write(_BATCH.pack(b"B", len(blob)) + blob)
-                self.sent += len(messages)
+                self._send_batch(self._kept + messages)
+                self._kept = []
             else:
-                self.dropped += len(messages)
+                kept = [m for m in messages if m[0] not in _DROPPABLE]
+                self.dropped += len(messages) - len(kept)
+                self._kept.extend(kept)
+                if len(self._kept) > MAX_KEPT:  # a server stuck for hours: the oldest go
+                    self.dropped += len(self._kept) - MAX_KEPT
+                    del self._kept[: len(self._kept) - MAX_KEPT]
         self.send_s += time.thread_time() - start
+
+    def _send_batch(self, messages: list[tuple[str, bytes, int]]) -> None:
+        blob = marshal.dumps(messages)
+        self._write(_BATCH.pack(b"B", len(blob)) + blob)
+        self.sent += len(messages)
 
     def _flush(self) -> bool:
         """Write what is left of the last batch; True when it all went."""
@@ -176,12 +213,22 @@ class LiveView:
         self._flush()
 
     def close(self) -> None:
-        """Send what is left (if the server takes it now), then stop the server."""
-        self._flush()
+        """Send what is left (waiting up to CLOSE_TIMEOUT_S for the server to take it: the
+        campaign is over), then stop the server."""
+        deadline = time.monotonic() + CLOSE_TIMEOUT_S
+        while time.monotonic() < deadline:
+            if not self._flush():
+                with contextlib.suppress(OSError, ValueError):
+                    select.select([], [self._fd], [], 0.05)
+                continue
+            if not self._kept:
+                break
+            self._send_batch(self._kept)
+            self._kept = []
         with contextlib.suppress(OSError):
             self._pipe.close()
         try:
-            self._proc.wait(timeout=3.0)
+            self._proc.wait(timeout=3.0 + LINGER_S)
         except subprocess.TimeoutExpired:
             self._proc.kill()
             self._proc.wait()
@@ -200,11 +247,12 @@ class _PolledPipe:
     """The server's end of the pipe, read every READ_PERIOD_S: the runner's writes then
     land in the pipe's buffer without waking this process each time."""
 
-    def __init__(self, stream: BinaryIO) -> None:
+    def __init__(self, stream: BinaryIO, idle: Callable[[], None] = lambda: None) -> None:
         self._fd = stream.fileno()
         os.set_blocking(self._fd, False)
         self._buffer = bytearray()
         self._ended = False
+        self._idle = idle  # called while waiting: a late subscriber is answered at once
 
     def read(self, n: int) -> bytes | None:
         """Exactly n bytes, waiting for them; None at the end of the stream."""
@@ -214,6 +262,7 @@ class _PolledPipe:
             try:
                 chunk = os.read(self._fd, _PIPE_BYTES)
             except BlockingIOError:
+                self._idle()
                 time.sleep(READ_PERIOD_S)
                 continue
             if not chunk:
@@ -224,17 +273,46 @@ class _PolledPipe:
         return data
 
 
+class _Latched:
+    """What a late subscriber gets first: the latest message of each state-like channel (of
+    /cts/conditions, the latest of each kind) and every /cts/markers message."""
+
+    def __init__(self) -> None:
+        self.messages: dict[tuple[str, str], list[tuple[bytes, int]]] = {}
+
+    def keep(self, topic: str, data: bytes, t: int) -> None:
+        if topic in _ALL:
+            self.messages.setdefault((topic, ""), []).append((data, t))
+        elif topic in _LAST:
+            self.messages[(topic, _kind(topic, data))] = [(data, t)]
+
+    def of(self, topic: str) -> list[tuple[bytes, int]]:
+        found = [m for (t, _), kept in self.messages.items() if t == topic for m in kept]
+        return sorted(found, key=lambda m: m[1])
+
+
+def _kind(topic: str, data: bytes) -> str:
+    """The kind a latest message is kept by: a conditions message's (acknowledged or
+    measured), else one for the channel."""
+    if topic != CONDITIONS.topic:
+        return ""
+    try:
+        return str(json.loads(data).get("kind", "acknowledged"))
+    except (ValueError, AttributeError):
+        return ""
+
+
 def serve(host: str, port: int, stream: BinaryIO, out: Any) -> int:
     """Serve the records read from `stream` until it ends; `ok PORT` on `out` once listening."""
     try:
         import foxglove
 
-        resend: collections.deque[str] = collections.deque()
+        subscribed: collections.deque[str] = collections.deque()
 
         class Listener(foxglove.websocket.ServerListener):
             def on_subscribe(self, client: Any, channel: Any) -> None:
                 if channel.topic in (*_LAST, *_ALL):
-                    resend.append(channel.topic)
+                    subscribed.append(channel.topic)
 
         context = foxglove.Context()
         server = foxglove.start_server(
@@ -249,19 +327,25 @@ def serve(host: str, port: int, stream: BinaryIO, out: Any) -> int:
         print(f"error {exc}", file=out, flush=True)
         return 1
     print(f"ok {server.port}", file=out, flush=True)
-    pipe = _PolledPipe(stream)
     channels: dict[str, Any] = {}
-    latched: dict[str, list[tuple[bytes, int]]] = {t: [] for t in (*_LAST, *_ALL)}
+    latched = _Latched()
+
+    def answer_subscribers() -> None:
+        """The state, to the channels a client just subscribed to (the SDK's thread queued
+        them; this one logs)."""
+        while subscribed:
+            topic = subscribed.popleft()
+            for data, t in latched.of(topic):
+                channels[topic].log(data, log_time=t)
+
+    pipe = _PolledPipe(stream, answer_subscribers)
     try:
         while (head := pipe.read(_CHANNEL.size)) is not None:
             kind, n = _CHANNEL.unpack(head)
             body = pipe.read(n)
             if body is None:
                 break
-            while resend:
-                topic = resend.popleft()
-                for data, t in list(latched[topic]):
-                    channels[topic].log(data, log_time=t)
+            answer_subscribers()
             if kind == b"C":
                 doc = json.loads(body)
                 schema = foxglove.Schema(
@@ -274,14 +358,16 @@ def serve(host: str, port: int, stream: BinaryIO, out: Any) -> int:
                 )
                 continue
             for topic, data, t in marshal.loads(body):
-                kept = latched.get(topic)
-                if kept is not None:
-                    if topic in _LAST:
-                        kept.clear()
-                    kept.append((data, t))
+                latched.keep(topic, data, t)
                 channel = channels.get(topic)
                 if channel is not None:
                     channel.log(data, log_time=t)
+        # The campaign is over: the last messages reach the viewers (and a late one the
+        # state) before the server stops.
+        end = time.monotonic() + LINGER_S
+        while time.monotonic() < end:
+            answer_subscribers()
+            time.sleep(READ_PERIOD_S)
     finally:
         server.stop()
     return 0
