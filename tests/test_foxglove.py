@@ -304,14 +304,26 @@ def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_not
 
 def test_the_foxglove_layout_shows_only_what_the_log_has():
     """docs/foxglove-layout.json: the 3D scene, a plot per mover, the error per point, the
-    log panel; every topic and field it names is a channel of the log and its schema's."""
+    log panel, the DAQ's reply and the tunnel's conditions measured against requested
+    (issue 23 item 21); every topic and field it names is a channel of the log and its
+    schema's, every filter a field of it with a value its schema allows."""
     from campaign.log.channels import ALL_CHANNELS
 
     layout = json.loads((REPO / "docs" / "foxglove-layout.json").read_text())
     panels = layout["configById"]
     kinds = sorted(name.split("!")[0] for name in panels)
-    assert kinds == ["3D", "Plot", "Plot", "Plot", "Plot", "RosOut"]
+    assert kinds == ["3D", "Plot", "Plot", "Plot", "Plot", "Plot", "RawMessages", "RosOut"]
     schemas = {c.topic: c.schema for c in ALL_CHANNELS}
+
+    def checked(value):
+        """A message path with its filter ({field=="value"}) checked and taken off."""
+        topic, _, rest = value.partition(".")
+        if "{" in topic:
+            topic, _, where = topic.partition("{")
+            field, literal = re.fullmatch(r'(\w+)=="([\w-]+)"\}', where).groups()
+            node = schemas[topic]["properties"][field]
+            assert literal in node["enum"], value
+        return ".".join([topic, rest]) if rest else topic
 
     def has(schema, path):
         for key in path:
@@ -324,12 +336,24 @@ def test_the_foxglove_layout_shows_only_what_the_log_has():
         return True
 
     for name, config in panels.items():
-        for series in config.get("paths", []):
-            topic, *fields = series["value"].split(".")
-            assert topic in schemas and has(schemas[topic], fields), (name, series["value"])
+        values = [series["value"] for series in config.get("paths", [])]
+        values += [config["topicPath"]] if "topicPath" in config else []
+        for value in values:
+            topic, *fields = checked(value).split(".")
+            assert topic in schemas and has(schemas[topic], fields), (name, value)
         for topic in config.get("topics", {}):
             assert topic in schemas, (name, topic)
     assert panels["RosOut!log"]["topicToRender"] == "/foxglove/log"
+    # The DAQ panel: every acquisition's reply (status, named values, files, message).
+    assert panels["RawMessages!daq"]["topicPath"] == '/cts/acquisition{phase=="done"}.reply'
+    # The conditions panel: the measured Mach number and pressure against the requested.
+    plotted = {series["value"] for series in panels["Plot!conditions"]["paths"]}
+    assert plotted == {
+        '/cts/conditions{kind=="measured"}.measured_mach',
+        "/cts/conditions.mach",
+        '/cts/conditions{kind=="measured"}.measured_pressure_bar',
+        "/cts/conditions.pressure_bar",
+    }
 
     def leaves(node):
         return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
