@@ -61,7 +61,20 @@ class Terminal:
         os.write(self.master, (line + "\n").encode())
 
     def wait(self, timeout_s=60.0):
+        """The exit code, reading what the child shows meanwhile (a terminal nobody reads
+        would block its writes, and with them the campaign)."""
+        deadline = time.monotonic() + timeout_s
         try:
-            return self.proc.wait(timeout=timeout_s)
+            while self.proc.poll() is None:
+                assert time.monotonic() < deadline, f"still running:\n{self.seen[-2000:]}"
+                ready, _, _ = select.select([self.master], [], [], 0.2)
+                if ready:
+                    try:
+                        chunk = os.read(self.master, 65536).decode(errors="replace")
+                    except OSError:  # the child closed the terminal
+                        return self.proc.wait(timeout=max(deadline - time.monotonic(), 1))
+                    self.seen += chunk
+                    self.shown += chunk
+            return self.proc.returncode
         finally:
             os.close(self.master)

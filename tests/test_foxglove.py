@@ -407,3 +407,24 @@ def test_a_late_viewer_gets_the_state_at_once_while_the_campaign_waits(tmp_path)
     term.expect("Abort the campaign?")
     term.send("s")
     assert term.wait() == 1
+
+
+def test_the_live_view_speaks_foxglove_sdk_v1_only():
+    """Issue 23 item 20, as documented: the server (the Foxglove SDK's) accepts a viewer
+    that offers `foxglove.sdk.v1` and refuses one that offers only the older
+    `foxglove.websocket.v1` (a viewer from before the SDK: HTTP 400 at the handshake)."""
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    from campaign.log.live import LiveView
+
+    with LiveView("127.0.0.1", 0) as view:
+        url = f"ws://127.0.0.1:{view.port}"
+        with connect(url, subprotocols=["foxglove.websocket.v1", "foxglove.sdk.v1"]) as ws:
+            assert ws.subprotocol == "foxglove.sdk.v1"
+        with pytest.raises(InvalidStatus) as info:
+            connect(url, subprotocols=["foxglove.websocket.v1"], open_timeout=5)
+        assert info.value.response.status_code == 400
+    for page in ("README.md", "docs/log-format.md"):
+        text = (REPO / page).read_text()
+        assert "`foxglove.sdk.v1`" in text and "Lichtblick" in text, page
