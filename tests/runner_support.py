@@ -146,8 +146,10 @@ class Rig:
     driver: HostDriver
     log_path: Path
 
-    def run(self, operator, display=None, done=None, attempts=None, options=None) -> Outcome:
-        plan = plan_matrix(self.inputs.matrix, self.inputs.rig)
+    def run(
+        self, operator, display=None, done=None, attempts=None, options=None, gate=None
+    ) -> Outcome:
+        plan = plan_matrix(self.inputs.matrix, self.inputs.rig, gate=gate)
         with LogWriter(self.log_path) as log:
             # Enough of a header for campaign.analysis.load (the plan is not rebuilt).
             campaign = self.inputs.matrix.campaign
@@ -162,6 +164,7 @@ class Rig:
                 options=options or RunOptions(),
                 done=done,
                 attempts=attempts,
+                gate=gate,
             )
             return session.run()
 

@@ -237,10 +237,12 @@ def test_the_readmes_live_line_is_what_the_runner_prints():
     from cts_core.steps import step_rows_to_movers
 
     inputs = open_inputs(REPO / "examples" / "quick-demo.yaml", None)
-    leg = plan_matrix(inputs.matrix, inputs.rig).points[0].legs[0]
+    planned = plan_matrix(inputs.matrix, inputs.rig).points[0]
+    leg = planned.legs[0]
     end = step_rows_to_movers(np.array(leg.end_steps, dtype=float), inputs.rig.steps_per_mm)
     target = (float(end[0]), float(end[1]), float(end[2]))
-    motion = Motion(leg.purpose, target, 0.0, leg.move_s)
+    # As the runner makes it (campaign.runner.execute): the leg, the point it serves.
+    motion = Motion(leg.purpose, target, 0.0, leg.move_s, "D01 point 1", planned.movers_mm)
     line = progress_line(inputs.rig, motion, (137.82, -5.037, -5.037), leg.move_s - 27.8)
     session = (REPO / "README.md").read_text().split("```")[1]
     assert line in session.splitlines(), line

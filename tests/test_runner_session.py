@@ -409,24 +409,8 @@ class CheckedGate(MoveGate):
 
 
 def run_with_gate(rig, operator):
-    from campaign.log.writer import LogWriter
-    from campaign.planning.plan import plan_matrix
-    from campaign.runner.session import Session
-
     gate = CheckedGate(rig.inputs.rig)
-    plan = plan_matrix(rig.inputs.matrix, rig.inputs.rig, gate=gate)
-    with LogWriter(rig.log_path) as log:
-        session = Session(
-            inputs=rig.inputs,
-            plan=plan,
-            driver=rig.driver,
-            log=log,
-            operator=operator,
-            display=QuietDisplay(),
-            options=RunOptions(),
-            gate=gate,
-        )
-        return session.run(), gate
+    return rig.run(operator, gate=gate), gate
 
 
 def every_leg_was_checked(log_path, gate):
