@@ -12,6 +12,7 @@ from campaign.planning.inputs import Inputs, open_inputs
 from campaign.planning.plan import plan_matrix
 from campaign.runner.operator import Answer, ConditionsChoice, Decision, Recovery
 from campaign.runner.session import Outcome, RunOptions, Session
+from campaign.runner.start import RunRequest
 from drivers.host import HostDriver
 from drivers.sim.local import sim_link
 from drivers.sim.model import SimParams
@@ -38,6 +39,20 @@ runs:
       - {x_mm: 60, y_mm: -40, alpha_deg: 2}
 """
 POINTS = 5
+# Three points near the park position: short moves, a small log, a quick session.
+NEAR = """\
+campaign: near
+runs:
+  - id: R1
+    mach: 0.8
+    pressure_bar: 1.0
+    theta_deg: 0
+    settle_s: 0.05
+    points:
+      - {x_mm: 270, y_mm: -10, alpha_deg: 0}
+      - {x_mm: 265, y_mm: -12, alpha_deg: 0.2}
+      - {x_mm: 268, y_mm: -8, alpha_deg: -0.2}
+"""
 
 
 def write_matrix(folder: Path, text: str = MATRIX) -> Path:
@@ -176,3 +191,18 @@ def sim_session(folder: Path, params: SimParams | None = None, text: str = MATRI
     driver = HostDriver(sim_link(inputs.rig, math.inf, params), inputs.rig)
     driver.connect()
     return Rig(inputs, driver, folder / "log.mcap")
+
+
+def unattended(matrix: Path, log: Path, **fields) -> RunRequest:
+    """What `cts run MATRIX --driver sim:inf --yes --log LOG` asks, with `fields` beside."""
+    from campaign.runner.operator import AutoOperator
+
+    return RunRequest(
+        matrix=matrix,
+        rig=None,
+        driver="sim:inf",
+        log=log,
+        operator=AutoOperator(simulator=True),
+        yes=True,
+        **fields,
+    )

@@ -73,8 +73,7 @@ def pots(
 ) -> None:
     """Calibrate the potentiometers and measure the backlash against the step counts."""
     as_json = json_wanted(as_json, fmt)
-    from campaign.calibration import PotsRequest, calibrate_pots
-    from campaign.calibration.pots import report_rows
+    from campaign.calibration import PotsRequest, calibrate_pots, report_rows
     from campaign.cli.common import open_rig
     from cts_core.kinematics import AXIS_NAMES
 
@@ -104,7 +103,10 @@ def pots(
         log=log,
         truth=truth,
     )
-    result = calibrate_pots(request)
+    from campaign.log import log_command
+
+    with log_command("cts calibrate pots"):  # no signal tears its log; the first one stops it
+        result = calibrate_pots(request)
     if as_json:
         output.print_json(
             {
@@ -163,8 +165,7 @@ def geometry(
 ) -> None:
     """Fit the rig's kinematic geometry to externally measured poses."""
     as_json = json_wanted(as_json, fmt)
-    from campaign.calibration import GeometryRequest, calibrate_geometry
-    from campaign.calibration.geometry import geometry_report
+    from campaign.calibration import GeometryRequest, calibrate_geometry, geometry_report
     from cts_core.calibration import PARAM_NAMES
 
     if not (sigma_mm > 0 and sigma_deg > 0):
@@ -209,8 +210,7 @@ def plan_geometry(
     ] = CriterionChoice.I,
 ) -> None:
     """Propose the mover positions to measure for `cts calibrate geometry` (a run matrix)."""
-    from campaign.calibration import PlanRequest, plan_geometry
-    from campaign.calibration.geometry import print_plan
+    from campaign.calibration import PlanRequest, plan_geometry, print_plan
 
     if count < 1:
         raise InvalidInput("--count must be positive")

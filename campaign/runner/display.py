@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Concatenate, ParamSpec, Protocol
 
 from rich.console import Console
 from rich.live import Live
@@ -107,6 +108,29 @@ class _Running:
         return Text(f"  {self.what}: running, {elapsed:.1f} s of its {self.timeout_s:g} s timeout")
 
 
+_P = ParamSpec("_P")
+
+
+def _unless_lost(
+    method: Callable[Concatenate[ConsoleDisplay, _P], None],
+) -> Callable[Concatenate[ConsoleDisplay, _P], None]:
+    """A write of the display; once one failed (stdout closed: EPIPE, the terminal gone:
+    EIO), every later one is dropped: the first failure stops the session, and what it
+    says next goes to stderr, not to a pipe that is gone (docs/runner.md, "Signals")."""
+
+    def guarded(self: ConsoleDisplay, /, *args: _P.args, **kwargs: _P.kwargs) -> None:
+        if self.lost:
+            return
+        try:
+            method(self, *args, **kwargs)
+        except OSError:
+            self.lost = True
+            raise
+
+    functools.update_wrapper(guarded, method)
+    return guarded
+
+
 class ConsoleDisplay:
     """Live progress on a terminal; plain lines otherwise (logs, CI, pipes).
 
@@ -133,11 +157,14 @@ class ConsoleDisplay:
         self._header = ""
         self._count = (0, 0)
         self._shown_motion: Motion | None = None
+        self.lost = False  # a write failed: stdout or the terminal is gone
 
+    @_unless_lost
     def message(self, text: str) -> None:
         self._stop_live()
         self.console.print(text, markup=False, highlight=False, soft_wrap=True)
 
+    @_unless_lost
     def point_started(
         self, planned: PlannedPoint, attempt: int, done: int, total: int, left: Estimate
     ) -> None:
@@ -156,6 +183,7 @@ class ConsoleDisplay:
         """A time still to come, on the one clock every time on the screen is on."""
         return estimate(left.positioning_s, self.time_base, left.tunnel_s, then)
 
+    @_unless_lost
     def sample(self, motion: Motion, pot_mm: Movers3, elapsed_s: float) -> None:
         if not self.live_enabled:
             return
@@ -173,7 +201,7 @@ class ConsoleDisplay:
     def running(self, what: str, timeout_s: float) -> Iterator[None]:
         """On a terminal, a live line while the step runs (rich redraws it four times a
         second from its own thread: the step's wait is not ours to interrupt)."""
-        if not self.live_enabled:
+        if not self.live_enabled or self.lost:
             yield
             return
         self._stop_live()
@@ -187,8 +215,13 @@ class ConsoleDisplay:
         try:
             yield
         finally:
-            live.stop()
+            try:
+                live.stop()
+            except OSError:  # the terminal is gone: the session stops on it, as on any write
+                self.lost = True
+                raise
 
+    @_unless_lost
     def point_measured(self, result: PointResult) -> None:
         self._stop_live()
         if self.compact:  # plain text: rich's rendering would cost more than the point
@@ -203,5 +236,6 @@ class ConsoleDisplay:
             self._live.stop()
             self._live = None
 
+    @_unless_lost
     def close(self) -> None:
         self._stop_live()
