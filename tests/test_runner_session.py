@@ -503,3 +503,15 @@ def test_go_to_an_unknown_or_refused_point_changes_nothing(tmp_path):
     assert outcome.accepted == POINTS
     assert "  There is no R9 point 1 in this campaign." in display.messages
     assert [(r, i) for r, i, _ in decisions(rig.log_path)][:2] == [("R1", 1), ("R1", 2)]
+
+
+def test_go_to_a_point_from_the_last_one_visits_it_before_the_move_to_park(tmp_path):
+    """From the last point's prompt, going back to the first: the route is made again
+    before the last move to park (the point is visited, then the rig parks once)."""
+    rig = sim_session(tmp_path)
+    back = RunCommand(Control.GO_TO, target=("R1", 2))
+    outcome = rig.run(ScriptedOperator(reviews=["a", "a", "a", "a", back, "a"]))
+    assert outcome.accepted == POINTS + 1
+    assert [(r, i) for r, i, _ in decisions(rig.log_path)][-2:] == [("R2", 2), ("R1", 2)]
+    purposes = [c["purpose"] for c in read_log(rig.log_path).decode("/cts/command")]
+    assert purposes.count("park") == 1 and purposes[-1] == "park"

@@ -150,6 +150,7 @@ class Session:
         self.progress = _Progress(total=len(self.ledger.pending))
         self._unreadable = False  # the link is lost: where the rig is cannot be asked
         self._tunnel_at: MatrixPoint | None = None  # a point of the run the tunnel is set to
+        self._stale = False  # the route was made for points the operator has since changed
         # The steps of each settled point: the tunnel's conditions, its data acquisition, ...
         context = StepContext(inputs.matrix.campaign, log, operator, display, acquired or {})
         self.tunnel = SessionSteps(context, steps)
@@ -346,11 +347,15 @@ class Session:
                 self._visit(refused)
                 i = self._index_after(refused.point.key)
                 continue
+            if self._stale:  # what is left to do changed (skipped ahead, gone to a point)
+                self._stale = False
+                self._reroute(again=self._resumed_attempt())
+                i = 0
             if i >= len(self.route.legs):
                 return
             leg = self.route.legs[i]
             # The movers are not where the leg starts, or the leg serves a point that is
-            # not the next to do (skipped ahead, or the operator went to another).
+            # not the next to do.
             pending = self.ledger.pending
             elsewhere = leg.point is not None and (not pending or leg.point != pending[0].point.key)
             if leg.start_steps != self.executor.position_steps() or elsewhere:
@@ -459,7 +464,8 @@ class Session:
         self.progress.done += 1
         target, self.progress.go_to = self.progress.go_to, None
         if target is not None and target in self.ledger.pending:
-            self.ledger.to_front(target)  # the walk re-routes to it
+            self.ledger.to_front(target)
+            self._stale = True  # the walk re-routes to it
 
     def _attempt(self, planned: PlannedPoint, attempt: int) -> Answer:
         """Move, measure, ask; on a fault or Ctrl-C stop first, then ask what to do."""
@@ -661,6 +667,7 @@ class Session:
         answer = Answer(Decision.SKIPPED, reason=f"{why} (at {here}, before it was moved to)")
         self.ledger.decide(skipped, self.ledger.next_attempt(skipped), answer, None)
         self.progress.done += 1
+        self._stale = True
         if self.progress.go_to is skipped:
             self.progress.go_to = None
         self.display.message(f"  -> skipped {there} ahead: it will not be moved to")
