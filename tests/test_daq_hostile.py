@@ -149,7 +149,8 @@ def test_a_hostile_reply_is_a_failed_acquisition_with_its_decision(tmp_path, daq
     daq.replies.append(reply)
     rig = acquiring(tmp_path, acquire={"tcp": daq.where, "timeout_s": 5, "attach": True})
     outcome = rig.run(AutoOperator(simulator=True))
-    assert outcome.aborted and problem in outcome.reason and "--yes aborts" in outcome.reason
+    assert outcome.aborted and problem in outcome.reason
+    assert "; aborted by --yes (nothing is retried without a person)" in outcome.reason
     raw = read_log(rig.log_path)
     assert [p["decision"] for p in raw.decode("/cts/point")] == ["aborted"]
     assert raw.decode("/cts/event")[-1]["kind"] == "aborted"
@@ -378,6 +379,8 @@ def test_a_ctrl_c_while_a_replied_file_is_hashed_asks_the_operator(tmp_path, daq
 def test_a_ctrl_c_as_the_step_returns_is_an_interrupted_step_not_an_abort(tmp_path):
     """The Ctrl-C lands as the transport hands its answer back (the wait about to end):
     the step is interrupted, the operator asked; nothing escapes to abort the campaign."""
+    from runner_support import QuietDisplay
+
     from campaign.interrupts import MACHINE, State
     from campaign.steps import exchange
     from campaign.steps.kind import StepContext
@@ -386,7 +389,7 @@ def test_a_ctrl_c_as_the_step_returns_is_an_interrupted_step_not_an_abort(tmp_pa
         signal.raise_signal(signal.SIGINT)
         return StepOutcome(True, "", Reply())
 
-    context = StepContext("c", None, None, None, {}, answers_then_ctrl_c)  # type: ignore[arg-type]
+    context = StepContext("c", None, None, QuietDisplay(), {}, answers_then_ctrl_c)  # type: ignore[arg-type]
     with MACHINE.installed(State.RUNNING):
         out = exchange.run(context, spec(tmp_path, ["x"]), REQUEST)
         assert MACHINE.state is State.INTERRUPTED  # the next Ctrl-C, before an answer, aborts
