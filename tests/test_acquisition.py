@@ -617,7 +617,7 @@ def test_the_daq_shows_a_live_line_with_its_time_against_the_timeout(tmp_path):
 
     from campaign.runner.display import ConsoleDisplay
 
-    body = "time.sleep(1.2)\n" + loads_body()
+    body = "if req['index'] == 1: time.sleep(1.2)\n" + loads_body()
     rig = session(tmp_path, acquire={"command": [daq(tmp_path, body)], "timeout_s": 20})
     screen = io.StringIO()
     display = ConsoleDisplay(Console(file=screen, force_terminal=True, width=200), rig.inputs.rig)

@@ -423,9 +423,12 @@ def every_leg_was_checked(log_path, gate):
 
 def test_pause_at_the_decision_prompt_holds_the_rig_then_goes_on(tmp_path):
     rig = sim_session(tmp_path)
-    operator = ScriptedOperator(reviews=[RunCommand(Control.PAUSE), "a"])
-    outcome = rig.run(operator)
+    display = QuietDisplay()
+    nowhere = RunCommand(Control.GO_TO, target=("R9", 1))  # changes nothing
+    operator = ScriptedOperator(reviews=[nowhere, RunCommand(Control.PAUSE), "a"])
+    outcome = rig.run(operator, display)
     assert not outcome.aborted and outcome.accepted == POINTS
+    assert "  There is no R9 point 1 in this campaign." in display.messages
     kinds = [k for k, _ in events(rig.log_path)]
     assert kinds[kinds.index("pause") + 1] == "resume"
     pause = dict(events(rig.log_path))["pause"]
@@ -481,37 +484,15 @@ def test_go_to_a_point_then_the_points_jumped_over_each_leg_checked(tmp_path):
     assert go == "script at R1 point 1: R2 point 2 next"
 
 
-def test_go_to_a_point_already_accepted_measures_it_again(tmp_path):
-    rig = sim_session(tmp_path)
-    back = RunCommand(Control.GO_TO, target=("R1", 1))
-    outcome = rig.run(ScriptedOperator(reviews=["a", back, "a"]))
-    assert outcome.accepted == POINTS + 1
-    assert [(r, i) for r, i, _ in decisions(rig.log_path)][:3] == [
-        ("R1", 1),
-        ("R1", 2),
-        ("R1", 1),
-    ]
-    again = read_log(rig.log_path).decode("/cts/point")[2]
-    assert again["attempt"] == 2  # its attempts count on
-
-
-def test_go_to_an_unknown_or_refused_point_changes_nothing(tmp_path):
-    rig = sim_session(tmp_path)
-    display = QuietDisplay()
-    nowhere = RunCommand(Control.GO_TO, target=("R9", 1))
-    outcome = rig.run(ScriptedOperator(reviews=[nowhere, "a"]), display)
-    assert outcome.accepted == POINTS
-    assert "  There is no R9 point 1 in this campaign." in display.messages
-    assert [(r, i) for r, i, _ in decisions(rig.log_path)][:2] == [("R1", 1), ("R1", 2)]
-
-
-def test_go_to_a_point_from_the_last_one_visits_it_before_the_move_to_park(tmp_path):
-    """From the last point's prompt, going back to the first: the route is made again
-    before the last move to park (the point is visited, then the rig parks once)."""
+def test_go_back_to_an_accepted_point_from_the_last_one_measures_it_again(tmp_path):
+    """From the last point's prompt, back to R1 point 2 (accepted): it is measured again,
+    its attempts counting on, and the route is made again before the last move to park
+    (the point visited, then the rig parks once)."""
     rig = sim_session(tmp_path)
     back = RunCommand(Control.GO_TO, target=("R1", 2))
     outcome = rig.run(ScriptedOperator(reviews=["a", "a", "a", "a", back, "a"]))
     assert outcome.accepted == POINTS + 1
     assert [(r, i) for r, i, _ in decisions(rig.log_path)][-2:] == [("R2", 2), ("R1", 2)]
+    assert read_log(rig.log_path).decode("/cts/point")[-1]["attempt"] == 2
     purposes = [c["purpose"] for c in read_log(rig.log_path).decode("/cts/command")]
     assert purposes.count("park") == 1 and purposes[-1] == "park"

@@ -289,16 +289,16 @@ runs:
     mach: 0.8
     pressure_bar: 1.0
     theta_deg: 0
-    settle_s: 60
+    settle_s: 0.5
     points:
-      - {x_mm: 270, y_mm: -10, alpha_deg: 0}
+      - {x_mm: 270, y_mm: -10, alpha_deg: 0, settle_s: 30}
       - {x_mm: 265, y_mm: -10, alpha_deg: 0}
       - {x_mm: 260, y_mm: -12, alpha_deg: 0}
 """
 
 
 def test_pause_while_settling_and_skip_ahead_at_the_prompt_typed_at_a_terminal(tmp_path):
-    """Issue 23 item 15 as an operator types it: `p` while the point settles (3 s of the
+    """Issue 23 item 15 as an operator types it: `p` while the point settles (1.5 s of the
     wall clock at sim:20) holds the rig there until `go`; `k` at the decision prompt skips
     the next point before it is moved to, with the reason typed."""
     matrix = write_matrix(tmp_path, NEAR_PARK)
