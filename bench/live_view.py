@@ -18,6 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from fast_rig import write_fast_rig
 from runner import matrix_text
 
 CLIENT = Path(__file__).resolve().parent.parent / "tests" / "live_client.py"
@@ -38,6 +39,7 @@ def run_s(folder: Path, n: int, live: bool, churn: bool = False, busy: bool = Fa
     one); busy: beside a plain busy loop (what the hostile client costs by itself)."""
     matrix = folder / f"m{n}.yaml"
     matrix.write_text(matrix_text(n))
+    write_fast_rig(folder)  # the rig the bench matrix names
     log = folder / f"run-{time.monotonic_ns()}.mcap"
     cts = shutil.which("cts") or "cts"
     extra: list[str] = []
