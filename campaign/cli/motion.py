@@ -93,7 +93,9 @@ def _move(drv: Driver, rig: Rig, target_mm: Movers3, motion: Motion) -> Status:
                 return operation.wait(timeout_s=0.0)  # stops the movers and raises
             if console.is_terminal:
                 pot = drv.status().pot_mm(rig)
-                live.update(Text(progress_line(rig, motion, pot, drv.now_s() - start_s)))
+                live.update(
+                    Text(progress_line(rig, motion, pot, drv.now_s() - start_s, drv.time_base))
+                )
             drv.sleep(drv.poll_s)
     return operation.wait(timeout_s=limit_s)
 
