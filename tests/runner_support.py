@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -68,6 +69,8 @@ class ScriptedOperator:
     recoveries: list[str] = field(default_factory=list)  # "retry", "skip", "abort"
     step_failures: list[str] = field(default_factory=list)  # "retry", "skip", "abort"
     conditions: list[str] = field(default_factory=list)  # "wait", "accept", "skip", "abort"
+    holds: list[str] = field(default_factory=list)  # "skip", "abort", "abort-and-park"
+    polls: list = field(default_factory=list)  # RunCommand (or None) after each settle
     name: str = "script"
     asked: list[str] = field(default_factory=list)
     interactive: bool = True
@@ -84,8 +87,10 @@ class ScriptedOperator:
         self.asked.append(f"{action}: {situation}")
         return True
 
-    def review(self, result) -> Answer:
+    def review(self, result):
         code = self.reviews.pop(0) if self.reviews else "a"
+        if not isinstance(code, str):  # a run-control command (campaign.decisions.RunCommand)
+            return code
         decision = {
             "a": Decision.ACCEPTED,
             "r": Decision.REPEATED,
@@ -110,6 +115,17 @@ class ScriptedOperator:
             else (ConditionsChoice.ABORT)
         )
 
+    def held(self, problem: str) -> Recovery:
+        self.asked.append(problem)
+        return Recovery(self.holds.pop(0)) if self.holds else Recovery.ABORT
+
+    def poll(self):
+        return self.polls.pop(0) if self.polls else None
+
+    def paused(self, situation: str):
+        self.asked.append(situation)
+        return None
+
 
 class QuietDisplay:
     def __init__(self) -> None:
@@ -128,6 +144,11 @@ class QuietDisplay:
     def point_measured(self, result) -> None:
         pass
 
+    @contextmanager
+    def running(self, what, timeout_s):
+        self.messages.append(f"running {what} (timeout {timeout_s:g} s)")
+        yield
+
     def close(self) -> None:
         pass
 
@@ -140,9 +161,14 @@ class Rig:
     driver: HostDriver
     log_path: Path
 
-    def run(self, operator, display=None, done=None, attempts=None, options=None) -> Outcome:
-        plan = plan_matrix(self.inputs.matrix, self.inputs.rig)
+    def run(
+        self, operator, display=None, done=None, attempts=None, options=None, gate=None
+    ) -> Outcome:
+        plan = plan_matrix(self.inputs.matrix, self.inputs.rig, gate=gate)
         with LogWriter(self.log_path) as log:
+            # Enough of a header for campaign.analysis.load (the plan is not rebuilt).
+            campaign = self.inputs.matrix.campaign
+            log.metadata("cts", {"campaign": campaign, "points": str(len(plan.points))})
             session = Session(
                 inputs=self.inputs,
                 plan=plan,
@@ -153,6 +179,7 @@ class Rig:
                 options=options or RunOptions(),
                 done=done,
                 attempts=attempts,
+                gate=gate,
             )
             return session.run()
 
