@@ -6,14 +6,16 @@ command follows the fault unless the operator retried.
 """
 
 import math
+import re
 
 import pytest
 from runner_support import POINTS, QuietDisplay, ScriptedOperator, sim_session
 
 from campaign.log.reader import read_log
 from campaign.planning.approach import Approach
-from campaign.runner.operator import AutoOperator
+from campaign.runner.operator import AutoOperator, Control, RunCommand
 from campaign.runner.session import RunOptions
+from cts_core.gate import MoveGate
 from drivers.sim.faults import StallAt, SwitchAt
 from drivers.status import State
 
@@ -114,15 +116,31 @@ def test_every_operator_answer_is_logged(tmp_path):
     assert moves(rig.log_path) == [("R1", 1), ("R1", 1), ("R1", 2), ("R1", 3)]
     assert events(rig.log_path)[-1][0] == "aborted"
     # The closing record says how it ended and what is left (R1 3 aborted, R2 not started).
-    assert raw.metadata["cts.outcome"] == {
+    outcome = dict(raw.metadata["cts.outcome"])
+    cause = outcome.pop("cause")
+    assert outcome == {
         "ended": "aborted",
-        "cause": "aborted by the operator",
         "accepted": "1",
         "skipped": "1",
         "repeated": "1",
+        "retried": "0",
         "not_done": "3",
     }
-    assert raw.ending == "aborted: aborted by the operator (1 accepted, 1 skipped, 3 not done)"
+    # Who aborted, at which point, and where the rig was left (issue 23 item 2).
+    assert cause.startswith("aborted by script at R1 point 3; the rig stayed at x ")
+    assert left_at(cause) == pytest.approx((40.0, -30.0, 0.0), abs=0.05)
+    assert raw.ending == f"aborted: {cause} (1 accepted, 1 skipped, 3 not done)"
+    # The aborted point's decision keeps what it measured, and says where the rig stays.
+    aborted = raw.decode("/cts/point")[3]
+    assert aborted["measured"] is not None and aborted["in_tolerance"] is True
+    assert aborted["reason"].startswith("aborted by script at R1 point 3; the rig stays at x ")
+
+
+def left_at(reason):
+    """The pose a reason says the rig was left at: (x, y, alpha)."""
+    found = re.search(r"at x (-?[\d.]+) y (-?[\d.]+) mm alpha (-?[\d.]+) deg$", reason)
+    assert found, reason
+    return tuple(float(v) for v in found.groups())
 
 
 @pytest.mark.parametrize(
@@ -185,7 +203,9 @@ def test_a_fault_is_reset_only_on_the_operators_word(tmp_path):
     assert outcome.aborted and outcome.accepted == 0
     assert decisions(rig.log_path) == [("R1", 1, "aborted")]
     note = read_log(rig.log_path).decode("/cts/point")[0]["reason"]
-    assert note.endswith("The movers are stopped. The CTS is in FAULT (STALL) and was not reset.")
+    assert note.startswith("FAULT (Stall) during the approach leg to R1 point 1: ")
+    assert "; the movers stopped at x " in note
+    assert "; the CTS is in FAULT (STALL) and was not reset; the rig stays at x " in note
     assert rig.driver.link.device.model.state is State.FAULT  # nothing reset it
     assert [k for k, _ in events(rig.log_path)] == ["home", "fault", "aborted"]
     assert moves(rig.log_path) == [("R1", 1)]
@@ -283,6 +303,35 @@ def test_ctrl_c_stops_motion_then_asks(tmp_path):
     assert any("Interrupted" in q for q in operator.asked)
     assert any(kind == "interrupt" for kind, _ in events(rig.log_path))
     assert ("R1", 1, "repeated") in decisions(rig.log_path)
+    # A retry is not a repeat (issue 23 item 7): counted apart, in the log and the analysis.
+    assert (outcome.retried, outcome.repeated) == (1, 0)
+    retried = read_log(rig.log_path).decode("/cts/point")[0]
+    assert retried["retry"] is True
+    # It says who interrupted, during which leg, and where the movers stopped (item 2).
+    assert re.fullmatch(
+        r"retried after: Ctrl-C by script during the (approach|point) leg to R1 point 1: the "
+        r"movers stopped at x -?[\d.]+ y -?[\d.]+ mm alpha -?[\d.]+ deg",
+        retried["reason"],
+    )
+    from campaign.analysis import load, summarize
+    from campaign.analysis.tables import counts_table
+
+    counts = summarize(load([rig.log_path], plan=False)).counts
+    assert (counts.retried, counts.repeated, counts.accepted) == (1, 0, POINTS)
+    rows = dict(counts_table(summarize(load([rig.log_path], plan=False))).rows)
+    assert rows["retried attempts (after a fault, Ctrl-C or refusal)"] == "1"
+    assert rows["repeated attempts (the operator's)"] == "0"
+
+
+def test_an_operator_repeat_is_a_repeat_and_not_a_retry(tmp_path):
+    rig = sim_session(tmp_path)
+    outcome = rig.run(ScriptedOperator(reviews=["r"]))
+    assert (outcome.repeated, outcome.retried, outcome.accepted) == (1, 0, POINTS)
+    assert read_log(rig.log_path).decode("/cts/point")[0]["retry"] is False
+    from campaign.analysis import load, summarize
+
+    counts = summarize(load([rig.log_path], plan=False)).counts
+    assert (counts.repeated, counts.retried) == (1, 0)
 
 
 class InterruptingOperator(ScriptedOperator):
@@ -341,3 +390,109 @@ def test_a_run_request_and_a_session_take_their_arguments_by_name_only():
     assert (request.yes, request.skip_unsafe, request.yes_on_real_hardware) == (False, False, False)
     with pytest.raises(TypeError):
         Session(None, None, None, None, None, None, None)
+
+
+# --- run control: pause, skip ahead, go to a point (issue 23 item 15) ------------------
+
+
+class CheckedGate(MoveGate):
+    """The shared gate, recording every leg it was asked about and its verdict."""
+
+    def __init__(self, rig):
+        super().__init__(rig)
+        self.asked = {}
+
+    def check(self, start, end, theta_deg):
+        verdict = super().check(start, end, theta_deg)
+        self.asked[(tuple(start), tuple(end), theta_deg)] = verdict.ok
+        return verdict
+
+
+def run_with_gate(rig, operator):
+    gate = CheckedGate(rig.inputs.rig)
+    return rig.run(operator, gate=gate), gate
+
+
+def every_leg_was_checked(log_path, gate):
+    """Every leg the runner commanded was asked of the gate right before, and allowed."""
+    for c in read_log(log_path).decode("/cts/command"):
+        start = tuple(c[f"from_{a}_steps"] for a in ("dx", "dyf", "dym"))
+        end = tuple(c[f"{a}_steps"] for a in ("dx", "dyf", "dym"))
+        assert any(k[:2] == (start, end) and ok for k, ok in gate.asked.items()), c
+
+
+def test_pause_at_the_decision_prompt_holds_the_rig_then_goes_on(tmp_path):
+    rig = sim_session(tmp_path)
+    display = QuietDisplay()
+    nowhere = RunCommand(Control.GO_TO, target=("R9", 1))  # changes nothing
+    operator = ScriptedOperator(reviews=[nowhere, RunCommand(Control.PAUSE), "a"])
+    outcome = rig.run(operator, display)
+    assert not outcome.aborted and outcome.accepted == POINTS
+    assert "  There is no R9 point 1 in this campaign." in display.messages
+    kinds = [k for k, _ in events(rig.log_path)]
+    assert kinds[kinds.index("pause") + 1] == "resume"
+    pause = dict(events(rig.log_path))["pause"]
+    assert pause.startswith("paused by script at R1 point 1: the rig holds at x 10.0")
+    assert any(q.startswith("Paused at R1 point 1.") for q in operator.asked)
+    assert decisions(rig.log_path)[0] == ("R1", 1, "accepted")  # asked again, then decided
+
+
+def test_skip_ahead_skips_the_next_point_before_it_is_moved_to(tmp_path):
+    rig = sim_session(tmp_path)
+    skip = RunCommand(Control.SKIP_AHEAD, reason="the pylon looks too close")
+    outcome, gate = run_with_gate(rig, ScriptedOperator(reviews=[skip, "a"]))
+    assert (outcome.accepted, outcome.skipped) == (POINTS - 1, 1)
+    assert decisions(rig.log_path)[:3] == [
+        ("R1", 2, "skipped"),  # decided at R1 point 1's prompt, before R1 point 1's own
+        ("R1", 1, "accepted"),
+        ("R1", 3, "accepted"),
+    ]
+    skipped = read_log(rig.log_path).decode("/cts/point")[0]
+    assert skipped["reason"] == "the pylon looks too close (at R1 point 1, before it was moved to)"
+    assert skipped["measured"] is None
+    assert ("R1", 2) not in moves(rig.log_path)  # never moved to
+    every_leg_was_checked(rig.log_path, gate)
+
+
+def test_skip_ahead_typed_while_settling_takes_the_next_point(tmp_path):
+    rig = sim_session(tmp_path)
+    operator = ScriptedOperator(polls=[RunCommand(Control.SKIP_AHEAD)])
+    outcome = rig.run(operator)
+    assert (outcome.accepted, outcome.skipped) == (POINTS - 1, 1)
+    skipped = read_log(rig.log_path).decode("/cts/point")[0]
+    assert (skipped["run"], skipped["index"], skipped["decision"]) == ("R1", 2, "skipped")
+    assert skipped["reason"] == "skipped ahead by script (at R1 point 1, before it was moved to)"
+
+
+def test_go_to_a_point_then_the_points_jumped_over_each_leg_checked(tmp_path):
+    rig = sim_session(tmp_path)
+    operator = ScriptedOperator(reviews=[RunCommand(Control.GO_TO, target=("R2", 2)), "a"])
+    outcome, gate = run_with_gate(rig, operator)
+    assert not outcome.aborted and outcome.accepted == POINTS
+    assert [(r, i) for r, i, _ in decisions(rig.log_path)] == [
+        ("R1", 1),
+        ("R2", 2),
+        ("R1", 2),
+        ("R1", 3),
+        ("R2", 1),
+    ]
+    # Each change of run sets its tunnel (and its sting tip) again.
+    conditions = [c["run"] for c in read_log(rig.log_path).decode("/cts/conditions")]
+    assert conditions == ["R1", "R2", "R1", "R2"]
+    every_leg_was_checked(rig.log_path, gate)
+    go = dict(events(rig.log_path))["go-to"]
+    assert go == "script at R1 point 1: R2 point 2 next"
+
+
+def test_go_back_to_an_accepted_point_from_the_last_one_measures_it_again(tmp_path):
+    """From the last point's prompt, back to R1 point 2 (accepted): it is measured again,
+    its attempts counting on, and the route is made again before the last move to park
+    (the point visited, then the rig parks once)."""
+    rig = sim_session(tmp_path)
+    back = RunCommand(Control.GO_TO, target=("R1", 2))
+    outcome = rig.run(ScriptedOperator(reviews=["a", "a", "a", "a", back, "a"]))
+    assert outcome.accepted == POINTS + 1
+    assert [(r, i) for r, i, _ in decisions(rig.log_path)][-2:] == [("R2", 2), ("R1", 2)]
+    assert read_log(rig.log_path).decode("/cts/point")[-1]["attempt"] == 2
+    purposes = [c["purpose"] for c in read_log(rig.log_path).decode("/cts/command")]
+    assert purposes.count("park") == 1 and purposes[-1] == "park"

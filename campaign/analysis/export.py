@@ -50,6 +50,7 @@ POINT_TAIL = (
     "note",
     "operator",
     "reason",
+    "retry",
 )
 # The simulator's truth (campaign.analysis.truth).
 TRUTH_PREFIXES = ("true_", "truth_error_", "measurement_error_")

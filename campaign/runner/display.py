@@ -4,29 +4,41 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable
-from typing import Concatenate, ParamSpec, Protocol
+import time
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager
+from typing import TYPE_CHECKING, Concatenate, ParamSpec, Protocol
 
 from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
-from campaign.output import duration
-from campaign.planning import PlannedPoint
+from campaign.output import estimate
+from campaign.planning import Estimate, PlannedPoint
 from campaign.runner.measurement import PointResult
 from campaign.runner.progress import Motion, progress_line
 from cts_core.kinematics import Movers3
 from cts_core.rig import Rig
 from cts_core.uncertainty import COVERAGE_K, Verdict
 
+if TYPE_CHECKING:
+    from drivers.status import TimeBase
+
 
 class Display(Protocol):
     def message(self, text: str) -> None: ...
 
     def point_started(
-        self, planned: PlannedPoint, attempt: int, done: int, total: int, left_s: float
-    ) -> None: ...
+        self, planned: PlannedPoint, attempt: int, done: int, total: int, left: Estimate
+    ) -> None:
+        """A point's attempt begins; `left`: everything still to come (moves, settles, the
+        tunnel's changes and acquisitions: campaign.planning.estimate_time)."""
+        ...
+
+    def running(self, what: str, timeout_s: float) -> AbstractContextManager[None]:
+        """A step of the tunnel's side runs in the block: a live line with its time."""
+        ...
 
     def sample(self, motion: Motion, pot_mm: Movers3, elapsed_s: float) -> None:
         """Every potentiometer sample of a motion (a leg, a settle): the live line."""
@@ -98,6 +110,17 @@ def compact_line(result: PointResult, done: int, total: int) -> str:
     )
 
 
+class _Running:
+    """The live line of a step that runs: its name, its time against its timeout."""
+
+    def __init__(self, what: str, timeout_s: float, start_s: float) -> None:
+        self.what, self.timeout_s, self.start_s = what, timeout_s, start_s
+
+    def __rich__(self) -> Text:
+        elapsed = time.monotonic() - self.start_s
+        return Text(f"  {self.what}: running, {elapsed:.1f} s of its {self.timeout_s:g} s timeout")
+
+
 _P = ParamSpec("_P")
 
 
@@ -131,10 +154,16 @@ class ConsoleDisplay:
     """
 
     def __init__(
-        self, console: Console, rig: Rig, live: bool | None = None, compact: bool | None = None
+        self,
+        console: Console,
+        rig: Rig,
+        live: bool | None = None,
+        compact: bool | None = None,
+        time_base: TimeBase | None = None,
     ) -> None:
         self.console = console
         self.rig = rig
+        self.time_base = time_base  # the driver's clock: every time shown is on it (estimate)
         self.live_enabled = console.is_terminal if live is None else live
         self.compact = not console.is_terminal if compact is None else compact
         self._live: Live | None = None
@@ -150,7 +179,7 @@ class ConsoleDisplay:
 
     @_unless_lost
     def point_started(
-        self, planned: PlannedPoint, attempt: int, done: int, total: int, left_s: float
+        self, planned: PlannedPoint, attempt: int, done: int, total: int, left: Estimate
     ) -> None:
         self._count = (done, total)
         if self.compact:
@@ -159,9 +188,13 @@ class ConsoleDisplay:
         again = f" (attempt {attempt})" if attempt > 1 else ""
         self._header = (
             f"[{done}/{total}] {p.run} point {p.index}{again}: x {p.x_mm:g} mm, y {p.y_mm:g} mm, "
-            f"alpha {p.alpha_deg:g} deg; about {duration(left_s)} left"
+            f"alpha {p.alpha_deg:g} deg; about {self.time_text(left, ' left')}"
         )
         self.console.print(self._header, markup=False, highlight=False, soft_wrap=True)
+
+    def time_text(self, left: Estimate, then: str = "") -> str:
+        """A time still to come, on the one clock every time on the screen is on."""
+        return estimate(left.positioning_s, self.time_base, left.tunnel_s, then)
 
     @_unless_lost
     def sample(self, motion: Motion, pot_mm: Movers3, elapsed_s: float) -> None:
@@ -174,7 +207,32 @@ class ConsoleDisplay:
         # simulator) may end before the 10 Hz refresh comes round.
         first = motion is not self._shown_motion
         self._shown_motion = motion
-        self._live.update(Text(progress_line(self.rig, motion, pot_mm, elapsed_s)), refresh=first)
+        line = progress_line(self.rig, motion, pot_mm, elapsed_s, self.time_base)
+        self._live.update(Text(line), refresh=first)
+
+    @contextmanager
+    def running(self, what: str, timeout_s: float) -> Iterator[None]:
+        """On a terminal, a live line while the step runs (rich redraws it four times a
+        second from its own thread: the step's wait is not ours to interrupt)."""
+        if not self.live_enabled or self.lost:
+            yield
+            return
+        self._stop_live()
+        live = Live(
+            _Running(what, timeout_s, time.monotonic()),
+            console=self.console,
+            refresh_per_second=4,
+            transient=True,
+        )
+        live.start()
+        try:
+            yield
+        finally:
+            try:
+                live.stop()
+            except OSError:  # the terminal is gone: the session stops on it, as on any write
+                self.lost = True
+                raise
 
     @_unless_lost
     def point_measured(self, result: PointResult) -> None:

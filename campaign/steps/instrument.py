@@ -80,16 +80,18 @@ class _Readings:
 
     def run(self, spec: StepSpec, at: Settled) -> StepResult:
         p = at.planned.point
+        failed = 0
         while True:
             key = (p.key, at.attempt)
             self.readings[key] = self.readings.get(key, 0) + 1
             outcome, problem, values = self._read(spec, at, self.readings[key])
             if not problem:
-                return StepResult("instrument", True, values, outcome=outcome)
+                return StepResult("instrument", True, values, outcome=outcome, failed=failed)
+            failed += 1
             recovery = exchange.ask_failed(self.context, f"INSTRUMENT READING FAILED: {problem}")
             if recovery is not Recovery.RETRY:
                 end = exchange.end(recovery, f"instrument: {problem}", self.context)
-                return StepResult("instrument", False, values, end, outcome)
+                return StepResult("instrument", False, values, end, outcome, failed=failed)
 
     def _read(
         self, spec: StepSpec, at: Settled, reading: int
