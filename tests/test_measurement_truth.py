@@ -441,3 +441,22 @@ def test_yes_accepts_an_undecided_point_at_once():
     assert undecided.decision is Decision.ACCEPTED
     assert undecided.reason == "undecided: accepted by --yes"
     assert AutoOperator().review(Result(Verdict.OUT)).decision is Decision.REPEATED  # type: ignore[arg-type]
+
+
+def test_the_closing_line_counts_undecided_points_apart_from_out_of_tolerance(tmp_path, capsys):
+    """An accepted point whose uncertainty could not tell in from out is not an out of
+    tolerance one: the closing line counts each as the log records it."""
+    from runner_support import MATRIX, write_matrix
+
+    tight = "defaults:\n  tolerance: {position_mm: 0.003, alpha_deg: 0.01}\n"
+    matrix = write_matrix(tmp_path, MATRIX.replace("runs:\n", tight + "runs:\n", 1))
+    log = tmp_path / "run.mcap"
+    code, out, err = run_cli(
+        capsys, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)
+    )
+    assert code == 0, err
+    accepted = [p for p in read_log(log).decode("/cts/point") if p["decision"] == "accepted"]
+    out_count = sum(p["in_tolerance"] is False for p in accepted)
+    undecided = sum(p["in_tolerance"] == "undecided" for p in accepted)
+    assert undecided > 0 and out_count > 0  # the tolerance is at the noise: both kinds occur
+    assert f"{len(accepted)} accepted ({out_count} out of tolerance, {undecided} undecided)" in out
