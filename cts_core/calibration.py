@@ -493,17 +493,49 @@ a few millimetres and the sting tip to a tenth of a degree, so a fit that knows 
 well than this has not measured it."""
 
 
-def fit_problems(fit: GeometryFit) -> list[str]:
-    """Why a fit must not be written (docs/calibration.md, "Refusals"); [] when it may."""
+def workspace_identifiability(
+    fit: GeometryFit,
+    movers_mm: FloatArray,
+    theta_deg: FloatArray,
+    sigma: tuple[float, float, float] = (0.02, 0.02, 0.005),
+) -> Identifiability:
+    """What poses over the whole workspace (movers_mm, theta_deg) could tell apart, at the
+    fitted parameters and in the fit's frame: the combinations no poses can see (the P0.2
+    offsets; in an instrument's own frame the movers' absolute zero) are the rig's, the
+    others only the data's."""
+    w = _weights(sigma)
+    jw = (measured_jacobian(fit.params, movers_mm, theta_deg) * w[None, :, None]).reshape(
+        -1, len(fit.params)
+    )
+    return identifiability(jw, hold_first=HOLD_FIRST if fit.frame else HOLD_FIRST[:2])
+
+
+def fit_problems(fit: GeometryFit, workspace: Identifiability | None = None) -> list[str]:
+    """Why a fit must not be written (docs/calibration.md, "Refusals"); [] when it may.
+    With `workspace` (`workspace_identifiability`), a parameter the data leave held that
+    poses over the workspace would measure is one: held at the rig file's value, it would
+    bias every parameter it is combined with, and the file would be wrong."""
     names = fit.names
     n_free = len(fit.identifiability.free)
     problems = []
     if fit.dof < MIN_DOF:
-        needed = (n_free + MIN_DOF + 2) // 3
+        # Enough for every parameter poses over the workspace measure, not only those
+        # these few could: with more poses, more are fitted.
+        fitted = n_free if workspace is None else max(n_free, workspace.rank)
+        needed = (fitted + MIN_DOF + 2) // 3
         problems.append(
             f"{fit.distinct} distinct pose(s) give {3 * fit.distinct} equations for the "
             f"{n_free} parameters fitted: measure at least {needed} distinct poses "
             "(repeating one pose adds none)"
+        )
+        return problems
+    if workspace is not None and fit.identifiability.rank < workspace.rank:
+        unseen = [names[k] for k in fit.identifiability.held if k not in workspace.held]
+        problems.append(
+            f"the {fit.distinct} distinct poses cannot tell {', '.join(unseen) or 'some'} "
+            f"apart from the rest (rank {fit.identifiability.rank}; poses over the workspace "
+            f"give {workspace.rank}): held at the rig file's values they would bias the "
+            "parameters fitted; plan the poses with cts calibrate plan-geometry"
         )
         return problems
     for k in fit.identifiability.free:

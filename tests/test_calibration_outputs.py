@@ -36,6 +36,7 @@ from cts_core.calibration import (
     identifiability,
     params_of,
     pose_model,
+    workspace_identifiability,
 )
 from schemas.rig import load_rig
 
@@ -159,6 +160,26 @@ def test_poses_huddled_together_cannot_measure_the_geometry_and_are_refused(tmp_
     with pytest.raises(SafetyRefusal, match=r"support_length_mm: standard error .* above the"):
         calibrate_geometry(GeometryRequest([csv], frame="model", out=tmp_path / "cal.yaml"))
     assert not (tmp_path / "cal.yaml").exists()
+
+
+def test_poses_that_leave_a_parameter_unseen_which_the_workspace_measures_are_refused(tmp_path):
+    """Four poses at one sting tip: the Y movers' zeros (some of them) were held at
+    the rig file's and the rest fitted around them (S_X 3 mm off with "se 0.14"), exit 0.
+    Poses over the workspace measure them: the data's fault, refused."""
+    q, th = workspace_grid(RIG, per_axis=3, thetas=3)
+    rows = [i for i in range(len(q)) if th[i] == th[0]][:4]
+    measured = pose_model(truth_params(), q[rows], th[rows])
+    measured += np.random.default_rng(3).normal(0.0, 1.0, measured.shape) * SIGMA
+    csv = tmp_path / "one-theta.csv"
+    write_measurements(csv, Measurements(q[rows], th[rows], measured))
+    with pytest.raises(SafetyRefusal, match=r"the 4 distinct poses cannot tell .*_zero_mm apart"):
+        calibrate_geometry(GeometryRequest([csv], frame="model", out=tmp_path / "cal.yaml"))
+    assert not (tmp_path / "cal.yaml").exists()
+    # What no poses can see is the rig's, not the data's: a good plan is not refused for it.
+    fit = fit_geometry(params_of(RIG.geometry), q, th, pose_model(truth_params(), q, th))
+    workspace = workspace_identifiability(fit, q, th)
+    assert workspace.rank == fit.identifiability.rank == 8
+    assert not any("cannot tell" in p for p in fit_problems(fit, workspace))
 
 
 def test_identifiability_never_finds_more_rank_than_rows():

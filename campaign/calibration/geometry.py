@@ -41,6 +41,7 @@ from cts_core.calibration import (
     params_of,
     pose_jacobian,
     pose_model,
+    workspace_identifiability,
 )
 from cts_core.gate import check_moves
 from cts_core.kinematics import AXIS_NAMES, forward
@@ -251,7 +252,7 @@ def calibrate_geometry(request: GeometryRequest) -> GeometryResult:
         raise InvalidInput(f"{request.measurements[0]}: the fit failed: {exc}") from None
     q, th = workspace_grid(rig)
     change = pose_model(prior, q, th) - pose_model(fit.rig_params, q, th)
-    problems = fit_problems(fit)
+    problems = fit_problems(fit, workspace_identifiability(fit, q, th, request.sigma))
     rig_text = ""
     if not problems:
         when = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
