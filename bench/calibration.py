@@ -29,18 +29,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))  # the random problem the test draws too
+
+from geometry_problem import random_fit, workspace_difference  # noqa: E402
 
 from campaign.calibration import pots as pots_module  # noqa: E402
-from campaign.calibration.geometry import clear_candidates  # noqa: E402
 from campaign.calibration.pots import PotsRequest, calibrate_pots  # noqa: E402
-from cts_core.calibration import (  # noqa: E402
-    fit_geometry,
-    frame_zeroed_at,
-    measured_model,
-    params_of,
-    pose_model,
-    to_frame,
-)
 from cts_core.pot import PotCalibration  # noqa: E402
 from drivers.sim.truth import PotTransfer, PotTruth, SimTruth  # noqa: E402
 from schemas.rig import load_rig  # noqa: E402
@@ -122,21 +116,8 @@ def inl(periods: float, folder: Path) -> dict[str, float]:
 
 def frame_fit(seed: int, rest: bool) -> tuple[float, float, float]:
     """(distance RMS mm, worst coordinate's RMS mm, alpha RMS deg) over the clear workspace."""
-    rng = np.random.default_rng(seed)
-    p0 = params_of(RIG.geometry)
-    truth = p0 + rng.uniform(-2.0, 2.0, 10)
-    truth[9] = 0.2
-    q, th = clear_candidates(RIG, 9, 3, 5.0)
-    pick = rng.choice(len(q), 40, replace=False)
-    q, th = q[pick], th[pick]
-    if rest:  # its origin P_M with the movers at zero, alpha reading 0 there
-        frame = frame_zeroed_at(pose_model(truth, np.zeros((1, 3)), np.zeros(1))[0])
-    else:
-        frame = np.array([500.0, -200.0, 1.5])
-    noise = rng.normal(0.0, 1.0, (40, 3)) * [0.02, 0.02, 0.005]
-    fit = fit_geometry(p0, q, th, to_frame(frame, pose_model(truth, q, th) + noise), frame=True)
-    qw, tw = clear_candidates(RIG, 9, 5, 0.0)
-    d = measured_model(fit.params, qw, tw) - to_frame(frame, pose_model(truth, qw, tw))
+    fit, truth, frame = random_fit(seed, zeroed_at_rest=rest)
+    d = workspace_difference(fit, truth, frame)
     per = np.sqrt(np.mean(d[:, :2] ** 2, axis=0))
     return float(np.hypot(*per)), float(per.max()), float(np.sqrt(np.mean(d[:, 2] ** 2)))
 

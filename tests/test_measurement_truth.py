@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from geometry_problem import TRACKER, random_fit, workspace_difference
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -22,11 +23,7 @@ from campaign.calibration.pots import PotsRequest, calibrate_pots
 from campaign.cli import main
 from campaign.log.reader import read_log
 from cts_core.calibration import (
-    fit_geometry,
     fit_problems,
-    frame_zeroed_at,
-    measured_model,
-    params_of,
     pose_model,
     to_frame,
 )
@@ -243,35 +240,9 @@ def test_the_decision_rule_says_undecided_where_the_uncertainty_cannot_tell(erro
 
 # --- the geometry in the instrument's own frame -----------------------------------------
 
-TRACKER = np.array([500.0, -200.0, 1.5])  # the issue's: 500 mm, -200 mm, 1.5 deg
-
-
-def _random_fit(seed: int, zeroed_at_rest: bool):
-    rng = np.random.default_rng(seed)
-    p0 = params_of(RIG.geometry)
-    truth = p0 + rng.uniform(-2.0, 2.0, 10)
-    truth[9] = 0.2
-    q, th = clear_candidates(RIG, 9, 3, 5.0)
-    pick = rng.choice(len(q), 40, replace=False)
-    q, th = q[pick], th[pick]
-    if zeroed_at_rest:  # its origin at P_M with the movers at zero, its X along the model's
-        rest = pose_model(truth, np.zeros((1, 3)), np.zeros(1))[0]
-        frame = frame_zeroed_at(rest)
-        assert np.allclose(to_frame(frame, rest[None, :]), 0.0, atol=1e-9)
-    else:
-        frame = TRACKER
-    # The noise in the model frame, turned with it: the two instruments see one world.
-    noise = rng.normal(0.0, 1.0, (40, 3)) * [0.02, 0.02, 0.005]
-    measured = to_frame(frame, pose_model(truth, q, th) + noise)
-    fit = fit_geometry(p0, q, th, measured, frame=True)
-    return fit, truth, frame
-
 
 def _workspace_rms(fit, truth, frame) -> tuple[float, float]:
-    """The fitted pose against the truth over the workspace clear of the envelope, in the
-    instrument's frame (the movers' absolute zero is its offset's: only so do they compare)."""
-    q, th = clear_candidates(RIG, 9, 5, 0.0)
-    d = measured_model(fit.params, q, th) - to_frame(frame, pose_model(truth, q, th))
+    d = workspace_difference(fit, truth, frame)
     return float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))), float(
         np.sqrt(np.mean(d[:, 2] ** 2))
     )
@@ -280,8 +251,8 @@ def _workspace_rms(fit, truth, frame) -> tuple[float, float]:
 def test_the_fit_takes_a_tracker_in_its_own_frame_and_one_zeroed_at_rest_alike():
     """40 random poses at 0.02 mm / 0.005 deg: the fitted pose within 0.01 mm RMS of the
     truth over the workspace, in a tracker's frame and zeroed at rest, one fitted rig."""
-    tracker, truth, frame = _random_fit(7, zeroed_at_rest=False)
-    rest, _, rest_frame = _random_fit(7, zeroed_at_rest=True)
+    tracker, truth, frame = random_fit(7, zeroed_at_rest=False)
+    rest, _, rest_frame = random_fit(7, zeroed_at_rest=True)
     for fit, f in ((tracker, frame), (rest, rest_frame)):
         assert fit_problems(fit) == []
         position, alpha = _workspace_rms(fit, truth, f)
@@ -301,7 +272,7 @@ def test_a_tracker_frame_fitted_as_the_model_frame_fails_as_before(tmp_path, cap
     """--frame model keeps the old behaviour, the instrument read as in the model frame."""
     from campaign.calibration.measurements import Measurements, write_measurements
 
-    _fit, truth, _ = _random_fit(7, zeroed_at_rest=False)
+    _fit, truth, _ = random_fit(7, zeroed_at_rest=False)
     rng = np.random.default_rng(7)
     q, th = clear_candidates(RIG, 9, 3, 5.0)
     pick = rng.choice(len(q), 40, replace=False)
