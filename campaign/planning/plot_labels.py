@@ -48,8 +48,8 @@ def label_places(
         if np.isfinite(x[i]) and np.isfinite(y[i]) and x0 <= x[i] <= x1 and y0 <= y[i] <= y1:
             places.setdefault((round(float(x[i]), 1), round(float(y[i]), 1)), []).append(i)
     groups = sorted(places.values(), key=lambda g: not any(flagged[j] for j in g))
-    fig = ax.get_figure(root=True)
-    assert isinstance(fig, Figure)
+    fig = ax.figure  # get_figure(root=True) is matplotlib 3.10's; our floor is 3.7
+    assert isinstance(fig, Figure)  # the panels are never in a subfigure
     canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
     renderer = canvas.get_renderer()
     ax.apply_aspect()
