@@ -13,7 +13,7 @@ from campaign.planning import Estimate
 from campaign.planning.inputs import open_inputs
 from campaign.planning.plan import plan_matrix
 from campaign.runner.display import ConsoleDisplay
-from campaign.runner.progress import Motion, progress_line
+from campaign.runner.progress import Motion, progress_line, time_left, time_to_go
 from cts_core.kinematics import forward
 from cts_core.rig import TunnelTimes
 from drivers.status import TimeBase
@@ -130,9 +130,29 @@ def test_the_banner_and_the_countdown_include_the_tunnels_times(tmp_path, capsys
     whole = estimate_time(plan.route.legs, [p.point for p in plan.points], plan.tunnel_times)
     # R1 and R2 from rest (Mach, pressure), R2 at another sting tip.
     assert (whole.mach_changes, whole.pressure_changes, whole.theta_changes) == (2, 2, 1)
-    to_go = f"about {duration(whole.total_s)} of rig and tunnel time to go (not waited for)"
-    assert f"{to_go} ({whole.parts()})" in out
+    # The in-process simulator has no tunnel: the banner names the tunnel's share apart.
+    to_go = f"about {duration(whole.positioning_s)} of rig time to go (not waited for)"
+    tunnel = f"a tunnel adds {duration(whole.tunnel_s)} ({whole.tunnel_parts()})"
+    assert f"{to_go} ({whole.rig_parts()}); {tunnel}, which the simulator does not" in out
     assert whole.tunnel_s == 2 * 600 + 2 * 60 + 1200
+    assert "2 Mach changes (20 min 00 s), 2 pressure changes (2 min 00 s)" in out
+    # On a rig on the host's clock (serial, CAN) the tunnel's times are in the time to go.
+    on_host = time_to_go(whole, TimeBase("host", 1.0))
+    assert on_host == f"{duration(whole.total_s)} to go ({whole.parts()})"
+
+
+def test_every_time_on_the_screen_is_on_the_wall_clock_and_the_tunnels_only_with_a_tunnel():
+    """Issue 23 items 12 and 13, the demo's banner: at sim:20 the time to go is the rig's
+    time over 20 (the banner said 3 min 06 s of a demo that took 7 s), the rig's parts are
+    named as on its clock, and the tunnel's minutes are named apart; a point's move time
+    is on the same clock; on the host's clock the tunnel is counted in."""
+    left = Estimate(114.0, 2.0, 1, 1, 0, 0, TunnelTimes(120.0, 60.0, 900.0, 10.0))
+    at_20 = time_to_go(left, TimeBase("rig", 20.0))
+    assert at_20.startswith("5.8 s to go (wall clock; rig at 20x) (on the rig's clock 1 min")
+    assert "a tunnel adds 3 min 00 s (1 Mach change (2 min 00 s), 1 pressure change" in at_20
+    assert time_to_go(left, TimeBase("host", 1.0)).startswith("4 min 56 s to go (1 min 54 s")
+    assert time_left(left, TimeBase("rig", 1.0)) == "1 min 56 s"
+    assert time_left(left, TimeBase("host", 1.0)) == "4 min 56 s"
 
 
 class Countdown(QuietDisplay):

@@ -71,9 +71,13 @@ class Estimate:
     def total_s(self) -> float:
         return self.positioning_s + self.tunnel_s
 
-    def parts(self) -> str:
-        """Where the time goes, for a person: `1 min 51 s moving, 2.0 s settling, ...`."""
-        words = [f"{duration(self.move_s)} moving", f"{duration(self.settle_s)} settling"]
+    def rig_parts(self) -> str:
+        """The rig's share, for a person: `1 min 51 s moving, 2.0 s settling` (rig time)."""
+        return f"{duration(self.move_s)} moving, {duration(self.settle_s)} settling"
+
+    def tunnel_parts(self) -> str:
+        """The tunnel's share, for a person: `1 Mach change (2 min 00 s), ...`; "" if none."""
+        words = []
         for count, noun, seconds in (
             (self.mach_changes, "Mach change", self.mach_changes_s),
             (self.pressure_changes, "pressure change", self.pressure_changes_s),
@@ -84,6 +88,10 @@ class Estimate:
                 plural = noun if count == 1 else f"{noun}s"
                 words.append(f"{count} {plural} ({duration(seconds)})")
         return ", ".join(words)
+
+    def parts(self) -> str:
+        """Where the time goes, for a person: `1 min 51 s moving, 2.0 s settling, ...`."""
+        return ", ".join(w for w in (self.rig_parts(), self.tunnel_parts()) if w)
 
     def as_json(self) -> dict[str, float | int]:
         return {

@@ -17,7 +17,7 @@ from rich.text import Text
 from campaign.output import estimate
 from campaign.planning import Estimate, PlannedPoint
 from campaign.runner.measurement import PointResult
-from campaign.runner.progress import Motion, progress_line
+from campaign.runner.progress import Motion, progress_line, time_left
 from cts_core.kinematics import Movers3
 from cts_core.rig import Rig
 
@@ -48,7 +48,7 @@ class Display(Protocol):
     def close(self) -> None: ...
 
 
-def result_line(result: PointResult) -> str:
+def result_line(result: PointResult, time_base: TimeBase | None = None) -> str:
     """The verdict of one attempt, as one line above its table."""
     p = result.planned.point
     verdict = (
@@ -57,7 +57,7 @@ def result_line(result: PointResult) -> str:
     return (
         f"{p.run} point {p.index}, attempt {result.attempt}: {verdict} "
         f"(tolerance {p.tolerance_position_mm:g} mm, {p.tolerance_alpha_deg:g} deg; "
-        f"moved in {result.move_s:.1f} s)"
+        f"moved in {estimate(result.move_s, time_base)})"
     )
 
 
@@ -81,7 +81,9 @@ def result_table(result: PointResult) -> Table:
     return table
 
 
-def compact_line(result: PointResult, done: int, total: int) -> str:
+def compact_line(
+    result: PointResult, done: int, total: int, time_base: TimeBase | None = None
+) -> str:
     """One attempt in one line, for scripted runs and pipes: where, verdict, errors, time."""
     p = result.planned.point
     verdict = "in tolerance" if result.in_tolerance else "OUT OF TOLERANCE"
@@ -93,7 +95,7 @@ def compact_line(result: PointResult, done: int, total: int) -> str:
     )
     return (
         f"[{done}/{total}] {p.run} point {p.index}, attempt {result.attempt}: {verdict}; "
-        f"{errors}; moved in {result.move_s:.1f} s"
+        f"{errors}; moved in {estimate(result.move_s, time_base)}"
     )
 
 
@@ -181,7 +183,7 @@ class ConsoleDisplay:
 
     def time_text(self, left: Estimate, then: str = "") -> str:
         """A time still to come, on the one clock every time on the screen is on."""
-        return estimate(left.positioning_s, self.time_base, left.tunnel_s, then)
+        return time_left(left, self.time_base, then)
 
     @_unless_lost
     def sample(self, motion: Motion, pot_mm: Movers3, elapsed_s: float) -> None:
@@ -225,10 +227,10 @@ class ConsoleDisplay:
     def point_measured(self, result: PointResult) -> None:
         self._stop_live()
         if self.compact:  # plain text: rich's rendering would cost more than the point
-            self.console.file.write(compact_line(result, *self._count) + "\n")
+            self.console.file.write(compact_line(result, *self._count, self.time_base) + "\n")
             self.console.file.flush()
             return
-        self.console.print(result_line(result), soft_wrap=True)
+        self.console.print(result_line(result, self.time_base), soft_wrap=True)
         self.console.print(result_table(result))
 
     def _stop_live(self) -> None:

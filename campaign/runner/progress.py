@@ -11,12 +11,13 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from campaign.output import estimate
+from campaign.output import duration, estimate
 from campaign.runner.measurement import measured_of
 from cts_core.kinematics import Movers3
 from cts_core.rig import Rig
 
 if TYPE_CHECKING:
+    from campaign.planning import Estimate
     from drivers.status import TimeBase
 
 
@@ -31,6 +32,36 @@ class Motion:
     toward: str = ""  # the point it serves ("R1 point 2"); "" for park legs and jogs
     # The point's own targets: shown, rather than the motors' backlash overshoot.
     point_mm: Movers3 | None = None
+
+
+def without_tunnel(time_base: TimeBase | None) -> bool:
+    """True on the in-process simulator (its own clock): no tunnel runs beside it, so
+    the tunnel's times (a Mach change's minutes) are never waited for there."""
+    return time_base is not None and time_base.source == "rig"
+
+
+def time_left(left: Estimate, time_base: TimeBase | None, then: str = "") -> str:
+    """What is still to come, on the one clock on the screen (`campaign.output.estimate`):
+    the rig's moves and settles, and the tunnel's times where a tunnel runs."""
+    tunnel_s = 0.0 if without_tunnel(time_base) else left.tunnel_s
+    return estimate(left.positioning_s, time_base, tunnel_s, then)
+
+
+def time_to_go(left: Estimate, time_base: TimeBase) -> str:
+    """The banner's time to go and where it goes. On the rig's own scaled clock the rig's
+    parts are named as its; on the simulator the tunnel's times are named apart, since
+    nothing there waits for them (a demo at 20x finishes in seconds, not minutes)."""
+    text = time_left(left, time_base, " to go")
+    scaled = time_base.rig_per_wall != 1.0 and not math.isinf(time_base.rig_per_wall)
+    rig = f"on the rig's clock {left.rig_parts()}" if scaled else left.rig_parts()
+    if not left.tunnel_s:
+        return f"{text} ({rig})"
+    if not without_tunnel(time_base):
+        return f"{text} ({rig}, {left.tunnel_parts()})"
+    return (
+        f"{text} ({rig}); a tunnel adds {duration(left.tunnel_s)} "
+        f"({left.tunnel_parts()}), which the simulator does not wait for"
+    )
 
 
 def pose_text(rig: Rig, movers_mm: Movers3, theta_deg: float) -> str:

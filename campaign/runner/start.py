@@ -33,10 +33,8 @@ from campaign.log import (
     resumed_by,
     sha256,
 )
-from campaign.output import estimate
 from campaign.planning import (
     Approach,
-    Estimate,
     Inputs,
     Order,
     Plan,
@@ -47,6 +45,7 @@ from campaign.planning import (
 from campaign.runner.display import ConsoleDisplay
 from campaign.runner.ledger import counts_line
 from campaign.runner.operator import Operator
+from campaign.runner.progress import time_to_go
 from campaign.runner.session import Outcome, RunOptions, Session
 from campaign.runner.sim_firmware import in_process_can_firmware
 from campaign.runner.unattended import refuse_unattended_hardware
@@ -380,7 +379,7 @@ def _session(
                     f"Campaign '{inputs.matrix.campaign}' on rig '{inputs.rig.name}' via "
                     f"{driver_spec}: {routed.progress.total} of {len(plan.points)} points to "
                     f"do{_done_before(plan, prior, request.redo_skipped)}, about "
-                    f"{_time_to_go(routed.time_left(), driver.time_base)}; logging to {path}"
+                    f"{time_to_go(routed.time_left(), driver.time_base)}; logging to {path}"
                 )
 
             outcome = session.run(announce)
@@ -415,12 +414,6 @@ def _done_before(plan: Plan, prior: Prior | None, redo_skipped: bool) -> str:
     if redo_skipped:
         return f"{text}; the {skipped} skipped before are to do again)"
     return f"{text}, {skipped} skipped before and not redone: --redo-skipped runs them again)"
-
-
-def _time_to_go(left: Estimate, time_base: TimeBase) -> str:
-    """The banner's time to go; with the tunnel's share, where it goes."""
-    text = estimate(left.positioning_s, time_base, left.tunnel_s, " to go")
-    return f"{text} ({left.parts()})" if left.tunnel_s else text
 
 
 def _step_channels(kinds: Sequence[StepKind]) -> tuple[Channel, ...]:
