@@ -17,7 +17,7 @@ from rich.text import Text
 from campaign.output import estimate
 from campaign.planning import Estimate, PlannedPoint
 from campaign.runner.measurement import PointResult
-from campaign.runner.progress import Motion, progress_line
+from campaign.runner.progress import Motion, progress_line, time_left
 from cts_core.kinematics import Movers3
 from cts_core.rig import Rig
 from cts_core.uncertainty import COVERAGE_K, Verdict
@@ -62,7 +62,7 @@ def verdict_text(result: PointResult) -> str:
     return f"UNDECIDED: the uncertainty{around} cannot tell in from out"
 
 
-def result_line(result: PointResult) -> str:
+def result_line(result: PointResult, time_base: TimeBase | None = None) -> str:
     """The verdict of one attempt, as one line above its table."""
     p = result.planned.point
     colour = {Verdict.IN: "green", Verdict.OUT: "red"}.get(result.verdict, "yellow")
@@ -70,7 +70,7 @@ def result_line(result: PointResult) -> str:
     return (
         f"{p.run} point {p.index}, attempt {result.attempt}: {verdict} "
         f"(tolerance {p.tolerance_position_mm:g} mm, {p.tolerance_alpha_deg:g} deg; "
-        f"moved in {result.move_s:.1f} s)"
+        f"moved in {estimate(result.move_s, time_base)})"
     )
 
 
@@ -94,7 +94,9 @@ def result_table(result: PointResult) -> Table:
     return table
 
 
-def compact_line(result: PointResult, done: int, total: int) -> str:
+def compact_line(
+    result: PointResult, done: int, total: int, time_base: TimeBase | None = None
+) -> str:
     """One attempt in one line, for scripted runs and pipes: where, verdict, errors, time."""
     p = result.planned.point
     verdict = verdict_text(result)
@@ -106,7 +108,7 @@ def compact_line(result: PointResult, done: int, total: int) -> str:
     )
     return (
         f"[{done}/{total}] {p.run} point {p.index}, attempt {result.attempt}: {verdict}; "
-        f"{errors}; moved in {result.move_s:.1f} s"
+        f"{errors}; moved in {estimate(result.move_s, time_base)}"
     )
 
 
@@ -194,7 +196,7 @@ class ConsoleDisplay:
 
     def time_text(self, left: Estimate, then: str = "") -> str:
         """A time still to come, on the one clock every time on the screen is on."""
-        return estimate(left.positioning_s, self.time_base, left.tunnel_s, then)
+        return time_left(left, self.time_base, then)
 
     @_unless_lost
     def sample(self, motion: Motion, pot_mm: Movers3, elapsed_s: float) -> None:
@@ -238,10 +240,10 @@ class ConsoleDisplay:
     def point_measured(self, result: PointResult) -> None:
         self._stop_live()
         if self.compact:  # plain text: rich's rendering would cost more than the point
-            self.console.file.write(compact_line(result, *self._count) + "\n")
+            self.console.file.write(compact_line(result, *self._count, self.time_base) + "\n")
             self.console.file.flush()
             return
-        self.console.print(result_line(result), soft_wrap=True)
+        self.console.print(result_line(result, self.time_base), soft_wrap=True)
         self.console.print(result_table(result))
 
     def _stop_live(self) -> None:
