@@ -13,6 +13,7 @@ from campaign.analysis.load import CampaignData
 from campaign.analysis.plots import plot_acquisition, plot_errors, plot_traces, plot_xy
 from campaign.analysis.report import write_report
 from campaign.analysis.stats import Summary, final_mask
+from campaign.analysis.truth import verdict_of
 from cts_core.kinematics import MOVER_FIELDS_MM
 
 POINT_KEYS = (
@@ -33,6 +34,12 @@ POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", *MOVER_FIELDS_MM)
 POINT_TAIL = (
     "error_position_mm",
     "in_tolerance",
+    "verdict",
+    "uncertainty_x_mm",
+    "uncertainty_y_mm",
+    "uncertainty_alpha_deg",
+    "uncertainty_position_mm",
+    "uncorrected_axes",
     "tolerance_position_mm",
     "tolerance_alpha_deg",
     "move_s",
@@ -45,6 +52,8 @@ POINT_TAIL = (
     "reason",
     "retry",
 )
+# The simulator's truth (campaign.analysis.truth).
+TRUTH_PREFIXES = ("true_", "truth_error_", "measurement_error_")
 
 
 @dataclass(frozen=True)
@@ -58,11 +67,15 @@ def points_table(data: CampaignData) -> pd.DataFrame:
     """One row per decision: keys, then commanded / measured / error of each quantity side by
     side, then the verdicts and times. `final` marks the rows the statistics count."""
     p = data.points.assign(final=final_mask(data.points) if len(data.points) else False)
+    # One type a column: the verdict as text, in_tolerance true or false only when decided.
+    p["verdict"] = p["in_tolerance"].map(verdict_of).replace("none", "")
+    p["in_tolerance"] = p["verdict"].map({"in": True, "out": False}).astype("boolean")
     side_by_side = [
         f"{kind}_{f}" for f in POSE_FIELDS for kind in ("commanded", "measured", "error")
     ]
-    # The kinds of step's columns, joined per attempt (campaign.analysis.acquisition).
-    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL, *data.step_columns]
+    # The simulator's truth, and the kinds of step's columns, joined per attempt.
+    truth = [c for c in p.columns if c.startswith(TRUTH_PREFIXES)]
+    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL, *truth, *data.step_columns]
     return p[[c for c in columns if c in p.columns]]
 
 
@@ -109,6 +122,20 @@ def write_plots(
             final, out / "acquisition.png", f"{name}: the DAQ's values at the final measurements"
         )
     return plots
+
+
+# Every file `write_all` may write into its folder: none is replaced unasked (--force).
+REPORT_FILES = (
+    "points.csv",
+    "points.parquet",
+    "samples.parquet",
+    "summary.json",
+    "errors.png",
+    "xy.png",
+    "traces.png",
+    "acquisition.png",
+    "report.html",
+)
 
 
 def write_all(data: CampaignData, summary: Summary, out: Path) -> Written:

@@ -21,6 +21,7 @@ import pyarrow as pa
 from campaign.analysis.acquisition import acquisitions_frame, join_steps
 from campaign.analysis.context import Context, rebuild
 from campaign.analysis.frames import to_frame
+from campaign.analysis.truth import join_truth, true_points, uncorrected_axes
 from campaign.log import (
     ACQUISITION,
     COMMAND,
@@ -28,6 +29,7 @@ from campaign.log import (
     EVENT,
     POINT,
     SAMPLE,
+    SIM_TRUE_POSE,
     Channel,
     LogFormatError,
     RawLog,
@@ -99,7 +101,9 @@ class CampaignData:
 
 # The channels and attachments an analysis reads, beside each kind of step's own channels
 # (the rest of a log is not held in memory).
-_TOPICS = tuple(c.topic for c in (POINT, SAMPLE, EVENT, CONDITIONS, COMMAND, ACQUISITION))
+_TOPICS = tuple(
+    c.topic for c in (POINT, SAMPLE, EVENT, CONDITIONS, COMMAND, ACQUISITION, SIM_TRUE_POSE)
+)
 _INPUTS = ("matrix/", "rig/", "csv/")
 
 
@@ -207,6 +211,8 @@ def load(
         else Context(None, None, "not rebuilt (plan=False)")
     )
     points = _with_position(_frame(POINT, raws, t0))
+    points["uncorrected_axes"] = uncorrected_axes(raws)
+    points = join_truth(points, true_points(raws))
     samples = _frame(SAMPLE, raws, t0)
     logs = [
         LogInfo(

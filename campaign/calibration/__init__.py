@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from campaign.calibration.geometry import GeometryRefused as GeometryRefused
     from campaign.calibration.geometry import GeometryRequest as GeometryRequest
     from campaign.calibration.geometry import PlanRequest as PlanRequest
     from campaign.calibration.geometry import calibrate_geometry as calibrate_geometry

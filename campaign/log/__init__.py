@@ -18,6 +18,7 @@ if TYPE_CHECKING:
     from campaign.log.channels import CONDITIONS as CONDITIONS
     from campaign.log.channels import EVENT as EVENT
     from campaign.log.channels import FRAME as FRAME
+    from campaign.log.channels import INSTRUMENT as INSTRUMENT
     from campaign.log.channels import MARKERS as MARKERS
     from campaign.log.channels import NAMED_NUMBERS as NAMED_NUMBERS
     from campaign.log.channels import OUTCOME_METADATA as OUTCOME_METADATA
@@ -26,6 +27,7 @@ if TYPE_CHECKING:
     from campaign.log.channels import POSE_TRANSFORM as POSE_TRANSFORM
     from campaign.log.channels import SAMPLE as SAMPLE
     from campaign.log.channels import SCENE as SCENE
+    from campaign.log.channels import SIM_TRUE_POSE as SIM_TRUE_POSE
     from campaign.log.channels import STEP_RUN_FIELDS as STEP_RUN_FIELDS
     from campaign.log.channels import Channel as Channel
     from campaign.log.channels import encode_pose as encode_pose

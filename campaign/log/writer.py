@@ -42,6 +42,7 @@ from typing import IO, Any, BinaryIO, ParamSpec, Protocol, TypeVar, cast
 from mcap.writer import CompressionType, Writer
 
 from campaign import __version__
+from campaign.files import fsync_dir
 from campaign.interrupts import MACHINE, shielded
 from campaign.log.channels import (
     ALL_CHANNELS,
@@ -54,6 +55,7 @@ from campaign.log.channels import (
     POINT,
     POSE_TRANSFORM,
     SAMPLE,
+    SIM_TRUE_POSE,
     Channel,
     metadata_crc,
 )
@@ -166,7 +168,7 @@ class LogWriter:
         # The live view's batch: (topic, JSON, log time ns), handed over every LIVE_PERIOD_NS.
         self._live: list[tuple[str, bytes, int]] | None = None if live is None else []
         self._live_due_ns = 0
-        self._live_next_ns = {SAMPLE.topic: 0, POSE_TRANSFORM.topic: 0}
+        self._live_next_ns = {SAMPLE.topic: 0, POSE_TRANSFORM.topic: 0, SIM_TRUE_POSE.topic: 0}
         self.flush_interval_s = flush_interval_s
         MACHINE.opening(path)  # a command's log is written under campaign.interrupts
         if path.exists() or path.is_symlink():
@@ -252,7 +254,7 @@ class LogWriter:
         self._sequence += 1
         data = payload if isinstance(payload, bytes) else _ENCODE(payload).encode()
         channel_id = self._channel_ids.get(channel.topic)
-        if channel_id is None:  # a kind of step's channel this log was not opened with
+        if channel_id is None:  # a channel of some logs only (a kind of step's, /sim/true_pose)
             self._register(channel)
             channel_id = self._channel_ids[channel.topic]
         self._writer.add_message(
@@ -330,7 +332,7 @@ class LogWriter:
         self.flush(durable=True)
         os.link(self._partial, self.path)  # fails rather than replace an existing file
         os.unlink(self._partial)
-        _fsync_dir(self.path.parent)
+        fsync_dir(self.path.parent)
         self.published = True
 
     def close(self) -> None:
@@ -359,15 +361,6 @@ class LogWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _fsync_dir(folder: Path) -> None:
-    """The directory entry itself durable (a rename or link is in the directory)."""
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def finite_or_none(value: float) -> float | None:

@@ -30,6 +30,7 @@ class Outcome:
     repeated: int = 0  # the operator's choice (or --yes's): the attempt made again
     retried: int = 0  # attempts made again after a fault, a Ctrl-C or a refusal
     out_of_tolerance_accepted: int = 0
+    undecided_accepted: int = 0  # accepted while the uncertainty could not tell in from out
     # Per kind of step that ran ("acquire", ...): its runs that failed, and the accepted
     # attempts whose step found something wrong that the operator accepted (the
     # conditions out of tolerance).
@@ -45,15 +46,20 @@ class Outcome:
 
 # How the closing line names a kind of step's failed runs and the attempts accepted with
 # what it found wrong; a kind not named here reads "2 failed KIND steps".
-_FAILED_NOUN = {"acquire": "failed acquisition", "conditions": "failed conditions reading"}
+_FAILED_NOUN = {
+    "acquire": "failed acquisition",
+    "conditions": "failed conditions reading",
+    "instrument": "failed instrument reading",
+}
 _WAIVED_TEXT = {"conditions": "accepted with the tunnel conditions out of tolerance"}
 
 
 def counts_line(o: Outcome) -> str:
     """The session's closing line: the decisions, then what the steps found (each kind
     that ran: its failed runs, and the points accepted despite what it found)."""
+    undecided = f", {o.undecided_accepted} undecided" if o.undecided_accepted else ""
     line = (
-        f"{o.accepted} accepted ({o.out_of_tolerance_accepted} out of tolerance), "
+        f"{o.accepted} accepted ({o.out_of_tolerance_accepted} out of tolerance{undecided}), "
         f"{o.skipped} skipped, {o.repeated} repeated, {o.retried} retried"
     )
     for kind, failed in o.step_failed.items():
@@ -150,7 +156,8 @@ class Ledger:
                 "commanded": _finite(commanded_of(planned).as_json()),
                 "measured": _measured(verdict),
                 "error": error,
-                "in_tolerance": None if verdict is None else verdict.in_tolerance,
+                "in_tolerance": _verdict(verdict),  # the decision rule's (docs/runner.md)
+                "uncertainty": _uncertainty(verdict),
                 "note": answer.note,
                 "operator": self.operator.name,
                 "mode": "interactive" if self.operator.interactive else "auto",
@@ -180,6 +187,22 @@ class Ledger:
             if planned in self.pending:
                 self.pending.remove(planned)
                 self.pending_settle_s -= p.settle_s
+
+
+def _verdict(result: PointResult | None) -> bool | str | None:
+    """The log's in_tolerance: true, false or "undecided" (the decision rule); None with no
+    verdict (skipped, or nothing measured), false for no pose from the movers measured."""
+    if result is None:
+        return None
+    return False if result.measured is None else result.verdict.as_json()
+
+
+def _uncertainty(result: PointResult | None) -> dict[str, object] | None:
+    """The measured pose's standard uncertainty (cts_core.uncertainty), JSON's finite."""
+    if result is None or result.uncertainty is None:
+        return None
+    doc = result.uncertainty.as_json()
+    return {k: finite_or_none(v) if isinstance(v, float) else v for k, v in doc.items()}
 
 
 def _measured(result: PointResult | None) -> dict[str, float] | None:

@@ -34,6 +34,7 @@ from campaign.decisions import RunCommand as RunCommand
 from campaign.interrupts import MACHINE
 from campaign.interrupts import State as SignalState
 from campaign.runner.measurement import PointResult
+from cts_core.uncertainty import Verdict
 
 
 class Action(StrEnum):
@@ -102,8 +103,9 @@ class Operator(Protocol):
 @dataclass
 class AutoOperator:
     """`--yes`: accepts every point; a point out of tolerance is repeated once, then
-    accepted with a note saying so. Faults and interrupts abort: nothing is retried
-    without a person deciding it.
+    accepted with a note saying so; an undecided one (its uncertainty cannot tell in from
+    out) is accepted saying so, since a repeat would be no surer. Faults and interrupts
+    abort: nothing is retried without a person deciding it.
 
     It resets a fault or homes the movers only on a simulated rig (`simulator`, which
     the caller sets from the driver): on anything else that takes a person."""
@@ -125,6 +127,8 @@ class AutoOperator:
     def review(self, result: PointResult) -> Answer | RunCommand:
         if result.in_tolerance:
             return Answer(Decision.ACCEPTED)
+        if result.verdict is Verdict.UNDECIDED:  # a repeat would not make it any surer
+            return Answer(Decision.ACCEPTED, reason="undecided: accepted by --yes")
         if result.attempt <= self.repeats_out_of_tolerance:
             return Answer(Decision.REPEATED, reason="out of tolerance: repeated by --yes")
         return Answer(Decision.ACCEPTED, reason="out of tolerance: accepted by --yes")
