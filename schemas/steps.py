@@ -99,9 +99,12 @@ class ValueLimit(Strict):
         return ""
 
     def range_text(self) -> str:
-        low = "" if self.min is None else f"{self.min:g}"
-        high = "" if self.max is None else f"{self.max:g}"
-        return f"[{low}, {high}]"
+        """`-5 to 5`, `at least -5`, `at most 5`: the range in words, for one line."""
+        if self.min is None:
+            return f"at most {self.max:g}"
+        if self.max is None:
+            return f"at least {self.min:g}"
+        return f"{self.min:g} to {self.max:g}"
 
 
 class AcquireStep(Step):

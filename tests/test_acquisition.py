@@ -608,6 +608,20 @@ def test_limits_are_checked_where_they_are_written(tmp_path):
         assert "m.yaml:4:" in text and message in text, text
 
 
+def test_a_limit_says_its_range_in_words_and_a_missing_value_breaks_it():
+    """A limit on a value the reply lacks (a misspelt name) fails rather than passing
+    unseen, and the line says the range as a person reads it (it said `[, 5]`)."""
+    from schemas.steps import ValueLimit
+
+    assert ValueLimit(max=5).problem("normal_N", None) == (
+        "normal_N: not in the reply (limited to at most 5)"
+    )
+    assert ValueLimit(min=-2).problem("f", None) == "f: not in the reply (limited to at least -2)"
+    assert ValueLimit(min=-2, max=3).problem("f", None).endswith("(limited to -2 to 3)")
+    assert ValueLimit(min=-2, max=3).problem("f", 4.5) == "f 4.5 above its maximum 3"
+    assert ValueLimit(min=-2, max=3).problem("f", 3.0) == ""
+
+
 def test_the_daq_shows_a_live_line_with_its_time_against_the_timeout(tmp_path):
     """Issue 23 item 8: while the DAQ runs, a live line names the step and its program and
     counts its time against the timeout."""
