@@ -62,9 +62,14 @@ def test_a_looping_client_makes_the_server_send_nothing_twice_to_the_others():
             stdout=subprocess.PIPE,
             text=True,
         )
-        while churn.poll() is None:  # batches keep coming, as in a campaign
-            view.send([(SAMPLE.topic, b'{"run": "R"}', time.time_ns())])
+        deadline = time.monotonic() + 60  # the client loops 2 s: never wait for ever
+        while churn.poll() is None and time.monotonic() < deadline:
+            view.send([(SAMPLE.topic, b'{"run": "R"}', time.time_ns())])  # as a campaign's
             time.sleep(0.2)
+        if churn.poll() is None:
+            churn.kill()
+            viewer.kill()
+            pytest.fail("the looping client did not end within 60 s (blocked in its websockets)")
         churned = json.loads(churn.communicate(timeout=60)[0])
     seen = json.loads(viewer.communicate(timeout=60)[0])["received"]
     assert churned["changes"] > 10 * live.SUBSCRIPTION_BURST  # it really looped
