@@ -10,6 +10,7 @@ the campaign. What it costs the campaign in time is bench/live_view.py's figure.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -57,6 +58,7 @@ def test_a_looping_client_makes_the_server_send_nothing_twice_to_the_others():
         marker = json.dumps({"deletions": [], "entities": []}).encode()
         view.send([(MARKERS.topic, marker, k) for k in range(markers)])
         time.sleep(1.0)  # the viewer connects and subscribes: it gets the markers again
+        churn_start_s = time.monotonic()
         churn = subprocess.Popen(
             [sys.executable, str(HERE / "live_churn_client.py"), str(view.port), "2"],
             stdout=subprocess.PIPE,
@@ -71,7 +73,10 @@ def test_a_looping_client_makes_the_server_send_nothing_twice_to_the_others():
             viewer.kill()
             pytest.fail("the looping client did not end within 60 s (blocked in its websockets)")
         churned = json.loads(churn.communicate(timeout=60)[0])
+        churn_s = time.monotonic() - churn_start_s  # its start under load included
     seen = json.loads(viewer.communicate(timeout=60)[0])["received"]
     assert churned["changes"] > 10 * live.SUBSCRIPTION_BURST  # it really looped
-    periods = 2 + 4 / live.RESEND_PERIOD_S  # the viewer's own subscribe, then the loop's
+    # The viewer's own subscribe, then at most one resend per period while the client
+    # loops (as long as it ran: a loaded machine starts it late), and one at its end.
+    periods = 2 + math.ceil(churn_s / live.RESEND_PERIOD_S)
     assert markers <= seen.get(MARKERS.topic, 0) <= markers * periods, seen
