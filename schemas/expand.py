@@ -19,7 +19,9 @@ from cts_core.rig import Rig
 from .files import MAX_YAML_BYTES, FileRefused, read_bounded_text
 from .matrix import AxisRange, CsvPoints, GridPoints, Overrides, PosePoint, RunMatrix, Step
 from .source import Problem, SourceDoc, SourceError, join_path, load_yaml
+from .trajectory import TrajectorySpec
 from .trajectory_csv import CsvPose, read_trajectory
+from .trajectory_setup import PredictionRow, Trajectory, build_trajectory, read_prediction
 from .validation import validate_doc
 
 MAX_POINTS = 100_000  # a whole entry is hundreds to a few thousand points
@@ -94,6 +96,8 @@ class MatrixPoint:
     tolerance_alpha_deg: float
     origin: Origin
     steps: PointSteps = field(default=NO_STEPS, compare=False)
+    # The captive trajectory flown from this point (its carriage pose), if any.
+    trajectory: Trajectory | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)
@@ -110,6 +114,8 @@ class MatrixRun:
     # trajectories): `--order shortest` moves each as a whole, never into pieces.
     blocks: tuple[tuple[int, int], ...] = ()
     pinned: bool = False  # `order: as-written`: the run is never reordered
+    # A trajectory run: its one point is the carriage pose, from which it is flown.
+    trajectory: Trajectory | None = None
 
 
 @dataclass(frozen=True)
@@ -185,6 +191,7 @@ class _Expander:
         self.problems: list[Problem] = []
         self.csv_cache: dict[Path, list[CsvPose]] = {}
         self.step_cache: dict[tuple[Any, ...], StepSpec] = {}
+        self.predictions: dict[Path, tuple[PredictionRow, ...]] = {}
 
     def step(self, kind: str, step: Step, path: tuple[Any, ...]) -> StepSpec:
         """One step, made (and its program checked) once where it was written."""
@@ -287,7 +294,14 @@ class _Expander:
         run = self.matrix.runs[run_index]
         poses: list[PassPose] = []
         blocks: list[tuple[int, int]] = []
-        for i, item in enumerate(run.points):
+        if run.trajectory is not None:
+            steps = self.steps((self.matrix.defaults, ("defaults",)), (run, ("runs", run_index)))
+            start = run.trajectory.start
+            origin = _origin(self.doc, ("runs", run_index, "trajectory", "start"))
+            settings = self.settings(self.matrix.defaults, run, steps=steps)
+            pose = (float(start.x_mm), float(start.y_mm), float(start.alpha_deg))
+            return [(*pose, settings, origin)], ()
+        for i, item in enumerate(run.points or ()):
             path = ("runs", run_index, "points", i)
             steps = self.steps(
                 (self.matrix.defaults, ("defaults",)), (run, ("runs", run_index)), (item, path)
@@ -312,12 +326,57 @@ class _Expander:
                     )
         return poses, tuple(blocks)
 
+    def trajectory(self, r: int, spec: TrajectorySpec, mach: float) -> Trajectory | None:
+        """The run's trajectory at this Mach number (None, with its problems, if invalid)."""
+        path = ("runs", r, "trajectory")
+        prediction: tuple[Path | None, tuple[PredictionRow, ...]] = (None, ())
+        if spec.prediction is not None:
+            file = self.base_dir / spec.prediction
+            if file not in self.predictions:
+                rows, problems = read_prediction(file, str(file))
+                at = _origin(self.doc, (*path, "prediction"))
+                for p in problems:
+                    where = "" if p.line > 0 else f" (referenced at {at})"
+                    self.problems.append(Problem(p.file, p.line, p.column, p.message + where))
+                self.predictions[file] = rows
+            prediction = (file, self.predictions[file])
+        trajectory, problems = build_trajectory(spec, mach, self.doc, path, prediction)
+        self.problems.extend(p for p in problems if str(p) not in {str(q) for q in self.problems})
+        return trajectory
+
+    def trajectory_rules(self, r: int, steps: PointSteps) -> None:
+        """What a trajectory run needs beyond its own section: the balance's acquisition at
+        every step, steps that run at every step, and one flight (no repeats)."""
+        run = self.matrix.runs[r]
+        at = _origin(self.doc, ("runs", r, "trajectory"), key=True)
+        where = f"runs[{r}].trajectory"
+        if steps.acquire is None:
+            self.problems.append(
+                at.problem(f"{where}: a trajectory needs an acquire step (the balance's loads)")
+            )
+        for spec in (steps.acquire, steps.conditions):
+            if spec is not None and spec.when != "every-attempt":
+                self.problems.append(
+                    spec.origin.problem(
+                        f"{where}: the {spec.kind} step of a trajectory runs at every step: "
+                        f"when: {spec.when} cannot be"
+                    )
+                )
+        if run.repeat != 1:
+            self.problems.append(
+                _origin(self.doc, ("runs", r, "repeat")).problem(
+                    f"runs[{r}].repeat: a trajectory is flown once; write another run to fly "
+                    "it again"
+                )
+            )
+
     def total_count(self) -> int:
         total = 0
         for r, run in enumerate(self.matrix.runs):
             per_pass = sum(
-                self.item_count(item, ("runs", r, "points", i)) for i, item in enumerate(run.points)
-            )
+                self.item_count(item, ("runs", r, "points", i))
+                for i, item in enumerate(run.points or ())
+            ) + (run.trajectory is not None)
             total += (
                 per_pass * run.repeat * len(_as_list(run.mach)) * len(_as_list(run.pressure_bar))
             )
@@ -354,6 +413,8 @@ class _Expander:
         seen_ids: dict[str, str] = {}
         for r, run in enumerate(self.matrix.runs):
             poses, blocks = self.one_pass(r)
+            if run.trajectory is not None:
+                self.trajectory_rules(r, poses[0][3][3])
             machs, pressures = _as_list(run.mach), _as_list(run.pressure_bar)
             origins = {
                 key: _origin(self.doc, ("runs", r, key))
@@ -375,6 +436,9 @@ class _Expander:
                         )
                         continue
                     seen_ids[run_id] = run.id
+                    trajectory = (
+                        None if run.trajectory is None else self.trajectory(r, run.trajectory, mach)
+                    )
                     runs.append(
                         _make_run(
                             run_id,
@@ -387,6 +451,7 @@ class _Expander:
                             origins,
                             blocks,
                             pinned=run.order == "as-written",
+                            trajectory=trajectory,
                         )
                     )
         return runs
@@ -413,6 +478,7 @@ def _make_run(
     blocks: tuple[tuple[int, int], ...] = (),
     *,
     pinned: bool = False,
+    trajectory: Trajectory | None = None,
 ) -> MatrixRun:
     points = []
     n = len(poses)
@@ -437,6 +503,7 @@ def _make_run(
                     tolerance_alpha_deg=tol_alpha,
                     origin=origin,
                     steps=steps,
+                    trajectory=trajectory,
                 )
             )
     return MatrixRun(
@@ -450,6 +517,7 @@ def _make_run(
         origins=origins,
         blocks=blocks,
         pinned=pinned,
+        trajectory=trajectory,
     )
 
 
@@ -465,7 +533,7 @@ def expand(matrix: RunMatrix, doc: SourceDoc, file: Path, text: str) -> Expanded
         file=file,
         text=text,
         runs=tuple(runs),
-        csv_files=tuple(expander.csv_cache),
+        csv_files=(*expander.csv_cache, *expander.predictions),
     )
 
 

@@ -22,6 +22,7 @@ from pydantic import (
 )
 
 from .common import Strict
+from .trajectory import TrajectorySpec
 
 NAME_PATTERN = r"^[A-Za-z0-9._-]+$"
 
@@ -224,7 +225,8 @@ PointItem = Annotated[
 
 
 class Run(Overrides):
-    """One tunnel condition (or a list of them) and the poses to visit there."""
+    """One tunnel condition (or a list of them) and the poses to visit there, or the
+    captive trajectory to fly there."""
 
     id: str = Field(pattern=NAME_PATTERN, max_length=64)
     mach: NumberOrList
@@ -235,7 +237,19 @@ class Run(Overrides):
         default="any",
         description="as-written: `--order shortest` leaves this run in the order written",
     )
-    points: list[PointItem] = Field(min_length=1)
+    points: Annotated[list[PointItem], Field(min_length=1)] | None = None
+    trajectory: TrajectorySpec | None = Field(
+        default=None,
+        description="A captive trajectory flown from the measured loads (docs/trajectory.md)",
+    )
+
+    @model_validator(mode="after")
+    def _points_or_trajectory(self) -> Run:
+        if (self.points is None) == (self.trajectory is None):
+            raise ValueError(
+                "give the run's points, or its trajectory (a run flies one or visits the other)"
+            )
+        return self
 
 
 class RunMatrix(Strict):

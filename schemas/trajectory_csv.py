@@ -1,4 +1,5 @@
-"""CSV trajectories referenced from a run matrix: columns x_mm, y_mm, alpha_deg."""
+"""CSV files referenced from a run matrix: trajectories of poses (columns x_mm, y_mm,
+alpha_deg), and the tables of numbers other formats read the same way."""
 
 from __future__ import annotations
 
@@ -35,12 +36,22 @@ MAX_PROBLEMS = 50
 
 
 def read_trajectory(path: Path, shown: str, max_rows: int) -> tuple[list[CsvPose], list[Problem]]:
-    """Poses of a trajectory file and every problem in it.
+    """Poses of a trajectory file and every problem in it (`read_table`)."""
+    rows, problems = read_table(path, shown, COLUMNS, max_rows, "poses")
+    return [CsvPose(line=line, **values) for line, values in rows], problems
+
+
+def read_table(
+    path: Path, shown: str, columns: tuple[str, ...], max_rows: int, rows_are: str
+) -> tuple[list[tuple[int, dict[str, float]]], list[Problem]]:
+    """The rows of a CSV file of numbers with exactly these columns (any order), each with
+    its line, and every problem in it.
 
     Blank lines and lines starting with '#' are skipped. Reading stops after
-    `max_rows` + 1 poses, so a huge file cannot fill memory.
+    `max_rows` + 1 rows, so a huge file cannot fill memory.
     """
     problems: list[Problem] = []
+    need = ",".join(columns)
     try:
         text = read_bounded_text(path, MAX_CSV_BYTES)
     except FileNotFoundError:
@@ -52,7 +63,7 @@ def read_trajectory(path: Path, shown: str, max_rows: int) -> tuple[list[CsvPose
 
     header: list[tuple[str, int]] | None = None
     index: dict[str, int] = {}
-    poses: list[CsvPose] = []
+    found: list[tuple[int, dict[str, float]]] = []
     rows = 0
     for number, line in enumerate(text.splitlines(), start=1):
         if len(problems) >= MAX_PROBLEMS:
@@ -72,24 +83,22 @@ def read_trajectory(path: Path, shown: str, max_rows: int) -> tuple[list[CsvPose
             header = fields
             names = [name for name, _ in fields]
             for name, column in fields:
-                if name not in COLUMNS:
-                    hint = difflib.get_close_matches(name, COLUMNS, n=1)
+                if name not in columns:
+                    hint = difflib.get_close_matches(name, columns, n=1)
                     extra = f"; did you mean '{hint[0]}'?" if hint else ""
                     problems.append(
                         Problem(shown, number, column, f"unknown column '{name}'{extra}")
                     )
-            for name in COLUMNS:
+            for name in columns:
                 if names.count(name) > 1:
                     problems.append(Problem(shown, number, 1, f"column '{name}' appears twice"))
                 elif name not in names:
                     problems.append(
-                        Problem(
-                            shown, number, 1, f"missing column '{name}' (need x_mm,y_mm,alpha_deg)"
-                        )
+                        Problem(shown, number, 1, f"missing column '{name}' (need {need})")
                     )
             if problems:
                 return [], problems
-            index = {name: names.index(name) for name in COLUMNS}
+            index = {name: names.index(name) for name in columns}
             continue
         rows += 1
         if rows > max_rows:  # valid or not: a huge file is refused from its size alone
@@ -101,7 +110,7 @@ def read_trajectory(path: Path, shown: str, max_rows: int) -> tuple[list[CsvPose
             )
             continue
         values: dict[str, float] = {}
-        for name in COLUMNS:
+        for name in columns:
             raw, column = fields[index[name]]
             try:
                 value = float(raw)
@@ -116,14 +125,12 @@ def read_trajectory(path: Path, shown: str, max_rows: int) -> tuple[list[CsvPose
                 )
                 continue
             values[name] = value
-        if len(values) == len(COLUMNS):
-            poses.append(CsvPose(line=number, **values))
-        if len(poses) > max_rows:
+        if len(values) == len(columns):
+            found.append((number, values))
+        if len(found) > max_rows:
             break
     if header is None:
-        problems.append(
-            Problem(shown, 0, 0, "CSV file is empty (need a header x_mm,y_mm,alpha_deg)")
-        )
-    elif not poses and not problems:
-        problems.append(Problem(shown, 0, 0, "CSV file has a header but no poses"))
-    return poses, problems
+        problems.append(Problem(shown, 0, 0, f"CSV file is empty (need a header {need})"))
+    elif not found and not problems:
+        problems.append(Problem(shown, 0, 0, f"CSV file has a header but no {rows_are}"))
+    return found, problems

@@ -3,11 +3,17 @@
 from __future__ import annotations
 
 import time
+from enum import StrEnum
 from typing import Annotated
 
 import typer
 
 from campaign import output
+
+
+class PoseChoice(StrEnum):
+    measured = "measured"
+    commanded = "commanded"
 
 
 def daq_sim(
@@ -24,16 +30,20 @@ def daq_sim(
             "--mach-offset", help="The 'actual' Mach number's offset from the requested one."
         ),
     ] = 0.0012,
+    pose: Annotated[
+        PoseChoice,
+        typer.Option("--pose", help="The pose whose loads it answers: measured or commanded."),
+    ] = PoseChoice.measured,
 ) -> None:
-    """Serve the simulated DAQ (balance loads that vary with the pose, the tunnel's
-    conditions) on HOST:PORT until Ctrl-C: one JSON line in, one JSON line out."""
+    """Serve the simulated DAQ (the store's balance loads in the parent's flow field, the
+    tunnel's conditions) on HOST:PORT until Ctrl-C: one JSON line in, one JSON line out."""
     from functools import partial
 
     from campaign.daq import serve_tcp, simulated_reply
 
     try:
         server, where = serve_tcp(
-            host, port, partial(simulated_reply, mach_offset=mach_offset), delay_s
+            host, port, partial(simulated_reply, mach_offset=mach_offset, pose=pose.value), delay_s
         )
     except OSError as exc:
         from campaign.errors import InvalidInput

@@ -44,7 +44,9 @@ def _safety_exit(plan: Plan) -> None:
 
 
 def _count(n: int, noun: str) -> str:
-    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+    if n == 1:
+        return f"{n} {noun}"
+    return f"{n} {noun[:-1]}ies" if noun.endswith("y") else f"{n} {noun}s"
 
 
 def validate(
@@ -68,9 +70,16 @@ def validate(
         limits = any(not p.ok and p.refusal is None for p in plan.points)
         raise InvalidInput(text) if limits else SafetyRefusal(text)
     runs = len(inputs.matrix.runs)
+    flown = [p.point.trajectory for p in plan.trajectories if p.point.trajectory is not None]
+    trajectories = (
+        f", {_count(len(flown), 'trajectory')} (up to {sum(t.evaluations for t in flown)} "
+        "rig poses more)"
+        if flown
+        else ""
+    )
     output.plain(
         f"{matrix}: valid: campaign '{plan.campaign}' on rig '{plan.rig}', "
-        f"{_count(runs, 'run')}, {_count(len(plan.points), 'point')}, "
+        f"{_count(runs, 'run')}, {_count(len(plan.points), 'point')}{trajectories}, "
         f"about {output.duration(plan.total_s)}"
     )
 

@@ -1,6 +1,7 @@
 """A simulated tunnel DAQ served over TCP by cts itself (`cts daq-sim`), for testing a
-matrix's `tcp:` steps without the tunnel. The same loads as examples/sim_daq.py (a test
-checks they agree): one JSON line in, one JSON line out, per connection."""
+matrix's `tcp:` steps and flying captive trajectories without the tunnel: an aerodynamic
+model of the store in the parent's flow field. The same loads as examples/sim_daq.py (a
+test checks they agree): one JSON line in, one JSON line out, per connection."""
 
 from __future__ import annotations
 
@@ -12,45 +13,75 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-STORE_AREA_M2 = 0.0020
-STORE_LENGTH_M = 0.20
+# The store model of the ttp rig (docs/collision.md): 20 mm in diameter, its reference
+# area the cross-section and its reference length the diameter.
+STORE_AREA_M2 = math.pi * 0.010**2
+STORE_LENGTH_M = 0.020
 MAX_REQUEST_BYTES = 1 << 20
+# How far the simulated tunnel's "actual" conditions are from those requested.
+MACH_OFFSET = 0.0012
+PRESSURE_OFFSET_BAR = -0.0031
+# The parent's interference fades with the store's depth below its carriage height (the
+# pylon's) over this many millimetres of the model frame.
+INTERFERENCE_DEPTH_MM = 25.0
+
+
+def coefficients(x_mm: float, y_mm: float, alpha_deg: float) -> tuple[float, float, float, float]:
+    """The store's (C_N, C_A, C_m, C_Y) at a pose of the model frame, in its body axes at
+    the balance centre: normal force up, axial force aft, pitching moment nose-up.
+
+    Normal-force and moment slopes that grow with incidence (a linear term and a
+    cross-flow term in sin(alpha) |sin(alpha)|), a statically stable store, and
+    the parent's interference (a push away from it and a nose-down moment) fading
+    with the depth below the pylon and downstream of it.
+    """
+    s = math.sin(math.radians(alpha_deg))
+    c = math.cos(math.radians(alpha_deg))
+    depth = max(0.0, -y_mm)
+    interference = math.exp(-depth / INTERFERENCE_DEPTH_MM) * (1.0 - 0.4 * math.tanh(x_mm / 150.0))
+    cn = 8.0 * s * c + 12.0 * s * abs(s) - 0.6 * interference
+    ca = 0.30 + 0.8 * s * s + 0.08 * interference
+    cm = -10.0 * s * c - 15.0 * s * abs(s) - 0.5 * interference
+    cy = 0.02 * interference * math.sin(x_mm / 40.0)
+    return cn, ca, cm, cy
 
 
 def _loads(
     mach: float, pressure_bar: float, x_mm: float, y_mm: float, alpha_deg: float
 ) -> dict[str, float]:
+    """The balance's loads (N, N m) in the tunnel's actual conditions (the pressure static)."""
     q = 0.7 * pressure_bar * 1e5 * mach * mach
     qs = q * STORE_AREA_M2
-    interference = math.exp(y_mm / 40.0) * (1.0 - 0.5 * math.tanh(x_mm / 150.0))
-    cn = 0.075 * alpha_deg - 0.25 * interference
-    ca = 0.30 + 0.0015 * alpha_deg * alpha_deg + 0.05 * interference
-    cm = -0.012 * alpha_deg + 0.06 * interference
-    cy = 0.02 * interference * math.sin(x_mm / 40.0)
+    cn, ca, cm, cy = coefficients(x_mm, y_mm, alpha_deg)
     return {
         "normal_force_N": round(qs * cn, 4),
         "axial_force_N": round(qs * ca, 4),
         "side_force_N": round(qs * cy, 4),
-        "pitching_moment_Nm": round(qs * STORE_LENGTH_M * cm, 5),
+        "pitching_moment_Nm": round(qs * STORE_LENGTH_M * cm, 6),
         "dynamic_pressure_Pa": round(q, 1),
     }
 
 
 def simulated_reply(
-    request: dict[str, Any], mach_offset: float = 0.0012, pressure_offset_bar: float = -0.0031
+    request: dict[str, Any],
+    mach_offset: float = MACH_OFFSET,
+    pressure_offset_bar: float = PRESSURE_OFFSET_BAR,
+    pose: str = "measured",
 ) -> dict[str, Any]:
-    """The reply of the simulated DAQ to one request (acquire: loads; conditions: the
-    tunnel's conditions, off the requested ones by the offsets)."""
-    mach, pressure = float(request["mach"]), float(request["pressure_bar"])
+    """The reply of the simulated DAQ to one request (acquire: the loads at the `measured`
+    pose, or at the `commanded` one; conditions: the tunnel's conditions, off the
+    requested ones by the offsets). The loads are those of the actual conditions."""
+    mach = float(request["mach"]) + mach_offset
+    pressure = float(request["pressure_bar"]) + pressure_offset_bar
     if request.get("step") == "conditions":
         values = {
-            "mach": round(mach + mach_offset, 4),
-            "pressure_bar": round(pressure + pressure_offset_bar, 4),
+            "mach": round(mach, 4),
+            "pressure_bar": round(pressure, 4),
             "total_temperature_K": 291.4,
         }
         return {"status": "ok", "values": values, "message": f"tunnel at Mach {values['mach']}"}
-    pose = request.get("measured") or request["commanded"]
-    values = _loads(mach, pressure, pose["x_mm"], pose["y_mm"], pose["alpha_deg"])
+    at = (request.get("measured") if pose == "measured" else None) or request["commanded"]
+    values = _loads(round(mach, 4), round(pressure, 4), at["x_mm"], at["y_mm"], at["alpha_deg"])
     return {
         "status": "ok",
         "values": values,

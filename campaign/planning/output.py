@@ -79,6 +79,8 @@ def plan_tables(plan: Plan) -> list[Table]:
             tables.append(table)
         movers = [f"{v:.3f}" for v in p.movers_mm] if p.ok else ["-", "-", "-"]
         status = "ok" if p.ok else f"[red]refused[/red]: {escape(p.reason)}"
+        if p.ok and m.trajectory is not None:
+            status = "ok: the trajectory starts here"
         clearance = "-" if math.isnan(p.min_clearance_mm) else f"{p.min_clearance_mm:.1f}"
         tables[-1].add_row(
             str(m.index),
@@ -108,6 +110,14 @@ def plan_summary(plan: Plan) -> list[str]:
             f"(park moves {plan.park_min_clearance_mm:.1f} mm)"
         )
     lines += [f"refused: {problem}" for problem in plan.park_problems]
+    for p in plan.trajectories:
+        trajectory = p.point.trajectory
+        if trajectory is not None:
+            bound = trajectory.evaluations * p.point.settle_s
+            lines.append(
+                f"run {p.point.run} point {p.point.index}: {trajectory.describe()} (not in the "
+                f"time above: up to {duration(bound)} of settling, and each pose's move)"
+            )
     if plan.order == "shortest":
         saved = plan.written_order_move_s - plan.total_move_s
         lines.append(

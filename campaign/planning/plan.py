@@ -119,6 +119,11 @@ class Plan:
         return self.route.park_legs
 
     @property
+    def trajectories(self) -> tuple[PlannedPoint, ...]:
+        """The points a captive trajectory is flown from (its carriage pose)."""
+        return tuple(p for p in self.points if p.point.trajectory is not None)
+
+    @property
     def park_move_s(self) -> float:
         """The moves to the park position: before each theta change, and at the end."""
         return sum(leg.move_s for leg in self.park_legs)
@@ -163,6 +168,11 @@ class Plan:
             "park_problems": list(self.park_problems),
             "written_order_move_s": self.written_order_move_s,
             "refused": self.refused,
+            "trajectories": [
+                {"run": p.point.run, "index": p.point.index, **p.point.trajectory.as_json()}
+                for p in self.trajectories
+                if p.point.trajectory is not None
+            ],
         }
 
 

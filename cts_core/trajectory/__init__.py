@@ -6,7 +6,13 @@ atmosphere (`atmosphere`), the balance's loads to coefficients (`balance`) and
 the mapping of the state onto the rig's model frame (`state`).
 """
 
-from .atmosphere import Air, dynamic_pressure_pa, standard_atmosphere, static_from_total_pa
+from .atmosphere import (
+    Air,
+    dynamic_pressure_pa,
+    standard_atmosphere,
+    static_from_total_pa,
+    tunnel_dynamic_pressure_pa,
+)
 from .balance import Balance, Channel, Loads, coefficients, read_loads
 from .forces import Force, Forces, derivative, forces
 from .integrator import METHODS, Integrator, Method, method_named
@@ -60,4 +66,5 @@ __all__ = [
     "standard_atmosphere",
     "static_from_total_pa",
     "steps_for",
+    "tunnel_dynamic_pressure_pa",
 ]

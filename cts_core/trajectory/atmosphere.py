@@ -68,3 +68,13 @@ def static_from_total_pa(total_pressure_pa: float, mach: float) -> float:
     """The static pressure of an isentropic flow at `mach` from its total pressure."""
     g = GAMMA_AIR
     return total_pressure_pa * math.pow(1.0 + 0.5 * (g - 1.0) * mach * mach, -g / (g - 1.0))
+
+
+def tunnel_dynamic_pressure_pa(mach: float, pressure_pa: float, pressure_is: str) -> float:
+    """The tunnel's dynamic pressure from its Mach number and its pressure, which is the
+    static pressure (`pressure_is` "static") or the total pressure ("total")."""
+    if pressure_is == "total":
+        pressure_pa = static_from_total_pa(pressure_pa, mach)
+    elif pressure_is != "static":
+        raise CtsCoreError(f"the tunnel's pressure is 'static' or 'total', not '{pressure_is}'")
+    return dynamic_pressure_pa(mach, pressure_pa)

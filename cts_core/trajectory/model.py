@@ -9,6 +9,7 @@ balance centre P_M with xi towards the nose and zeta along the up-normal.
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -125,7 +126,7 @@ class Ejector:
         _finite("ejector", **{f"row {i}": v for i, v in enumerate(self.at)})
         _finite("ejector", **{f"force {i}": v for i, v in enumerate(self.force_n)})
         _finite("ejector", **{f"moment {i}": v for i, v in enumerate(self.moment_nm)})
-        if self.at[0] != 0.0 or any(b <= a for a, b in zip(self.at, self.at[1:], strict=False)):
+        if self.at[0] != 0.0 or any(b <= a for a, b in itertools.pairwise(self.at)):
             raise CtsCoreError("ejector: the table must start at 0 and increase row by row")
         _positive("ejector", stroke_m=self.stroke_m)
 
