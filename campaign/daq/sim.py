@@ -13,6 +13,9 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from cts_core.trajectory import Coefficients, ModelPose, Stepper, fly
+from schemas.trajectory_setup import Trajectory
+
 # The store model of the ttp rig (docs/collision.md): 20 mm in diameter, its reference
 # area the cross-section and its reference length the diameter.
 STORE_AREA_M2 = math.pi * 0.010**2
@@ -128,3 +131,25 @@ def serve_tcp(
     bound_host, bound_port = server.server_address[:2]
     text = bound_host.decode() if isinstance(bound_host, bytes) else str(bound_host)
     return server, f"{text}:{bound_port}"
+
+
+def aerodynamics(pose: ModelPose) -> Coefficients:
+    """The simulated store's coefficients at a model pose, as cts reduces them from the
+    loads above (without their rounding): what an offline integration flies."""
+    cn, ca, cm, _ = coefficients(pose.x_mm, pose.y_mm, pose.alpha_deg)
+    return Coefficients(cn, ca, cm)
+
+
+def fly_offline(
+    trajectory: Trajectory, accept: Callable[[ModelPose], str] | None = None
+) -> Stepper:
+    """A matrix's trajectory flown offline, no rig, through the simulated store's model."""
+    return fly(
+        trajectory.model,
+        trajectory.carriage,
+        trajectory.method,
+        trajectory.dt_s,
+        trajectory.ends,
+        aerodynamics,
+        accept,
+    )
