@@ -13,6 +13,8 @@ from campaign.analysis.load import CampaignData
 from campaign.analysis.plots import plot_acquisition, plot_errors, plot_traces, plot_xy
 from campaign.analysis.report import write_report
 from campaign.analysis.stats import Summary, final_mask
+from campaign.analysis.trajectory import Flown
+from campaign.analysis.trajectory_plots import plot_trajectory, plot_trajectory_envelope
 
 POINT_KEYS = (
     "session",
@@ -108,7 +110,32 @@ def write_plots(
         plots["Acquisition values against the pose"] = plot_acquisition(
             final, out / "acquisition.png", f"{name}: the DAQ's values at the final measurements"
         )
+    for f in data.trajectories:
+        what = f"run {f.run} point {f.index}"
+        plots[f"Trajectory {what}, full scale"] = plot_trajectory(
+            f, data.rig, out / f"trajectory-{f.run}-{f.index}.png", f"{name}: trajectory {what}"
+        )
+        plots[f"Trajectory {what} on the envelope"] = plot_trajectory_envelope(
+            f,
+            data.rig,
+            out / f"trajectory-envelope-{f.run}-{f.index}.png",
+            f"{name}: trajectory {what}, model scale",
+        )
     return plots
+
+
+def trajectory_tables(flown: list[Flown]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Every trajectory's states, and every rig pose, each row keyed by run and index."""
+
+    def keyed(f: Flown, frame: pd.DataFrame) -> pd.DataFrame:
+        return frame.assign(run=f.run, index=f.index)[["run", "index", *frame.columns]]
+
+    states = [keyed(f, f.states) for f in flown]
+    steps = [keyed(f, f.steps) for f in flown if len(f.steps)]
+    return (
+        pd.concat(states, ignore_index=True) if states else pd.DataFrame(),
+        pd.concat(steps, ignore_index=True) if steps else pd.DataFrame(),
+    )
 
 
 def write_all(data: CampaignData, summary: Summary, out: Path) -> Written:
@@ -119,7 +146,14 @@ def write_all(data: CampaignData, summary: Summary, out: Path) -> Written:
     table.to_parquet(out / "points.parquet", index=False)
     data.samples.to_parquet(out / "samples.parquet", index=False)
     (out / "summary.json").write_text(json.dumps(summary.as_json(), indent=2, allow_nan=False))
+    names = ["points.csv", "points.parquet", "samples.parquet", "summary.json"]
+    if data.trajectories:
+        states, steps = trajectory_tables(data.trajectories)
+        for frame, stem in ((states, "trajectory"), (steps, "trajectory-steps")):
+            frame.to_csv(out / f"{stem}.csv", index=False)
+            frame.to_parquet(out / f"{stem}.parquet", index=False)
+            names += [f"{stem}.csv", f"{stem}.parquet"]
     plots = write_plots(data, summary, table, out)
     report = write_report(summary, table, plots, out / "report.html")
-    files = [out / n for n in ("points.csv", "points.parquet", "samples.parquet", "summary.json")]
+    files = [out / n for n in names]
     return Written(files=[*files, *plots.values(), report], plots=plots, report=report)

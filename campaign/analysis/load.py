@@ -21,6 +21,7 @@ import pyarrow as pa
 from campaign.analysis.acquisition import acquisitions_frame, conditions_readings, join_tunnel
 from campaign.analysis.context import Context, rebuild
 from campaign.analysis.frames import to_frame
+from campaign.analysis.trajectory import Flown, flown_trajectories
 from campaign.log import (
     COMMAND,
     CONDITIONS,
@@ -86,6 +87,8 @@ class CampaignData:
     context: Context = field(repr=False, default_factory=lambda: Context(None, None, "not built"))
     # One row per finished acquisition of the tunnel's DAQ (campaign.analysis.acquisition).
     acquisitions: pd.DataFrame = field(default_factory=pd.DataFrame)
+    # The captive trajectories flown (campaign.analysis.trajectory), in the order first flown.
+    trajectories: list[Flown] = field(default_factory=list)
 
     @property
     def rig(self) -> Rig | None:
@@ -222,4 +225,15 @@ def load(paths: Iterable[Path | str], plan: bool = True) -> CampaignData:
         commands=_frame(COMMAND, raws, t0),
         context=context,
         acquisitions=acquisitions,
+        trajectories=_flown(raws, context.plan),
     )
+
+
+def _flown(raws: list[RawLog], plan: Plan | None) -> list[Flown]:
+    try:
+        return flown_trajectories(raws, plan)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise AnalysisError(
+            f"a /cts/trajectory message is malformed ({type(exc).__name__}: {exc}): the log is "
+            "damaged or was not written by cts"
+        ) from None

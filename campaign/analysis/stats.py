@@ -22,6 +22,7 @@ import pandas as pd
 
 from campaign.analysis.acquisition import FailedAcquisition, failed_acquisitions
 from campaign.analysis.load import CampaignData, LogInfo
+from campaign.analysis.trajectory import trajectory_summary
 
 ERROR_QUANTITIES = ("dx_mm", "dyf_mm", "dym_mm", "x_mm", "y_mm", "alpha_deg", "position_mm")
 MEASURED = ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")
@@ -134,6 +135,8 @@ class Summary:
     warnings: list[str] = field(default_factory=list)
     acquisitions: int = 0  # finished acquisitions of the tunnel's DAQ, failed ones included
     failed_acquisitions: list[FailedAcquisition] = field(default_factory=list)
+    # One summary per captive trajectory (campaign.analysis.trajectory.trajectory_summary).
+    trajectories: list[dict[str, Any]] = field(default_factory=list)
 
     def error(self, quantity: str) -> ErrorStats:
         return next(e for e in self.errors if e.quantity == quantity)
@@ -378,4 +381,5 @@ def summarize(data: CampaignData) -> Summary:
         warnings=_warnings(data) + clock_warnings,
         acquisitions=len(data.acquisitions),
         failed_acquisitions=failed_acquisitions(data.acquisitions),
+        trajectories=[trajectory_summary(f) for f in data.trajectories],
     )

@@ -228,4 +228,48 @@ def all_tables(s: Summary) -> list[TextTable]:
     ]
     if s.acquisitions:
         tables.append(acquisitions_table(s))
+    if s.trajectories:
+        tables.append(trajectories_table(s))
     return tables
+
+
+def trajectories_table(s: Summary) -> TextTable:
+    rows = []
+    for t in s.trajectories:
+        last, p = t["last"] or {}, t["prediction"]
+        rows.append(
+            (
+                f"{t['run']}/{t['index']}",
+                str(t["steps"]),
+                str(t["rig_poses"]),
+                num(last.get("t_s"), 4),
+                num(last.get("x_m"), 3),
+                num(last.get("z_m"), 3),
+                num(last.get("theta_deg"), 2),
+                num(t["max_position_error_mm"], 4),
+                "-"
+                if p is None
+                else f"{num(p['max_difference_x_m'], 3)} / "
+                f"{num(p['max_difference_z_m'], 3)} / {num(p['max_difference_theta_deg'], 2)}",
+                t["ended"] or "not ended (interrupted)",
+            )
+        )
+    return TextTable(
+        "Captive trajectories",
+        (
+            "run/point",
+            "steps",
+            "rig poses",
+            "t s",
+            "x m",
+            "z m",
+            "θ deg",
+            "max pose error mm",
+            "vs prediction: max |Δx| m / |Δz| m / |Δθ| deg",
+            "ended",
+        ),
+        rows,
+        "the last step's full-scale state (x downstream, z up, pitch nose-up; "
+        "docs/trajectory.md); the pose error is measured - commanded at every rig pose; "
+        "trajectory-*.csv and .parquet hold every step",
+    )

@@ -11,6 +11,7 @@ from campaign._exports import lazy_exports
 
 EXPORTS = {
     "ACQUISITION": "channels",
+    "TRAJECTORY": "channels",
     "COMMAND": "channels",
     "CONDITIONS": "channels",
     "EVENT": "channels",
@@ -25,6 +26,7 @@ EXPORTS = {
     "Channel": "channels",
     "encode_pose": "channels",
     "encode_sample": "channels",
+    "trajectory_marker": "foxglove_scene",
     "LogFailed": "writer",
     "LogWriter": "writer",
     "PartialLogExists": "writer",
@@ -36,6 +38,7 @@ EXPORTS = {
     "CampaignLocked": "lock",
     "locked_chain": "lock",
     "Prior": "resume",
+    "Flown": "resume",
     "ResumeError": "resume",
     "describe_changes": "resume",
     "read_prior": "resume",
@@ -57,13 +60,15 @@ if TYPE_CHECKING:
         POSE_TRANSFORM,
         SAMPLE,
         SCENE,
+        TRAJECTORY,
         Channel,
         encode_pose,
         encode_sample,
     )
+    from campaign.log.foxglove_scene import trajectory_marker
     from campaign.log.lock import CampaignLocked, locked_chain
     from campaign.log.reader import LogFormatError, RawLog, read_log
-    from campaign.log.resume import Prior, ResumeError, describe_changes, read_prior
+    from campaign.log.resume import Flown, Prior, ResumeError, describe_changes, read_prior
     from campaign.log.writer import (
         LogFailed,
         LogWriter,

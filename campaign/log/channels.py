@@ -299,6 +299,98 @@ ACQUISITION = Channel(
     ),
 )
 
+_STATE = {  # the full-scale state of a trajectory (cts_core.trajectory.State.as_json)
+    "type": "object",
+    "properties": {
+        k: _NUMBER for k in ("t_s", "x_m", "z_m", "theta_deg", "u_m_s", "w_m_s", "q_deg_s")
+    },
+    "required": ["t_s", "x_m", "z_m", "theta_deg", "u_m_s", "w_m_s", "q_deg_s"],
+}
+_FORCE = {
+    "type": "object",
+    "properties": {k: _NUMBER for k in ("fx_N", "fz_N", "m_Nm")},
+    "required": ["fx_N", "fz_N", "m_Nm"],
+}
+_MODEL_POSE = {
+    "type": "object",
+    "properties": {k: _NUMBER for k in ("x_mm", "y_mm", "alpha_deg")},
+    "required": ["x_mm", "y_mm", "alpha_deg"],
+}
+
+TRAJECTORY = Channel(
+    "/cts/trajectory",
+    "cts.TrajectoryStep",
+    _object(
+        "One rig pose of a captive trajectory (kind 'step': the loads measured there and the "
+        "state they gave, written durably before the next move), or its end (kind 'end')",
+        {
+            "kind": {"enum": ["step", "end"]},
+            "run": _TEXT,
+            "index": _INT,  # the point the trajectory is flown from (its carriage pose)
+            "attempt": _INT,
+            "evaluation": _INT,  # 0-based: the rig pose's place in the trajectory
+            "step": _INT,  # the integration step it belongs to
+            "stage": _INT,  # its stage within the step (0: at the step's own state)
+            "method": _TEXT,
+            "dt_s": _NUMBER,
+            "state": _STATE,  # where the loads were needed
+            "incidence_deg": _NUMBER,
+            "commanded": _POSE_MOVERS,
+            "measured": _NULLABLE_POSE,
+            "error": _NULLABLE_POSE,
+            "tunnel": {
+                "type": "object",
+                "properties": {
+                    "mach": _NUMBER,
+                    "pressure_bar": _NUMBER,
+                    "dynamic_pressure_pa": _NUMBER,
+                    "source": {"enum": ["measured", "requested"]},
+                },
+            },
+            "values": _NAMED_NUMBERS,  # the acquire reply's values, as the DAQ gave them
+            "loads": {  # in cts's convention, model scale, SI
+                "type": "object",
+                "properties": {
+                    k: _NUMBER for k in ("normal_force_N", "axial_force_N", "pitching_moment_Nm")
+                },
+            },
+            "coefficients": {
+                "type": "object",
+                "properties": {k: _NUMBER for k in ("cn", "ca", "cm")},
+                "required": ["cn", "ca", "cm"],
+            },
+            "forces": {
+                "type": "object",
+                "properties": {
+                    k: _FORCE for k in ("aerodynamic", "ejector", "gravity", "damping", "total")
+                },
+            },
+            "derivative": {"type": "array", "items": _NUMBER},
+            "completed": {"anyOf": [_STATE, {"type": "null"}]},  # the step it completed
+            "next": {  # where the next loads are needed (null once it ends)
+                "anyOf": [
+                    {
+                        "type": "object",
+                        "properties": {
+                            "evaluation": _INT,
+                            "step": _INT,
+                            "stage": _INT,
+                            "state": _STATE,
+                            "pose": _MODEL_POSE,
+                        },
+                    },
+                    {"type": "null"},
+                ]
+            },
+            "ended": _TEXT,  # the end condition this step met ("" when none)
+            "reason": _TEXT,  # kind 'end': why the trajectory ended
+            "evaluations": _INT,  # kind 'end': how many rig poses it took
+            "last": {"anyOf": [_STATE, {"type": "null"}]},  # kind 'end': its last step
+        },
+        ["kind", "run", "index"],
+    ),
+)
+
 EVENT = Channel(
     "/cts/event",
     "cts.Event",
@@ -401,6 +493,7 @@ ALL_CHANNELS = (
     COMMAND,
     CONDITIONS,
     ACQUISITION,
+    TRAJECTORY,
     EVENT,
     FOXGLOVE_LOG,
     POSE_TRANSFORM,

@@ -357,3 +357,43 @@ def point_marker(point: dict[str, Any], time_ns: int) -> dict[str, Any]:
             )
         ],
     }
+
+
+_PATH_DOT_MM = 1.5
+
+
+def trajectory_marker(
+    run: str,
+    index: int,
+    evaluation: int,
+    measured_mm: tuple[float, float],
+    before_mm: tuple[float, float] | None,
+    time_ns: int,
+) -> dict[str, Any]:
+    """One foxglove.SceneUpdate for a rig pose of a captive trajectory: the measured P_M as a
+    small dot and the segment of the path from the pose before, one entity per pose, so
+    that the trajectory so far builds up in the 3D view (each message stays small)."""
+    x, y = measured_mm
+    d = _PATH_DOT_MM * _MM
+    sphere = {
+        "pose": {"position": _vec(x * _MM, y * _MM, 0.0), "orientation": _IDENTITY},
+        "size": {"x": d, "y": d, "z": d},
+        "color": _colour(STORE_COLOUR),
+    }
+    lines = (
+        []
+        if before_mm is None
+        else [_line([before_mm, measured_mm], 1.0, STORE_COLOUR, pixels=2.0)]
+    )
+    return {
+        "deletions": [],
+        "entities": [
+            entity(
+                f"trajectory {run} {index} {evaluation}",
+                MODEL_FRAME,
+                time_ns,
+                spheres=[sphere],
+                lines=lines,
+            )
+        ],
+    }

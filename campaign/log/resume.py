@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from campaign.log.channels import ACQUISITION, POINT
+from campaign.log.channels import ACQUISITION, POINT, TRAJECTORY
 from campaign.log.reader import LogFormatError, RawLog, read_log
 
 FINAL_DECISIONS = ("accepted", "skipped")
@@ -43,6 +43,17 @@ class Prior:
     # Per point: the acquisitions started in any log, and whether the last one was left
     # without a decision (the session was killed during it or before the operator answered).
     acquired: dict[tuple[str, int], tuple[int, bool]] = field(default_factory=dict)
+    # Per trajectory (its point): every rig pose logged, oldest first, and how it ended.
+    trajectories: dict[tuple[str, int], Flown] = field(default_factory=dict)
+
+
+@dataclass
+class Flown:
+    """What the logs hold of a captive trajectory: its step records in order (the state is
+    the coefficients they took, docs/trajectory.md) and why it ended ('' if it has not)."""
+
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    ended: str = ""
 
 
 def _open(path: Path) -> RawLog:
@@ -103,7 +114,33 @@ def read_prior(path: Path) -> Prior:
             if d["decision"] == "accepted":
                 prior.accepted.add(key)
     prior.acquired = _acquired(chain, prior.attempts)
+    prior.trajectories = _trajectories(chain)
     return prior
+
+
+def _trajectories(chain: list[RawLog]) -> dict[tuple[str, int], Flown]:
+    """Each trajectory's step records across the chain, oldest first, and its end."""
+    flown: dict[tuple[str, int], Flown] = {}
+    for raw in reversed(chain):
+        try:
+            for record in raw.decode(TRAJECTORY.topic):
+                key = (str(record["run"]), int(record["index"]))
+                entry = flown.setdefault(key, Flown())
+                if record["kind"] == "end":
+                    entry.ended = str(record["reason"])
+                elif int(record["evaluation"]) == len(entry.steps):
+                    entry.steps.append(record)
+                else:
+                    raise ValueError(
+                        f"trajectory {key[0]} point {key[1]}: rig pose {record['evaluation']} "
+                        f"where {len(entry.steps)} comes next"
+                    )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ResumeError(
+                f"{raw.path}: a /cts/trajectory message is malformed ({type(exc).__name__}: "
+                f"{exc}): the log is damaged or was not written by cts"
+            ) from None
+    return flown
 
 
 def _acquired(
