@@ -12,6 +12,7 @@ from campaign._exports import lazy_exports
 EXPORTS = {
     "ACQUISITION": "channels",
     "TRAJECTORY": "channels",
+    "ALL_CHANNELS": "channels",
     "COMMAND": "channels",
     "CONDITIONS": "channels",
     "EVENT": "channels",
@@ -24,6 +25,9 @@ EXPORTS = {
     "MARKERS": "channels",
     "SAMPLE": "channels",
     "Channel": "channels",
+    "NAMED_NUMBERS": "channels",
+    "STEP_RUN_FIELDS": "channels",
+    "object_schema": "channels",
     "encode_pose": "channels",
     "encode_sample": "channels",
     "trajectory_marker": "foxglove_scene",
@@ -49,21 +53,25 @@ __all__ = sorted(EXPORTS)
 if TYPE_CHECKING:
     from campaign.log.channels import (
         ACQUISITION,
+        ALL_CHANNELS,
         COMMAND,
         CONDITIONS,
         EVENT,
         FRAME,
         MARKERS,
+        NAMED_NUMBERS,
         OUTCOME_METADATA,
         POINT,
         POSE_COMMANDED,
         POSE_TRANSFORM,
         SAMPLE,
         SCENE,
+        STEP_RUN_FIELDS,
         TRAJECTORY,
         Channel,
         encode_pose,
         encode_sample,
+        object_schema,
     )
     from campaign.log.foxglove_scene import trajectory_marker
     from campaign.log.lock import CampaignLocked, locked_chain
