@@ -139,3 +139,17 @@ def check_movers_one(
     refusal = check_movers(ws, dx_mm, dyf_mm, dym_mm, theta_deg)[0]
     if refusal is not None:
         raise refusal
+
+
+def headroom_mm(ws: Workspace, dx_mm: float, dyf_mm: float, dym_mm: float) -> tuple[float, str]:
+    """How far these movers are from the nearest workspace limit (a stroke end, the mobile
+    Y torpedo's rail end), in mm, and which limit: negative outside it."""
+    rooms = []
+    for (axis, label), v in zip(_LABELS.items(), (dx_mm, dyf_mm, dym_mm), strict=True):
+        stroke: Range = getattr(ws, f"{axis}_mm")
+        rooms.append((v - stroke.min, f"the {label}'s stroke end {stroke.min:g} mm"))
+        rooms.append((stroke.max - v, f"the {label}'s stroke end {stroke.max:g} mm"))
+    s = max(-1.0, min(1.0, (dym_mm - dyf_mm) / ws.support_length_mm))
+    slide = ws.support_length_mm * (1.0 - math.sqrt(1.0 - s * s))
+    rooms.append((ws.mobile_rail_travel_mm - slide, "the mobile Y torpedo's rail end"))
+    return min(rooms)

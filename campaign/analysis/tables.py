@@ -234,12 +234,13 @@ def all_tables(s: Summary) -> list[TextTable]:
 
 
 def trajectories_table(s: Summary) -> TextTable:
-    rows = []
+    rows, notes = [], []
     for t in s.trajectories:
         last, p = t["last"] or {}, t["prediction"]
+        name = f"{t['run']}/{t['index']}"
         rows.append(
             (
-                f"{t['run']}/{t['index']}",
+                name,
                 str(t["steps"]),
                 str(t["rig_poses"]),
                 num(last.get("t_s"), 4),
@@ -247,29 +248,25 @@ def trajectories_table(s: Summary) -> TextTable:
                 num(last.get("z_m"), 3),
                 num(last.get("theta_deg"), 2),
                 num(t["max_position_error_mm"], 4),
-                "-"
-                if p is None
-                else f"{num(p['max_difference_x_m'], 3)} / "
-                f"{num(p['max_difference_z_m'], 3)} / {num(p['max_difference_theta_deg'], 2)}",
-                t["ended"] or "not ended (interrupted)",
             )
         )
+        notes.append(f"{name} ended: {t['ended'] or 'not ended (interrupted)'}")
+        if p is not None:
+            notes.append(
+                f"{name} against its prediction, {p['compared_steps']} steps to t = "
+                f"{num(p['until_t_s'], 4)} s: max |dx| {_g(p['max_difference_x_m'])} m, "
+                f"|dz| {_g(p['max_difference_z_m'])} m, "
+                f"|dtheta| {_g(p['max_difference_theta_deg'])} deg"
+            )
     return TextTable(
         "Captive trajectories",
-        (
-            "run/point",
-            "steps",
-            "rig poses",
-            "t s",
-            "x m",
-            "z m",
-            "θ deg",
-            "max pose error mm",
-            "vs prediction: max |Δx| m / |Δz| m / |Δθ| deg",
-            "ended",
-        ),
+        ("run/point", "steps", "rig poses", "t s", "x m", "z m", "θ deg", "max error mm"),
         rows,
-        "the last step's full-scale state (x downstream, z up, pitch nose-up; "
-        "docs/trajectory.md); the pose error is measured - commanded at every rig pose; "
-        "trajectory-*.csv and .parquet hold every step",
+        "; ".join(notes) + ". The last step's full-scale state (x downstream, z up, pitch "
+        "nose-up: docs/trajectory.md); the error is the largest measured - commanded position "
+        "over the rig poses; trajectory.csv and trajectory-steps.csv hold every step.",
     )
+
+
+def _g(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3g}"

@@ -121,6 +121,13 @@ def run(
 def demo(
     driver: DriverOption = "sim:20",
     log: Annotated[Path | None, typer.Option("--log", help="MCAP log to write.")] = None,
+    trajectory: Annotated[
+        bool,
+        typer.Option(
+            "--trajectory",
+            help="Fly a captive trajectory instead, the store's loads from a simulated DAQ.",
+        ),
+    ] = False,
 ) -> None:
     """A short campaign on the built-in simulator, accepted automatically (--yes)."""
     from campaign.errors import InvalidInput
@@ -137,4 +144,34 @@ def demo(
             f"cts demo runs on the simulator only (--driver sim, sim:SCALE or sim:inf), not "
             f"{driver}; on a real rig use cts run"
         )
+    if trajectory:
+        _trajectory_demo(driver, log)
+        return
     run_campaign(RunRequest(DEMO_MATRIX, None, driver, log, AutoOperator(simulator=True), yes=True))
+
+
+def _trajectory_demo(driver: str, log: Path | None) -> None:
+    """The trajectory demo's matrix, its DAQ address that of a simulated DAQ served here,
+    written to a scratch folder (the log attaches it) and run."""
+    import tempfile
+
+    from campaign.daq import serve_tcp
+    from campaign.runner import (
+        TRAJECTORY_DEMO_DAQ,
+        TRAJECTORY_DEMO_MATRIX,
+        AutoOperator,
+        RunRequest,
+        run_campaign,
+    )
+
+    server, where = serve_tcp()
+    try:
+        with tempfile.TemporaryDirectory(prefix="cts-demo-") as folder:
+            matrix = Path(folder) / TRAJECTORY_DEMO_MATRIX.name
+            text = TRAJECTORY_DEMO_MATRIX.read_text().replace(TRAJECTORY_DEMO_DAQ, where)
+            matrix.write_text(text)
+            operator = AutoOperator(simulator=True)
+            run_campaign(RunRequest(matrix, None, driver, log, operator, yes=True))
+    finally:
+        server.shutdown()
+        server.server_close()

@@ -176,6 +176,7 @@ def _layout(
     approach: Approach,
     start: np.ndarray,
     mounted_theta_deg: float | None,
+    end_at_park: bool = True,
 ) -> _Layout:
     scale = rig.steps_per_mm
     park = np.array(park_steps(rig), dtype=np.int64)
@@ -210,7 +211,7 @@ def _layout(
     point_start = np.where(has_via[:, None], via, nut_from)
     for j in range(k):
         last_of_segment = j == k - 1 or first[j + 1]
-        if last_of_segment:
+        if last_of_segment and (end_at_park or j < k - 1):
             purpose: Purpose = "park" if j == k - 1 else "theta-change"
             park_legs.append((j, purpose, _t(end[j]), _t(park), float(theta[j])))
     return _Layout(kept, nut_from, via, has_via, point_start, end, first, park_legs)
@@ -245,8 +246,11 @@ def plan_route(
     start_steps: Steps3,
     mounted_theta_deg: float | None = None,
     gate: MoveGate | None = None,
+    end_at_park: bool = True,
 ) -> Route:
-    """Every leg from `start_steps` through the allowed stops, in order, and back to park.
+    """Every leg from `start_steps` through the allowed stops, in order, and back to park
+    (`end_at_park`; without it the route ends at its last stop: the legs into the next
+    pose of a captive trajectory, whose end is not yet known).
 
     `mounted_theta_deg` is the sting tip on the rig now (None: it is mounted
     at the start, at the first stop's theta). With a `gate` every leg is
@@ -258,7 +262,7 @@ def plan_route(
     refused: dict[PointKey, Refusal] = {}
     searches = 0
     while True:
-        layout = _layout(stops, kept_mask, rig, approach, start, mounted_theta_deg)
+        layout = _layout(stops, kept_mask, rig, approach, start, mounted_theta_deg, end_at_park)
         if gate is None:
             break
         point_keys, approach_keys = _point_keys(layout, stops)

@@ -11,6 +11,8 @@ from campaign._exports import lazy_exports
 
 EXPORTS = {
     "DEMO_MATRIX": "start",
+    "TRAJECTORY_DEMO_DAQ": "start",
+    "TRAJECTORY_DEMO_MATRIX": "start",
     "RunRequest": "start",
     "run_campaign": "start",
     "Outcome": "session",
@@ -42,5 +44,11 @@ if TYPE_CHECKING:
     )
     from campaign.runner.session import Outcome, RunOptions, Session
     from campaign.runner.sim_firmware import in_process_can_firmware
-    from campaign.runner.start import DEMO_MATRIX, RunRequest, run_campaign
+    from campaign.runner.start import (
+        DEMO_MATRIX,
+        TRAJECTORY_DEMO_DAQ,
+        TRAJECTORY_DEMO_MATRIX,
+        RunRequest,
+        run_campaign,
+    )
     from campaign.runner.unattended import YES_ON_REAL_HARDWARE, simulated_driver

@@ -32,6 +32,16 @@ class Action(StrEnum):
     HOME = "home"  # reference the movers on the potentiometers
 
 
+class Flying(StrEnum):
+    """How a captive trajectory goes on (docs/trajectory.md): the operator's answer before
+    it starts, after each step in step mode, and after a Ctrl-C stopped the movers."""
+
+    CONTINUOUS = "continuous"  # fly on without asking (Ctrl-C stops it)
+    STEP = "step"  # fly one rig pose, then ask again
+    STOP = "stop"  # end the trajectory here, at the last pose measured
+    ABORT = "abort"  # abort the campaign (the trajectory resumes from its log)
+
+
 _ACTION_PROMPT = {
     Action.RESET: "Type 'reset' to reset it, or 'abort': ",
     Action.HOME: "Type 'home' to reference them, or 'abort': ",
@@ -70,6 +80,12 @@ class Operator(Protocol):
     def conditions_out(self, problem: str) -> ConditionsChoice:
         """The tunnel's measured conditions are out of tolerance: wait and read again,
         accept them, skip the point, or abort."""
+        ...
+
+    def fly(self, situation: str) -> Flying:
+        """A captive trajectory: before its first move (continuous, step or abort), after
+        each rig pose in step mode (step on, continuous, stop or abort), and after a Ctrl-C
+        stopped the movers (continuous, step, stop or abort)."""
         ...
 
 
@@ -111,6 +127,10 @@ class AutoOperator:
 
     def conditions_out(self, problem: str) -> ConditionsChoice:
         return ConditionsChoice.ABORT
+
+    def fly(self, situation: str) -> Flying:
+        # Continuous from the start; a Ctrl-C under --yes aborts (nothing without a person).
+        return Flying.ABORT if situation == "interrupted" else Flying.CONTINUOUS
 
 
 class TerminalOperator:
@@ -277,3 +297,39 @@ class TerminalOperator:
                 return ConditionsChoice.SKIP
             if choice in ("b", "abort"):
                 return ConditionsChoice.ABORT
+
+    def fly(self, situation: str) -> Flying:
+        """`situation`: "start", "step" or "interrupted" (the runner has shown what)."""
+        if situation == "start":  # motion under new conditions: a deliberate word
+            while True:
+                answer = self._ask(
+                    "  Type 'go' to fly it continuously (Ctrl-C stops it), 'step' to confirm "
+                    "each step, or 'abort': "
+                )
+                choice = "abort" if answer is None else answer.lower()
+                if choice == "go":
+                    return Flying.CONTINUOUS
+                if choice == "step":
+                    return Flying.STEP
+                if choice in ("abort", "q"):
+                    return Flying.ABORT
+        prompt = (
+            "  [Enter] next step, [c]ontinuous, [s]top the trajectory here, a[b]ort? "
+            if situation == "step"
+            else "  [c]ontinue, [t] step by step, [s]top the trajectory here, a[b]ort? "
+        )
+        while True:
+            answer = self._ask(prompt)
+            if answer is None:
+                return Flying.ABORT
+            choice = answer.lower()
+            if situation == "step" and choice in ("", "n", "next"):
+                return Flying.STEP
+            if choice in ("c", "continue", "continuous"):
+                return Flying.CONTINUOUS
+            if situation != "step" and choice in ("t", "step"):
+                return Flying.STEP
+            if choice in ("s", "stop"):
+                return Flying.STOP
+            if choice in ("b", "abort"):
+                return Flying.ABORT

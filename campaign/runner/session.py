@@ -21,7 +21,15 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from campaign.interrupts import MACHINE, AbortSignal, checkpoint, shielded, waiting
-from campaign.log import CONDITIONS, OUTCOME_METADATA, POINT, LogFailed, LogWriter, finite_or_none
+from campaign.log import (
+    CONDITIONS,
+    OUTCOME_METADATA,
+    POINT,
+    Flown,
+    LogFailed,
+    LogWriter,
+    finite_or_none,
+)
 from campaign.output import estimate, wall_time_s
 from campaign.planning import (
     Approach,
@@ -112,6 +120,7 @@ class Session:
         gate: MoveGate | None = None,
         acquired: dict[tuple[str, int], tuple[int, bool]] | None = None,
         steps: Sequence[StepKind] = STEP_KINDS,
+        trajectories: dict[tuple[str, int], Flown] | None = None,
     ) -> None:
         self.inputs = inputs
         self.rig = inputs.rig
@@ -138,6 +147,8 @@ class Session:
         # The steps of each settled point: the tunnel's conditions, its data acquisition, ...
         context = StepContext(inputs.matrix.campaign, log, operator, display, acquired or {})
         self.tunnel = SessionSteps(context, steps)
+        # What earlier sessions flew of each captive trajectory (campaign.log.Prior).
+        self.trajectories = dict(trajectories or {})
 
     # --- the whole session ------------------------------------------------------------
 
@@ -403,6 +414,13 @@ class Session:
 
     def _point(self, planned: PlannedPoint) -> None:
         self.progress.current = planned
+        if planned.point.trajectory is not None:
+            from campaign.runner.trajectory import Flight  # it builds on this module
+
+            Flight(self, planned, self.trajectories.get(_key(planned))).fly()
+            self.progress.current = None
+            self.progress.done += 1
+            return
         while True:
             attempt = self._next_attempt(planned)
             self.progress.attempt = attempt
@@ -563,9 +581,35 @@ class Session:
         if answer.decision in (Decision.ACCEPTED, Decision.SKIPPED):
             key = _key(planned)
             self.done.add(key)
-            if planned in self._pending:
-                self._pending.remove(planned)
-                self._pending_settle_s -= p.settle_s
+            # By its key: a trajectory decides its point with the pose it ended at.
+            left = [q for q in self._pending if _key(q) == key]
+            for q in left:
+                self._pending.remove(q)
+                self._pending_settle_s -= q.point.settle_s
+
+    # --- what a captive trajectory uses (campaign.runner.trajectory) ---------------------
+
+    def move_leg(self, leg: Leg, at: Attempt, tally: Tally) -> None:
+        """One leg, after the gate's last check from the real step counts."""
+        self._move(leg, at, tally)
+
+    def stop_motion(self) -> None:
+        self._stop_motion()
+
+    def recover_driver(self) -> str:
+        """The reset (and homing) after a fault, each on the operator's word; '' once done."""
+        return self._recover()
+
+    def decide(
+        self,
+        planned: PlannedPoint,
+        attempt: int,
+        answer: Answer,
+        result: PointResult | None,
+        tally: Tally | None = None,
+    ) -> None:
+        """The point's decision, durable (whole or not at all)."""
+        self._decide(planned, attempt, answer, result, tally)
 
     # --- stopping and recovering --------------------------------------------------------
 

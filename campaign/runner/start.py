@@ -56,6 +56,9 @@ if TYPE_CHECKING:
     from campaign.log.live import LiveView
 
 DEMO_MATRIX = Path(__file__).resolve().parent.parent / "demo" / "quick-demo.yaml"
+# `cts demo --trajectory`: its DAQ address is the one the demo's own simulated DAQ serves.
+TRAJECTORY_DEMO_MATRIX = DEMO_MATRIX.with_name("trajectory-demo.yaml")
+TRAJECTORY_DEMO_DAQ = "127.0.0.1:7600"
 
 
 def default_log_path(campaign: str) -> Path:
@@ -318,6 +321,7 @@ def _session(
                 gate=gate,
                 acquired=prior.acquired if prior else None,
                 steps=request.steps,
+                trajectories=prior.trajectories if prior else None,
             )
 
             def announce(routed: Session) -> None:
