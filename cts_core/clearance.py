@@ -15,6 +15,7 @@ the samples of its paths are checked in a few numpy passes.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -150,11 +151,12 @@ def _pose_chunk(
     boxes.append((lo - scene.store.tolerance_mm, hi + scene.store.tolerance_mm))
     pairs: list[tuple[float, int, CodedOutline, FloatArray]] = []
     for part in scene.fixed:
-        f_lo = part.vertices_mm.min(axis=0) - part.tolerance_mm
-        f_hi = part.vertices_mm.max(axis=0) + part.tolerance_mm
+        f_lo, f_hi = _fixed_box(part)
         for which, (b_lo, b_hi) in enumerate(boxes):
             gap = _box_gap(b_lo, b_hi, f_lo, f_hi)
-            pairs.append((float(np.median(gap)), which, part, gap))
+            # The median orders the pairs (nearest first); of one pose it is its gap.
+            order = float(gap[0]) if gap.size == 1 else float(np.median(gap))
+            pairs.append((order, which, part, gap))
     hull_a, hull_b = _store_axis(scene, pm, np.asarray(n.alpha_deg))
     for _, which, part, gap in sorted(pairs, key=lambda p: p[0]):
         # Against a negative best (an overlap) every pair whose boxes touch is
@@ -268,6 +270,14 @@ def _crosses(
     return (o1 * o2 < 0.0) & (o3 * o4 < 0.0)
 
 
+@lru_cache(maxsize=64)  # a fixed part never moves: its box and edges are computed once
+def _fixed_box(part: CodedOutline) -> tuple[FloatArray, FloatArray]:
+    lo: FloatArray = part.vertices_mm.min(axis=0) - part.tolerance_mm
+    hi: FloatArray = part.vertices_mm.max(axis=0) + part.tolerance_mm
+    return lo, hi
+
+
+@lru_cache(maxsize=64)
 def _fixed_edges(
     part: CodedOutline,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:

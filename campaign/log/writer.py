@@ -3,7 +3,9 @@
 Durability, the reason this is more than `mcap.writer.Writer`:
 - `write_durable` (operator decisions, campaign events) closes the chunk in
   progress, writes it, flushes and fsyncs before returning, so a decision is
-  on disk before the next move begins.
+  on disk before the next move begins. `write_syncing` (a captive trajectory's
+  pose) writes it out at once and fsyncs it on a thread while the runner works
+  out the next move; the runner waits for that fsync before the move starts.
 - Everything else is buffered and reaches the disk within `flush_interval_s`
   (1 s): every write checks the clock, and the runner calls `flush()` before
   it blocks (waiting for the operator).
@@ -34,6 +36,7 @@ import hashlib
 import json
 import math
 import os
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -284,6 +287,15 @@ class LogWriter:
         self.flush(durable=True)
 
     @_whole
+    def write_syncing(self, channel: Channel, payload: dict[str, Any]) -> Synced:
+        """Write one message and write it out to the OS now (a kill -9 of cts loses nothing);
+        its fsync runs on a thread. `Synced.wait()` returns once it is on disk: call it before
+        the next move, so that nothing moves past a record that is not on disk."""
+        self.write(channel, payload)
+        self.flush()
+        return Synced(self)
+
+    @_whole
     def event(self, kind: str, message: str, level: str = "info") -> None:
         """A campaign event, durable, also as a foxglove.Log line for Foxglove's Log panel."""
         t = now_ns()
@@ -352,6 +364,30 @@ class LogWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class Synced:
+    """An fsync under way on a thread (LogWriter.write_syncing)."""
+
+    def __init__(self, log: LogWriter) -> None:
+        self._log = log
+        self._error: OSError | None = None
+        self._thread = threading.Thread(target=self._sync, name="log-fsync", daemon=True)
+        self._thread.start()
+
+    def _sync(self) -> None:
+        try:
+            os.fsync(self._log._file.fileno())
+        except OSError as exc:  # told in wait(), on the runner's thread
+            self._error = exc
+
+    def wait(self) -> None:
+        """Return once the fsync is done; a refused one ends the log (LogFailed)."""
+        self._thread.join()
+        if self._error is not None:
+            error, self._error = self._error, None
+            with shielded():
+                raise self._log.fail(error) from error
 
 
 def _fsync_dir(folder: Path) -> None:

@@ -106,6 +106,10 @@ class ConsoleDisplay:
 
     def message(self, text: str) -> None:
         self._stop_live()
+        if self.compact:  # plain text, as for a point's line: rich's rendering costs more
+            self.console.file.write(text + "\n")
+            self.console.file.flush()
+            return
         self.console.print(text, markup=False, highlight=False, soft_wrap=True)
 
     def point_started(

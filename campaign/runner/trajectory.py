@@ -35,6 +35,7 @@ from typing import Any
 from campaign.decisions import Answer, Decision, Recovery
 from campaign.interrupts import MACHINE, waiting
 from campaign.log import MARKERS, TRAJECTORY, Flown, trajectory_marker
+from campaign.log.writer import Synced
 from campaign.planning import Leg, PlannedPoint, Stops, plan_route
 from campaign.runner.execute import Attempt, Tally
 from campaign.runner.measurement import PointResult, evaluate
@@ -78,6 +79,7 @@ class Flight:
         self.path_mm: tuple[float, float] | None = None  # the last measured P_M, for Foxglove
         self.again = False  # the next legs back every mover off first (after a stop)
         self.tally = Tally()  # every leg of it: the point's move_s and wall_s when it ends
+        self._syncing: Synced | None = None  # the last pose's record, on its way to disk
 
     # --- the whole trajectory ---------------------------------------------------------
 
@@ -93,14 +95,24 @@ class Flight:
                 f"  Resumed from the log: {len(self.flown.steps)} rig poses flown, step "
                 f"{len(self.stepper.states) - 1} at t = {last.t_s:.4f} s; on from the next pose."
             )
-        if not self.stepper.ended:
-            self._start()
-        while not self.stepper.ended:
-            self._pose()
-        self._finish(self.stepper.ended)
+        try:
+            if not self.stepper.ended:
+                self._start()
+            while not self.stepper.ended:
+                self._pose()
+            self._finish(self.stepper.ended)
+        finally:
+            self._synced()
+
+    def _synced(self) -> None:
+        """The last pose's record on disk: before any move, any question, the end."""
+        if self._syncing is not None:
+            syncing, self._syncing = self._syncing, None
+            syncing.wait()
 
     def _start(self) -> None:
         s = self.session
+        self._synced()
         if s.operator.interactive:
             s.log.flush()
         with waiting():
@@ -249,6 +261,7 @@ class Flight:
         at = Attempt(p.run, p.index, attempt, p.theta_deg)
         tally = Tally()
         started = time.monotonic()
+        self._synced()  # nothing moves past a record that is not on disk
         try:
             for leg in legs:
                 s.move_leg(leg, at, tally)
@@ -287,7 +300,9 @@ class Flight:
         s, p, t = self.session, self.planned.point, self.trajectory
         nxt = None if self.stepper.ended else self.stepper.pending
         error = result.error
-        s.log.write_durable(
+        # Out to the OS now, on disk before the next move (its fsync overlaps the next
+        # pose's checks: Flight._synced).
+        self._syncing = s.log.write_syncing(
             TRAJECTORY,
             {
                 "kind": "step",
@@ -336,6 +351,7 @@ class Flight:
 
     def _ask_step(self) -> None:
         s = self.session
+        self._synced()
         if s.operator.interactive:
             s.log.flush()
         with waiting():
@@ -356,6 +372,7 @@ class Flight:
         s = self.session
         MACHINE.interrupted()  # from here a second Ctrl-C aborts
         s.stop_motion()
+        self._synced()
         where = f"{self.planned.point.run} trajectory, rig pose {self.stepper.pending.number}"
         s.log.event("interrupt", f"Ctrl-C at {where}: movers stopped", "warning")
         s.display.message("Interrupted: the movers are stopped (Ctrl-C again aborts).")
@@ -370,6 +387,7 @@ class Flight:
     def _fault(self, exc: DriverError) -> None:
         s = self.session
         s.stop_motion()
+        self._synced()
         kind = type(exc).__name__
         where = f"{self.planned.point.run} trajectory, rig pose {self.stepper.pending.number}"
         s.log.event("fault", f"{where}: {kind}: {exc}", "error")
@@ -394,6 +412,7 @@ class Flight:
     def _balance_failed(self, problem: str) -> None:
         s = self.session
         text = f"BALANCE READING FAILED: {problem}"
+        self._synced()
         s.display.message(text)
         if s.operator.interactive:
             s.log.flush()
@@ -416,6 +435,7 @@ class Flight:
         """The end record, durable, then the point's decision (accepted, with the reason)."""
         s, p = self.session, self.planned.point
         last = self.stepper.last
+        self._synced()
         s.log.write_durable(
             TRAJECTORY,
             {

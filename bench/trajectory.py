@@ -1,0 +1,156 @@
+"""A captive trajectory's cost, through the `cts` command (issue 22).
+
+Run: python bench/trajectory.py [ROUNDS]
+
+Targets:
+- cts's own cost per trajectory step, over the motion, settle and DAQ time: at most
+  5 ms. Measured on a zero-time rig (the ttp rig with movers a million times faster)
+  with no settle time on `sim:inf`, so that the rig's motion and settling take no wall
+  time, and the DAQ a `cts daq-sim` process over TCP: the whole `cts run --yes` process
+  flying a long trajectory against a short one (the best of ROUNDS of each, taken in
+  turn), the difference divided by the difference in rig poses, less the DAQ's own time
+  per pose (the conditions and acquire steps' `duration_s` in the log). The fsync of each
+  pose's durable record is part of it and printed beside it, as is its CPU share.
+- A 200-step trajectory on `sim:inf` finishes in under 5 s: the whole `cts run --yes`
+  process on the ttp rig as it is (its movers' speeds, settle 0.2 s of rig time, a
+  simulated DAQ over TCP), the trajectory flown with `ab2` (one rig pose a step) and,
+  for comparison, `rk4` (four).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from campaign.log import ACQUISITION, CONDITIONS, TRAJECTORY, read_log
+
+ROOT = Path(__file__).resolve().parent.parent
+TEMPLATE = ROOT / "campaign" / "demo" / "trajectory-demo.yaml"
+
+
+def fast_rig_text() -> str:
+    """The ttp rig file with movers that take no time."""
+    from schemas.rig import BUILTIN_DIR
+
+    text = (BUILTIN_DIR / "ttp.yaml").read_text()
+    text = text.replace("max_speed_mm_s: 5 ", "max_speed_mm_s: 1000000 ")
+    return text.replace("max_accel_mm_s2: 20 ", "max_accel_mm_s2: 1000000000000 ")
+
+
+def matrix(
+    folder: Path, name: str, where: str, method: str, dt_s: float, time_s: float, fast: bool
+) -> Path:
+    """The demo's trajectory: no end but time (the floor far away: a weightless store
+    with no ejector drifts slowly), `method` in steps of `dt_s` up to `time_s`."""
+    text = TEMPLATE.read_text().replace("127.0.0.1:7600", where)
+    text = re.sub(r"method: \w+", f"method: {method}", text)
+    text = text.replace("dt_s: 0.01", f"dt_s: {dt_s}").replace("time_s: 0.6", f"time_s: {time_s}")
+    text = text.replace("margin_mm: 1", "margin_mm: 0")
+    if fast:
+        (folder / "fast.yaml").write_text(fast_rig_text())
+        text = text.replace("rig: ttp", "rig: fast.yaml").replace("settle_s: 0.2", "settle_s: 0")
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+def run(path: Path, log: Path) -> tuple[float, float]:
+    """Wall and CPU time (user + system) of the whole `cts run --yes` process."""
+    cts = shutil.which("cts") or "cts"
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(
+        [cts, "run", str(path), "--driver", "sim:inf", "--yes", "--log", str(log)],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def flown(log: Path) -> tuple[int, float, str]:
+    """Rig poses flown, the DAQ's time in all (seconds), and how the trajectory ended."""
+    raw = read_log(log)
+    steps = [r for r in raw.decode(TRAJECTORY.topic) if r["kind"] == "step"]
+    ends = [r["reason"] for r in raw.decode(TRAJECTORY.topic) if r["kind"] == "end"]
+    daq = sum(a["duration_s"] for a in raw.decode(ACQUISITION.topic) if a["phase"] == "done")
+    daq += sum(
+        c.get("duration_s", 0.0)
+        for c in raw.decode(CONDITIONS.topic)
+        if c.get("kind") == "measured"
+    )
+    return len(steps), daq, ends[0] if ends else "not ended"
+
+
+def daq_server() -> tuple[subprocess.Popen[str], str]:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "campaign", "daq-sim", "--port", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    return proc, line.split("listening on ")[1].split()[0]
+
+
+def per_step(folder: Path, where: str, rounds: int) -> None:
+    short = matrix(folder, "short.yaml", where, "ab2", 0.002, 0.02, fast=True)
+    long = matrix(folder, "long.yaml", where, "ab2", 0.002, 0.4, fast=True)
+    best: dict[str, tuple[float, float, int, float]] = {}
+    for k in range(rounds):
+        for name, path in (("short", short), ("long", long)):
+            log = folder / f"{name}-{k}.mcap"
+            wall, cpu = run(path, log)
+            poses, daq, _ = flown(log)
+            if name not in best or wall - daq < best[name][0] - best[name][3]:
+                best[name] = (wall, cpu, poses, daq)
+    (ws, cs, ps, ds), (wl, cl, pl, dl) = best["short"], best["long"]
+    n = pl - ps
+    own = ((wl - dl) - (ws - ds)) / n
+    cpu = (cl - cs) / n
+    daq = (dl - ds) / n
+    print(
+        f"cts run --yes, zero-time rig, settle 0, TCP DAQ: {ps} rig poses in {ws:.2f} s, "
+        f"{pl} in {wl:.2f} s; per rig pose {own * 1e3:.2f} ms of cts's own beyond the DAQ's "
+        f"{daq * 1e3:.2f} ms (target <= 5 ms: {'met' if own <= 5e-3 else 'NOT met'}); of it "
+        f"CPU {cpu * 1e3:.2f} ms, the rest mostly the fsync of each pose's record"
+    )
+
+
+def two_hundred_steps(folder: Path, where: str) -> None:
+    for method in ("ab2", "rk4"):
+        path = matrix(folder, f"s200-{method}.yaml", where, method, 0.001, 0.2, fast=False)
+        log = folder / f"s200-{method}.mcap"
+        wall, _ = run(path, log)
+        poses, daq, ended = flown(log)
+        steps = math.ceil(0.2 / 0.001)
+        verdict = "met" if wall < 5.0 else "NOT met"
+        print(
+            f"200-step trajectory ({method}), ttp rig on sim:inf: {poses} rig poses in "
+            f"{wall:.2f} s, the DAQ {daq:.2f} s of it (target < 5 s with ab2: {verdict}); "
+            f"{steps} steps planned, ended: {ended}"
+        )
+
+
+def main(rounds: int = 3) -> None:
+    proc, where = daq_server()
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            per_step(Path(tmp), where, rounds)
+            two_hundred_steps(Path(tmp), where)
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=10)
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 3)
