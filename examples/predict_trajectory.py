@@ -4,6 +4,8 @@ aerodynamic model, and print it as a prediction CSV (t_s, x_m, z_m, theta_deg):
 
     python examples/predict_trajectory.py examples/trajectory.yaml [RUN] > prediction.csv
 
+(the matrix is read first: write to another file than the one it names in `prediction:`).
+
 This is how examples/trajectory-prediction.csv was made. Replace `aerodynamics` by your
 own model (a function of the model pose giving C_N, C_A, C_m) to predict with it.
 """
@@ -15,10 +17,15 @@ from pathlib import Path
 
 from campaign.daq.sim import fly_offline
 from schemas.expand import load_matrix
+from schemas.source import SourceError
 
 
 def main(argv: list[str]) -> int:
-    matrix = load_matrix(Path(argv[0]))
+    try:
+        matrix = load_matrix(Path(argv[0]))
+    except SourceError as exc:
+        print(exc, file=sys.stderr)
+        return 2
     runs = [r for r in matrix.runs if r.trajectory is not None and argv[1:] in ([], [r.id])]
     if not runs or runs[0].trajectory is None:
         print(f"no trajectory run {' '.join(argv[1:])} in {argv[0]}", file=sys.stderr)

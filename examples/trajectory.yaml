@@ -32,7 +32,7 @@ runs:
         mass_kg: 900
         pitch_inertia_kg_m2: 600                 # about the centre of gravity
         cg_forward_m: -0.05                      # 5 cm behind the balance centre P_M
-        reference_area_m2: 0.12566               # the 0.4 m diameter's cross-section
+        reference_area_m2: 0.1256637               # the 0.4 m diameter's cross-section
         reference_length_m: 0.4                  # the diameter
       flight:
         altitude_m: 1500                         # standard atmosphere; at the run's Mach

@@ -22,7 +22,7 @@ runs:
         mass_kg: 900
         pitch_inertia_kg_m2: 600
         cg_forward_m: -0.05
-        reference_area_m2: 0.12566
+        reference_area_m2: 0.1256637
         reference_length_m: 0.4
       flight: {altitude_m: 1500, parent_pitch_deg: 0}
       ejector:

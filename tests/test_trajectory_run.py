@@ -1,0 +1,269 @@
+"""Captive trajectories flown through the rig on the simulator, end to end."""
+
+import io
+import itertools
+import math
+
+import numpy as np
+import pytest
+from trajectory_support import records, simulated_daq, write_matrix
+
+from campaign.analysis import load
+from campaign.cli import main
+from campaign.daq.sim import coefficients as sim_coefficients
+from campaign.daq.sim import fly_offline
+from campaign.errors import RunFailed
+from campaign.log import SAMPLE, read_log
+from campaign.runner import RunRequest, TerminalOperator, run_campaign
+from cts_core.clearance import pose_clearance
+from cts_core.scene import scene_for
+from cts_core.trajectory import Coefficients, ModelPose, State, fly, model_pose
+from schemas.expand import load_matrix
+from schemas.rig import load_rig_file
+
+
+def cli(*args):
+    with pytest.raises(SystemExit) as info:
+        main([str(a) for a in args])
+    return info.value.code or 0
+
+
+def fly_cli(matrix, log):
+    return cli("run", matrix, "--driver", "sim:inf", "--yes", "--log", log)
+
+
+def at_pose(pose):
+    cn, ca, cm, _ = sim_coefficients(pose["x_mm"], pose["y_mm"], pose["alpha_deg"])
+    return Coefficients(cn, ca, cm)
+
+
+def sample_clearances(log, matrix):
+    """The clearance of every potentiometer sample of the log, as the collision check sees
+    the pose (theta 0)."""
+    rig = load_rig_file(str(matrix.parent / "fast.yaml"))[0].to_rig()
+    s = read_log(log).decode(SAMPLE.topic)
+    mm = np.array([[x["dx_mm"], x["dyf_mm"], x["dym_mm"]] for x in s])
+    c = pose_clearance(scene_for(rig), mm[:, 0], mm[:, 1], mm[:, 2], np.zeros(len(mm)))
+    return c.clearance_mm, scene_for(rig).margin_mm
+
+
+def test_the_flown_trajectory_is_the_model_offline_within_the_positioning_error(tmp_path, capsys):
+    with simulated_daq() as where:
+        matrix = write_matrix(tmp_path, where, method="rk4", dt_s="0.02")
+        assert fly_cli(matrix, tmp_path / "t.mcap") == 0
+    steps, (end,) = records(tmp_path / "t.mcap")
+    trajectory = load_matrix(matrix).runs[0].trajectory
+    # It falls to the lower wall, where it ends by the trajectory's margin, well before 0.6 s.
+    assert end["reason"].startswith("the envelope:") and "lower wall" in end["reason"]
+    assert 0.3 < end["last"]["t_s"] < 0.55 and len(steps) == end["evaluations"]
+    # The loads were reduced to the simulated store's coefficients at the measured poses
+    # (the DAQ rounds its loads to 0.1 mN and 1 uN m: a few 1e-6 of the coefficients).
+    for r in steps:
+        c = at_pose(r["measured"])
+        assert (r["coefficients"]["cn"], r["coefficients"]["ca"], r["coefficients"]["cm"]) == (
+            pytest.approx((c.cn, c.ca, c.cm), abs=2e-5)
+        )
+    # Integrated offline at those measured poses, the model gives the flown states.
+    replay = trajectory.stepper()
+    for r in steps:
+        pending = replay.pending
+        assert pending.number == r["evaluation"]
+        for key in ("x_m", "z_m", "theta_deg", "w_m_s"):
+            assert pending.state.as_json()[key] == pytest.approx(
+                r["state"][key], rel=1e-4, abs=1e-6
+            )
+        # Each commanded pose is the logged state's pose (x->x, z->y, alpha the incidence).
+        logged = State(
+            r["state"]["t_s"],
+            r["state"]["x_m"],
+            r["state"]["z_m"],
+            math.radians(r["state"]["theta_deg"]),
+            r["state"]["u_m_s"],
+            r["state"]["w_m_s"],
+            math.radians(r["state"]["q_deg_s"]),
+        )
+        pose = model_pose(trajectory.model, trajectory.carriage, logged)
+        c = r["commanded"]
+        assert (c["x_mm"], c["y_mm"], c["alpha_deg"]) == pytest.approx(
+            (pose.x_mm, pose.y_mm, pose.alpha_deg), abs=1e-9
+        )
+        replay.take(at_pose(r["measured"]))
+    # Against the model flown with no rig at all, the flown trajectory differs by no more
+    # than the rig's positioning error explains: the model flown with every pose off by
+    # the largest error seen, each way, brackets it.
+    flown = load([tmp_path / "t.mcap"]).trajectories[0].states
+    worst = {k: max(abs(r["error"][k]) for r in steps) for k in ("x_mm", "y_mm", "alpha_deg")}
+    assert 0 < worst["y_mm"] < 0.05 and 0 < worst["alpha_deg"] < 0.01
+
+    def shifted(sx, sy, sa):
+        def aerodynamics(p):
+            moved = {"x_mm": p.x_mm + sx * worst["x_mm"], "y_mm": p.y_mm + sy * worst["y_mm"]}
+            return at_pose({**moved, "alpha_deg": p.alpha_deg + sa * worst["alpha_deg"]})
+
+        t = trajectory
+        return fly(t.model, t.carriage, t.method, t.dt_s, t.ends, aerodynamics).states
+
+    offline = fly_offline(trajectory).states
+    n = len(flown)
+    explained = {
+        k: max(
+            max(
+                abs(getattr(a, k) - getattr(b, k))
+                for a, b in zip(shifted(*signs)[:n], offline, strict=False)
+            )
+            for signs in itertools.product((-1, 1), repeat=3)
+        )
+        for k in ("x_m", "z_m", "theta_deg")
+    }
+    for k in ("x_m", "z_m", "theta_deg"):
+        differs = max(abs(f - getattr(o, k)) for f, o in zip(flown[k], offline, strict=False))
+        assert differs <= explained[k], (k, differs, explained[k])
+    assert max(abs(f - o.z_m) for f, o in zip(flown["z_m"], offline, strict=False)) > 0
+    # No sample of the whole run came closer to a wall than the rig's margin allows.
+    clearance, margin = sample_clearances(tmp_path / "t.mcap", matrix)
+    assert clearance.min() >= margin - 0.05
+
+
+def test_a_trajectory_into_the_parent_ends_at_the_envelope_and_never_enters_it(tmp_path, capsys):
+    # The ejector pulls the store up into the pylon, 6 mm above it at the carriage.
+    edits = {
+        "force_N: 40000, moment_Nm: -2000": "force_N: -20000, moment_Nm: 0",
+        "force_N: 30000, moment_Nm: -1500": "force_N: -20000, moment_Nm: 0",
+    }
+    with simulated_daq() as where:
+        matrix = write_matrix(tmp_path, where, margin_mm="0", **edits)
+        assert fly_cli(matrix, tmp_path / "t.mcap") == 0
+    steps, (end,) = records(tmp_path / "t.mcap")
+    assert end["reason"].startswith("the envelope: the gate refused the leg to the next pose")
+    assert "parent" in end["reason"], end["reason"]
+    assert steps[-1]["state"]["z_m"] > 0  # it rose towards the parent
+    clearance, margin = sample_clearances(tmp_path / "t.mcap", matrix)
+    assert clearance.min() >= margin - 0.05
+    assert clearance.min() < margin + 1.0  # it did come up to the envelope
+    # The pose it stopped at is the last one measured: nothing moved past it.
+    out = capsys.readouterr().out
+    assert "Trajectory of run T01 ended: the envelope" in out
+
+
+def script_run(tmp_path, matrix, answers, log="t.mcap"):
+    stdout = io.StringIO()
+    operator = TerminalOperator("tester", stdin=io.StringIO(answers), stdout=stdout)
+    run_campaign(RunRequest(matrix, None, "sim:inf", tmp_path / log, operator))
+    return stdout.getvalue()
+
+
+def test_step_by_step_then_stopped_by_the_operator(tmp_path, capsys):
+    with simulated_daq(pose="commanded") as where:
+        matrix = write_matrix(tmp_path, where, method="ab2")
+        # home, the tunnel set, 'step', three confirmations, continuous... no: stop here.
+        prompts = script_run(tmp_path, matrix, "home\ngo\nstep\n\n\n\ns\n")
+    steps, (end,) = records(tmp_path / "t.mcap")
+    assert len(steps) == 4 and end["reason"] == "stopped by the operator"
+    assert prompts.count("[Enter] next step, [c]ontinuous, [s]top the trajectory here") == 4
+    # Its point is done: the decision is accepted with the reason.
+    points = read_log(tmp_path / "t.mcap").decode("/cts/point")
+    assert [p["decision"] for p in points] == ["accepted"]
+    assert points[-1]["reason"] == "trajectory ended: stopped by the operator"
+    assert points[-1]["attempt"] == 4
+
+
+def test_continuous_after_stepping_flies_to_the_end(tmp_path, capsys):
+    with simulated_daq(pose="commanded") as where:
+        matrix = write_matrix(tmp_path, where, method="ab2", time_s="0.1")
+        script_run(tmp_path, matrix, "home\ngo\nstep\n\nc\n")
+    steps, (end,) = records(tmp_path / "t.mcap")
+    # ab2: two rig poses for its first step (Heun's), one for each after.
+    assert end["reason"] == "time 0.1 s reached" and len(steps) == 11
+    assert steps[-1]["completed"]["t_s"] == pytest.approx(0.1)
+
+
+def test_aborted_then_resumed_gives_the_same_trajectory_step_for_step(tmp_path, capsys):
+    with simulated_daq(pose="commanded") as where:
+        matrix = write_matrix(tmp_path, where, method="heun", time_s="0.16")
+        with pytest.raises(RunFailed, match="aborted by the operator during the trajectory"):
+            script_run(tmp_path, matrix, "home\ngo\nstep\n\n\n\n\nb\n", "first.mcap")
+        steps, ends = records(tmp_path / "first.mcap")
+        assert len(steps) == 5 and not ends
+        points = read_log(tmp_path / "first.mcap").decode("/cts/point")
+        assert [p["decision"] for p in points] == ["aborted"]
+        # Resumed: no new word is needed for a trajectory already under way... but the
+        # tunnel is set again, and the operator flies it on continuously.
+        code = cli(
+            "run",
+            matrix,
+            "--driver",
+            "sim:inf",
+            "--yes",
+            "--resume",
+            tmp_path / "first.mcap",
+            "--log",
+            tmp_path / "second.mcap",
+        )
+        assert code == 0
+        assert fly_cli(matrix, tmp_path / "whole.mcap") == 0
+    resumed, (end,) = records(tmp_path / "first.mcap", tmp_path / "second.mcap")
+    whole, (whole_end,) = records(tmp_path / "whole.mcap")
+    assert [r["evaluation"] for r in resumed] == list(range(len(whole)))
+    for a, b in zip(resumed, whole, strict=True):
+        assert a["state"] == b["state"] and a["coefficients"] == b["coefficients"]
+        assert a["next"] == b["next"]
+    assert end == whole_end
+    out = capsys.readouterr().out
+    assert "Resumed from the log: 5 rig poses flown" in out
+
+
+def test_the_analysis_gives_the_trajectory_its_plots_and_tables(tmp_path, capsys):
+    with simulated_daq() as where:
+        matrix = write_matrix(tmp_path, where, method="ab2", time_s="0.2")
+        # The prediction: the model flown offline, no rig, written as a CSV.
+        predicted = fly_offline(load_matrix(matrix).runs[0].trajectory).states
+        rows = ["t_s,x_m,z_m,theta_deg"] + [
+            f"{s.t_s},{s.x_m},{s.z_m},{s.theta_deg}" for s in predicted
+        ]
+        (tmp_path / "trajectory-prediction.csv").write_text("\n".join(rows) + "\n")
+        text = matrix.read_text().replace(
+            "      end: {", "      prediction: trajectory-prediction.csv\n      end: {"
+        )
+        matrix.write_text(text)
+        assert fly_cli(matrix, tmp_path / "t.mcap") == 0
+    out = tmp_path / "report"
+    assert cli("analyze", tmp_path / "t.mcap", "--out", out) == 0
+    summary = __import__("json").loads((out / "summary.json").read_text())
+    (t,) = summary["trajectories"]
+    assert (t["run"], t["index"], t["ended"], t["steps"], t["rig_poses"]) == (
+        "T01",
+        1,
+        "time 0.2 s reached",
+        20,
+        21,  # ab2: two rig poses for its first step
+    )
+    assert t["prediction"]["compared_steps"] == 21
+    assert 0 < t["prediction"]["max_difference_z_m"] < 1e-3
+    assert t["max_position_error_mm"] < 0.05
+    import pandas as pd
+
+    states = pd.read_parquet(out / "trajectory.parquet")
+    assert list(states["step"]) == list(range(21))
+    assert states["z_m"].iloc[-1] == pytest.approx(t["last"]["z_m"])
+    assert pd.read_csv(out / "trajectory-steps.csv")["evaluation"].tolist() == list(range(21))
+    for png in ("trajectory-T01-1.png", "trajectory-envelope-T01-1.png"):
+        assert (out / png).stat().st_size > 10_000
+    assert "Captive trajectories" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("method", ["euler", "ab2"])
+def test_the_release_pose_is_the_carriage_and_alpha_is_the_incidence(tmp_path, capsys, method):
+    with simulated_daq(pose="commanded") as where:
+        matrix = write_matrix(tmp_path, where, method=method, time_s="0.05")
+        assert fly_cli(matrix, tmp_path / "t.mcap") == 0
+    steps, _ = records(tmp_path / "t.mcap")
+    first = steps[0]["commanded"]
+    assert (first["x_mm"], first["y_mm"], first["alpha_deg"]) == (0.0, 0.0, 0.0)
+    for r in steps:
+        s = r["state"]
+        incidence = s["theta_deg"] - math.degrees(
+            math.atan2(s["w_m_s"], 267.5898074127039 - s["u_m_s"])
+        )
+        assert r["commanded"]["alpha_deg"] == pytest.approx(incidence, abs=1e-9)
+        assert r["incidence_deg"] == pytest.approx(incidence, abs=1e-9)
+    assert ModelPose(0, 0, 0).as_json() == {"x_mm": 0, "y_mm": 0, "alpha_deg": 0}
