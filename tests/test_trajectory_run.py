@@ -267,3 +267,84 @@ def test_the_release_pose_is_the_carriage_and_alpha_is_the_incidence(tmp_path, c
         assert r["commanded"]["alpha_deg"] == pytest.approx(incidence, abs=1e-9)
         assert r["incidence_deg"] == pytest.approx(incidence, abs=1e-9)
     assert ModelPose(0, 0, 0).as_json() == {"x_mm": 0, "y_mm": 0, "alpha_deg": 0}
+
+
+def _records_so_far(log):
+    """Step records of a log another process is writing (0 until it has its name)."""
+    try:
+        return sum(1 for r in read_log(log).decode("/cts/trajectory") if r["kind"] == "step")
+    except Exception:  # not yet published, or caught mid-write: not yet
+        return 0
+
+
+@pytest.mark.long_running
+def test_kill_minus_9_at_random_steps_then_resume_gives_the_same_trajectory(tmp_path):
+    """cts killed (SIGKILL) twice at poses drawn at random, resumed each time: the finished
+    trajectory is the uninterrupted one, state and coefficients of every pose bit for bit.
+    The DAQ answers the loads at the commanded pose, so that the rig's positioning scatter
+    (which a new session draws anew) does not enter: what is tested is the resume."""
+    import random
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    daq = subprocess.Popen(
+        [sys.executable, "-m", "campaign", "daq-sim", "--port", "0", "--pose", "commanded"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        where = daq.stdout.readline().split("listening on ")[1].split()[0]
+        matrix = write_matrix(tmp_path, where, method="heun", time_s="0.3")
+        base = [
+            sys.executable,
+            "-m",
+            "campaign",
+            "run",
+            str(matrix),
+            "--driver",
+            "sim:inf",
+            "--yes",
+        ]
+        quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+        subprocess.run(
+            [*base, "--log", str(tmp_path / "whole.mcap")], check=True, timeout=300, **quiet
+        )
+        whole, (whole_end,) = records(tmp_path / "whole.mcap")
+        kills = sorted(random.Random(22).sample(range(3, len(whole) - 3), 2))
+        logs = []
+        for at in kills:
+            log = tmp_path / f"session{len(logs) + 1}.mcap"
+            resume = ["--resume", str(logs[-1])] if logs else []
+            proc = subprocess.Popen([*base, *resume, "--log", str(log)], **quiet)
+            done_before = len(records(*logs)[0]) if logs else 0
+            deadline = time.monotonic() + 120
+            while _records_so_far(log) + done_before < at and proc.poll() is None:
+                assert time.monotonic() < deadline, "the session did not get there"
+                time.sleep(0.01)
+            proc.send_signal(signal.SIGKILL)
+            proc.wait(timeout=30)
+            logs.append(log)
+        last = tmp_path / "last.mcap"
+        subprocess.run(
+            [*base, "--resume", str(logs[-1]), "--log", str(last)], check=True, timeout=300, **quiet
+        )
+    finally:
+        daq.terminate()
+        daq.communicate(timeout=10)
+    flown, ends = records(*logs, last)
+    assert [r["evaluation"] for r in flown] == list(range(len(whole)))
+    for a, b in zip(flown, whole, strict=True):
+        assert (a["state"], a["coefficients"], a["next"]) == (
+            b["state"],
+            b["coefficients"],
+            b["next"],
+        )
+    assert ends[-1]["reason"] == whole_end["reason"] and ends[-1]["last"] == whole_end["last"]
+    # Each killed session flew part of it, and none of them ended it.
+    for log in logs:
+        steps, ended = records(log)
+        assert steps and not ended
+    assert len(records(last)[0]) > 0
