@@ -348,3 +348,50 @@ def test_kill_minus_9_at_random_steps_then_resume_gives_the_same_trajectory(tmp_
         steps, ended = records(log)
         assert steps and not ended
     assert len(records(last)[0]) > 0
+
+
+def test_ctrl_c_in_continuous_flight_stops_the_movers_and_asks(tmp_path):
+    """A Ctrl-C while flying continuously: the movers stop, the interrupt is logged, the
+    operator goes on step by step; the pose it stopped on is flown again, its movers backed
+    off first, along newly checked legs; then the operator stops the trajectory there."""
+    import signal
+    from dataclasses import dataclass, field
+
+    from runner_support import QuietDisplay, ScriptedOperator, sim_session
+
+    from campaign.runner.operator import Flying
+
+    @dataclass
+    class FlyingOperator(ScriptedOperator):
+        flights: list[str] = field(default_factory=list)
+
+        def fly(self, situation):
+            self.asked.append(f"fly {situation}")
+            return Flying(self.flights.pop(0)) if self.flights else Flying.ABORT
+
+    class CtrlCAfter(QuietDisplay):
+        def message(self, text):
+            super().message(text)
+            if text.startswith("  step 3.0:"):  # ab2: rig pose 4 (its first step takes two)
+                signal.raise_signal(signal.SIGINT)
+
+    with simulated_daq(pose="commanded") as where:
+        matrix = write_matrix(tmp_path, where, method="ab2")
+        rig = sim_session(tmp_path, text=matrix.read_text())
+        operator = FlyingOperator(flights=["continuous", "step", "stop"])
+        outcome = rig.run(operator, CtrlCAfter())
+    assert outcome.accepted == 1 and not outcome.aborted
+    assert [a for a in operator.asked if a.startswith("fly")] == [
+        "fly start",
+        "fly interrupted",
+        "fly step",
+    ]
+    steps, (end,) = records(rig.log_path)
+    assert [r["evaluation"] for r in steps] == list(range(6)) and end[
+        "reason"
+    ] == "stopped by the operator"
+    raw = read_log(rig.log_path)
+    events = [e["kind"] for e in raw.decode("/cts/event")]
+    assert "interrupt" in events
+    again = [c for c in raw.decode("/cts/command") if c["attempt"] == 6]
+    assert again[0]["purpose"] == "backoff" and all(c["outcome"] == "done" for c in again)
