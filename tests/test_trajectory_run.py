@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from trajectory_support import records, simulated_daq, write_matrix
+from trajectory_support import daq_process, records, simulated_daq, write_matrix
 
 from campaign.analysis import load
 from campaign.cli import main
@@ -289,14 +289,7 @@ def test_kill_minus_9_at_random_steps_then_resume_gives_the_same_trajectory(tmp_
     import sys
     import time
 
-    daq = subprocess.Popen(
-        [sys.executable, "-m", "campaign", "daq-sim", "--port", "0", "--pose", "commanded"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
-    )
-    try:
-        where = daq.stdout.readline().split("listening on ")[1].split()[0]
+    with daq_process(pose="commanded") as where:
         matrix = write_matrix(tmp_path, where, method="heun", time_s="0.3")
         base = [
             sys.executable,
@@ -331,9 +324,6 @@ def test_kill_minus_9_at_random_steps_then_resume_gives_the_same_trajectory(tmp_
         subprocess.run(
             [*base, "--resume", str(logs[-1]), "--log", str(last)], check=True, timeout=300, **quiet
         )
-    finally:
-        daq.terminate()
-        daq.communicate(timeout=10)
     flown, ends = records(*logs, last)
     assert [r["evaluation"] for r in flown] == list(range(len(whole)))
     for a, b in zip(flown, whole, strict=True):

@@ -4,6 +4,8 @@ simulated DAQ in this process, and the trajectory read back from a log."""
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import partial
@@ -53,6 +55,24 @@ def simulated_daq(pose: str = "measured") -> Iterator[str]:
     finally:
         server.shutdown()
         server.server_close()
+
+
+@contextmanager
+def daq_process(pose: str = "measured") -> Iterator[str]:
+    """The simulated DAQ served by `cts daq-sim` in a process of its own (it outlives a
+    `cts` killed in a test): its HOST:PORT."""
+    daq = subprocess.Popen(
+        [sys.executable, "-m", "campaign", "daq-sim", "--port", "0", "--pose", pose],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        assert daq.stdout is not None
+        yield daq.stdout.readline().split("listening on ")[1].split()[0]
+    finally:
+        daq.terminate()
+        daq.communicate(timeout=10)
 
 
 def records(*logs: Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:

@@ -29,8 +29,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import replace
-from typing import Any
+from typing import Any, TypeVar
 
 from campaign.decisions import Answer, Decision, Recovery
 from campaign.interrupts import MACHINE, waiting
@@ -59,6 +60,7 @@ from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
 from schemas.trajectory_setup import Trajectory
 
 _UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed)
+_A = TypeVar("_A")
 
 
 class Flight:
@@ -110,13 +112,17 @@ class Flight:
             syncing, self._syncing = self._syncing, None
             syncing.wait()
 
-    def _start(self) -> None:
-        s = self.session
+    def _ask(self, question: Callable[[], _A]) -> _A:
+        """A question to the operator, the records on disk first (a person may take long);
+        a Ctrl-C while it waits aborts (campaign.interrupts)."""
         self._synced()
-        if s.operator.interactive:
-            s.log.flush()
+        if self.session.operator.interactive:
+            self.session.log.flush()
         with waiting():
-            choice = s.operator.fly("start")
+            return question()
+
+    def _start(self) -> None:
+        choice = self._ask(lambda: self.session.operator.fly("start"))
         if choice is Flying.ABORT:
             run = self.planned.point.run
             raise Aborted(f"the operator aborted before the trajectory of run {run}")
@@ -350,12 +356,7 @@ class Flight:
     # --- the operator, and what ends it -------------------------------------------------
 
     def _ask_step(self) -> None:
-        s = self.session
-        self._synced()
-        if s.operator.interactive:
-            s.log.flush()
-        with waiting():
-            choice = s.operator.fly("step")
+        choice = self._ask(lambda: self.session.operator.fly("step"))
         self._follow(choice, "stopped by the operator")
 
     def _follow(self, choice: Flying, stopped: str) -> None:
@@ -376,10 +377,7 @@ class Flight:
         where = f"{self.planned.point.run} trajectory, rig pose {self.stepper.pending.number}"
         s.log.event("interrupt", f"Ctrl-C at {where}: movers stopped", "warning")
         s.display.message("Interrupted: the movers are stopped (Ctrl-C again aborts).")
-        if s.operator.interactive:
-            s.log.flush()
-        with waiting():
-            choice = s.operator.fly("interrupted")
+        choice = self._ask(lambda: s.operator.fly("interrupted"))
         self._follow(choice, "stopped by the operator after a Ctrl-C")
         MACHINE.handled()
         self.again = True
@@ -395,33 +393,26 @@ class Flight:
         if isinstance(exc, _UNRECOVERABLE):
             raise Aborted(f"{problem} Resume the campaign with --resume.")
         s.display.message(problem)
-        if s.operator.interactive:
-            s.log.flush()
-        with waiting():
-            choice = s.operator.recover(problem)
-        if choice in (Recovery.ABORT, Recovery.ABORT_AND_PARK):
-            raise Aborted(problem, park=choice is Recovery.ABORT_AND_PARK)
+        recovery = self._ask(lambda: s.operator.recover(problem))
+        if recovery in (Recovery.ABORT, Recovery.ABORT_AND_PARK):
+            raise Aborted(problem, park=recovery is Recovery.ABORT_AND_PARK)
         failed = s.recover_driver()
         if failed:
             raise Aborted(f"{problem} {failed}")
         MACHINE.handled()
-        if choice is Recovery.SKIP:
+        if recovery is Recovery.SKIP:
             self.stepper.stop(f"stopped by the operator after a fault: {kind}: {exc}")
         self.again = True
 
     def _balance_failed(self, problem: str) -> None:
         s = self.session
         text = f"BALANCE READING FAILED: {problem}"
-        self._synced()
         s.display.message(text)
-        if s.operator.interactive:
-            s.log.flush()
-        with waiting():
-            choice = s.operator.step_failed(text)
-        if choice is Recovery.RETRY:
+        recovery = self._ask(lambda: s.operator.step_failed(text))
+        if recovery is Recovery.RETRY:
             MACHINE.handled()
             return
-        skipped = choice is Recovery.SKIP
+        skipped = recovery is Recovery.SKIP
         self._ended_by(Answer(Decision.SKIPPED if skipped else Decision.ABORTED, reason=text))
 
     def _ended_by(self, answer: Answer) -> None:
