@@ -148,7 +148,9 @@ def test_a_trajectory_into_the_parent_ends_at_the_envelope_and_never_enters_it(t
 def script_run(tmp_path, matrix, answers, log="t.mcap"):
     stdout = io.StringIO()
     operator = TerminalOperator("tester", stdin=io.StringIO(answers), stdout=stdout)
-    run_campaign(RunRequest(matrix, None, "sim:inf", tmp_path / log, operator))
+    run_campaign(
+        RunRequest(matrix=matrix, rig=None, driver="sim:inf", log=tmp_path / log, operator=operator)
+    )
     return stdout.getvalue()
 
 

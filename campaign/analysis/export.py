@@ -15,6 +15,7 @@ from campaign.analysis.report import write_report
 from campaign.analysis.stats import Summary, final_mask
 from campaign.analysis.trajectory import Flown
 from campaign.analysis.trajectory_plots import plot_trajectory, plot_trajectory_envelope
+from cts_core.kinematics import MOVER_FIELDS_MM
 
 POINT_KEYS = (
     "session",
@@ -30,7 +31,7 @@ POINT_KEYS = (
     "pressure_bar",
     "theta_deg",
 )
-POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", "dx_mm", "dyf_mm", "dym_mm")
+POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", *MOVER_FIELDS_MM)
 POINT_TAIL = (
     "error_position_mm",
     "in_tolerance",

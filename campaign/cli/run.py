@@ -99,18 +99,18 @@ def run(
     options = RunOptions(sample_hz=sample_hz, approach=Approach(APPROACH_DIRECTION[approach]))
     run_campaign(
         RunRequest(
-            matrix,
-            rig,
-            driver,
-            log,
-            who,
-            yes,
-            resume,
-            skip_unsafe,
-            order.value,
-            options,
-            sim_firmware,
-            yes_on_real_hardware,
+            matrix=matrix,
+            rig=rig,
+            driver=driver,
+            log=log,
+            operator=who,
+            yes=yes,
+            resume=resume,
+            skip_unsafe=skip_unsafe,
+            order=order.value,
+            options=options,
+            sim_firmware=sim_firmware,
+            yes_on_real_hardware=yes_on_real_hardware,
             sim_truth=sim_truth,
             live=live,
             redo_skipped=redo_skipped,
@@ -147,7 +147,11 @@ def demo(
     if trajectory:
         _trajectory_demo(driver, log)
         return
-    run_campaign(RunRequest(DEMO_MATRIX, None, driver, log, AutoOperator(simulator=True), yes=True))
+    operator = AutoOperator(simulator=True)
+    request = RunRequest(
+        matrix=DEMO_MATRIX, rig=None, driver=driver, log=log, operator=operator, yes=True
+    )
+    run_campaign(request)
 
 
 def _trajectory_demo(driver: str, log: Path | None) -> None:
@@ -171,7 +175,10 @@ def _trajectory_demo(driver: str, log: Path | None) -> None:
             text = TRAJECTORY_DEMO_MATRIX.read_text().replace(TRAJECTORY_DEMO_DAQ, where)
             matrix.write_text(text)
             operator = AutoOperator(simulator=True)
-            run_campaign(RunRequest(matrix, None, driver, log, operator, yes=True))
+            request = RunRequest(
+                matrix=matrix, rig=None, driver=driver, log=log, operator=operator, yes=True
+            )
+            run_campaign(request)
     finally:
         server.shutdown()
         server.server_close()

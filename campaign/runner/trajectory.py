@@ -31,7 +31,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import replace
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from campaign.decisions import Answer, Decision, Recovery
 from campaign.interrupts import MACHINE, waiting
@@ -39,9 +39,10 @@ from campaign.log import MARKERS, TRAJECTORY, Flown, trajectory_marker
 from campaign.log.writer import Synced
 from campaign.planning import Leg, PlannedPoint, Stops, plan_route
 from campaign.runner.execute import Attempt, Tally
-from campaign.runner.measurement import PointResult, evaluate
+from campaign.runner.measurement import PointResult
+from campaign.runner.moving import UnsafeMove
 from campaign.runner.operator import Flying
-from campaign.runner.session import Aborted, Session, UnsafeMove
+from campaign.runner.recovery import Aborted
 from campaign.steps import StepsDone
 from cts_core.errors import CtsCoreError, LimitError
 from cts_core.limits import headroom_mm
@@ -58,6 +59,9 @@ from cts_core.trajectory import (
 )
 from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
 from schemas.trajectory_setup import Trajectory
+
+if TYPE_CHECKING:
+    from campaign.runner.session import Session
 
 _UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed)
 _A = TypeVar("_A")
@@ -156,7 +160,7 @@ class Flight:
         evaluation = self.stepper.pending
         attempt = evaluation.number + 1
         s.progress.attempt = attempt
-        s.attempts[self.planned.point.key] = attempt
+        s.ledger.attempts[self.planned.point.key] = attempt
         target = self._target(evaluation)
         if target is None:
             return
@@ -216,16 +220,8 @@ class Flight:
             )
             return None
         point = replace(p, x_mm=pose.x_mm, y_mm=pose.y_mm, alpha_deg=pose.alpha_deg)
-        return replace(
-            self.planned,
-            point=point,
-            dx_mm=mm[0],
-            dyf_mm=mm[1],
-            dym_mm=mm[2],
-            dx_steps=int(steps.dx_steps),
-            dyf_steps=int(steps.dyf_steps),
-            dym_steps=int(steps.dym_steps),
-        )
+        whole = (int(steps.dx_steps), int(steps.dyf_steps), int(steps.dym_steps))
+        return replace(self.planned, point=point, movers_mm=mm, steps=whole)
 
     def _legs(self, evaluation: Evaluation, target: PlannedPoint) -> tuple[Leg, ...] | None:
         """The legs from where the movers are to this pose, every one checked; None when
@@ -270,13 +266,11 @@ class Flight:
         self._synced()  # nothing moves past a record that is not on disk
         try:
             for leg in legs:
-                s.move_leg(leg, at, tally)
-            samples = s.executor.settle(p.settle_s, at)
+                s.mover.move(leg, at, tally)
+            return s.mover.measure(target, attempt, tally, started)
         finally:
             self.tally.move_s += tally.move_s
             self.tally.wall_s += time.monotonic() - started
-        wall_s = time.monotonic() - started
-        return evaluate(s.rig, target, attempt, samples, tally.move_s, wall_s, p.settle_s)
 
     def _tunnel(self, result: PointResult, done: StepsDone) -> dict[str, Any]:
         """The tunnel's Mach number and pressure (the conditions step's, else the run's)
@@ -372,7 +366,7 @@ class Flight:
         pose is flown again from where the movers stopped, along newly checked legs."""
         s = self.session
         MACHINE.interrupted()  # from here a second Ctrl-C aborts
-        s.stop_motion()
+        s.recovery.stop()
         self._synced()
         where = f"{self.planned.point.run} trajectory, rig pose {self.stepper.pending.number}"
         s.log.event("interrupt", f"Ctrl-C at {where}: movers stopped", "warning")
@@ -384,7 +378,7 @@ class Flight:
 
     def _fault(self, exc: DriverError) -> None:
         s = self.session
-        s.stop_motion()
+        s.recovery.stop()
         self._synced()
         kind = type(exc).__name__
         where = f"{self.planned.point.run} trajectory, rig pose {self.stepper.pending.number}"
@@ -396,7 +390,7 @@ class Flight:
         recovery = self._ask(lambda: s.operator.recover(problem))
         if recovery in (Recovery.ABORT, Recovery.ABORT_AND_PARK):
             raise Aborted(problem, park=recovery is Recovery.ABORT_AND_PARK)
-        failed = s.recover_driver()
+        failed = s.recovery.recover()
         if failed:
             raise Aborted(f"{problem} {failed}")
         MACHINE.handled()
@@ -446,7 +440,7 @@ class Flight:
         planned, result = self.last if self.last is not None else (self.planned, None)
         attempt = max(1, self.stepper.evaluations)
         answer = Answer(Decision.ACCEPTED, reason=f"trajectory ended: {reason}")
-        s.decide(planned, attempt, answer, result, self.tally)
+        s.ledger.decide(planned, attempt, answer, result, self.tally)
 
 
 def _finite(values: dict[str, float]) -> dict[str, float | None]:
