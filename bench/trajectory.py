@@ -11,6 +11,9 @@ Targets:
   turn), the difference divided by the difference in rig poses, less the DAQ's own time
   per pose (the conditions and acquire steps' `duration_s` in the log). The fsync of each
   pose's durable record is part of it and printed beside it, as is its CPU share.
+- Beside it, in this process (as bench/runner.py does for points): the same long
+  trajectory's time per rig pose split into the runner's own, the time inside the
+  driver and the simulated rig, the DAQ's, and the fsync of each record (on its thread).
 - A 200-step trajectory on `sim:inf` finishes in under 5 s: the whole `cts run --yes`
   process on the ttp rig as it is (its movers' speeds, settle 0.2 s of rig time, a
   simulated DAQ over TCP), the trajectory flown with `ab2` (one rig pose a step) and,
@@ -126,18 +129,103 @@ def per_step(folder: Path, where: str, rounds: int) -> None:
     )
 
 
+class _Timed:
+    """Wraps the driver: the time spent inside it (and the simulated rig behind it)."""
+
+    def __init__(self, driver: object) -> None:
+        self._driver = driver
+        self.inside_s = 0.0
+
+    def __getattr__(self, name: str) -> object:
+        attr = getattr(self._driver, name)
+        if not callable(attr):
+            return attr
+
+        def timed(*args: object, **kwargs: object) -> object:
+            t0 = time.perf_counter()
+            try:
+                return attr(*args, **kwargs)
+            finally:
+                self.inside_s += time.perf_counter() - t0
+
+        return timed
+
+
+def in_process(folder: Path, where: str) -> None:
+    """The long trajectory in this process: the runner's own time per pose, beside the
+    driver's, the DAQ's and the fsync's."""
+    import os
+
+    from campaign.log import LogWriter
+    from campaign.planning import open_inputs, plan_matrix
+    from campaign.runner import AutoOperator, RunOptions, Session
+    from drivers.host import HostDriver
+    from drivers.sim.local import sim_link
+    from drivers.sim.model import SimParams
+
+    fsync_s = [0.0]
+    real_fsync = os.fsync
+
+    def fsync(fd: int) -> None:
+        t0 = time.perf_counter()
+        real_fsync(fd)
+        fsync_s[0] += time.perf_counter() - t0
+
+    class Quiet:
+        def message(self, text: str) -> None: ...
+        def point_started(self, *args: object) -> None: ...
+        def sample(self, *args: object) -> None: ...
+        def point_measured(self, result: object) -> None: ...
+        def close(self) -> None: ...
+
+    inputs = open_inputs(matrix(folder, "inproc.yaml", where, "ab2", 0.002, 0.4, fast=True), None)
+    rig = inputs.rig
+    driver = HostDriver(sim_link(rig, math.inf, SimParams(initial_mm=rig.park_mm)), rig)
+    driver.connect()
+    driver.home().wait(timeout_s=10)
+    timed = _Timed(driver)
+    log_path = folder / "inproc.mcap"
+    os.fsync = fsync
+    try:
+        with LogWriter(log_path) as log:
+            session = Session(
+                inputs=inputs,
+                plan=plan_matrix(inputs.matrix, rig),
+                driver=timed,  # type: ignore[arg-type]
+                log=log,
+                operator=AutoOperator(simulator=True),
+                display=Quiet(),  # type: ignore[arg-type]
+                options=RunOptions(),
+            )
+            t0, c0 = time.perf_counter(), time.thread_time()
+            session.run()
+            wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
+    finally:
+        os.fsync = real_fsync
+        driver.close()
+    poses, daq, _ = flown(log_path)
+    own = wall - timed.inside_s - daq
+    print(
+        f"in this process, {poses} rig poses: per pose {wall / poses * 1e3:.2f} ms in all, "
+        f"{timed.inside_s / poses * 1e3:.2f} ms inside the driver and simulated rig, "
+        f"{daq / poses * 1e3:.2f} ms the DAQ's, {own / poses * 1e3:.2f} ms the runner's own "
+        f"(its thread's CPU {cpu / poses * 1e3:.2f} ms, the driver's included); the fsync "
+        f"of each record {fsync_s[0] / poses * 1e3:.2f} ms on its thread"
+    )
+
+
 def two_hundred_steps(folder: Path, where: str) -> None:
-    for method in ("ab2", "rk4"):
-        path = matrix(folder, f"s200-{method}.yaml", where, method, 0.001, 0.2, fast=False)
-        log = folder / f"s200-{method}.mcap"
-        wall, _ = run(path, log)
+    for method, fast in (("ab2", False), ("rk4", False), ("ab2", True)):
+        rig = "zero-time rig" if fast else "ttp rig"
+        path = matrix(folder, f"s200-{method}-{fast}.yaml", where, method, 0.001, 0.2, fast=fast)
+        log = folder / f"s200-{method}-{fast}.mcap"
+        wall, cpu = run(path, log)
         poses, daq, ended = flown(log)
-        steps = math.ceil(0.2 / 0.001)
         verdict = "met" if wall < 5.0 else "NOT met"
         print(
-            f"200-step trajectory ({method}), ttp rig on sim:inf: {poses} rig poses in "
-            f"{wall:.2f} s, the DAQ {daq:.2f} s of it (target < 5 s with ab2: {verdict}); "
-            f"{steps} steps planned, ended: {ended}"
+            f"200-step trajectory ({method}), {rig} on sim:inf: {poses} rig poses in "
+            f"{wall:.2f} s (CPU {cpu:.2f} s), the DAQ {daq:.2f} s of it (target < 5 s: "
+            f"{verdict}); ended: {ended}"
         )
 
 
@@ -146,6 +234,7 @@ def main(rounds: int = 3) -> None:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             per_step(Path(tmp), where, rounds)
+            in_process(Path(tmp), where)
             two_hundred_steps(Path(tmp), where)
     finally:
         proc.terminate()

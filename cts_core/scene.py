@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import Protocol
 
 import numpy as np
@@ -219,6 +219,7 @@ MOVING_TIP = "sting tip"
 LOWER_WALL = "lower wall"
 
 
+@lru_cache(maxsize=16)  # a scene is immutable: every check of one rig shares it
 def build_scene(model: CollisionModel, geometry: CtsGeometry) -> Scene:
     """Compile a collision model for the checks."""
     names: list[str] = [MOVING_STING, MOVING_TIP, LOWER_WALL]

@@ -247,7 +247,7 @@ class Flight:
         margin = self.trajectory.ends.margin_mm
         if evaluation.number > 0 and margin > 0 and legs:
             nearest = min(legs, key=lambda leg: leg.min_clearance_mm)
-            limit = scene_for(s.rig).margin_mm + margin
+            limit = scene_for(s.rig).margin_mm + margin  # the scene is built once a rig
             if nearest.min_clearance_mm < limit:
                 where = nearest.check.nearest if nearest.check is not None else ""
                 self.stepper.stop(
