@@ -55,13 +55,16 @@ def test_the_example_is_valid_and_plans_its_carriage_pose(tmp_path, capsys):
     path = example(tmp_path)
     code, out, err = cli(capsys, "validate", str(path))
     assert code == 0, err
-    assert "1 point, 1 trajectory (up to 240 rig poses more)" in out
+    assert "1 point, 1 trajectory (up to 240 rig poses)" in out
     code, out, err = cli(capsys, "plan", str(path), "--format", "json")
     assert code == 0, err
     plan = json.loads(out)
     (t,) = plan["trajectories"]
     assert (t["run"], t["index"], t["method"], t["order"]) == ("T01", 1, "rk4", 4)
     assert (t["steps"], t["evaluations"]) == (60, 240)
+    # The estimate counts a settle and an acquisition for each rig pose it may take.
+    assert plan["estimate"]["acquisitions"] == 240
+    assert plan["estimate"]["settle_s"] == pytest.approx(240 * 0.2)
     assert t["source"] == f"{path}:{line_of(path, 'trajectory:')}:5"
     assert t["flight"]["mach"] == 0.8
     assert t["flight"]["speed_m_s"] == pytest.approx(267.59, abs=0.01)  # ISA at 1500 m
@@ -74,8 +77,10 @@ def test_the_example_is_valid_and_plans_its_carriage_pose(tmp_path, capsys):
     from campaign.planning import open_inputs, plan_matrix, plan_tables
 
     inputs = open_inputs(path, None)
-    (table,) = plan_tables(plan_matrix(inputs.matrix, inputs.rig))
-    assert list(table.columns[-1].cells) == ["ok: the trajectory starts here"]
+    (run,) = plan_tables(plan_matrix(inputs.matrix, inputs.rig))
+    assert list(run.table.columns[-1].cells) == ["ok", "end"]  # the point, then park
+    assert "T01 point 1: the trajectory starts here (its carriage pose)" in run.notes
+    assert "T01 point 1: the trajectory starts here" in out
 
 
 def test_the_expansion_gives_cts_core_values_at_each_mach(tmp_path):
