@@ -149,14 +149,16 @@ def _pose_chunk(
     lo, hi = store.min(axis=1), store.max(axis=1)
     boxes = [(np.minimum(a, b) - r, np.maximum(a, b) + r) for a, b, r, _ in capsules]
     boxes.append((lo - scene.store.tolerance_mm, hi + scene.store.tolerance_mm))
-    pairs: list[tuple[float, int, CodedOutline, FloatArray]] = []
+    found: list[tuple[int, CodedOutline, FloatArray]] = []
     for part in scene.fixed:
         f_lo, f_hi = _fixed_box(part)
         for which, (b_lo, b_hi) in enumerate(boxes):
-            gap = _box_gap(b_lo, b_hi, f_lo, f_hi)
-            # The median orders the pairs (nearest first); of one pose it is its gap.
-            order = float(gap[0]) if gap.size == 1 else float(np.median(gap))
-            pairs.append((order, which, part, gap))
+            found.append((which, part, _box_gap(b_lo, b_hi, f_lo, f_hi)))
+    # Each pair's median gap orders the pairs, nearest first (all at once: one call).
+    medians = np.median(np.stack([gap for _, _, gap in found]), axis=1)
+    pairs = [
+        (float(m), which, part, gap) for m, (which, part, gap) in zip(medians, found, strict=True)
+    ]
     hull_a, hull_b = _store_axis(scene, pm, np.asarray(n.alpha_deg))
     for _, which, part, gap in sorted(pairs, key=lambda p: p[0]):
         # Against a negative best (an overlap) every pair whose boxes touch is
@@ -322,7 +324,9 @@ def _polygon_polygon(store: FloatArray, moving: CodedOutline, part: CodedOutline
     fax, fay, fex, fey, finv = _fixed_edges(part)  # (J,)
     J = len(fax)
     sx, sy = store[..., 0], store[..., 1]  # (P, K)
-    sex, sey = np.roll(sx, -1, axis=1) - sx, np.roll(sy, -1, axis=1) - sy
+    # Each store edge, vertex k to k + 1 (np.roll(s, -1, axis=1) - s, without its cost).
+    sex = np.concatenate((sx[:, 1:], sx[:, :1]), axis=1) - sx
+    sey = np.concatenate((sy[:, 1:], sy[:, :1]), axis=1) - sy
     # Store vertices against fixed edges: (P, K, J).
     d1, _ = _pt_seg2(sx[..., None], sy[..., None], fax, fay, fex, fey, finv)
     # Fixed vertices against store edges: (P, K, J) with k the store edge.
@@ -363,7 +367,8 @@ def _points_in_polygons(p: FloatArray, polygons: FloatArray) -> BoolArray:
     """Point p[i] (P, 2) strictly inside polygon polygons[i] (P, K, 2): even-odd rule."""
     px, py = p[:, 0][:, None], p[:, 1][:, None]
     ax, ay = polygons[..., 0], polygons[..., 1]
-    bx, by = np.roll(ax, -1, axis=1), np.roll(ay, -1, axis=1)
+    bx = np.concatenate((ax[:, 1:], ax[:, :1]), axis=1)
+    by = np.concatenate((ay[:, 1:], ay[:, :1]), axis=1)
     straddles = (ay > py) != (by > py)
     with np.errstate(divide="ignore", invalid="ignore"):
         x_at = ax + (py - ay) * (bx - ax) / (by - ay)

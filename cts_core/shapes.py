@@ -136,7 +136,8 @@ def points_in_polygon(p: FloatArray, polygon: FloatArray) -> BoolArray:
     """True where points p (..., 2) lie strictly inside the closed polygon (J, 2): even-odd rule."""
     px, py = p[..., 0][..., None], p[..., 1][..., None]
     ax, ay = polygon[:, 0], polygon[:, 1]
-    bx, by = np.roll(ax, -1), np.roll(ay, -1)
+    # Each vertex's successor (np.roll(a, -1), without its cost on a few vertices).
+    bx, by = np.concatenate((ax[1:], ax[:1])), np.concatenate((ay[1:], ay[:1]))
     straddles = (ay > py) != (by > py)
     with np.errstate(divide="ignore", invalid="ignore"):
         x_at = ax + (py - ay) * (bx - ax) / (by - ay)
