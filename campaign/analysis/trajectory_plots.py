@@ -104,13 +104,9 @@ def plot_trajectory(flown: Flown, rig: Rig | None, out_png: Path, title: str) ->
     return out_png
 
 
-def plot_trajectory_envelope(flown: Flown, rig: Rig | None, out_png: Path, title: str) -> Path:
-    """The model-scale path, commanded and measured, on the test section and the parent."""
-    fig = Figure(figsize=(12, 6), layout="constrained")
-    ax = fig.add_subplot()
+def _path_on_envelope(ax: Axes, flown: Flown, scene: Scene | None) -> None:
     s = flown.steps
-    if rig is not None and rig.collision is not None:
-        scene = scene_for(rig)
+    if scene is not None:
         draw_fixed_parts(ax, scene)
         measured = s.dropna(subset=["measured_x_mm"])
         if len(measured):
@@ -130,11 +126,28 @@ def plot_trajectory_envelope(flown: Flown, rig: Rig | None, out_png: Path, title
         markersize=3,
         label="measured",
     )
-    ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (mm, model frame, downstream)")
     ax.set_ylabel("y (mm, up)")
-    ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
+
+
+def plot_trajectory_envelope(flown: Flown, rig: Rig | None, out_png: Path, title: str) -> Path:
+    """The model-scale path, commanded and measured, on the test section and the parent;
+    beside it the same at the extent of the path and the store."""
+    fig = Figure(figsize=(15, 6), layout="constrained")
+    whole, near = fig.subplots(1, 2, width_ratios=(1.6, 1))
+    scene = scene_for(rig) if rig is not None and rig.collision is not None else None
+    for ax in (whole, near):
+        _path_on_envelope(ax, flown, scene)
+        ax.set_aspect("equal", adjustable="datalim")
+    s = flown.steps.dropna(subset=["commanded_x_mm"])
+    if len(s):
+        x, y = s["commanded_x_mm"], s["commanded_y_mm"]
+        # The store reaches 120 mm ahead of P_M and 30 mm aft: room for it in the view.
+        near.set_xlim(float(x.min()) - 140.0, float(x.max()) + 50.0)
+        near.set_ylim(float(y.min()) - 30.0, float(y.max()) + 50.0)
+    whole.legend(loc="best", fontsize=8)
+    near.set_title("near the path", fontsize=9)
     fig.suptitle(f"{title}\n{flown.ended or 'not ended (interrupted)'}", fontsize=10)
     fig.savefig(out_png, dpi=110)
     return out_png
