@@ -387,3 +387,31 @@ def test_ctrl_c_in_continuous_flight_stops_the_movers_and_asks(tmp_path):
     assert "interrupt" in events
     again = [c for c in raw.decode("/cts/command") if c["attempt"] == 6]
     assert again[0]["purpose"] == "backoff" and all(c["outcome"] == "done" for c in again)
+
+
+def test_the_trajectory_path_in_the_foxglove_scene_is_valid_and_grows(tmp_path):
+    """Each rig pose's dot and segment on /cts/markers: a valid foxglove.SceneUpdate, one
+    entity per pose (so the path so far builds up), the segment from the pose before."""
+    import jsonschema
+
+    from campaign.log.channels import foxglove_schema
+
+    with simulated_daq(pose="commanded") as where:
+        matrix = write_matrix(tmp_path, where, method="euler", time_s="0.05")
+        assert fly_cli(matrix, tmp_path / "t.mcap") == 0
+    validator = jsonschema.Draft202012Validator(foxglove_schema("SceneUpdate"))
+    markers = read_log(tmp_path / "t.mcap").decode("/cts/markers")
+    path = [m for m in markers if m["entities"][0]["id"].startswith("trajectory ")]
+    steps, _ = records(tmp_path / "t.mcap")
+    assert [m["entities"][0]["id"] for m in path] == [
+        f"trajectory T01 1 {n}" for n in range(len(steps))
+    ]
+    for m, r in zip(path, steps, strict=True):
+        validator.validate(m)
+        (dot,) = m["entities"][0]["spheres"]
+        assert dot["pose"]["position"]["x"] == pytest.approx(r["measured"]["x_mm"] / 1000, abs=1e-6)
+        assert dot["pose"]["position"]["y"] == pytest.approx(r["measured"]["y_mm"] / 1000, abs=1e-6)
+    assert path[0]["entities"][0]["lines"] == []  # the first pose has no segment before it
+    segment = path[1]["entities"][0]["lines"][0]["points"]
+    assert segment[0]["y"] == pytest.approx(steps[0]["measured"]["y_mm"] / 1000, abs=1e-6)
+    assert segment[1]["y"] == pytest.approx(steps[1]["measured"]["y_mm"] / 1000, abs=1e-6)
