@@ -139,7 +139,8 @@ def plot_trajectory_envelope(flown: Flown, rig: Rig | None, out_png: Path, title
     scene = scene_for(rig) if rig is not None and rig.collision is not None else None
     for ax in (whole, near):
         _path_on_envelope(ax, flown, scene)
-        ax.set_aspect("equal", adjustable="datalim")
+    whole.set_aspect("equal", adjustable="datalim")
+    near.set_aspect("equal", adjustable="box")  # its limits are the path's: the box gives
     s = flown.steps.dropna(subset=["commanded_x_mm"])
     if len(s):
         x, y = s["commanded_x_mm"], s["commanded_y_mm"]
