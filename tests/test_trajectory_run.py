@@ -415,3 +415,13 @@ def test_the_trajectory_path_in_the_foxglove_scene_is_valid_and_grows(tmp_path):
     segment = path[1]["entities"][0]["lines"][0]["points"]
     assert segment[0]["y"] == pytest.approx(steps[0]["measured"]["y_mm"] / 1000, abs=1e-6)
     assert segment[1]["y"] == pytest.approx(steps[1]["measured"]["y_mm"] / 1000, abs=1e-6)
+
+
+def test_cts_demo_trajectory_flies_one_on_the_simulator(tmp_path, capsys):
+    assert cli("demo", "--trajectory", "--driver", "sim:inf", "--log", tmp_path / "demo.mcap") == 0
+    steps, (end,) = records(tmp_path / "demo.mcap")
+    assert end["reason"].startswith("the envelope:") and len(steps) == end["evaluations"] > 20
+    assert steps[0]["tunnel"]["source"] == "measured"  # its own simulated DAQ answered
+    out = capsys.readouterr().out
+    assert "Trajectory of run T01 ended: the envelope" in out
+    assert cli("demo", "--trajectory", "--driver", "serial:/dev/null") == 2
