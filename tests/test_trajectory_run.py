@@ -425,3 +425,35 @@ def test_cts_demo_trajectory_flies_one_on_the_simulator(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "Trajectory of run T01 ended: the envelope" in out
     assert cli("demo", "--trajectory", "--driver", "serial:/dev/null") == 2
+
+
+@pytest.mark.parametrize(
+    ("margin", "reason"),
+    [
+        ("0", "the next pose is outside the workspace: dx_mm="),
+        ("5", "the workspace: the next pose is "),
+    ],
+)
+def test_a_trajectory_that_pitches_past_the_workspace_ends_there(tmp_path, margin, reason):
+    # An ejector with a huge nose-down moment: the store pitches so far that the X mover
+    # would have to go past its stroke to hold P_M, or, with a margin, near its end.
+    edits = {
+        "force_N: 40000, moment_Nm: -2000": "force_N: 40000, moment_Nm: -300000",
+        "force_N: 30000, moment_Nm: -1500": "force_N: 30000, moment_Nm: -300000",
+        # Released 20 mm lower: the parent is then farther than the margins.
+        "start: {x_mm: 0, y_mm: 0, alpha_deg: 0}": "start: {x_mm: 0, y_mm: -20, alpha_deg: 0}",
+    }
+    with simulated_daq(pose="commanded") as where:
+        matrix = write_matrix(
+            tmp_path, where, method="euler", dt_s="0.001", margin_mm=margin, **edits
+        )
+        assert fly_cli(matrix, tmp_path / "t.mcap") == 0
+    steps, (end,) = records(tmp_path / "t.mcap")
+    assert end["reason"].startswith(reason), end["reason"]
+    if margin == "5":
+        assert (
+            "from the X mover's stroke end -50 mm, within the trajectory's margin of 5 mm"
+            in end["reason"]
+        )
+    # Every pose flown was inside the X mover's stroke (by the margin); the next was not.
+    assert all(r["commanded"]["dx_mm"] >= -50 + float(margin) for r in steps)
