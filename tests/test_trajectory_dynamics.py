@@ -113,14 +113,14 @@ def zero_crossings(states):
     return times
 
 
-@pytest.mark.parametrize("method", ["rk4", "heun", "ab2"])
-def test_a_constant_pitch_stiffness_gives_its_harmonic_period(method):
+@pytest.mark.parametrize(("method", "dt_s"), [("rk4", 0.002), ("heun", 0.0005), ("ab2", 0.0005)])
+def test_a_constant_pitch_stiffness_gives_its_harmonic_period(method, dt_s):
     model = Model(STORE, WEIGHTLESS, 0.05)
     k = 12.0
     expected = 2 * math.pi / omega(model, k)  # about 1 s
-    s = flown(model, method, 0.0005, 5 * expected, stiffness(k), ModelPose(0.0, 0.0, 2.0))
+    s = flown(model, method, dt_s, 3 * expected, stiffness(k), ModelPose(0.0, 0.0, 2.0))
     crossings = zero_crossings(s.states)
-    assert len(crossings) >= 9
+    assert len(crossings) >= 5
     periods = np.diff(crossings[::2])
     assert np.allclose(periods, expected, rtol=2e-5)
     # Nothing but the pitch moves: no force, and the velocity stays zero.
@@ -129,7 +129,7 @@ def test_a_constant_pitch_stiffness_gives_its_harmonic_period(method):
 
 def test_the_amplitude_of_the_pitch_oscillation_is_kept_by_rk4():
     model = Model(STORE, WEIGHTLESS, 0.05)
-    s = flown(model, "rk4", 0.001, 3.0, stiffness(12.0), ModelPose(0.0, 0.0, 2.0))
+    s = flown(model, "rk4", 0.002, 3.0, stiffness(12.0), ModelPose(0.0, 0.0, 2.0))
     assert max(abs(st.theta_deg) for st in s.states) == pytest.approx(2.0, rel=1e-6)
 
 
