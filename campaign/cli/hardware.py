@@ -28,7 +28,7 @@ from campaign.cli.options import (
 from campaign.errors import InvalidInput, RunFailed
 
 if TYPE_CHECKING:
-    from campaign.runner.measurement import PoseMovers
+    from campaign.runner import PoseMovers
     from cts_core.rig import Rig
     from drivers.base import Driver
     from drivers.status import Status
@@ -95,7 +95,7 @@ def _status_json(rig: Rig, st: Status, theta_deg: float | None) -> dict[str, obj
 
 
 def _pose(rig: Rig, st: Status, theta_deg: float | None) -> PoseMovers | None:
-    from campaign.runner.measurement import measured_of
+    from campaign.runner import measured_of
 
     return measured_of(rig, st.pot_mm(rig), 0.0 if theta_deg is None else theta_deg)
 

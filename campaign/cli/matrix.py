@@ -29,8 +29,7 @@ from campaign.cli.options import (
 from campaign.errors import InvalidInput, SafetyRefusal
 
 if TYPE_CHECKING:
-    from campaign.planning import Approach, Plan
-    from campaign.planning.check import Checked
+    from campaign.planning import Approach, Checked, Plan
 
 
 def _approach(choice: ApproachChoice) -> Approach:
@@ -70,7 +69,7 @@ def validate(
     asks for poses outside the workspace; exit 3 when the only problems are unsafe legs
     of the route (collisions).
     """
-    from campaign.planning.check import check_matrix
+    from campaign.planning import check_matrix
 
     checked = check_matrix(matrix, rig, order.value, _approach(approach))
     if json_wanted(as_json, fmt):

@@ -35,8 +35,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 from campaign.decisions import Answer, Decision, Recovery
 from campaign.interrupts import MACHINE, waiting
-from campaign.log import MARKERS, TRAJECTORY, Flown, trajectory_marker
-from campaign.log.writer import Synced
+from campaign.log import MARKERS, TRAJECTORY, Flown, Synced, trajectory_marker
 from campaign.planning import Leg, PlannedPoint, Stops, plan_route
 from campaign.runner.execute import Attempt, Tally
 from campaign.runner.measurement import PointResult

@@ -21,12 +21,15 @@ to it, are inertial:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..kinematics import FloatArray
 from .model import Coefficients, Model
 from .state import State, cg_from_balance_m, nose_axis, up_normal
+
+if TYPE_CHECKING:
+    from ..kinematics import FloatArray
 
 
 @dataclass(frozen=True)

@@ -22,11 +22,14 @@ on its last step exactly.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import CtsCoreError
-from ..kinematics import FloatArray
+
+if TYPE_CHECKING:
+    from ..kinematics import FloatArray
 
 
 @dataclass(frozen=True)

@@ -21,11 +21,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..kinematics import FloatArray
 from .model import Model, Store
+
+if TYPE_CHECKING:
+    from ..kinematics import FloatArray
 
 # The order of the state vector the integrator carries.
 STATE_NAMES = ("x_m", "z_m", "theta_rad", "u_m_s", "w_m_s", "q_rad_s")
