@@ -4,13 +4,14 @@ Run: python bench/trajectory.py [ROUNDS]
 
 Targets:
 - cts's own cost per trajectory step, over the motion, settle and DAQ time: at most
-  5 ms. Measured on a zero-time rig (the ttp rig with movers a million times faster)
-  with no settle time on `sim:inf`, so that the rig's motion and settling take no wall
-  time, and the DAQ a `cts daq-sim` process over TCP: the whole `cts run --yes` process
-  flying a long trajectory against a short one (the best of ROUNDS of each, taken in
-  turn), the difference divided by the difference in rig poses, less the DAQ's own time
-  per pose (the conditions and acquire steps' `duration_s` in the log). The fsync of each
-  pose's durable record is part of it and printed beside it, as is its CPU share.
+  5 ms. Measured on a zero-time rig (bench/fast_rig.py: the ttp rig with movers a
+  million times faster) with no settle time on `sim:inf`, so that the rig's motion
+  and settling take no wall time, and the DAQ a `cts daq-sim` process over TCP: the
+  whole `cts run --yes` process flying a long trajectory against a short one (the
+  best of ROUNDS of each, taken in turn), the difference divided by the difference in
+  rig poses, less the DAQ's own time per pose (the conditions and acquire steps'
+  `duration_s` in the log). The fsync of each pose's durable record is part of it, as
+  is its CPU share, printed beside it.
 - Beside it, in this process (as bench/runner.py does for points): the same long
   trajectory's time per rig pose split into the runner's own, the time inside the
   driver and the simulated rig, the DAQ's, and the fsync of each record (on its thread).
@@ -32,19 +33,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from fast_rig import FAST_RIG, write_fast_rig
+
 from campaign.log import ACQUISITION, CONDITIONS, TRAJECTORY, read_log
 
 ROOT = Path(__file__).resolve().parent.parent
 TEMPLATE = ROOT / "campaign" / "demo" / "trajectory-demo.yaml"
-
-
-def fast_rig_text() -> str:
-    """The ttp rig file with movers that take no time."""
-    from schemas.rig import BUILTIN_DIR
-
-    text = (BUILTIN_DIR / "ttp.yaml").read_text()
-    text = text.replace("max_speed_mm_s: 5 ", "max_speed_mm_s: 1000000 ")
-    return text.replace("max_accel_mm_s2: 20 ", "max_accel_mm_s2: 1000000000000 ")
 
 
 def matrix(
@@ -57,8 +51,8 @@ def matrix(
     text = text.replace("dt_s: 0.01", f"dt_s: {dt_s}").replace("time_s: 0.6", f"time_s: {time_s}")
     text = text.replace("margin_mm: 1", "margin_mm: 0")
     if fast:
-        (folder / "fast.yaml").write_text(fast_rig_text())
-        text = text.replace("rig: ttp", "rig: fast.yaml").replace("settle_s: 0.2", "settle_s: 0")
+        write_fast_rig(folder)
+        text = text.replace("rig: ttp", f"rig: {FAST_RIG}").replace("settle_s: 0.2", "settle_s: 0")
     path = folder / name
     path.write_text(text)
     return path
