@@ -23,6 +23,7 @@ from campaign.analysis.context import Context, rebuild
 from campaign.analysis.frames import to_frame
 from campaign.analysis.trajectory import Flown, flown_trajectories
 from campaign.log import (
+    ACQUISITION,
     COMMAND,
     CONDITIONS,
     EVENT,
@@ -56,6 +57,7 @@ class LogInfo:
     samples: int
     start_time: str
     damaged: tuple[str, ...] = ()  # attachments that failed their CRC or recorded hash
+    lost: tuple[str, ...] = ()  # the parts of the log that could not be read, and what they held
 
 
 @dataclass
@@ -98,9 +100,16 @@ class CampaignData:
         return self.context.plan
 
 
-def _read(path: Path) -> RawLog:
+# The channels and attachments an analysis reads, beside each kind of step's own channels
+# (the rest of a log is not held in memory).
+_TOPICS = tuple(c.topic for c in (POINT, SAMPLE, EVENT, CONDITIONS, COMMAND, ACQUISITION))
+_INPUTS = ("matrix/", "rig/", "csv/")
+
+
+def _read(path: Path, steps: Sequence[StepKind] = STEP_KINDS) -> RawLog:
+    topics = (*_TOPICS, *(channel.topic for kind in steps for channel in kind.channels))
     try:
-        raw = read_log(path)
+        raw = read_log(path, topics, lambda name: name.startswith(_INPUTS))
     except FileNotFoundError:
         raise AnalysisError(f"{path}: no such log") from None
     except (OSError, LogFormatError) as exc:
@@ -126,8 +135,10 @@ def order_logs(raws: list[RawLog]) -> tuple[list[RawLog], list[str]]:
     missing = []
     for raw in ordered:
         earlier = raw.metadata["cts"].get("resumes", "")
-        if earlier and (raw.path.parent / earlier).resolve() not in given:
-            missing.append(str(raw.path.parent / earlier))
+        # Relative to the log's real folder (a log given through a link names its own).
+        named = raw.path.resolve().parent / earlier
+        if earlier and named.resolve() not in given:
+            missing.append(str(named))
     return ordered, missing
 
 
@@ -188,7 +199,7 @@ def load(
         first = seen.setdefault(p.resolve(), p)
         if first is not p:  # its decisions would count twice
             raise AnalysisError(f"{p} is given twice (as {first} and {p})")
-    raws = [_read(Path(p)) for p in paths]
+    raws = [_read(Path(p), steps) for p in paths]
     if not raws:
         raise AnalysisError("no log given")
     raws, missing = order_logs(raws)
@@ -212,10 +223,19 @@ def load(
             samples=int((samples["session"] == k).sum()),
             start_time=raw.metadata["cts"].get("start_time", ""),
             damaged=tuple(raw.damaged),
+            lost=tuple(part.describe() for part in raw.lost),
         )
         for k, raw in enumerate(raws)
     ]
-    step_points, step_columns = join_steps(_plan_columns(points, context.plan), raws, t0, steps)
+    try:  # each kind of step decodes its own messages: a crafted one is one line
+        step_points, step_columns = join_steps(_plan_columns(points, context.plan), raws, t0, steps)
+        acquisitions = acquisitions_frame(raws, t0)
+    except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
+        raise AnalysisError(
+            f"a message of a step (/cts/acquisition, /cts/conditions) is malformed "
+            f"({type(exc).__name__}: {str(exc)[:200]}): the log is damaged or was not written "
+            "by cts"
+        ) from None
     return CampaignData(
         campaign=raws[-1].metadata["cts"].get("campaign", ""),
         logs=logs,
@@ -228,7 +248,7 @@ def load(
         commands=_frame(COMMAND, raws, t0),
         context=context,
         trajectories=_flown(raws, context.plan),
-        acquisitions=acquisitions_frame(raws, t0),
+        acquisitions=acquisitions,
         step_columns=step_columns,
     )
 

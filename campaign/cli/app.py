@@ -9,6 +9,7 @@ is given into options on each start, so `cts NAME ...` is given only NAME's
 
 from __future__ import annotations
 
+import functools
 import importlib
 from collections.abc import Callable
 from typing import Annotated, Any
@@ -17,6 +18,7 @@ import typer
 from typer.core import TyperArgument, TyperCommand
 
 from campaign import __version__
+from campaign.errors import StdoutClosed
 
 HELP = "Control and data logging for wind-tunnel Captive Trajectory Systems."
 
@@ -84,6 +86,20 @@ def _command(module: str, function: str) -> Callable[..., None]:
     command: Callable[..., None] = getattr(
         importlib.import_module(f"campaign.cli.{module}"), function
     )
+    return _said(command)
+
+
+def _said(function: Callable[..., None]) -> Callable[..., None]:
+    """A command whose stdout closes under it (`cts plan ... | head`) stops with a line on
+    stderr: click would swallow the broken pipe and exit 1 without a word."""
+
+    @functools.wraps(function)
+    def command(*args: Any, **kwargs: Any) -> None:
+        try:
+            function(*args, **kwargs)
+        except BrokenPipeError:
+            raise StdoutClosed() from None
+
     return command
 
 

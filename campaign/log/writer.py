@@ -45,17 +45,20 @@ from typing import IO, Any, BinaryIO, ParamSpec, Protocol, TypeVar, cast
 from mcap.writer import CompressionType, Writer
 
 from campaign import __version__
-from campaign.interrupts import shielded
+from campaign.interrupts import MACHINE, shielded
 from campaign.log.channels import (
     ALL_CHANNELS,
+    CHANNELS_METADATA,
     EVENT,
     FOXGLOVE_LEVEL,
     FOXGLOVE_LOG,
     MARKERS,
+    METADATA_CRC_KEY,
     POINT,
     POSE_TRANSFORM,
     SAMPLE,
     Channel,
+    metadata_crc,
 )
 from campaign.log.foxglove_scene import point_marker
 from campaign.log.lock import lock_file
@@ -168,6 +171,7 @@ class LogWriter:
         self._live_due_ns = 0
         self._live_next_ns = {SAMPLE.topic: 0, POSE_TRANSFORM.topic: 0}
         self.flush_interval_s = flush_interval_s
+        MACHINE.opening(path)  # a command's log is written under campaign.interrupts
         if path.exists() or path.is_symlink():
             raise FileExistsError(f"{path} exists")  # never overwrite an earlier log
         self._partial = path.with_name(path.name + ".partial")
@@ -202,6 +206,8 @@ class LogWriter:
         self._writer.start(profile=PROFILE, library=f"cts {__version__}")
         for channel in (*ALL_CHANNELS, *extra_channels):  # extra: e.g. the calibration's
             self._register(channel)
+        names = {str(number): topic for topic, number in self._channel_ids.items()}
+        self.metadata(CHANNELS_METADATA, names)
         self.flush(durable=True)
 
     def fail(self, cause: OSError) -> LogFailed:
@@ -230,7 +236,8 @@ class LogWriter:
 
     @_whole
     def metadata(self, name: str, values: dict[str, str]) -> None:
-        self._writer.add_metadata(name, values)
+        """A metadata record, with its checksum (campaign.log.channels.METADATA_CRC_KEY)."""
+        self._writer.add_metadata(name, {**values, METADATA_CRC_KEY: metadata_crc(values)})
 
     @_whole
     def attach(self, name: str, data: bytes, media_type: str = "application/yaml") -> None:

@@ -147,7 +147,9 @@ class Flight:
             c = record["coefficients"]
             self.stepper.take(Coefficients(float(c["cn"]), float(c["ca"]), float(c["cm"])))
             measured = record.get("measured")
-            if measured:
+            if isinstance(measured, dict) and all(
+                isinstance(measured.get(k), int | float) for k in ("x_mm", "y_mm")
+            ):
                 self.path_mm = (float(measured["x_mm"]), float(measured["y_mm"]))
         if self.flown.ended and not self.stepper.ended:
             self.stepper.stop(self.flown.ended)
