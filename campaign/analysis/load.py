@@ -29,6 +29,7 @@ from campaign.log import (
     EVENT,
     POINT,
     SAMPLE,
+    TRAJECTORY,
     Channel,
     LogFormatError,
     RawLog,
@@ -102,7 +103,9 @@ class CampaignData:
 
 # The channels and attachments an analysis reads, beside each kind of step's own channels
 # (the rest of a log is not held in memory).
-_TOPICS = tuple(c.topic for c in (POINT, SAMPLE, EVENT, CONDITIONS, COMMAND, ACQUISITION))
+_TOPICS = tuple(
+    c.topic for c in (POINT, SAMPLE, EVENT, CONDITIONS, COMMAND, ACQUISITION, TRAJECTORY)
+)
 _INPUTS = ("matrix/", "rig/", "csv/")
 
 

@@ -101,7 +101,7 @@ def _open(path: Path, shown: Path, locks: ExitStack | None) -> RawLog:
         try:
             raw = read_log(
                 path,
-                topics=(POINT.topic, ACQUISITION.topic),
+                topics=(POINT.topic, ACQUISITION.topic, TRAJECTORY.topic),
                 attachments=lambda name: name.startswith(_INPUTS),
                 file=file,
             )
@@ -182,7 +182,7 @@ def read_prior(path: Path, locks: ExitStack | None = None) -> Prior:
         prior.unproven += [
             f"{raw.path}: {part.describe()}"
             for part in raw.lost
-            if part.may_hold(POINT.topic) or part.may_hold(ACQUISITION.topic)
+            if any(part.may_hold(c.topic) for c in (POINT, ACQUISITION, TRAJECTORY))
         ]
         if raw.metadata["cts"].get("campaign", "") != prior.campaign:
             raise ResumeError(f"{raw.path}: belongs to another campaign")
