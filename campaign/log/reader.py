@@ -614,13 +614,17 @@ class _Reader:
         else:
             after = natural if natural is not None else self.scan(pos + 1)
         kind, name = "record", ""
+        # Read on past its own end (where a scan found a record), a torn attachment or
+        # metadata record may hide any records after it, chunks of decisions among them:
+        # then it is an unknown record, which may have held anything.
+        torn = natural is None or after != natural
         if isinstance(summary, _Summary) and pos in summary.names:
             kind, name = summary.names[pos]
         elif op == _OP_CHUNK:
             kind = "chunk"
-        elif op == _OP_ATTACHMENT:
+        elif op == _OP_ATTACHMENT and not torn:
             kind = "attachment"
-        elif op == _OP_METADATA:
+        elif op == _OP_METADATA and not torn:
             kind = "metadata"
         held = self.held(pos, end, summary) if kind in ("chunk", "record") else None
         self.log.lost.append(LostPart(pos, after, kind, why, name, held))
