@@ -24,7 +24,13 @@ runs:
     pressure_bar: 1.0
     theta_deg: 0
     conditions: {command: [python3, sim_daq.py], timeout_s: 10}
-    acquire: {command: [python3, sim_daq.py], timeout_s: 10}
+    acquire:
+      command: [python3, sim_daq.py]
+      timeout_s: 10
+      limits:                    # the balance's rated loads: beyond them, the rig holds
+        normal_force_N: {min: -100, max: 100, stop: true}
+        axial_force_N: {min: -50, max: 50, stop: true}
+        pitching_moment_Nm: {min: -5, max: 5, stop: true}
     trajectory:
       start: {x_mm: 0, y_mm: 0, alpha_deg: 0}    # the carriage pose, in the model frame
       scale: 0.05                                # 1:20

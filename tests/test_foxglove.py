@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -287,6 +288,12 @@ def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_not
     assert len(since_first) >= 2  # more than the first: a stream
     assert received.get("/cts/markers") == POINTS
     assert report["pose"]["child_frame_id"] == "store"
+    # Every event reaches the client, `finished` too (issue 23 item 19): those from its
+    # subscription on (the first one may be the latest one before it, sent on subscribing).
+    got = [k for i, k in enumerate(report["events"]) if i == 0 or k != report["events"][i - 1]]
+    kinds = [e["kind"] for e in logged.decode("/cts/event")]
+    assert got and got[-1] == "finished"
+    assert got == kinds[len(kinds) - len(got) :]
     messages = sum(len(m) for m in logged.messages.values())
     thinned = len(logged.messages["/cts/samples"]) + len(logged.messages["/cts/pose"])
     # Every message but the samples and poses beyond 10 Hz of the host's clock, none dropped.
@@ -297,14 +304,26 @@ def test_a_live_client_receives_the_run_and_a_stalled_one_costs_the_campaign_not
 
 def test_the_foxglove_layout_shows_only_what_the_log_has():
     """docs/foxglove-layout.json: the 3D scene, a plot per mover, the error per point, the
-    log panel; every topic and field it names is a channel of the log and its schema's."""
+    log panel, the DAQ's reply and the tunnel's conditions measured against requested
+    (issue 23 item 21); every topic and field it names is a channel of the log and its
+    schema's, every filter a field of it with a value its schema allows."""
     from campaign.log.channels import ALL_CHANNELS
 
     layout = json.loads((REPO / "docs" / "foxglove-layout.json").read_text())
     panels = layout["configById"]
     kinds = sorted(name.split("!")[0] for name in panels)
-    assert kinds == ["3D", "Plot", "Plot", "Plot", "Plot", "RosOut"]
+    assert kinds == ["3D", "Plot", "Plot", "Plot", "Plot", "Plot", "RawMessages", "RosOut"]
     schemas = {c.topic: c.schema for c in ALL_CHANNELS}
+
+    def checked(value):
+        """A message path with its filter ({field=="value"}) checked and taken off."""
+        topic, _, rest = value.partition(".")
+        if "{" in topic:
+            topic, _, where = topic.partition("{")
+            field, literal = re.fullmatch(r'(\w+)=="([\w-]+)"\}', where).groups()
+            node = schemas[topic]["properties"][field]
+            assert literal in node["enum"], value
+        return ".".join([topic, rest]) if rest else topic
 
     def has(schema, path):
         for key in path:
@@ -317,14 +336,95 @@ def test_the_foxglove_layout_shows_only_what_the_log_has():
         return True
 
     for name, config in panels.items():
-        for series in config.get("paths", []):
-            topic, *fields = series["value"].split(".")
-            assert topic in schemas and has(schemas[topic], fields), (name, series["value"])
+        values = [series["value"] for series in config.get("paths", [])]
+        values += [config["topicPath"]] if "topicPath" in config else []
+        for value in values:
+            topic, *fields = checked(value).split(".")
+            assert topic in schemas and has(schemas[topic], fields), (name, value)
         for topic in config.get("topics", {}):
             assert topic in schemas, (name, topic)
     assert panels["RosOut!log"]["topicToRender"] == "/foxglove/log"
+    # The DAQ panel: every acquisition's reply (status, named values, files, message).
+    assert panels["RawMessages!daq"]["topicPath"] == '/cts/acquisition{phase=="done"}.reply'
+    # The conditions panel: the measured Mach number and pressure against the requested.
+    plotted = {series["value"] for series in panels["Plot!conditions"]["paths"]}
+    assert plotted == {
+        '/cts/conditions{kind=="measured"}.measured_mach',
+        "/cts/conditions.mach",
+        '/cts/conditions{kind=="measured"}.measured_pressure_bar',
+        "/cts/conditions.pressure_bar",
+    }
 
     def leaves(node):
         return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
 
     assert sorted(leaves(layout["layout"])) == sorted(panels)
+
+
+def test_a_late_viewer_gets_the_state_at_once_while_the_campaign_waits(tmp_path):
+    """Issue 23 item 19: a viewer that connects while the operator is at the decision
+    prompt of R1 point 2 gets, at once (the campaign sends nothing meanwhile), the run's
+    acknowledged conditions, the scene, the last decision and the last event, and every
+    marker; then the campaign goes on and ends as usual."""
+    from terminal_support import Terminal
+
+    matrix = write_matrix(tmp_path)
+    log = tmp_path / "run.mcap"
+    args = [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf"]
+    term = Terminal([*args, "--log", str(log), "--live", "127.0.0.1:0"], cwd=tmp_path)
+    term.expect("cts: live view (read-only) on ws://127.0.0.1:")
+    term.expect(", open to")
+    port = int(re.search(r"ws://127\.0\.0\.1:(\d+)", term.shown).group(1))
+    term.expect("Type 'home' to reference them, or 'abort':")
+    term.send("home")
+    term.expect("Type 'go' when done, or 'abort':")
+    term.send("go")
+    term.expect("a[b]ort?")
+    term.send("a")
+    term.expect("a[b]ort?")  # R1 point 2: the campaign waits for the operator
+    viewer = subprocess.run(
+        [
+            sys.executable,
+            str(Path(__file__).with_name("live_client.py")),
+            "--snapshot",
+            "3",
+            str(port),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert viewer.returncode == 0, viewer.stderr
+    got = json.loads(viewer.stdout.strip().splitlines()[-1])
+    assert [(c["run"], c.get("kind", "acknowledged")) for c in got["conditions"]] == [
+        ("R1", "acknowledged")
+    ]
+    assert got["topics"]["/cts/scene"] == 1 and got["topics"]["/cts/frame"] == 1
+    assert got["points"] == [["R1", 1]] and got["topics"]["/cts/markers"] == 1
+    assert got["events"] == ["home"]  # the latest: `started`, then the homing
+    assert got["topics"]["/foxglove/log"] == 1
+    term.send("b")
+    term.expect("Abort the campaign?")
+    term.send("s")
+    assert term.wait() == 1
+
+
+def test_the_live_view_speaks_foxglove_sdk_v1_only():
+    """Issue 23 item 20, as documented: the server (the Foxglove SDK's) accepts a viewer
+    that offers `foxglove.sdk.v1` and refuses one that offers only the older
+    `foxglove.websocket.v1` (a viewer from before the SDK: HTTP 400 at the handshake)."""
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    from campaign.log.live import LiveView
+
+    with LiveView("127.0.0.1", 0) as view:
+        url = f"ws://127.0.0.1:{view.port}"
+        with connect(url, subprotocols=["foxglove.websocket.v1", "foxglove.sdk.v1"]) as ws:
+            assert ws.subprotocol == "foxglove.sdk.v1"
+        with pytest.raises(InvalidStatus) as info:
+            connect(url, subprotocols=["foxglove.websocket.v1"], open_timeout=5)
+        assert info.value.response.status_code == 400
+    for page in ("README.md", "docs/log-format.md"):
+        text = (REPO / page).read_text()
+        assert "`foxglove.sdk.v1`" in text and "Lichtblick" in text, page

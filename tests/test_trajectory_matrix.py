@@ -216,18 +216,15 @@ def test_a_bad_trajectory_is_refused_where_it_is_written(tmp_path, capsys, edit,
             "2,400,000 rig poses (rk4, 0.6 s in steps of 1e-06 s), more than the limit of 100,000",
         ),
         (
-            lambda t: t.replace(
-                "    acquire: {command: [python3, sim_daq.py], timeout_s: 10}\n", ""
-            ),
+            lambda t: t[: t.index("    acquire:\n")] + t[t.index("    trajectory:\n") :],
             "trajectory:",
             "a trajectory needs an acquire step",
         ),
         (
             lambda t: t.replace(
-                "acquire: {command: [python3, sim_daq.py], timeout_s: 10}",
-                "acquire: {command: [python3, sim_daq.py], when: accepted-only}",
+                "      timeout_s: 10\n      limits:", "      when: accepted-only\n      limits:"
             ),
-            "acquire:",
+            "      command: [python3, sim_daq.py]",  # the acquire step's mapping
             "the acquire step of a trajectory runs at every step: when: accepted-only cannot be",
         ),
         (

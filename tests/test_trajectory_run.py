@@ -160,12 +160,12 @@ def test_step_by_step_then_stopped_by_the_operator(tmp_path, capsys):
         # home, the tunnel set, 'step', three confirmations, continuous... no: stop here.
         prompts = script_run(tmp_path, matrix, "home\ngo\nstep\n\n\n\ns\n")
     steps, (end,) = records(tmp_path / "t.mcap")
-    assert len(steps) == 4 and end["reason"] == "stopped by the operator"
+    assert len(steps) == 4 and end["reason"] == "stopped by tester"
     assert prompts.count("[Enter] next step, [c]ontinuous, [s]top the trajectory here") == 4
     # Its point is done: the decision is accepted with the reason.
     points = read_log(tmp_path / "t.mcap").decode("/cts/point")
     assert [p["decision"] for p in points] == ["accepted"]
-    assert points[-1]["reason"] == "trajectory ended: stopped by the operator"
+    assert points[-1]["reason"] == "trajectory ended: stopped by tester"
     assert points[-1]["attempt"] == 4
 
 
@@ -182,8 +182,10 @@ def test_continuous_after_stepping_flies_to_the_end(tmp_path, capsys):
 def test_aborted_then_resumed_gives_the_same_trajectory_step_for_step(tmp_path, capsys):
     with simulated_daq(pose="commanded") as where:
         matrix = write_matrix(tmp_path, where, method="heun", time_s="0.16")
-        with pytest.raises(RunFailed, match="aborted by the operator during the trajectory"):
-            script_run(tmp_path, matrix, "home\ngo\nstep\n\n\n\n\nb\n", "first.mcap")
+        # Abort at the fifth pose's confirmation, the movers staying where they are.
+        stayed = "T01 point 1 aborted by tester at rig pose 5; the rig stayed at x "
+        with pytest.raises(RunFailed, match=stayed):
+            script_run(tmp_path, matrix, "home\ngo\nstep\n\n\n\n\nb\ns\n", "first.mcap")
         steps, ends = records(tmp_path / "first.mcap")
         assert len(steps) == 5 and not ends
         points = read_log(tmp_path / "first.mcap").decode("/cts/point")
@@ -381,7 +383,7 @@ def test_ctrl_c_in_continuous_flight_stops_the_movers_and_asks(tmp_path):
     steps, (end,) = records(rig.log_path)
     assert [r["evaluation"] for r in steps] == list(range(6)) and end[
         "reason"
-    ] == "stopped by the operator"
+    ] == "stopped by script"
     raw = read_log(rig.log_path)
     events = [e["kind"] for e in raw.decode("/cts/event")]
     assert "interrupt" in events
@@ -457,3 +459,115 @@ def test_a_trajectory_that_pitches_past_the_workspace_ends_there(tmp_path, margi
         )
     # Every pose flown was inside the X mover's stroke (by the margin); the next was not.
     assert all(r["commanded"]["dx_mm"] >= -50 + float(margin) for r in steps)
+
+
+BALANCE_LIMIT = "normal_force_N: {min: -100, max: 100, stop: true}"
+
+
+@pytest.mark.parametrize(
+    ("limit", "answers", "aborted"),
+    [
+        # The second rig pose's normal force (-8.20 N) is above -8.3 N: a failed acquisition,
+        # run again at the same pose (the same loads), then skipped: the trajectory ends.
+        ("normal_force_N: {max: -8.3}", {"step_failures": ["retry", "skip"]}, False),
+        # With stop: true the rig is held, and the operator aborts: it stays where it is.
+        ("normal_force_N: {max: -8.3, stop: true}", {"holds": ["abort"]}, True),
+    ],
+)
+def test_a_balance_value_beyond_its_limit_fails_the_pose(tmp_path, limit, answers, aborted):
+    """Issue 23's limits on acquired values hold at every rig pose of a trajectory: a value
+    outside its limit is a failed acquisition, nothing integrated from it, nothing moved."""
+    from dataclasses import dataclass
+
+    from runner_support import QuietDisplay, ScriptedOperator, sim_session
+
+    from campaign.runner.operator import Flying
+
+    @dataclass
+    class Flyer(ScriptedOperator):
+        def fly(self, situation):
+            return Flying.CONTINUOUS
+
+    with simulated_daq(pose="commanded") as where:
+        matrix = write_matrix(tmp_path, where, method="ab2", **{BALANCE_LIMIT: limit})
+        rig = sim_session(tmp_path, text=matrix.read_text())
+        operator = Flyer(**answers)
+        outcome = rig.run(operator, QuietDisplay())
+    steps, ends = records(rig.log_path)
+    assert [r["evaluation"] for r in steps] == [0]  # nothing taken from the failed pose
+    raw = read_log(rig.log_path)
+    done = [a for a in raw.decode("/cts/acquisition") if a["phase"] == "done"]
+    failed = [a for a in done if not a["ok"]]
+    assert [a["ok"] for a in done] == [True] + [False] * len(failed)
+    assert failed[0]["problem"].startswith("outside its limits: normal_force_N -8.2")
+    assert outcome.step_failed["acquire"] == len(failed) == (1 if aborted else 2)
+    # Nothing moved after the failed pose's measurement: its legs are the last ones.
+    assert {c["attempt"] for c in raw.decode("/cts/command") if c["run"] == "T01"} == {1, 2}
+    if aborted:
+        assert outcome.aborted and not ends
+        assert "above its maximum -8.3 (stop); aborted by script" in outcome.reason
+        assert "the rig stayed at x " in outcome.reason
+        assert any("LIMIT EXCEEDED" in a for a in operator.asked)
+    else:
+        assert not outcome.aborted and outcome.accepted == 1
+        (end,) = ends
+        assert "outside its limits: normal_force_N -8.2" in end["reason"]
+        assert end["reason"].endswith("skipped by script")
+
+
+def test_a_ctrl_c_at_a_trajectory_prompt_asks_as_everywhere_and_parks(tmp_path):
+    """At a real terminal: a Ctrl-C at the step prompt asks park, stay or cancel (cancel:
+    the prompt again); park aborts with who, at which pose, and where the rig was left;
+    `--resume` then flies on from the next pose."""
+    import sys
+
+    from terminal_support import Terminal
+
+    CTRL_C_QUESTION = "Ctrl-C: abort the campaign? [p]ark the movers (checked move)"
+    step_prompt = "[Enter] next step, [c]ontinuous, [s]top the trajectory here, a[b]ort?"
+    with daq_process(pose="commanded") as where:
+        matrix = write_matrix(tmp_path, where, method="heun", time_s="0.04")
+        log = tmp_path / "t.mcap"
+        base = [sys.executable, "-m", "campaign", "run", str(matrix), "--driver", "sim:inf"]
+        term = Terminal([*base, "--log", str(log), "--operator", "alice"], cwd=tmp_path)
+        term.expect("Type 'home' to reference them, or 'abort':")
+        term.send("home")
+        term.expect("Type 'go' when done, or 'abort':")
+        term.send("go")
+        term.expect("Type 'go' to fly it continuously")
+        term.send("step")
+        term.expect(step_prompt)
+        term.ctrl_c()
+        term.expect(CTRL_C_QUESTION)
+        term.send("c")  # cancel: the step prompt again, nothing decided
+        term.expect(step_prompt)
+        term.send("")
+        term.expect(step_prompt)
+        term.ctrl_c()
+        term.expect(CTRL_C_QUESTION)
+        term.send("p")
+        term.expect(
+            "cts: aborted: Ctrl-C at the trajectory's step prompt: aborted by alice at "
+            "T01 point 1; the rig parked"
+        )
+        assert term.wait() == 1
+        steps, ends = records(log)
+        assert [r["evaluation"] for r in steps] == [0, 1] and not ends
+        raw = read_log(log)
+        (point,) = raw.decode("/cts/point")
+        assert point["decision"] == "aborted" and point["measured"] is not None
+        assert raw.decode("/cts/command")[-1]["purpose"] == "park"
+        code = cli(
+            "run",
+            matrix,
+            "--driver",
+            "sim:inf",
+            "--yes",
+            "--resume",
+            log,
+            "--log",
+            tmp_path / "again.mcap",
+        )
+    assert code == 0
+    again, (end,) = records(tmp_path / "again.mcap")
+    assert again[0]["evaluation"] == 2 and end["reason"] == "time 0.04 s reached"

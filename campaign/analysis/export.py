@@ -45,6 +45,7 @@ POINT_TAIL = (
     "note",
     "operator",
     "reason",
+    "retry",
 )
 
 

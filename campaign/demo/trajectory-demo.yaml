@@ -14,7 +14,13 @@ runs:
     pressure_bar: 1.0
     theta_deg: 0
     conditions: {tcp: "127.0.0.1:7600", timeout_s: 10}
-    acquire: {tcp: "127.0.0.1:7600", timeout_s: 10}
+    acquire:
+      tcp: "127.0.0.1:7600"
+      timeout_s: 10
+      limits:                    # the balance's rated loads: beyond them, the rig holds
+        normal_force_N: {min: -100, max: 100, stop: true}
+        axial_force_N: {min: -50, max: 50, stop: true}
+        pitching_moment_Nm: {min: -5, max: 5, stop: true}
     trajectory:
       start: {x_mm: 0, y_mm: 0, alpha_deg: 0}
       scale: 0.05

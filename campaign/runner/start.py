@@ -36,6 +36,7 @@ from campaign.log import (
 from campaign.output import estimate
 from campaign.planning import (
     Approach,
+    Estimate,
     Inputs,
     Order,
     Plan,
@@ -44,6 +45,7 @@ from campaign.planning import (
     refusal_problems,
 )
 from campaign.runner.display import ConsoleDisplay
+from campaign.runner.ledger import counts_line
 from campaign.runner.operator import Operator
 from campaign.runner.session import Outcome, RunOptions, Session
 from campaign.runner.sim_firmware import in_process_can_firmware
@@ -324,7 +326,10 @@ def _session(
     except DriverError as exc:
         raise RunFailed(f"cannot connect to the CTS ({driver_spec}): {exc}") from None
     display = ConsoleDisplay(
-        output.stdout, inputs.rig, compact=request.yes or not output.stdout.is_terminal
+        output.stdout,
+        inputs.rig,
+        compact=request.yes or not output.stdout.is_terminal,
+        time_base=driver.time_base,
     )
     outcome: Outcome | None = None
     try:
@@ -378,8 +383,8 @@ def _session(
                 display.message(
                     f"Campaign '{inputs.matrix.campaign}' on rig '{inputs.rig.name}' via "
                     f"{driver_spec}: {routed.progress.total} of {len(plan.points)} points to "
-                    f"do, about {estimate(routed.left_s(), driver.time_base)} to go; "
-                    f"logging to {path}"
+                    f"do{_done_before(plan, prior, request.redo_skipped)}, about "
+                    f"{_time_to_go(routed.time_left(), driver.time_base)}; logging to {path}"
                 )
 
             outcome = session.run(announce)
@@ -390,10 +395,7 @@ def _session(
         display.close()
         driver.close()
     o = outcome
-    display.message(
-        f"{o.accepted} accepted ({o.out_of_tolerance_accepted} out of tolerance), "
-        f"{o.skipped} skipped, {o.repeated} repeated; log: {path}"
-    )
+    display.message(f"{counts_line(o)}; log: {path}")
     if o.log_failed is not None:
         raise RunFailed(_log_failed(o.log_failed, matrix, o))
     if o.refused:
@@ -401,6 +403,28 @@ def _session(
     if o.aborted:
         raise RunFailed(f"aborted: {o.reason}; continue with: cts run {matrix} --resume {path}")
     return o
+
+
+def _done_before(plan: Plan, prior: Prior | None, redo_skipped: bool) -> str:
+    """After a resume, what the logs before did: how many accepted, how many skipped, and
+    whether the skipped are done again (--redo-skipped) or how to have them done again."""
+    if prior is None:
+        return ""
+    keys = {p.point.key for p in plan.points}
+    accepted = len(prior.accepted & keys)
+    skipped = len((prior.done - prior.accepted) & keys)
+    text = f" ({accepted} accepted before"
+    if not skipped:
+        return f"{text})"
+    if redo_skipped:
+        return f"{text}; the {skipped} skipped before are to do again)"
+    return f"{text}, {skipped} skipped before and not redone: --redo-skipped runs them again)"
+
+
+def _time_to_go(left: Estimate, time_base: TimeBase) -> str:
+    """The banner's time to go; with the tunnel's share, where it goes."""
+    text = estimate(left.positioning_s, time_base, left.tunnel_s, " to go")
+    return f"{text} ({left.parts()})" if left.tunnel_s else text
 
 
 def _step_channels(kinds: Sequence[StepKind]) -> tuple[Channel, ...]:

@@ -100,6 +100,7 @@ class Flight:
                 f"  Resumed from the log: {len(self.flown.steps)} rig poses flown, step "
                 f"{len(self.stepper.states) - 1} at t = {last.t_s:.4f} s; on from the next pose."
             )
+        s.progress.waived = ()  # the kinds of step waived at any rig pose: counted at its end
         try:
             if not self.stepper.ended:
                 self._start()
@@ -126,10 +127,13 @@ class Flight:
 
     def _start(self) -> None:
         choice = self._ask(lambda: self.session.operator.fly("start"))
-        if choice is Flying.ABORT:
-            run = self.planned.point.run
-            raise Aborted(f"the operator aborted before the trajectory of run {run}")
+        self._follow(choice, "", f"before the trajectory of {self._where()} began")
         self.mode = choice
+
+    def _where(self) -> str:
+        """`T1 point 1` (the trajectory's point, as the session's abort names it)."""
+        p = self.planned.point
+        return f"{p.run} point {p.index}"
 
     def _replay(self) -> None:
         """The state the log holds: its poses' coefficients taken again, each one's state
@@ -161,6 +165,7 @@ class Flight:
         evaluation = self.stepper.pending
         attempt = evaluation.number + 1
         s.progress.attempt = attempt
+        s.progress.tally, s.progress.result = self.tally, None
         s.ledger.attempts[self.planned.point.key] = attempt
         target = self._target(evaluation)
         if target is None:
@@ -179,7 +184,8 @@ class Flight:
         except UnsafeMove as exc:
             self.stepper.stop(f"the gate refused the leg to the next pose: {exc}")
             return
-        done = s.tunnel.at_point(result, "every-attempt")
+        s.progress.result = result  # an abort's decision keeps what the pose measured
+        done = s.steps_at(result, "every-attempt")
         if done.end is not None:
             self._ended_by(done.end)
             return
@@ -261,7 +267,7 @@ class Flight:
 
     def _measure(self, target: PlannedPoint, legs: tuple[Leg, ...], attempt: int) -> PointResult:
         s, p = self.session, target.point
-        at = Attempt(p.run, p.index, attempt, p.theta_deg)
+        at = Attempt(p.run, p.index, attempt, p.theta_deg, target.movers_mm)
         tally = Tally()
         started = time.monotonic()
         self._synced()  # nothing moves past a record that is not on disk
@@ -352,11 +358,21 @@ class Flight:
 
     def _ask_step(self) -> None:
         choice = self._ask(lambda: self.session.operator.fly("step"))
-        self._follow(choice, "stopped by the operator")
+        name = self.session.operator.name
+        self._follow(choice, f"stopped by {name}", f"at rig pose {self._pose_number()}")
 
-    def _follow(self, choice: Flying, stopped: str) -> None:
-        if choice is Flying.ABORT:
-            raise Aborted("aborted by the operator during the trajectory")
+    def _pose_number(self) -> int:
+        return self.stepper.evaluations - 1 if self.stepper.ended else self.stepper.pending.number
+
+    def _follow(self, choice: Flying, stopped: str, when: str) -> None:
+        """The operator's answer carried out; an abort names who and when (the session's
+        abort adds where the rig was left, parked or where it stands)."""
+        if choice in (Flying.ABORT, Flying.ABORT_AND_PARK):
+            name = self.session.operator.name
+            raise Aborted(
+                f"the trajectory of {self._where()} aborted by {name} {when}",
+                park=choice is Flying.ABORT_AND_PARK,
+            )
         if choice is Flying.STOP:
             self.stepper.stop(stopped)
         else:
@@ -367,36 +383,51 @@ class Flight:
         pose is flown again from where the movers stopped, along newly checked legs."""
         s = self.session
         MACHINE.interrupted()  # from here a second Ctrl-C aborts
-        s.recovery.stop()
+        failed = s.recovery.stop()
         self._synced()
-        where = f"{self.planned.point.run} trajectory, rig pose {self.stepper.pending.number}"
+        if failed is not None:  # the stop itself failed: a fault, said as one
+            self._fault(failed, "Interrupted; the stop failed: ")
+            return
+        pose = self.stepper.pending.number
+        where = f"{self.planned.point.run} trajectory, rig pose {pose}"
         s.log.event("interrupt", f"Ctrl-C at {where}: movers stopped", "warning")
         s.display.message("Interrupted: the movers are stopped (Ctrl-C again aborts).")
+        s.display.message(s.recovery.where(self.planned.point.theta_deg))
         choice = self._ask(lambda: s.operator.fly("interrupted"))
-        self._follow(choice, "stopped by the operator after a Ctrl-C")
+        stopped = f"stopped by {s.operator.name} after a Ctrl-C"
+        self._follow(choice, stopped, f"after a Ctrl-C at rig pose {pose}")
         MACHINE.handled()
         self.again = True
 
-    def _fault(self, exc: DriverError) -> None:
+    def _fault(self, exc: DriverError, before: str = "") -> None:
         s = self.session
-        s.recovery.stop()
+        if not before:
+            s.recovery.stop()
         self._synced()
         kind = type(exc).__name__
-        where = f"{self.planned.point.run} trajectory, rig pose {self.stepper.pending.number}"
-        s.log.event("fault", f"{where}: {kind}: {exc}", "error")
-        problem = f"FAULT ({kind}): {exc}. The movers are stopped."
+        pose = self.stepper.pending.number
+        where = f"{self.planned.point.run} trajectory, rig pose {pose}"
+        s.log.event("fault", f"{where}: {before}{kind}: {exc}", "error")
+        problem = f"{before}FAULT ({kind}): {exc}. The movers are stopped."
+        fault = f"{before}FAULT ({kind}) at rig pose {pose} of the trajectory of {self._where()}"
         if isinstance(exc, _UNRECOVERABLE):
-            raise Aborted(f"{problem} Resume the campaign with --resume.")
+            s.link_lost()
+            s.display.message(f"{problem} Resume the campaign with --resume.")
+            raise Aborted(f"{fault}: {exc}; nothing more can be sent (resume with --resume)")
         s.display.message(problem)
+        s.display.message(s.recovery.where(self.planned.point.theta_deg))
         recovery = self._ask(lambda: s.operator.recover(problem))
         if recovery in (Recovery.ABORT, Recovery.ABORT_AND_PARK):
-            raise Aborted(problem, park=recovery is Recovery.ABORT_AND_PARK)
+            raise Aborted(
+                f"{fault}: {exc}; aborted by {s.operator.name}",
+                park=recovery is Recovery.ABORT_AND_PARK,
+            )
         failed = s.recovery.recover()
         if failed:
-            raise Aborted(f"{problem} {failed}")
+            raise Aborted(f"{fault}: {exc}; {failed[:1].lower()}{failed[1:].rstrip('.')}")
         MACHINE.handled()
         if recovery is Recovery.SKIP:
-            self.stepper.stop(f"stopped by the operator after a fault: {kind}: {exc}")
+            self.stepper.stop(f"stopped by {s.operator.name} after a fault: {kind}: {exc}")
         self.again = True
 
     def _balance_failed(self, problem: str) -> None:
@@ -407,15 +438,20 @@ class Flight:
         if recovery is Recovery.RETRY:
             MACHINE.handled()
             return
-        skipped = recovery is Recovery.SKIP
-        self._ended_by(Answer(Decision.SKIPPED if skipped else Decision.ABORTED, reason=text))
+        by = s.operator.name
+        if recovery is Recovery.SKIP:
+            self._ended_by(Answer(Decision.SKIPPED, reason=f"{text}; skipped by {by}"))
+            return
+        park = recovery is Recovery.ABORT_AND_PARK
+        self._ended_by(Answer(Decision.ABORTED, reason=f"{text}; aborted by {by}", park=park))
 
     def _ended_by(self, answer: Answer) -> None:
         """A step (or the balance) ended the pose: skipped ends the trajectory, aborted the
         campaign."""
+        by = self.session.operator.name
         if answer.decision is Decision.ABORTED:
-            raise Aborted(answer.reason or "aborted by the operator", park=answer.park)
-        self.stepper.stop(f"stopped by the operator: {answer.reason}")
+            raise Aborted(answer.reason or f"aborted by {by}", park=answer.park)
+        self.stepper.stop(answer.reason or f"stopped by {by}")
 
     def _finish(self, reason: str) -> None:
         """The end record, durable, then the point's decision (accepted, with the reason)."""
@@ -441,6 +477,8 @@ class Flight:
         planned, result = self.last if self.last is not None else (self.planned, None)
         attempt = max(1, self.stepper.evaluations)
         answer = Answer(Decision.ACCEPTED, reason=f"trajectory ended: {reason}")
+        for kind in dict.fromkeys(s.progress.waived):
+            s.outcome.step_waived[kind] = s.outcome.step_waived.get(kind, 0) + 1
         s.ledger.decide(planned, attempt, answer, result, self.tally)
 
 
