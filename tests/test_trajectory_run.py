@@ -214,6 +214,9 @@ def test_aborted_then_resumed_gives_the_same_trajectory_step_for_step(tmp_path, 
     assert end == whole_end
     out = capsys.readouterr().out
     assert "Resumed from the log: 5 rig poses flown" in out
+    # The banner counts what is left to fly: 32 rig poses (heun: two a step), 5 flown.
+    banners = [line for line in out.splitlines() if line.startswith("Campaign ")]
+    assert [b.split(" acquisitions (")[0].rsplit(" ", 1)[1] for b in banners] == ["32", "27", "32"]
 
 
 def test_the_analysis_gives_the_trajectory_its_plots_and_tables(tmp_path, capsys):
@@ -366,7 +369,7 @@ def test_ctrl_c_in_continuous_flight_stops_the_movers_and_asks(tmp_path):
     class CtrlCAfter(QuietDisplay):
         def message(self, text):
             super().message(text)
-            if text.startswith("  step 3.0:"):  # ab2: rig pose 4 (its first step takes two)
+            if text.startswith("  step 3.0 (rig pose 4):"):  # ab2: its first step takes two
                 signal.raise_signal(signal.SIGINT)
 
     with simulated_daq(pose="commanded") as where:

@@ -77,6 +77,15 @@ def _worst_attempt(table: pd.DataFrame) -> pd.Series | None:
     return worst
 
 
+def _attempt_move_s(commands: pd.DataFrame, row: pd.Series) -> float:
+    """The rig's motion time of one attempt: every leg it moved (its /cts/command records)."""
+    if not len(commands):
+        return 0.0
+    keys = ("session", "run", "index", "attempt")
+    mine = np.logical_and.reduce([commands[k] == row[k] for k in keys if k in commands])
+    return float(commands.loc[mine, "move_s"].sum())
+
+
 def _outside(final: pd.DataFrame, summary: Summary) -> np.ndarray:
     keys = {(o.run, o.index) for o in summary.out_of_tolerance}
     return np.array(
@@ -100,10 +109,16 @@ def write_plots(
     }
     worst = _worst_attempt(table)
     if worst is not None:
+        what = f"attempt {worst['attempt']}"
+        if any((f.run, f.index) == (worst["run"], worst["index"]) for f in data.trajectories):
+            # A trajectory's decision holds the move time of all its rig poses: the traces
+            # are of its last one, whose legs give its own.
+            worst = worst.copy()
+            worst["move_s"] = _attempt_move_s(data.commands, worst)
+            what = f"the trajectory's last rig pose (attempt {worst['attempt']})"
         title = (
             f"{name}: potentiometer traces of the worst point, run {worst['run']} index "
-            f"{worst['index']} attempt {worst['attempt']} "
-            f"(position error {worst['error_position_mm']:.4f} mm)"
+            f"{worst['index']}, {what} (position error {worst['error_position_mm']:.4f} mm)"
         )
         plots["Potentiometer traces"] = plot_traces(data.samples, worst, out / "traces.png", title)
     if any(c.startswith("value_") for c in final.columns):

@@ -21,13 +21,13 @@ What is counted, in visiting order over the points still to visit:
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 from campaign.output import duration
 from campaign.planning.route import Leg
 from cts_core.rig import TunnelTimes
-from schemas.expand import MatrixPoint
+from schemas.expand import MatrixPoint, PointKey
 
 
 @dataclass(frozen=True)
@@ -110,13 +110,15 @@ def estimate_time(
     points: Sequence[MatrixPoint],
     times: TunnelTimes,
     conditions_of: MatrixPoint | None = None,
+    flown: Mapping[PointKey, int] | None = None,
 ) -> Estimate:
     """The time of `legs` (the route still to move) and `points` (the points still to
     visit, in visiting order) with the tunnel's `times`.
 
     `conditions_of` is a point of the run whose conditions the tunnel holds now (its
     Mach number, pressure and sting tip); None when the tunnel is not yet set (the
-    start of an entry): then the first run's conditions count as changes.
+    start of an entry): then the first run's conditions count as changes. `flown`: the
+    rig poses a resumed trajectory's point already flew (its logs'), not counted again.
     """
     mach = pressure = theta = acquisitions = 0
     settle_s = 0.0
@@ -129,7 +131,9 @@ def estimate_time(
             theta += int(tip_changed)
             mach += int(tip_changed or p.mach != before.mach)
             pressure += int(tip_changed or p.pressure_bar != before.pressure_bar)
-        poses = 1 if p.trajectory is None else p.trajectory.evaluations
+        poses = 1
+        if p.trajectory is not None:
+            poses = max(1, p.trajectory.evaluations - (flown or {}).get(p.key, 0))
         acquisitions += poses * int(p.steps.acquire is not None)
         settle_s += poses * p.settle_s
         before = p

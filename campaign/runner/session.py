@@ -220,7 +220,8 @@ class Session:
         tip, the acquisitions: campaign.planning.estimate_time, as cts plan counts them)."""
         points = [p.point for p in self.ledger.pending]
         legs = self.route.legs[first:]
-        return estimate_time(legs, points, self.plan.tunnel_times, self._tunnel_at)
+        flown = {key: len(f.steps) for key, f in self.trajectories.items()}
+        return estimate_time(legs, points, self.plan.tunnel_times, self._tunnel_at, flown)
 
     def _abort(self, cause: str, park: bool = False, note: str = "") -> None:
         """The session ends here: `cause` says what happened and who decided. The current

@@ -493,7 +493,8 @@ def _pose_line(evaluation: Evaluation, result: PointResult, taken: Taken) -> str
     err = "not measured" if error is None else f"error {math.hypot(error.x_mm, error.y_mm):.4f} mm"
     pose = result.commanded
     return (
-        f"  step {evaluation.step}.{evaluation.stage}: t {state.t_s:.4f} s, x {state.x_m:+.3f} "
+        f"  step {evaluation.step}.{evaluation.stage} (rig pose {evaluation.number}): t "
+        f"{state.t_s:.4f} s, x {state.x_m:+.3f} "
         f"z {state.z_m:+.3f} m, pitch {state.theta_deg:+.2f} deg; pose x {pose.x_mm:.2f} "
         f"y {pose.y_mm:.2f} mm alpha {pose.alpha_deg:.2f} deg ({err}); C_N {c.cn:+.4f} "
         f"C_A {c.ca:+.4f} C_m {c.cm:+.4f}"
