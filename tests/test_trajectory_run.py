@@ -219,7 +219,7 @@ def test_aborted_then_resumed_gives_the_same_trajectory_step_for_step(tmp_path, 
     assert [b.split(" acquisitions (")[0].rsplit(" ", 1)[1] for b in banners] == ["32", "27", "32"]
 
 
-def test_the_analysis_gives_the_trajectory_its_plots_and_tables(tmp_path, capsys):
+def test_the_analysis_gives_the_trajectory_its_plots_and_tables(tmp_path, capsys, monkeypatch):
     with simulated_daq() as where:
         matrix = write_matrix(tmp_path, where, method="ab2", time_s="0.2")
         # The prediction: the model flown offline, no rig, written as a CSV.
@@ -234,7 +234,22 @@ def test_the_analysis_gives_the_trajectory_its_plots_and_tables(tmp_path, capsys
         matrix.write_text(text)
         assert fly_cli(matrix, tmp_path / "t.mcap") == 0
     out = tmp_path / "report"
+    import campaign.analysis.export as export
+
+    traced = []
+    real_traces = export.plot_traces
+    monkeypatch.setattr(
+        export, "plot_traces", lambda s, row, *a: traced.append(row) or real_traces(s, row, *a)
+    )
     assert cli("analyze", tmp_path / "t.mcap", "--out", out) == 0
+    # The traces are of the last rig pose, over its own legs' move time (the decision's
+    # move_s is the whole trajectory's).
+    raw = read_log(tmp_path / "t.mcap")
+    (decision,) = raw.decode("/cts/point")
+    (row,) = traced
+    last = [c["move_s"] for c in raw.decode("/cts/command") if c["attempt"] == decision["attempt"]]
+    assert row["attempt"] == decision["attempt"] == 21 and last
+    assert row["move_s"] == pytest.approx(sum(last)) and row["move_s"] < decision["move_s"]
     summary = __import__("json").loads((out / "summary.json").read_text())
     (t,) = summary["trajectories"]
     assert (t["run"], t["index"], t["ended"], t["steps"], t["rig_poses"]) == (
