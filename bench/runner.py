@@ -29,6 +29,7 @@ from pathlib import Path
 
 from fast_rig import FAST_RIG, write_fast_rig
 from mcap.writer import CompressionType, Writer
+from no_display import NoDisplay
 
 from campaign.log import SAMPLE, LogWriter, encode_sample
 from campaign.planning import Approach, open_inputs, plan_matrix
@@ -83,14 +84,6 @@ class FsyncTimer:
 
 
 FSYNC = FsyncTimer()
-
-
-class NoDisplay:
-    def message(self, text): ...
-    def point_started(self, *args): ...
-    def sample(self, *args): ...
-    def point_measured(self, result): ...
-    def close(self): ...
 
 
 def matrix_text(n: int) -> str:

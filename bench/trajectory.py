@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 
 from fast_rig import FAST_RIG, write_fast_rig
+from no_display import NoDisplay
 
 from campaign.log import ACQUISITION, CONDITIONS, TRAJECTORY, read_log
 
@@ -165,13 +166,6 @@ def in_process(folder: Path, where: str) -> None:
         real_fsync(fd)
         fsync_s[0] += time.perf_counter() - t0
 
-    class Quiet:
-        def message(self, text: str) -> None: ...
-        def point_started(self, *args: object) -> None: ...
-        def sample(self, *args: object) -> None: ...
-        def point_measured(self, result: object) -> None: ...
-        def close(self) -> None: ...
-
     inputs = open_inputs(matrix(folder, "inproc.yaml", where, "ab2", 0.002, 0.4, fast=True), None)
     rig = inputs.rig
     driver = HostDriver(sim_link(rig, math.inf, SimParams(initial_mm=rig.park_mm)), rig)
@@ -188,7 +182,7 @@ def in_process(folder: Path, where: str) -> None:
                 driver=timed,  # type: ignore[arg-type]
                 log=log,
                 operator=AutoOperator(simulator=True),
-                display=Quiet(),  # type: ignore[arg-type]
+                display=NoDisplay(),  # type: ignore[arg-type]
                 options=RunOptions(),
             )
             t0, c0 = time.perf_counter(), time.thread_time()

@@ -277,3 +277,31 @@ def test_a_disk_full_at_the_logs_end_says_the_campaign_is_done(tmp_path, monkeyp
     )
     raw = read_log(log)
     assert not raw.complete and accepted(log) == POINTS
+
+
+def test_write_syncing_is_on_disk_at_wait_and_a_refused_fsync_fails_the_log(tmp_path, monkeypatch):
+    """A trajectory pose's record: out to the OS at once, its fsync on the log's one fsync
+    thread; wait() returns once it is done, and an fsync the disk refuses ends the log
+    there (LogFailed), on the caller's thread, before anything moves on."""
+    from campaign.log.channels import TRAJECTORY
+
+    synced = None  # counted once the header is on disk
+    real_fsync = os.fsync
+
+    def fsync(fd):
+        if synced is not None and len(synced) == 2:
+            raise OSError(errno.EIO, "Input/output error")
+        real_fsync(fd)
+        if synced is not None:
+            synced.append(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    path = tmp_path / "t.mcap"
+    with pytest.raises(LogFailed) as failed, LogWriter(path) as log:
+        log.publish()  # as cts run does with its header
+        synced = []
+        for k in range(3):
+            log.write_syncing(TRAJECTORY, {"kind": "end", "run": "T", "index": k}).wait()
+            assert len(synced) == min(k + 1, 2)  # on disk when wait() returns
+    assert failed.value.cause.errno == errno.EIO
+    assert [r["index"] for r in read_log(failed.value.path).decode(TRAJECTORY.topic)] == [0, 1, 2]

@@ -36,6 +36,7 @@ import hashlib
 import json
 import math
 import os
+import queue
 import threading
 import time
 from collections.abc import Callable
@@ -195,6 +196,7 @@ class LogWriter:
         self._sequence = 0
         self._last_flush = time.monotonic()
         self._closed = False
+        self._syncer: _Syncer | None = None  # write_syncing's fsync thread, made at first use
         try:
             self._start(extra_channels)
         except LogFailed:
@@ -300,7 +302,9 @@ class LogWriter:
         the next move, so that nothing moves past a record that is not on disk."""
         self.write(channel, payload)
         self.flush()
-        return Synced(self)
+        if self._syncer is None:
+            self._syncer = _Syncer(self._file.fileno())
+        return Synced(self, self._syncer.sync())
 
     @_whole
     def event(self, kind: str, message: str, level: str = "info") -> None:
@@ -353,6 +357,8 @@ class LogWriter:
         with shielded():  # a log half finished is neither finished nor recoverable as cut
             self._closed = True
             try:
+                if self._syncer is not None:
+                    self._syncer.stop()  # its last fsync done before the file closes
                 if self.failed is None:
                     self._finish()
             finally:
@@ -373,26 +379,54 @@ class LogWriter:
         self.close()
 
 
-class Synced:
-    """An fsync under way on a thread (LogWriter.write_syncing)."""
+class _Ticket:
+    """One fsync asked of the _Syncer: done once it returned (`error` if it failed)."""
 
-    def __init__(self, log: LogWriter) -> None:
-        self._log = log
-        self._error: OSError | None = None
-        self._thread = threading.Thread(target=self._sync, name="log-fsync", daemon=True)
+    def __init__(self) -> None:
+        self.done = threading.Event()
+        self.error: OSError | None = None
+
+
+class _Syncer:
+    """One thread that fsyncs the log's file when asked (LogWriter.write_syncing): a thread
+    made per record cost a pose more than its fsync saved (its start waits for it to run)."""
+
+    def __init__(self, fd: int) -> None:
+        self._fd = fd
+        self._asked: queue.SimpleQueue[_Ticket | None] = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name="log-fsync", daemon=True)
         self._thread.start()
 
-    def _sync(self) -> None:
-        try:
-            os.fsync(self._log._file.fileno())
-        except OSError as exc:  # told in wait(), on the runner's thread
-            self._error = exc
+    def sync(self) -> _Ticket:
+        ticket = _Ticket()
+        self._asked.put(ticket)
+        return ticket
+
+    def stop(self) -> None:
+        self._asked.put(None)
+        self._thread.join()
+
+    def _run(self) -> None:
+        while (ticket := self._asked.get()) is not None:
+            try:
+                os.fsync(self._fd)
+            except OSError as exc:  # told in Synced.wait(), on the runner's thread
+                ticket.error = exc
+            ticket.done.set()
+
+
+class Synced:
+    """An fsync under way on the log's fsync thread (LogWriter.write_syncing)."""
+
+    def __init__(self, log: LogWriter, ticket: _Ticket) -> None:
+        self._log = log
+        self._ticket = ticket
 
     def wait(self) -> None:
         """Return once the fsync is done; a refused one ends the log (LogFailed)."""
-        self._thread.join()
-        if self._error is not None:
-            error, self._error = self._error, None
+        self._ticket.done.wait()
+        if self._ticket.error is not None:
+            error, self._ticket.error = self._ticket.error, None
             with shielded():
                 raise self._log.fail(error) from error
 
