@@ -19,17 +19,14 @@ from __future__ import annotations
 
 import math
 import os
-import resource
-import shutil
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 from fast_rig import FAST_RIG, write_fast_rig
+from harness import NoDisplay, timed_cts_run
 from mcap.writer import CompressionType, Writer
-from no_display import NoDisplay
 
 from campaign.log import SAMPLE, LogWriter, encode_sample
 from campaign.planning import Approach, open_inputs, plan_matrix
@@ -143,18 +140,7 @@ def cli_seconds(n: int, folder: Path) -> tuple[float, float]:
     matrix = folder / f"cli{n}.yaml"
     matrix.write_text(matrix_text(n))
     log = folder / f"cli{n}-{time.monotonic_ns()}.mcap"
-    cts = shutil.which("cts") or "cts"
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    subprocess.run(
-        [cts, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)],
-        check=True,
-        stdout=subprocess.DEVNULL,
-    )
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu
+    return timed_cts_run(matrix, log)
 
 
 def cli_per_point(folder: Path, rounds: int = 5) -> None:

@@ -25,8 +25,6 @@ from __future__ import annotations
 
 import math
 import re
-import resource
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -34,7 +32,7 @@ import time
 from pathlib import Path
 
 from fast_rig import FAST_RIG, write_fast_rig
-from no_display import NoDisplay
+from harness import NoDisplay, timed_cts_run
 
 from campaign.log import ACQUISITION, CONDITIONS, TRAJECTORY, read_log
 
@@ -57,21 +55,6 @@ def matrix(
     path = folder / name
     path.write_text(text)
     return path
-
-
-def run(path: Path, log: Path) -> tuple[float, float]:
-    """Wall and CPU time (user + system) of the whole `cts run --yes` process."""
-    cts = shutil.which("cts") or "cts"
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    subprocess.run(
-        [cts, "run", str(path), "--driver", "sim:inf", "--yes", "--log", str(log)],
-        check=True,
-        stdout=subprocess.DEVNULL,
-    )
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def flown(log: Path) -> tuple[int, float, str]:
@@ -107,7 +90,7 @@ def per_step(folder: Path, where: str, rounds: int) -> None:
     for k in range(rounds):
         for name, path in (("short", short), ("long", long)):
             log = folder / f"{name}-{k}.mcap"
-            wall, cpu = run(path, log)
+            wall, cpu = timed_cts_run(path, log)
             poses, daq, _ = flown(log)
             if name not in best or wall - daq < best[name][0] - best[name][3]:
                 best[name] = (wall, cpu, poses, daq)
@@ -207,7 +190,7 @@ def two_hundred_steps(folder: Path, where: str) -> None:
         rig = "zero-time rig" if fast else "ttp rig"
         path = matrix(folder, f"s200-{method}-{fast}.yaml", where, method, 0.001, 0.2, fast=fast)
         log = folder / f"s200-{method}-{fast}.mcap"
-        wall, cpu = run(path, log)
+        wall, cpu = timed_cts_run(path, log)
         poses, daq, ended = flown(log)
         verdict = "met" if wall < 5.0 else "NOT met"
         print(

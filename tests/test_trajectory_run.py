@@ -28,8 +28,8 @@ def cli(*args):
     return info.value.code or 0
 
 
-def fly_cli(matrix, log):
-    return cli("run", matrix, "--driver", "sim:inf", "--yes", "--log", log)
+def fly_cli(matrix, log, *extra):
+    return cli("run", matrix, "--driver", "sim:inf", "--yes", "--log", log, *extra)
 
 
 def at_pose(pose):
@@ -192,17 +192,7 @@ def test_aborted_then_resumed_gives_the_same_trajectory_step_for_step(tmp_path, 
         assert [p["decision"] for p in points] == ["aborted"]
         # Resumed: no new word is needed for a trajectory already under way... but the
         # tunnel is set again, and the operator flies it on continuously.
-        code = cli(
-            "run",
-            matrix,
-            "--driver",
-            "sim:inf",
-            "--yes",
-            "--resume",
-            tmp_path / "first.mcap",
-            "--log",
-            tmp_path / "second.mcap",
-        )
+        code = fly_cli(matrix, tmp_path / "second.mcap", "--resume", tmp_path / "first.mcap")
         assert code == 0
         assert fly_cli(matrix, tmp_path / "whole.mcap") == 0
     resumed, (end,) = records(tmp_path / "first.mcap", tmp_path / "second.mcap")
@@ -575,17 +565,7 @@ def test_a_ctrl_c_at_a_trajectory_prompt_asks_as_everywhere_and_parks(tmp_path):
         (point,) = raw.decode("/cts/point")
         assert point["decision"] == "aborted" and point["measured"] is not None
         assert raw.decode("/cts/command")[-1]["purpose"] == "park"
-        code = cli(
-            "run",
-            matrix,
-            "--driver",
-            "sim:inf",
-            "--yes",
-            "--resume",
-            log,
-            "--log",
-            tmp_path / "again.mcap",
-        )
+        code = fly_cli(matrix, tmp_path / "again.mcap", "--resume", log)
     assert code == 0
     again, (end,) = records(tmp_path / "again.mcap")
     assert again[0]["evaluation"] == 2 and end["reason"] == "time 0.04 s reached"
