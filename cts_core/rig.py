@@ -15,25 +15,13 @@ from .geometry import CtsGeometry
 from .kinematics import AXIS_NAMES as AXIS_NAMES  # re-exported: the drivers read it here
 from .kinematics import Movers, Movers3, Pose, forward, inverse
 from .limits import Range, Workspace, check_movers_one, first_refusal
+from .pot import PotCalibration as PotCalibration  # re-exported: the rig's potentiometers
+from .record import Calibration
+from .scene import CollisionModel
 from .steps import StepsPerMm, StepTargets, to_steps
 
 if TYPE_CHECKING:
     from .scene import CollisionModel
-
-
-@dataclass(frozen=True)
-class PotCalibration:
-    """Potentiometer reading as a linear function of the mover's displacement."""
-
-    counts_at_zero: float
-    counts_per_mm: float
-    adc_bits: int
-
-    def counts_to_mm(self, counts: float) -> float:
-        return (counts - self.counts_at_zero) / self.counts_per_mm
-
-    def mm_to_counts(self, mm: float) -> float:
-        return self.counts_at_zero + mm * self.counts_per_mm
 
 
 @dataclass(frozen=True)
@@ -100,6 +88,9 @@ class Rig:
     # Where the movers wait while the tunnel is set up and the sting tip is
     # changed: every plan starts and ends there and passes there to change theta.
     park_mm: Movers3 = (0.0, 0.0, 0.0)
+    # The rig file's calibration record (cts calibrate): what the pose's uncertainty needs
+    # (cts_core.uncertainty). None: nothing was measured, the calibration is ASSUMED.
+    calibration: Calibration | None = None
     # The tunnel's own times, for the entry's time estimate (a matrix may override them).
     tunnel_times: TunnelTimes = TunnelTimes()
 

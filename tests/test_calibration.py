@@ -10,13 +10,12 @@ from hypothesis import strategies as st
 from campaign.calibration import pots as pots_module
 from campaign.calibration.geometry import (
     GeometryRequest,
-    Measurements,
     PlanRequest,
     calibrate_geometry,
     plan_geometry,
     workspace_grid,
-    write_measurements,
 )
+from campaign.calibration.measurements import Measurements, write_measurements
 from campaign.calibration.pots import PotsRequest, calibrate_pots
 from campaign.calibration.rigtext import Change, _split_comment, apply_changes
 from cts_core.calibration import (
@@ -160,7 +159,7 @@ def test_pots_meet_the_targets_against_a_truth_they_are_not_told(tmp_path, monke
         assert list(calibrated.axes)[i].pot.counts_per_mm == pytest.approx(fit.counts_per_mm)
     assert result.log.exists() and result.plot.exists()
     text = result.written.read_text()
-    assert text.count("CALIBRATED") == 6  # the pot and backlash lines of three axes
+    assert text.count("CALIBRATED") == 7  # the pot and backlash lines of three axes, the record
 
 
 def test_pots_offset_within_two_counts_without_inl(tmp_path, monkeypatch):
@@ -198,7 +197,7 @@ def test_geometry_meets_the_targets_on_the_planned_poses(tmp_path):
     measured = pose_model(truth, plan.movers_mm, plan.theta_deg) + noise
     csv = tmp_path / "measured.csv"
     write_measurements(csv, Measurements(plan.movers_mm, plan.theta_deg, measured))
-    result = calibrate_geometry(GeometryRequest(csv, out=tmp_path / "geo.yaml"))
+    result = calibrate_geometry(GeometryRequest([csv], out=tmp_path / "geo.yaml", frame="model"))
     q, th = workspace_grid(RIG)
     before = workspace_error(p0, truth, q, th)
     assert before[0] > 1.0  # it was millimetres before
@@ -366,10 +365,19 @@ def test_a_value_the_file_does_not_have_is_added_at_the_end_of_its_block():
     assert lines[:-1] == text.splitlines()
 
 
-def test_a_key_missing_from_a_flow_mapping_is_refused_not_guessed():
-    text = "axes:\n  dx:\n    pot: {counts_at_zero: 10000, adc_bits: 16}\n"
-    with pytest.raises(KeyError, match=r"axes\.dx\.pot\.counts_per_mm"):
-        apply_changes(text, [Change(("axes", "dx", "pot", "counts_per_mm"), 180.5, "")], "C")
+def test_a_key_missing_from_a_flow_mapping_is_added_inside_it():
+    import yaml
+
+    text = "axes:\n  dx:\n    pot: {counts_at_zero: 10000, adc_bits: 16}  # old\n"
+    new, previous = apply_changes(
+        text, [Change(("axes", "dx", "pot", "counts_per_mm"), 180.5, "n")], "C"
+    )
+    assert previous == {"axes.dx.pot.counts_per_mm": "absent"}
+    assert new == (
+        "axes:\n  dx:\n    pot: {counts_at_zero: 10000, adc_bits: 16, counts_per_mm: 180.5}"
+        "  # C: counts_per_mm was absent, n\n"
+    )
+    assert yaml.safe_load(new)["axes"]["dx"]["pot"]["counts_per_mm"] == 180.5
 
 
 def test_the_axis_choices_of_cts_calibrate_pots_are_the_mover_names():

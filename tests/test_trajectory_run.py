@@ -254,6 +254,11 @@ def test_the_analysis_gives_the_trajectory_its_plots_and_tables(tmp_path, capsys
     assert t["max_position_error_mm"] < 0.05
     import pandas as pd
 
+    # The stated uncertainty of every rig pose, and the largest in the summary.
+    stated = [r["uncertainty"]["position_mm"] for r in records(tmp_path / "t.mcap")[0]]
+    assert t["max_position_uncertainty_mm"] == pytest.approx(max(stated)) and min(stated) > 0
+    steps_table = pd.read_csv(out / "trajectory-steps.csv")
+    assert steps_table["uncertainty_position_mm"].tolist() == pytest.approx(stated)
     states = pd.read_parquet(out / "trajectory.parquet")
     assert list(states["step"]) == list(range(21))
     assert states["z_m"].iloc[-1] == pytest.approx(t["last"]["z_m"])
@@ -569,3 +574,36 @@ def test_a_ctrl_c_at_a_trajectory_prompt_asks_as_everywhere_and_parks(tmp_path):
     assert code == 0
     again, (end,) = records(tmp_path / "again.mcap")
     assert again[0]["evaluation"] == 2 and end["reason"] == "time 0.04 s reached"
+
+
+def test_every_rig_pose_carries_its_measured_pose_s_uncertainty_as_a_point_does(tmp_path, capsys):
+    """Issue 21 beside issue 22: each rig pose's record has the measured pose's standard
+    uncertainty (cts_core.uncertainty.pose_uncertainty, from that pose's own settle
+    samples) and its verdict, as every /cts/point does; the trajectory's decision carries
+    its last pose's (the analysis's figures of it: the analysis test)."""
+    from campaign.runner.measurement import measurement_uncertainty, settled_movers
+
+    with simulated_daq(pose="commanded") as where:
+        matrix = write_matrix(tmp_path, where, method="ab2", time_s="0.05", settle_s="0.2")
+        assert fly_cli(matrix, tmp_path / "t.mcap") == 0
+    raw = read_log(tmp_path / "t.mcap")
+    steps, _ = records(tmp_path / "t.mcap")
+    rig = load_rig_file(str(tmp_path / "fast.yaml"))[0].to_rig()
+    settles = {}
+    for s in raw.decode(SAMPLE.topic):
+        if s["run"] == "T01" and s["phase"] == "settle":
+            settles.setdefault(s["attempt"], []).append((s["dx_mm"], s["dyf_mm"], s["dym_mm"]))
+    assert len(steps) == 6
+    for r in steps:
+        samples = settles[r["attempt"]]
+        assert len(samples) >= 5  # the settle's own spread counts, not the record's noise
+        u = measurement_uncertainty(rig, settled_movers(samples), 0.0, samples)
+        stated = r["uncertainty"]
+        assert (stated["x_mm"], stated["y_mm"], stated["alpha_deg"]) == pytest.approx(
+            (u.x_mm, u.y_mm, u.alpha_deg), rel=1e-12
+        )
+        assert stated["position_mm"] > 0 and r["in_tolerance"] in (True, False, "undecided")
+    (decision,) = raw.decode("/cts/point")
+    assert decision["uncertainty"] == steps[-1]["uncertainty"]
+    assert decision["in_tolerance"] == steps[-1]["in_tolerance"]
+    assert " ± " in capsys.readouterr().out  # each pose's line says it

@@ -15,6 +15,7 @@ from campaign.analysis.report import write_report
 from campaign.analysis.stats import Summary, final_mask
 from campaign.analysis.trajectory import Flown
 from campaign.analysis.trajectory_plots import plot_trajectory, plot_trajectory_envelope
+from campaign.analysis.truth import verdict_of
 from cts_core.kinematics import MOVER_FIELDS_MM
 
 POINT_KEYS = (
@@ -35,6 +36,12 @@ POSE_FIELDS = ("x_mm", "y_mm", "alpha_deg", *MOVER_FIELDS_MM)
 POINT_TAIL = (
     "error_position_mm",
     "in_tolerance",
+    "verdict",
+    "uncertainty_x_mm",
+    "uncertainty_y_mm",
+    "uncertainty_alpha_deg",
+    "uncertainty_position_mm",
+    "uncorrected_axes",
     "tolerance_position_mm",
     "tolerance_alpha_deg",
     "move_s",
@@ -47,6 +54,8 @@ POINT_TAIL = (
     "reason",
     "retry",
 )
+# The simulator's truth (campaign.analysis.truth).
+TRUTH_PREFIXES = ("true_", "truth_error_", "measurement_error_")
 
 
 @dataclass(frozen=True)
@@ -60,11 +69,15 @@ def points_table(data: CampaignData) -> pd.DataFrame:
     """One row per decision: keys, then commanded / measured / error of each quantity side by
     side, then the verdicts and times. `final` marks the rows the statistics count."""
     p = data.points.assign(final=final_mask(data.points) if len(data.points) else False)
+    # One type a column: the verdict as text, in_tolerance true or false only when decided.
+    p["verdict"] = p["in_tolerance"].map(verdict_of).replace("none", "")
+    p["in_tolerance"] = p["verdict"].map({"in": True, "out": False}).astype("boolean")
     side_by_side = [
         f"{kind}_{f}" for f in POSE_FIELDS for kind in ("commanded", "measured", "error")
     ]
-    # The kinds of step's columns, joined per attempt (campaign.analysis.acquisition).
-    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL, *data.step_columns]
+    # The simulator's truth, and the kinds of step's columns, joined per attempt.
+    truth = [c for c in p.columns if c.startswith(TRUTH_PREFIXES)]
+    columns = [*POINT_KEYS, *side_by_side, *POINT_TAIL, *truth, *data.step_columns]
     return p[[c for c in columns if c in p.columns]]
 
 
@@ -151,6 +164,31 @@ def trajectory_tables(flown: list[Flown]) -> tuple[pd.DataFrame, pd.DataFrame]:
         pd.concat(states, ignore_index=True) if states else pd.DataFrame(),
         pd.concat(steps, ignore_index=True) if steps else pd.DataFrame(),
     )
+
+
+# Every file `write_all` may write into its folder: none is replaced unasked (--force).
+REPORT_FILES = (
+    "points.csv",
+    "points.parquet",
+    "samples.parquet",
+    "summary.json",
+    "errors.png",
+    "xy.png",
+    "traces.png",
+    "acquisition.png",
+    "report.html",
+    "trajectory.csv",
+    "trajectory.parquet",
+    "trajectory-steps.csv",
+    "trajectory-steps.parquet",
+)
+TRAJECTORY_PLOTS = "trajectory-*.png"  # a captive trajectory's, named by its run and index
+
+
+def report_files(out: Path) -> list[Path]:
+    """The files in `out` that `write_all` may write: REPORT_FILES, and the trajectory
+    plots there (their names depend on the log, read only after the check)."""
+    return [out / n for n in REPORT_FILES] + sorted(out.glob(TRAJECTORY_PLOTS))
 
 
 def write_all(data: CampaignData, summary: Summary, out: Path) -> Written:

@@ -65,6 +65,14 @@ def _flat_step(record: dict[str, Any]) -> dict[str, Any]:
         for k in POSE:
             value = pose.get(k)
             row[f"{kind}_{k}"] = math.nan if value is None else float(value)
+    # The measured pose's standard uncertainty and its verdict, as a point's (NaN and ""
+    # in logs from before issue 21, and where nothing was measured).
+    stated = record.get("uncertainty") or {}
+    for k in ("x_mm", "y_mm", "alpha_deg", "position_mm"):
+        value = stated.get(k)
+        row[f"uncertainty_{k}"] = math.nan if value is None else float(value)
+    verdict = record.get("in_tolerance")
+    row["in_tolerance"] = "in" if verdict is True else "out" if verdict is False else verdict or ""
     tunnel = record.get("tunnel") or {}
     row["tunnel_mach"] = tunnel.get("mach", math.nan)
     row["tunnel_pressure_bar"] = tunnel.get("pressure_bar", math.nan)
@@ -185,6 +193,14 @@ def trajectory_summary(flown: Flown) -> dict[str, Any]:
         "max_position_error_mm": _max_abs(position),
         "rms_position_error_mm": _rms(position),
         "max_alpha_error_deg": _max_abs(steps["error_alpha_deg"]) if len(steps) else None,
+        # The largest standard uncertainty stated of a rig pose's measured position, and the
+        # poses whose verdict was not "in" (None and 0 in logs without it).
+        "max_position_uncertainty_mm": _max_abs(steps["uncertainty_position_mm"])
+        if len(steps)
+        else None,
+        "poses_not_in_tolerance": int((steps["in_tolerance"].isin(["out", "undecided"])).sum())
+        if len(steps)
+        else 0,
         "prediction": None,
     }
     if "predicted_x_m" in states:

@@ -11,76 +11,42 @@ the theta offset as `geometry.theta_offset_deg`.
 
 from __future__ import annotations
 
-import csv
-import io
+import datetime as _dt
+import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from campaign import output
-from campaign.calibration.rigtext import Change, apply_changes, stamp, write_checked
-from campaign.errors import InvalidInput
+from campaign.calibration.measurements import (
+    COLUMNS,
+    SIGMA,
+    read_measurements,
+)
+from campaign.calibration.outputs import RigOutput
+from campaign.calibration.rigtext import Change, stamp
+from campaign.errors import InvalidInput, SafetyRefusal
+from campaign.files import check_outputs, write_whole
 from cts_core.calibration import (
     PARAM_NAMES,
     ZERO_PARAMS,
     GeometryFit,
     fit_geometry,
+    fit_problems,
+    measured_jacobian,
     optimal_design,
     params_of,
     pose_jacobian,
     pose_model,
+    workspace_identifiability,
 )
 from cts_core.gate import check_moves
-from cts_core.kinematics import AXIS_NAMES, MOVER_FIELDS_MM, forward
+from cts_core.kinematics import AXIS_NAMES, forward
 from cts_core.limits import check_movers
 from cts_core.rig import Rig
-
-COLUMNS = (*MOVER_FIELDS_MM, "theta_deg", "x_mm", "y_mm", "alpha_deg")
-SIGMA = (0.02, 0.02, 0.005)  # the instrument's default noise: x, y (mm), alpha (deg)
-
-
-@dataclass(frozen=True)
-class Measurements:
-    movers_mm: np.ndarray  # (N, 3)
-    theta_deg: np.ndarray  # (N,)
-    pose: np.ndarray  # (N, 3): x_mm, y_mm, alpha_deg
-
-
-def read_measurements(path: Path) -> Measurements:
-    """The CSV: a header naming at least COLUMNS, one measurement a row."""
-    from schemas.files import MAX_YAML_BYTES, FileRefused, read_bounded_text
-
-    try:
-        text = read_bounded_text(path, MAX_YAML_BYTES)
-    except (FileRefused, OSError, UnicodeDecodeError) as exc:
-        raise InvalidInput(f"{path}: {exc}") from None
-    reader = csv.DictReader(io.StringIO(text))
-    missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
-    if missing:
-        raise InvalidInput(f"{path}:1: missing columns {', '.join(missing)}")
-    rows = []
-    for line, row in enumerate(reader, start=2):
-        try:
-            values = [float(row[c]) for c in COLUMNS]
-        except (TypeError, ValueError):
-            raise InvalidInput(f"{path}:{line}: every column must be a number") from None
-        if not all(math.isfinite(v) for v in values):
-            raise InvalidInput(f"{path}:{line}: every value must be finite")
-        rows.append(values)
-    if not rows:
-        raise InvalidInput(f"{path}: no measurements")
-    a = np.array(rows)
-    return Measurements(a[:, :3], a[:, 3], a[:, 4:])
-
-
-def write_measurements(path: Path, m: Measurements) -> None:
-    with path.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(COLUMNS)
-        for q, t, p in zip(m.movers_mm, m.theta_deg, m.pose, strict=True):
-            w.writerow([f"{v:.6f}" for v in (*q, t, *p)])
 
 
 def workspace_grid(
@@ -112,14 +78,20 @@ def clear_candidates(
 
 # --- the fit ---------------------------------------------------------------------------------
 
+FRAMES = ("instrument", "model")
+
 
 @dataclass
 class GeometryRequest:
-    csv: Path
+    measurements: list[Path]  # CSVs and logs (`instrument` readings)
     rig: str = "ttp"
     out: Path | None = None
     plot: Path | None = None
     sigma: tuple[float, float, float] = SIGMA
+    # "instrument": the instrument reads in a frame of its own, fitted with the rig; "model":
+    # it reads in the model frame itself (origin P_M at rest, X downstream, Y up).
+    frame: str = "instrument"
+    force: bool = False  # replace an existing output
 
 
 @dataclass
@@ -133,6 +105,11 @@ class GeometryResult:
     workspace_change: tuple[float, float]  # RMS old model minus fitted, over the workspace
     workspace_sigma: tuple[float, float]  # RMS 1-sigma of the fitted pose, over the workspace
     points: int
+    frame: str = "instrument"
+    # The same as the instrument sees it (its frame's fitted parameters with the rig's): the
+    # instrument frame's fit predicts its readings far better than the rig alone its poses.
+    seen_sigma: tuple[float, float] | None = None
+    hints: list[str] = field(default_factory=list)
 
 
 def _rms(residual: np.ndarray) -> tuple[float, float]:
@@ -140,27 +117,33 @@ def _rms(residual: np.ndarray) -> tuple[float, float]:
     return position, float(np.sqrt(np.mean(residual[:, 2] ** 2)))
 
 
-def _propagated_sigma(
-    fit: GeometryFit,
-    measured: Measurements,
-    sigma: tuple[float, float, float],
-    q: np.ndarray,
-    th: np.ndarray,
-) -> tuple[float, float]:
-    """RMS over (q, th) of the fitted pose's 1-sigma, from the fit's covariance."""
+def rig_covariance(fit: GeometryFit) -> tuple[list[int], np.ndarray]:
+    """The fitted rig parameters (indices of PARAM_NAMES) and their covariance: the part
+    of the fit's that the rig file keeps (the frame's is the instrument's, not the rig's)."""
     free = list(fit.identifiability.free)
-    w = 1.0 / np.asarray(sigma)
-    jw = pose_jacobian(fit.params, measured.movers_mm, measured.theta_deg) * w[None, :, None]
-    jw = jw.reshape(-1, len(fit.params))[:, free]
-    dof = max(jw.shape[0] - len(free), 1)
-    chi2 = float(np.sum((fit.residual_after * w) ** 2))
-    cov = np.linalg.inv(jw.T @ jw) * (chi2 / dof)
-    jac = pose_jacobian(fit.params, q, th)[:, :, free]
+    keep = [k for k, p in enumerate(free) if p < len(PARAM_NAMES)]
+    return [free[k] for k in keep], fit.covariance[np.ix_(keep, keep)]
+
+
+def _propagated_sigma(
+    fit: GeometryFit, q: np.ndarray, th: np.ndarray, seen: bool = False
+) -> tuple[float, float]:
+    """RMS over (q, th) of the fitted pose's 1-sigma, from the fit's covariance: in the
+    model frame (the rig's own parameters), or `seen` by the instrument (with its frame's)."""
+    if seen:
+        free = list(fit.identifiability.free)
+        jac = measured_jacobian(fit.params, q, th)[:, :, free]
+        cov = fit.covariance
+    else:
+        idx, cov = rig_covariance(fit)
+        jac = pose_jacobian(fit.rig_params, q, th)[:, :, idx]
     var = np.einsum("nki,ij,nkj->nk", jac, cov, jac)
     return float(np.sqrt(np.mean(var[:, 0] + var[:, 1]))), float(np.sqrt(np.mean(var[:, 2])))
 
 
 def geometry_changes(rig: Rig, fit: GeometryFit) -> list[Change]:
+    """The fitted values on their lines: the geometry, and each fitted mover zero z as its
+    potentiometer's counts_at_zero - z * counts_per_mm."""
     changes = []
     free = set(fit.identifiability.free)
     for k, name in enumerate(PARAM_NAMES):
@@ -183,58 +166,170 @@ def geometry_changes(rig: Rig, fit: GeometryFit) -> list[Change]:
     return changes
 
 
+def geometry_record(
+    fit: GeometryFit, request: GeometryRequest, when: str, sigma: tuple[float, float, float]
+) -> dict[str, Any]:
+    """The calibration record's `geometry` (docs/rig-file.md)."""
+    idx, cov = rig_covariance(fit)
+    after = _rms(fit.residual_after)
+    names = fit.names
+    held = [names[k] for k in fit.identifiability.held]
+    record: dict[str, Any] = {
+        "when": when,
+        "logs": [str(p) for p in request.measurements],
+        "frame": request.frame,
+        "points": len(fit.residual_after),
+        "sigma": {"position_mm": sigma[0], "alpha_deg": sigma[2]},
+        "rms_after": {"position_mm": round(after[0], 5), "alpha_deg": round(after[1], 6)},
+        "origin_measured": not any(z in held for z in ("dx_zero_mm", "dyf_zero_mm")),
+    }
+    if fit.frame:
+        f, se = fit.params[len(PARAM_NAMES) :], fit.standard_error[len(PARAM_NAMES) :]
+        record["transform"] = {
+            "x_mm": round(float(f[0]), 5),
+            "y_mm": round(float(f[1]), 5),
+            "rotation_deg": round(float(f[2]), 7),
+            "se_x_mm": round(float(se[0]), 5),
+            "se_y_mm": round(float(se[1]), 5),
+            "se_rotation_deg": round(float(se[2]), 7),
+        }
+    record["held"] = held
+    record["parameters"] = [PARAM_NAMES[k] for k in idx]
+    record["covariance"] = [[float(f"{v:.6g}") for v in row] for row in cov]
+    return record
+
+
+def _stand_ins(rig: Rig, request: GeometryRequest) -> list[Change]:
+    """The changes a fit makes, the rig file's values standing in (tried before fitting)."""
+    prior = params_of(rig.geometry)
+    values = [
+        Change(("geometry", name), float(prior[k]), "")
+        for k, name in enumerate(PARAM_NAMES)
+        if name not in ZERO_PARAMS
+    ]
+    values += [
+        Change(("axes", a, "pot", "counts_at_zero"), list(rig.axes)[i].pot.counts_at_zero, "")
+        for i, a in enumerate(AXIS_NAMES)
+    ]
+    record = {
+        "when": "now",
+        "logs": ["x"],
+        "frame": request.frame,
+        "points": 1,
+        "sigma": {"position_mm": 0.0, "alpha_deg": 0.0},
+        "rms_after": {"position_mm": 0.0, "alpha_deg": 0.0},
+        "origin_measured": True,
+        "held": ["x"],
+        "parameters": ["x"],
+        "covariance": [[0.0]],
+    }
+    return [*values, Change(("calibration", "geometry"), record, "")]
+
+
 def calibrate_geometry(request: GeometryRequest) -> GeometryResult:
+    """The fit (refused, exit 3, when the data cannot measure what is fitted: issue 26), the
+    calibrated rig file, the plot."""
     from schemas.rig import load_rig_file
     from schemas.source import SourceError
 
+    if request.frame not in FRAMES:
+        raise InvalidInput(f"--frame {request.frame}: one of {', '.join(FRAMES)}")
     try:
-        spec, _, text = load_rig_file(request.rig)
+        spec, rig_path, text = load_rig_file(request.rig)
     except SourceError as exc:
         raise InvalidInput(str(exc)) from None
     rig = spec.to_rig()
-    m = read_measurements(request.csv)
+    m = read_measurements(request.measurements, rig)
+    plot = request.plot or request.measurements[0].with_suffix(".png")
+    rig_output = RigOutput.prepare(
+        rig_path, text, request.out, request.force, _stand_ins(rig, request), [("plot", plot)]
+    )
     prior = params_of(rig.geometry)
+    frame = request.frame == "instrument"
     try:
-        fit = fit_geometry(prior, m.movers_mm, m.theta_deg, m.pose, request.sigma)
+        fit = fit_geometry(prior, m.movers_mm, m.theta_deg, m.pose, request.sigma, frame=frame)
     except (ValueError, np.linalg.LinAlgError) as exc:
-        raise InvalidInput(f"{request.csv}: the fit failed: {exc}") from None
+        raise InvalidInput(f"{request.measurements[0]}: the fit failed: {exc}") from None
     q, th = workspace_grid(rig)
-    change = pose_model(prior, q, th) - pose_model(fit.params, q, th)
+    change = pose_model(prior, q, th) - pose_model(fit.rig_params, q, th)
+    problems = fit_problems(fit, workspace_identifiability(fit, q, th, request.sigma))
+    rig_text = ""
+    if not problems:
+        when = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
+        changes = geometry_changes(rig, fit)
+        record = geometry_record(fit, request, when, request.sigma)
+        changes.append(Change(("calibration", "geometry"), record, f"{len(m.pose)} measurements"))
+        rig_text = rig_output.render(changes, stamp("geometry"))
     result = GeometryResult(
         fit=fit,
-        rig_text=apply_changes(text, geometry_changes(rig, fit), stamp("geometry"))[0],
+        rig_text=rig_text,
         written=None,
         plot=None,
         data_rms_before=_rms(fit.residual_before),
         data_rms_after=_rms(fit.residual_after),
         workspace_change=_rms(change),
-        workspace_sigma=_propagated_sigma(fit, m, request.sigma, q, th),
+        workspace_sigma=_propagated_sigma(fit, q, th),
+        seen_sigma=_propagated_sigma(fit, q, th, seen=True) if fit.frame else None,
         points=len(m.pose),
+        frame=request.frame,
+        hints=_hints(fit),
     )
+    if problems:  # nothing is written: the report says what the fit came to, and why not
+        raise GeometryRefused(f"refused, nothing written: {'; '.join(problems)}", result)
     from campaign.calibration.plot import draw_geometry_residuals, pose_labels
 
-    result.plot = request.plot or request.csv.with_suffix(".png")
+    if request.out is not None:  # the rig file first: it is what the fit is for
+        result.written = rig_output.write(result.rig_text)
     labels = pose_labels(m.pose, m.theta_deg)
-    draw_geometry_residuals(fit.residual_before, fit.residual_after, labels, result.plot)
-    if request.out is not None:
-        write_checked(result.rig_text, request.out)
-        result.written = request.out
+    draw_geometry_residuals(
+        fit.residual_before, fit.residual_after, labels, plot, replace=request.force
+    )
+    result.plot = plot
     return result
+
+
+class GeometryRefused(SafetyRefusal):
+    """The data cannot measure what was fitted (exit 3): `result` is the fit, unwritten."""
+
+    def __init__(self, message: str, result: GeometryResult) -> None:
+        super().__init__(message)
+        self.result = result
+
+
+def _hints(fit: GeometryFit) -> list[str]:
+    """What a person should know of this fit's frame."""
+    if not fit.frame:
+        return []
+    f = fit.params[len(PARAM_NAMES) :]
+    hints = [
+        "the movers' absolute zero (dx, and the Y movers' together) is a translation of "
+        "every pose, as the instrument's frame offset is: an instrument in a frame of its "
+        "own cannot measure it, so it stays the rig file's (the model frame's origin is not "
+        "calibrated)"
+    ]
+    if math.hypot(f[0], f[1]) < 20.0 and abs(f[2]) < 0.05:
+        hints.append(
+            f"the fitted frame is within {math.hypot(f[0], f[1]):.2f} mm and {abs(f[2]):.3f} "
+            "deg of the model frame: if the instrument reads in the model frame, --frame "
+            "model also measures the movers' zeros"
+        )
+    return hints
 
 
 def geometry_report(result: GeometryResult) -> list[tuple[str, str, str]]:
     fit = result.fit
     ident = fit.identifiability
-    rows = [("measurements", str(result.points), f"rank {ident.rank} of {len(PARAM_NAMES)}")]
-    for k, name in enumerate(PARAM_NAMES):
+    names = fit.names
+    rows = [("measurements", str(result.points), f"{fit.distinct} distinct poses")]
+    rows.append(("frame", result.frame, f"rank {ident.rank} of {len(names)} parameters"))
+    for k, name in enumerate(names):
         if k in ident.held:
             rows.append((name, f"{fit.params[k]:.4f}", "HELD: the data cannot tell it apart"))
         else:
             delta = fit.params[k] - fit.prior[k]
-            rows.append(
-                (name, f"{fit.params[k]:.4f}", f"± {fit.standard_error[k]:.4f} ({delta:+.4f})")
-            )
-    for combo in ident.describe():
+            change = f" ({delta:+.4f})" if k < len(PARAM_NAMES) else ""
+            rows.append((name, f"{fit.params[k]:.4f}", f"± {fit.standard_error[k]:.4f}{change}"))
+    for combo in ident.describe(names):
         rows.append(("not identifiable", combo, ""))
     b, a = result.data_rms_before, result.data_rms_after
     rows += [
@@ -251,6 +346,14 @@ def geometry_report(result: GeometryResult) -> list[tuple[str, str, str]]:
             f"{result.workspace_sigma[1]:.5f} deg (RMS)",
         ),
     ]
+    if result.seen_sigma is not None:
+        rows.append(
+            (
+                "workspace: as the instrument sees it",
+                f"{result.seen_sigma[0]:.4f} mm",
+                f"{result.seen_sigma[1]:.5f} deg (RMS, its frame)",
+            )
+        )
     return rows
 
 
@@ -271,6 +374,11 @@ class PlanRequest:
     # mm), which at a stroke end runs the carriage onto its limit switch; and `cts run`'s
     # backlash approach overshoots the target, which at the end is outside the stroke.
     end_margin_mm: float = 5.0
+    # The matrix's `instrument` step: the external instrument as a program (its command line)
+    # or a TCP service (HOST:PORT); neither: the poses are measured by hand (a CSV).
+    instrument: list[str] | None = None
+    instrument_tcp: str | None = None
+    force: bool = False  # replace an existing --out
 
 
 @dataclass
@@ -291,6 +399,7 @@ def plan_geometry(request: PlanRequest) -> PlanResult:
         spec, rig_path, _ = load_rig_file(request.rig)
     except SourceError as exc:
         raise InvalidInput(str(exc)) from None
+    check_outputs([("run matrix", request.out)], request.force)
     rig = spec.to_rig()
     q, th = clear_candidates(rig, request.per_axis, request.thetas, request.end_margin_mm)
     prior = params_of(rig.geometry)
@@ -329,7 +438,7 @@ def plan_geometry(request: PlanRequest) -> PlanResult:
     held = tuple(PARAM_NAMES[k] for k in identifiability(jac).held)
     result = PlanResult(q[chosen], th[chosen], poses, text, None, held)
     if request.out is not None:
-        request.out.write_text(text)
+        write_whole(request.out, text, replace=request.force)
         result.written = request.out
     return result
 
@@ -366,17 +475,31 @@ def _matrix(
     lines = [
         "# Poses to measure for `cts calibrate geometry` (cts calibrate plan-geometry):",
         f"# {len(q)} mover positions chosen {req.criterion}-optimally among the poses clear of",
-        "# the envelope. Visit them with `cts run`, measure the model pose with the external",
-        "# instrument at each, and write one CSV row per point:",
-        "#   " + ",".join(COLUMNS),
-        "# with the movers as planned (given on each line) and the pose as measured.",
+        "# the envelope. Visit them with `cts run`; at each, the external instrument reads the",
+    ]
+    if req.instrument or req.instrument_tcp:
+        lines += [
+            "# model pose (the `instrument` step, on /cts/instrument in the log); then",
+            "#   cts calibrate geometry LOG.mcap --rig ... --out ...",
+        ]
+    else:
+        lines += [
+            "# model pose: write one CSV row per point,",
+            "#   " + ",".join(COLUMNS),
+            "# with the movers as planned (given on each line) and the pose as measured.",
+        ]
+    lines += [
         "campaign: geometry-calibration",
         f"rig: {rig_ref}",
         "defaults:",
         "  settle_s: 1.0",
         "  tolerance: {position_mm: 5, alpha_deg: 1}  # the rig is not calibrated yet",
-        "runs:",
     ]
+    if req.instrument:
+        lines.append(f"  instrument: {{command: {json.dumps(req.instrument)}, timeout_s: 60}}")
+    elif req.instrument_tcp:
+        lines.append(f"  instrument: {{tcp: {json.dumps(req.instrument_tcp)}, timeout_s: 60}}")
+    lines.append("runs:")
     for k, theta in enumerate(sorted(set(th.tolist()))):
         lines += [
             f"  - id: G{k + 1:02d}",

@@ -10,15 +10,19 @@ fits the counts against the step counts' millimetres (docs/calibration.md).
 from __future__ import annotations
 
 import datetime as _dt
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from campaign import output
-from campaign.calibration.rigtext import Change, apply_changes, number, stamp, write_checked
+from campaign.calibration.outputs import RigOutput
+from campaign.calibration.rigtext import Change, number, stamp
 from campaign.errors import InvalidInput, RunFailed, SafetyRefusal
+from campaign.files import check_outputs
 from campaign.log import (
     CALIBRATION_CHANNELS,
     CALIBRATION_FIT,
@@ -29,9 +33,10 @@ from campaign.log import (
     encode_sample,
     sha256,
 )
-from cts_core.calibration import PotFit, fit_pot
+from cts_core.calibration import PotFit, fit_linearity, fit_pot
 from cts_core.gate import check_moves
 from cts_core.kinematics import AXIS_NAMES, Movers3
+from cts_core.pot import Linearity
 from cts_core.rig import AxisConfig, Rig
 from cts_core.steps import movers_to_steps
 from drivers.status import steps_tuple
@@ -39,6 +44,7 @@ from drivers.status import steps_tuple
 if TYPE_CHECKING:
     from drivers.base import Driver
     from drivers.sim.truth import SimTruth
+    from schemas.rig_record import CalibrationSpec
 
 RUN = "calibrate-pots"
 
@@ -48,7 +54,7 @@ class PotsRequest:
     rig: str = "ttp"
     driver: str = "sim"
     axes: tuple[str, ...] = AXIS_NAMES
-    points: int = 11
+    points: int = 61  # per direction: the INL table's knots (docs/calibration.md)
     samples: int = 20
     sample_period_s: float = 0.02
     settle_s: float = 0.5
@@ -73,6 +79,7 @@ class AxisSweep:
     counts_mean: list[float] = field(default_factory=list)
     counts_std: list[float] = field(default_factory=list)
     fit: PotFit | None = None
+    linearity: Linearity | None = None  # the INL table from the sweep
     problems: list[str] = field(default_factory=list)
 
     @property
@@ -89,21 +96,36 @@ class PotsResult:
     log: Path
 
 
+def follower(axis: int) -> int | None:
+    """The mover swept along with `axis`: the other Y mover, by the same displacement, so
+    that the support stays at its park angle (a Y mover swept alone tilts the support, and
+    the store into the envelope, long before its stroke ends); none for dx."""
+    return {1: 2, 2: 1}.get(axis)
+
+
+def sweep_pose(park: Movers3, axis: int, value: float) -> Movers3:
+    """The movers with `axis` at `value`: its follower moved as much, the other at park."""
+    q = list(park)
+    q[axis] = float(value)
+    other = follower(axis)
+    if other is not None:
+        q[other] = park[other] + float(value) - park[axis]
+    return (q[0], q[1], q[2])
+
+
 def clear_interval(
     rig: Rig, axis: int, park: Movers3, lo: float, hi: float, theta_deg: float, pieces: int = 64
 ) -> tuple[float, float]:
-    """The part of [lo, hi] the axis can sweep from park, others at park, every piece of the
-    way path-checked: from park outwards until the first refused piece."""
+    """The part of [lo, hi] the axis can sweep from park (its follower with it, the other
+    at park), every piece of the way path-checked: from park outwards until the first
+    refused piece."""
     start = min(max(park[axis], lo), hi)
     ends = []
     for end in (lo, hi):
         grid = np.linspace(start, end, pieces + 1)
-        starts = np.tile(np.array(park, dtype=np.float64), (pieces + 1, 1))
-        ends_ = starts.copy()
-        starts[1:, axis] = grid[:-1]
-        starts[0, axis] = park[axis]
-        ends_[:, axis] = np.concatenate(([grid[0]], grid[1:]))
-        checks = check_moves(rig, starts, ends_, np.full(pieces + 1, theta_deg))
+        froms = [park, *(sweep_pose(park, axis, v) for v in grid[:-1])]
+        tos = [sweep_pose(park, axis, v) for v in grid]
+        checks = check_moves(rig, np.array(froms), np.array(tos), np.full(pieces + 1, theta_deg))
         reached = park[axis] if not checks[0].ok else grid[0]
         for k in range(1, pieces + 1):
             if not checks[k].ok:
@@ -186,12 +208,18 @@ def sweep_axis(mover: _Mover, request: PotsRequest, axis: int) -> AxisSweep:
     config = list(rig.axes)[axis]
     stroke = (config.stroke_mm.min, config.stroke_mm.max)
     lo, hi = stroke[0] + request.end_margin_mm, stroke[1] - request.end_margin_mm
+    other = follower(axis)
+    if other is not None:  # the follower keeps its margin from its own stroke's ends
+        shift = rig.park_mm[axis] - rig.park_mm[other]
+        follows = list(rig.axes)[other].stroke_mm
+        lo = max(lo, follows.min + request.end_margin_mm + shift)
+        hi = min(hi, follows.max - request.end_margin_mm + shift)
     clear = clear_interval(rig, axis, rig.park_mm, lo, hi, request.theta_deg)
     sweep = AxisSweep(name, clear, stroke)
     if (clear[0], clear[1]) != (lo, hi):
         output.message(
             f"cts: {name}: only {clear[0]:.2f}..{clear[1]:.2f} mm of {lo:g}..{hi:g} mm is clear "
-            "of the envelope with the other axes at park; sweeping that part"
+            "of the envelope (the other Y mover with it, dx at park); sweeping that part"
         )
         mover.log.event(
             "calibration", f"{name}: sweeping the clear part {clear[0]:.2f}..{clear[1]:.2f} mm"
@@ -207,9 +235,7 @@ def sweep_axis(mover: _Mover, request: PotsRequest, axis: int) -> AxisSweep:
     positions = np.round(positions / step) * step
 
     def at(value: float) -> Movers3:
-        q = list(rig.park_mm)
-        q[axis] = float(value)
-        return (q[0], q[1], q[2])
+        return sweep_pose(rig.park_mm, axis, value)
 
     index = 0
     for direction, pre, order in ((1, clear[0], positions), (-1, clear[1], positions[::-1])):
@@ -244,6 +270,12 @@ def sweep_axis(mover: _Mover, request: PotsRequest, axis: int) -> AxisSweep:
         np.array(sweep.counts_std),
         request.samples,
     )
+    try:
+        sweep.linearity = fit_linearity(
+            np.array(sweep.position_mm), np.array(sweep.counts_mean), sweep.fit, request.samples
+        )
+    except ValueError as exc:
+        sweep.problems.append(f"no linearity table: {exc}")
     _judge(sweep, config.pot.counts_per_mm, request)
     return sweep
 
@@ -265,6 +297,37 @@ def _judge(sweep: AxisSweep, old_gain: float, request: PotsRequest) -> None:
         sweep.problems.append(f"negative backlash {fit.backlash_mm:.4f} mm: the sweep is suspect")
 
 
+def pot_changes(
+    axis: str,
+    counts_at_zero: float,
+    counts_per_mm: float,
+    backlash_mm: float,
+    linearity: Linearity | None,
+    note: str,
+) -> list[Change]:
+    """The rig file's values for one potentiometer: its line, its backlash, its table."""
+    pot = ("axes", axis, "pot")
+    changes = [
+        Change((*pot, "counts_at_zero"), round(counts_at_zero, 2), note),
+        Change((*pot, "counts_per_mm"), round(counts_per_mm, 5), ""),
+        Change(
+            ("axes", axis, "backlash_mm"),
+            round(max(backlash_mm, 0.0), 5),
+            "the hysteresis between directions",
+        ),
+    ]
+    if linearity is not None:
+        table = {
+            "counts": [round(c, 2) for c in linearity.counts],
+            "inl_counts": [round(v, 2) for v in linearity.inl_counts],
+            "residual_counts": round(linearity.residual_counts, 3),
+            "uncorrected_counts": round(linearity.uncorrected_counts, 3),
+        }
+        knots = f"{len(linearity.counts)} knots, {linearity.residual_counts:.2f} counts left"
+        changes.append(Change((*pot, "linearity"), table, knots))
+    return changes
+
+
 def changes_for(sweeps: list[AxisSweep]) -> list[Change]:
     changes = []
     for sweep in sweeps:
@@ -275,17 +338,46 @@ def changes_for(sweeps: list[AxisSweep]) -> list[Change]:
             f"INL RMS {fit.inl_rms_mm:.4f} mm, max {fit.inl_max_mm:.4f} mm, "
             f"noise {fit.noise_counts:.2f} counts"
         )
-        pot = ("axes", sweep.axis, "pot")
-        changes += [
-            Change((*pot, "counts_at_zero"), round(fit.counts_at_zero, 2), note),
-            Change((*pot, "counts_per_mm"), round(fit.counts_per_mm, 5), ""),
-            Change(
-                ("axes", sweep.axis, "backlash_mm"),
-                round(max(fit.backlash_mm, 0.0), 5),
-                "the hysteresis between directions",
-            ),
-        ]
+        changes += pot_changes(
+            sweep.axis,
+            fit.counts_at_zero,
+            fit.counts_per_mm,
+            fit.backlash_mm,
+            sweep.linearity,
+            note,
+        )
     return changes
+
+
+def pots_record(
+    sweeps: list[AxisSweep], log: Path, when: str, previous: dict[str, Any] | None
+) -> dict[str, Any]:
+    """The calibration record's `pots` (docs/rig-file.md): this sweep's axes, and those of
+    the previous record that it did not sweep."""
+    fitted = {s.axis: s for s in sweeps if s.fit is not None}
+    old = previous or {}
+    kept = [a for a in AXIS_NAMES if a not in fitted and a in old.get("noise_counts", {})]
+
+    def per_axis(key: str, value: Callable[[AxisSweep], float | None]) -> dict[str, float]:
+        values = {a: old[key][a] for a in kept if a in old.get(key, {})}
+        for axis, sweep in fitted.items():
+            v = value(sweep)
+            if v is not None and math.isfinite(v):
+                values[axis] = round(v, 3)
+        return {a: values[a] for a in AXIS_NAMES if a in values}
+
+    return {
+        "when": when,
+        "logs": [*(old.get("logs", []) if kept else []), str(log)],
+        "noise_counts": per_axis("noise_counts", lambda s: s.fit.noise_counts if s.fit else None),
+        "inl_rms_counts": per_axis(
+            "inl_rms_counts",
+            lambda s: float(np.sqrt(np.mean(s.fit.residual_counts**2))) if s.fit else None,
+        ),
+        "residual_counts": per_axis(
+            "residual_counts", lambda s: s.linearity.residual_counts if s.linearity else None
+        ),
+    }
 
 
 def calibrate_pots(request: PotsRequest) -> PotsResult:
@@ -304,13 +396,25 @@ def calibrate_pots(request: PotsRequest) -> PotsResult:
     except SourceError as exc:
         raise InvalidInput(str(exc)) from None
     rig = spec.to_rig()
+    stamp_now = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    log_path = request.log or Path(f"calibrate-pots-{stamp_now}.mcap")
+    plot = request.plot or log_path.with_suffix(".png")
+    # Everything that needs nothing measured, before the first motion: the outputs, and
+    # whether the rig file takes the values (as they are now, standing in).
+    check_outputs([("log", log_path)], force=False)
+    rig_output = RigOutput.prepare(
+        rig_path,
+        text,
+        request.out,
+        request.force,
+        _stand_ins(rig, request.axes, log_path),
+        [("plot", plot)],
+    )
     try:
         parsed = parse_driver_spec(request.driver)
         driver = make_driver(parsed, rig, sim_truth=request.truth)
     except InvalidDriverSpec as exc:
         raise InvalidInput(str(exc)) from None
-    stamp_now = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    log_path = request.log or Path(f"calibrate-pots-{stamp_now}.mcap")
     sweeps: list[AxisSweep] = []
     try:
         with LogWriter(log_path, extra_channels=CALIBRATION_CHANNELS) as log:
@@ -342,7 +446,23 @@ def calibrate_pots(request: PotsRequest) -> PotsResult:
         raise RunFailed(f"{request.driver}: {exc}") from None
     finally:
         driver.close()
-    return _outputs(request, sweeps, text, log_path)
+    previous = spec.calibration
+    return _outputs(request, sweeps, rig_output, log_path, plot, previous)
+
+
+def _stand_ins(rig: Rig, axes: tuple[str, ...], log: Path) -> list[Change]:
+    """The changes a sweep of these axes will make, with the rig file's values standing in
+    for the measured ones (`RigOutput.prepare`: the edit is tried before anything moves)."""
+    table = Linearity((0.0, 1.0), (0.0, 0.0))
+    changes = []
+    for name in axes:
+        axis = list(rig.axes)[AXIS_NAMES.index(name)]
+        pot = axis.pot
+        changes += pot_changes(
+            name, pot.counts_at_zero, pot.counts_per_mm, axis.backlash_mm, table, ""
+        )
+    record = pots_record([], log, "now", None)
+    return [*changes, Change(("calibration",), {"pots": record}, "")]
 
 
 def _reference(driver: Driver, log: LogWriter) -> None:
@@ -379,26 +499,60 @@ def _log_fit(log: LogWriter, sweep: AxisSweep, config: AxisConfig) -> None:
     )
 
 
-def _outputs(request: PotsRequest, sweeps: list[AxisSweep], text: str, log: Path) -> PotsResult:
+def _outputs(
+    request: PotsRequest,
+    sweeps: list[AxisSweep],
+    rig_output: RigOutput,
+    log: Path,
+    plot: Path,
+    previous: CalibrationSpec | None,
+) -> PotsResult:
     from campaign.calibration.plot import draw_pot_residuals
 
     fitted = [s for s in sweeps if s.fit is not None]
-    plot = None
+    new_text = None
     if fitted:
-        plot = request.plot or log.with_suffix(".png")
-        draw_pot_residuals(fitted, plot)
-    new_text = apply_changes(text, changes_for(fitted), stamp("pots"))[0] if fitted else None
-    result = PotsResult(sweeps, new_text, None, plot, log)
-    if request.out is None or new_text is None:
-        return result
+        old = None if previous is None or previous.pots is None else previous.pots.model_dump()
+        when = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
+        record = {"pots": pots_record(fitted, log, when, old)}
+        changes = [*changes_for(fitted), Change(("calibration",), record, f"log {log}")]
+        new_text = rig_output.render(changes, stamp("pots"))
+    result = PotsResult(sweeps, new_text, None, None, log)
     refused = [f"{s.axis}: {p}" for s in sweeps for p in s.problems]
-    if refused and not request.force:
-        raise SafetyRefusal(
-            f"refused to write {request.out}: {'; '.join(refused)} (--force writes it anyway)"
+    if request.out is not None and new_text is not None:
+        if refused and not request.force:
+            draw_pot_residuals(fitted, plot, replace=request.force)  # to see why
+            raise SafetyRefusal(
+                f"refused to write {request.out}: {'; '.join(refused)} (--force writes it anyway)"
+            )
+        result.written = rig_output.write(new_text)  # the rig file first: what it is for
+    if fitted:
+        draw_pot_residuals(fitted, plot, replace=request.force)
+        result.plot = plot
+    if result.written is None:
+        return result
+    if previous is not None and previous.geometry is not None:
+        output.message(
+            f"cts: the geometry calibration of {rig_output.rig_path} no longer holds in "
+            f"{result.written} (the movers' zeros are the potentiometers' again): fit the "
+            "geometry again (cts calibrate geometry)"
         )
-    write_checked(new_text, request.out)
-    result.written = request.out
     return result
+
+
+def _linearity_rows(sweep: AxisSweep, gain: float) -> list[tuple[str, str, str]]:
+    table = sweep.linearity
+    if table is None:
+        return [("linearity table", "none", "")]
+    lo, hi = table.range_counts
+    return [
+        ("linearity table", f"{len(table.counts)} knots", f"counts {lo:.0f} .. {hi:.0f}"),
+        (
+            "INL left after it",
+            f"{table.residual_counts:.2f}",
+            f"counts ({table.residual_counts / abs(gain):.4f} mm, sigma)",
+        ),
+    ]
 
 
 def report_rows(sweep: AxisSweep, rig: Rig) -> list[tuple[str, str, str]]:
@@ -420,6 +574,7 @@ def report_rows(sweep: AxisSweep, rig: Rig) -> list[tuple[str, str, str]]:
         ("INL max", f"{fit.inl_max_mm:.4f}", "mm"),
         ("INL RMS", f"{fit.inl_rms_mm:.4f}", "mm"),
         ("noise at rest", f"{fit.noise_counts:.2f}", "counts (sigma)"),
+        *_linearity_rows(sweep, fit.counts_per_mm),
         ("verdict", "accepted" if sweep.accepted else "REFUSED", "; ".join(sweep.problems)),
     ]
     return rows

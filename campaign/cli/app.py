@@ -38,6 +38,7 @@ COMMANDS = (
     ("park", "motion", "park"),
     ("firmware-sim", "hardware", "firmware_sim"),
     ("daq-sim", "daq", "daq_sim"),
+    ("instrument-sim", "daq", "instrument_sim"),
     ("analyze", "analyze", "analyze"),
 )
 CALIBRATE = "calibrate"

@@ -46,7 +46,9 @@ def pots(
     driver: DriverOption = "sim",
     rig: RigOption = "ttp",
     axis: Annotated[AxisChoice, typer.Option("--axis", help="The axis to sweep.")] = AxisChoice.all,
-    points: Annotated[int, typer.Option("--points", help="Positions per direction.")] = 11,
+    points: Annotated[
+        int, typer.Option("--points", help="Positions per direction (the INL table's knots).")
+    ] = 61,
     samples: Annotated[int, typer.Option("--samples", help="Samples at each position.")] = 20,
     settle_s: Annotated[
         float, typer.Option("--settle-s", help="Settling before sampling, s.")
@@ -62,7 +64,11 @@ def pots(
     plot: Annotated[Path | None, typer.Option("--plot", help="Residuals PNG.")] = None,
     log: Annotated[Path | None, typer.Option("--log", help="The procedure's MCAP log.")] = None,
     force: Annotated[
-        bool, typer.Option("--force", help="Write the rig file even if a fit is refused.")
+        bool,
+        typer.Option(
+            "--force",
+            help="Write the rig file even if a fit is refused; replace an existing --out or plot.",
+        ),
     ] = False,
     sim_truth: Annotated[
         Path | None,
@@ -125,6 +131,14 @@ def pots(
                                 "inl_max_mm": s.fit.inl_max_mm,
                                 "inl_rms_mm": s.fit.inl_rms_mm,
                                 "noise_counts": s.fit.noise_counts,
+                                "linearity": None
+                                if s.linearity is None
+                                else {
+                                    "knots": len(s.linearity.counts),
+                                    "range_counts": list(s.linearity.range_counts),
+                                    "residual_counts": s.linearity.residual_counts,
+                                    "uncorrected_counts": s.linearity.uncorrected_counts,
+                                },
                             }
                         ),
                     }
@@ -143,12 +157,18 @@ def pots(
     output.message(f"cts: {written}plot {result.plot}, log {result.log}")
 
 
+class FrameChoice(StrEnum):
+    instrument = "instrument"
+    model = "model"
+
+
 def geometry(
     measurements: Annotated[
-        Path,
+        list[Path],
         typer.Argument(
-            help="CSV: dx_mm,dyf_mm,dym_mm,theta_deg,x_mm,y_mm,alpha_deg.",
-            metavar="MEASUREMENTS.csv",
+            help="The instrument's readings: campaign logs (LOG.mcap, the `instrument` step) "
+            "or CSVs (dx_mm,dyf_mm,dym_mm,theta_deg,x_mm,y_mm,alpha_deg).",
+            metavar="LOG.mcap|CSV",
         ),
     ],
     rig: RigOption = "ttp",
@@ -160,30 +180,57 @@ def geometry(
     sigma_deg: Annotated[
         float, typer.Option("--sigma-deg", help="The instrument's angle noise, deg.")
     ] = 0.005,
+    frame: Annotated[
+        FrameChoice,
+        typer.Option(
+            "--frame",
+            help="instrument: it reads in a frame of its own, fitted too; model: it reads in "
+            "the model frame (then the movers' zeros are measured too).",
+        ),
+    ] = FrameChoice.instrument,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace an existing --out or plot.")
+    ] = False,
     as_json: JsonOption = False,
     fmt: ReportFormatOption = ReportFormat.table,
 ) -> None:
     """Fit the rig's kinematic geometry to externally measured poses."""
     as_json = json_wanted(as_json, fmt)
-    from campaign.calibration import GeometryRequest, calibrate_geometry, geometry_report
-    from cts_core.calibration import PARAM_NAMES
+    from campaign.calibration import (
+        GeometryRefused,
+        GeometryRequest,
+        calibrate_geometry,
+        geometry_report,
+    )
 
     if not (sigma_mm > 0 and sigma_deg > 0):
         raise InvalidInput("--sigma-mm and --sigma-deg must be positive")
-    request = GeometryRequest(measurements, rig, out, plot, (sigma_mm, sigma_mm, sigma_deg))
-    result = calibrate_geometry(request)
+    request = GeometryRequest(
+        measurements, rig, out, plot, (sigma_mm, sigma_mm, sigma_deg), frame.value, force
+    )
+    try:
+        result = calibrate_geometry(request)
+    except GeometryRefused as refused:  # the report first: it shows what the data could not
+        if not as_json:
+            table = geometry_report(refused.result)
+            output.print_table(output.key_value_table("Geometry fit (REFUSED)", table))
+        raise
     fit = result.fit
+    names = fit.names
     if as_json:
         output.print_json(
             {
+                "frame": result.frame,
                 "rank": fit.identifiability.rank,
-                "held": [PARAM_NAMES[k] for k in fit.identifiability.held],
-                "not_identifiable": fit.identifiability.describe(),
-                "params": {n: float(v) for n, v in zip(PARAM_NAMES, fit.params, strict=True)},
+                "held": [names[k] for k in fit.identifiability.held],
+                "not_identifiable": fit.identifiability.describe(names),
+                "params": {n: float(v) for n, v in zip(names, fit.params, strict=True)},
                 "standard_error": {
                     n: (None if v != v else float(v))
-                    for n, v in zip(PARAM_NAMES, fit.standard_error, strict=True)
+                    for n, v in zip(names, fit.standard_error, strict=True)
                 },
+                "points": result.points,
+                "distinct_poses": fit.distinct,
                 "data_rms_before": list(result.data_rms_before),
                 "data_rms_after": list(result.data_rms_after),
                 "workspace_change": list(result.workspace_change),
@@ -194,6 +241,8 @@ def geometry(
         )
     else:
         output.print_table(output.key_value_table("Geometry fit", geometry_report(result)))
+    for hint in result.hints:
+        output.message(f"cts: {hint}")
     written = f"rig file {result.written}, " if result.written else "no rig file (no --out), "
     output.message(f"cts: {written}plot {result.plot}")
 
@@ -208,13 +257,43 @@ def plan_geometry(
         CriterionChoice,
         typer.Option("--criterion", help="I: least pose variance over the workspace; D: det."),
     ] = CriterionChoice.I,
+    instrument: Annotated[
+        str | None,
+        typer.Option(
+            "--instrument",
+            help="The instrument step's program, a command line (e.g. 'cts instrument-sim').",
+        ),
+    ] = None,
+    instrument_tcp: Annotated[
+        str | None, typer.Option("--instrument-tcp", help="... or its TCP service, HOST:PORT.")
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing --out.")] = False,
 ) -> None:
     """Propose the mover positions to measure for `cts calibrate geometry` (a run matrix)."""
+    import shlex
+
     from campaign.calibration import PlanRequest, plan_geometry, print_plan
 
     if count < 1:
         raise InvalidInput("--count must be positive")
-    result = plan_geometry(PlanRequest(rig=rig, count=count, out=out, criterion=criterion.value))
+    if instrument is not None and instrument_tcp is not None:
+        raise InvalidInput("give --instrument or --instrument-tcp, not both")
+    try:
+        command = None if instrument is None else shlex.split(instrument)
+    except ValueError as exc:
+        raise InvalidInput(f"--instrument: {exc}") from None
+    if command == []:
+        raise InvalidInput("--instrument: an empty command line")
+    request = PlanRequest(
+        rig=rig,
+        count=count,
+        out=out,
+        criterion=criterion.value,
+        instrument=command,
+        instrument_tcp=instrument_tcp,
+        force=force,
+    )
+    result = plan_geometry(request)
     if out is None:
         output.stdout.print(result.matrix_text, end="", markup=False, highlight=False)
     print_plan(result)

@@ -9,6 +9,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from campaign.daq.instrument_sim import InstrumentFrame as InstrumentFrame
+    from campaign.daq.instrument_sim import NoTruth as NoTruth
+    from campaign.daq.instrument_sim import instrument_reply as instrument_reply
     from campaign.daq.sim import serve_tcp as serve_tcp
     from campaign.daq.sim import simulated_reply as simulated_reply
     from campaign.daq.step import MAX_OUTPUT_BYTES as MAX_OUTPUT_BYTES

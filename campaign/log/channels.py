@@ -28,6 +28,29 @@ _POSE_MOVERS = {
     "required": list(_POSE_MOVERS_FIELDS),
 }
 _NULLABLE_POSE = {"anyOf": [_POSE_MOVERS, {"type": "null"}]}
+_POSE3 = {"type": "object", "properties": {k: _NUMBER for k in ("x_mm", "y_mm", "alpha_deg")}}
+# The measured pose's standard uncertainty (cts_core.uncertainty.PoseUncertainty.as_json).
+_UNCERTAINTY = {
+    "anyOf": [
+        {
+            "type": "object",
+            "properties": {
+                **{k: _NUMBER for k in ("x_mm", "y_mm", "alpha_deg", "position_mm")},
+                **{f"{a}_mm": _NUMBER for a in AXIS_NAMES},
+                "k": _NUMBER,  # the coverage factor of the decision rule
+                "uncorrected": {"type": "array", "items": {"enum": list(AXIS_NAMES)}},
+                "assumed": {"type": "array", "items": {"type": "string"}},
+                "components": {
+                    "type": "object",
+                    "properties": {k: _POSE3 for k in ("noise", "linearity", "geometry")},
+                },
+            },
+        },
+        {"type": "null"},
+    ]
+}
+# true, false, "undecided" (the uncertainty cannot tell in from out), or null (no verdict).
+VERDICT = {"anyOf": [{"type": ["boolean", "null"]}, {"const": "undecided"}]}
 
 
 @dataclass(frozen=True)
@@ -76,7 +99,8 @@ POINT = Channel(
             "commanded": _POSE_MOVERS,
             "measured": _NULLABLE_POSE,
             "error": _NULLABLE_POSE,
-            "in_tolerance": {"type": ["boolean", "null"]},
+            "in_tolerance": VERDICT,  # the decision rule's (docs/runner.md, "The verdict")
+            "uncertainty": _UNCERTAINTY,  # of `measured`; null when nothing was measured
             "note": _TEXT,  # only what the operator typed
             "operator": _TEXT,  # as named with --operator (else the login name), --yes too
             "mode": {"enum": ["interactive", "auto"]},  # auto: decided by --yes, not a person
@@ -361,6 +385,8 @@ TRAJECTORY = Channel(
             "commanded": _POSE_MOVERS,
             "measured": _NULLABLE_POSE,
             "error": _NULLABLE_POSE,
+            "in_tolerance": VERDICT,  # the pose's, by the decision rule, as a point's
+            "uncertainty": _UNCERTAINTY,  # of `measured`, as a point's; null when none
             "tunnel": {
                 "type": "object",
                 "properties": {
@@ -505,6 +531,62 @@ CALIBRATION_FIT = Channel(
 )
 
 CALIBRATION_CHANNELS = (CALIBRATION_POINT, CALIBRATION_FIT)
+
+_POSE = {
+    "type": "object",
+    "properties": {k: _NUMBER for k in ("x_mm", "y_mm", "alpha_deg")},
+    "required": ["x_mm", "y_mm", "alpha_deg"],
+}
+_MOVERS = {
+    "type": "object",
+    "properties": {f"{a}_mm": _NUMBER for a in AXIS_NAMES},
+    "required": [f"{a}_mm" for a in AXIS_NAMES],
+}
+
+# The `instrument` step's (campaign.steps.instrument); here, as /cts/acquisition is, because
+# `cts calibrate geometry` reads it too.
+INSTRUMENT = Channel(
+    "/cts/instrument",
+    "cts.InstrumentReading",
+    object_schema(
+        "One reading of the external instrument at a settled point (the `instrument` step): "
+        "the model pose in the instrument's own frame, with the movers as commanded",
+        {
+            "run": _TEXT,
+            "index": _INT,
+            "attempt": _INT,
+            "reading": _INT,  # per attempt
+            "theta_deg": _NUMBER,
+            "movers": _MOVERS,  # as commanded: what `cts calibrate geometry` fits against
+            # The potentiometers' reading there (null: not measured): the session's reference
+            # offset between the step counts and the potentiometers, taken out of the fit.
+            "measured_movers": {"anyOf": [_MOVERS, {"type": "null"}]},
+            "pose": {"anyOf": [_POSE, {"type": "null"}]},  # null when no valid reading came
+            "instrument": _TEXT,  # the command line or HOST:PORT
+            "message": _TEXT,
+            **STEP_RUN_FIELDS,
+        },
+        ["run", "index", "attempt", "reading", "theta_deg", "movers", "pose", "ok"],
+    ),
+)
+
+SIM_TRUE_POSE = Channel(
+    "/sim/true_pose",
+    "sim.TruePose",
+    object_schema(
+        "SIMULATION ONLY (--sim-truth): where the simulated model really is, in the model "
+        "frame; never written with a real driver",
+        {
+            "kind": {"enum": ["point", "sample"]},  # at a measured point, or a sample
+            "run": _TEXT,
+            "index": _INT,
+            "attempt": _INT,
+            "theta_deg": _NUMBER,
+            **{k: _NUMBER for k in ("x_mm", "y_mm", "alpha_deg")},
+        },
+        ["kind", "run", "index", "attempt", "theta_deg", "x_mm", "y_mm", "alpha_deg"],
+    ),
+)
 
 # The closing record of a session (MCAP metadata, written when it ends, fsynced):
 # ended (completed, aborted), cause, and the counts accepted, skipped, repeated, not_done.

@@ -16,7 +16,12 @@ from campaign.interrupts import shielded
 from campaign.log import POINT, LogFailed, LogWriter, finite_or_none
 from campaign.planning import Plan, PlannedPoint
 from campaign.runner.execute import Tally
-from campaign.runner.measurement import PointResult, commanded_of
+from campaign.runner.measurement import (
+    PointResult,
+    commanded_of,
+    uncertainty_json,
+    verdict_json,
+)
 from campaign.runner.operator import Operator
 from schemas.expand import PointKey
 
@@ -30,6 +35,7 @@ class Outcome:
     repeated: int = 0  # the operator's choice (or --yes's): the attempt made again
     retried: int = 0  # attempts made again after a fault, a Ctrl-C or a refusal
     out_of_tolerance_accepted: int = 0
+    undecided_accepted: int = 0  # accepted while the uncertainty could not tell in from out
     # Per kind of step that ran ("acquire", ...): its runs that failed, and the accepted
     # attempts whose step found something wrong that the operator accepted (the
     # conditions out of tolerance).
@@ -45,15 +51,20 @@ class Outcome:
 
 # How the closing line names a kind of step's failed runs and the attempts accepted with
 # what it found wrong; a kind not named here reads "2 failed KIND steps".
-_FAILED_NOUN = {"acquire": "failed acquisition", "conditions": "failed conditions reading"}
+_FAILED_NOUN = {
+    "acquire": "failed acquisition",
+    "conditions": "failed conditions reading",
+    "instrument": "failed instrument reading",
+}
 _WAIVED_TEXT = {"conditions": "accepted with the tunnel conditions out of tolerance"}
 
 
 def counts_line(o: Outcome) -> str:
     """The session's closing line: the decisions, then what the steps found (each kind
     that ran: its failed runs, and the points accepted despite what it found)."""
+    undecided = f", {o.undecided_accepted} undecided" if o.undecided_accepted else ""
     line = (
-        f"{o.accepted} accepted ({o.out_of_tolerance_accepted} out of tolerance), "
+        f"{o.accepted} accepted ({o.out_of_tolerance_accepted} out of tolerance{undecided}), "
         f"{o.skipped} skipped, {o.repeated} repeated, {o.retried} retried"
     )
     for kind, failed in o.step_failed.items():
@@ -150,7 +161,8 @@ class Ledger:
                 "commanded": _finite(commanded_of(planned).as_json()),
                 "measured": _measured(verdict),
                 "error": error,
-                "in_tolerance": None if verdict is None else verdict.in_tolerance,
+                "in_tolerance": verdict_json(verdict),  # the decision rule's (docs/runner.md)
+                "uncertainty": uncertainty_json(verdict),
                 "note": answer.note,
                 "operator": self.operator.name,
                 "mode": "interactive" if self.operator.interactive else "auto",

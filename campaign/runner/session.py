@@ -52,6 +52,7 @@ from campaign.runner.operator import Answer, Control, Decision, Operator, Recove
 from campaign.runner.recovery import Aborted, RigRecovery
 from campaign.steps import STEP_KINDS, SessionSteps, StepContext, StepKind, StepsDone
 from cts_core.gate import MoveGate
+from cts_core.uncertainty import Verdict
 from drivers.base import Driver
 from drivers.errors import (
     CorruptLink,
@@ -61,6 +62,7 @@ from drivers.errors import (
     NotController,
     SequenceOutOfStep,
 )
+from drivers.sim.probe import true_pose_probe
 from schemas.expand import MatrixPoint, PointKey
 
 # Nothing more can be sent on the link after these (the driver is latched: reconnect).
@@ -154,7 +156,14 @@ class Session:
         self._tunnel_at: MatrixPoint | None = None  # a point of the run the tunnel is set to
         self._stale = False  # the route was made for points the operator has since changed
         # The steps of each settled point: the tunnel's conditions, its data acquisition, ...
-        context = StepContext(inputs.matrix.campaign, log, operator, display, acquired or {})
+        context = StepContext(
+            inputs.matrix.campaign,
+            log,
+            operator,
+            display,
+            acquired or {},
+            sim_true_pose=true_pose_probe(driver),  # None but under --sim-truth
+        )
         self.tunnel = SessionSteps(context, steps)
         # What earlier sessions flew of each captive trajectory (campaign.log.Prior).
         self.trajectories = dict(trajectories or {})
@@ -562,8 +571,10 @@ class Session:
                 answer.reason or f"aborted by {self.operator.name}", answer.park, answer.note
             )
         if answer.decision is Decision.ACCEPTED:
-            if not result.in_tolerance:
+            if result.verdict is Verdict.OUT:
                 self.outcome.out_of_tolerance_accepted += 1
+            elif result.verdict is Verdict.UNDECIDED:
+                self.outcome.undecided_accepted += 1
             for kind in self.progress.waived:
                 self.outcome.step_waived[kind] = self.outcome.step_waived.get(kind, 0) + 1
         self.ledger.decide(planned, attempt, answer, result, tally)

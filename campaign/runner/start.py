@@ -51,6 +51,8 @@ from campaign.runner.sim_firmware import in_process_can_firmware
 from campaign.runner.unattended import refuse_unattended_hardware
 from campaign.steps import STEP_KINDS, StepKind, step_channels, step_schemas
 from cts_core.gate import MoveGate
+from cts_core.rig import Rig
+from cts_core.uncertainty import assumed_parts
 from drivers.errors import DriverError, InvalidDriverSpec
 from drivers.status import TimeBase
 from drivers.uri import open_driver
@@ -185,6 +187,9 @@ def _write_header(
         "approach": str(approach.direction),
         "order": plan.order,
         "points": str(len(plan.points)),
+        # What the rig file's calibration leaves ASSUMED ("" when all is measured): the
+        # measured poses' stated uncertainty leaves it out (cts_core.uncertainty).
+        "calibration_assumed": ", ".join(assumed_parts(inputs.rig)),
         "resumes": "",
     }
     if prior is not None and resume is not None:
@@ -196,6 +201,25 @@ def _write_header(
     for name, data in csvs.items():
         log.attach(f"csv/{name}", data, "text/csv")
     log.publish()  # only now does the log exist under its name: with its header
+
+
+def assumed_note(rig: Rig) -> str:
+    """One line when the rig file's calibration is ASSUMED anywhere ('' when all measured)."""
+    parts = assumed_parts(rig)
+    if not parts:
+        return ""
+    what = {
+        "potentiometers": "the potentiometers",
+        "geometry": "the geometry",
+        "origin": "the movers' absolute zero (the geometry was fitted in the instrument's frame)",
+    }
+    named = [what[p] for p in parts]
+    listed = named[0] if len(named) == 1 else f"{', '.join(named[:-1])} and {named[-1]}"
+    return (
+        f"CALIBRATION ASSUMED for {listed} of rig '{rig.name}' "
+        "(not measured by cts calibrate): the measured poses and their stated uncertainty "
+        "leave that out"
+    )
 
 
 def _relative(path: Path, base: Path) -> str:
@@ -362,6 +386,9 @@ def _session(
                 csvs,
             )
             log.event("started", f"campaign {inputs.matrix.campaign}, operator {operator.name}")
+            assumed = assumed_note(inputs.rig)
+            if assumed:
+                log.event("calibration", assumed, "warning")
             session = Session(
                 inputs=inputs,
                 plan=plan,
@@ -385,6 +412,8 @@ def _session(
                     f"do{_done_before(plan, prior, request.redo_skipped)}, about "
                     f"{time_to_go(routed.time_left(), driver.time_base)}; logging to {path}"
                 )
+                if assumed:
+                    display.message(assumed)
 
             outcome = session.run(announce)
             MACHINE.enter(State.FINISHING)  # the session has ended: nothing interrupts the close

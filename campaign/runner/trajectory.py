@@ -38,7 +38,7 @@ from campaign.interrupts import MACHINE, waiting
 from campaign.log import MARKERS, TRAJECTORY, Flown, Synced, trajectory_marker
 from campaign.planning import Leg, PlannedPoint, Stops, plan_route
 from campaign.runner.execute import Attempt, Tally
-from campaign.runner.measurement import PointResult
+from campaign.runner.measurement import PointResult, uncertainty_json, verdict_json
 from campaign.runner.moving import UnsafeMove
 from campaign.runner.operator import Flying
 from campaign.runner.recovery import Aborted
@@ -56,6 +56,7 @@ from cts_core.trajectory import (
     incidence_rad,
     read_loads,
 )
+from cts_core.uncertainty import COVERAGE_K, Verdict
 from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
 from schemas.trajectory_setup import Trajectory
 
@@ -326,6 +327,8 @@ class Flight:
                 "commanded": _finite(result.commanded.as_json()),
                 "measured": None if result.measured is None else result.measured.as_json(),
                 "error": None if error is None else error.as_json(),
+                "in_tolerance": verdict_json(result),  # as at every point (the decision rule)
+                "uncertainty": uncertainty_json(result),  # of `measured`
                 "tunnel": tunnel,
                 "values": dict(done.values("acquire")),
                 "loads": loads.as_json(),
@@ -490,7 +493,12 @@ def _pose_line(evaluation: Evaluation, result: PointResult, taken: Taken) -> str
     """One line per rig pose: the state, the pose and its error, the coefficients."""
     state, c = evaluation.state, taken.coefficients
     error = result.error
-    err = "not measured" if error is None else f"error {math.hypot(error.x_mm, error.y_mm):.4f} mm"
+    err = "not measured" if error is None else f"error {math.hypot(error.x_mm, error.y_mm):.4f}"
+    if error is not None:
+        u = result.uncertainty  # expanded (k = 2), as the verdict reads it
+        err += " mm" if u is None else f" ± {COVERAGE_K * u.position_mm:.4f} mm"
+        if result.verdict is not Verdict.IN:
+            err += f", {result.verdict.value}"  # out of tolerance, or undecided
     pose = result.commanded
     return (
         f"  step {evaluation.step}.{evaluation.stage} (rig pose {evaluation.number}): t "
