@@ -1,5 +1,6 @@
-"""What the benchmarks that time `cts` share: the whole `cts run --yes` process timed, and a
-display that shows nothing for those that time the runner in their own process."""
+"""What the benchmarks that time `cts` share: the whole `cts run --yes` process timed; for
+those that time the runner in their own process, a driver wrapper that counts the time
+inside the driver, and a display that shows nothing."""
 
 from __future__ import annotations
 
@@ -41,3 +42,25 @@ class NoDisplay:
     @contextmanager
     def running(self, what: str, timeout_s: float) -> Iterator[None]:
         yield
+
+
+class TimedDriver:
+    """Wraps a driver: the time spent inside it (and the simulated rig behind it)."""
+
+    def __init__(self, driver: object) -> None:
+        self._driver = driver
+        self.inside_s = 0.0
+
+    def __getattr__(self, name: str) -> object:
+        attr = getattr(self._driver, name)
+        if not callable(attr):
+            return attr
+
+        def timed(*args: object, **kwargs: object) -> object:
+            t0 = time.perf_counter()
+            try:
+                return attr(*args, **kwargs)
+            finally:
+                self.inside_s += time.perf_counter() - t0
+
+        return timed

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from fast_rig import FAST_RIG, write_fast_rig
-from harness import NoDisplay, timed_cts_run
+from harness import NoDisplay, TimedDriver, timed_cts_run
 from mcap.writer import CompressionType, Writer
 
 from campaign.log import SAMPLE, LogWriter, encode_sample
@@ -34,28 +34,6 @@ from campaign.runner import AutoOperator, RunOptions, Session
 from drivers.host import HostDriver
 from drivers.sim.local import sim_link
 from drivers.sim.model import SimParams
-
-
-class TimedDriver:
-    """Counts the time spent inside the driver (and the simulated rig behind it)."""
-
-    def __init__(self, driver: HostDriver) -> None:
-        self._driver = driver
-        self.inside_s = 0.0
-
-    def __getattr__(self, name: str):
-        attr = getattr(self._driver, name)
-        if not callable(attr):
-            return attr
-
-        def timed(*args, **kwargs):
-            t0 = time.perf_counter()
-            try:
-                return attr(*args, **kwargs)
-            finally:
-                self.inside_s += time.perf_counter() - t0
-
-        return timed
 
 
 class FsyncTimer:

@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 
 from fast_rig import FAST_RIG, write_fast_rig
-from harness import NoDisplay, timed_cts_run
+from harness import NoDisplay, TimedDriver, timed_cts_run
 
 from campaign.log import ACQUISITION, CONDITIONS, TRAJECTORY, read_log
 
@@ -107,28 +107,6 @@ def per_step(folder: Path, where: str, rounds: int) -> None:
     )
 
 
-class _Timed:
-    """Wraps the driver: the time spent inside it (and the simulated rig behind it)."""
-
-    def __init__(self, driver: object) -> None:
-        self._driver = driver
-        self.inside_s = 0.0
-
-    def __getattr__(self, name: str) -> object:
-        attr = getattr(self._driver, name)
-        if not callable(attr):
-            return attr
-
-        def timed(*args: object, **kwargs: object) -> object:
-            t0 = time.perf_counter()
-            try:
-                return attr(*args, **kwargs)
-            finally:
-                self.inside_s += time.perf_counter() - t0
-
-        return timed
-
-
 def in_process(folder: Path, where: str) -> None:
     """The long trajectory in this process: the runner's own time per pose, beside the
     driver's, the DAQ's and the fsync's."""
@@ -154,7 +132,7 @@ def in_process(folder: Path, where: str) -> None:
     driver = HostDriver(sim_link(rig, math.inf, SimParams(initial_mm=rig.park_mm)), rig)
     driver.connect()
     driver.home().wait(timeout_s=10)
-    timed = _Timed(driver)
+    timed = TimedDriver(driver)
     log_path = folder / "inproc.mcap"
     os.fsync = fsync
     try:
