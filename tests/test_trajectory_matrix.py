@@ -56,6 +56,10 @@ def test_the_example_is_valid_and_plans_its_carriage_pose(tmp_path, capsys):
     code, out, err = cli(capsys, "validate", str(path))
     assert code == 0, err
     assert "1 point, 1 trajectory (up to 240 rig poses)" in out
+    code, out, err = cli(capsys, "validate", str(path), "--json")
+    assert code == 0, err
+    checked = json.loads(out)
+    assert (checked["trajectories"], checked["trajectory_rig_poses"]) == (1, 240)
     code, out, err = cli(capsys, "plan", str(path), "--format", "json")
     assert code == 0, err
     plan = json.loads(out)

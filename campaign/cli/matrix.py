@@ -30,6 +30,7 @@ from campaign.errors import InvalidInput, SafetyRefusal
 
 if TYPE_CHECKING:
     from campaign.planning import Approach, Checked, Plan
+    from schemas.trajectory_setup import Trajectory
 
 
 def _approach(choice: ApproachChoice) -> Approach:
@@ -81,7 +82,7 @@ def validate(
     assert plan is not None  # no problem: everything was planned
     if not json_wanted(as_json, fmt):
         estimate = plan.estimate
-        flown = [p.point.trajectory for p in plan.trajectories if p.point.trajectory is not None]
+        flown = _trajectories(plan)
         trajectories = (
             f", {_count(len(flown), 'trajectory')} (up to {sum(t.evaluations for t in flown)} "
             "rig poses)"
@@ -97,6 +98,11 @@ def validate(
 
 def _runs(plan: Plan) -> int:
     return len({p.point.run for p in plan.points})
+
+
+def _trajectories(plan: Plan) -> list[Trajectory]:
+    """The plan's captive trajectories (docs/trajectory.md)."""
+    return [p.point.trajectory for p in plan.trajectories if p.point.trajectory is not None]
 
 
 def _validation_json(matrix: Path, checked: Checked) -> dict[str, object]:
@@ -115,6 +121,11 @@ def _validation_json(matrix: Path, checked: Checked) -> dict[str, object]:
         "runs": None if plan is None or checked.problems else _runs(plan),
         "points": None if plan is None or checked.problems else len(plan.points),
         "estimate": None if plan is None or checked.problems else plan.estimate.as_json(),
+        # The captive trajectories and the rig poses they may take at most (their time limit).
+        "trajectories": None if plan is None or checked.problems else len(_trajectories(plan)),
+        "trajectory_rig_poses": None
+        if plan is None or checked.problems
+        else sum(t.evaluations for t in _trajectories(plan)),
     }
 
 
