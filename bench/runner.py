@@ -19,15 +19,13 @@ from __future__ import annotations
 
 import math
 import os
-import resource
-import shutil
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 from fast_rig import FAST_RIG, write_fast_rig
+from harness import NoDisplay, TimedDriver, timed_cts_run
 from mcap.writer import CompressionType, Writer
 
 from campaign.log import SAMPLE, LogWriter, encode_sample
@@ -36,28 +34,6 @@ from campaign.runner import AutoOperator, RunOptions, Session
 from drivers.host import HostDriver
 from drivers.sim.local import sim_link
 from drivers.sim.model import SimParams
-
-
-class TimedDriver:
-    """Counts the time spent inside the driver (and the simulated rig behind it)."""
-
-    def __init__(self, driver: HostDriver) -> None:
-        self._driver = driver
-        self.inside_s = 0.0
-
-    def __getattr__(self, name: str):
-        attr = getattr(self._driver, name)
-        if not callable(attr):
-            return attr
-
-        def timed(*args, **kwargs):
-            t0 = time.perf_counter()
-            try:
-                return attr(*args, **kwargs)
-            finally:
-                self.inside_s += time.perf_counter() - t0
-
-        return timed
 
 
 class FsyncTimer:
@@ -83,14 +59,6 @@ class FsyncTimer:
 
 
 FSYNC = FsyncTimer()
-
-
-class NoDisplay:
-    def message(self, text): ...
-    def point_started(self, *args): ...
-    def sample(self, *args): ...
-    def point_measured(self, result): ...
-    def close(self): ...
 
 
 def matrix_text(n: int) -> str:
@@ -150,18 +118,7 @@ def cli_seconds(n: int, folder: Path) -> tuple[float, float]:
     matrix = folder / f"cli{n}.yaml"
     matrix.write_text(matrix_text(n))
     log = folder / f"cli{n}-{time.monotonic_ns()}.mcap"
-    cts = shutil.which("cts") or "cts"
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    subprocess.run(
-        [cts, "run", str(matrix), "--driver", "sim:inf", "--yes", "--log", str(log)],
-        check=True,
-        stdout=subprocess.DEVNULL,
-    )
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu
+    return timed_cts_run(matrix, log)
 
 
 def cli_per_point(folder: Path, rounds: int = 5) -> None:

@@ -33,7 +33,9 @@ from .matrix import (
 )
 from .source import Problem, SourceDoc, SourceError, join_path, load_yaml
 from .steps import CONDITIONS_TOLERANCE, STEP_SCHEMAS, Step, StepSchema, StepSetting
+from .trajectory import TrajectorySpec
 from .trajectory_csv import CsvPose, read_trajectory
+from .trajectory_setup import PredictionRow, Trajectory, build_trajectory, read_prediction
 from .validation import validate_doc
 
 MAX_POINTS = 100_000  # a whole entry is hundreds to a few thousand points
@@ -155,6 +157,8 @@ class MatrixPoint:
     steps: PointSteps = field(default=NO_STEPS, compare=False)
     # The poses moved through on the way to it, in order (waypoint items before it).
     waypoints: tuple[Waypoint, ...] = field(default=(), compare=False)
+    # The captive trajectory flown from this point (its carriage pose), if any.
+    trajectory: Trajectory | None = field(default=None, compare=False)
 
     @property
     def key(self) -> PointKey:
@@ -175,6 +179,8 @@ class MatrixRun:
     # trajectories): `--order shortest` moves each as a whole, never into pieces.
     blocks: tuple[tuple[int, int], ...] = ()
     pinned: bool = False  # `order: as-written`: the run is never reordered
+    # A trajectory run: its one point is the carriage pose, from which it is flown.
+    trajectory: Trajectory | None = None
 
 
 @dataclass(frozen=True)
@@ -277,6 +283,7 @@ class _Expander:
         self.problems: list[Problem] = []
         self.csv_cache: dict[Path, list[CsvPose]] = {}
         self.step_cache: dict[tuple[Any, ...], StepSpec] = {}
+        self.predictions: dict[Path, tuple[PredictionRow, ...]] = {}
 
     def step(self, kind: str, step: Step, path: tuple[Any, ...]) -> StepSpec:
         """One step, made (and its program checked) once where it was written."""
@@ -388,8 +395,15 @@ class _Expander:
         run = self.matrix.runs[run_index]
         poses: list[PassPose] = []
         blocks: list[tuple[int, int]] = []
+        if run.trajectory is not None:
+            steps = self.steps((self.matrix.defaults, ("defaults",)), (run, ("runs", run_index)))
+            start = run.trajectory.start
+            origin = _origin(self.doc, ("runs", run_index, "trajectory", "start"))
+            settings = self.settings(self.matrix.defaults, run, steps=steps)
+            pose = (float(start.x_mm), float(start.y_mm), float(start.alpha_deg))
+            return [(*pose, settings, origin, ())], ()
         ahead: list[Waypoint] = []  # waypoint items waiting for the point they lead to
-        for i, item in enumerate(run.points):
+        for i, item in enumerate(run.points or ()):
             path = ("runs", run_index, "points", i)
             if isinstance(item, WaypointItem):
                 w = item.waypoint
@@ -428,12 +442,57 @@ class _Expander:
             )
         return poses, tuple(blocks)
 
+    def trajectory(self, r: int, spec: TrajectorySpec, mach: float) -> Trajectory | None:
+        """The run's trajectory at this Mach number (None, with its problems, if invalid)."""
+        path = ("runs", r, "trajectory")
+        prediction: tuple[Path | None, tuple[PredictionRow, ...]] = (None, ())
+        if spec.prediction is not None:
+            file = self.base_dir / spec.prediction
+            if file not in self.predictions:
+                rows, problems = read_prediction(file, str(file))
+                at = _origin(self.doc, (*path, "prediction"))
+                for p in problems:
+                    where = "" if p.line > 0 else f" (referenced at {at})"
+                    self.problems.append(Problem(p.file, p.line, p.column, p.message + where))
+                self.predictions[file] = rows
+            prediction = (file, self.predictions[file])
+        trajectory, problems = build_trajectory(spec, mach, self.doc, path, prediction)
+        self.problems.extend(p for p in problems if str(p) not in {str(q) for q in self.problems})
+        return trajectory
+
+    def trajectory_rules(self, r: int, steps: PointSteps) -> None:
+        """What a trajectory run needs beyond its own section: the balance's acquisition at
+        every step, steps that run at every step, and one flight (no repeats)."""
+        run = self.matrix.runs[r]
+        at = _origin(self.doc, ("runs", r, "trajectory"), key=True)
+        where = f"runs[{r}].trajectory"
+        if steps.acquire is None:
+            self.problems.append(
+                at.problem(f"{where}: a trajectory needs an acquire step (the balance's loads)")
+            )
+        for spec in steps.specs:
+            if spec.when != "every-attempt":
+                self.problems.append(
+                    spec.origin.problem(
+                        f"{where}: the {spec.kind} step of a trajectory runs at every step: "
+                        f"when: {spec.when} cannot be"
+                    )
+                )
+        if run.repeat != 1:
+            self.problems.append(
+                _origin(self.doc, ("runs", r, "repeat")).problem(
+                    f"runs[{r}].repeat: a trajectory is flown once; write another run to fly "
+                    "it again"
+                )
+            )
+
     def total_count(self) -> int:
         total = 0
         for r, run in enumerate(self.matrix.runs):
             per_pass = sum(
-                self.item_count(item, ("runs", r, "points", i)) for i, item in enumerate(run.points)
-            )
+                self.item_count(item, ("runs", r, "points", i))
+                for i, item in enumerate(run.points or ())
+            ) + (run.trajectory is not None)
             total += (
                 per_pass * run.repeat * len(_as_list(run.mach)) * len(_as_list(run.pressure_bar))
             )
@@ -470,6 +529,8 @@ class _Expander:
         seen_ids: dict[str, str] = {}
         for r, run in enumerate(self.matrix.runs):
             poses, blocks = self.one_pass(r)
+            if run.trajectory is not None:
+                self.trajectory_rules(r, poses[0][3][3])
             machs, pressures = _as_list(run.mach), _as_list(run.pressure_bar)
             origins = {
                 key: _origin(self.doc, ("runs", r, key))
@@ -491,6 +552,9 @@ class _Expander:
                         )
                         continue
                     seen_ids[run_id] = run.id
+                    trajectory = (
+                        None if run.trajectory is None else self.trajectory(r, run.trajectory, mach)
+                    )
                     runs.append(
                         _make_run(
                             run_id,
@@ -503,6 +567,7 @@ class _Expander:
                             origins,
                             blocks,
                             pinned=run.order == "as-written",
+                            trajectory=trajectory,
                         )
                     )
         return runs
@@ -535,6 +600,7 @@ def _make_run(
     blocks: tuple[tuple[int, int], ...] = (),
     *,
     pinned: bool = False,
+    trajectory: Trajectory | None = None,
 ) -> MatrixRun:
     points = []
     n = len(poses)
@@ -560,6 +626,7 @@ def _make_run(
                     origin=origin,
                     steps=steps,
                     waypoints=via,
+                    trajectory=trajectory,
                 )
             )
     return MatrixRun(
@@ -573,6 +640,7 @@ def _make_run(
         origins=origins,
         blocks=blocks,
         pinned=pinned,
+        trajectory=trajectory,
     )
 
 
@@ -595,7 +663,7 @@ def expand(
         file=file,
         text=text,
         runs=tuple(runs),
-        csv_files=tuple(expander.csv_cache),
+        csv_files=(*expander.csv_cache, *expander.predictions),
         tunnel_times=matrix.tunnel_times,
     )
 

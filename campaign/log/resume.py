@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import difflib
 import json
+import math
 import os
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from campaign.log.channels import ACQUISITION, OUTCOME_METADATA, POINT
+from campaign.log.channels import ACQUISITION, OUTCOME_METADATA, POINT, TRAJECTORY
 from campaign.log.lock import lock_file
 from campaign.log.reader import (
     LogFormatError,
@@ -71,6 +72,17 @@ class Prior:
     # The damaged parts of the chain's logs that may have held decisions or acquisitions:
     # the logs cannot prove what was decided there.
     unproven: list[str] = field(default_factory=list)
+    # Per trajectory (its point): every rig pose logged, oldest first, and how it ended.
+    trajectories: dict[PointKey, Flown] = field(default_factory=dict)
+
+
+@dataclass
+class Flown:
+    """What the logs hold of a captive trajectory: its step records in order (the state is
+    the coefficients they took, docs/trajectory.md) and why it ended ('' if it has not)."""
+
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    ended: str = ""
 
 
 def _open(path: Path, shown: Path, locks: ExitStack | None) -> RawLog:
@@ -89,7 +101,7 @@ def _open(path: Path, shown: Path, locks: ExitStack | None) -> RawLog:
         try:
             raw = read_log(
                 path,
-                topics=(POINT.topic, ACQUISITION.topic),
+                topics=(POINT.topic, ACQUISITION.topic, TRAJECTORY.topic),
                 attachments=lambda name: name.startswith(_INPUTS),
                 file=file,
             )
@@ -170,7 +182,7 @@ def read_prior(path: Path, locks: ExitStack | None = None) -> Prior:
         prior.unproven += [
             f"{raw.path}: {part.describe()}"
             for part in raw.lost
-            if part.may_hold(POINT.topic) or part.may_hold(ACQUISITION.topic)
+            if any(part.may_hold(c.topic) for c in (POINT, ACQUISITION, TRAJECTORY))
         ]
         if raw.metadata["cts"].get("campaign", "") != prior.campaign:
             raise ResumeError(f"{raw.path}: belongs to another campaign")
@@ -183,6 +195,7 @@ def read_prior(path: Path, locks: ExitStack | None = None) -> Prior:
             if d["decision"] == "accepted":
                 prior.accepted.add(key)
     prior.acquired = _acquired(chain, prior.attempts)
+    prior.trajectories = _trajectories(chain)
     return prior
 
 
@@ -198,6 +211,50 @@ def _count(value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_COUNT:
         raise ValueError(f"{str(value)[:40]} is not a count from 0 to {MAX_COUNT:,}")
     return value
+
+
+def _trajectories(chain: list[RawLog]) -> dict[PointKey, Flown]:
+    """Each trajectory's step records across the chain, oldest first, and its end."""
+    flown: dict[PointKey, Flown] = {}
+    for raw in reversed(chain):
+        try:
+            for record in raw.decode(TRAJECTORY.topic):
+                key = (_text(record["run"]), _count(record["index"]))
+                entry = flown.setdefault(key, Flown())
+                if record["kind"] == "end":
+                    entry.ended = str(record["reason"])
+                elif _count(record["evaluation"]) == len(entry.steps):
+                    _replayable(record)
+                    entry.steps.append(record)
+                else:
+                    raise ValueError(
+                        f"trajectory {key[0]} point {key[1]}: rig pose {record['evaluation']} "
+                        f"where {len(entry.steps)} comes next"
+                    )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ResumeError(
+                f"{raw.path}: a /cts/trajectory message is malformed ({type(exc).__name__}: "
+                f"{exc}): the log is damaged or was not written by cts"
+            ) from None
+    return flown
+
+
+_STATE_KEYS = ("t_s", "x_m", "z_m", "theta_deg", "u_m_s", "w_m_s", "q_deg_s")
+
+
+def _replayable(record: dict[str, Any]) -> None:
+    """What a resume replays of a pose: its state and its coefficients, numbers each
+    (ValueError, KeyError or TypeError where one is not)."""
+    for key in _STATE_KEYS:
+        _number(record["state"][key])
+    for key in ("cn", "ca", "cm"):
+        _number(record["coefficients"][key])
+
+
+def _number(value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{str(value)[:40]} is not a finite number")
+    return float(value)
 
 
 def _acquired(

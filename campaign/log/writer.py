@@ -3,7 +3,9 @@
 Durability, the reason this is more than `mcap.writer.Writer`:
 - `write_durable` (operator decisions, campaign events) closes the chunk in
   progress, writes it, flushes and fsyncs before returning, so a decision is
-  on disk before the next move begins.
+  on disk before the next move begins. `write_syncing` (a captive trajectory's
+  pose) writes it out at once and fsyncs it on a thread while the runner works
+  out the next move; the runner waits for that fsync before the move starts.
 - Everything else is buffered and reaches the disk within `flush_interval_s`
   (1 s): every write checks the clock, and the runner calls `flush()` before
   it blocks (waiting for the operator).
@@ -34,6 +36,8 @@ import hashlib
 import json
 import math
 import os
+import queue
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -194,6 +198,7 @@ class LogWriter:
         self._sequence = 0
         self._last_flush = time.monotonic()
         self._closed = False
+        self._syncer: _Syncer | None = None  # write_syncing's fsync thread, made at first use
         try:
             self._start(extra_channels)
         except LogFailed:
@@ -293,6 +298,17 @@ class LogWriter:
         self.flush(durable=True)
 
     @_whole
+    def write_syncing(self, channel: Channel, payload: dict[str, Any]) -> Synced:
+        """Write one message and write it out to the OS now (a kill -9 of cts loses nothing);
+        its fsync runs on a thread. `Synced.wait()` returns once it is on disk: call it before
+        the next move, so that nothing moves past a record that is not on disk."""
+        self.write(channel, payload)
+        self.flush()
+        if self._syncer is None:
+            self._syncer = _Syncer(self._file.fileno())
+        return Synced(self, self._syncer.sync())
+
+    @_whole
     def event(self, kind: str, message: str, level: str = "info") -> None:
         """A campaign event, durable, also as a foxglove.Log line for Foxglove's Log panel."""
         t = now_ns()
@@ -343,6 +359,8 @@ class LogWriter:
         with shielded():  # a log half finished is neither finished nor recoverable as cut
             self._closed = True
             try:
+                if self._syncer is not None:
+                    self._syncer.stop()  # its last fsync done before the file closes
                 if self.failed is None:
                     self._finish()
             finally:
@@ -361,6 +379,58 @@ class LogWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class _Ticket:
+    """One fsync asked of the _Syncer: done once it returned (`error` if it failed)."""
+
+    def __init__(self) -> None:
+        self.done = threading.Event()
+        self.error: OSError | None = None
+
+
+class _Syncer:
+    """One thread that fsyncs the log's file when asked (LogWriter.write_syncing): a thread
+    made per record cost a pose more than its fsync saved (its start waits for it to run)."""
+
+    def __init__(self, fd: int) -> None:
+        self._fd = fd
+        self._asked: queue.SimpleQueue[_Ticket | None] = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name="log-fsync", daemon=True)
+        self._thread.start()
+
+    def sync(self) -> _Ticket:
+        ticket = _Ticket()
+        self._asked.put(ticket)
+        return ticket
+
+    def stop(self) -> None:
+        self._asked.put(None)
+        self._thread.join()
+
+    def _run(self) -> None:
+        while (ticket := self._asked.get()) is not None:
+            try:
+                os.fsync(self._fd)
+            except OSError as exc:  # told in Synced.wait(), on the runner's thread
+                ticket.error = exc
+            ticket.done.set()
+
+
+class Synced:
+    """An fsync under way on the log's fsync thread (LogWriter.write_syncing)."""
+
+    def __init__(self, log: LogWriter, ticket: _Ticket) -> None:
+        self._log = log
+        self._ticket = ticket
+
+    def wait(self) -> None:
+        """Return once the fsync is done; a refused one ends the log (LogFailed)."""
+        self._ticket.done.wait()
+        if self._ticket.error is not None:
+            error, self._ticket.error = self._ticket.error, None
+            with shielded():
+                raise self._log.fail(error) from error
 
 
 def finite_or_none(value: float) -> float | None:

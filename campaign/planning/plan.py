@@ -129,6 +129,11 @@ class Plan:
         return self.route.park_legs
 
     @property
+    def trajectories(self) -> tuple[PlannedPoint, ...]:
+        """The points a captive trajectory is flown from (its carriage pose)."""
+        return tuple(p for p in self.points if p.point.trajectory is not None)
+
+    @property
     def park_move_s(self) -> float:
         """The moves to the park position: before each theta change, and at the end."""
         return sum(leg.move_s for leg in self.park_legs)
@@ -182,6 +187,11 @@ class Plan:
             "refused": self.refused,
             "estimate": self.estimate.as_json(),
             "tunnel_times": asdict(self.tunnel_times),
+            "trajectories": [
+                {"run": p.point.run, "index": p.point.index, **p.point.trajectory.as_json()}
+                for p in self.trajectories
+                if p.point.trajectory is not None
+            ],
         }
 
 

@@ -25,6 +25,8 @@ if TYPE_CHECKING:
     from campaign.runner.session import Session as Session
     from campaign.runner.sim_firmware import in_process_can_firmware as in_process_can_firmware
     from campaign.runner.start import DEMO_MATRIX as DEMO_MATRIX
+    from campaign.runner.start import TRAJECTORY_DEMO_DAQ as TRAJECTORY_DEMO_DAQ
+    from campaign.runner.start import TRAJECTORY_DEMO_MATRIX as TRAJECTORY_DEMO_MATRIX
     from campaign.runner.start import RunRequest as RunRequest
     from campaign.runner.start import run_campaign as run_campaign
     from campaign.runner.unattended import YES_ON_REAL_HARDWARE as YES_ON_REAL_HARDWARE

@@ -44,6 +44,17 @@ class Action(StrEnum):
     HOME = "home"  # reference the movers on the potentiometers
 
 
+class Flying(StrEnum):
+    """How a captive trajectory goes on (docs/trajectory.md): the operator's answer before
+    it starts, after each step in step mode, and after a Ctrl-C stopped the movers."""
+
+    CONTINUOUS = "continuous"  # fly on without asking (Ctrl-C stops it)
+    STEP = "step"  # fly one rig pose, then ask again
+    STOP = "stop"  # end the trajectory here, at the last pose measured
+    ABORT = "abort"  # abort the campaign, the movers where they are (it resumes from its log)
+    ABORT_AND_PARK = "abort-and-park"  # abort, the movers to park (a checked move)
+
+
 _ACTION_PROMPT = {
     Action.RESET: "Type 'reset' to reset it, or 'abort': ",
     Action.HOME: "Type 'home' to reference them, or 'abort': ",
@@ -99,6 +110,12 @@ class Operator(Protocol):
         """The rig holds until the operator goes on (None) or aborts (the answer)."""
         ...
 
+    def fly(self, situation: str) -> Flying:
+        """A captive trajectory: before its first move (continuous, step or abort), after
+        each rig pose in step mode (step on, continuous, stop or abort), and after a Ctrl-C
+        stopped the movers (continuous, step, stop or abort); an abort parks or stays."""
+        ...
+
 
 @dataclass
 class AutoOperator:
@@ -150,6 +167,11 @@ class AutoOperator:
 
     def paused(self, situation: str) -> Answer | None:
         return None
+
+    def fly(self, situation: str) -> Flying:
+        # Continuous from the start; a Ctrl-C under --yes aborts, the rig held where it
+        # stopped (nothing moves without a person).
+        return Flying.ABORT if situation == "interrupted" else Flying.CONTINUOUS
 
 
 class TerminalOperator:
@@ -421,6 +443,57 @@ class TerminalOperator:
                 return ConditionsChoice.SKIP
             if choice in ("b", "abort"):
                 return ConditionsChoice.ABORT
+
+    def fly(self, situation: str) -> Flying:
+        """`situation`: "start", "step" or "interrupted" (the runner has shown what)."""
+        what = f"the trajectory's {situation} prompt"
+        while True:
+            choice = self._flight(situation, what)
+            if choice is not Flying.ABORT:
+                return choice
+            park = self._abort_choice()
+            if park is not None:
+                return Flying.ABORT_AND_PARK if park else Flying.ABORT
+
+    def _flight(self, situation: str, what: str) -> Flying:
+        """The answer at a trajectory's prompt (ABORT still to be confirmed)."""
+        if situation == "start":  # motion under new conditions: a deliberate word
+            while True:
+                answer = self._ask(
+                    "  Type 'go' to fly it continuously (Ctrl-C stops it), 'step' to confirm "
+                    "each step, or 'abort': ",
+                    what,
+                )
+                choice = "abort" if answer is None else answer.lower()
+                if choice == "go":
+                    return Flying.CONTINUOUS
+                if choice == "step":
+                    return Flying.STEP
+                if choice in ("abort", "q"):
+                    return Flying.ABORT
+                self.stdout.write("  type 'go', 'step' or 'abort'\n")
+        prompt = (
+            "  [Enter] next step, [c]ontinuous, [s]top the trajectory here, a[b]ort? "
+            if situation == "step"
+            else "  [c]ontinue, [t] step by step, [s]top the trajectory here, a[b]ort? "
+        )
+        while True:
+            answer = self._ask(prompt, what)
+            if answer is None:
+                return Flying.ABORT
+            choice = answer.lower()
+            if situation == "step" and choice in ("", "n", "next"):
+                return Flying.STEP
+            if choice in ("c", "continue", "continuous"):
+                return Flying.CONTINUOUS
+            if situation != "step" and choice in ("t", "step"):
+                return Flying.STEP
+            if choice in ("s", "stop"):
+                return Flying.STOP
+            if choice in ("b", "abort"):
+                return Flying.ABORT
+            options = "Enter, c, s, b" if situation == "step" else "c, t, s, b"
+            self.stdout.write(f"  '{answer}' is not one of {options}\n")
 
 
 def point_key(text: str) -> tuple[str, int] | None:

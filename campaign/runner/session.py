@@ -14,7 +14,8 @@ stop the movers first, then ask. The caller owns the driver and the log and
 closes both on every path out.
 
 The pieces it is made of, each reusable by another way of walking the rig (a
-captive trajectory): `moving.GatedMover` (a leg through the gate and moved;
+captive trajectory, campaign.runner.trajectory, uses them all): `moving.GatedMover`
+(a leg through the gate and moved;
 settling and measuring), `campaign.steps.SessionSteps` (a point's steps),
 `ledger.Ledger` (a decision recorded durably, and what is left to do) and
 `recovery.RigRecovery` (stopping, resetting and homing, park after an abort).
@@ -27,7 +28,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from campaign.interrupts import MACHINE, AbortSignal, checkpoint, shielded, waiting
-from campaign.log import CONDITIONS, OUTCOME_METADATA, LogFailed, LogWriter
+from campaign.log import CONDITIONS, OUTCOME_METADATA, Flown, LogFailed, LogWriter
 from campaign.output import estimate
 from campaign.planning import (
     Approach,
@@ -123,6 +124,7 @@ class Session:
         gate: MoveGate | None = None,
         acquired: dict[PointKey, tuple[int, bool]] | None = None,
         steps: Sequence[StepKind] = STEP_KINDS,
+        trajectories: dict[PointKey, Flown] | None = None,
     ) -> None:
         self.rig = inputs.rig
         self.plan = plan
@@ -163,6 +165,8 @@ class Session:
             sim_true_pose=true_pose_probe(driver),  # None but under --sim-truth
         )
         self.tunnel = SessionSteps(context, steps)
+        # What earlier sessions flew of each captive trajectory (campaign.log.Prior).
+        self.trajectories = dict(trajectories or {})
 
     # --- the whole session ------------------------------------------------------------
 
@@ -225,7 +229,8 @@ class Session:
         tip, the acquisitions: campaign.planning.estimate_time, as cts plan counts them)."""
         points = [p.point for p in self.ledger.pending]
         legs = self.route.legs[first:]
-        return estimate_time(legs, points, self.plan.tunnel_times, self._tunnel_at)
+        flown = {key: len(f.steps) for key, f in self.trajectories.items()}
+        return estimate_time(legs, points, self.plan.tunnel_times, self._tunnel_at, flown)
 
     def _abort(self, cause: str, park: bool = False, note: str = "") -> None:
         """The session ends here: `cause` says what happened and who decided. The current
@@ -258,6 +263,10 @@ class Session:
             return self.progress.theta_deg
         current = self.progress.current
         return current.point.theta_deg if current is not None else 0.0
+
+    def link_lost(self) -> None:
+        """Nothing more can be sent or read on the link: where the rig is goes unasked."""
+        self._unreadable = True
 
     def _at(self) -> str:
         """`at x 10.000 y -5.000 mm alpha 0.000 deg` (the potentiometers'), for the log."""
@@ -463,6 +472,13 @@ class Session:
 
     def _point(self, planned: PlannedPoint) -> None:
         self.progress.current = planned
+        if planned.point.trajectory is not None:
+            from campaign.runner.trajectory import Flight  # it is made of this session's pieces
+
+            Flight(self, planned, self.trajectories.get(planned.point.key)).fly()
+            self.progress.current = None
+            self.progress.done += 1
+            return
         while True:
             attempt = self.ledger.next_attempt(planned)
             self.progress.attempt = attempt
@@ -510,14 +526,14 @@ class Session:
         self.progress.result = result
         self.display.point_measured(result)
         self._control(self.operator.poll(), planned)  # a command typed while it settled
-        done = self._steps(result, "every-attempt")  # before the operator decides
+        done = self.steps_at(result, "every-attempt")  # before the operator decides
         if done.end is not None:
             return self._decided(planned, attempt, done.end, result, tally)
         if self.operator.interactive:
             self.log.flush()  # the samples are on disk before we wait for a person
         answer = self._review(planned, result)
         if answer.decision is Decision.ACCEPTED:
-            answer = self._steps(result, "accepted-only").end or answer
+            answer = self.steps_at(result, "accepted-only").end or answer
         return self._decided(planned, attempt, answer, result, tally)
 
     def _during(self) -> str:
@@ -529,8 +545,9 @@ class Session:
             return "while settling at"
         return f"during the {motion.what} leg to"
 
-    def _steps(self, result: PointResult, when: str) -> StepsDone:
-        """The point's steps that run `when`, counted: their failed runs, what was waived."""
+    def steps_at(self, result: PointResult, when: str) -> StepsDone:
+        """The point's steps that run `when`, counted: their failed runs, what was waived
+        (a captive trajectory's rig poses run theirs through it too)."""
         done = self.tunnel.at_point(result, when)
         o = self.outcome
         for r in done.results:
@@ -589,7 +606,7 @@ class Session:
         fault = f"{before}FAULT ({kind}) {self._during()} {where}: {exc}"
         if isinstance(exc, _UNRECOVERABLE):
             # Nothing more can be sent on this link: no question, the campaign stops here.
-            self._unreadable = True
+            self.link_lost()
             self.display.message(f"{problem} Resume the campaign with --resume.")
             why = "nothing more can be sent (resume the campaign with --resume)"
             raise Aborted(f"{fault}; {why}") from None
