@@ -379,7 +379,7 @@ def test_ctrl_c_in_continuous_flight_stops_the_movers_and_asks(tmp_path):
     class CtrlCAfter(QuietDisplay):
         def message(self, text):
             super().message(text)
-            if text.startswith("  step 3.0 (rig pose 4):"):  # ab2: its first step takes two
+            if text.startswith("  step 3 (rig pose 4):"):  # ab2: its first step takes two
                 signal.raise_signal(signal.SIGINT)
 
     with simulated_daq(pose="commanded") as where:

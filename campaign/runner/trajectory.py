@@ -489,6 +489,14 @@ def _finite(values: dict[str, float]) -> dict[str, float | None]:
     return {k: v if math.isfinite(v) else None for k, v in values.items()}
 
 
+def stage_text(evaluation: Evaluation) -> str:
+    """`step 8` for a step's first evaluation, `step 8, stage 3` for a later stage (a
+    `step 8.3` read as a decimal)."""
+    if evaluation.stage == 0:
+        return f"step {evaluation.step}"
+    return f"step {evaluation.step}, stage {evaluation.stage + 1}"
+
+
 def _pose_line(evaluation: Evaluation, result: PointResult, taken: Taken) -> str:
     """One line per rig pose: the state, the pose and its error, the coefficients."""
     state, c = evaluation.state, taken.coefficients
@@ -501,7 +509,7 @@ def _pose_line(evaluation: Evaluation, result: PointResult, taken: Taken) -> str
             err += f", {result.verdict.value}"  # out of tolerance, or undecided
     pose = result.commanded
     return (
-        f"  step {evaluation.step}.{evaluation.stage} (rig pose {evaluation.number}): t "
+        f"  {stage_text(evaluation)} (rig pose {evaluation.number}): t "
         f"{state.t_s:.4f} s, x {state.x_m:+.3f} "
         f"z {state.z_m:+.3f} m, pitch {state.theta_deg:+.2f} deg; pose x {pose.x_mm:.2f} "
         f"y {pose.y_mm:.2f} mm alpha {pose.alpha_deg:.2f} deg ({err}); C_N {c.cn:+.4f} "
