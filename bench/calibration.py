@@ -131,7 +131,9 @@ def cts(folder: Path, *args: str) -> str:
     return done.stdout
 
 
-def procedure(folder: Path, instrument: str, frame: str) -> dict[str, float]:
+def procedure(folder: Path, instrument: str, frame: str, mark: bool = False) -> dict[str, float]:
+    """The procedure; with `mark`, the instrument also reads the model frame's origin (the
+    mean of 25 readings) and the fit takes it as --reference."""
     (folder / "truth.yaml").write_text(TRUTH)
     (folder / "check.yaml").write_text(CHECK)
     if not (folder / "rig-pots.yaml").exists():
@@ -148,7 +150,11 @@ def procedure(folder: Path, instrument: str, frame: str) -> dict[str, float]:
             "--log",
             "pots.mcap",
         )
-    tag = frame
+    tag = frame + ("-mark" if mark else "")
+    tie: list[str] = []
+    if mark:
+        reading = cts(folder, *instrument.split()[1:], "--read-reference", "0,0", "--samples", "25")
+        tie = ["--reference", f"{reading.strip()}=0,0", "--reference-sigma-mm", "0.004"]
     cts(
         folder,
         "calibrate",
@@ -186,6 +192,7 @@ def procedure(folder: Path, instrument: str, frame: str) -> dict[str, float]:
             frame,
             "--out",
             f"rig-cal-{tag}.yaml",
+            *tie,
             "--json",
         )
     )
@@ -211,6 +218,10 @@ def procedure(folder: Path, instrument: str, frame: str) -> dict[str, float]:
         "verdicts_agreeing": t["verdicts_agreeing"],
         "verdicts": t["verdicts_compared"],
         "frame_rotation_deg": fit["params"].get("frame_rotation_deg", float("nan")),
+        "position_u_mm": summary["uncertainty"]["position_rms_mm"]
+        if summary.get("uncertainty")
+        else float("nan"),
+        "origin_measured": fit["origin_measured"],
     }
 
 
@@ -239,13 +250,17 @@ def main() -> None:
             )
         if args.skip_procedure:
             return
-        for instrument, frame in (
-            ("cts instrument-sim", "model"),
-            ("cts instrument-sim --x-mm 500 --y-mm -200 --rotation-deg 1.5", "instrument"),
+        tracker = "cts instrument-sim --x-mm 500 --y-mm -200 --rotation-deg 1.5"
+        for instrument, frame, mark in (
+            ("cts instrument-sim", "model", False),
+            (tracker, "instrument", True),
+            (tracker, "instrument", False),
         ):
-            r = procedure(folder, instrument, frame)
+            r = procedure(folder, instrument, frame, mark)
             print(
-                f"procedure through cts, instrument '{instrument}', --frame {frame}: the "
+                f"procedure through cts, instrument '{instrument}', --frame {frame}"
+                f"{' with the reference mark' if mark else ', no reference'} (origin measured: "
+                f"{r['origin_measured']}; stated u {r['position_u_mm']:.4f} mm): the "
                 f"campaign's measured pose against the truth {r['measured_position_rms_mm']:.4f}"
                 f" mm, {r['measured_alpha_rms_deg']:.5f} deg RMS; verdicts agreeing "
                 f"{r['verdicts_agreeing']} of {r['verdicts']}"

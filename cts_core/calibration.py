@@ -18,7 +18,7 @@ fitted silently. `d_optimal` chooses the poses to measure.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -28,6 +28,7 @@ from .kinematics import forward
 from .pot import Linearity
 from .record import FRAME_NAMES as FRAME_NAMES  # the parameters' names, kept numpy-free
 from .record import PARAM_NAMES as PARAM_NAMES
+from .record import TILT_NAMES as TILT_NAMES
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -158,6 +159,24 @@ ALL_NAMES = PARAM_NAMES + FRAME_NAMES
 # moves as a whole (the dx zero and the Y zeros' mean are a translation of everything):
 # the frame's offset is what an instrument in its own frame measures, the zeros are not.
 HOLD_FIRST = (1, 2, 6, 7, 8)
+TILT_PARAMS = PARAM_NAMES[:7] + TILT_NAMES + PARAM_NAMES[9:]
+"""The fit's parameters in an instrument's own frame without a reference: the Y zeros as
+their mean (index 7, held with dx's: the movers' common zero, a translation the frame's
+offset cannot be told from) and their difference (fitted: the support's tilt at zero, with
+the common zero moved so that the model frame's origin stays: `fit_basis`)."""
+
+
+def directions(names: tuple[str, ...]) -> FloatArray:
+    """(10, len(names)): how each named parameter (FIT_NAMES) moves the rig's parameter
+    vector (PARAM_NAMES): itself; the Y zeros' mean both Y zeros; their difference dyf's
+    by -1/2 and dym's by +1/2."""
+    out = np.zeros((len(PARAM_NAMES), len(names)))
+    for k, name in enumerate(names):
+        if name in TILT_NAMES:
+            out[7:9, k] = (1.0, 1.0) if name == TILT_NAMES[0] else (-0.5, 0.5)
+        else:
+            out[PARAM_NAMES.index(name), k] = 1.0
+    return out
 
 
 def params_of(geometry: CtsGeometry, zero_mm: tuple[float, float, float] = (0, 0, 0)) -> FloatArray:
@@ -397,6 +416,12 @@ class GeometryFit:
     iterations: int
     covariance: FloatArray  # of the free parameters, in identifiability.free's order
     distinct: int  # distinct poses measured (duplicates counted once)
+    rig_names: tuple[str, ...] = PARAM_NAMES  # or TILT_PARAMS: what params[:10] are
+    basis: FloatArray | None = None  # fit_basis: params to PARAM_NAMES' (None: the same)
+    # The reference marks that tie the frame's offset, rows (x_i, y_i, x_m, y_m) mm: where
+    # the instrument read each and where it is in the model frame; and their sigma.
+    references: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))
+    reference_sigma_mm: float = 0.02
 
     @property
     def frame(self) -> bool:
@@ -405,17 +430,97 @@ class GeometryFit:
 
     @property
     def names(self) -> tuple[str, ...]:
-        return ALL_NAMES[: len(self.params)]
+        return self.rig_names + FRAME_NAMES[: len(self.params) - len(PARAM_NAMES)]
+
+    @property
+    def to_rig(self) -> FloatArray:
+        """The square matrix taking `params` to the rig's parameter vector (PARAM_NAMES),
+        the frame's after it unchanged (`fit_basis`)."""
+        return np.eye(len(self.params)) if self.basis is None else self.basis
+
+    @property
+    def physical(self) -> FloatArray:
+        """`params` as PARAM_NAMES (and the frame's): what `measured_model` takes."""
+        return np.asarray(self.to_rig @ self.params, dtype=np.float64)
 
     @property
     def rig_params(self) -> FloatArray:
-        return self.params[: len(PARAM_NAMES)]
+        return self.physical[: len(PARAM_NAMES)]
+
+    @property
+    def origin_measured(self) -> bool:
+        """Whether the movers' common zero was fitted (not held: the model frame's origin)."""
+        held = {self.names[k] for k in self.identifiability.held}
+        return not held & {"dx_zero_mm", "dyf_zero_mm", "y_zero_mm"}
+
+    def jacobian(self, movers_mm: FloatArray, theta_deg: FloatArray) -> FloatArray:
+        """d(measured_model) / d(params), in the fit's parameters."""
+        return measured_jacobian(self.physical, movers_mm, theta_deg) @ self.to_rig
 
     @property
     def dof(self) -> int:
-        """Degrees of freedom left on the distinct poses: 3 equations each, less the
-        parameters fitted."""
-        return 3 * self.distinct - len(self.identifiability.free)
+        """Degrees of freedom left: 3 equations a distinct pose and 2 a reference mark, less
+        the parameters fitted."""
+        return 3 * self.distinct + 2 * len(self.references) - len(self.identifiability.free)
+
+
+def fit_basis(rig_names: tuple[str, ...], size: int, prior: FloatArray) -> FloatArray:
+    """The square matrix taking the fit's parameters (`rig_names`, then the frame's) to the
+    rig's (PARAM_NAMES, then the frame's). With TILT_PARAMS every fitted rig parameter also
+    moves the movers' common zero (dx's, the Y zeros' mean: held, a translation) by what keeps
+    the pose at the movers' zero (theta 0), the model frame's origin, where `prior` has it
+    (to first order): a tilt zero or a theta offset moves every pose by nearly one
+    translation (the sting's lever), which an instrument in its own frame cannot see either.
+    So the origin stays the rig file's, and the pose's stated uncertainty is the shape's
+    about it."""
+    n = len(PARAM_NAMES)
+    out = np.eye(size)
+    out[:n, :n] = directions(rig_names)
+    if rig_names == TILT_PARAMS:
+        # At the movers' zero dx's zero moves x alone and the Y zeros' mean y alone, by 1.
+        moves = pose_jacobian(prior[:n], np.zeros((1, 3)), np.zeros(1))[0] @ out[:n, :n]
+        for k in set(range(n)) - {6, 7}:
+            out[:n, k] -= moves[0, k] * out[:n, 6] + moves[1, k] * out[:n, 7]
+    return out
+
+
+def _hold_first(rig_names: tuple[str, ...], frame: bool) -> tuple[int, ...]:
+    """Which parameters `identifiability` holds first: the P0.2 offsets; in an instrument's
+    frame the movers' zeros before its offset (with the zeros' mean and difference, the
+    common zero: dx's and the mean)."""
+    if rig_names == TILT_PARAMS:
+        return (1, 2, 6, 7)
+    return HOLD_FIRST if frame else HOLD_FIRST[:2]
+
+
+def _with_references(
+    jw: FloatArray, params: FloatArray, references: FloatArray, sigma_mm: float
+) -> FloatArray:
+    """A weighted Jacobian (M, P) with the reference marks' rows below it (on the frame's
+    parameters, the last three of `params`)."""
+    if not len(references):
+        return jw
+    rows = np.zeros((2 * len(references), jw.shape[1]))
+    rows[:, -3:] = reference_rows(params[-3:], references, sigma_mm)[1]
+    return np.vstack((jw, rows))
+
+
+def reference_rows(
+    frame: FloatArray, references: FloatArray, sigma_mm: float
+) -> tuple[FloatArray, FloatArray]:
+    """The reference marks' weighted residuals (2K,), instrument reading less the model-frame
+    mark in the instrument's frame, and their Jacobian (2K, 3) on the frame's parameters."""
+    refs = np.asarray(references, dtype=np.float64).reshape(-1, 4)
+    marks = np.column_stack((refs[:, 2:4], np.zeros(len(refs))))
+    seen = to_frame(frame, marks)
+    residual = (refs[:, :2] - seen[:, :2]).ravel() / sigma_mm
+    rot = float(frame[2]) * _DEG
+    c, s = math.cos(rot), math.sin(rot)
+    jac = np.zeros((len(refs), 2, 3))
+    jac[:, 0, 0] = jac[:, 1, 1] = 1.0
+    jac[:, 0, 2] = (-s * marks[:, 0] - c * marks[:, 1]) * _DEG
+    jac[:, 1, 2] = (c * marks[:, 0] - s * marks[:, 1]) * _DEG
+    return residual, jac.reshape(-1, 3) / sigma_mm
 
 
 def _weights(sigma: tuple[float, float, float]) -> FloatArray:
@@ -436,50 +541,86 @@ def fit_geometry(
     sigma: tuple[float, float, float] = (0.02, 0.02, 0.005),
     iterations: int = 20,
     frame: bool = False,
+    references: FloatArray | None = None,
+    reference_sigma_mm: float = 0.02,
 ) -> GeometryFit:
     """Weighted Gauss-Newton least squares of the parameters on measured poses.
 
     measured: (N, 3) rows of (x_mm, y_mm, alpha_deg) from the external instrument;
     sigma: the instrument's noise on each, the weights. With `frame` the instrument reads
     in a frame of its own: its rigid transform (FRAME_NAMES) is fitted with the rig, from
-    a Procrustes start. Parameters the data cannot tell apart (`identifiability`) are held
-    at the prior (the movers' zeros before the frame's offset: HOLD_FIRST). The standard
-    errors are those of the weighted fit scaled by its reduced chi-square, on the distinct
-    poses' degrees of freedom.
+    a Procrustes start. Then without `references` the movers' common zero (dx's, the Y
+    zeros' mean) is a translation of every pose that the frame's offset cannot be told
+    from: the Y zeros are fitted as their mean and difference (TILT_PARAMS) and the mean
+    held with dx's, so that the model frame's origin stays the prior's. `references`, rows
+    (x_i, y_i, x_m, y_m) of marks read by the instrument at a known model-frame position
+    (`reference_sigma_mm` each coordinate), tie the frame's offset: then the zeros are fitted
+    as they are. Parameters the data cannot tell apart (`identifiability`) are held at the
+    prior. The standard errors are those of the weighted fit scaled by its reduced
+    chi-square, on the distinct poses' (and the marks') degrees of freedom.
     """
     q = np.asarray(movers_mm, dtype=np.float64).reshape(-1, 3)
     th = np.broadcast_to(np.asarray(theta_deg, dtype=np.float64), (len(q),))
     meas = np.asarray(measured, dtype=np.float64).reshape(-1, 3)
+    refs = np.zeros((0, 4)) if references is None else np.asarray(references, np.float64)
+    refs = refs.reshape(-1, 4)
+    if len(refs) and not frame:
+        raise ValueError("reference marks tie an instrument's own frame: fit it (frame=True)")
+    names = TILT_PARAMS if frame and not len(refs) else PARAM_NAMES
     p0 = np.asarray(prior, dtype=np.float64).copy()[: len(PARAM_NAMES)]
     if frame:
         p0 = np.concatenate((p0, initial_frame(pose_model(p0, q, th), meas)))
+    basis = fit_basis(names, len(p0), p0)
+    u0: FloatArray = np.linalg.solve(basis, p0).astype(np.float64)  # the prior, fit basis
     w = _weights(sigma)
+
+    def residual(u: FloatArray) -> FloatArray:
+        r = ((meas - measured_model(basis @ u, q, th)) * w).ravel()
+        if not len(refs):
+            return r
+        return np.concatenate((r, reference_rows(u[-3:], refs, reference_sigma_mm)[0]))
+
+    def jacobian(u: FloatArray) -> FloatArray:
+        jw = (measured_jacobian(basis @ u, q, th) * w[None, :, None]).reshape(-1, len(u))
+        return _with_references(jw @ basis, u, refs, reference_sigma_mm)
+
     before = meas - measured_model(p0, q, th)
-    jw = (measured_jacobian(p0, q, th) * w[None, :, None]).reshape(-1, len(p0))
-    ident = identifiability(jw, hold_first=HOLD_FIRST if frame else HOLD_FIRST[:2])
+    ident = identifiability(jacobian(u0), hold_first=_hold_first(names, frame))
     free = list(ident.free)
-    p = p0.copy()
+    u = u0.copy()
     done = 0
     for done in range(1, iterations + 1):  # noqa: B007 (the count is reported)
-        r = ((meas - measured_model(p, q, th)) * w).ravel()
-        jw = (measured_jacobian(p, q, th) * w[None, :, None]).reshape(-1, len(p))[:, free]
-        step, *_ = np.linalg.lstsq(jw, r, rcond=None)
-        p[free] += step
-        if np.all(np.abs(step) < 1e-10 * (1.0 + np.abs(p[free]))):
+        step, *_ = np.linalg.lstsq(jacobian(u)[:, free], residual(u), rcond=None)
+        u[free] += step
+        if np.all(np.abs(step) < 1e-10 * (1.0 + np.abs(u[free]))):
             break
-    after = meas - measured_model(p, q, th)
-    jw = (measured_jacobian(p, q, th) * w[None, :, None]).reshape(-1, len(p))[:, free]
+    after = meas - measured_model(basis @ u, q, th)
+    jw = jacobian(u)[:, free]
     distinct = distinct_poses(q, th)
-    dof = 3 * distinct - len(free)
-    chi2 = float(np.sum((after * w) ** 2))
+    dof = 3 * distinct + 2 * len(refs) - len(free)
+    chi2 = float(np.sum(residual(u) ** 2))
     scale = chi2 / dof if dof > 0 else math.nan
     try:
         cov = np.asarray(np.linalg.inv(jw.T @ jw) * scale, dtype=np.float64)
     except np.linalg.LinAlgError:
         cov = np.full((len(free), len(free)), math.nan)
-    se = np.full(len(p), math.nan)
+    se = np.full(len(u), math.nan)
     se[free] = np.sqrt(np.abs(np.diag(cov)))
-    return GeometryFit(p, p0, se, ident, before, after, done, cov, distinct)
+    return GeometryFit(
+        u,
+        u0,
+        se,
+        ident,
+        before,
+        after,
+        done,
+        cov,
+        distinct,
+        names,
+        basis,
+        refs,
+        reference_sigma_mm,
+    )
 
 
 ZERO_SE = 1e-9  # mm or deg: a standard error below this is zero but for rounding
@@ -504,10 +645,9 @@ def workspace_identifiability(
     offsets; in an instrument's own frame the movers' absolute zero) are the rig's, the
     others only the data's."""
     w = _weights(sigma)
-    jw = (measured_jacobian(fit.params, movers_mm, theta_deg) * w[None, :, None]).reshape(
-        -1, len(fit.params)
-    )
-    return identifiability(jw, hold_first=HOLD_FIRST if fit.frame else HOLD_FIRST[:2])
+    jw = (fit.jacobian(movers_mm, theta_deg) * w[None, :, None]).reshape(-1, len(fit.params))
+    jw = _with_references(jw, fit.params, fit.references, fit.reference_sigma_mm)
+    return identifiability(jw, hold_first=_hold_first(fit.rig_names, fit.frame))
 
 
 def fit_problems(fit: GeometryFit, workspace: Identifiability | None = None) -> list[str]:
@@ -560,7 +700,7 @@ def workspace_error(
     params_a: FloatArray, params_b: FloatArray, movers_mm: FloatArray, theta_deg: FloatArray
 ) -> tuple[float, float]:
     """RMS position error (mm, in the plane) and RMS alpha error (deg) between two
-    parameter sets over mover rows, each in its own model frame."""
+    parameter sets (PARAM_NAMES) over mover rows, each in its own model frame."""
     a = pose_model(params_a, movers_mm, theta_deg)
     b = pose_model(params_b, movers_mm, theta_deg)
     d = a - b

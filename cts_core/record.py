@@ -23,6 +23,13 @@ PARAM_NAMES = (
 )
 """The geometry fit's parameters (cts_core.calibration), in the order of every parameter
 vector there; here, where the record that names them is read without numpy."""
+TILT_NAMES = ("y_zero_mm", "tilt_zero_mm")
+"""The Y movers' zeros as their mean and difference (dyf's = y - tilt / 2, dym's = y + tilt
+/ 2): in an instrument's own frame without a reference the mean is a translation of every
+pose, the frame offset's, and only the difference (the support's tilt at zero) is seen
+(cts_core.calibration.TILT_PARAMS)."""
+FIT_NAMES = PARAM_NAMES + TILT_NAMES
+"""Every name a fitted (or held) parameter may have."""
 FRAME_NAMES = ("frame_x_mm", "frame_y_mm", "frame_rotation_deg")
 """The instrument's frame (`fit_geometry(frame=True)`): instrument = R(rotation) model +
 (x, y), alpha_instrument = alpha + rotation; after PARAM_NAMES in a parameter vector."""
@@ -59,13 +66,14 @@ class GeometryCovariance:
 
 
 def _semi_definite(c: tuple[tuple[float, ...], ...], tolerance: float) -> bool:
-    """Whether a small symmetric matrix is positive semi-definite (a Cholesky factorisation,
-    pivots down to -tolerance taken as zero): pure Python, so that a rig file with a
-    calibration record loads without numpy."""
+    """Whether a small symmetric matrix is positive semi-definite: a Cholesky factorisation
+    of it with 1e-6 of its diagonal added (a singular covariance, as one whose parameters
+    move together, is so only to its rounding), every pivot above -tolerance. Pure Python,
+    so that a rig file with a calibration record loads without numpy."""
     n = len(c)
     lower = [[0.0] * n for _ in range(n)]
     for j in range(n):
-        pivot = c[j][j] - sum(lower[j][k] ** 2 for k in range(j))
+        pivot = c[j][j] * (1.0 + 1e-6) - sum(lower[j][k] ** 2 for k in range(j))
         if pivot < -tolerance:
             return False
         lower[j][j] = math.sqrt(max(pivot, 0.0))

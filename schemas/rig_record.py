@@ -13,7 +13,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from cts_core.record import FRAME_NAMES, PARAM_NAMES, Calibration, GeometryCovariance
+from cts_core.record import FIT_NAMES, FRAME_NAMES, PARAM_NAMES, Calibration, GeometryCovariance
 
 from .common import Strict
 
@@ -56,6 +56,15 @@ class TransformSpec(Strict):
     se_rotation_deg: float = Field(ge=0)
 
 
+class ReferenceSpec(Strict):
+    """A reference mark: where the instrument read it, where it is in the model frame (mm),
+    and the reading's standard uncertainty."""
+
+    instrument_mm: tuple[float, float]
+    model_mm: tuple[float, float]
+    sigma_mm: float = Field(gt=0)
+
+
 class GeometryRecordSpec(Strict):
     when: str = Field(min_length=1)
     logs: list[str] = Field(default_factory=list, description="The logs or CSV measured")
@@ -67,6 +76,9 @@ class GeometryRecordSpec(Strict):
         description="False when the movers' absolute zero could not be told from the frame"
     )
     transform: TransformSpec | None = None
+    references: list[ReferenceSpec] = Field(
+        default_factory=list, description="The marks that tied the frame's offset"
+    )
     held: list[str] = Field(default_factory=list)
     parameters: list[str] = Field(description="The fitted parameters, the covariance's order")
     covariance: list[list[float]] = Field(description="Of the fitted parameters, mm and deg")
@@ -74,9 +86,11 @@ class GeometryRecordSpec(Strict):
     @model_validator(mode="after")
     def _consistent(self) -> GeometryRecordSpec:
         unknown = [p for p in self.parameters if p not in PARAM_NAMES]
-        unknown += [p for p in self.held if p not in (*PARAM_NAMES, *FRAME_NAMES)]
+        unknown += [p for p in self.held if p not in (*FIT_NAMES, *FRAME_NAMES)]
         if unknown:
-            raise ValueError(f"unknown parameters {unknown} (known: {', '.join(PARAM_NAMES)})")
+            raise ValueError(f"unknown parameters {unknown} (known: {', '.join(FIT_NAMES)})")
+        if self.references and self.frame == "model":
+            raise ValueError("references tie an instrument's own frame: not with frame 'model'")
         if (self.transform is None) != (self.frame == "model"):
             raise ValueError("a transform is given exactly when frame is 'instrument'")
         self.to_covariance()  # raises ValueError: shape, symmetry, definiteness

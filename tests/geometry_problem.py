@@ -48,4 +48,4 @@ def workspace_difference(fit: GeometryFit, truth: np.ndarray, frame: np.ndarray)
     the instrument's frame (the movers' absolute zero is its offset's: only so do they
     compare)."""
     q, th = clear_candidates(RIG, 9, 5, 0.0)
-    return measured_model(fit.params, q, th) - to_frame(frame, pose_model(truth, q, th))
+    return measured_model(fit.physical, q, th) - to_frame(frame, pose_model(truth, q, th))

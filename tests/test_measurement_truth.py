@@ -23,7 +23,9 @@ from campaign.calibration.pots import PotsRequest, calibrate_pots
 from campaign.cli import main
 from campaign.log.reader import read_log
 from cts_core.calibration import (
+    fit_geometry,
     fit_problems,
+    params_of,
     pose_model,
     to_frame,
 )
@@ -431,3 +433,76 @@ def test_the_closing_line_counts_undecided_points_apart_from_out_of_tolerance(tm
     undecided = sum(p["in_tolerance"] == "undecided" for p in accepted)
     assert undecided > 0 and out_count > 0  # the tolerance is at the noise: both kinds occur
     assert f"{len(accepted)} accepted ({out_count} out of tolerance, {undecided} undecided)" in out
+
+
+# --- the origin: held as the rig file's, or tied by a reference mark ---------------------
+
+
+def test_without_a_reference_the_origin_stays_the_rig_files_and_the_uncertainty_is_the_shapes():
+    """The tilt zero (the Y zeros' difference) is fitted, the movers' common zero held: the
+    pose at the movers' zero stays where the rig file has it, and the stated uncertainty
+    over the workspace is the shape's (it was 0.13 mm: dyf's zero held, dym's fitted)."""
+    from campaign.calibration.geometry import _propagated_sigma, workspace_grid
+
+    fit, _truth, _ = random_fit(7, zeroed_at_rest=False)
+    held = {fit.names[k] for k in fit.identifiability.held}
+    assert {"dx_zero_mm", "y_zero_mm"} <= held and "tilt_zero_mm" not in held
+    assert not fit.origin_measured
+    zero = np.zeros((1, 3)), np.zeros(1)
+    moved = pose_model(fit.rig_params, *zero) - pose_model(fit.prior[:10], *zero)
+    assert np.hypot(*moved[0, :2]) < 0.01  # first order: 0.005 mm for a 0.18 mm tilt
+    assert fit.rig_params[8] - fit.rig_params[7] == pytest.approx(fit.params[8])  # dym - dyf
+    q, th = workspace_grid(RIG)
+    assert _propagated_sigma(fit, q, th)[0] < 0.012  # 0.0077 mm
+
+
+def test_a_reference_mark_ties_the_tracker_frame_and_the_zeros_are_measured(capsys):
+    """The tracker reads the model frame's origin (the mean of 25 readings): the fit then
+    measures the movers' zeros, and the fitted rig is the truth in the model frame itself."""
+    from campaign.daq import InstrumentFrame, read_mark
+
+    tracker, truth, frame = random_fit(7, zeroed_at_rest=False)
+    code, out, err = run_cli(
+        capsys,
+        "instrument-sim",
+        "--x-mm",
+        "500",
+        "--y-mm",
+        "-200",
+        "--rotation-deg",
+        "1.5",
+        "--read-reference",
+        "0,0",
+        "--samples",
+        "25",
+    )
+    assert code == 0 and "--reference-sigma-mm 0.004" in err
+    reading = tuple(float(v) for v in out.strip().split(","))
+    assert reading == pytest.approx(
+        read_mark(InstrumentFrame(500, -200, 1.5), (0, 0), 25), abs=1e-4
+    )
+    assert np.hypot(reading[0] - 500, reading[1] + 200) < 0.02
+    rng = np.random.default_rng(7)
+    q, th = clear_candidates(RIG, 9, 3, 5.0)
+    pick = rng.choice(len(q), 40, replace=False)
+    q, th = q[pick], th[pick]
+    noise = rng.normal(0.0, 1.0, (40, 3)) * np.array([0.02, 0.02, 0.005])
+    measured = to_frame(frame, pose_model(truth, q, th) + noise)
+    refs = np.array([[*reading, 0.0, 0.0]])
+    fit = fit_geometry(
+        params_of(RIG.geometry),
+        q,
+        th,
+        measured,
+        frame=True,
+        references=refs,
+        reference_sigma_mm=0.004,
+    )
+    assert fit_problems(fit) == [] and fit.origin_measured
+    assert not {"dx_zero_mm", "dyf_zero_mm", "dym_zero_mm"} & {
+        fit.names[k] for k in fit.identifiability.held
+    }
+    grid_q, grid_th = clear_candidates(RIG, 9, 5, 0.0)
+    d = pose_model(fit.rig_params, grid_q, grid_th) - pose_model(truth, grid_q, grid_th)
+    assert np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2)) < 0.02  # in the model frame itself
+    assert not tracker.origin_measured  # without the mark the origin is the rig file's

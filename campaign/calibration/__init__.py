@@ -12,6 +12,7 @@ if TYPE_CHECKING:
     from campaign.calibration.geometry import GeometryRefused as GeometryRefused
     from campaign.calibration.geometry import GeometryRequest as GeometryRequest
     from campaign.calibration.geometry import PlanRequest as PlanRequest
+    from campaign.calibration.geometry import Reference as Reference
     from campaign.calibration.geometry import calibrate_geometry as calibrate_geometry
     from campaign.calibration.geometry import geometry_report as geometry_report
     from campaign.calibration.geometry import plan_geometry as plan_geometry

@@ -36,11 +36,11 @@ from cts_core.calibration import (
     GeometryFit,
     fit_geometry,
     fit_problems,
-    measured_jacobian,
     optimal_design,
     params_of,
     pose_jacobian,
     pose_model,
+    reference_rows,
     workspace_identifiability,
 )
 from cts_core.gate import check_moves
@@ -92,6 +92,18 @@ class GeometryRequest:
     # it reads in the model frame itself (origin P_M at rest, X downstream, Y up).
     frame: str = "instrument"
     force: bool = False  # replace an existing output
+    # Reference marks (instrument's reading, model-frame position), which tie an instrument
+    # frame's offset, and the reading's sigma (None: the instrument's, `sigma`).
+    references: list[Reference] = field(default_factory=list)
+    reference_sigma_mm: float | None = None
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A mark whose model-frame position is known, as the instrument read it (mm)."""
+
+    instrument_mm: tuple[float, float]
+    model_mm: tuple[float, float]
 
 
 @dataclass
@@ -118,11 +130,15 @@ def _rms(residual: np.ndarray) -> tuple[float, float]:
 
 
 def rig_covariance(fit: GeometryFit) -> tuple[list[int], np.ndarray]:
-    """The fitted rig parameters (indices of PARAM_NAMES) and their covariance: the part
-    of the fit's that the rig file keeps (the frame's is the instrument's, not the rig's)."""
+    """The rig parameters the fit moved (indices of PARAM_NAMES) and their covariance: the
+    part of the fit's that the rig file keeps (the frame's is the instrument's, not the
+    rig's), in the rig file's terms (the Y zeros each, where their difference was fitted)."""
     free = list(fit.identifiability.free)
     keep = [k for k, p in enumerate(free) if p < len(PARAM_NAMES)]
-    return [free[k] for k in keep], fit.covariance[np.ix_(keep, keep)]
+    moves = fit.to_rig[: len(PARAM_NAMES), [free[k] for k in keep]]  # (10, fitted)
+    idx = [k for k in range(len(PARAM_NAMES)) if np.any(moves[k])]
+    cov = moves[idx] @ fit.covariance[np.ix_(keep, keep)] @ moves[idx].T
+    return idx, np.asarray(cov, dtype=np.float64)
 
 
 def _propagated_sigma(
@@ -132,7 +148,7 @@ def _propagated_sigma(
     model frame (the rig's own parameters), or `seen` by the instrument (with its frame's)."""
     if seen:
         free = list(fit.identifiability.free)
-        jac = measured_jacobian(fit.params, q, th)[:, :, free]
+        jac = fit.jacobian(q, th)[:, :, free]
         cov = fit.covariance
     else:
         idx, cov = rig_covariance(fit)
@@ -142,26 +158,28 @@ def _propagated_sigma(
 
 
 def geometry_changes(rig: Rig, fit: GeometryFit) -> list[Change]:
-    """The fitted values on their lines: the geometry, and each fitted mover zero z as its
-    potentiometer's counts_at_zero - z * counts_per_mm."""
+    """The fitted values on their lines: the geometry, and each fitted mover zero z (from the
+    zeros' mean and difference where those were fitted) as its potentiometer's
+    counts_at_zero - z * counts_per_mm."""
     changes = []
-    free = set(fit.identifiability.free)
-    for k, name in enumerate(PARAM_NAMES):
-        if k not in free:
-            continue
-        se = fit.standard_error[k]
+    idx, cov = rig_covariance(fit)
+    zeros = fit.rig_params
+    for i, k in enumerate(idx):
+        name = PARAM_NAMES[k]
+        se = math.sqrt(max(float(cov[i, i]), 0.0))
         if name in ZERO_PARAMS:
             axis = AXIS_NAMES[ZERO_PARAMS.index(name)]
             pot = list(rig.axes)[AXIS_NAMES.index(axis)].pot
             # The mover's zero moves by z: its counts at zero by -z * counts_per_mm.
-            value = pot.counts_at_zero - fit.params[k] * pot.counts_per_mm
-            note = f"mover zero {fit.params[k]:+.4f} mm (se {se:.4f}) from the geometry fit"
+            value = pot.counts_at_zero - zeros[k] * pot.counts_per_mm
+            how = " (with the tilt zero)" if "tilt_zero_mm" in fit.names else ""
+            note = f"mover zero {zeros[k]:+.4f} mm (se {se:.4f}){how} from the geometry fit"
             changes.append(Change(("axes", axis, "pot", "counts_at_zero"), round(value, 2), note))
             continue
         digits = 6 if name == "theta_offset_deg" else 4
         unit = "deg" if name.endswith("deg") else "mm"
         changes.append(
-            Change(("geometry", name), round(float(fit.params[k]), digits), f"se {se:.4f} {unit}")
+            Change(("geometry", name), round(float(zeros[k]), digits), f"se {se:.4f} {unit}")
         )
     return changes
 
@@ -181,7 +199,7 @@ def geometry_record(
         "points": len(fit.residual_after),
         "sigma": {"position_mm": sigma[0], "alpha_deg": sigma[2]},
         "rms_after": {"position_mm": round(after[0], 5), "alpha_deg": round(after[1], 6)},
-        "origin_measured": not any(z in held for z in ("dx_zero_mm", "dyf_zero_mm")),
+        "origin_measured": fit.origin_measured,
     }
     if fit.frame:
         f, se = fit.params[len(PARAM_NAMES) :], fit.standard_error[len(PARAM_NAMES) :]
@@ -193,9 +211,20 @@ def geometry_record(
             "se_y_mm": round(float(se[1]), 5),
             "se_rotation_deg": round(float(se[2]), 7),
         }
+    if len(fit.references):
+        record["references"] = [
+            {
+                "instrument_mm": [float(r[0]), float(r[1])],
+                "model_mm": [float(r[2]), float(r[3])],
+                "sigma_mm": fit.reference_sigma_mm,
+            }
+            for r in fit.references
+        ]
     record["held"] = held
     record["parameters"] = [PARAM_NAMES[k] for k in idx]
-    record["covariance"] = [[float(f"{v:.6g}") for v in row] for row in cov]
+    # 12 digits: in an instrument frame without a reference it is singular (the zeros move
+    # together), and 6 would round it indefinite.
+    record["covariance"] = [[float(f"{v:.12g}") for v in row] for row in cov]
     return record
 
 
@@ -234,6 +263,11 @@ def calibrate_geometry(request: GeometryRequest) -> GeometryResult:
 
     if request.frame not in FRAMES:
         raise InvalidInput(f"--frame {request.frame}: one of {', '.join(FRAMES)}")
+    if request.references and request.frame == "model":
+        raise InvalidInput(
+            "--reference ties an instrument's own frame to the model frame; with --frame "
+            "model the instrument reads in the model frame already"
+        )
     try:
         spec, rig_path, text = load_rig_file(request.rig)
     except SourceError as exc:
@@ -246,8 +280,19 @@ def calibrate_geometry(request: GeometryRequest) -> GeometryResult:
     )
     prior = params_of(rig.geometry)
     frame = request.frame == "instrument"
+    refs = np.array([(*r.instrument_mm, *r.model_mm) for r in request.references]).reshape(-1, 4)
+    ref_sigma = request.reference_sigma_mm or request.sigma[0]
     try:
-        fit = fit_geometry(prior, m.movers_mm, m.theta_deg, m.pose, request.sigma, frame=frame)
+        fit = fit_geometry(
+            prior,
+            m.movers_mm,
+            m.theta_deg,
+            m.pose,
+            request.sigma,
+            frame=frame,
+            references=refs,
+            reference_sigma_mm=ref_sigma,
+        )
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise InvalidInput(f"{request.measurements[0]}: the fit failed: {exc}") from None
     q, th = workspace_grid(rig)
@@ -301,13 +346,15 @@ def _hints(fit: GeometryFit) -> list[str]:
     if not fit.frame:
         return []
     f = fit.params[len(PARAM_NAMES) :]
-    hints = [
-        "the movers' absolute zero (dx, and the Y movers' together) is a translation of "
-        "every pose, as the instrument's frame offset is: an instrument in a frame of its "
-        "own cannot measure it, so it stays the rig file's (the model frame's origin is not "
-        "calibrated)"
-    ]
-    if math.hypot(f[0], f[1]) < 20.0 and abs(f[2]) < 0.05:
+    hints = []
+    if not fit.origin_measured:
+        hints.append(
+            "the movers' common zero (dx's, and the Y movers' mean) is a translation of every "
+            "pose, as the instrument's frame offset is: an instrument in a frame of its own "
+            "cannot measure it, so it stays the rig file's (the model frame's origin is not "
+            "calibrated: give a reference mark, --reference, to measure it)"
+        )
+    if not len(fit.references) and math.hypot(f[0], f[1]) < 20.0 and abs(f[2]) < 0.05:
         hints.append(
             f"the fitted frame is within {math.hypot(f[0], f[1]):.2f} mm and {abs(f[2]):.3f} "
             "deg of the model frame: if the instrument reads in the model frame, --frame "
@@ -331,6 +378,16 @@ def geometry_report(result: GeometryResult) -> list[tuple[str, str, str]]:
             rows.append((name, f"{fit.params[k]:.4f}", f"± {fit.standard_error[k]:.4f}{change}"))
     for combo in ident.describe(names):
         rows.append(("not identifiable", combo, ""))
+    if len(fit.references):
+        seen = reference_rows(fit.params[len(PARAM_NAMES) :], fit.references, 1.0)[0]
+        rms = float(np.sqrt(np.mean(seen.reshape(-1, 2) ** 2) * 2))
+        rows.append(
+            (
+                "reference marks",
+                str(len(fit.references)),
+                f"residual {rms:.4f} mm RMS (sigma {fit.reference_sigma_mm:g})",
+            )
+        )
     b, a = result.data_rms_before, result.data_rms_after
     rows += [
         ("data RMS before", f"{b[0]:.4f} mm", f"{b[1]:.5f} deg"),

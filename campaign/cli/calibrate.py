@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -21,6 +21,9 @@ from campaign.cli.options import (
     json_wanted,
 )
 from campaign.errors import InvalidInput
+
+if TYPE_CHECKING:
+    from campaign.calibration import Reference
 
 
 class AxisChoice(StrEnum):
@@ -188,6 +191,18 @@ def geometry(
             "the model frame (then the movers' zeros are measured too).",
         ),
     ] = FrameChoice.instrument,
+    reference: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--reference",
+            help="A mark the instrument read, X_INSTR,Y_INSTR=X_MODEL,Y_MODEL (mm; "
+            "repeatable): ties its frame's offset, so that the movers' zeros are measured.",
+        ),
+    ] = None,
+    reference_sigma_mm: Annotated[
+        float | None,
+        typer.Option("--reference-sigma-mm", help="A mark's reading sigma, mm (--sigma-mm)."),
+    ] = None,
     force: Annotated[
         bool, typer.Option("--force", help="Replace an existing --out or plot.")
     ] = False,
@@ -205,8 +220,18 @@ def geometry(
 
     if not (sigma_mm > 0 and sigma_deg > 0):
         raise InvalidInput("--sigma-mm and --sigma-deg must be positive")
+    if reference_sigma_mm is not None and not reference_sigma_mm > 0:
+        raise InvalidInput("--reference-sigma-mm must be positive")
     request = GeometryRequest(
-        measurements, rig, out, plot, (sigma_mm, sigma_mm, sigma_deg), frame.value, force
+        measurements,
+        rig,
+        out,
+        plot,
+        (sigma_mm, sigma_mm, sigma_deg),
+        frame.value,
+        force,
+        [_reference(text) for text in reference or []],
+        reference_sigma_mm,
     )
     try:
         result = calibrate_geometry(request)
@@ -233,6 +258,7 @@ def geometry(
                 "distinct_poses": fit.distinct,
                 "data_rms_before": list(result.data_rms_before),
                 "data_rms_after": list(result.data_rms_after),
+                "origin_measured": fit.origin_measured,
                 "workspace_change": list(result.workspace_change),
                 "workspace_sigma": list(result.workspace_sigma),
                 "rig_file": None if result.written is None else str(result.written),
@@ -245,6 +271,19 @@ def geometry(
         output.message(f"cts: {hint}")
     written = f"rig file {result.written}, " if result.written else "no rig file (no --out), "
     output.message(f"cts: {written}plot {result.plot}")
+
+
+def _reference(text: str) -> Reference:
+    from campaign.calibration import Reference
+    from campaign.cli.options import parse_point_mm
+
+    seen, sep, model = text.partition("=")
+    if not sep:
+        raise InvalidInput(
+            f"--reference {text!r}: give X_INSTR,Y_INSTR=X_MODEL,Y_MODEL (mm), e.g. "
+            "500.0123,-199.9874=0,0"
+        )
+    return Reference(parse_point_mm(seen, "--reference"), parse_point_mm(model, "--reference"))
 
 
 def plan_geometry(

@@ -89,10 +89,21 @@ def instrument_sim(
         typer.Option("--port", min=0, max=65535, help="Serve over TCP instead (0: a free port)."),
     ] = None,
     host: Annotated[str, typer.Option("--host", help="Address to listen on.")] = "127.0.0.1",
+    read_reference: Annotated[
+        str | None,
+        typer.Option(
+            "--read-reference",
+            help="Print its reading of the model-frame mark X,Y (mm) as one line, and exit.",
+        ),
+    ] = None,
+    samples: Annotated[
+        int, typer.Option("--samples", min=1, help="Readings of the mark, averaged.")
+    ] = 1,
 ) -> None:
     """A simulated external instrument for a matrix's `instrument` step: the simulator's truth
     (cts run --sim-truth), with noise, in a frame of its own. As a program: one request on
-    stdin, one reply on stdout; with --port, a TCP service."""
+    stdin, one reply on stdout; with --port, a TCP service; with --read-reference, its
+    reading of a reference mark."""
     import json
     import sys
 
@@ -100,6 +111,21 @@ def instrument_sim(
     from campaign.errors import InvalidInput
 
     frame = InstrumentFrame(x_mm, y_mm, rotation_deg, noise_mm, noise_deg, seed)
+    if read_reference is not None:
+        from campaign.cli.options import parse_point_mm
+        from campaign.daq import read_mark
+
+        mark = parse_point_mm(read_reference, "--read-reference")
+        x, y = read_mark(frame, mark, samples)
+        print(f"{x:.4f},{y:.4f}")
+        sigma = noise_mm / samples**0.5
+        output.message(
+            f"cts: the model frame's mark ({mark[0]:g}, {mark[1]:g}) in the instrument's "
+            f"frame, the mean of {samples} reading(s), sigma {sigma:.4g} mm: cts calibrate "
+            f"geometry --reference {x:.4f},{y:.4f}={mark[0]:g},{mark[1]:g} "
+            f"--reference-sigma-mm {sigma:.4g}"
+        )
+        return
     if port is None:
         try:
             request = json.loads(sys.stdin.read(1 << 20))

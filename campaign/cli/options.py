@@ -45,6 +45,25 @@ APPROACH_DIRECTION = {
     ApproachChoice.off: 0,
 }
 
+
+def parse_point_mm(text: str, what: str) -> tuple[float, float]:
+    """ "X,Y" in mm (an option's value); InvalidInput, exit 2, naming `what`, otherwise."""
+    import math
+
+    from campaign.errors import InvalidInput
+
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        x, y = (float(p) for p in parts)
+    except ValueError:
+        raise InvalidInput(f"{what} {text!r}: give X,Y in mm, e.g. 500.12,-199.87") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InvalidInput(f"{what} {text!r}: finite numbers, mm")
+    return x, y
+
+
 RigOption = Annotated[
     str, typer.Option("--rig", help="Built-in rig name or path to a rig YAML file.")
 ]

@@ -12,6 +12,7 @@ if TYPE_CHECKING:
     from campaign.daq.instrument_sim import InstrumentFrame as InstrumentFrame
     from campaign.daq.instrument_sim import NoTruth as NoTruth
     from campaign.daq.instrument_sim import instrument_reply as instrument_reply
+    from campaign.daq.instrument_sim import read_mark as read_mark
     from campaign.daq.sim import serve_tcp as serve_tcp
     from campaign.daq.sim import simulated_reply as simulated_reply
     from campaign.daq.step import MAX_OUTPUT_BYTES as MAX_OUTPUT_BYTES

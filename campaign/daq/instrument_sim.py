@@ -61,3 +61,16 @@ def instrument_reply(request: dict[str, Any], frame: InstrumentFrame) -> dict[st
         "values": {"x_mm": x, "y_mm": y, "alpha_deg": alpha},
         "message": "simulated instrument (the simulator's truth, in its own frame)",
     }
+
+
+def read_mark(
+    frame: InstrumentFrame, mark_mm: tuple[float, float], samples: int = 1
+) -> tuple[float, float]:
+    """The instrument's reading of a reference mark at `mark_mm` in the model frame: in its
+    own frame, the mean of `samples` readings with its noise (seeded by the mark)."""
+    where = np.array([frame.x_mm, frame.y_mm, frame.rotation_deg])
+    seen = to_frame(where, np.array([[*mark_mm, 0.0]]))
+    key = json.dumps([frame.seed, "mark", *(float(v) for v in mark_mm)]).encode()
+    rng = np.random.default_rng(int.from_bytes(hashlib.sha256(key).digest()[:8], "little"))
+    noise = rng.normal(0.0, frame.noise_mm, (max(samples, 1), 2)).mean(axis=0)
+    return float(seen[0, 0] + noise[0]), float(seen[0, 1] + noise[1])
