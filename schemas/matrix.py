@@ -25,6 +25,7 @@ from pydantic import (
 
 from .common import NonNegative, Number, Positive, Strict, TunnelTimesSpec
 from .steps import STEP_SCHEMAS, StepSchema
+from .trajectory import TrajectorySpec
 
 NAME_PATTERN = r"^[A-Za-z0-9._-]+$"
 M = TypeVar("M", bound=BaseModel)
@@ -202,7 +203,8 @@ PointItem = Annotated[
 
 
 class Run(Overrides):
-    """One tunnel condition (or a list of them) and the poses to visit there."""
+    """One tunnel condition (or a list of them) and the poses to visit there, or the
+    captive trajectory to fly there."""
 
     id: str = Field(pattern=NAME_PATTERN, max_length=64)
     mach: NumberOrList
@@ -213,7 +215,19 @@ class Run(Overrides):
         default="any",
         description="as-written: `--order shortest` leaves this run in the order written",
     )
-    points: list[PointItem] = Field(min_length=1)
+    points: Annotated[list[PointItem], Field(min_length=1)] | None = None
+    trajectory: TrajectorySpec | None = Field(
+        default=None,
+        description="A captive trajectory flown from the measured loads (docs/trajectory.md)",
+    )
+
+    @model_validator(mode="after")
+    def _points_or_trajectory(self) -> Run:
+        if (self.points is None) == (self.trajectory is None):
+            raise ValueError(
+                "give the run's points, or its trajectory (a run flies one or visits the other)"
+            )
+        return self
 
 
 # At run time the name `RunMatrix` is `matrix_model()`: this class with the built-in steps.
@@ -267,7 +281,8 @@ def matrix_model(steps: tuple[StepSchema, ...] = STEP_SCHEMAS) -> type[RunMatrix
         | Annotated[WaypointItem, Tag("<waypoint>")],
         _POINT_ITEM,
     ]
-    run: Any = _with(Run, {"points": (list[item], Field(min_length=1))}, layer)
+    points = Annotated[list[item], Field(min_length=1)] | None
+    run: Any = _with(Run, {"points": (points, None)}, layer)
     defaults = _with(Defaults, {}, layer)
     return _with(
         RunMatrix, {"defaults": (defaults, defaults()), "runs": (list[run], Field(min_length=1))}

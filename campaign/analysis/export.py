@@ -13,6 +13,8 @@ from campaign.analysis.load import CampaignData
 from campaign.analysis.plots import plot_acquisition, plot_errors, plot_traces, plot_xy
 from campaign.analysis.report import write_report
 from campaign.analysis.stats import Summary, final_mask
+from campaign.analysis.trajectory import Flown
+from campaign.analysis.trajectory_plots import plot_trajectory, plot_trajectory_envelope
 from campaign.analysis.truth import verdict_of
 from cts_core.kinematics import MOVER_FIELDS_MM
 
@@ -88,6 +90,15 @@ def _worst_attempt(table: pd.DataFrame) -> pd.Series | None:
     return worst
 
 
+def _attempt_move_s(commands: pd.DataFrame, row: pd.Series) -> float:
+    """The rig's motion time of one attempt: every leg it moved (its /cts/command records)."""
+    if not len(commands):
+        return 0.0
+    keys = ("session", "run", "index", "attempt")
+    mine = np.logical_and.reduce([commands[k] == row[k] for k in keys if k in commands])
+    return float(commands.loc[mine, "move_s"].sum())
+
+
 def _outside(final: pd.DataFrame, summary: Summary) -> np.ndarray:
     keys = {(o.run, o.index) for o in summary.out_of_tolerance}
     return np.array(
@@ -111,17 +122,48 @@ def write_plots(
     }
     worst = _worst_attempt(table)
     if worst is not None:
+        what = f"attempt {worst['attempt']}"
+        if any((f.run, f.index) == (worst["run"], worst["index"]) for f in data.trajectories):
+            # A trajectory's decision holds the move time of all its rig poses: the traces
+            # are of its last one, whose legs give its own.
+            worst = worst.copy()
+            worst["move_s"] = _attempt_move_s(data.commands, worst)
+            what = f"the trajectory's last rig pose (attempt {worst['attempt']})"
         title = (
             f"{name}: potentiometer traces of the worst point, run {worst['run']} index "
-            f"{worst['index']} attempt {worst['attempt']} "
-            f"(position error {worst['error_position_mm']:.4f} mm)"
+            f"{worst['index']}, {what} (position error {worst['error_position_mm']:.4f} mm)"
         )
         plots["Potentiometer traces"] = plot_traces(data.samples, worst, out / "traces.png", title)
     if any(c.startswith("value_") for c in final.columns):
         plots["Acquisition values against the pose"] = plot_acquisition(
             final, out / "acquisition.png", f"{name}: the DAQ's values at the final measurements"
         )
+    for f in data.trajectories:
+        what = f"run {f.run} point {f.index}"
+        plots[f"Trajectory {what}, full scale"] = plot_trajectory(
+            f, data.rig, out / f"trajectory-{f.run}-{f.index}.png", f"{name}: trajectory {what}"
+        )
+        plots[f"Trajectory {what} on the envelope"] = plot_trajectory_envelope(
+            f,
+            data.rig,
+            out / f"trajectory-envelope-{f.run}-{f.index}.png",
+            f"{name}: trajectory {what}, model scale",
+        )
     return plots
+
+
+def trajectory_tables(flown: list[Flown]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Every trajectory's states, and every rig pose, each row keyed by run and index."""
+
+    def keyed(f: Flown, frame: pd.DataFrame) -> pd.DataFrame:
+        return frame.assign(run=f.run, index=f.index)[["run", "index", *frame.columns]]
+
+    states = [keyed(f, f.states) for f in flown]
+    steps = [keyed(f, f.steps) for f in flown if len(f.steps)]
+    return (
+        pd.concat(states, ignore_index=True) if states else pd.DataFrame(),
+        pd.concat(steps, ignore_index=True) if steps else pd.DataFrame(),
+    )
 
 
 # Every file `write_all` may write into its folder: none is replaced unasked (--force).
@@ -135,7 +177,18 @@ REPORT_FILES = (
     "traces.png",
     "acquisition.png",
     "report.html",
+    "trajectory.csv",
+    "trajectory.parquet",
+    "trajectory-steps.csv",
+    "trajectory-steps.parquet",
 )
+TRAJECTORY_PLOTS = "trajectory-*.png"  # a captive trajectory's, named by its run and index
+
+
+def report_files(out: Path) -> list[Path]:
+    """The files in `out` that `write_all` may write: REPORT_FILES, and the trajectory
+    plots there (their names depend on the log, read only after the check)."""
+    return [out / n for n in REPORT_FILES] + sorted(out.glob(TRAJECTORY_PLOTS))
 
 
 def write_all(data: CampaignData, summary: Summary, out: Path) -> Written:
@@ -146,7 +199,14 @@ def write_all(data: CampaignData, summary: Summary, out: Path) -> Written:
     table.to_parquet(out / "points.parquet", index=False)
     data.samples.to_parquet(out / "samples.parquet", index=False)
     (out / "summary.json").write_text(json.dumps(summary.as_json(), indent=2, allow_nan=False))
+    names = ["points.csv", "points.parquet", "samples.parquet", "summary.json"]
+    if data.trajectories:
+        states, steps = trajectory_tables(data.trajectories)
+        for frame, stem in ((states, "trajectory"), (steps, "trajectory-steps")):
+            frame.to_csv(out / f"{stem}.csv", index=False)
+            frame.to_parquet(out / f"{stem}.parquet", index=False)
+            names += [f"{stem}.csv", f"{stem}.parquet"]
     plots = write_plots(data, summary, table, out)
     report = write_report(summary, table, plots, out / "report.html")
-    files = [out / n for n in ("points.csv", "points.parquet", "samples.parquet", "summary.json")]
+    files = [out / n for n in names]
     return Written(files=[*files, *plots.values(), report], plots=plots, report=report)

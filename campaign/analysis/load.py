@@ -21,6 +21,7 @@ import pyarrow as pa
 from campaign.analysis.acquisition import acquisitions_frame, join_steps
 from campaign.analysis.context import Context, rebuild
 from campaign.analysis.frames import to_frame
+from campaign.analysis.trajectory import Flown, flown_trajectories
 from campaign.analysis.truth import join_truth, true_points, uncorrected_axes
 from campaign.log import (
     ACQUISITION,
@@ -30,6 +31,7 @@ from campaign.log import (
     POINT,
     SAMPLE,
     SIM_TRUE_POSE,
+    TRAJECTORY,
     Channel,
     LogFormatError,
     RawLog,
@@ -87,6 +89,8 @@ class CampaignData:
     context: Context = field(repr=False, default_factory=lambda: Context(None, None, "not built"))
     # One row per finished acquisition of the tunnel's DAQ (campaign.analysis.acquisition).
     acquisitions: pd.DataFrame = field(default_factory=pd.DataFrame)
+    # The captive trajectories flown (campaign.analysis.trajectory), in the order first flown.
+    trajectories: list[Flown] = field(default_factory=list)
     # The columns of `points` that the kinds of step added (campaign.steps), in order.
     step_columns: tuple[str, ...] = ()
 
@@ -102,7 +106,8 @@ class CampaignData:
 # The channels and attachments an analysis reads, beside each kind of step's own channels
 # (the rest of a log is not held in memory).
 _TOPICS = tuple(
-    c.topic for c in (POINT, SAMPLE, EVENT, CONDITIONS, COMMAND, ACQUISITION, SIM_TRUE_POSE)
+    c.topic
+    for c in (POINT, SAMPLE, EVENT, CONDITIONS, COMMAND, ACQUISITION, SIM_TRUE_POSE, TRAJECTORY)
 )
 _INPUTS = ("matrix/", "rig/", "csv/")
 
@@ -250,6 +255,17 @@ def load(
         conditions=_frame(CONDITIONS, raws, t0),
         commands=_frame(COMMAND, raws, t0),
         context=context,
+        trajectories=_flown(raws, context.plan),
         acquisitions=acquisitions,
         step_columns=step_columns,
     )
+
+
+def _flown(raws: list[RawLog], plan: Plan | None) -> list[Flown]:
+    try:
+        return flown_trajectories(raws, plan)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise AnalysisError(
+            f"a /cts/trajectory message is malformed ({type(exc).__name__}: {exc}): the log is "
+            "damaged or was not written by cts"
+        ) from None

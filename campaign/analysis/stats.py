@@ -22,6 +22,7 @@ import pandas as pd
 
 from campaign.analysis.acquisition import FailedAcquisition, failed_acquisitions
 from campaign.analysis.load import CampaignData, LogInfo
+from campaign.analysis.trajectory import trajectory_summary
 from campaign.analysis.truth import TruthStats, UncertaintyStats, truth_stats, uncertainty_stats
 from cts_core.kinematics import MOVER_FIELDS_MM
 
@@ -142,6 +143,8 @@ class Summary:
     failed_acquisitions: list[FailedAcquisition] = field(default_factory=list)
     uncertainty: UncertaintyStats | None = None  # the measurements' stated uncertainty
     truth: TruthStats | None = None  # against the simulator's truth (--sim-truth logs only)
+    # One summary per captive trajectory (campaign.analysis.trajectory.trajectory_summary).
+    trajectories: list[dict[str, Any]] = field(default_factory=list)
 
     def error(self, quantity: str) -> ErrorStats:
         return next(e for e in self.errors if e.quantity == quantity)
@@ -425,4 +428,5 @@ def summarize(data: CampaignData) -> Summary:
         failed_acquisitions=failed_acquisitions(data.acquisitions),
         uncertainty=uncertainty_stats(final, data.metadata.get("calibration_assumed", "")),
         truth=truth_stats(final),
+        trajectories=[trajectory_summary(f) for f in data.trajectories],
     )

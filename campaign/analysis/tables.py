@@ -299,4 +299,63 @@ def all_tables(s: Summary) -> list[TextTable]:
     tables += [t for t in (uncertainty_table(s), truth_table(s)) if t is not None]
     if s.acquisitions:
         tables.append(acquisitions_table(s))
+    if s.trajectories:
+        tables.append(trajectories_table(s))
     return tables
+
+
+def trajectories_table(s: Summary) -> TextTable:
+    rows, notes = [], []
+    for t in s.trajectories:
+        last, p = t["last"] or {}, t["prediction"]
+        name = f"{t['run']}/{t['index']}"
+        rows.append(
+            (
+                name,
+                str(t["steps"]),
+                str(t["rig_poses"]),
+                num(last.get("t_s"), 4),
+                num(last.get("x_m"), 3),
+                num(last.get("z_m"), 3),
+                num(last.get("theta_deg"), 2),
+                num(t["max_position_error_mm"], 4),
+                num(t.get("max_position_uncertainty_mm"), 4),
+            )
+        )
+        notes.append(f"{name} ended: {t['ended'] or 'not ended (interrupted)'}")
+        if t.get("poses_not_in_tolerance"):
+            notes.append(
+                f"{name}: {t['poses_not_in_tolerance']} rig poses not in tolerance beyond "
+                "doubt (out, or undecided)"
+            )
+        if p is not None:
+            notes.append(
+                f"{name} against its prediction, {p['compared_steps']} steps to t = "
+                f"{num(p['until_t_s'], 4)} s: max |dx| {_g(p['max_difference_x_m'])} m, "
+                f"|dz| {_g(p['max_difference_z_m'])} m, "
+                f"|dtheta| {_g(p['max_difference_theta_deg'])} deg"
+            )
+    return TextTable(
+        "Captive trajectories",
+        (
+            "run/point",
+            "steps",
+            "rig poses",
+            "t s",
+            "x m",
+            "z m",
+            "θ deg",
+            "max error mm",
+            "max u mm",
+        ),
+        rows,
+        "; ".join(notes) + ". The last step's full-scale state (x downstream, z up, pitch "
+        "nose-up: docs/trajectory.md); the error is the largest measured - commanded position "
+        "over the rig poses, u the largest standard uncertainty stated of a measured position "
+        '(as every point\'s: docs/runner.md, "The verdict"); trajectory.csv and '
+        "trajectory-steps.csv hold every step.",
+    )
+
+
+def _g(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3g}"

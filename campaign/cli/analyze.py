@@ -69,10 +69,10 @@ def analyze(
     )
 
     if out is not None and out.is_dir():  # before anything is read: nothing replaced unasked
-        from campaign.analysis import REPORT_FILES
+        from campaign.analysis import report_files
         from campaign.files import check_outputs
 
-        check_outputs([("report's file", out / name) for name in REPORT_FILES], force)
+        check_outputs([("report's file", path) for path in report_files(out)], force)
     try:
         data = load(logs)
     except AnalysisError as exc:

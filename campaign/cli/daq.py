@@ -4,11 +4,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from enum import StrEnum
 from typing import Annotated, Any
 
 import typer
 
 from campaign import output
+
+
+class PoseChoice(StrEnum):
+    measured = "measured"
+    commanded = "commanded"
 
 
 def daq_sim(
@@ -25,9 +31,13 @@ def daq_sim(
             "--mach-offset", help="The 'actual' Mach number's offset from the requested one."
         ),
     ] = 0.0012,
+    pose: Annotated[
+        PoseChoice,
+        typer.Option("--pose", help="The pose whose loads it answers: measured or commanded."),
+    ] = PoseChoice.measured,
 ) -> None:
-    """Serve the simulated DAQ (balance loads that vary with the pose, the tunnel's
-    conditions) on HOST:PORT until Ctrl-C: one JSON line in, one JSON line out."""
+    """Serve the simulated DAQ (the store's balance loads in the parent's flow field, the
+    tunnel's conditions) on HOST:PORT until Ctrl-C: one JSON line in, one JSON line out."""
     from functools import partial
 
     from campaign.daq import simulated_reply
@@ -35,7 +45,7 @@ def daq_sim(
     served = _serve(
         host,
         port,
-        partial(simulated_reply, mach_offset=mach_offset),
+        partial(simulated_reply, mach_offset=mach_offset, pose=pose.value),
         delay_s,
         'simulated DAQ listening on {where} (in the matrix: tcp: "{where}"); Ctrl-C stops it',
     )

@@ -30,6 +30,7 @@ from campaign.errors import InvalidInput, SafetyRefusal
 
 if TYPE_CHECKING:
     from campaign.planning import Approach, Checked, Plan
+    from schemas.trajectory_setup import Trajectory
 
 
 def _approach(choice: ApproachChoice) -> Approach:
@@ -50,7 +51,9 @@ def _safety_exit(plan: Plan) -> None:
 
 
 def _count(n: int, noun: str) -> str:
-    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+    if n == 1:
+        return f"{n} {noun}"
+    return f"{n} {noun[:-1]}ies" if noun.endswith("y") else f"{n} {noun}s"
 
 
 def validate(
@@ -79,15 +82,27 @@ def validate(
     assert plan is not None  # no problem: everything was planned
     if not json_wanted(as_json, fmt):
         estimate = plan.estimate
+        flown = _trajectories(plan)
+        trajectories = (
+            f", {_count(len(flown), 'trajectory')} (up to {sum(t.evaluations for t in flown)} "
+            "rig poses)"
+            if flown
+            else ""
+        )
         output.plain(
             f"{matrix}: valid: campaign '{plan.campaign}' on rig '{plan.rig}', "
-            f"{_count(_runs(plan), 'run')}, {_count(len(plan.points), 'point')}, "
+            f"{_count(_runs(plan), 'run')}, {_count(len(plan.points), 'point')}{trajectories}, "
             f"about {output.duration(estimate.total_s)} ({estimate.parts()})"
         )
 
 
 def _runs(plan: Plan) -> int:
     return len({p.point.run for p in plan.points})
+
+
+def _trajectories(plan: Plan) -> list[Trajectory]:
+    """The plan's captive trajectories (docs/trajectory.md)."""
+    return [p.point.trajectory for p in plan.trajectories if p.point.trajectory is not None]
 
 
 def _validation_json(matrix: Path, checked: Checked) -> dict[str, object]:
@@ -106,6 +121,11 @@ def _validation_json(matrix: Path, checked: Checked) -> dict[str, object]:
         "runs": None if plan is None or checked.problems else _runs(plan),
         "points": None if plan is None or checked.problems else len(plan.points),
         "estimate": None if plan is None or checked.problems else plan.estimate.as_json(),
+        # The captive trajectories and the rig poses they may take at most (their time limit).
+        "trajectories": None if plan is None or checked.problems else len(_trajectories(plan)),
+        "trajectory_rig_poses": None
+        if plan is None or checked.problems
+        else sum(t.evaluations for t in _trajectories(plan)),
     }
 
 

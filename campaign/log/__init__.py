@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from campaign.log.channels import SCENE as SCENE
     from campaign.log.channels import SIM_TRUE_POSE as SIM_TRUE_POSE
     from campaign.log.channels import STEP_RUN_FIELDS as STEP_RUN_FIELDS
+    from campaign.log.channels import TRAJECTORY as TRAJECTORY
     from campaign.log.channels import Channel as Channel
     from campaign.log.channels import encode_pose as encode_pose
     from campaign.log.channels import encode_sample as encode_sample
@@ -37,6 +38,7 @@ if TYPE_CHECKING:
     from campaign.log.foxglove_scene import COMMANDED_FRAME as COMMANDED_FRAME
     from campaign.log.foxglove_scene import encode_pose_frame as encode_pose_frame
     from campaign.log.foxglove_scene import scene_update as scene_update
+    from campaign.log.foxglove_scene import trajectory_marker as trajectory_marker
     from campaign.log.foxglove_scene import upright_frame as upright_frame
     from campaign.log.live import LiveAddressError as LiveAddressError
     from campaign.log.live import LiveView as LiveView
@@ -50,6 +52,7 @@ if TYPE_CHECKING:
     from campaign.log.reader import open_log as open_log
     from campaign.log.reader import read_header as read_header
     from campaign.log.reader import read_log as read_log
+    from campaign.log.resume import Flown as Flown
     from campaign.log.resume import Prior as Prior
     from campaign.log.resume import ResumeError as ResumeError
     from campaign.log.resume import describe_changes as describe_changes
@@ -60,6 +63,7 @@ if TYPE_CHECKING:
     from campaign.log.writer import LogFailed as LogFailed
     from campaign.log.writer import LogWriter as LogWriter
     from campaign.log.writer import PartialLogExists as PartialLogExists
+    from campaign.log.writer import Synced as Synced
     from campaign.log.writer import finite_or_none as finite_or_none
     from campaign.log.writer import sha256 as sha256
 else:

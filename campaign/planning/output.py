@@ -83,6 +83,8 @@ def plan_tables(plan: Plan) -> list[RunTable]:
             notes.append(f"{where} refused: {p.reason}")
         elif p.approach_note:
             notes.append(f"{where}: {p.approach_note}")
+        if p.ok and m.trajectory is not None:
+            notes.append(f"{where}: the trajectory starts here (its carriage pose)")
         if p.ok and any(leg.purpose == "detour" for leg in p.legs):
             through = "; ".join(
                 f"x {w.x_mm:g} mm, y {w.y_mm:g} mm, alpha {w.alpha_deg:g} deg" for w in m.waypoints
@@ -184,6 +186,14 @@ def plan_summary(plan: Plan) -> list[str]:
             f"(park moves {plan.park_min_clearance_mm:.1f} mm)"
         )
     lines += [f"refused: {problem}" for problem in plan.park_problems]
+    for p in plan.trajectories:
+        trajectory = p.point.trajectory
+        if trajectory is not None:
+            lines.append(
+                f"run {p.point.run} point {p.point.index}: {trajectory.describe()} (the "
+                f"estimate counts the settle and the acquisition of its {trajectory.evaluations} "
+                "rig poses at most; not their moves, unknown until flown)"
+            )
     if plan.order == "shortest":
         saved = plan.written_order_move_s - plan.total_move_s
         lines.append(

@@ -16,7 +16,12 @@ from campaign.interrupts import shielded
 from campaign.log import POINT, LogFailed, LogWriter, finite_or_none
 from campaign.planning import Plan, PlannedPoint
 from campaign.runner.execute import Tally
-from campaign.runner.measurement import PointResult, commanded_of
+from campaign.runner.measurement import (
+    PointResult,
+    commanded_of,
+    uncertainty_json,
+    verdict_json,
+)
 from campaign.runner.operator import Operator
 from schemas.expand import PointKey
 
@@ -156,8 +161,8 @@ class Ledger:
                 "commanded": _finite(commanded_of(planned).as_json()),
                 "measured": _measured(verdict),
                 "error": error,
-                "in_tolerance": _verdict(verdict),  # the decision rule's (docs/runner.md)
-                "uncertainty": _uncertainty(verdict),
+                "in_tolerance": verdict_json(verdict),  # the decision rule's (docs/runner.md)
+                "uncertainty": uncertainty_json(verdict),
                 "note": answer.note,
                 "operator": self.operator.name,
                 "mode": "interactive" if self.operator.interactive else "auto",
@@ -184,25 +189,10 @@ class Ledger:
             self.outcome.repeated += 1
         if answer.decision in (Decision.ACCEPTED, Decision.SKIPPED):
             self.done.add(p.key)
-            if planned in self.pending:
-                self.pending.remove(planned)
-                self.pending_settle_s -= p.settle_s
-
-
-def _verdict(result: PointResult | None) -> bool | str | None:
-    """The log's in_tolerance: true, false or "undecided" (the decision rule); None with no
-    verdict (skipped, or nothing measured), false for no pose from the movers measured."""
-    if result is None:
-        return None
-    return False if result.measured is None else result.verdict.as_json()
-
-
-def _uncertainty(result: PointResult | None) -> dict[str, object] | None:
-    """The measured pose's standard uncertainty (cts_core.uncertainty), JSON's finite."""
-    if result is None or result.uncertainty is None:
-        return None
-    doc = result.uncertainty.as_json()
-    return {k: finite_or_none(v) if isinstance(v, float) else v for k, v in doc.items()}
+            # By its key: a captive trajectory decides its point with the pose it ended at.
+            for left in [q for q in self.pending if q.point.key == p.key]:
+                self.pending.remove(left)
+                self.pending_settle_s -= left.point.settle_s
 
 
 def _measured(result: PointResult | None) -> dict[str, float] | None:

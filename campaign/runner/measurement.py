@@ -12,6 +12,7 @@ import math
 import statistics
 from dataclasses import dataclass
 
+from campaign.log import finite_or_none
 from campaign.planning import PlannedPoint
 from cts_core.kinematics import Movers3, forward
 from cts_core.rig import Rig
@@ -160,3 +161,20 @@ def evaluate(
         samples=len(samples_mm),
         uncertainty=uncertainty,
     )
+
+
+def verdict_json(result: PointResult | None) -> bool | str | None:
+    """The log's in_tolerance: true, false or "undecided" (the decision rule); None with no
+    verdict (skipped, or nothing measured), false for no pose from the movers measured."""
+    if result is None:
+        return None
+    return False if result.measured is None else result.verdict.as_json()
+
+
+def uncertainty_json(result: PointResult | None) -> dict[str, object] | None:
+    """The measured pose's standard uncertainty (cts_core.uncertainty), JSON's finite: as
+    `/cts/point` and a trajectory's `/cts/trajectory` records carry it."""
+    if result is None or result.uncertainty is None:
+        return None
+    doc = result.uncertainty.as_json()
+    return {k: finite_or_none(v) if isinstance(v, float) else v for k, v in doc.items()}
