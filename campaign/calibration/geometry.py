@@ -515,7 +515,7 @@ def _refused_rows(text: str, rig: Rig) -> list[int]:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "poses.yaml"
         path.write_text(text)
-        plan = plan_matrix(load_matrix(path), rig)
+        plan = plan_matrix(load_matrix(path), rig, detour_searches=0)  # which, not how
     refused = [k for k, p in enumerate(plan.points) if not p.ok]
     for problem in plan.park_problems:
         m = re.match(r"run (\S+),", problem)

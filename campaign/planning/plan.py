@@ -18,7 +18,14 @@ from campaign.planning.estimate import Estimate, estimate_time
 from campaign.planning.inputs import Inputs
 from campaign.planning.ordering import shortest_sequence
 from campaign.planning.poses import mover_fields
-from campaign.planning.route import Leg, Route, Stops, park_steps, plan_route
+from campaign.planning.route import (
+    MAX_DETOUR_SEARCHES,
+    Leg,
+    Route,
+    Stops,
+    park_steps,
+    plan_route,
+)
 from cts_core.gate import MoveCheck, MoveGate, Steps3
 from cts_core.kinematics import AXIS_NAMES, Movers, Movers3, inverse
 from cts_core.limits import check_movers
@@ -258,9 +265,11 @@ def plan_matrix(
     order: Order = "as-written",
     approach: Approach | None = None,
     gate: MoveGate | None = None,
+    detour_searches: int = MAX_DETOUR_SEARCHES,
 ) -> Plan:
     """Plan every point of an expanded matrix on a rig: limits, the route checked whole,
-    steps, times. `approach` is the runner's backlash compensation (default positive).
+    steps, times. `approach` is the runner's backlash compensation (default positive);
+    `detour_searches` as `plan_route`'s.
 
     Raises cts_core.CtsCoreError when the rig has no collision envelope: then no
     move can be checked, and none is allowed.
@@ -275,7 +284,8 @@ def plan_matrix(
     written = list(range(len(points)))
     sequence = shortest_sequence(matrix, rig, targets, ok) if order == "shortest" else written
     start = park_steps(rig)
-    route = plan_route(_stops(points, sequence, targets, ok, via), rig, approach, start, None, gate)
+    stops = _stops(points, sequence, targets, ok, via)
+    route = plan_route(stops, rig, approach, start, None, gate, detour_searches=detour_searches)
     written_s = route.total_move_s
     if order == "shortest":
         written_s = plan_route(

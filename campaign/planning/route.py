@@ -292,6 +292,7 @@ def plan_route(
     mounted_theta_deg: float | None = None,
     gate: MoveGate | None = None,
     end_at_park: bool = True,
+    detour_searches: int = MAX_DETOUR_SEARCHES,
 ) -> Route:
     """Every leg from `start_steps` through the allowed stops, in order, and back to park
     (`end_at_park`; without it the route ends at its last stop: the legs into the next
@@ -301,6 +302,8 @@ def plan_route(
     at the start, at the first stop's theta). With a `gate` every leg is
     checked and points with an unsafe leg are refused; without one the route
     is for timing only (nothing checked, nothing refused beyond `allowed`).
+    `detour_searches`: how many refusals get a detour proposed in their reason (0 for a
+    caller that needs only which points are refused: the search is most of the cost).
     """
     start = np.asarray(start_steps, dtype=np.int64).reshape(3)
     kept_mask = stops.allowed.copy()
@@ -345,7 +348,7 @@ def plan_route(
             else:
                 leg_key, leg_purpose, verdict = pk, "point", verdicts[pk]
             reason = f"{leg_purpose} leg: {verdict.reason}"
-            if verdict.between and searches < MAX_DETOUR_SEARCHES:
+            if verdict.between and searches < detour_searches:
                 searches += 1
                 reason = f"{leg_purpose} leg: {_detour_reason(rig, gate, leg_key, verdict)}"
             refused[stops.keys[layout.kept[j]]] = Refusal(reason, verdict)
