@@ -265,6 +265,9 @@ def test_the_analysis_gives_the_trajectory_its_plots_and_tables(tmp_path, capsys
     assert pd.read_csv(out / "trajectory-steps.csv")["evaluation"].tolist() == list(range(21))
     for png in ("trajectory-T01-1.png", "trajectory-envelope-T01-1.png"):
         assert (out / png).stat().st_size > 10_000
+    # Its loads are drawn at every rig pose there; acquisition.png, the static points'
+    # final measurements against the pose, would be one dot for a campaign of one trajectory.
+    assert not (out / "acquisition.png").exists()
     assert "Captive trajectories" in capsys.readouterr().out
 
 

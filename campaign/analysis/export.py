@@ -134,9 +134,13 @@ def write_plots(
             f"{worst['index']}, {what} (position error {worst['error_position_mm']:.4f} mm)"
         )
         plots["Potentiometer traces"] = plot_traces(data.samples, worst, out / "traces.png", title)
-    if any(c.startswith("value_") for c in final.columns):
+    # A trajectory's loads are at its every rig pose (trajectory-*.png, trajectory-steps.csv),
+    # not in one final measurement: the static points' alone are plotted against the pose.
+    flown = {(f.run, f.index) for f in data.trajectories}
+    static = final[[(r, i) not in flown for r, i in zip(final["run"], final["index"], strict=True)]]
+    if any(c.startswith("value_") for c in static.columns) and len(static):
         plots["Acquisition values against the pose"] = plot_acquisition(
-            final, out / "acquisition.png", f"{name}: the DAQ's values at the final measurements"
+            static, out / "acquisition.png", f"{name}: the DAQ's values at the final measurements"
         )
     for f in data.trajectories:
         what = f"run {f.run} point {f.index}"

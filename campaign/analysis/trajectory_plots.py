@@ -57,8 +57,19 @@ def _against_time(axes: list[Axes], flown: Flown) -> None:
             )
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("full-scale time t (s)")
     axes[0].legend(loc="best", fontsize=8)
+
+
+def _coefficients(ax: Axes, flown: Flown) -> None:
+    """The coefficients the balance gave at every rig pose (each stage's too), against the
+    full-scale time of the state they were measured for: what drove the trajectory."""
+    s = flown.steps.dropna(subset=["cn"])
+    for column, label, style in (("cn", "C_N", "-"), ("ca", "C_A", "--"), ("cm", "C_m", ":")):
+        ax.plot(s["t_s"], s[column], linestyle=style, marker=".", markersize=3, label=label)
+    ax.set_ylabel("coefficients\n(body axes, balance centre)")
+    ax.set_xlabel("full-scale time t (s)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8, ncols=3)
 
 
 def _beside_parent(ax: Axes, flown: Flown, scene: Scene | None) -> None:
@@ -92,11 +103,15 @@ def _beside_parent(ax: Axes, flown: Flown, scene: Scene | None) -> None:
 
 
 def plot_trajectory(flown: Flown, rig: Rig | None, out_png: Path, title: str) -> Path:
-    """x, z and theta against t (with the prediction, if any) and the path beside the parent."""
-    fig = Figure(figsize=(13, 8), layout="constrained")
-    grid = fig.add_gridspec(3, 2, width_ratios=(1, 1.2))
-    axes = [fig.add_subplot(grid[i, 0]) for i in range(3)]
-    _against_time(axes, flown)
+    """x, z and theta against t (with the prediction, if any), the balance's coefficients
+    at every rig pose, and the path beside the parent."""
+    fig = Figure(figsize=(13, 10), layout="constrained")
+    grid = fig.add_gridspec(4, 2, width_ratios=(1, 1.2))
+    axes = [fig.add_subplot(grid[i, 0]) for i in range(4)]
+    for ax in axes[:-1]:
+        ax.sharex(axes[-1])
+    _against_time(axes[:3], flown)
+    _coefficients(axes[3], flown)
     scene = scene_for(rig) if rig is not None and rig.collision is not None else None
     _beside_parent(fig.add_subplot(grid[:, 1]), flown, scene)
     fig.suptitle(f"{title}\n{flown.ended or 'not ended (interrupted)'}", fontsize=10)
