@@ -80,3 +80,42 @@ def test_a_looping_client_makes_the_server_send_nothing_twice_to_the_others():
     # loops (as long as it ran: a loaded machine starts it late), and one at its end.
     periods = 2 + math.ceil(churn_s / live.RESEND_PERIOD_S)
     assert markers <= seen.get(MARKERS.topic, 0) <= markers * periods, seen
+
+
+def test_a_looping_client_never_keeps_the_server_from_ending_at_the_close():
+    """With a client looping subscribe/unsubscribe, the SDK's stop never returned: the
+    campaign's close waited its whole timeout (3.5 s) and then killed the server (-9). The
+    server now ends by itself once its stop has had STOP_TIMEOUT_S."""
+    pytest.importorskip("foxglove")
+    view = live.LiveView("127.0.0.1", 0)
+    churn = subprocess.Popen(
+        [sys.executable, str(HERE / "live_churn_client.py"), str(view.port), "30"],
+        stdout=subprocess.DEVNULL,
+    )
+    try:
+        for channel in ALL_CHANNELS:
+            view.register(channel)
+        deadline = time.monotonic() + 30
+        while not _connected(view) and time.monotonic() < deadline:
+            view.send([(SAMPLE.topic, b'{"run": "R"}', time.time_ns())])
+            time.sleep(0.1)
+        assert _connected(view), "the looping client never connected"
+        time.sleep(1.0)  # it loops
+        view.close()
+        assert view.returncode == 0  # it ended itself, not killed by the close
+    finally:
+        churn.kill()
+        churn.wait(timeout=10)
+
+
+def _connected(view: live.LiveView) -> bool:
+    """Whether a TCP connection to the view's port is established (Linux's /proc/net/tcp:
+    local port in hex, state 01), so that the test cannot pass before the client loops."""
+    port = f":{view.port:04X}"
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(table) as rows:
+            for row in rows.readlines()[1:]:
+                fields = row.split()
+                if fields[1].endswith(port) and fields[3] == "01":
+                    return True
+    return False

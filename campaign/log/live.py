@@ -79,6 +79,7 @@ _DROPPABLE = frozenset((SAMPLE.topic, POSE_TRANSFORM.topic))
 MAX_KEPT = 100_000  # messages kept for the server at most (hours of a campaign's events)
 CLOSE_TIMEOUT_S = 2.0  # the close waits this long at most for the server to take the rest
 LINGER_S = 0.5  # the server sends on this long after the campaign's last message
+STOP_TIMEOUT_S = 0.5  # then the SDK's stop gets this long before the process just ends
 
 # The pipe's records: a channel (kind C: length, JSON of its topic and schema) or a batch
 # of messages (kind B: length, marshal of a list of (topic, JSON, log time ns)).
@@ -177,6 +178,11 @@ class LiveView:
         self._proc.kill()
         self._proc.wait()
         raise LiveViewError(rest or line or "the server did not start")
+
+    @property
+    def returncode(self) -> int | None:
+        """The server process's exit status once closed (0: it ended by itself)."""
+        return self._proc.returncode
 
     @property
     def url(self) -> str:
@@ -435,8 +441,27 @@ def serve(host: str, port: int, stream: BinaryIO, out: Any) -> int:
             answer_subscribers()
             time.sleep(READ_PERIOD_S)
     finally:
-        server.stop()
+        _stop_within(server, STOP_TIMEOUT_S)
     return 0
+
+
+def _stop_within(server: Any, timeout_s: float) -> None:
+    """The SDK server's stop, never longer than `timeout_s`. With a client flooding it with
+    subscription changes, its stop waits on callbacks into this process that do not end
+    (measured: it never returned, and the campaign's close waited its whole timeout and
+    then killed the server): then the process ends and the OS closes the connections."""
+    import threading
+
+    done = threading.Event()
+
+    def stop() -> None:
+        server.stop()
+        done.set()
+
+    threading.Thread(target=stop, name="stop", daemon=True).start()
+    if not done.wait(timeout_s):
+        sys.stdout.flush()
+        os._exit(0)
 
 
 def main(argv: list[str]) -> int:
