@@ -7,6 +7,7 @@ topic (issue 26, item 15)."""
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 
@@ -54,7 +55,10 @@ def main(port: int, seconds: float) -> None:
                             received[topic] += 1
         except ConnectionClosed:
             closed = True
-    print(json.dumps({"changes": changes, "received": received, "closed": closed}), flush=True)
+        # Said before the close, and no polite close: a hostile client may just go, and
+        # websockets 14's close can wait for ever on a server it flooded.
+        print(json.dumps({"changes": changes, "received": received, "closed": closed}), flush=True)
+        os._exit(0)
 
 
 if __name__ == "__main__":
