@@ -112,6 +112,7 @@ def write_plots(
     final = table[table["final"]]
     outside = _outside(final, summary)
     name = data.campaign
+    flown = {(f.run, f.index) for f in data.trajectories}  # the points that are trajectories
     plots = {
         "Error per point": plot_errors(
             final, outside, out / "errors.png", f"{name}: error per point"
@@ -123,7 +124,7 @@ def write_plots(
     worst = _worst_attempt(table)
     if worst is not None:
         what = f"attempt {worst['attempt']}"
-        if any((f.run, f.index) == (worst["run"], worst["index"]) for f in data.trajectories):
+        if (worst["run"], worst["index"]) in flown:
             # A trajectory's decision holds the move time of all its rig poses: the traces
             # are of its last one, whose legs give its own.
             worst = worst.copy()
@@ -136,7 +137,6 @@ def write_plots(
         plots["Potentiometer traces"] = plot_traces(data.samples, worst, out / "traces.png", title)
     # A trajectory's loads are at its every rig pose (trajectory-*.png, trajectory-steps.csv),
     # not in one final measurement: the static points' alone are plotted against the pose.
-    flown = {(f.run, f.index) for f in data.trajectories}
     static = final[[(r, i) not in flown for r, i in zip(final["run"], final["index"], strict=True)]]
     if any(c.startswith("value_") for c in static.columns) and len(static):
         plots["Acquisition values against the pose"] = plot_acquisition(
