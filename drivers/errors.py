@@ -86,3 +86,14 @@ class NotController(DeviceFault):
     """The device answered NAK CONTROLLER: another host (or none) holds the controller role.
     Nothing of that command was done; the driver is latched and sends nothing more, not even
     the e-stop: the rig is not this host's to stop."""
+
+
+# After these no reset helps: nothing more can be sent on the link until it is opened
+# again (HELLO), so a campaign asks the operator nothing and stops (campaign.runner).
+NEEDS_RECONNECT: tuple[type[DriverError], ...] = (
+    LinkLost,
+    CorruptLink,
+    DriverFailed,
+    SequenceOutOfStep,
+    NotController,
+)

@@ -610,3 +610,41 @@ def test_every_rig_pose_carries_its_measured_pose_s_uncertainty_as_a_point_does(
     assert decision["uncertainty"] == steps[-1]["uncertainty"]
     assert decision["in_tolerance"] == steps[-1]["in_tolerance"]
     assert " ± " in capsys.readouterr().out  # each pose's line says it
+
+
+def test_a_trajectory_whose_rig_another_host_takes_stops_without_a_question(tmp_path):
+    """NAK CONTROLLER (another host holds the rig) latches the driver for every point: the
+    trajectory's fault path took only three of the five faults after which nothing can be
+    sent, and would have asked the operator to recover a rig that is not its own."""
+    from dataclasses import dataclass, field
+
+    from runner_support import ScriptedOperator, sim_session
+
+    from campaign.runner.operator import Flying
+    from drivers.messages import Nak, Op, Reply
+
+    @dataclass
+    class FlyingOperator(ScriptedOperator):
+        flights: list[str] = field(default_factory=list)
+
+        def fly(self, situation):
+            self.asked.append(f"fly {situation}")
+            return Flying(self.flights.pop(0)) if self.flights else Flying.ABORT
+
+    with simulated_daq(pose="commanded") as where:
+        matrix = write_matrix(tmp_path, where, method="ab2")
+        rig = sim_session(tmp_path, text=matrix.read_text())
+        device = rig.driver.link.device
+        original, moves = device.handle, itertools.count()
+
+        def handle(seq, command, connection=0):
+            if command.op is Op.MOVE and next(moves) == 8:  # a few rig poses in
+                return Reply(nak=Nak.CONTROLLER)
+            return original(seq, command, connection)
+
+        device.handle = handle
+        operator = FlyingOperator(recoveries=["retry"], flights=["continuous"])
+        outcome = rig.run(operator)
+    assert outcome.aborted and "nothing more can be sent" in outcome.reason, outcome.reason
+    assert "NotController" in outcome.reason
+    assert operator.recoveries == ["retry"]  # never asked to recover the other host's rig

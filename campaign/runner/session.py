@@ -26,6 +26,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import NoReturn
 
 from campaign.interrupts import MACHINE, AbortSignal, checkpoint, shielded, waiting
 from campaign.log import CONDITIONS, OUTCOME_METADATA, Flown, LogFailed, LogWriter
@@ -54,19 +55,9 @@ from campaign.steps import STEP_KINDS, SessionSteps, StepContext, StepKind, Step
 from cts_core.gate import MoveGate
 from cts_core.uncertainty import Verdict
 from drivers.base import Driver
-from drivers.errors import (
-    CorruptLink,
-    DriverError,
-    DriverFailed,
-    LinkLost,
-    NotController,
-    SequenceOutOfStep,
-)
+from drivers.errors import NEEDS_RECONNECT, DriverError
 from drivers.sim.probe import true_pose_probe
 from schemas.expand import MatrixPoint, PointKey
-
-# Nothing more can be sent on the link after these (the driver is latched: reconnect).
-_UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed, SequenceOutOfStep, NotController)
 
 
 @dataclass(frozen=True)
@@ -267,6 +258,14 @@ class Session:
     def link_lost(self) -> None:
         """Nothing more can be sent or read on the link: where the rig is goes unasked."""
         self._unreadable = True
+
+    def abort_unrecoverable(self, problem: str, fault: str) -> NoReturn:
+        """Nothing more can be sent on this link (a fault of `drivers.errors.NEEDS_RECONNECT`): no
+        question, the campaign stops here; `problem` to the operator, `fault` the reason."""
+        self.link_lost()
+        self.display.message(f"{problem} Resume the campaign with --resume.")
+        why = "nothing more can be sent (resume the campaign with --resume)"
+        raise Aborted(f"{fault}; {why}") from None
 
     def _at(self) -> str:
         """`at x 10.000 y -5.000 mm alpha 0.000 deg` (the potentiometers'), for the log."""
@@ -604,12 +603,8 @@ class Session:
         self.log.event("fault", f"{where}: {before}{kind}: {exc}", "error")
         problem = f"{before}FAULT ({kind}): {exc}. The movers are stopped."
         fault = f"{before}FAULT ({kind}) {self._during()} {where}: {exc}"
-        if isinstance(exc, _UNRECOVERABLE):
-            # Nothing more can be sent on this link: no question, the campaign stops here.
-            self.link_lost()
-            self.display.message(f"{problem} Resume the campaign with --resume.")
-            why = "nothing more can be sent (resume the campaign with --resume)"
-            raise Aborted(f"{fault}; {why}") from None
+        if isinstance(exc, NEEDS_RECONNECT):
+            self.abort_unrecoverable(problem, fault)
         cause = f"{fault}; the movers stopped {self._at()}"
         return self._after_problem(planned, attempt, problem, cause, tally)
 

@@ -57,13 +57,12 @@ from cts_core.trajectory import (
     read_loads,
 )
 from cts_core.uncertainty import COVERAGE_K, Verdict
-from drivers.errors import CorruptLink, DriverError, DriverFailed, LinkLost
+from drivers.errors import NEEDS_RECONNECT, DriverError
 from schemas.trajectory_setup import Trajectory
 
 if TYPE_CHECKING:
     from campaign.runner.session import Session
 
-_UNRECOVERABLE = (LinkLost, CorruptLink, DriverFailed)
 _A = TypeVar("_A")
 
 
@@ -413,10 +412,8 @@ class Flight:
         s.log.event("fault", f"{where}: {before}{kind}: {exc}", "error")
         problem = f"{before}FAULT ({kind}): {exc}. The movers are stopped."
         fault = f"{before}FAULT ({kind}) at rig pose {pose} of the trajectory of {self._where()}"
-        if isinstance(exc, _UNRECOVERABLE):
-            s.link_lost()
-            s.display.message(f"{problem} Resume the campaign with --resume.")
-            raise Aborted(f"{fault}: {exc}; nothing more can be sent (resume with --resume)")
+        if isinstance(exc, NEEDS_RECONNECT):
+            s.abort_unrecoverable(problem, f"{fault}: {exc}")
         s.display.message(problem)
         s.display.message(s.recovery.where(self.planned.point.theta_deg))
         recovery = self._ask(lambda: s.operator.recover(problem))
